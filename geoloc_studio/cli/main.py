@@ -1,0 +1,76 @@
+"""The `geoloc-studio` command: one sub-command per module in this package.
+
+Each command module exposes ``register(subparsers)`` which adds its parser and sets
+``func=run`` where ``run(args) -> int``. Command modules import their domain code inside
+``run`` so that ``geoloc-studio --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from geoloc_studio import __version__
+from geoloc_studio.errors import GeolocError
+
+# Order is the order shown in --help.
+COMMAND_MODULES = [
+    "geoloc_studio.cli.cmd_project",
+    "geoloc_studio.cli.cmd_horizon",
+    "geoloc_studio.cli.cmd_satellites",
+    "geoloc_studio.cli.cmd_forecast",
+    "geoloc_studio.cli.cmd_drive",
+    "geoloc_studio.cli.cmd_mapping",
+    "geoloc_studio.cli.cmd_app",
+]
+
+
+class UsageError(Exception):
+    """Bad command-line usage: exit code 2."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="geoloc-studio",
+        description="Forecast GNSS along a route, build visual maps where it fails, check and export them.",
+    )
+    parser.add_argument("--version", action="version", version=f"geoloc-studio {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name == name:
+                continue  # command not built yet
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    parser = build_parser()
+    # `geoloc-studio PROJECT` is short for `geoloc-studio open PROJECT`.
+    known = set(parser._subparsers._group_actions[0].choices) if parser._subparsers else set()
+    if argv and not argv[0].startswith("-") and argv[0] not in known and "open" in known:
+        argv = ["open", *argv]
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except UsageError as exc:
+        print(f"geoloc-studio {args.command}: {exc}", file=sys.stderr)
+        return 2
+    except GeolocError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,33 @@
+"""Plugins: Python packages that add route importers, DSM sources, drive decoders and exporters.
+
+A plugin declares entry points in its own ``pyproject.toml``; geoloc_studio finds them with
+``importlib.metadata`` at the moment they are needed, so an installed plugin costs nothing at
+start-up. Groups:
+
+- ``geoloc_studio.route_importers``: name = file suffix without the dot (``"nmea"``), value = a
+  callable ``(path: Path, layer: str | None) -> (parts: list[ndarray (k, 2)], crs: pyproj.CRS)``.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from importlib.metadata import entry_points
+from typing import Callable
+
+ROUTE_IMPORTERS = "geoloc_studio.route_importers"
+
+
+@lru_cache(maxsize=None)
+def _group(group: str) -> dict:
+    return {ep.name.lower(): ep for ep in entry_points(group=group)}
+
+
+def route_importer_for(suffix: str) -> Callable | None:
+    """The installed route importer for ``suffix`` (``".nmea"`` or ``"nmea"``), if any."""
+    ep = _group(ROUTE_IMPORTERS).get(suffix.lower().lstrip("."))
+    return ep.load() if ep is not None else None
+
+
+def installed() -> dict[str, list[str]]:
+    """Every installed plugin entry point, by group."""
+    return {ROUTE_IMPORTERS: sorted(_group(ROUTE_IMPORTERS))}

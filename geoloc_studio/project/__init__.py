@@ -1,0 +1,27 @@
+"""The project: a folder with a human-readable ``project.toml`` and a regenerable ``cache/``."""
+
+from geoloc_studio.project.model import (
+    SCHEMA_VERSION,
+    DriveInput,
+    ForecastSettings,
+    Inputs,
+    MapBuild,
+    ProjectModel,
+    RouteInput,
+    Segment,
+)
+from geoloc_studio.project.project import PROJECT_FILE, Project, ProjectError
+
+__all__ = [
+    "SCHEMA_VERSION",
+    "PROJECT_FILE",
+    "DriveInput",
+    "ForecastSettings",
+    "Inputs",
+    "MapBuild",
+    "Project",
+    "ProjectError",
+    "ProjectModel",
+    "RouteInput",
+    "Segment",
+]

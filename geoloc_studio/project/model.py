@@ -1,0 +1,278 @@
+"""The project file's schema (version 1) as pydantic models.
+
+Every rule a value must satisfy lives here, worded so that the message can follow
+``project.toml: forecast.azimuth_step_deg = -2:`` and read as a sentence.
+"""
+
+from __future__ import annotations
+
+import math
+from datetime import datetime, timedelta, timezone
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+SCHEMA_VERSION = 1
+
+CONSTELLATIONS = ("gps", "galileo", "glonass", "beidou", "qzss", "other")
+DRIVE_TOPIC_ROLES = ("image", "camera_info", "gnss", "imu")
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+
+class RouteInput(_Strict):
+    path: str = Field(min_length=1)
+    layer: str | None = None
+
+
+class DriveInput(_Strict):
+    name: str = Field(min_length=1)
+    path: str = Field(min_length=1)
+    topics: dict[str, str] = Field(default_factory=dict)
+
+    @field_validator("name")
+    @classmethod
+    def _name_is_a_word(cls, v: str) -> str:
+        if not v.replace("-", "").replace("_", "").isalnum():
+            raise ValueError("must contain only letters, digits, '-' and '_'")
+        return v
+
+    @field_validator("topics")
+    @classmethod
+    def _known_roles(cls, v: dict[str, str]) -> dict[str, str]:
+        unknown = sorted(set(v) - set(DRIVE_TOPIC_ROLES))
+        if unknown:
+            raise ValueError(f"unknown topic role(s) {unknown}: the roles are {list(DRIVE_TOPIC_ROLES)}")
+        return v
+
+
+class Inputs(_Strict):
+    route: RouteInput
+    dsm: list[str] = Field(min_length=1)
+    dtm: str | None = None
+    elements: list[str] = Field(min_length=1)
+    drives: list[DriveInput] = Field(default_factory=list)
+
+    @field_validator("drives")
+    @classmethod
+    def _unique_drive_names(cls, v: list[DriveInput]) -> list[DriveInput]:
+        names = [d.name for d in v]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"drive names must be unique; repeated: {dup}")
+        return v
+
+
+def _default_start() -> datetime:
+    return datetime(2022, 2, 4, 6, 0, tzinfo=timezone.utc)
+
+
+class ForecastSettings(_Strict):
+    sample_spacing_m: float = 5.0
+    antenna_height_m: float = 1.5
+    azimuth_step_deg: float = 2.0
+    max_distance_m: float = 500.0
+    elevation_cutoff_deg: float = 10.0
+    start_utc: datetime = Field(default_factory=_default_start)
+    end_utc: datetime = Field(default_factory=lambda: _default_start() + timedelta(days=1))
+    step_s: int = 300
+    constellations: list[str] = Field(default_factory=lambda: ["gps", "galileo", "glonass", "beidou"])
+    min_satellites: int = 4
+    max_pdop: float = 6.0
+    availability_threshold: float = 0.95
+    min_segment_length_m: float = 20.0
+    merge_gap_m: float = 30.0
+    margin_m: float = 20.0
+
+    @field_validator("sample_spacing_m")
+    @classmethod
+    def _spacing(cls, v: float) -> float:
+        if not (0 < v <= 100):
+            raise ValueError("must be > 0 and <= 100 (metres between route samples)")
+        return v
+
+    @field_validator("antenna_height_m")
+    @classmethod
+    def _antenna(cls, v: float) -> float:
+        if not (0 <= v <= 20):
+            raise ValueError("must be between 0 and 20 (metres above ground)")
+        return v
+
+    @field_validator("azimuth_step_deg")
+    @classmethod
+    def _azimuth_step(cls, v: float) -> float:
+        n = 360.0 / v if v > 0 else 0.0
+        if not (v > 0 and abs(n - round(n)) < 1e-9):
+            raise ValueError("must be > 0 and divide 360")
+        return v
+
+    @field_validator("max_distance_m")
+    @classmethod
+    def _max_distance(cls, v: float) -> float:
+        if not (0 < v <= 20000):
+            raise ValueError("must be > 0 and <= 20000")
+        return v
+
+    @field_validator("elevation_cutoff_deg")
+    @classmethod
+    def _cutoff(cls, v: float) -> float:
+        if not (0 <= v < 90):
+            raise ValueError("must be >= 0 and < 90")
+        return v
+
+    @field_validator("start_utc", "end_utc")
+    @classmethod
+    def _aware(cls, v: datetime) -> datetime:
+        if v.tzinfo is None:
+            raise ValueError("must include a UTC offset, e.g. 2022-02-04T06:00:00Z")
+        return v.astimezone(timezone.utc)
+
+    @field_validator("step_s")
+    @classmethod
+    def _step(cls, v: int) -> int:
+        if v <= 0:
+            raise ValueError("must be > 0 (seconds between epochs)")
+        return v
+
+    @field_validator("constellations")
+    @classmethod
+    def _constellations(cls, v: list[str]) -> list[str]:
+        if not v:
+            raise ValueError(f"must name at least one of {list(CONSTELLATIONS)}")
+        bad = [c for c in v if c not in CONSTELLATIONS]
+        if bad:
+            raise ValueError(f"unknown constellation(s) {bad}: choose from {list(CONSTELLATIONS)}")
+        if len(set(v)) != len(v):
+            raise ValueError("must not repeat a constellation")
+        return v
+
+    @field_validator("min_satellites")
+    @classmethod
+    def _min_sats(cls, v: int) -> int:
+        if not (4 <= v <= 64):
+            raise ValueError("must be >= 4 (three position unknowns and the receiver clock) and <= 64")
+        return v
+
+    @field_validator("max_pdop")
+    @classmethod
+    def _pdop(cls, v: float) -> float:
+        if not (v >= 1):
+            raise ValueError("must be >= 1 (PDOP is never below 1)")
+        return v
+
+    @field_validator("availability_threshold")
+    @classmethod
+    def _threshold(cls, v: float) -> float:
+        if not (0 < v <= 1):
+            raise ValueError("must be > 0 and <= 1 (share of epochs with a fix)")
+        return v
+
+    @field_validator("min_segment_length_m", "merge_gap_m", "margin_m")
+    @classmethod
+    def _non_negative(cls, v: float) -> float:
+        if not (v >= 0 and math.isfinite(v)):
+            raise ValueError("must be >= 0")
+        return v
+
+    @model_validator(mode="after")
+    def _window(self) -> ForecastSettings:
+        if self.end_utc <= self.start_utc:
+            raise ValueError(f"end_utc ({self.end_utc:%Y-%m-%dT%H:%M:%SZ}) must be after start_utc")
+        n_epochs = (self.end_utc - self.start_utc).total_seconds() / self.step_s
+        if n_epochs > 100_000:
+            raise ValueError(f"the time window holds {n_epochs:.0f} epochs; use a larger step_s (at most 100000 epochs)")
+        return self
+
+
+class Segment(_Strict):
+    id: str = Field(min_length=1)
+    start_m: float
+    end_m: float
+    mode: Literal["gnss", "visual"] = "visual"
+    source: Literal["auto", "manual"] = "auto"
+    note: str = ""
+
+    @field_validator("start_m")
+    @classmethod
+    def _start(cls, v: float) -> float:
+        if not (v >= 0 and math.isfinite(v)):
+            raise ValueError("must be >= 0 (chainage in metres from the route start)")
+        return v
+
+    @model_validator(mode="after")
+    def _order(self) -> Segment:
+        if not self.end_m > self.start_m:
+            raise ValueError(f"end_m ({self.end_m:g}) must be greater than start_m ({self.start_m:g})")
+        return self
+
+    @property
+    def length_m(self) -> float:
+        return self.end_m - self.start_m
+
+
+class MapBuild(_Strict):
+    segment_id: str = Field(min_length=1)
+    drive: str = Field(min_length=1)
+    status: Literal["queued", "running", "done", "failed", "cancelled"] = "queued"
+    map_pack: str | None = None
+    stats: dict[str, float | int | str] = Field(default_factory=dict)
+
+
+class ProjectModel(_Strict):
+    schema_version: int = SCHEMA_VERSION
+    name: str = Field(min_length=1)
+    description: str = ""
+    crs: str
+    inputs: Inputs
+    forecast: ForecastSettings = Field(default_factory=ForecastSettings)
+    segments: list[Segment] = Field(default_factory=list)
+    map_builds: list[MapBuild] = Field(default_factory=list)
+
+    @field_validator("crs")
+    @classmethod
+    def _projected(cls, v: str) -> str:
+        from pyproj import CRS
+        from pyproj.exceptions import CRSError
+
+        try:
+            crs = CRS.from_user_input(v)
+        except CRSError:
+            raise ValueError("is not a CRS that PROJ knows (use e.g. 'EPSG:27700')") from None
+        if not crs.is_projected:
+            raise ValueError("must be a projected CRS in metres (a UTM zone or a national grid), not geographic")
+        unit = crs.axis_info[0].unit_name if crs.axis_info else "metre"
+        if unit not in ("metre", "meter"):
+            raise ValueError(f"must have metre axes, not {unit!r}")
+        return v
+
+    @field_validator("segments")
+    @classmethod
+    def _segments_disjoint(cls, v: list[Segment]) -> list[Segment]:
+        ids = [s.id for s in v]
+        dup = sorted({i for i in ids if ids.count(i) > 1})
+        if dup:
+            raise ValueError(f"segment ids must be unique; repeated: {dup}")
+        ordered = sorted(v, key=lambda s: s.start_m)
+        for a, b in zip(ordered, ordered[1:]):
+            if b.start_m < a.end_m:
+                raise ValueError(
+                    f"segments {a.id} ({a.start_m:g}-{a.end_m:g} m) and {b.id} "
+                    f"({b.start_m:g}-{b.end_m:g} m) overlap"
+                )
+        return v
+
+    def segment(self, segment_id: str) -> Segment:
+        for s in self.segments:
+            if s.id == segment_id:
+                return s
+        known = ", ".join(s.id for s in self.segments) or "none"
+        raise KeyError(f"no segment {segment_id!r} (segments: {known})")
+
+    def drive(self, name: str) -> DriveInput:
+        for d in self.inputs.drives:
+            if d.name == name:
+                return d
+        known = ", ".join(d.name for d in self.inputs.drives) or "none"
+        raise KeyError(f"no drive {name!r} (drives: {known})")

@@ -1,0 +1,301 @@
+"""Load (parse -> migrate -> validate) and save (atomic, comment-preserving) a project folder."""
+
+from __future__ import annotations
+
+import difflib
+import os
+from datetime import datetime
+from pathlib import Path
+from typing import Any, Callable
+
+import tomlkit
+from pydantic import BaseModel, ValidationError
+from tomlkit.exceptions import ParseError
+from tomlkit.items import AoT, Table
+
+from geoloc_studio.errors import GeolocError
+from geoloc_studio.fsutil import atomic_write_bytes, atomic_write_text
+from geoloc_studio.project.model import SCHEMA_VERSION, ProjectModel
+
+PROJECT_FILE = "project.toml"
+CACHE_DIR = "cache"
+
+
+class ProjectError(GeolocError):
+    """The project file is missing, unparsable, from an unknown schema version, or invalid.
+
+    ``problems`` holds one line per bad value, each ``key.path = value: rule``.
+    """
+
+    def __init__(self, path: Path, problems: list[str]):
+        self.problems = problems
+        lines = [f"{path.name}: {p}" for p in problems]
+        super().__init__("\n".join(lines) if len(lines) > 1 else lines[0], path)
+
+
+# ---------------------------------------------------------------- migration
+# MIGRATIONS[n] turns a schema-n document into a schema-(n+1) document, in place.
+# Only v1 exists so far; the next schema adds its step here and bumps SCHEMA_VERSION.
+MIGRATIONS: dict[int, Callable[[dict], None]] = {}
+
+
+def migrate(doc: dict, path: Path) -> dict:
+    version = doc.get("schema_version")
+    if version is None:
+        raise ProjectError(path, [f"schema_version is missing: add 'schema_version = {SCHEMA_VERSION}' at the top"])
+    if not isinstance(version, int) or version < 1:
+        raise ProjectError(path, [f"schema_version = {version!r}: must be a whole number >= 1"])
+    if version > SCHEMA_VERSION:
+        raise ProjectError(
+            path,
+            [f"schema_version = {version}: this file is from a newer geoloc-studio "
+             f"(this one reads up to {SCHEMA_VERSION}); upgrade geoloc-studio"],
+        )
+    while version < SCHEMA_VERSION:
+        MIGRATIONS[version](doc)
+        version += 1
+        doc["schema_version"] = version
+    return doc
+
+
+# ---------------------------------------------------------------- validation messages
+def _fmt_loc(loc: tuple) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += f".{part}" if out else str(part)
+    return out
+
+
+def _fmt_value(value: Any) -> str:
+    if isinstance(value, datetime):
+        return value.isoformat()
+    if isinstance(value, str):
+        return repr(value)
+    if isinstance(value, (dict, list)):
+        text = repr(value)
+        return text if len(text) < 60 else text[:57] + "..."
+    return str(value)
+
+
+def _lookup(doc: Any, loc: tuple) -> tuple[bool, Any]:
+    node = doc
+    for part in loc:
+        try:
+            node = node[part]
+        except (KeyError, IndexError, TypeError):
+            return False, None
+    return True, node
+
+
+def _unknown_keys(data: Any, model: type[BaseModel], prefix: tuple) -> list[str]:
+    """Unknown keys with a did-you-mean, found by walking the document against the schema."""
+    if not isinstance(data, dict):
+        return []
+    problems = []
+    fields = model.model_fields
+    for key, value in data.items():
+        if key not in fields:
+            close = difflib.get_close_matches(key, list(fields), n=1, cutoff=0.6)
+            hint = f" (did you mean '{close[0]}'?)" if close else f" (known keys: {', '.join(fields)})"
+            problems.append(f"{_fmt_loc(prefix + (key,))}: unknown key{hint}")
+            continue
+        sub = _submodel(fields[key].annotation)
+        if sub is None:
+            continue
+        if isinstance(value, list):
+            for i, item in enumerate(value):
+                problems += _unknown_keys(item, sub, prefix + (key, i))
+        else:
+            problems += _unknown_keys(value, sub, prefix + (key,))
+    return problems
+
+
+def _submodel(annotation: Any) -> type[BaseModel] | None:
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for arg in getattr(annotation, "__args__", ()) or ():
+        found = _submodel(arg)
+        if found is not None:
+            return found
+    return None
+
+
+def _messages(exc: ValidationError, doc: dict) -> list[str]:
+    out = []
+    for err in exc.errors():
+        if err["type"] == "extra_forbidden":
+            continue  # reported by _unknown_keys with a suggestion
+        loc = tuple(err["loc"])
+        msg = err["msg"].removeprefix("Value error, ")
+        if err["type"] == "missing":
+            out.append(f"{_fmt_loc(loc)}: is required but missing")
+            continue
+        found, value = _lookup(doc, loc)
+        where = _fmt_loc(loc)
+        if found and not isinstance(value, dict) and loc:
+            out.append(f"{where} = {_fmt_value(value)}: {msg}")
+        elif where:
+            out.append(f"{where}: {msg}")
+        else:
+            out.append(msg)
+    return out
+
+
+def validate(doc: dict, path: Path) -> ProjectModel:
+    problems = _unknown_keys(doc, ProjectModel, ())
+    try:
+        model = ProjectModel.model_validate(doc)
+    except ValidationError as exc:
+        raise ProjectError(path, problems + _messages(exc, doc)) from None
+    if problems:
+        raise ProjectError(path, problems)
+    return model
+
+
+# ---------------------------------------------------------------- comment-preserving sync
+def _sync(container: Any, data: dict) -> None:
+    """Write ``data`` into a tomlkit container, touching only what changed.
+
+    Unchanged values keep their formatting and comments; keys the model no longer has are
+    removed; new keys are appended in model order.
+    """
+    for key in [k for k in container if k not in data]:
+        del container[key]
+    for key, value in data.items():
+        if key in container:
+            current = container[key]
+            if isinstance(value, dict) and isinstance(current, (Table, dict)) and not _is_inline(current):
+                _sync(current, value)
+                continue
+            if isinstance(value, list) and isinstance(current, AoT):
+                _sync_aot(current, value)
+                continue
+            if _plain(current) == value:
+                continue
+        container[key] = _item(value)
+
+
+def _sync_aot(aot: AoT, rows: list[dict]) -> None:
+    while len(aot) > len(rows):
+        del aot[len(aot) - 1]
+    for i, row in enumerate(rows):
+        if i < len(aot):
+            _sync(aot[i], row)
+        else:
+            aot.append(_item(row))
+
+
+def _is_inline(item: Any) -> bool:
+    return isinstance(item, tomlkit.items.InlineTable)
+
+
+def _plain(item: Any) -> Any:
+    return item.unwrap() if hasattr(item, "unwrap") else item
+
+
+def _item(value: Any) -> Any:
+    if isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+        aot = tomlkit.aot()
+        for row in value:
+            aot.append(_item(row))
+        return aot
+    if isinstance(value, dict):
+        table = tomlkit.table()
+        for k, v in value.items():
+            if isinstance(v, dict) and k in ("stats", "topics"):
+                inline = tomlkit.inline_table()
+                inline.update(v)
+                table[k] = inline
+            else:
+                table[k] = _item(v)
+        return table
+    return value
+
+
+def _dump(model: ProjectModel) -> dict:
+    data = model.model_dump(mode="python", exclude_none=True)
+    # Empty optional collections clutter a hand-edited file; the model restores them.
+    for key in ("segments", "map_builds"):
+        if not data.get(key):
+            data.pop(key, None)
+    if not data["inputs"].get("drives"):
+        data["inputs"].pop("drives", None)
+    for drive in data["inputs"].get("drives", []):
+        if not drive.get("topics"):
+            drive.pop("topics")
+    for row in data.get("map_builds", []):
+        if not row.get("stats"):
+            row.pop("stats")
+    return data
+
+
+# ---------------------------------------------------------------- the project handle
+class Project:
+    """A project folder: its validated model, its paths and its cache.
+
+    >>> p = Project.load("sample_projects/urban_canyon")
+    >>> p.model.forecast.azimuth_step_deg
+    2.0
+    """
+
+    def __init__(self, root: Path, model: ProjectModel, document: tomlkit.TOMLDocument | None = None):
+        self.root = Path(root).resolve()
+        self.model = model
+        self._document = document if document is not None else tomlkit.document()
+
+    @property
+    def file(self) -> Path:
+        return self.root / PROJECT_FILE
+
+    @property
+    def cache_dir(self) -> Path:
+        path = self.root / CACHE_DIR
+        path.mkdir(parents=True, exist_ok=True)
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> Project:
+        path = Path(path)
+        file = path if path.suffix == ".toml" else path / PROJECT_FILE
+        if not file.exists():
+            hint = "" if path.suffix == ".toml" else f"; create one with `geoloc-studio new {path}`"
+            raise ProjectError(file, [f"no project file at {file}{hint}"])
+        try:
+            text = file.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ProjectError(file, [f"cannot read: {exc}"]) from None
+        try:
+            document = tomlkit.parse(text)
+        except ParseError as exc:
+            raise ProjectError(file, [f"not valid TOML: {exc}"]) from None
+        plain = document.unwrap()
+        plain = migrate(plain, file)
+        model = validate(plain, file)
+        return cls(file.parent, model, document)
+
+    def resolve(self, rel_path: str | os.PathLike) -> Path:
+        """The absolute path of a path stored in the project file."""
+        return (self.root / rel_path).resolve()
+
+    def relative(self, path: str | os.PathLike) -> str:
+        """How the project file stores ``path``: relative to the project folder, POSIX slashes."""
+        return Path(os.path.relpath(Path(path).resolve(), self.root)).as_posix()
+
+    def to_toml(self) -> str:
+        # Re-validate so that nothing invalid (set through a mutable list) is ever written.
+        model = validate(_dump(self.model), self.file)
+        _sync(self._document, _dump(model))
+        return tomlkit.dumps(self._document)
+
+    def save(self) -> None:
+        """Write ``project.toml`` atomically; the previous version is kept as ``project.toml.bak``."""
+        text = self.to_toml()
+        if self.file.exists():
+            previous = self.file.read_bytes()
+            if previous == text.encode("utf-8"):
+                return
+            atomic_write_bytes(self.file.with_name(PROJECT_FILE + ".bak"), previous)
+        atomic_write_text(self.file, text)
