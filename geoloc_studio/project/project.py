@@ -216,14 +216,15 @@ def _item(value: Any) -> Any:
 
 
 def _dump(model: ProjectModel) -> dict:
-    data = model.model_dump(mode="python", exclude_none=True)
+    # Only what the file said or the user set: an untouched file saves byte for byte.
+    data = model.model_dump(mode="python", exclude_none=True, exclude_unset=True)
     # Empty optional collections clutter a hand-edited file; the model restores them.
     for key in ("segments", "map_builds"):
         if not data.get(key):
             data.pop(key, None)
-    if not data["inputs"].get("drives"):
+    if not data.get("inputs", {}).get("drives"):
         data["inputs"].pop("drives", None)
-    for drive in data["inputs"].get("drives", []):
+    for drive in data.get("inputs", {}).get("drives", []):
         if not drive.get("topics"):
             drive.pop("topics")
     for row in data.get("map_builds", []):

@@ -190,6 +190,7 @@ def _read_csv(path: Path, crs: CRS | str | None) -> tuple[list[np.ndarray], CRS]
 
 def _read_ogr(path: Path, layer: str | None) -> tuple[list[np.ndarray], CRS]:
     import pyogrio
+    import pyogrio.raw
     import shapely
 
     try:
@@ -201,7 +202,7 @@ def _read_ogr(path: Path, layer: str | None) -> tuple[list[np.ndarray], CRS]:
     elif layer not in layers:
         raise InputError(f"{path}: no layer {layer!r}; layers are {layers}", path)
     try:
-        meta, _, geometry, _ = pyogrio.read(path, layer=layer, read_geometry=True)
+        meta, _, geometry, _ = pyogrio.raw.read(path, layer=layer, read_geometry=True)
     except Exception as exc:
         raise InputError(f"{path}: cannot read layer {layer!r}: {exc}", path) from None
     src = meta.get("crs")
@@ -239,7 +240,7 @@ def _pick_layer(path: Path, layers: list[str]) -> str:
 
         # Tracks are what a logger records; routes are planned; either is a centreline.
         for name in ("tracks", "routes", "track_points", "route_points"):
-            if name in layers and pyogrio.read_info(path, layer=name)["features"] > 0:
+            if name in layers and pyogrio.read_info(path, layer=name, force_feature_count=True)["features"] > 0:
                 return name
         raise InputError(f"{path}: GPX file has no tracks or routes", path)
     if len(layers) > 1:

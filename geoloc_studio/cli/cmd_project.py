@@ -1,0 +1,69 @@
+"""`geoloc-studio new` and `geoloc-studio check`."""
+
+from __future__ import annotations
+
+import argparse
+from datetime import datetime
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("new", help="create a project folder from a route, DSM tiles and element sets")
+    p.add_argument("folder", help="project folder to create (project.toml is written inside)")
+    p.add_argument("--route", required=True, help="route centreline: GeoJSON, GPX, KML, GeoPackage, Shapefile, CSV")
+    p.add_argument("--route-layer", help="layer of the route file, when it has several")
+    p.add_argument("--dsm", required=True, action="append", help="DSM GeoTIFF tile (repeat for several)")
+    p.add_argument("--dtm", help="optional bare-ground DTM GeoTIFF")
+    p.add_argument("--tle", required=True, action="append", help="TLE/3LE/OMM element-set file (repeat)")
+    p.add_argument("--name", help="project name (default: the folder name)")
+    p.add_argument("--crs", help="working CRS (default: the DSM's projected CRS, else the route's UTM zone)")
+    p.add_argument("--start", type=_iso, help="time window start, ISO 8601 with offset (default: from the element sets)")
+    p.add_argument("--end", type=_iso, help="time window end, ISO 8601 with offset")
+    p.set_defaults(func=run_new)
+
+    c = sub.add_parser("check", help="validate a project's inputs for real; exit 1 when problems are found")
+    c.add_argument("project", help="project folder or project.toml")
+    c.add_argument("--strict", action="store_true", help="treat warnings as problems")
+    c.set_defaults(func=run_check)
+
+
+def _iso(text: str) -> datetime:
+    value = datetime.fromisoformat(text.replace("Z", "+00:00"))
+    if value.tzinfo is None:
+        raise argparse.ArgumentTypeError(f"{text!r} needs a UTC offset, e.g. 2022-02-04T06:00:00Z")
+    return value
+
+
+def run_new(args) -> int:
+    from geoloc_studio.project.create import create_project
+
+    project = create_project(
+        args.folder, args.route, args.dsm, args.tle,
+        route_layer=args.route_layer, dtm=args.dtm, name=args.name, crs=args.crs,
+        start_utc=args.start, end_utc=args.end,
+    )
+    f = project.model.forecast
+    print(f"created {project.file}")
+    print(f"  crs      {project.model.crs}")
+    print(f"  window   {f.start_utc:%Y-%m-%dT%H:%MZ} .. {f.end_utc:%Y-%m-%dT%H:%MZ} every {f.step_s} s")
+    print(f"next: geoloc-studio check {args.folder}")
+    return 0
+
+
+_MARK = {"ok": "ok  ", "warning": "WARN", "error": "FAIL"}
+
+
+def run_check(args) -> int:
+    from geoloc_studio.project import Project
+    from geoloc_studio.project.checks import check_project
+
+    project = Project.load(args.project)
+    findings = check_project(project)
+    print(f"{project.file}")
+    for f in findings:
+        print(f"  {_MARK[f.level]} {f.topic:<9} {f.message}")
+        if f.level != "ok" and f.fix:
+            print(f"       {'':<9} fix: {f.fix}")
+    errors = sum(f.level == "error" for f in findings)
+    warnings = sum(f.level == "warning" for f in findings)
+    print(f"{errors} problem(s), {warnings} warning(s)")
+    return 1 if errors or (args.strict and warnings) else 0

@@ -1,0 +1,102 @@
+"""Create a new project folder from its inputs, with defaults derived from them."""
+
+from __future__ import annotations
+
+import os
+from datetime import datetime, timedelta, timezone
+from pathlib import Path
+
+import tomlkit
+
+from geoloc_studio.errors import InputError
+from geoloc_studio.fsutil import atomic_write_text
+from geoloc_studio.project.model import SCHEMA_VERSION, ForecastSettings
+from geoloc_studio.project.project import PROJECT_FILE, Project, validate
+
+
+def default_crs(dsm_paths: list[Path], route_path: Path, route_layer: str | None) -> str:
+    """The DSM's projected CRS, else the UTM zone of the route."""
+    import rasterio
+    from pyproj import CRS
+
+    with rasterio.open(dsm_paths[0]) as ds:
+        if ds.crs is not None and CRS.from_user_input(ds.crs).is_projected:
+            epsg = ds.crs.to_epsg()
+            return f"EPSG:{epsg}" if epsg else ds.crs.to_wkt()
+    from geoloc_studio.route import read_route
+
+    return read_route(route_path, route_layer).crs.to_string()
+
+
+def default_window(element_paths: list[Path]) -> tuple[datetime, datetime]:
+    """24 hours from the whole hour before the element sets' median epoch."""
+    from geoloc_studio.satellites.elements import load_elements
+
+    satellites, _ = load_elements(element_paths, strict=False)
+    if not satellites:
+        raise InputError(f"{element_paths[0]}: no element sets found to derive a time window; give --start/--end",
+                         element_paths[0])
+    epochs = sorted(s.epoch_utc for s in satellites)
+    start = epochs[len(epochs) // 2].replace(minute=0, second=0, microsecond=0)
+    return start, start + timedelta(days=1)
+
+
+def create_project(
+    folder: str | os.PathLike,
+    route: str | os.PathLike,
+    dsm: list[str | os.PathLike],
+    elements: list[str | os.PathLike],
+    *,
+    route_layer: str | None = None,
+    dtm: str | os.PathLike | None = None,
+    name: str | None = None,
+    crs: str | None = None,
+    start_utc: datetime | None = None,
+    end_utc: datetime | None = None,
+) -> Project:
+    """Write ``folder/project.toml`` for these inputs and return the loaded project.
+
+    Refuses to overwrite an existing project file.
+    """
+    root = Path(folder).resolve()
+    file = root / PROJECT_FILE
+    if file.exists():
+        raise InputError(f"{file}: a project already exists here; open it or choose another folder", file)
+    inputs = [Path(route), *map(Path, dsm), *map(Path, elements), *([Path(dtm)] if dtm else [])]
+    for path in inputs:
+        if not path.exists():
+            raise InputError(f"{path}: file not found", path)
+    dsm_paths = [Path(p) for p in dsm]
+    crs = crs or default_crs(dsm_paths, Path(route), route_layer)
+    if start_utc is None or end_utc is None:
+        start_default, end_default = default_window([Path(p) for p in elements])
+        start_utc = start_utc or start_default
+        end_utc = end_utc or (start_utc + (end_default - start_default))
+
+    def rel(p) -> str:
+        return Path(os.path.relpath(Path(p).resolve(), root)).as_posix()
+
+    doc = tomlkit.document()
+    doc.add(tomlkit.comment("geoloc-studio project: inputs, forecast settings, segments and map builds."))
+    doc.add(tomlkit.comment("Paths are relative to this folder. Derived data lives in cache/ and can be deleted."))
+    doc["schema_version"] = SCHEMA_VERSION
+    doc["name"] = name or root.name
+    doc["description"] = ""
+    doc["crs"] = crs
+    inputs_t = tomlkit.table()
+    inputs_t["dsm"] = [rel(p) for p in dsm]
+    if dtm:
+        inputs_t["dtm"] = rel(dtm)
+    inputs_t["elements"] = [rel(p) for p in elements]
+    route_t = tomlkit.table()
+    route_t["path"] = rel(route)
+    if route_layer:
+        route_t["layer"] = route_layer
+    inputs_t["route"] = route_t
+    doc["inputs"] = inputs_t
+    forecast = ForecastSettings(start_utc=start_utc.astimezone(timezone.utc), end_utc=end_utc.astimezone(timezone.utc))
+    doc["forecast"] = forecast.model_dump(mode="python")
+    model = validate(doc.unwrap(), file)
+    root.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(file, tomlkit.dumps(doc))
+    return Project(root, model, tomlkit.parse(tomlkit.dumps(doc)))

@@ -1,0 +1,45 @@
+"""Layering rules: only the app imports Textual, and `import geoloc_studio` stays light."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+HEAVY = ("open3d", "pycolmap", "geopandas", "cv2", "viser", "textual")
+
+
+def test_import_linter_contracts_hold():
+    lint = Path(sys.executable).with_name("lint-imports")
+    result = subprocess.run([str(lint), str(ROOT / "pyproject.toml")], cwd=ROOT,
+                            capture_output=True, text=True)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "Contracts: 2 kept, 0 broken" in result.stdout
+
+
+def _modules_after(statement: str) -> set[str]:
+    code = f"import sys; {statement}; print(' '.join(sorted(sys.modules)))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    return {m.split(".")[0] for m in out.split()}
+
+
+def test_package_import_pulls_in_no_heavy_library():
+    loaded = _modules_after("import geoloc_studio, geoloc_studio.project, geoloc_studio.route")
+    assert not loaded & set(HEAVY), loaded & set(HEAVY)
+
+
+def test_cli_parser_pulls_in_no_heavy_library():
+    loaded = _modules_after("from geoloc_studio.cli.main import build_parser; build_parser()")
+    assert not loaded & set(HEAVY), loaded & set(HEAVY)
+
+
+def test_no_textual_outside_the_app_package():
+    # Belt and braces beside import-linter: also catches imports in string-built modules.
+    offenders = [
+        str(p.relative_to(ROOT))
+        for p in (ROOT / "geoloc_studio").rglob("*.py")
+        if "app" not in p.relative_to(ROOT / "geoloc_studio").parts[:1]
+        and any(line.lstrip().startswith(("import textual", "from textual")) for line in p.read_text().splitlines())
+    ]
+    assert offenders == []
