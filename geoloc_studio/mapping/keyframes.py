@@ -1,0 +1,270 @@
+"""Keyframe selection: the frames of a drive inside a segment (plus margin), one per ~0.75 m.
+
+Spacing is measured by GNSS chainage where the fixes are good and by image motion (median
+sparse optical flow, calibrated in pixels per metre on the good stretches) where they are not.
+Blurred frames (sharpness well below the segment's median) and near-duplicates (no image
+motion, e.g. a stopped vehicle with jittering GNSS) are skipped.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from geoloc_studio.errors import InputError
+from geoloc_studio.fsutil import atomic_write_bytes, atomic_write_text
+from geoloc_studio.mapping.frames import Camera, Frame, GnssFix
+from geoloc_studio.mapping.stages import Progress, check_cancel, mark_done, report
+
+STAGE = "keyframes"
+
+
+@dataclass(frozen=True)
+class KeyframeConfig:
+    spacing_m: float = 0.75
+    good_sigma_h_m: float = 0.3  # fixes at or below this (and status >= 0) give chainage
+    max_fix_gap_s: float = 1.0  # longer gaps between good fixes: chainage from image motion
+    flow_px_per_keyframe: float | None = None  # None: spacing_m x calibrated px per metre
+    fallback_flow_px: float = 12.0  # when no good stretch exists to calibrate on
+    min_flow_px: float = 0.5  # less motion than this since the last keyframe: a duplicate
+    blur_ratio: float = 0.4  # sharpness below blur_ratio x median: blurred
+    analysis_width_px: int = 320
+    max_fix_dt_s: float = 0.3  # GNSS attached to a keyframe only if this close in time
+    jpeg_quality: int = 95
+
+
+def is_good_fix(fix: GnssFix, good_sigma_h_m: float) -> bool:
+    return fix.status >= 0 and math.isfinite(fix.sigma_h_m) and fix.sigma_h_m <= good_sigma_h_m
+
+
+def project_to_route(xy_m: np.ndarray, route_xy_m: np.ndarray, route_chainage_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Chainage (m) of points projected onto the route polyline, and their offset (m) from it."""
+    xy = np.atleast_2d(np.asarray(xy_m, float))
+    a = route_xy_m[:-1]
+    d = route_xy_m[1:] - a
+    len2 = np.maximum((d**2).sum(1), 1e-12)
+    t = np.clip((((xy[:, None, :] - a[None]) * d[None]).sum(2)) / len2[None], 0.0, 1.0)
+    proj = a[None] + t[..., None] * d[None]
+    dist = np.linalg.norm(xy[:, None, :] - proj, axis=2)
+    seg = dist.argmin(1)
+    rows = np.arange(len(xy))
+    chain = route_chainage_m[seg] + t[rows, seg] * (route_chainage_m[seg + 1] - route_chainage_m[seg])
+    return chain, dist[rows, seg]
+
+
+def frame_chainage(
+    frame_stamps_s: np.ndarray,
+    fix_stamps_s: np.ndarray,
+    fix_chainage_m: np.ndarray,
+    max_fix_gap_s: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-frame chainage interpolated in time between good fixes, and whether it is GNSS-backed.
+
+    A frame is GNSS-backed when good fixes lie within ``max_fix_gap_s`` on both sides of it.
+    Outside those stretches the time interpolation only places the frame (segment membership);
+    spacing there comes from image motion.
+    """
+    t = np.asarray(frame_stamps_s, float)
+    if len(fix_stamps_s) == 0:
+        return np.full(len(t), np.nan), np.zeros(len(t), bool)
+    order = np.argsort(fix_stamps_s)
+    ft, fc = np.asarray(fix_stamps_s, float)[order], np.asarray(fix_chainage_m, float)[order]
+    chain = np.interp(t, ft, fc)
+    hi = np.clip(np.searchsorted(ft, t), 0, len(ft) - 1)
+    lo = np.clip(hi - 1, 0, len(ft) - 1)
+    gap_before = np.where(ft[lo] <= t, t - ft[lo], np.inf)
+    gap_before = np.minimum(gap_before, np.where(ft[hi] <= t, t - ft[hi], np.inf))
+    gap_after = np.where(ft[hi] >= t, ft[hi] - t, np.inf)
+    backed = (gap_before <= max_fix_gap_s) & (gap_after <= max_fix_gap_s)
+    return chain, backed
+
+
+def select_keyframes(
+    chainage_m: np.ndarray,
+    gnss_backed: np.ndarray,
+    flow_px: np.ndarray,
+    sharpness: np.ndarray,
+    config: KeyframeConfig,
+) -> tuple[np.ndarray, dict]:
+    """Indices of keyframes among candidate frames (in time order), and selection statistics.
+
+    ``flow_px[i]`` is the median image motion from frame i-1 to i (``flow_px[0]`` unused).
+    """
+    n = len(chainage_m)
+    if n == 0:
+        return np.zeros(0, int), {"candidates": 0}
+    flow = np.nan_to_num(np.asarray(flow_px, float), nan=0.0)
+    flow[0] = 0.0
+    cum_flow = np.cumsum(flow)
+    dchain = np.abs(np.diff(chainage_m))
+    pair_ok = gnss_backed[1:] & gnss_backed[:-1] & (dchain > 0.05)
+    px_per_m = float(np.median(flow[1:][pair_ok] / dchain[pair_ok])) if pair_ok.sum() >= 5 else math.nan
+    if config.flow_px_per_keyframe is not None:
+        flow_step = config.flow_px_per_keyframe
+    elif math.isfinite(px_per_m) and px_per_m > 0:
+        flow_step = config.spacing_m * px_per_m
+    else:
+        flow_step = config.fallback_flow_px
+    sharp_floor = config.blur_ratio * float(np.median(sharpness))
+    chosen: list[int] = []
+    blurred = duplicates = 0
+    for i in range(n):
+        if sharpness[i] < sharp_floor:
+            blurred += 1
+            continue
+        if not chosen:
+            chosen.append(i)
+            continue
+        last = chosen[-1]
+        moved_px = cum_flow[i] - cum_flow[last]
+        if moved_px < config.min_flow_px:
+            duplicates += 1
+            continue
+        if gnss_backed[i] and gnss_backed[last]:
+            take = abs(chainage_m[i] - chainage_m[last]) >= config.spacing_m
+        else:
+            take = moved_px >= flow_step
+        if take:
+            chosen.append(i)
+    stats = {
+        "candidates": n,
+        "keyframes": len(chosen),
+        "blurred": blurred,
+        "duplicates": duplicates,
+        "flow_px_per_m": px_per_m,
+        "flow_px_per_keyframe": flow_step,
+        "gnss_backed_share": float(np.mean(gnss_backed)),
+    }
+    return np.asarray(chosen, int), stats
+
+
+def image_measures(images: Sequence[np.ndarray], analysis_width_px: int) -> tuple[np.ndarray, np.ndarray]:
+    """Sharpness (variance of the Laplacian) of each image and median flow (px, full
+    resolution) from the previous image, by pyramidal Lucas-Kanade on corners."""
+    import cv2
+
+    sharp = np.zeros(len(images))
+    flow = np.zeros(len(images))
+    prev = None
+    for i, img in enumerate(images):
+        scale = analysis_width_px / img.shape[1]
+        grey = cv2.cvtColor(np.ascontiguousarray(img), cv2.COLOR_RGB2GRAY)
+        small = cv2.resize(grey, (analysis_width_px, round(img.shape[0] * scale)), interpolation=cv2.INTER_AREA)
+        sharp[i] = cv2.Laplacian(small, cv2.CV_64F).var()
+        if prev is not None:
+            pts = cv2.goodFeaturesToTrack(prev, maxCorners=300, qualityLevel=0.01, minDistance=7)
+            if pts is not None and len(pts) >= 8:
+                nxt, st, _ = cv2.calcOpticalFlowPyrLK(prev, small, pts, None, winSize=(21, 21), maxLevel=3)
+                ok = st.ravel() == 1
+                if ok.sum() >= 8:
+                    flow[i] = float(np.median(np.linalg.norm((nxt - pts)[ok].reshape(-1, 2), axis=1))) / scale
+        prev = small
+    return sharp, flow
+
+
+def attach_fix(stamp_s: float, fixes: Sequence[GnssFix], fix_stamps_s: np.ndarray, max_dt_s: float) -> dict | None:
+    """The fix nearest in time to ``stamp_s`` (within ``max_dt_s``) as a JSON-able dict."""
+    if len(fixes) == 0:
+        return None
+    j = int(np.argmin(np.abs(fix_stamps_s - stamp_s)))
+    dt = float(fix_stamps_s[j] - stamp_s)
+    if abs(dt) > max_dt_s:
+        return None
+    f = fixes[j]
+    return {"x_m": f.x_m, "y_m": f.y_m, "z_m": f.z_m, "status": f.status,
+            "sigma_h_m": f.sigma_h_m, "sigma_v_m": f.sigma_v_m, "dt_s": dt}
+
+
+def run_keyframes(
+    frames: Sequence[Frame],
+    fixes: Sequence[GnssFix],
+    camera: Camera,
+    route_xy_m: np.ndarray,
+    route_chainage_m: np.ndarray,
+    window_m: tuple[float, float],
+    workspace: Path,
+    key: str,
+    config: KeyframeConfig = KeyframeConfig(),
+    progress: Progress | None = None,
+    cancel: threading.Event | None = None,
+) -> dict:
+    """Select keyframes of ``frames`` whose chainage lies in ``window_m`` (segment +- margin).
+
+    Writes ``keyframes/NNNNN.jpg`` and ``keyframes.json`` (camera, and per keyframe its image
+    name, stamp, chainage, GNSS-backed flag and the nearest fix) under ``workspace``, then the
+    stage marker. Returns the selection statistics.
+    """
+    import cv2
+
+    workspace = Path(workspace)
+    if len(frames) == 0:
+        raise InputError("keyframes: the drive has no image frames")
+    fix_stamps = np.array([f.stamp_s for f in fixes], float)
+    good = np.array([is_good_fix(f, config.good_sigma_h_m) for f in fixes], bool)
+    if good.any():
+        good_xy = np.array([[f.x_m, f.y_m] for f, g in zip(fixes, good) if g])
+        fix_chain, _ = project_to_route(good_xy, route_xy_m, route_chainage_m)
+    else:
+        fix_chain = np.zeros(0)
+    stamps = np.array([f.stamp_s for f in frames], float)
+    order = np.argsort(stamps, kind="stable")
+    chain, backed = frame_chainage(stamps[order], fix_stamps[good], fix_chain, config.max_fix_gap_s)
+    inside = (chain >= window_m[0]) & (chain <= window_m[1])
+    cand = order[inside]
+    if len(cand) < 2:
+        raise InputError(
+            f"keyframes: only {len(cand)} frames of the drive fall in chainage "
+            f"{window_m[0]:.0f}-{window_m[1]:.0f} m (does the drive cover the segment, with good GNSS at its ends?)"
+        )
+    images = []
+    for k, i in enumerate(cand):
+        check_cancel(cancel, "keyframes")
+        images.append(frames[i].rgb())
+        if k % 50 == 0:
+            report(progress, 0.5 * k / len(cand), f"decoding frame {k}/{len(cand)}")
+    sharp, flow = image_measures(images, config.analysis_width_px)
+    sel, stats = select_keyframes(chain[inside], backed[inside], flow, sharp, config)
+    out_dir = workspace / "keyframes"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for old in out_dir.glob("*.jpg"):
+        old.unlink()
+    records = []
+    outputs = []
+    for k, s in enumerate(sel):
+        check_cancel(cancel, "keyframes")
+        i = cand[s]
+        name = f"{k:05d}.jpg"
+        ok, buf = cv2.imencode(".jpg", images[s][:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, config.jpeg_quality])
+        atomic_write_bytes(out_dir / name, buf.tobytes())
+        outputs.append(out_dir / name)
+        records.append({
+            "name": name,
+            "frame_index": int(i),
+            "stamp_s": float(frames[i].stamp_s),
+            "chainage_m": float(chain[inside][s]),
+            "gnss_backed": bool(backed[inside][s]),
+            "fix": attach_fix(frames[i].stamp_s, fixes, fix_stamps, config.max_fix_dt_s),
+        })
+        report(progress, 0.5 + 0.5 * k / max(len(sel), 1), f"writing keyframe {k}/{len(sel)}")
+    h, w = images[0].shape[:2]
+    if (w, h) != (camera.width_px, camera.height_px):
+        raise InputError(f"keyframes: images are {w}x{h} px but the camera info says {camera.width_px}x{camera.height_px}")
+    doc = {"camera": camera.to_dict(), "window_m": list(window_m), "stats": stats, "keyframes": records}
+    atomic_write_text(workspace / "keyframes.json", json.dumps(doc, indent=1))
+    outputs.append(workspace / "keyframes.json")
+    mark_done(workspace, STAGE, key, outputs, stats)
+    return stats
+
+
+def load_keyframes(workspace: Path) -> dict:
+    path = Path(workspace) / "keyframes.json"
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{path}: cannot read keyframes ({exc})", path) from exc

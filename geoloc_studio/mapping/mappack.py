@@ -1,0 +1,406 @@
+"""Map packs: a compact, checksummed, tiled visual point-cloud map of one segment.
+
+The format is documented in ``docs/map-pack.md``. In short: ``manifest.json`` (schema version,
+segment, CRS and local origin, source drive and its sha256, camera, build settings, counts,
+bytes, checksums), ``tiles/<ix>_<iy>.pcd`` (binary PCD, float32 x y z relative to the origin,
+rgb, observation count) with ``tiles/<ix>_<iy>.desc.npy`` (one uint8 PCA-compressed SIFT
+descriptor per point), ``pointcloud_map_metadata.yaml`` (Autoware's tile index),
+``descriptor_codec.npz`` (the learned projection) and ``keyframes.csv`` (poses and times).
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as dt
+import hashlib
+import io
+import json
+import math
+import os
+import re
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from geoloc_studio import __version__
+from geoloc_studio.errors import InputError
+from geoloc_studio.fsutil import atomic_write_bytes
+from geoloc_studio.mapping.frames import Camera
+
+FORMAT = "geoloc-studio-map-pack"
+SCHEMA_VERSION = 1
+SIFT_SCALE = 512.0  # COLMAP stores unit-norm SIFT vectors as uint8 scaled by 512
+
+
+class MapPackError(InputError):
+    """A map pack is missing, corrupt, or from an unsupported schema version."""
+
+
+@dataclass
+class DescriptorCodec:
+    """PCA projection of SIFT descriptors to ``dims`` values, quantised to one byte each.
+
+    code = clip(round((pca(x) / step)), -127, 127) + 128 per dimension.
+    """
+
+    mean: np.ndarray  # (128,) float32
+    components: np.ndarray  # (dims, 128) float32
+    step: np.ndarray  # (dims,) float32
+
+    @property
+    def dims(self) -> int:
+        return int(self.components.shape[0])
+
+    @classmethod
+    def fit(cls, descriptors: np.ndarray, dims: int, max_samples: int = 20000, seed: int = 0) -> "DescriptorCodec":
+        """Learn the projection from (n,128) SIFT descriptors (uint8 or float in COLMAP scale)."""
+        x = np.asarray(descriptors, np.float32) / SIFT_SCALE
+        if len(x) > max_samples:
+            x = x[np.random.default_rng(seed).choice(len(x), max_samples, replace=False)]
+        dims = min(dims, x.shape[1], max(len(x) - 1, 1))
+        mean = x.mean(0)
+        _, _, vt = np.linalg.svd(x - mean, full_matrices=False)
+        comp = vt[:dims].astype(np.float32)
+        proj = (x - mean) @ comp.T
+        # One step for all dimensions: per-dimension steps would whiten and distort distances.
+        step = np.full(dims, max(np.percentile(np.abs(proj), 99.9) / 127.0, 1e-6), np.float32)
+        return cls(mean.astype(np.float32), comp, step)
+
+    def project(self, descriptors: np.ndarray) -> np.ndarray:
+        """(n,128) SIFT -> (n,dims) float32 in the codec's units (step-scaled)."""
+        x = np.asarray(descriptors, np.float32) / SIFT_SCALE
+        return ((x - self.mean) @ self.components.T) / self.step
+
+    def encode(self, descriptors: np.ndarray) -> np.ndarray:
+        return (np.clip(np.rint(self.project(descriptors)), -127, 127) + 128).astype(np.uint8)
+
+    @staticmethod
+    def decode(codes: np.ndarray) -> np.ndarray:
+        """uint8 codes -> float32 vectors comparable with ``project`` output."""
+        return codes.astype(np.float32) - 128.0
+
+    def to_bytes(self) -> bytes:
+        buf = io.BytesIO()
+        np.savez(buf, mean=self.mean, components=self.components, step=self.step)
+        return buf.getvalue()
+
+    @classmethod
+    def from_bytes(cls, data: bytes) -> "DescriptorCodec":
+        z = np.load(io.BytesIO(data), allow_pickle=False)
+        return cls(z["mean"], z["components"], z["step"])
+
+
+@dataclass
+class MapContent:
+    """Everything a map pack holds, in absolute project-CRS coordinates."""
+
+    segment: dict  # id, start_m, end_m, margin_m
+    crs: str
+    points_m: np.ndarray  # (n,3) float64
+    colors: np.ndarray  # (n,3) uint8
+    observations: np.ndarray  # (n,) track length
+    descriptors: np.ndarray  # (n,dims) uint8 codes
+    codec: DescriptorCodec
+    keyframe_names: list[str]
+    keyframe_stamps_s: np.ndarray
+    keyframe_chainage_m: np.ndarray
+    keyframe_centres_m: np.ndarray  # (k,3)
+    keyframe_quat_xyzw: np.ndarray  # (k,4) world_from_cam
+    camera: Camera
+    source_drive: dict  # name, path, sha256
+    build_settings: dict = field(default_factory=dict)
+    georef: dict = field(default_factory=dict)
+    tile_size_m: float = 20.0
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def pcd_bytes(xyz: np.ndarray, rgb: np.ndarray, observations: np.ndarray) -> bytes:
+    """Binary PCD v0.7: float32 x y z, uint32 rgb (0x00RRGGBB), uint16 observations."""
+    n = len(xyz)
+    header = (
+        "# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS x y z rgb observations\n"
+        "SIZE 4 4 4 4 2\nTYPE F F F U U\nCOUNT 1 1 1 1 1\n"
+        f"WIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA binary\n"
+    )
+    rec = np.zeros(n, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("rgb", "<u4"), ("obs", "<u2")])
+    rec["x"], rec["y"], rec["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+    c = rgb.astype(np.uint32)
+    rec["rgb"] = (c[:, 0] << 16) | (c[:, 1] << 8) | c[:, 2]
+    rec["obs"] = np.minimum(observations, 65535)
+    return header.encode("ascii") + rec.tobytes()
+
+
+def read_pcd(data: bytes, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Parse a PCD written by ``pcd_bytes``: (xyz float32, rgb uint8, observations)."""
+    marker = b"DATA binary\n"
+    end = data.find(marker)
+    if end < 0:
+        raise MapPackError(f"{name}: not a binary PCD file")
+    header = data[:end].decode("ascii", "replace")
+    m = re.search(r"^POINTS (\d+)$", header, re.M)
+    if not m or "FIELDS x y z rgb observations" not in header:
+        raise MapPackError(f"{name}: unexpected PCD header")
+    n = int(m.group(1))
+    dtype = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("rgb", "<u4"), ("obs", "<u2")])
+    body = data[end + len(marker):]
+    if len(body) != n * dtype.itemsize:
+        raise MapPackError(f"{name}: PCD body holds {len(body)} bytes, header says {n} points")
+    rec = np.frombuffer(body, dtype)
+    xyz = np.stack([rec["x"], rec["y"], rec["z"]], 1)
+    rgb = np.stack([(rec["rgb"] >> 16) & 255, (rec["rgb"] >> 8) & 255, rec["rgb"] & 255], 1).astype(np.uint8)
+    return xyz, rgb, rec["obs"].astype(np.int64)
+
+
+def _npy_bytes(a: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    np.save(buf, a, allow_pickle=False)
+    return buf.getvalue()
+
+
+def _software() -> dict:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"name": "geoloc-studio", "version": __version__}
+    for dist in ("pycolmap", "open3d-cpu", "open3d", "numpy"):
+        try:
+            out[dist] = version(dist)
+        except PackageNotFoundError:
+            pass
+    return out
+
+
+def write_map_pack(content: MapContent, dest: str | Path) -> dict:
+    """Write ``content`` as a map pack folder at ``dest`` (replaced atomically); return the manifest."""
+    dest = Path(dest)
+    pts = np.asarray(content.points_m, float)
+    if len(pts) == 0:
+        raise InputError(f"{dest}: refusing to write a map pack without points")
+    origin = np.array([math.floor(np.median(pts[:, 0])), math.floor(np.median(pts[:, 1])), math.floor(np.median(pts[:, 2]))])
+    local = (pts - origin).astype(np.float32)
+    tile = float(content.tile_size_m)
+    ij = np.floor(local[:, :2] / tile).astype(np.int64)
+    files: dict[str, bytes] = {}
+    index = []
+    meta_lines = [f"x_resolution: {tile:.1f}", f"y_resolution: {tile:.1f}"]
+    keys, inverse = np.unique(ij, axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    for t, (ix, iy) in enumerate(keys):
+        sel = np.flatnonzero(inverse == t)
+        name = f"{ix}_{iy}"
+        pcd_rel, desc_rel = f"tiles/{name}.pcd", f"tiles/{name}.desc.npy"
+        files[pcd_rel] = pcd_bytes(local[sel], content.colors[sel], content.observations[sel])
+        files[desc_rel] = _npy_bytes(np.ascontiguousarray(content.descriptors[sel], np.uint8))
+        x_min, y_min = float(ix * tile), float(iy * tile)
+        index.append({"name": name, "pcd": pcd_rel, "descriptors": desc_rel, "x_min_m": x_min, "y_min_m": y_min,
+                      "points": int(len(sel))})
+        meta_lines.append(f"{name}.pcd: [{x_min:.1f}, {y_min:.1f}]")
+    files["pointcloud_map_metadata.yaml"] = ("\n".join(meta_lines) + "\n").encode()
+    files["descriptor_codec.npz"] = content.codec.to_bytes()
+    kbuf = io.StringIO()
+    w = csv.writer(kbuf, lineterminator="\n")
+    w.writerow(["name", "stamp_s", "chainage_m", "x_m", "y_m", "z_m", "qx", "qy", "qz", "qw"])
+    for i, n in enumerate(content.keyframe_names):
+        c, q = content.keyframe_centres_m[i], content.keyframe_quat_xyzw[i]
+        w.writerow([n, f"{content.keyframe_stamps_s[i]:.6f}", f"{content.keyframe_chainage_m[i]:.3f}",
+                    *(f"{v:.4f}" for v in c), *(f"{v:.8f}" for v in q)])
+    files["keyframes.csv"] = kbuf.getvalue().encode()
+    span_m = float(np.ptp(content.keyframe_chainage_m)) if len(content.keyframe_chainage_m) > 1 else 0.0
+    by_kind = {
+        "points": sum(len(v) for k, v in files.items() if k.endswith(".pcd")),
+        "descriptors": sum(len(v) for k, v in files.items() if k.endswith(".desc.npy")),
+        "keyframes": len(files["keyframes.csv"]),
+        "index_and_codec": len(files["pointcloud_map_metadata.yaml"]) + len(files["descriptor_codec.npz"]),
+    }
+    total = sum(by_kind.values())
+    manifest = {
+        "format": FORMAT,
+        "schema_version": SCHEMA_VERSION,
+        "software": _software(),
+        "created_utc": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+        "segment": content.segment,
+        "crs": content.crs,
+        "origin_m": origin.tolist(),
+        "source_drive": content.source_drive,
+        "camera": content.camera.to_dict(),
+        "build_settings": content.build_settings,
+        "georef": content.georef,
+        "descriptor": {"type": "sift-pca-uint8", "dims": content.codec.dims, "codec": "descriptor_codec.npz"},
+        "tiles": {"resolution_m": tile, "metadata": "pointcloud_map_metadata.yaml", "index": index},
+        "counts": {"points": int(len(pts)), "keyframes": len(content.keyframe_names), "tiles": len(index)},
+        "mapped_length_m": span_m,
+        "bytes": {**by_kind, "total": total},
+        "bytes_per_100m": total / span_m * 100.0 if span_m > 0 else None,
+        "files": {k: {"sha256": _sha256(v), "bytes": len(v)} for k, v in sorted(files.items())},
+    }
+    files["manifest.json"] = json.dumps(manifest, indent=1).encode()
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent))
+    try:
+        for rel, data in files.items():
+            atomic_write_bytes(tmp / rel, data)
+        old = None
+        if dest.exists():
+            old = dest.parent / f".{dest.name}.old-{os.getpid()}"
+            os.replace(dest, old)
+        os.replace(tmp, dest)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return manifest
+
+
+@dataclass
+class TileData:
+    points_m: np.ndarray  # absolute, float64
+    colors: np.ndarray
+    observations: np.ndarray
+    descriptors: np.ndarray  # uint8 codes
+
+
+class MapPack:
+    """A map pack on disk, verified against its manifest's checksums when opened."""
+
+    def __init__(self, root: Path, manifest: dict, codec: DescriptorCodec):
+        self.root = root
+        self.manifest = manifest
+        self.codec = codec
+        self.origin_m = np.asarray(manifest["origin_m"], float)
+        self.tile_size_m = float(manifest["tiles"]["resolution_m"])
+        self._cache: dict[str, TileData] = {}
+
+    @classmethod
+    def open(cls, path: str | Path, verify: bool = True) -> "MapPack":
+        """Open the pack at ``path``; raise MapPackError naming the file when anything is off."""
+        root = Path(path)
+        mpath = root / "manifest.json"
+        try:
+            manifest = json.loads(mpath.read_text())
+        except FileNotFoundError as exc:
+            raise MapPackError(f"{mpath}: map pack manifest missing", mpath) from exc
+        except (OSError, ValueError) as exc:
+            raise MapPackError(f"{mpath}: map pack manifest unreadable ({exc})", mpath) from exc
+        if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
+            raise MapPackError(f"{mpath}: not a geoloc-studio map pack", mpath)
+        version = manifest.get("schema_version")
+        if not isinstance(version, int) or version > SCHEMA_VERSION or version < 1:
+            raise MapPackError(
+                f"{mpath}: map pack schema_version {version!r} is not supported (this geoloc-studio reads 1..{SCHEMA_VERSION})", mpath)
+        for key in ("files", "tiles", "origin_m", "crs", "descriptor", "camera", "segment"):
+            if key not in manifest:
+                raise MapPackError(f"{mpath}: manifest lacks '{key}'", mpath)
+        if verify:
+            cls._verify(root, manifest)
+        codec = DescriptorCodec.from_bytes(cls._read(root, manifest, manifest["descriptor"]["codec"], verify=False))
+        return cls(root, manifest, codec)
+
+    @staticmethod
+    def _verify(root: Path, manifest: dict) -> None:
+        for rel, info in manifest["files"].items():
+            path = root / rel
+            try:
+                data = path.read_bytes()
+            except OSError as exc:
+                raise MapPackError(f"{path}: map pack file missing or unreadable ({exc.strerror})", path) from exc
+            if len(data) != info["bytes"] or _sha256(data) != info["sha256"]:
+                raise MapPackError(
+                    f"{path}: checksum mismatch (map pack corrupt: {len(data)} bytes, manifest says {info['bytes']})", path)
+
+    @staticmethod
+    def _read(root: Path, manifest: dict, rel: str, verify: bool = True) -> bytes:
+        path = root / rel
+        info = manifest["files"].get(rel)
+        if info is None:
+            raise MapPackError(f"{path}: not listed in the manifest", path)
+        try:
+            data = path.read_bytes()
+        except OSError as exc:
+            raise MapPackError(f"{path}: map pack file missing or unreadable ({exc.strerror})", path) from exc
+        if verify and _sha256(data) != info["sha256"]:
+            raise MapPackError(f"{path}: checksum mismatch (map pack corrupt)", path)
+        return data
+
+    @property
+    def camera(self) -> Camera:
+        return Camera.from_dict(self.manifest["camera"])
+
+    @property
+    def tiles(self) -> list[dict]:
+        return self.manifest["tiles"]["index"]
+
+    def tile(self, name: str) -> TileData:
+        if name not in self._cache:
+            entry = next((t for t in self.tiles if t["name"] == name), None)
+            if entry is None:
+                raise MapPackError(f"{self.root}: no tile {name}", self.root)
+            xyz, rgb, obs = read_pcd(self._read(self.root, self.manifest, entry["pcd"]), str(self.root / entry["pcd"]))
+            desc = np.load(io.BytesIO(self._read(self.root, self.manifest, entry["descriptors"])), allow_pickle=False)
+            if desc.shape != (len(xyz), self.codec.dims):
+                raise MapPackError(f"{self.root / entry['descriptors']}: {desc.shape} descriptors for {len(xyz)} points",
+                                   self.root / entry["descriptors"])
+            self._cache[name] = TileData(xyz.astype(np.float64) + self.origin_m, rgb, obs, desc)
+        return self._cache[name]
+
+    def tiles_near(self, xy_m: np.ndarray | None, radius_m: float) -> list[str]:
+        """Names of tiles whose square comes within ``radius_m`` of ``xy_m`` (all if None)."""
+        if xy_m is None:
+            return [t["name"] for t in self.tiles]
+        lx, ly = np.asarray(xy_m, float)[:2] - self.origin_m[:2]
+        out = []
+        for t in self.tiles:
+            dx = max(t["x_min_m"] - lx, 0.0, lx - (t["x_min_m"] + self.tile_size_m))
+            dy = max(t["y_min_m"] - ly, 0.0, ly - (t["y_min_m"] + self.tile_size_m))
+            if math.hypot(dx, dy) <= radius_m:
+                out.append(t["name"])
+        return out
+
+    def load(self, names: list[str] | None = None) -> TileData:
+        """Points of the named tiles (all when None), concatenated."""
+        names = [t["name"] for t in self.tiles] if names is None else names
+        parts = [self.tile(n) for n in names]
+        if not parts:
+            return TileData(np.zeros((0, 3)), np.zeros((0, 3), np.uint8), np.zeros(0, np.int64),
+                            np.zeros((0, self.codec.dims), np.uint8))
+        return TileData(*(np.concatenate([getattr(p, f) for p in parts]) for f in
+                          ("points_m", "colors", "observations", "descriptors")))
+
+    def keyframes(self) -> dict:
+        """Keyframe names, stamps, chainage, centres (k,3) and world_from_cam quaternions (k,4)."""
+        text = self._read(self.root, self.manifest, "keyframes.csv").decode()
+        rows = list(csv.DictReader(io.StringIO(text)))
+        return {
+            "names": [r["name"] for r in rows],
+            "stamps_s": np.array([float(r["stamp_s"]) for r in rows]),
+            "chainage_m": np.array([float(r["chainage_m"]) for r in rows]),
+            "centres_m": np.array([[float(r["x_m"]), float(r["y_m"]), float(r["z_m"])] for r in rows]).reshape(-1, 3),
+            "quat_xyzw": np.array([[float(r[k]) for k in ("qx", "qy", "qz", "qw")] for r in rows]).reshape(-1, 4),
+        }
+
+
+def read_tile_metadata(path: str | Path) -> tuple[float, float, dict[str, tuple[float, float]]]:
+    """Parse a ``pointcloud_map_metadata.yaml``: (x_resolution, y_resolution, {pcd: (x_min, y_min)})."""
+    path = Path(path)
+    res: dict[str, float] = {}
+    tiles: dict[str, tuple[float, float]] = {}
+    for n, line in enumerate(path.read_text().splitlines(), 1):
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        m = re.fullmatch(r"([xy]_resolution):\s*([-\d.eE+]+)", line)
+        if m:
+            res[m.group(1)] = float(m.group(2))
+            continue
+        m = re.fullmatch(r"(\S+\.pcd):\s*\[\s*([-\d.eE+]+)\s*,\s*([-\d.eE+]+)\s*\]", line)
+        if not m:
+            raise MapPackError(f"{path}:{n}: cannot parse '{line}'", path)
+        tiles[m.group(1)] = (float(m.group(2)), float(m.group(3)))
+    if "x_resolution" not in res or "y_resolution" not in res:
+        raise MapPackError(f"{path}: x_resolution / y_resolution missing", path)
+    return res["x_resolution"], res["y_resolution"], tiles

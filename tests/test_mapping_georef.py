@@ -1,0 +1,139 @@
+"""Georeferencing on synthetic camera centres with noisy, partly bad GNSS fixes."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from geoloc_studio.mapping.georef import GeorefConfig, GeorefError, Similarity, _axis_rotation, estimate_georef, umeyama
+
+
+def level_camera_rotations(headings_rad: np.ndarray) -> np.ndarray:
+    """world_from_cam rotations of a level camera looking along each heading (COLMAP axes:
+    x right, y down, z forward; world z up)."""
+    rots = []
+    for h in headings_rad:
+        fwd = np.array([math.cos(h), math.sin(h), 0.0])
+        down = np.array([0.0, 0.0, -1.0])
+        right = np.cross(down, fwd)
+        rots.append(np.stack([right, down, fwd], axis=1))
+    return np.array(rots)
+
+
+def drive(n=120, curve=0.0, seed=1):
+    """World camera centres along a road 120 m long, their rotations, and a model frame."""
+    rng = np.random.default_rng(seed)
+    s = np.linspace(0, 120, n)
+    x = 530000 + s
+    y = 180000 + curve * (s / 120) ** 2 * 30
+    z = 12 + 0.01 * s
+    world = np.stack([x, y, z], 1)
+    heading = np.arctan2(np.gradient(y), np.gradient(x))
+    rot_w = level_camera_rotations(heading)
+    # An arbitrary model frame: world = sim_true(model).
+    r_true = _axis_rotation(rng.normal(size=3), 1.1)
+    sim_true = Similarity(3.7, r_true, np.array([529990.0, 180020.0, 5.0]))
+    model = ((world - sim_true.translation_m) @ r_true) / sim_true.scale
+    rot_m = np.einsum("ji,kjl->kil", r_true, rot_w)
+    return s, world, rot_w, model, rot_m, sim_true
+
+
+def fixes_for(world, s, rng, margin_m=25.0, sigma_good=0.03):
+    """Good RTK fixes in both margins, bad ones inside, a few confident multipath outliers."""
+    n = len(s)
+    in_margin = (s < margin_m) | (s > s[-1] - margin_m)
+    fixes = world + rng.normal(scale=sigma_good, size=world.shape)
+    status = np.where(in_margin, 2, 0)
+    sigma = np.where(in_margin, sigma_good, 6.0)
+    fixes[~in_margin] += rng.normal(scale=8.0, size=((~in_margin).sum(), 3))
+    outliers = rng.choice(np.flatnonzero(in_margin), 4, replace=False)
+    fixes[outliers] += np.array([3.0, -2.0, 1.0])
+    return fixes, status, sigma, outliers
+
+
+def roll_error_deg(rot_est_w, rot_w):
+    down_est, down = rot_est_w[:, :, 1].mean(0), rot_w[:, :, 1].mean(0)
+    return math.degrees(math.acos(np.clip(down_est @ down / np.linalg.norm(down_est) / np.linalg.norm(down), -1, 1)))
+
+
+def test_umeyama_recovers_exact_similarity():
+    rng = np.random.default_rng(0)
+    src = rng.normal(size=(20, 3))
+    sim = Similarity(2.5, _axis_rotation(np.array([1.0, 2, 3]), 0.7), np.array([10.0, -4, 2]))
+    est = umeyama(src, sim.apply(src))
+    assert est.scale == pytest.approx(2.5)
+    np.testing.assert_allclose(est.rotation, sim.rotation, atol=1e-9)
+    np.testing.assert_allclose(est.translation_m, sim.translation_m, atol=1e-9)
+
+
+def test_straight_drive_rejects_bad_fixes_and_fixes_roll_with_level_prior():
+    s, world, rot_w, model, rot_m, sim_true = drive()
+    rng = np.random.default_rng(2)
+    fixes, status, sigma, outliers = fixes_for(world, s, rng)
+    res = estimate_georef(model, rot_m, fixes, status, sigma, s)
+    est_world = res.sim.apply(model)
+    err = np.linalg.norm(est_world - world, axis=1)
+    assert np.sqrt(np.mean(err**2)) < 0.1  # the whole trajectory, also the canyon part
+    assert res.sim.scale == pytest.approx(sim_true.scale, rel=0.01)
+    assert not res.inlier[outliers].any()
+    assert not res.used[(s > 25) & (s < 95)].any()  # canyon fixes carry no weight
+    assert res.roll_prior_applied
+    rot_est_w = np.einsum("ij,kjl->kil", res.sim.rotation, rot_m)
+    assert roll_error_deg(rot_est_w, rot_w) < 1.0
+    # A point 5 m beside and 3 m above the road lands where it belongs only with roll right.
+    p_world = world[60] + np.array([0.0, 5.0, 3.0])
+    p_model = ((p_world - sim_true.translation_m) @ sim_true.rotation) / sim_true.scale
+    assert np.linalg.norm(res.sim.apply(p_model) - p_world) < 0.15
+    assert res.rmse_m < 0.1
+
+
+def test_centres_cannot_tell_roll_on_a_straight_drive_but_the_level_prior_can():
+    s, world, rot_w, model, rot_m, sim_true = drive(seed=3)
+    rng = np.random.default_rng(4)
+    fixes, status, sigma, _ = fixes_for(world, s, rng)
+    res = estimate_georef(model, rot_m, fixes, status, sigma, s)
+    # Roll the fitted map 150 deg about the trajectory: the centres fit (almost) as well.
+    axis = (world[-1] - world[0]) / np.linalg.norm(world[-1] - world[0])
+    turn = _axis_rotation(axis, math.radians(150))
+    centre = world.mean(0)
+    tilted = Similarity(res.sim.scale, turn @ res.sim.rotation, turn @ (res.sim.translation_m - centre) + centre)
+    r_fit = np.linalg.norm(res.sim.apply(model) - world, axis=1).mean()
+    r_tilt = np.linalg.norm(tilted.apply(model) - world, axis=1).mean()
+    assert r_tilt < r_fit + 0.1
+    tilted_rot = np.einsum("ij,kjl->kil", tilted.rotation, rot_m)
+    assert roll_error_deg(tilted_rot, rot_w) > 100
+    fitted_rot = np.einsum("ij,kjl->kil", res.sim.rotation, rot_m)
+    assert roll_error_deg(fitted_rot, rot_w) < 1.0
+
+
+def test_curved_drive_needs_no_prior():
+    # Good fixes along a curve: the centres alone fix the roll.
+    s, world, rot_w, model, rot_m, _ = drive(curve=3.0, seed=5)
+    rng = np.random.default_rng(6)
+    fixes, status, sigma, _ = fixes_for(world, s, rng, margin_m=61.0)
+    res = estimate_georef(model, rot_m, fixes, status, sigma, s)
+    assert not res.roll_prior_applied
+    assert np.sqrt(np.mean(np.linalg.norm(res.sim.apply(model) - world, axis=1) ** 2)) < 0.1
+    assert res.level_error_deg < 1.0
+
+
+def test_too_few_good_fixes_is_a_clear_error():
+    s, world, rot_w, model, rot_m, _ = drive(seed=7)
+    rng = np.random.default_rng(8)
+    fixes, status, sigma, _ = fixes_for(world, s, rng)
+    status = np.where(s < 2.5, 2, 0)
+    sigma = np.where(s < 2.5, 0.03, 6.0)
+    with pytest.raises(GeorefError, match=r"only \d+ good GNSS fixes.*need >= 6"):
+        estimate_georef(model, rot_m, fixes, status, sigma, s, what="segment seg-001")
+
+
+def test_clustered_good_fixes_is_a_clear_error():
+    s, world, rot_w, model, rot_m, _ = drive(seed=9)
+    rng = np.random.default_rng(10)
+    fixes, status, sigma, _ = fixes_for(world, s, rng)
+    near_start = s < 10
+    status = np.where(near_start, 2, -1)
+    with pytest.raises(GeorefError, match="clustered within"):
+        estimate_georef(model, rot_m, fixes, status, sigma, s, what="segment seg-001")
