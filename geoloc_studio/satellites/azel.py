@@ -20,3 +20,93 @@ def geodetic_to_ecef_m(lon_deg, lat_deg, height_m) -> np.ndarray:
         np.broadcast_arrays((n + h) * cp * np.cos(lon), (n + h) * cp * np.sin(lon), (n * (1.0 - WGS84_E2) + h) * sp),
         axis=-1,
     )
+
+
+_TS = None
+
+
+def timescale():
+    """Skyfield's timescale from its built-in tables (never downloads)."""
+    global _TS
+    if _TS is None:
+        from skyfield.api import load
+
+        _TS = load.timescale(builtin=True)
+    return _TS
+
+
+def skyfield_times(times_utc: np.ndarray):
+    """Skyfield ``Time`` array for UTC ``datetime64`` values (leap seconds handled per date)."""
+    t = np.asarray(times_utc, dtype="datetime64[s]")
+    days = t.astype("datetime64[D]")
+    years = days.astype("datetime64[Y]")
+    months = days.astype("datetime64[M]")
+    sec = (t - days).astype(np.int64)
+    return timescale().utc(
+        years.astype(np.int64) + 1970,
+        (months - years).astype(np.int64) + 1,
+        (days - months).astype(np.int64) + 1,
+        sec // 3600,
+        (sec // 60) % 60,
+        (sec % 60).astype(np.float64),
+    )
+
+
+def satellite_ecef_m(satellites, times_utc: np.ndarray) -> np.ndarray:
+    """ITRS (Earth-fixed) positions of every satellite at every epoch, (e, s, 3) metres.
+
+    One SGP4 call over all satellites and epochs (``SatrecArray``), then one TEME -> ITRS
+    rotation per epoch: exactly the frames Skyfield's ``EarthSatellite.at()`` chains.
+    Satellites whose propagation fails at an epoch get nan there.
+    """
+    from sgp4.api import SatrecArray
+    from skyfield.framelib import itrs
+    from skyfield.sgp4lib import TEME
+
+    t = skyfield_times(times_utc)
+    e = len(t.tt) if np.ndim(t.tt) else 1
+    if not satellites:
+        return np.zeros((e, 0, 3))
+    whole = np.atleast_1d(t.whole)
+    fraction = np.atleast_1d(t.tai_fraction - t._leap_seconds() / 86400.0)
+    err, r_km, _ = SatrecArray([s.satrec for s in satellites]).sgp4(whole, fraction)
+    r_km = np.where(err[..., None] == 0, r_km, np.nan)
+    # rotation_at gives frame <- GCRS matrices shaped (3, 3, e).
+    gcrs_from_teme = np.moveaxis(TEME.rotation_at(t), -1, 0).swapaxes(1, 2).reshape(e, 3, 3)
+    itrs_from_gcrs = np.moveaxis(itrs.rotation_at(t), -1, 0).reshape(e, 3, 3)
+    itrs_from_teme = itrs_from_gcrs @ gcrs_from_teme
+    return np.einsum("eij,sej->esi", itrs_from_teme, r_km) * 1000.0
+
+
+def enu_rotation(lon_deg, lat_deg) -> np.ndarray:
+    """(..., 3, 3) matrices whose rows are the local east, north, up unit vectors in ECEF."""
+    lon = np.radians(np.asarray(lon_deg, dtype=np.float64))
+    lat = np.radians(np.asarray(lat_deg, dtype=np.float64))
+    sl, cl, sp, cp = np.sin(lon), np.cos(lon), np.sin(lat), np.cos(lat)
+    zero = np.zeros_like(sl)
+    return np.stack(
+        [np.stack([-sl, cl, zero], -1), np.stack([-sp * cl, -sp * sl, cp], -1), np.stack([cp * cl, cp * sl, sp], -1)],
+        axis=-2,
+    )
+
+
+def azel_deg(lon_deg, lat_deg, height_m, sat_ecef_m: np.ndarray, dtype=np.float64) -> tuple[np.ndarray, np.ndarray]:
+    """Azimuth (clockwise from true north) and elevation in degrees, each (n, s, e).
+
+    ``lon_deg, lat_deg, height_m`` (n,) are WGS84 geodetic observer positions (ellipsoidal
+    height); ``sat_ecef_m`` (e, s, 3) comes from :func:`satellite_ecef_m`. Geometric
+    directions, no refraction: what Skyfield's ``(sat - wgs84.latlon(...)).at(t).altaz()`` gives.
+    """
+    lon = np.atleast_1d(lon_deg)
+    lat = np.atleast_1d(lat_deg)
+    obs = geodetic_to_ecef_m(lon, lat, np.broadcast_to(height_m, lon.shape))  # (n, 3)
+    rot = enu_rotation(lon, lat)  # (n, 3, 3)
+    # ENU of the satellite = R sat - R obs; R sat for all samples is one BLAS matmul.
+    n, (e, s, _) = len(lon), sat_ecef_m.shape
+    rs = (rot.reshape(n * 3, 3) @ sat_ecef_m.reshape(e * s, 3).T).reshape(n, 3, e, s)
+    rs -= np.einsum("nij,nj->ni", rot, obs)[:, :, None, None]
+    rs = rs.transpose(1, 0, 3, 2)  # (3, n, s, e)
+    east, north, up = rs[0], rs[1], rs[2]
+    az = np.degrees(np.arctan2(east, north)) % 360.0
+    el = np.degrees(np.arctan2(up, np.hypot(east, north)))
+    return az.astype(dtype, copy=False), el.astype(dtype, copy=False)
