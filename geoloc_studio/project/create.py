@@ -41,6 +41,13 @@ def default_window(element_paths: list[Path]) -> tuple[datetime, datetime]:
     return start, start + timedelta(days=1)
 
 
+def _array(items: list[str]):
+    """A TOML array, one item per line once it would not fit on one."""
+    arr = tomlkit.array()
+    arr.extend(items)
+    return arr.multiline(len(items) > 1)
+
+
 def create_project(
     folder: str | os.PathLike,
     route: str | os.PathLike,
@@ -84,10 +91,10 @@ def create_project(
     doc["description"] = ""
     doc["crs"] = crs
     inputs_t = tomlkit.table()
-    inputs_t["dsm"] = [rel(p) for p in dsm]
+    inputs_t["dsm"] = _array([rel(p) for p in dsm])
     if dtm:
         inputs_t["dtm"] = rel(dtm)
-    inputs_t["elements"] = [rel(p) for p in elements]
+    inputs_t["elements"] = _array([rel(p) for p in elements])
     route_t = tomlkit.table()
     route_t["path"] = rel(route)
     if route_layer:
