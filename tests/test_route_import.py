@@ -130,8 +130,8 @@ def test_resample_spacing_chainage_and_heading():
     np.testing.assert_allclose(np.diff(s.chainage_m), 5.0)
     np.testing.assert_allclose(np.hypot(np.diff(s.x_m), np.diff(s.y_m))[:59], 5.0)
     np.testing.assert_allclose([s.x_m[60], s.y_m[60]], [531300.0, 180500.0])
-    # Heading is from TRUE north: on the BNG grid east is 90 deg minus the grid convergence
-    # (~ -1.5 deg at lon -0.12: grid north points west of true north here).
+    # Heading is from TRUE north: due grid east is 90 deg plus the grid convergence
+    # (grid north points 1.5 deg east of true north at lon -0.12).
     assert s.heading_deg[0] == pytest.approx(91.5, abs=0.2)
     assert s.heading_deg[-1] == pytest.approx(1.5, abs=0.2)
     lon, lat = TO_WGS.transform(531000.0, 180500.0)
