@@ -90,12 +90,12 @@ def enu_rotation(lon_deg, lat_deg) -> np.ndarray:
     )
 
 
-def azel_deg(lon_deg, lat_deg, height_m, sat_ecef_m: np.ndarray, dtype=np.float64) -> tuple[np.ndarray, np.ndarray]:
-    """Azimuth (clockwise from true north) and elevation in degrees, each (n, s, e).
+def topocentric_enu_m(lon_deg, lat_deg, height_m, sat_ecef_m: np.ndarray, dtype=np.float64) -> np.ndarray:
+    """East, north, up offsets of every satellite from every observer, (3, n, e, s) metres.
 
     ``lon_deg, lat_deg, height_m`` (n,) are WGS84 geodetic observer positions (ellipsoidal
-    height); ``sat_ecef_m`` (e, s, 3) comes from :func:`satellite_ecef_m`. Geometric
-    directions, no refraction: what Skyfield's ``(sat - wgs84.latlon(...)).at(t).altaz()`` gives.
+    height); ``sat_ecef_m`` (e, s, 3) comes from :func:`satellite_ecef_m`. ``float32`` halves
+    the cost and still resolves directions to ~1e-5 deg (3 m at GNSS range).
     """
     lon = np.atleast_1d(lon_deg)
     lat = np.atleast_1d(lat_deg)
@@ -103,10 +103,24 @@ def azel_deg(lon_deg, lat_deg, height_m, sat_ecef_m: np.ndarray, dtype=np.float6
     rot = enu_rotation(lon, lat)  # (n, 3, 3)
     # ENU of the satellite = R sat - R obs; R sat for all samples is one BLAS matmul.
     n, (e, s, _) = len(lon), sat_ecef_m.shape
-    rs = (rot.reshape(n * 3, 3) @ sat_ecef_m.reshape(e * s, 3).T).reshape(n, 3, e, s)
-    rs -= np.einsum("nij,nj->ni", rot, obs)[:, :, None, None]
-    rs = rs.transpose(1, 0, 3, 2)  # (3, n, s, e)
-    east, north, up = rs[0], rs[1], rs[2]
+    rs = (rot.reshape(n * 3, 3).astype(dtype) @ sat_ecef_m.reshape(e * s, 3).T.astype(dtype)).reshape(n, 3, e, s)
+    rs -= np.einsum("nij,nj->ni", rot, obs).astype(dtype)[:, :, None, None]
+    return rs.transpose(1, 0, 2, 3)
+
+
+def azel_from_enu(enu_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Azimuth (clockwise from true north) and elevation in degrees from (3, ...) ENU offsets."""
+    east, north, up = enu_m[0], enu_m[1], enu_m[2]
     az = np.degrees(np.arctan2(east, north)) % 360.0
     el = np.degrees(np.arctan2(up, np.hypot(east, north)))
-    return az.astype(dtype, copy=False), el.astype(dtype, copy=False)
+    return az, el
+
+
+def azel_deg(lon_deg, lat_deg, height_m, sat_ecef_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Azimuth (clockwise from true north) and elevation in degrees, each (n, s, e).
+
+    Geometric directions, no refraction: what Skyfield's
+    ``(sat - wgs84.latlon(lat, lon, elevation_m=h)).at(t).altaz()`` gives.
+    """
+    az, el = azel_from_enu(topocentric_enu_m(lon_deg, lat_deg, height_m, sat_ecef_m))
+    return az.transpose(0, 2, 1), el.transpose(0, 2, 1)

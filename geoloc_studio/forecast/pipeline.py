@@ -1,0 +1,246 @@
+"""The forecast of a project: route -> ground -> horizon masks -> satellites -> availability -> segments.
+
+Results are cached in ``PROJECT/cache/forecast.npz``, keyed by a hash of every input file's
+bytes and the forecast settings; :func:`load_cached` returns them only while that key matches.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import threading
+from collections.abc import Callable
+from datetime import timezone
+from pathlib import Path
+
+import numpy as np
+
+from geoloc_studio.errors import CancelledError, InputError
+from geoloc_studio.forecast.result import ForecastResult, SegmentStats
+from geoloc_studio.forecast.segments import assign_ids, denied_intervals
+from geoloc_studio.forecast.visibility import dop, horizon_at_deg
+
+CACHE_FILE = "forecast.npz"
+#: Bumped whenever the computation changes in a way that makes old caches wrong.
+ALGORITHM_VERSION = "forecast-1"
+
+Progress = Callable[[float, str], None] | None
+
+
+def _settings_snapshot(project) -> dict:
+    f = project.model.forecast
+    snap = f.model_dump(mode="json")
+    snap["crs"] = project.model.crs
+    return snap
+
+
+def _file_digest(path: Path) -> str:
+    h = hashlib.sha256()
+    try:
+        with open(path, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+    except FileNotFoundError:
+        return "missing"
+    return h.hexdigest()
+
+
+def inputs_hash(project) -> str:
+    """Hash of the forecast's inputs: file contents (DSM, DTM, elements, route) and settings."""
+    inp = project.model.inputs
+    files = [*inp.dsm, *([inp.dtm] if inp.dtm else []), *inp.elements, inp.route.path]
+    h = hashlib.sha256(ALGORITHM_VERSION.encode())
+    h.update(json.dumps(_settings_snapshot(project), sort_keys=True).encode())
+    h.update(json.dumps(inp.route.layer).encode())
+    for rel in files:
+        h.update(rel.encode() + b"\0" + _file_digest(project.resolve(rel)).encode())
+    return h.hexdigest()
+
+
+def load_cached(project) -> ForecastResult | None:
+    """The cached forecast of ``project`` if it was computed from the current inputs, else None."""
+    path = project.root / "cache" / CACHE_FILE
+    result = ForecastResult.load(path)
+    if result is None or result.inputs_hash != inputs_hash(project):
+        return None
+    return result
+
+
+def _epochs(settings) -> np.ndarray:
+    start = np.datetime64(settings.start_utc.astimezone(timezone.utc).replace(tzinfo=None), "s")
+    end = np.datetime64(settings.end_utc.astimezone(timezone.utc).replace(tzinfo=None), "s")
+    step = np.timedelta64(int(settings.step_s), "s")
+    times = np.arange(start, end + step, step)
+    return times[times <= end]
+
+
+def _check(cancel):
+    if cancel is not None and cancel.is_set():
+        raise CancelledError("forecast cancelled")
+
+
+def _report(progress, lo: float, hi: float):
+    if progress is None:
+        return None
+    return lambda f, msg: progress(lo + (hi - lo) * f, msg)
+
+
+def run_forecast(project, progress: Progress = None, cancel: threading.Event | None = None,
+                 use_cache: bool = True) -> ForecastResult:
+    """Forecast GNSS along the project's route; cached in ``PROJECT/cache``.
+
+    Progress goes to ``progress(fraction, message)``; setting ``cancel`` raises
+    :class:`CancelledError` at the next step. The proposed segments carry ids that continue
+    the project's existing ones; the project itself is not modified (see
+    :func:`geoloc_studio.forecast.segments.update_auto_segments`).
+    """
+    from geoloc_studio.route import load_project_route
+    from geoloc_studio.satellites import load_elements, satellite_ecef_m, stale_warnings
+    from geoloc_studio.terrain import (
+        grid_convergence_deg,
+        horizon_masks,
+        open_dsm,
+        robust_ground_m,
+        sky_view_factor,
+        unknown_rays,
+    )
+
+    key = inputs_hash(project)
+    if use_cache:
+        cached = load_cached(project)
+        if cached is not None:
+            if progress:
+                progress(1.0, "forecast loaded from cache")
+            return cached
+    settings = project.model.forecast
+    snap = _settings_snapshot(project)
+    warnings: list[str] = []
+    say = progress or (lambda f, m: None)
+
+    say(0.0, "reading route")
+    route = load_project_route(project)
+    n = len(route)
+    buffer_m = settings.max_distance_m + 10.0
+    bounds = (route.x_m.min() - buffer_m, route.y_m.min() - buffer_m, route.x_m.max() + buffer_m, route.y_m.max() + buffer_m)
+
+    say(0.02, "reading DSM window")
+    dsm_paths = [project.resolve(p) for p in project.model.inputs.dsm]
+    with open_dsm(dsm_paths, crs=project.model.crs) as mosaic:
+        mb = mosaic.bounds
+        if bounds[2] < mb[0] or bounds[0] > mb[2] or bounds[3] < mb[1] or bounds[1] > mb[3]:
+            raise InputError(f"{dsm_paths[0]}: the DSM ({mb[0]:.0f}, {mb[1]:.0f})-({mb[2]:.0f}, {mb[3]:.0f}) does not "
+                             f"cover the route ({bounds[0] + buffer_m:.0f}, {bounds[1] + buffer_m:.0f})-"
+                             f"({bounds[2] - buffer_m:.0f}, {bounds[3] - buffer_m:.0f}) in {project.model.crs}",
+                             dsm_paths[0])
+        dsm = mosaic.read(bounds)
+    if project.model.inputs.dtm:
+        dtm_path = project.resolve(project.model.inputs.dtm)
+        with open_dsm([dtm_path], crs=project.model.crs) as dtm_mosaic:
+            ground = dtm_mosaic.read(bounds).sample(route.x_m, route.y_m)
+        ground_method = "dtm"
+    else:
+        ground = robust_ground_m(dsm, route.x_m, route.y_m)
+        ground_method = "dsm-p10-r4m"
+    snap["ground_method"] = ground_method
+    antenna_z = ground + settings.antenna_height_m
+    if np.isnan(antenna_z).all():
+        raise InputError(f"{dsm_paths[0]}: the DSM has no data under any route sample", dsm_paths[0])
+    _check(cancel)
+
+    say(0.05, "horizon masks")
+    conv = grid_convergence_deg(dsm.crs, route.x_m, route.y_m)
+    masks = horizon_masks(dsm, route.x_m, route.y_m, antenna_z, settings.azimuth_step_deg, settings.max_distance_m,
+                          convergence_deg=conv, progress=_report(progress, 0.05, 0.45), cancel=cancel)
+    top_m = float(np.nanmax(dsm.z_m))
+    ray_unknown = unknown_rays(masks, antenna_z, top_m, settings.elevation_cutoff_deg)
+    unknown = ray_unknown.any(axis=1) | np.isnan(antenna_z)
+    if unknown.any():
+        warnings.append(f"{int(unknown.sum())} of {n} samples have rays leaving the DSM where a hidden obstruction "
+                        f"could matter: flagged unknown and treated as denied")
+    svf = sky_view_factor(masks.horizon_deg)
+    _check(cancel)
+
+    say(0.45, "satellites")
+    element_paths = [project.resolve(p) for p in project.model.inputs.elements]
+    sats, _ = load_elements(element_paths, strict=True)
+    warnings.extend(stale_warnings(sats, settings.start_utc, settings.end_utc))
+    times = _epochs(settings)
+    sat_ecef = satellite_ecef_m(sats, times)
+    sat_const = np.array([s.constellation for s in sats])
+    selected = np.isin(sat_const, settings.constellations)
+    if not selected.any():
+        raise InputError(f"{element_paths[0]}: no satellites of the selected constellations "
+                         f"{settings.constellations} in the element sets", element_paths[0])
+    present = [c for c in ("gps", "galileo", "glonass", "beidou", "qzss", "other") if (sat_const == c).any()]
+    clock_group = np.array([present.index(c) for c in sat_const])
+
+    e = times.size
+    usable = np.zeros((n, e), np.int16)
+    blocked = np.zeros((n, e), np.int16)
+    by_const = {c: np.zeros((n, e), np.int16) for c in present}
+    pdop = np.full((n, e), np.inf, np.float32)
+    hdop = np.full((n, e), np.inf, np.float32)
+    vdop = np.full((n, e), np.inf, np.float32)
+    from geoloc_studio.satellites.azel import topocentric_enu_m
+
+    cutoff_sin = np.sin(np.radians(settings.elevation_cutoff_deg))
+    mask = np.nan_to_num(masks.horizon_deg, nan=0.0)
+    onehot = (sat_const[:, None] == np.array(present)[None, :]).astype(np.float32)
+    chunk = 16
+    for start in range(0, n, chunk):
+        _check(cancel)
+        sl = slice(start, min(n, start + chunk))
+        z = np.nan_to_num(antenna_z[sl], nan=float(np.nanmean(antenna_z)))
+        unit = topocentric_enu_m(route.lon_deg[sl], route.lat_deg[sl], z, sat_ecef, np.float32)  # (3, c, e, s)
+        unit /= np.sqrt(unit[0] ** 2 + unit[1] ** 2 + unit[2] ** 2)
+        above = unit[2] > cutoff_sin
+        # Only satellites above the cut-off need an azimuth and a look at the mask.
+        idx = np.flatnonzero(above)
+        east, north, up = (unit[k].reshape(-1)[idx] for k in range(3))
+        az = np.degrees(np.arctan2(east, north)) % 360.0
+        el = np.degrees(np.arcsin(np.clip(up, -1.0, 1.0)))
+        rows = idx // (e * unit.shape[-1]) + start
+        clear = el > horizon_at_deg(mask, settings.azimuth_step_deg, rows, az)
+        ok = np.zeros(above.shape, dtype=bool)
+        ok.reshape(-1)[idx[clear]] = True
+        counts = ok.astype(np.float32) @ onehot  # (c, e, constellations)
+        for k, c in enumerate(present):
+            by_const[c][sl] = counts[..., k]
+        use = ok & selected
+        usable[sl] = use.sum(axis=-1)
+        blocked[sl] = (above & ~ok & selected).sum(axis=-1)
+        pdop[sl], hdop[sl], vdop[sl] = dop(unit, use, clock_group)
+        say(0.5 + 0.45 * sl.stop / n, f"visibility and DOP: {sl.stop}/{n} samples")
+
+    fix = (usable >= settings.min_satellites) & (pdop <= settings.max_pdop)
+    availability = fix.mean(axis=1)
+    min_usable = usable.min(axis=1)
+    mean_usable = usable.mean(axis=1).astype(np.float32)
+
+    say(0.96, "segments")
+    denied = (availability < settings.availability_threshold) | unknown
+    intervals = denied_intervals(route.chainage_m, denied, route.length_m, settings.min_segment_length_m,
+                                 settings.merge_gap_m, settings.margin_m)
+    ids = assign_ids(intervals, project.model.segments)
+    segments = []
+    for seg_id, (s, t) in zip(ids, intervals):
+        inside = (route.chainage_m >= s) & (route.chainage_m <= t)
+        if not inside.any():
+            inside = np.abs(route.chainage_m - (s + t) / 2) == np.abs(route.chainage_m - (s + t) / 2).min()
+        note = "DSM coverage incomplete" if unknown[inside].any() else ""
+        segments.append(SegmentStats(seg_id, s, t, "visual", "auto", note, float(availability[inside].min()),
+                                     int(min_usable[inside].min())))
+    result = ForecastResult(
+        chainage_m=route.chainage_m, x_m=route.x_m, y_m=route.y_m, lon_deg=route.lon_deg, lat_deg=route.lat_deg,
+        ground_m=ground, antenna_z_m=antenna_z, times_utc=times.astype("datetime64[s]"),
+        azimuths_deg=masks.azimuths_deg, horizon_deg=masks.horizon_deg, covered_m=masks.covered_m, unknown=unknown,
+        sky_view_factor=svf, sat_name=np.array([s.name for s in sats]), sat_norad=np.array([s.norad_id for s in sats]),
+        sat_constellation=sat_const, sat_ecef_m=sat_ecef, usable=usable, usable_by_constellation=by_const,
+        blocked=blocked, pdop=pdop, hdop=hdop, vdop=vdop, availability=availability, min_usable=min_usable,
+        mean_usable=mean_usable, segments=segments, route_length_m=route.length_m,
+        denied_length_m=float(sum(s.length_m for s in segments)), settings=snap, crs=project.model.crs,
+        warnings=warnings, inputs_hash=key,
+    )
+    result.save(project.cache_dir / CACHE_FILE)
+    say(1.0, "forecast done")
+    return result
