@@ -1,0 +1,341 @@
+"""Pictures drawn onto a :class:`CellCanvas`: the route map, the chainage strip and the sky donut.
+
+Plain functions of numpy arrays so that they can be benchmarked and tested without a terminal.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from geoloc_studio.app.canvas import CellCanvas, nice_length
+from geoloc_studio.forecast.skyplot import CONSTELLATION_COLOURS, OTHER_COLOUR
+
+MODE_UNKNOWN, MODE_GNSS, MODE_VISUAL = 0, 1, 2
+
+GREEN = (34, 197, 94)
+RED = (239, 68, 68)
+GREY = (140, 140, 140)
+YELLOW = (250, 204, 21)
+WHITE = (235, 235, 235)
+CYAN = (56, 189, 248)
+ORANGE = (251, 146, 60)
+BACKGROUND = (12, 14, 18)
+NO_DATA = (0, 0, 0)
+SKY = (22, 40, 70)
+MASK = (110, 88, 70)
+UNKNOWN_SKY = (70, 70, 70)
+MODE_COLOURS = {MODE_UNKNOWN: GREY, MODE_GNSS: GREEN, MODE_VISUAL: RED}
+
+
+def hex_rgb(col: str) -> tuple[int, int, int]:
+    col = col.lstrip("#")
+    return int(col[0:2], 16), int(col[2:4], 16), int(col[4:6], 16)
+
+
+def constellation_rgb(name: str) -> tuple[int, int, int]:
+    return hex_rgb(CONSTELLATION_COLOURS.get(str(name).lower(), OTHER_COLOUR))
+
+
+# ------------------------------------------------------------------------------------ map
+@dataclass
+class Raster:
+    """A north-up height grid: ``values[r, c]`` is at x = x0 + (c + .5) res, y = y0 - (r + .5) res."""
+
+    values: np.ndarray  # float32, nan where no data
+    x0_m: float
+    y0_m: float
+    res_m: float
+    ground_m: float = 0.0  # heights below ground + 2 m are drawn as open ground
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        h, w = self.values.shape
+        return self.x0_m, self.y0_m - h * self.res_m, self.x0_m + w * self.res_m, self.y0_m
+
+
+@dataclass
+class MapView:
+    """What part of the world the map shows: centre and metres per braille dot."""
+
+    centre_x_m: float = 0.0
+    centre_y_m: float = 0.0
+    m_per_dot: float = 1.0
+
+    def fit(self, xmin: float, ymin: float, xmax: float, ymax: float, width: int, height: int) -> None:
+        """Show the box (plus 5 %) on a canvas of ``width`` x ``height`` cells, north up."""
+        self.centre_x_m = (xmin + xmax) / 2
+        self.centre_y_m = (ymin + ymax) / 2
+        span_x = max(xmax - xmin, 1.0) * 1.05
+        span_y = max(ymax - ymin, 1.0) * 1.05
+        self.m_per_dot = max(span_x / (2 * width), span_y / (4 * height))
+
+    def to_dots(self, x_m: np.ndarray, y_m: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+        dx = (np.asarray(x_m) - self.centre_x_m) / self.m_per_dot + width
+        dy = (self.centre_y_m - np.asarray(y_m)) / self.m_per_dot + 2 * height
+        return dx, dy
+
+
+def height_colours(height_above_ground_m: np.ndarray) -> np.ndarray:
+    """RGB for heights above ground: dark open ground, buildings brighter the taller they are."""
+    hag = np.asarray(height_above_ground_m, dtype=np.float32)
+    out = np.empty(hag.shape + (3,), dtype=np.uint8)
+    t = np.clip((hag - 2.0) / 38.0, 0.0, 1.0)[..., None]
+    low = np.array([58, 62, 72], dtype=np.float32)
+    high = np.array([125, 130, 145], dtype=np.float32)
+    out[:] = (low + (high - low) * t).astype(np.uint8)
+    out[hag < 2.0] = (22, 27, 26)
+    out[~np.isfinite(hag)] = NO_DATA
+    return out
+
+
+@dataclass
+class RouteLayer:
+    x_m: np.ndarray
+    y_m: np.ndarray
+    chainage_m: np.ndarray
+    mode: np.ndarray  # MODE_* per sample
+    cursor: int = 0
+
+
+def draw_map(canvas: CellCanvas, view: MapView, raster: Raster | None, route: RouteLayer | None) -> None:
+    """The route over the shaded DSM, north up, with a scale bar, north arrow and chainage ticks."""
+    w, h = canvas.width, canvas.height
+    if raster is not None:
+        # One fill pixel is 2 x 2 dots; sample the raster at pixel centres (nearest cell).
+        px = view.centre_x_m + ((np.arange(w) + 0.5) * 2 - w) * view.m_per_dot
+        py = view.centre_y_m - ((np.arange(2 * h) + 0.5) * 2 - 2 * h) * view.m_per_dot
+        col = np.floor((px - raster.x0_m) / raster.res_m).astype(np.int64)
+        row = np.floor((raster.y0_m - py) / raster.res_m).astype(np.int64)
+        rows_ok = (row >= 0) & (row < raster.values.shape[0])
+        cols_ok = (col >= 0) & (col < raster.values.shape[1])
+        vals = np.full((2 * h, w), np.nan, dtype=np.float32)
+        vals[np.ix_(rows_ok, cols_ok)] = raster.values[np.ix_(row[rows_ok], col[cols_ok])]
+        canvas.fill[:] = height_colours(vals - raster.ground_m)
+    else:
+        canvas.fill[:] = NO_DATA
+    if route is not None and len(route.x_m):
+        inks = {m: canvas.ink(c) for m, c in MODE_COLOURS.items()}
+        cursor_ink = canvas.ink(YELLOW)
+        dx, dy = view.to_dots(route.x_m, route.y_m, w, h)
+        lut = np.zeros(3, dtype=np.uint8)
+        for m, ink in inks.items():
+            lut[m] = ink
+        route_inks = lut[np.asarray(route.mode, dtype=np.int64)]
+        # Three parallel passes make the line two dots thick so it reads over the buildings.
+        for ox, oy in ((0.0, 0.0), (1.0, 0.0), (0.0, 1.0)):
+            canvas.polyline(dx + ox, dy + oy, route_inks)
+        i = int(np.clip(route.cursor, 0, len(route.x_m) - 1))
+        canvas.circle(dx[i], dy[i], 3.0, cursor_ink)
+        canvas.points(np.array([dx[i]]), np.array([dy[i]]), cursor_ink)
+        _chainage_ticks(canvas, dx, dy, route.chainage_m)
+    _scale_bar(canvas, view)
+    canvas.text(0, w - 3, "▲N", WHITE, BACKGROUND)
+
+
+def _chainage_ticks(canvas: CellCanvas, dx: np.ndarray, dy: np.ndarray, chainage_m: np.ndarray) -> None:
+    if chainage_m.size < 2:
+        return
+    # Aim for roughly one label per 12 cells of route drawn on screen.
+    drawn_cells = np.hypot(np.diff(dx), np.diff(dy) * 0.5).sum() / 2
+    step = nice_length(max(float(chainage_m[-1]) / max(drawn_cells / 12, 1), 1.0))
+    for c in np.arange(0.0, float(chainage_m[-1]) + 1e-6, step):
+        i = int(np.argmin(np.abs(chainage_m - c)))
+        col, row = int(dx[i] // 2) + 1, int(dy[i] // 4)
+        canvas.text(row, col, f"{c:.0f}", WHITE, None)
+
+
+def _scale_bar(canvas: CellCanvas, view: MapView) -> None:
+    w, h = canvas.width, canvas.height
+    target_m = view.m_per_dot * 2 * max(w // 5, 4)
+    length_m = nice_length(target_m)
+    cells = max(int(round(length_m / (view.m_per_dot * 2))), 1)
+    label = f"{length_m:g} m" if length_m < 1000 else f"{length_m / 1000:g} km"
+    row = h - 1
+    canvas.text(row, 1, "├" + "─" * max(cells - 2, 0) + "┤", WHITE, BACKGROUND)
+    canvas.text(row, 1 + cells + 1, label, WHITE, BACKGROUND)
+
+
+# ---------------------------------------------------------------------------------- strip
+@dataclass
+class StripData:
+    chainage_m: np.ndarray
+    min_usable: np.ndarray
+    mean_usable: np.ndarray
+    min_satellites: int
+    segments: list[tuple[float, float, str]] = field(default_factory=list)  # (start_m, end_m, mode)
+    cursor_m: float = 0.0
+
+
+STRIP_LABEL_COLS = 4
+
+
+def draw_strip(canvas: CellCanvas, data: StripData) -> None:
+    """Usable satellites along the route: worst epoch (orange, red below the minimum) and mean (cyan).
+
+    Visual segments are shaded red, GNSS-mode segments green; the dashed yellow line is the
+    minimum for a fix; the white line is the cursor.
+    """
+    w, h = canvas.width, canvas.height
+    left = STRIP_LABEL_COLS
+    plot_w = max(w - left, 2)
+    plot_h_dots = (h - 1) * 4  # bottom row holds the chainage labels
+    canvas.fill[:] = BACKGROUND
+    length = float(data.chainage_m[-1]) if data.chainage_m.size else 1.0
+    length = max(length, 1e-6)
+    ymax = max(float(np.nanmax(data.mean_usable)) if data.mean_usable.size else 0.0, data.min_satellites + 2.0)
+    ymax = float(np.ceil(ymax / 2) * 2)
+
+    def xdot(c_m):
+        return left * 2 + np.asarray(c_m, dtype=np.float64) / length * (plot_w * 2 - 1)
+
+    def ydot(v):
+        return plot_h_dots - 1 - np.asarray(v, dtype=np.float64) / ymax * (plot_h_dots - 1)
+
+    for start_m, end_m, mode in data.segments:
+        c0 = int(np.floor(xdot(start_m) / 2))
+        c1 = int(np.ceil(xdot(end_m) / 2))
+        colour = (90, 24, 24) if mode == "visual" else (20, 70, 35)
+        canvas.fill[: 2 * (h - 1), max(c0, left) : max(c1, c0 + 1)] = colour
+    grid = canvas.ink((70, 70, 70))
+    min_ink = canvas.ink(YELLOW)
+    mean_ink = canvas.ink(CYAN)
+    worst_ok = canvas.ink(ORANGE)
+    worst_bad = canvas.ink(RED)
+    cursor_ink = canvas.ink(WHITE)
+    canvas.hline(ydot(0), left * 2, w * 2 - 1, grid)
+    canvas.hline(ydot(data.min_satellites), left * 2, w * 2 - 1, min_ink, dash=2)
+    if data.chainage_m.size:
+        x = xdot(data.chainage_m)
+        canvas.polyline(x, ydot(data.mean_usable), mean_ink)
+        worst_inks = np.where(np.asarray(data.min_usable) < data.min_satellites, worst_bad, worst_ok)
+        canvas.polyline(x, ydot(data.min_usable), worst_inks.astype(np.uint8))
+    canvas.vline(float(xdot(data.cursor_m)), 0, plot_h_dots - 1, cursor_ink)
+    for v in (0, data.min_satellites, int(ymax)):
+        row = int(ydot(v) // 4)
+        canvas.text(row, 0, f"{v:>3d}"[:3], YELLOW if v == data.min_satellites else WHITE, BACKGROUND)
+    step = nice_length(length / max(plot_w / 10, 1))
+    for c in np.arange(0.0, length + 1e-6, step):
+        col = int(xdot(c) // 2)
+        label = f"{c:.0f}"
+        canvas.text(h - 1, min(col, w - len(label)), label, GREY, BACKGROUND)
+    canvas.text(h - 1, 0, "m ", GREY, BACKGROUND)
+
+
+# ---------------------------------------------------------------------------------- donut
+@dataclass
+class DonutData:
+    azimuths_deg: np.ndarray  # (a,)
+    horizon_deg: np.ndarray  # (a,) nan = not covered by the DSM
+    az_deg: np.ndarray | None = None  # (s, e)
+    el_deg: np.ndarray | None = None  # (s, e)
+    usable: np.ndarray | None = None  # (s, e) bool
+    names: list[str] = field(default_factory=list)
+    constellations: list[str] = field(default_factory=list)
+    epoch: int = 0
+    shown: frozenset[str] = frozenset(CONSTELLATION_COLOURS)
+    cutoff_deg: float = 0.0
+    span: tuple[int, int] | None = None  # epochs [first, last) of the tracks drawn; None = all
+    labels: bool = True  # name the satellites at ``epoch``
+
+
+_LABEL_RE = re.compile(r"\(([^)]*)\)\s*$")
+_PREFIX = {"gps": "G", "galileo": "E", "glonass": "R", "beidou": "C", "qzss": "J"}
+
+
+def short_label(name: str, constellation: str) -> str:
+    """A compact satellite label like ``G29`` or ``E11`` from a TLE name such as ``GPS BIIR-2 (PRN 13)``."""
+    m = _LABEL_RE.search(str(name))
+    token = m.group(1).split()[-1] if m else str(name).split()[-1]
+    token = token.split("-")[-1]
+    prefix = _PREFIX.get(str(constellation).lower(), "")
+    digits = re.sub(r"^[A-Z]", "", token) if token[:1].isalpha() and token[1:].isdigit() else token
+    return f"{prefix}{digits}"[:4]
+
+
+def donut_geometry(width: int, height: int) -> tuple[float, float, float]:
+    """Centre (dots) and radius (dots) of the largest round donut fitting the canvas with labels."""
+    r = min(width * 2 - 12, height * 4 - 12) / 2
+    return width, height * 2, max(r, 4.0)
+
+
+def draw_donut(canvas: CellCanvas, data: DonutData) -> None:
+    """Polar sky plot: rim 0 deg, centre 90 deg, north up, east right; horizon mask filled.
+
+    Usable track parts are solid in the constellation colour, blocked ones dashed grey; the
+    satellites at ``data.epoch`` are marked (``●`` usable, ``○`` blocked) and labelled.
+    """
+    w, h = canvas.width, canvas.height
+    cx, cy, r = donut_geometry(w, h)
+    canvas.fill[:] = BACKGROUND
+    # Fill pixels are 2 x 2 dots: classify each pixel centre by the sky direction it shows.
+    px = (np.arange(w) + 0.5) * 2 - cx
+    py = (np.arange(2 * h) + 0.5) * 2 - cy
+    gx, gy = np.meshgrid(px, py)
+    rr = np.hypot(gx, gy)
+    inside = rr <= r
+    el_pix = 90.0 * (1.0 - np.clip(rr / r, 0.0, 1.0))
+    az_pix = np.mod(np.degrees(np.arctan2(gx, -gy)), 360.0)
+    az = np.asarray(data.azimuths_deg, dtype=np.float64)
+    hz = np.asarray(data.horizon_deg, dtype=np.float64)
+    if az.size:
+        step = 360.0 / az.size
+        bins = np.mod(np.round((az_pix - az[0]) / step).astype(np.int64), az.size)
+        order = np.argsort(np.mod(az - az[0], 360.0))
+        hz_sorted = hz[order]
+        h_pix = hz_sorted[bins]
+    else:
+        h_pix = np.zeros_like(az_pix)
+    fill = canvas.fill
+    fill[inside] = SKY
+    fill[inside & (el_pix < np.nan_to_num(h_pix, nan=-1.0))] = MASK
+    fill[inside & ~np.isfinite(h_pix)] = UNKNOWN_SKY
+    grid = canvas.ink((95, 105, 120))
+    rim = canvas.ink((200, 200, 200))
+    blocked = canvas.ink((120, 120, 120))
+    for el in (30.0, 60.0):
+        canvas.circle(cx, cy, r * (90 - el) / 90, grid, dash=2)
+    canvas.hline(cy, cx - r, cx + r, grid, dash=1)
+    canvas.vline(cx, cy - r, cy + r, grid, dash=1)
+    canvas.circle(cx, cy, r, rim)
+    labels: list[tuple[float, float, str, tuple, bool]] = []
+    if data.az_deg is not None and data.el_deg is not None and data.usable is not None:
+        const_inks = {name: canvas.ink(constellation_rgb(name)) for name in sorted(set(data.constellations))}
+        for s in range(data.az_deg.shape[0]):
+            cname = data.constellations[s]
+            if cname not in data.shown:
+                continue
+            a = np.radians(data.az_deg[s])
+            e = np.array(data.el_deg[s], dtype=np.float64)
+            if data.span is not None:
+                e[: max(data.span[0], 0)] = np.nan
+                e[data.span[1] :] = np.nan
+            up = np.nan_to_num(e, nan=-1.0) >= 0
+            rad = r * (90.0 - np.clip(e, 0, 90)) / 90.0
+            x = np.where(up, cx + rad * np.sin(a), np.nan)
+            y = np.where(up, cy - rad * np.cos(a), np.nan)
+            ok = np.asarray(data.usable[s], dtype=bool)
+            # A track vertex takes the ink of the piece after it; dashing blocked pieces reads as "gaps".
+            xs_ok = np.where(ok | np.roll(ok, 1), x, np.nan)
+            canvas.polyline(np.where(~ok | np.roll(~ok, 1), x, np.nan), np.where(~ok | np.roll(~ok, 1), y, np.nan), blocked, dash=1)
+            canvas.polyline(xs_ok, np.where(ok | np.roll(ok, 1), y, np.nan), const_inks[cname])
+            t = int(np.clip(data.epoch, 0, data.az_deg.shape[1] - 1))
+            if np.isfinite(data.el_deg[s][t]) and data.el_deg[s][t] >= 0:
+                x[t] = cx + r * (90.0 - min(data.el_deg[s][t], 90.0)) / 90.0 * np.sin(a[t])
+                y[t] = cy - r * (90.0 - min(data.el_deg[s][t], 90.0)) / 90.0 * np.cos(a[t])
+                labels.append((x[t], y[t], short_label(data.names[s], cname), constellation_rgb(cname), bool(ok[t])))
+    for label, az_deg in (("N", 0.0), ("E", 90.0), ("S", 180.0), ("W", 270.0)):
+        a = np.radians(az_deg)
+        lx = cx + (r + 3) * np.sin(a)
+        ly = cy - (r + 4) * np.cos(a)
+        canvas.text(int(ly // 4), int(lx // 2), label, WHITE, BACKGROUND)
+    for el in (30, 60):
+        rr_el = r * (90 - el) / 90
+        canvas.text(int((cy - rr_el) // 4), int(cx // 2) + 1, f"{el}°", (150, 160, 175), None)
+    for x, y, text, rgb, ok in labels:
+        row, col = int(y // 4), int(x // 2)
+        canvas.text(row, col, "●" if ok else "○", rgb if ok else RED, None)
+        if data.labels:
+            canvas.text(row, col + 1, text, rgb if ok else (200, 120, 120), None)

@@ -1,0 +1,69 @@
+"""The app's edit commands expressed with the pure segment functions of the forecast package."""
+
+from __future__ import annotations
+
+from geoloc_studio.forecast import segments as seg_ops
+
+# A segment added at the cursor spans this much route when its neighbours leave room.
+DEFAULT_NEW_LENGTH_M = 40.0
+
+
+def add_at(segments: list, cursor_m: float, settings, route_length_m: float) -> tuple[list, str]:
+    """A manual visual segment centred on the cursor, shrunk to fit between its neighbours."""
+    length = max(DEFAULT_NEW_LENGTH_M, float(settings.min_segment_length_m))
+    lo, hi = 0.0, route_length_m
+    for s in segments:
+        if s.start_m <= cursor_m <= s.end_m:
+            raise seg_ops.SegmentEditError(f"the cursor ({cursor_m:.0f} m) is inside {s.id}: split it (x) or move an end ([ ])")
+        if s.end_m <= cursor_m:
+            lo = max(lo, s.end_m)
+        if s.start_m >= cursor_m:
+            hi = min(hi, s.start_m)
+    start = max(lo, cursor_m - length / 2)
+    end = min(hi, cursor_m + length / 2)
+    if end - start < 1.0:
+        raise seg_ops.SegmentEditError(f"no room for a segment at {cursor_m:.0f} m")
+    new_id = seg_ops.next_id(segments)
+    return seg_ops.add_segment(segments, round(start, 1), round(end, 1)), new_id
+
+
+def split_at(segments: list, seg_id: str, at_m: float) -> tuple[list, str]:
+    new = seg_ops.split_segment(segments, seg_id, round(at_m, 1))
+    old_ids = {s.id for s in segments}
+    return new, next(s.id for s in new if s.id not in old_ids)
+
+
+def merge_next(segments: list, seg_id: str) -> tuple[list, str]:
+    ordered = sorted(segments, key=lambda s: s.start_m)
+    i = [s.id for s in ordered].index(seg_id)
+    if i + 1 >= len(ordered):
+        raise seg_ops.SegmentEditError(f"{seg_id} is the last segment: there is no next one to merge with")
+    other = ordered[i + 1].id
+    return seg_ops.merge_segments(segments, seg_id, other), other
+
+
+def move_end(segments: list, seg_id: str, which: str, to_m: float) -> list:
+    return seg_ops.move_segment_end(segments, seg_id, which, round(to_m, 1))
+
+
+def delete(segments: list, seg_id: str) -> list:
+    return seg_ops.delete_segment(segments, seg_id)
+
+
+def set_mode(segments: list, seg_id: str, mode: str) -> list:
+    return seg_ops.set_mode(segments, seg_id, mode)
+
+
+def set_note(segments: list, seg_id: str, note: str) -> list:
+    return seg_ops.set_note(segments, seg_id, note)
+
+
+def segments_from_result(result, existing: list) -> tuple[list, list]:
+    """The forecast's proposals merged with the existing segments (manual ones always kept)."""
+    return seg_ops.update_auto_segments(existing, result.segments)
+
+
+def storage_text(visual_length_m: float) -> str:
+    paper = seg_ops.predicted_storage_bytes(visual_length_m)
+    compact = seg_ops.predicted_storage_bytes(visual_length_m, seg_ops.COMPACT_PACK_BYTES_PER_M)
+    return f"{paper / 1e6:,.1f} MB at 30 MB/100 m (paper); {compact / 1e6:,.1f} MB as a compact map pack"

@@ -1,0 +1,1 @@
+"""Screens of the studio, each with its ``.tcss`` beside it."""

@@ -1,0 +1,43 @@
+"""Base for widgets that paint a :class:`CellCanvas` (drawn once per size/content change)."""
+
+from __future__ import annotations
+
+from textual.strip import Strip
+from textual.widget import Widget
+
+from geoloc_studio.app.canvas import CellCanvas
+
+
+class CanvasWidget(Widget):
+    """Subclasses implement :meth:`draw`; call :meth:`redraw` when their data changes."""
+
+    def __init__(self, *, id: str | None = None, classes: str | None = None):
+        super().__init__(id=id, classes=classes)
+        self._strips: list[Strip] = []
+        self._drawn_size: tuple[int, int] | None = None
+
+    def draw(self, canvas: CellCanvas) -> None:
+        raise NotImplementedError
+
+    def redraw(self) -> None:
+        self._drawn_size = None
+        self.refresh()
+
+    def render_canvas(self) -> list[Strip]:
+        """Draw now if stale; returns the strips (one per row)."""
+        w, h = self.size.width, self.size.height
+        if self._drawn_size != (w, h):
+            if w <= 0 or h <= 0:
+                self._strips = []
+            else:
+                canvas = CellCanvas(w, h)
+                self.draw(canvas)
+                self._strips = [Strip(segments, w) for segments in canvas.lines()]
+            self._drawn_size = (w, h)
+        return self._strips
+
+    def render_line(self, y: int) -> Strip:
+        strips = self.render_canvas()
+        if 0 <= y < len(strips):
+            return strips[y]
+        return Strip.blank(self.size.width)

@@ -1,0 +1,123 @@
+"""The forecast settings, validated as you type; Enter (or leaving the field) applies a valid value."""
+
+from __future__ import annotations
+
+from datetime import datetime
+
+from pydantic import ValidationError
+from textual.app import ComposeResult
+from textual.containers import Horizontal, VerticalScroll
+from textual.widgets import Input, Label, Static
+
+from geoloc_studio.app.messages import SettingsEdited
+from geoloc_studio.app.widgets import css_beside
+from geoloc_studio.project import ForecastSettings
+
+FIELD_HELP = {
+    "sample_spacing_m": "metres between route samples",
+    "antenna_height_m": "antenna height above ground, m",
+    "azimuth_step_deg": "horizon ray spacing, deg (divides 360)",
+    "max_distance_m": "horizon ray length, m",
+    "elevation_cutoff_deg": "satellites below this are ignored, deg",
+    "start_utc": "time window start (ISO 8601, UTC)",
+    "end_utc": "time window end (ISO 8601, UTC)",
+    "step_s": "seconds between epochs",
+    "constellations": "comma-separated: gps, galileo, glonass, beidou, qzss",
+    "min_satellites": "usable satellites needed for a fix",
+    "max_pdop": "largest PDOP that still counts as a fix",
+    "availability_threshold": "share of epochs with a fix for GNSS mode",
+    "min_segment_length_m": "shorter denied stretches are dropped, m",
+    "merge_gap_m": "segments closer than this are merged, m",
+    "margin_m": "safety margin added at both ends, m",
+}
+
+
+def format_value(value) -> str:
+    if isinstance(value, datetime):
+        return value.strftime("%Y-%m-%dT%H:%M:%SZ")
+    if isinstance(value, list):
+        return ", ".join(value)
+    if isinstance(value, float):
+        return f"{value:g}"
+    return str(value)
+
+
+def parse_value(field: str, text: str):
+    """Text -> a value for pydantic to validate (it coerces numbers and ISO times)."""
+    text = text.strip()
+    if field == "constellations":
+        return [c.strip().lower() for c in text.split(",") if c.strip()]
+    if field in ("start_utc", "end_utc"):
+        return text.replace("Z", "+00:00") if text.endswith("Z") else text
+    return text
+
+
+def validate_field(settings: ForecastSettings, field: str, text: str) -> tuple[ForecastSettings | None, str]:
+    """The settings with ``field`` set from ``text``, or None and the reason it is invalid."""
+    data = settings.model_dump()
+    data[field] = parse_value(field, text)
+    try:
+        return ForecastSettings.model_validate(data), ""
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        return None, err["msg"].removeprefix("Value error, ")
+
+
+class SettingsForm(VerticalScroll):
+    DEFAULT_CSS = css_beside(__file__)
+
+    def __init__(self, *, id: str | None = None):
+        super().__init__(id=id)
+        self.settings: ForecastSettings | None = None
+
+    def compose(self) -> ComposeResult:
+        yield Static("Forecast settings  [dim](Enter applies; undo with ctrl+z)[/]", classes="form-title")
+        for name in ForecastSettings.model_fields:
+            with Horizontal(classes="field-row"):
+                yield Label(name, classes="field-name")
+                yield Input(id=f"set-{name}", classes="field-input", select_on_focus=False)
+            yield Label(FIELD_HELP.get(name, ""), id=f"msg-{name}", classes="field-msg")
+
+    def show(self, settings: ForecastSettings) -> None:
+        self.settings = settings
+        for name in ForecastSettings.model_fields:
+            inp = self.query_one(f"#set-{name}", Input)
+            text = format_value(getattr(settings, name))
+            if inp.value != text:
+                with inp.prevent(Input.Changed):
+                    inp.value = text
+            inp.remove_class("-invalid")
+            self._message(name, "")
+
+    def _message(self, name: str, error: str) -> None:
+        msg = self.query_one(f"#msg-{name}", Label)
+        msg.update(error or FIELD_HELP.get(name, ""))
+        msg.set_class(bool(error), "-error")
+
+    def _field(self, inp: Input) -> str:
+        return (inp.id or "").removeprefix("set-")
+
+    def on_input_changed(self, event: Input.Changed) -> None:
+        event.stop()
+        if self.settings is None:
+            return
+        name = self._field(event.input)
+        _, error = validate_field(self.settings, name, event.value)
+        event.input.set_class(bool(error), "-invalid")
+        self._message(name, error)
+
+    def _apply(self, inp: Input) -> None:
+        if self.settings is None:
+            return
+        name = self._field(inp)
+        new, error = validate_field(self.settings, name, inp.value)
+        if new is not None and new != self.settings:
+            self.post_message(SettingsEdited(new, name))
+
+    def on_input_submitted(self, event: Input.Submitted) -> None:
+        event.stop()
+        self._apply(event.input)
+
+    def on_input_blurred(self, event: Input.Blurred) -> None:
+        event.stop()
+        self._apply(event.input)

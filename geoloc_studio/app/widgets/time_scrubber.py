@@ -1,0 +1,66 @@
+"""The time window as a bar: one column per slice of epochs, coloured by usable satellites."""
+
+from __future__ import annotations
+
+import numpy as np
+from textual import events
+
+from geoloc_studio.app.canvas import CellCanvas
+from geoloc_studio.app.drawing import BACKGROUND, GREY, WHITE, YELLOW
+from geoloc_studio.app.messages import EpochChosen
+from geoloc_studio.app.widgets import css_beside
+from geoloc_studio.app.widgets.canvas_widget import CanvasWidget
+
+_OK = (22, 130, 60)
+_BAD = (150, 30, 30)
+
+
+class TimeScrubber(CanvasWidget):
+    """Row 0: the marker; row 1: the bar (green = enough usable satellites, red = too few); row 2: times."""
+
+    DEFAULT_CSS = css_beside(__file__)
+
+    def __init__(self, *, id: str | None = None, classes: str | None = None):
+        super().__init__(id=id, classes=classes)
+        self.times_utc: np.ndarray | None = None
+        self.usable: np.ndarray | None = None  # (e,) usable satellites at the cursor sample
+        self.min_satellites = 4
+        self.epoch = 0
+
+    def set_data(self, times_utc: np.ndarray | None, usable: np.ndarray | None, min_satellites: int, epoch: int) -> None:
+        self.times_utc, self.usable, self.min_satellites, self.epoch = times_utc, usable, min_satellites, epoch
+        self.redraw()
+
+    def _column_of(self, epoch: int, width: int) -> int:
+        n = len(self.times_utc)
+        return int(round(epoch / max(n - 1, 1) * (width - 1)))
+
+    def draw(self, canvas: CellCanvas) -> None:
+        canvas.fill[:] = BACKGROUND
+        if self.times_utc is None or self.usable is None or len(self.times_utc) == 0:
+            canvas.text(0, 1, "no forecast yet", GREY)
+            return
+        w = canvas.width
+        n = len(self.times_utc)
+        edges = np.linspace(0, n, w + 1).astype(np.int64)
+        for c in range(w):
+            a, b = edges[c], max(edges[c + 1], edges[c] + 1)
+            worst = self.usable[a:min(b, n)].min() if a < n else self.usable[-1]
+            canvas.fill[2:4, c] = _OK if worst >= self.min_satellites else _BAD
+        col = self._column_of(self.epoch, w)
+        canvas.text(0, col, "▼", YELLOW)
+        canvas.text(1, col, "┃", YELLOW, None)
+        if canvas.height > 2:
+            for frac in (0.0, 0.25, 0.5, 0.75, 1.0):
+                i = int(round(frac * (n - 1)))
+                label = str(self.times_utc[i].astype("datetime64[m]")).replace("T", " ")[5:]
+                c = int(round(frac * (w - 1)))
+                c = min(max(c - len(label) // 2, 0), w - len(label))
+                canvas.text(2, c, label, WHITE)
+
+    def on_click(self, event: events.Click) -> None:
+        if self.times_utc is None or len(self.times_utc) == 0:
+            return
+        n = len(self.times_utc)
+        frac = event.x / max(self.size.width - 1, 1)
+        self.post_message(EpochChosen(int(round(np.clip(frac, 0, 1) * (n - 1)))))

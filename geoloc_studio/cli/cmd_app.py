@@ -1,0 +1,93 @@
+"""`geoloc-studio open PROJECT` and `geoloc-studio demo`: the Textual app (imported only when run)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+DEMO_PROJECT = "urban_canyon"
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("open", help="open a project in the interactive app (also: geoloc-studio PROJECT)")
+    p.add_argument("project", help="project folder or project.toml")
+    p.set_defaults(func=run_open)
+    d = sub.add_parser("demo", help="open the bundled urban_canyon sample project in the app")
+    d.add_argument("--summary", action="store_true", help="print the sample project's summary instead of opening the app")
+    d.set_defaults(func=run_demo)
+
+
+def demo_project_dir() -> Path:
+    """The sample project, looked up beside the package (a source checkout) or the working folder."""
+    from geoloc_studio.errors import InputError
+
+    import geoloc_studio
+
+    candidates = [
+        Path(geoloc_studio.__file__).resolve().parent.parent / "sample_projects" / DEMO_PROJECT,
+        Path.cwd() / "sample_projects" / DEMO_PROJECT,
+    ]
+    for c in candidates:
+        if (c / "project.toml").exists():
+            return c
+    raise InputError(
+        f"sample project not found (looked in {', '.join(str(c) for c in candidates)}); "
+        f"generate it with `python -m geoloc_studio.samples.urban_canyon`"
+    )
+
+
+def _run_app(path: Path) -> int:
+    from geoloc_studio.app.studio import GeolocApp
+
+    GeolocApp(path).run()
+    return 0
+
+
+def run_open(args) -> int:
+    from geoloc_studio.cli.main import UsageError
+
+    path = Path(args.project)
+    if not path.exists():
+        raise UsageError(f"{path}: no such project folder or file")
+    from geoloc_studio.project import Project
+
+    Project.load(path)  # bad project files are reported here, before the screen switches
+    return _run_app(path)
+
+
+def run_demo(args) -> int:
+    path = demo_project_dir()
+    if args.summary:
+        print_summary(path)
+        return 0
+    return _run_app(path)
+
+
+def print_summary(path: Path) -> None:
+    """What the app's Overview shows, as text."""
+    from geoloc_studio.forecast import load_cached
+    from geoloc_studio.forecast.segments import COMPACT_PACK_BYTES_PER_M, predicted_storage_bytes
+    from geoloc_studio.project import Project
+    from geoloc_studio.route import load_project_route
+
+    project = Project.load(path)
+    m = project.model
+    route = load_project_route(project)
+    print(f"project   {m.name}  ({project.root})")
+    print(f"crs       {m.crs}")
+    print(f"route     {m.inputs.route.path}: {route.length_m:,.0f} m, {len(route)} samples every {m.forecast.sample_spacing_m:g} m")
+    print(f"dsm       {', '.join(m.inputs.dsm)}" + (f"   dtm {m.inputs.dtm}" if m.inputs.dtm else ""))
+    print(f"elements  {len(m.inputs.elements)} file(s)   window {m.forecast.start_utc:%Y-%m-%d %H:%M} .. {m.forecast.end_utc:%Y-%m-%d %H:%M} UTC every {m.forecast.step_s} s")
+    result = load_cached(project)
+    segments = m.segments
+    if result is not None and not segments:
+        segments = result.segments
+    visual = [s for s in segments if s.mode == "visual"]
+    denied = sum(s.end_m - s.start_m for s in visual)
+    print(f"forecast  {'cached: ' + str(result.n_samples) + ' samples x ' + str(result.n_epochs) + ' epochs' if result is not None else 'not run yet (geoloc-studio forecast ' + str(path) + ')'}")
+    print(f"segments  {len(segments)} ({len(visual)} visual), visual length {denied:,.0f} m = {denied / route.length_m:.1%} of the route")
+    for s in sorted(segments, key=lambda s: s.start_m):
+        print(f"  {s.id}  {s.start_m:8.1f} - {s.end_m:8.1f} m  {s.end_m - s.start_m:6.1f} m  {s.mode:<6}  {s.source}")
+    print(f"storage   {predicted_storage_bytes(denied) / 1e6:,.1f} MB at 30 MB/100 m (paper), "
+          f"{predicted_storage_bytes(denied, COMPACT_PACK_BYTES_PER_M) / 1e6:,.1f} MB as a compact map pack")
+    print("open it:  geoloc-studio demo")
