@@ -404,3 +404,46 @@ def read_tile_metadata(path: str | Path) -> tuple[float, float, dict[str, tuple[
     if "x_resolution" not in res or "y_resolution" not in res:
         raise MapPackError(f"{path}: x_resolution / y_resolution missing", path)
     return res["x_resolution"], res["y_resolution"], tiles
+
+
+@dataclass(frozen=True)
+class PackConfig:
+    descriptor_dims: int = 32
+    tile_size_m: float = 20.0
+
+
+def run_mappack(workspace: Path, key: str, dest: Path, segment: dict, crs: str, camera: Camera, source_drive: dict,
+                build_settings: dict, config: PackConfig = PackConfig()) -> dict:
+    """Write the map pack of ``cleanup/model.npz`` to ``dest``; return its manifest."""
+    from scipy.spatial.transform import Rotation
+
+    from geoloc_studio.mapping.stages import mark_done
+
+    workspace = Path(workspace)
+    with np.load(workspace / "cleanup" / "model.npz", allow_pickle=False) as z:
+        m = {k: z[k] for k in z.files}
+    georef = json.loads((workspace / "georef" / "georef.json").read_text())["summary"]
+    codec = DescriptorCodec.fit(m["descriptors"], config.descriptor_dims)
+    content = MapContent(
+        segment=segment,
+        crs=crs,
+        points_m=m["points_m"],
+        colors=m["colors"],
+        observations=m["track_len"],
+        descriptors=codec.encode(m["descriptors"]),
+        codec=codec,
+        keyframe_names=[str(n) for n in m["image_names"]],
+        keyframe_stamps_s=m["stamps_s"],
+        keyframe_chainage_m=m["chainage_m"],
+        keyframe_centres_m=m["centres_m"],
+        keyframe_quat_xyzw=Rotation.from_matrix(m["world_from_cam_rot"]).as_quat(),
+        camera=camera,
+        source_drive=source_drive,
+        build_settings=build_settings,
+        georef=georef,
+        tile_size_m=config.tile_size_m,
+    )
+    manifest = write_map_pack(content, dest)
+    mark_done(workspace, "mappack", key, [Path(dest) / "manifest.json"],
+              {"points": manifest["counts"]["points"], "bytes": manifest["bytes"]["total"]})
+    return manifest

@@ -73,11 +73,19 @@ def mark_done(workspace: Path, stage: str, key: str, outputs: list[Path], info: 
     marker = {
         "stage": stage,
         "key": key,
-        "outputs": {str(Path(p).relative_to(workspace)): sha256_file(p) for p in outputs},
+        "outputs": {_rel(Path(p), workspace): sha256_file(p) for p in outputs},
         "info": info or {},
     }
     atomic_write_text(marker_path(workspace, stage), json.dumps(marker, indent=2, sort_keys=True))
     return marker
+
+
+def _rel(path: Path, workspace: Path) -> str:
+    """Outputs inside the workspace are stored relative to it, others (the pack) absolute."""
+    try:
+        return str(path.resolve().relative_to(workspace.resolve()))
+    except ValueError:
+        return str(path.resolve())
 
 
 def clear_marker(workspace: Path, stage: str) -> None:

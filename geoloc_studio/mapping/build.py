@@ -1,0 +1,142 @@
+"""The map build pipeline: keyframes -> sfm -> georef -> cleanup -> mappack, each stage skipped
+when its marker says it already ran with the same settings and inputs."""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from geoloc_studio.mapping.cleanup import CleanupConfig, run_cleanup
+from geoloc_studio.mapping.frames import Camera, Frame, GnssFix
+from geoloc_studio.mapping.georef import GeorefConfig, run_georef
+from geoloc_studio.mapping.keyframes import KeyframeConfig, load_keyframes, run_keyframes
+from geoloc_studio.mapping.mappack import PackConfig, run_mappack
+from geoloc_studio.mapping.sfm import SfmConfig, run_sfm
+from geoloc_studio.mapping.stages import Progress, check_cancel, config_dict, is_done, stage_key
+
+STAGES = ("keyframes", "sfm", "georef", "cleanup", "mappack")
+# Rough share of build time per stage, for one overall progress fraction.
+_WEIGHTS = {"keyframes": 0.15, "sfm": 0.7, "georef": 0.02, "cleanup": 0.05, "mappack": 0.08}
+
+
+@dataclass(frozen=True)
+class BuildConfig:
+    keyframes: KeyframeConfig = KeyframeConfig()
+    sfm: SfmConfig = SfmConfig()
+    georef: GeorefConfig = GeorefConfig()
+    cleanup: CleanupConfig = CleanupConfig()
+    pack: PackConfig = PackConfig()
+
+
+@dataclass
+class BuildInputs:
+    """What a build needs; ``load_drive`` is only called when the keyframes must be (re)made."""
+
+    segment_id: str
+    start_m: float
+    end_m: float
+    margin_m: float
+    crs: str
+    route_xy_m: np.ndarray
+    route_chainage_m: np.ndarray
+    source_drive: dict  # name, path, sha256
+    load_drive: Callable[[], tuple[Sequence[Frame], Sequence[GnssFix], Camera]]
+
+    @property
+    def window_m(self) -> tuple[float, float]:
+        return (self.start_m - self.margin_m, self.end_m + self.margin_m)
+
+
+@dataclass
+class BuildResult:
+    manifest: dict
+    stage_s: dict[str, float] = field(default_factory=dict)
+    skipped: list[str] = field(default_factory=list)
+    info: dict[str, dict] = field(default_factory=dict)
+    keyframes: int = 0
+
+
+def stage_keys(inputs: BuildInputs, config: BuildConfig) -> dict[str, str]:
+    """The key of every stage: its settings plus everything upstream of it."""
+    keys: dict[str, str] = {}
+    upstream = [inputs.source_drive.get("sha256", ""), repr(inputs.window_m), inputs.crs,
+                repr(np.round(inputs.route_xy_m, 3).tolist()[:2]), str(len(inputs.route_xy_m))]
+    for name in STAGES:
+        cfg = getattr(config, name if name != "mappack" else "pack")
+        keys[name] = stage_key(cfg, upstream)
+        upstream = [keys[name]]
+    return keys
+
+
+def build_map(
+    inputs: BuildInputs,
+    workspace: Path,
+    pack_dir: Path,
+    config: BuildConfig = BuildConfig(),
+    progress: Progress | None = None,
+    cancel: threading.Event | None = None,
+    log: Callable[[str], None] | None = None,
+) -> BuildResult:
+    """Run (or resume) the whole build of one segment; return the pack manifest and timings."""
+    workspace = Path(workspace)
+    workspace.mkdir(parents=True, exist_ok=True)
+    keys = stage_keys(inputs, config)
+    say = log or (lambda _m: None)
+    result = BuildResult(manifest={})
+    done_share = 0.0
+    what = f"segment {inputs.segment_id}"
+
+    def sub(stage: str) -> Progress:
+        base = done_share
+
+        def p(frac: float, msg: str) -> None:
+            if progress is not None:
+                progress(base + _WEIGHTS[stage] * frac, f"{stage}: {msg}")
+        return p
+
+    for stage in STAGES:
+        check_cancel(cancel, f"build of {what}")
+        t0 = time.perf_counter()
+        if is_done(workspace, stage, keys[stage]):
+            result.skipped.append(stage)
+            say(f"{stage}: already done, skipped")
+        else:
+            say(f"{stage}: running")
+            if stage == "keyframes":
+                frames, fixes, camera = inputs.load_drive()
+                info = run_keyframes(frames, fixes, camera, inputs.route_xy_m, inputs.route_chainage_m, inputs.window_m,
+                                     workspace, keys[stage], config.keyframes, sub(stage), cancel)
+            elif stage == "sfm":
+                cam = Camera.from_dict(load_keyframes(workspace)["camera"])
+                info = run_sfm(workspace, cam, keys[stage], config.sfm, sub(stage), cancel)
+            elif stage == "georef":
+                info = run_georef(workspace, keys[stage], config.georef, f"georeferencing {what}")
+            elif stage == "cleanup":
+                info = run_cleanup(workspace, keys[stage], inputs.route_xy_m, inputs.route_chainage_m, inputs.window_m,
+                                   config.cleanup)
+            else:
+                cam = Camera.from_dict(load_keyframes(workspace)["camera"])
+                segment = {"id": inputs.segment_id, "start_m": inputs.start_m, "end_m": inputs.end_m,
+                           "margin_m": inputs.margin_m}
+                settings = {f.name: config_dict(getattr(config, f.name)) for f in dataclasses.fields(config)}
+                info = run_mappack(workspace, keys[stage], pack_dir, segment, inputs.crs, cam, inputs.source_drive,
+                                   settings, config.pack)
+                info = {"points": info["counts"]["points"], "bytes": info["bytes"]["total"],
+                        "bytes_per_100m": info["bytes_per_100m"]}
+            result.info[stage] = info
+            say(f"{stage}: done {info}")
+        result.stage_s[stage] = time.perf_counter() - t0
+        done_share += _WEIGHTS[stage]
+        if progress is not None:
+            progress(done_share, f"{stage}: done")
+    from geoloc_studio.mapping.mappack import MapPack
+
+    result.manifest = MapPack.open(pack_dir).manifest
+    result.keyframes = len(load_keyframes(workspace)["keyframes"])
+    return result

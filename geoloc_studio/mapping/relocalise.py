@@ -1,0 +1,200 @@
+"""Relocalisation of query frames against a map pack: SIFT -> matches against the descriptors
+of the tiles near a position prior -> pycolmap LO-RANSAC PnP + refinement -> pose in the
+project CRS, with its error against a reference trajectory where one exists.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import asdict, dataclass
+from typing import Sequence
+
+import numpy as np
+
+from geoloc_studio.mapping.frames import Frame, GnssFix
+from geoloc_studio.mapping.mappack import MapPack
+from geoloc_studio.mapping.stages import Progress, check_cancel, report
+
+
+@dataclass(frozen=True)
+class RelocConfig:
+    search_radius_m: float = 35.0
+    ratio: float = 0.85  # Lowe ratio test on the PCA-compressed descriptors
+    max_num_features: int = 4000
+    ransac_max_error_px: float = 6.0
+    min_inliers: int = 25
+    min_inlier_ratio: float = 0.15
+    max_prior_age_s: float = 3.0  # older successful poses no longer serve as the prior
+    num_threads: int = 2
+
+
+@dataclass
+class FrameResult:
+    stamp_s: float
+    success: bool
+    matches: int
+    inliers: int
+    x_m: float = math.nan
+    y_m: float = math.nan
+    z_m: float = math.nan
+    error_m: float = math.nan  # 3D position error against the reference
+    error_h_m: float = math.nan
+    ms: float = math.nan
+
+
+@dataclass
+class RelocSummary:
+    frames: int
+    succeeded: int
+    success_rate: float
+    median_error_m: float
+    p95_error_m: float
+    median_error_h_m: float
+    mean_ms: float
+    with_reference: int
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class Relocaliser:
+    """Relocalises single frames against one map pack (tiles cached across frames)."""
+
+    def __init__(self, pack: MapPack, config: RelocConfig = RelocConfig()):
+        import pycolmap
+
+        self.pack = pack
+        self.config = config
+        opts = pycolmap.FeatureExtractionOptions(num_threads=config.num_threads, use_gpu=False)
+        opts.sift.max_num_features = config.max_num_features
+        self._extractor = pycolmap.FeatureExtractor.create(opts, pycolmap.Device.cpu)
+        cam = pack.camera
+        self._camera = pycolmap.Camera(model="PINHOLE", width=cam.width_px, height=cam.height_px, params=cam.params)
+        self._est = pycolmap.AbsolutePoseEstimationOptions()
+        self._est.ransac.max_error = config.ransac_max_error_px
+        self._ref = pycolmap.AbsolutePoseRefinementOptions()
+        self._tile_key: tuple[str, ...] | None = None
+        self._local = None
+
+    def _map_near(self, prior_xy_m: np.ndarray | None):
+        names = tuple(sorted(self.pack.tiles_near(prior_xy_m, self.config.search_radius_m)))
+        if not names:
+            names = tuple(sorted(t["name"] for t in self.pack.tiles))
+        if names != self._tile_key:
+            import cv2
+
+            data = self.pack.load(list(names))
+            matcher = cv2.BFMatcher(cv2.NORM_L2)
+            self._local = (data.points_m - self.pack.origin_m, self.pack.codec.decode(data.descriptors), matcher)
+            self._tile_key = names
+        return self._local
+
+    def locate(self, image_rgb: np.ndarray, prior_xy_m: np.ndarray | None) -> tuple[bool, int, int, np.ndarray | None]:
+        """(success, matches, inliers, camera centre in the project CRS or None) for one image."""
+        import cv2
+        import pycolmap
+
+        grey = cv2.cvtColor(np.ascontiguousarray(image_rgb), cv2.COLOR_RGB2GRAY)
+        kp, desc = self._extractor.extract_from_uint8_array(grey)
+        kp = np.array([(k.x, k.y) for k in kp], np.float64).reshape(-1, 2)
+        desc = np.asarray(desc.data, np.uint8)
+        if len(kp) < self.config.min_inliers:
+            return False, 0, 0, None
+        pts_local, map_desc, matcher = self._map_near(prior_xy_m)
+        if len(pts_local) < self.config.min_inliers:
+            return False, 0, 0, None
+        q = self.pack.codec.project(desc).astype(np.float32)
+        knn = matcher.knnMatch(q, map_desc, k=2)
+        pairs = [(m[0].queryIdx, m[0].trainIdx) for m in knn
+                 if len(m) == 2 and m[0].distance < self.config.ratio * m[1].distance]
+        if len(pairs) < self.config.min_inliers:
+            return False, len(pairs), 0, None
+        qi, mi = np.array(pairs).T
+        ans = pycolmap.estimate_and_refine_absolute_pose(kp[qi, :2], pts_local[mi], self._camera, self._est, self._ref)
+        if ans is None:
+            return False, len(pairs), 0, None
+        inliers = int(ans["num_inliers"])
+        ok = inliers >= self.config.min_inliers and inliers >= self.config.min_inlier_ratio * len(pairs)
+        centre = np.asarray(ans["cam_from_world"].inverse().translation, float) + self.pack.origin_m
+        return ok, len(pairs), inliers, centre
+
+
+def reference_positions(stamps_s: np.ndarray, reference: np.ndarray | None, max_gap_s: float = 0.5) -> np.ndarray:
+    """Reference positions (n,3) interpolated at ``stamps_s`` from rows (stamp_s, x, y, z); NaN
+    where the reference does not cover a stamp."""
+    out = np.full((len(stamps_s), 3), np.nan)
+    if reference is None or len(reference) < 2:
+        return out
+    ref = reference[np.argsort(reference[:, 0])]
+    t = np.asarray(stamps_s, float)
+    idx = np.searchsorted(ref[:, 0], t)
+    inside = (idx > 0) & (idx < len(ref))
+    gap = np.full(len(t), np.inf)
+    gap[inside] = ref[idx[inside], 0] - ref[idx[inside] - 1, 0]
+    ok = inside & (gap <= max_gap_s)
+    ok |= np.isin(t, ref[:, 0])
+    for c in range(3):
+        out[ok, c] = np.interp(t[ok], ref[:, 0], ref[:, c + 1])
+    return out
+
+
+def relocalise_frames(
+    pack: MapPack,
+    frames: Sequence[Frame],
+    fixes: Sequence[GnssFix] = (),
+    reference: np.ndarray | None = None,
+    config: RelocConfig = RelocConfig(),
+    progress: Progress | None = None,
+    cancel: threading.Event | None = None,
+) -> tuple[list[FrameResult], RelocSummary]:
+    """Relocalise every frame; the prior is the last recent success, else the nearest GNSS fix.
+
+    ``reference`` rows are (stamp_s, x_m, y_m, z_m) of the true camera centre (ground truth or
+    an RTK track); errors are NaN without it.
+    """
+    loc = Relocaliser(pack, config)
+    fix_t = np.array([f.stamp_s for f in fixes], float)
+    fix_xy = np.array([[f.x_m, f.y_m] for f in fixes], float).reshape(-1, 2)
+    ref = reference_positions(np.array([f.stamp_s for f in frames], float), reference)
+    results: list[FrameResult] = []
+    last_ok: tuple[float, np.ndarray] | None = None
+    for i, frame in enumerate(frames):
+        check_cancel(cancel, "relocalisation")
+        if last_ok is not None and abs(frame.stamp_s - last_ok[0]) <= config.max_prior_age_s:
+            prior = last_ok[1][:2]
+        elif len(fix_t):
+            prior = fix_xy[int(np.argmin(np.abs(fix_t - frame.stamp_s)))]
+        else:
+            prior = None
+        t0 = time.perf_counter()
+        ok, n_match, n_inl, centre = loc.locate(frame.rgb(), prior)
+        ms = (time.perf_counter() - t0) * 1000.0
+        r = FrameResult(frame.stamp_s, ok, n_match, n_inl, ms=ms)
+        if ok and centre is not None:
+            r.x_m, r.y_m, r.z_m = (float(v) for v in centre)
+            last_ok = (frame.stamp_s, centre)
+            if np.all(np.isfinite(ref[i])):
+                r.error_m = float(np.linalg.norm(centre - ref[i]))
+                r.error_h_m = float(np.linalg.norm(centre[:2] - ref[i][:2]))
+        results.append(r)
+        report(progress, (i + 1) / len(frames), f"frame {i + 1}/{len(frames)}: {'ok' if ok else 'lost'} ({n_inl} inliers)")
+    return results, summarise(results, ref)
+
+
+def summarise(results: list[FrameResult], ref: np.ndarray) -> RelocSummary:
+    n = len(results)
+    ok = [r for r in results if r.success]
+    err = np.array([r.error_m for r in ok if math.isfinite(r.error_m)])
+    err_h = np.array([r.error_h_m for r in ok if math.isfinite(r.error_h_m)])
+    return RelocSummary(
+        frames=n,
+        succeeded=len(ok),
+        success_rate=len(ok) / n if n else 0.0,
+        median_error_m=float(np.median(err)) if len(err) else math.nan,
+        p95_error_m=float(np.percentile(err, 95)) if len(err) else math.nan,
+        median_error_h_m=float(np.median(err_h)) if len(err_h) else math.nan,
+        mean_ms=float(np.mean([r.ms for r in results])) if n else math.nan,
+        with_reference=int(np.all(np.isfinite(ref), axis=1).sum()),
+    )

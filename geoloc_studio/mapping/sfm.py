@@ -1,0 +1,217 @@
+"""Structure from motion with pycolmap on the CPU: SIFT extraction, sequential matching,
+incremental mapping, then an export of the largest model as plain arrays.
+
+Each of the three steps has its own marker (``sfm_extract``, ``sfm_match``, ``sfm_map``) so a
+rerun after a crash or cancel resumes at the first unfinished one. Forward driving motion needs
+the initial-pair thresholds relaxed (``init_min_tri_angle`` 4 deg, ``init_max_forward_motion``
+1.0); the intrinsics come from the drive's CameraInfo and stay fixed.
+"""
+
+from __future__ import annotations
+
+import io
+import shutil
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from geoloc_studio.errors import GeolocError
+from geoloc_studio.fsutil import atomic_write_bytes
+from geoloc_studio.mapping.frames import Camera
+from geoloc_studio.mapping.stages import Progress, check_cancel, is_done, mark_done, report
+
+STAGE = "sfm"
+
+
+class SfmError(GeolocError):
+    """Structure from motion could not build a usable model."""
+
+
+@dataclass(frozen=True)
+class SfmConfig:
+    max_num_features: int = 4000
+    num_threads: int = 2
+    overlap: int = 10
+    quadratic_overlap: bool = True
+    init_min_tri_angle_deg: float = 4.0
+    init_max_forward_motion: float = 1.0
+    min_registered_share: float = 0.6  # fewer keyframes in the largest model: the build fails
+    seed: int = 0
+
+
+def _watch(cancel: threading.Event | None, token, done: threading.Event) -> threading.Thread | None:
+    """Forward a threading.Event to a pycolmap CancellationToken while a step runs."""
+    if cancel is None:
+        return None
+
+    def loop():
+        while not done.wait(0.2):
+            if cancel.is_set():
+                token.cancel()
+                return
+
+    th = threading.Thread(target=loop, daemon=True)
+    th.start()
+    return th
+
+
+def _run_cancellable(fn, cancel: threading.Event | None, what: str, **kwargs):
+    import pycolmap
+
+    token = pycolmap.CancellationToken()
+    done = threading.Event()
+    th = _watch(cancel, token, done)
+    try:
+        result = fn(cancellation_token=token, **kwargs)
+    finally:
+        done.set()
+        if th is not None:
+            th.join()
+    check_cancel(cancel, what)
+    return result
+
+
+def run_sfm(
+    workspace: Path,
+    camera: Camera,
+    key: str,
+    config: SfmConfig = SfmConfig(),
+    progress: Progress | None = None,
+    cancel: threading.Event | None = None,
+) -> dict:
+    """Build the SfM model of ``workspace/keyframes/*.jpg``; write ``sfm/export.npz``.
+
+    The export holds image names, cam_from_world (k,3,4), points (n,3), colours, track lengths,
+    mean reprojection errors and one mean SIFT descriptor (float32, COLMAP scale) per point.
+    """
+    import pycolmap
+
+    workspace = Path(workspace)
+    images = workspace / "keyframes"
+    out = workspace / "sfm"
+    out.mkdir(exist_ok=True)
+    db_path = out / "database.db"
+    names = sorted(p.name for p in images.glob("*.jpg"))
+    if len(names) < 3:
+        raise SfmError(f"{images}: {len(names)} keyframes; structure from motion needs at least 3")
+
+    k_extract = key + ":extract"
+    if not is_done(workspace, "sfm_extract", k_extract) or not db_path.exists():
+        for stale in ("sfm_match", "sfm_map"):
+            (workspace / f"{stale}.done.json").unlink(missing_ok=True)
+        db_path.unlink(missing_ok=True)
+        pycolmap.logging.minloglevel = 1  # warnings and errors only: keep job logs readable
+        report(progress, 0.0, f"extracting SIFT from {len(names)} keyframes")
+        extraction = pycolmap.FeatureExtractionOptions(num_threads=config.num_threads, use_gpu=False)
+        extraction.sift.max_num_features = config.max_num_features
+        reader = pycolmap.ImageReaderOptions(camera_model="PINHOLE",
+                                             camera_params=",".join(f"{v:.6f}" for v in camera.params))
+        _run_cancellable(pycolmap.extract_features, cancel, "feature extraction", database_path=db_path,
+                         image_path=images, image_names=names, camera_mode=pycolmap.CameraMode.SINGLE,
+                         reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
+        mark_done(workspace, "sfm_extract", k_extract, [], {"images": len(names)})
+
+    k_match = key + ":match"
+    if not is_done(workspace, "sfm_match", k_match):
+        (workspace / "sfm_map.done.json").unlink(missing_ok=True)
+        report(progress, 0.35, "matching sequential pairs")
+        matching = pycolmap.FeatureMatchingOptions(num_threads=config.num_threads, use_gpu=False)
+        pairing = pycolmap.SequentialPairingOptions(overlap=config.overlap, quadratic_overlap=config.quadratic_overlap)
+        # Pairs matched before an interruption are skipped by COLMAP: matching resumes.
+        _run_cancellable(pycolmap.match_sequential, cancel, "feature matching", database_path=db_path,
+                         matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu)
+        mark_done(workspace, "sfm_match", k_match, [])
+
+    k_map = key + ":map"
+    model_dir = out / "model"
+    if not is_done(workspace, "sfm_map", k_map):
+        report(progress, 0.55, "incremental mapping")
+        shutil.rmtree(out / "models", ignore_errors=True)
+        (out / "models").mkdir()
+        opts = pycolmap.IncrementalPipelineOptions()
+        opts.num_threads = config.num_threads
+        pycolmap.logging.minloglevel = 1  # warnings and errors only: keep job logs readable
+        opts.random_seed = config.seed
+        opts.mapper.init_min_tri_angle = config.init_min_tri_angle_deg
+        opts.mapper.init_max_forward_motion = config.init_max_forward_motion
+        opts.ba_refine_focal_length = False
+        opts.ba_refine_principal_point = False
+        opts.ba_refine_extra_params = False
+        opts.mapper.abs_pose_refine_focal_length = False
+        opts.mapper.abs_pose_refine_extra_params = False
+        recs = _run_cancellable(pycolmap.incremental_mapping, cancel, "incremental mapping", database_path=db_path,
+                                image_path=images, output_path=out / "models", options=opts)
+        if not recs:
+            raise SfmError(f"{workspace}: incremental mapping found no initial pair among {len(names)} keyframes")
+        rec = max(recs.values(), key=lambda r: r.num_reg_images())
+        share = rec.num_reg_images() / len(names)
+        if share < config.min_registered_share:
+            raise SfmError(
+                f"{workspace}: the largest SfM model registers only {rec.num_reg_images()} of {len(names)} keyframes "
+                f"({share:.0%} < {config.min_registered_share:.0%}); the drive may be too fast, blurred or textureless")
+        tmp = out / "model.tmp"
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir()
+        rec.write_binary(str(tmp))
+        shutil.rmtree(model_dir, ignore_errors=True)
+        tmp.rename(model_dir)
+        shutil.rmtree(out / "models", ignore_errors=True)
+        mark_done(workspace, "sfm_map", k_map, sorted(model_dir.iterdir()),
+                  {"registered": rec.num_reg_images(), "points": rec.num_points3D(), "models": len(recs)})
+
+    report(progress, 0.9, "exporting the model")
+    rec = pycolmap.Reconstruction(str(model_dir))
+    info = export_model(rec, db_path, out / "export.npz")
+    info["keyframes"] = len(names)
+    mark_done(workspace, STAGE, key, [out / "export.npz"], info)
+    report(progress, 1.0, f"registered {info['registered']}/{len(names)} keyframes, {info['points']} points")
+    return info
+
+
+def export_model(rec, db_path: Path, dest: Path) -> dict:
+    """Write the arrays of a reconstruction (with mean descriptors from the database) to ``dest``."""
+    import pycolmap
+
+    db = pycolmap.Database.open(str(db_path))
+    try:
+        image_ids = sorted(rec.reg_image_ids(), key=lambda i: rec.image(i).name)
+        pids = np.array(sorted(rec.point3D_ids()), np.int64)
+        row = {int(p): i for i, p in enumerate(pids)}
+        desc_sum = np.zeros((len(pids), 128), np.float64)
+        desc_n = np.zeros(len(pids), np.int64)
+        poses = []
+        for iid in image_ids:
+            img = rec.image(iid)
+            poses.append(img.cam_from_world().matrix())
+            d = np.asarray(db.read_descriptors(iid).data, np.float64)
+            for idx, p2 in enumerate(img.points2D):
+                if p2.has_point3D():
+                    r = row[int(p2.point3D_id)]
+                    desc_sum[r] += d[idx]
+                    desc_n[r] += 1
+    finally:
+        db.close()
+    pts = [rec.point3D(int(p)) for p in pids]
+    buf = io.BytesIO()
+    np.savez(
+        buf,
+        image_names=np.array([rec.image(i).name for i in image_ids]),
+        cam_from_world=np.array(poses),
+        points=np.array([p.xyz for p in pts]).reshape(-1, 3),
+        colors=np.array([p.color for p in pts], np.uint8).reshape(-1, 3),
+        track_len=np.array([p.track.length() for p in pts], np.int64),
+        reproj_err_px=np.array([p.error for p in pts], np.float64),
+        descriptors=(desc_sum / np.maximum(desc_n, 1)[:, None]).astype(np.float32),
+    )
+    atomic_write_bytes(dest, buf.getvalue())
+    return {"registered": len(image_ids), "points": int(len(pids)),
+            "mean_track_length": float(rec.compute_mean_track_length()),
+            "mean_reprojection_error_px": float(rec.compute_mean_reprojection_error())}
+
+
+def load_export(workspace: Path) -> dict:
+    path = Path(workspace) / "sfm" / "export.npz"
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
