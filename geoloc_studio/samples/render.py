@@ -311,6 +311,7 @@ class StreetScene:
     _bparams: dict[str, np.ndarray] = field(repr=False)
     _ground_fn: object = field(repr=False)
     _route: dict | None = field(repr=False)
+    _meshes: dict[int, tuple[np.ndarray, np.ndarray]] = field(repr=False, default_factory=dict)
 
     # -- construction -------------------------------------------------------------------
     @classmethod
@@ -367,8 +368,15 @@ class StreetScene:
                     elen.append(1.0); eid.append(-1)
         rc = o3d.t.geometry.RaycastingScene()
         tables: dict[int, _Tri] = {}
-        gid = rc.add_triangles(o3d.core.Tensor(np.asarray(verts, np.float32)),
-                               o3d.core.Tensor(np.asarray(tris, np.uint32)))
+        meshes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+        def add(v: np.ndarray, f: np.ndarray) -> int:
+            v, f = np.asarray(v, np.float32), np.asarray(f, np.uint32)
+            g = rc.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(f))
+            meshes[g] = (v, f)
+            return g
+
+        gid = add(verts, tris)
         tables[gid] = _Tri(np.asarray(kind), np.asarray(owner), np.asarray(a_xy, float),
                            np.asarray(dir_xy, float), np.asarray(elen), np.asarray(eid))
 
@@ -381,30 +389,44 @@ class StreetScene:
         ny, nx = GX.shape
         i = (np.arange(ny - 1)[:, None] * nx + np.arange(nx - 1)[None, :]).ravel()
         gt = np.concatenate([np.stack([i, i + 1, i + nx + 1], 1), np.stack([i, i + nx + 1, i + nx], 1)])
-        gid = rc.add_triangles(o3d.core.Tensor(gv), o3d.core.Tensor(gt.astype(np.uint32)))
+        gid = add(gv, gt)
         n = len(gt)
         tables[gid] = _Tri(np.full(n, _GROUND), np.zeros(n, int), np.zeros((n, 2)), np.zeros((n, 2)),
                            np.ones(n), np.zeros(n, int))
 
+        scene = cls(origin, seed, list(buildings), [], None if route_xy is None else np.asarray(route_xy, float),
+                    rc, tables, _building_params(buildings, seed), ground_fn, None, meshes)
+        if route_xy is not None:
+            scene._route = scene._prepare_route(np.asarray(route_xy, float), road_half_width_m)
+        return scene.with_vehicles(vehicles) if vehicles else scene
+
+    def with_vehicles(self, vehicles: Sequence[Vehicle]) -> "StreetScene":
+        """The same scene with another set of parked vehicles (other meshes shared, textures unchanged)."""
+        import open3d as o3d
+
+        rc = o3d.t.geometry.RaycastingScene()
+        tables: dict[int, _Tri] = {}
+        meshes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        for gid, tab in self._tris.items():
+            if tab.kind[0] != _VEHICLE:
+                v, f = self._meshes[gid]
+                new = rc.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(f))
+                tables[new], meshes[new] = tab, (v, f)
         if vehicles:
             vv, vt, vo = [], [], []
-            for vi, v in enumerate(vehicles):
-                corners, faces = _vehicle_box(v, ground_fn, origin)
+            for vi, veh in enumerate(vehicles):
+                corners, faces = _vehicle_box(veh, self._ground_fn, self.origin_m)
                 vt += (faces + len(vv)).tolist()
                 vv += corners.tolist()
                 vo += [vi] * len(faces)
-            gid = rc.add_triangles(o3d.core.Tensor(np.asarray(vv, np.float32)),
-                                   o3d.core.Tensor(np.asarray(vt, np.uint32)))
-            n = len(vt)
+            v, f = np.asarray(vv, np.float32), np.asarray(vt, np.uint32)
+            gid = rc.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(f))
+            n = len(f)
             tables[gid] = _Tri(np.full(n, _VEHICLE), np.asarray(vo), np.zeros((n, 2)), np.zeros((n, 2)),
                                np.ones(n), np.zeros(n, int))
-
-        scene = cls(origin, seed, list(buildings), list(vehicles),
-                    None if route_xy is None else np.asarray(route_xy, float),
-                    rc, tables, _building_params(buildings, seed), ground_fn, None)
-        if route_xy is not None:
-            scene._route = scene._prepare_route(np.asarray(route_xy, float), road_half_width_m)
-        return scene
+            meshes[gid] = (v, f)
+        return StreetScene(self.origin_m, self.seed, self.buildings, list(vehicles), self.route_xy, rc, tables,
+                           self._bparams, self._ground_fn, self._route, meshes)
 
     def _prepare_route(self, route_xy: np.ndarray, cap_m: float | None) -> dict:
         """Densify the route and measure the free corridor each side by casting rays."""
@@ -442,12 +464,15 @@ class StreetScene:
     def render(self, cam_from_world_4x4: np.ndarray | None = None, K: np.ndarray | None = None,
                width: int = 640, height: int = 480, lighting: Lighting | None = None,
                position_m: Sequence[float] | None = None, yaw_deg: float | None = None,
-               pitch_deg: float = 0.0, supersample: int = 1, noise_seed: int | None = None) -> np.ndarray:
+               pitch_deg: float = 0.0, supersample: int = 1, noise_seed: int | None = None,
+               auto_exposure: float | None = 0.32) -> np.ndarray:
         """Render one RGB image (uint8, height x width x 3).
 
         Give ``cam_from_world_4x4`` or ``position_m`` + ``yaw_deg``. ``supersample`` > 1 casts
         that many rays per pixel side and averages them (anti-aliasing). ``noise_seed`` adds
-        sensor noise drawn from that seed.
+        sensor noise drawn from that seed. ``auto_exposure`` is the mean linear brightness a
+        camera's auto-exposure aims for (gain limited to 0.8-2.2, then ``lighting.exposure``
+        applies on top); None renders with ``lighting.exposure`` alone.
         """
         import open3d as o3d
 
@@ -498,6 +523,8 @@ class StreetScene:
             haze = (1.0 - np.exp(-t_hit[ok] / 900.0))[:, None]  # aerial perspective
             rgb[ok] = rgb[ok] * (1 - haze) + np.asarray(light.sky_horizon) * haze
         rgb = rgb * np.asarray(light.tint) * light.exposure
+        if auto_exposure:
+            rgb *= float(np.clip(auto_exposure / max(float(rgb.mean()), 1e-6), 0.8, 2.2))
         img = rgb.reshape(height * ss, width * ss, 3)
         if ss > 1:
             img = img.reshape(height, ss, width, ss, 3).mean(axis=(1, 3))
@@ -748,7 +775,8 @@ class StreetScene:
         c = np.array([0.27, 0.27, 0.28]) * (1 + g)[:, None]
         c[_value_noise(seed + 73, x / 7.0, y / 7.0) > 0.78] *= 0.78  # repair patches
         # cracks: thin dark lines along a noise level set
-        crack = (np.abs(_value_noise(seed + 75, x / 1.7, y / 1.7) - 0.5) < 0.012) & (_lod(0.04, fp) > 0.5)
+        crack = (np.abs(_value_noise(seed + 75, x / 1.7, y / 1.7) - 0.5) < 0.006) & (_lod(0.04, fp) > 0.5)
+        crack &= _value_noise(seed + 80, x / 5.0, y / 5.0) > 0.65
         c[crack] *= 0.45
         # manhole covers on a 12 m lattice
         cx, cy = np.floor(x / 12.0), np.floor(y / 12.0)
