@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from geoloc_studio.errors import GeolocError
+from geoloc_studio.errors import CancelledError, GeolocError
 from geoloc_studio.fsutil import atomic_write_bytes
 from geoloc_studio.mapping.frames import Camera
 from geoloc_studio.mapping.stages import Progress, check_cancel, is_done, mark_done, report
@@ -65,6 +65,8 @@ def _run_cancellable(fn, cancel: threading.Event | None, what: str, **kwargs):
     th = _watch(cancel, token, done)
     try:
         result = fn(cancellation_token=token, **kwargs)
+    except InterruptedError as exc:  # pycolmap's answer to a cancelled token
+        raise CancelledError(f"{what}: cancelled") from exc
     finally:
         done.set()
         if th is not None:

@@ -1,0 +1,119 @@
+"""A real map build on a small rendered street: interrupted, resumed, georeferenced, packed,
+and relocalised with a second drive (pycolmap + open3d, ~1 min on 2 cores)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import threading
+
+import numpy as np
+import pytest
+
+from geoloc_studio.errors import CancelledError
+from geoloc_studio.mapping.build import BuildConfig, BuildInputs, build_map
+from geoloc_studio.mapping.georef import GeorefError, run_georef
+from geoloc_studio.mapping.keyframes import KeyframeConfig
+from geoloc_studio.mapping.mappack import MapPack, MapPackError
+from geoloc_studio.mapping.relocalise import reference_positions, relocalise_frames
+from geoloc_studio.mapping.stages import read_marker
+from mapping_fixtures import CAMERA, Street, make_drive
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def street():
+    return Street(length_m=60)
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory, street):
+    """Build seg-t (chainage 40-60 m, 10 m margins): cancel during matching, then resume."""
+    root = tmp_path_factory.mktemp("build")
+    frames, fixes, truth, route_xy, route_chain = make_drive(street, 0, 42, 0.5, good_until_m=8, good_from_m=34)
+    loads = []
+
+    def load_drive():
+        loads.append(1)
+        return frames, fixes, CAMERA
+
+    inputs = BuildInputs("seg-t", 40.0, 60.0, 10.0, "EPSG:27700", route_xy, route_chain,
+                         {"name": "mapping", "path": "drives/mapping.mcap", "sha256": "0" * 64}, load_drive)
+    config = BuildConfig(keyframes=KeyframeConfig(spacing_m=1.0))
+    cancel = threading.Event()
+
+    def progress(frac, msg):
+        if "matching" in msg:
+            cancel.set()
+
+    with pytest.raises(CancelledError, match="cancelled"):
+        build_map(inputs, root / "ws", root / "pack", config, progress=progress, cancel=cancel)
+    interrupted = {s: read_marker(root / "ws", s) is not None for s in ("keyframes", "sfm_extract", "sfm_match", "sfm")}
+    log = []
+    result = build_map(inputs, root / "ws", root / "pack", config, log=log.append)
+    return {"root": root, "inputs": inputs, "result": result, "truth": truth, "interrupted": interrupted,
+            "loads": len(loads), "log": log}
+
+
+def test_interrupted_build_resumes_at_the_unfinished_stage(built):
+    assert built["interrupted"] == {"keyframes": True, "sfm_extract": True, "sfm_match": False, "sfm": False}
+    assert built["result"].skipped == ["keyframes"]
+    assert built["loads"] == 1  # the drive was not decoded again
+    assert any(line.startswith("keyframes: already done") for line in built["log"])
+    # A further rerun does nothing at all.
+    again = build_map(built["inputs"], built["root"] / "ws", built["root"] / "pack",
+                      BuildConfig(keyframes=KeyframeConfig(spacing_m=1.0)))
+    assert again.skipped == ["keyframes", "sfm", "georef", "cleanup", "mappack"]
+
+
+def test_build_registers_and_georeferences(built):
+    res = built["result"]
+    sfm = res.info["sfm"]
+    assert sfm["registered"] == sfm["keyframes"] >= 25
+    geo = res.info["georef"]
+    assert geo["rmse_m"] < 0.1 and geo["roll_prior_applied"]
+    pack = MapPack.open(built["root"] / "pack")
+    kf = pack.keyframes()
+    ref = reference_positions(kf["stamps_s"], built["truth"])
+    err = np.linalg.norm(kf["centres_m"] - ref, axis=1)
+    assert np.sqrt(np.mean(err**2)) < 0.15  # including the keyframes inside the "canyon"
+    m = pack.manifest
+    assert m["segment"]["id"] == "seg-t" and m["crs"] == "EPSG:27700"
+    assert m["counts"]["points"] > 1000
+    assert m["bytes_per_100m"] < 500_000
+    assert m["build_settings"]["keyframes"]["spacing_m"] == 1.0
+
+
+def test_held_out_frames_relocalise_within_bounds(built, street):
+    qa_frames, qa_fixes, qa_truth, _, _ = make_drive(street, 1.3, 40, 2.5, lateral_m=-0.6, seed=5)
+    pack = MapPack.open(built["root"] / "pack")
+    results, summary = relocalise_frames(pack, qa_frames, qa_fixes, qa_truth)
+    assert summary.frames == len(qa_frames) and summary.with_reference == len(qa_frames)
+    assert summary.success_rate >= 0.9
+    assert summary.median_error_m < 0.1
+    assert summary.p95_error_m < 0.3
+    assert all(r.inliers >= 25 for r in results if r.success)
+
+
+def test_too_few_good_fixes_fail_georeferencing_clearly(built, tmp_path):
+    ws = tmp_path / "ws"
+    shutil.copytree(built["root"] / "ws", ws)
+    doc = json.loads((ws / "keyframes.json").read_text())
+    for i, k in enumerate(doc["keyframes"]):
+        if k["fix"] is not None and i >= 3:
+            k["fix"]["status"] = -1
+    (ws / "keyframes.json").write_text(json.dumps(doc))
+    with pytest.raises(GeorefError, match=r"segment seg-t: only 3 good GNSS fixes among \d+ keyframes; need >= 6"):
+        run_georef(ws, "k", what="segment seg-t")
+
+
+def test_corrupted_real_pack_is_rejected(built, tmp_path):
+    pack_dir = tmp_path / "pack"
+    shutil.copytree(built["root"] / "pack", pack_dir)
+    desc = pack_dir / MapPack.open(pack_dir).tiles[0]["descriptors"]
+    data = bytearray(desc.read_bytes())
+    data[len(data) // 2] ^= 0x01
+    desc.write_bytes(bytes(data))
+    with pytest.raises(MapPackError, match="checksum mismatch"):
+        MapPack.open(pack_dir)
