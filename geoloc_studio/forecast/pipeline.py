@@ -22,7 +22,7 @@ from geoloc_studio.forecast.visibility import dop, horizon_at_deg
 
 CACHE_FILE = "forecast.npz"
 #: Bumped whenever the computation changes in a way that makes old caches wrong.
-ALGORITHM_VERSION = "forecast-1"
+ALGORITHM_VERSION = "forecast-2"
 
 Progress = Callable[[float, str], None] | None
 
@@ -163,7 +163,8 @@ def run_forecast(project, progress: Progress = None, cancel: threading.Event | N
     say(0.45, "satellites")
     element_paths = [project.resolve(p) for p in project.model.inputs.elements]
     sats, _ = load_elements(element_paths, strict=True)
-    warnings.extend(stale_warnings(sats, settings.start_utc, settings.end_utc))
+    root = f"{project.root}/"
+    warnings.extend(w.replace(root, "") for w in stale_warnings(sats, settings.start_utc, settings.end_utc))
     times = _epochs(settings)
     sat_ecef = satellite_ecef_m(sats, times)
     sat_const = np.array([s.constellation for s in sats])

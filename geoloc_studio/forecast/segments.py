@@ -53,7 +53,7 @@ def denied_intervals(chainage_m: np.ndarray, denied: np.ndarray, route_length_m:
     denied = np.asarray(denied, dtype=bool)
     if not denied.any():
         return []
-    half = np.diff(chainage_m).mean() / 2.0 if chainage_m.size > 1 else route_length_m / 2.0
+    half = float(np.median(np.diff(chainage_m))) / 2.0 if chainage_m.size > 1 else route_length_m / 2.0
     edges = np.diff(np.r_[0, denied.astype(np.int8), 0])
     first, last = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
     runs = [[max(0.0, chainage_m[i] - half), min(route_length_m, chainage_m[j] + half)] for i, j in zip(first, last)]
@@ -71,7 +71,7 @@ def denied_intervals(chainage_m: np.ndarray, denied: np.ndarray, route_length_m:
             out[-1][1] = max(out[-1][1], e)
         else:
             out.append([s, e])
-    return [(float(s), float(e)) for s, e in out]
+    return [(round(float(s), 2), round(float(e), 2)) for s, e in out]
 
 
 def _number(seg_id: str) -> int:

@@ -1,0 +1,127 @@
+"""`geoloc-studio forecast PROJECT`: the GNSS forecast, its denied segments and the map storage they need."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("forecast", help="forecast GNSS along the route, update the auto segments, print a summary")
+    p.add_argument("project", help="project folder or project.toml")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--samples-csv", metavar="FILE", help="write one row per sample and epoch")
+    p.add_argument("--no-cache", action="store_true", help="recompute even if the cached result is current")
+    p.set_defaults(func=run)
+
+
+def segment_rows(result, segments) -> list[dict]:
+    """Segments with the forecast numbers of the samples inside them."""
+    import numpy as np
+
+    rows = []
+    for s in segments:
+        inside = (result.chainage_m >= s.start_m) & (result.chainage_m <= s.end_m)
+        if not inside.any():
+            inside = np.arange(result.n_samples) == result.sample_at((s.start_m + s.end_m) / 2)
+        rows.append({"id": s.id, "start_m": round(s.start_m, 2), "end_m": round(s.end_m, 2), "mode": s.mode,
+                     "source": s.source, "availability": round(float(result.availability[inside].min()), 4),
+                     "min_usable": int(result.min_usable[inside].min())})
+    return rows
+
+
+def write_samples_csv(result, path) -> None:
+    """One row per sample and epoch: chainage_m,x,y,time_utc,usable,usable_<constellation>...,blocked,pdop,hdop."""
+    import io
+
+    import numpy as np
+
+    from geoloc_studio.fsutil import atomic_write_text
+
+    names = ["gps", "galileo", "glonass", "beidou"]
+    n, e = result.usable.shape
+    zeros = np.zeros((n, e), np.int16)
+    cols = [np.repeat(result.chainage_m, e), np.repeat(result.x_m, e), np.repeat(result.y_m, e)]
+    ints = [result.usable.ravel()] + [result.usable_by_constellation.get(c, zeros).ravel() for c in names]
+    ints.append(result.blocked.ravel())
+    stamps = np.tile(np.array([str(t) + "Z" for t in result.times_utc], dtype=object), n)
+    table = np.empty((n * e, 12), dtype=object)
+    table[:, 0] = np.char.mod("%.2f", cols[0])
+    table[:, 1] = np.char.mod("%.2f", cols[1])
+    table[:, 2] = np.char.mod("%.2f", cols[2])
+    table[:, 3] = stamps
+    for k, col in enumerate(ints):
+        table[:, 4 + k] = col.astype(str)
+    table[:, 10] = np.char.mod("%.3f", result.pdop.ravel().astype(np.float64))
+    table[:, 11] = np.char.mod("%.3f", result.hdop.ravel().astype(np.float64))
+    out = io.StringIO()
+    out.write("chainage_m,x,y,time_utc,usable,usable_gps,usable_galileo,usable_glonass,usable_beidou,blocked,pdop,hdop\n")
+    out.write("\n".join(",".join(row) for row in table))
+    out.write("\n")
+    atomic_write_text(path, out.getvalue())
+
+
+def run(args) -> int:
+    import json
+    import sys
+
+    from geoloc_studio.forecast import run_forecast
+    from geoloc_studio.forecast.segments import (
+        COMPACT_PACK_BYTES_PER_M,
+        PAPER_BYTES_PER_M,
+        predicted_storage_bytes,
+        update_auto_segments,
+    )
+    from geoloc_studio.project import Project
+
+    project = Project.load(args.project)
+    show = sys.stderr.isatty() and not args.json
+    last = [-1]
+
+    def progress(fraction: float, message: str) -> None:
+        step = int(fraction * 10)
+        if show and step != last[0]:
+            last[0] = step
+            print(f"  {fraction * 100:3.0f}%  {message}", file=sys.stderr)
+
+    result = run_forecast(project, progress=progress, use_cache=not args.no_cache)
+    segments, disagreements = update_auto_segments(project.model.segments, result.segments)
+    if [s.model_dump() for s in segments] != [s.model_dump() for s in project.model.segments]:
+        project.model.segments = segments
+        project.save()
+    denied_m = sum(s.length_m for s in segments if s.mode == "visual")
+    rows = segment_rows(result, segments)
+    if args.samples_csv:
+        write_samples_csv(result, args.samples_csv)
+    storage = predicted_storage_bytes(denied_m)
+    compact = predicted_storage_bytes(denied_m, COMPACT_PACK_BYTES_PER_M)
+    if args.json:
+        print(json.dumps({
+            "route_length_m": round(result.route_length_m, 2), "samples": result.n_samples, "epochs": result.n_epochs,
+            "denied_length_m": round(denied_m, 2), "segments": rows,
+            "predicted_storage_bytes": round(storage), "disagreements": [d.message for d in disagreements],
+            "warnings": result.warnings,
+        }, indent=2))
+        return 0
+    f = project.model.forecast
+    print(f"forecast {project.model.name}: {result.route_length_m:.0f} m route, {result.n_samples} samples every "
+          f"{f.sample_spacing_m:g} m, {result.n_epochs} epochs ({f.start_utc:%Y-%m-%d %H:%M}..{f.end_utc:%Y-%m-%d %H:%M} UTC, "
+          f"{f.step_s} s), {result.sat_name.size} satellites, {'+'.join(f.constellations)}")
+    print(f"fix = >= {f.min_satellites} usable above {f.elevation_cutoff_deg:g} deg and the mask, PDOP <= {f.max_pdop:g}; "
+          f"denied when availability < {f.availability_threshold:g}")
+    print(f"{'id':8} {'start_m':>8} {'end_m':>8} {'length':>7} {'mode':6} {'source':6} {'avail':>6} {'min_use':>7}")
+    for r, s in zip(rows, segments):
+        print(f"{r['id']:8} {r['start_m']:8.1f} {r['end_m']:8.1f} {s.length_m:7.1f} {r['mode']:6} {r['source']:6} "
+              f"{r['availability']:6.3f} {r['min_usable']:7d}")
+    share = denied_m / result.route_length_m if result.route_length_m else 0.0
+    print(f"denied (visual) length {denied_m:.0f} m of {result.route_length_m:.0f} m ({share:.0%}); "
+          f"unknown samples {int(result.unknown.sum())}")
+    print(f"predicted map storage: {storage / 1e6:.0f} MB at paper 1's {PAPER_BYTES_PER_M * 100 / 1e6:.0f} MB/100 m "
+          f"(compact pack target {COMPACT_PACK_BYTES_PER_M * 100 / 1e6:.1f} MB/100 m: {compact / 1e6:.1f} MB); "
+          f"whole route at paper rate {predicted_storage_bytes(result.route_length_m) / 1e6:.0f} MB")
+    for d in disagreements:
+        print(f"disagreement: {d.message}")
+    for w in result.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    if args.samples_csv:
+        print(f"wrote {args.samples_csv}: {result.n_samples * result.n_epochs} rows")
+    return 0

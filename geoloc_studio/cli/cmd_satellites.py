@@ -1,0 +1,72 @@
+"""`geoloc-studio satellites`: azimuth/elevation of satellites from element sets at one place."""
+
+from __future__ import annotations
+
+import argparse
+from datetime import datetime, timezone
+
+from geoloc_studio.cli.main import UsageError
+
+
+def _iso(text: str) -> datetime:
+    try:
+        value = datetime.fromisoformat(text.replace("Z", "+00:00"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not ISO 8601 (e.g. 2022-02-04T06:00:00Z)") from None
+    return (value if value.tzinfo else value.replace(tzinfo=timezone.utc)).astimezone(timezone.utc)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("satellites", help="azimuth/elevation of every satellite above the horizon at one place")
+    p.add_argument("elements", nargs="+", metavar="TLE", help="TLE/3LE or OMM (JSON, CSV, XML) files")
+    p.add_argument("--lat", type=float, required=True, help="WGS84 latitude, degrees")
+    p.add_argument("--lon", type=float, required=True, help="WGS84 longitude, degrees")
+    p.add_argument("--height-m", type=float, default=0.0, help="height above the WGS84 ellipsoid")
+    p.add_argument("--start", type=_iso, required=True, help="ISO 8601; UTC when no offset is given")
+    p.add_argument("--end", type=_iso, required=True)
+    p.add_argument("--step-s", type=int, default=300)
+    p.add_argument("-o", "--output", required=True, metavar="OUT.csv",
+                   help="rows time_utc,norad_id,name,constellation,azimuth_deg,elevation_deg")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import io
+    import sys
+
+    import numpy as np
+
+    from geoloc_studio.fsutil import atomic_write_text
+    from geoloc_studio.satellites import azel_deg, load_elements, satellite_ecef_m, stale_warnings
+
+    if not -90 <= args.lat <= 90 or not -180 <= args.lon <= 360:
+        raise UsageError("--lat must be in [-90, 90] and --lon in [-180, 360]")
+    if args.end < args.start or args.step_s <= 0:
+        raise UsageError("--end must not be before --start, and --step-s must be > 0")
+    start = np.datetime64(args.start.replace(tzinfo=None), "s")
+    end = np.datetime64(args.end.replace(tzinfo=None), "s")
+    times = np.arange(start, end + np.timedelta64(1, "s"), np.timedelta64(args.step_s, "s"))
+    if times.size > 100000:
+        raise UsageError(f"{times.size} epochs: use a larger --step-s")
+    sats, _ = load_elements(args.elements, strict=True)
+    for w in stale_warnings(sats, args.start, args.end):
+        print(f"warning: {w}", file=sys.stderr)
+    az, el = azel_deg([args.lon], [args.lat], [args.height_m], satellite_ecef_m(sats, times))
+    az, el = az[0], el[0]  # (s, e)
+    out = io.StringIO()
+    out.write("time_utc,norad_id,name,constellation,azimuth_deg,elevation_deg\n")
+    stamps = [str(t) + "Z" for t in times]
+    rows = 0
+    for k in range(times.size):
+        for i in np.flatnonzero(el[:, k] > 0):
+            s = sats[i]
+            name = s.name.replace('"', "'")
+            out.write(f'{stamps[k]},{s.norad_id},"{name}",{s.constellation},{az[i, k]:.4f},{el[i, k]:.4f}\n')
+            rows += 1
+    atomic_write_text(args.output, out.getvalue())
+    counts = {c: sum(s.constellation == c for s in sats) for c in dict.fromkeys(s.constellation for s in sats)}
+    visible = (el > 0).sum(axis=0)
+    print(f"{len(sats)} satellites ({', '.join(f'{v} {k}' for k, v in counts.items())}), {times.size} epochs")
+    print(f"above 0 deg: min {visible.min()}, mean {visible.mean():.1f}, max {visible.max()} per epoch")
+    print(f"wrote {args.output}: {rows} rows")
+    return 0
