@@ -193,8 +193,8 @@ class DriveReader:
 
         rep = self.report = ReadReport()
         size = self.path.stat().st_size
-        schemas: dict[int, object] = {}
-        channels: dict[int, object] = {}
+        schemas, channels = self._summary_records()
+        orphans = 0
         with open(self.path, "rb") as f:
             records = StreamReader(f, emit_chunks=True, record_size_limit=size).records
             while True:
@@ -230,13 +230,38 @@ class DriveReader:
                     elif isinstance(r, Message):
                         ch = channels.get(r.channel_id)
                         if ch is None:
+                            orphans += 1
                             continue
+                        if ch.id not in rep.channels:
+                            sch = schemas.get(ch.schema_id)
+                            rep.channels[ch.id] = ChannelStats(
+                                ch.id, ch.topic, _norm_schema(sch.name) if sch else "", sch.encoding if sch else "",
+                                ch.message_encoding, role_of(sch.name) if sch else None)
                         yield schemas.get(ch.schema_id), ch, r
                 if isinstance(rec, Footer):
                     rep.complete = True
                     rep.has_summary = rec.summary_start != 0
+        if orphans:
+            rep.warnings.append(f"{self.path}: {orphans} messages on channels whose definition was lost; skipped")
         if rep.has_summary is False:
             rep.warnings.append(f"{self.path}: no summary/index section; scanned linearly")
+
+    def _summary_records(self) -> tuple[dict, dict]:
+        """Schemas and channels from the summary section, when the file has a readable one.
+
+        They let messages after a damaged chunk be decoded even when that chunk held their
+        channel's definition.
+        """
+        from mcap.reader import make_reader
+
+        try:
+            with open(self.path, "rb") as f:
+                summ = make_reader(f).get_summary()
+        except Exception:  # no footer, no summary or a damaged one: the linear pass must do
+            return {}, {}
+        if summ is None:
+            return {}, {}
+        return dict(summ.schemas), dict(summ.channels)
 
     # -- topic choice ---------------------------------------------------------------------
     def _choose(self, role: str, stats: ChannelStats) -> bool:

@@ -64,11 +64,12 @@ class DriveWriter:
 
     ``encoding`` is ``"ros2"`` (sensor_msgs, CDR), ``"protobuf"`` (Foxglove schemas) or
     ``"json"`` (Foxglove schemas as JSON). ``stamp_ns`` is the header stamp; ``log_ns`` the
-    logger's receive time (defaults to the stamp). Use as a context manager.
+    logger's receive time (defaults to the stamp). ``summary=False`` (JSON only) writes no
+    summary section or index, as some loggers do. Use as a context manager.
     """
 
     def __init__(self, path: str | Path, encoding: str = "ros2", chunk_size: int = 1024 * 1024,
-                 compression: str = "zstd", topics: dict[str, str] | None = None):
+                 compression: str = "zstd", topics: dict[str, str] | None = None, summary: bool = True):
         from mcap.writer import CompressionType
 
         self.path = Path(path)
@@ -91,7 +92,11 @@ class DriveWriter:
         elif encoding == "json":
             from mcap.writer import Writer
 
-            self._w = Writer(self._f, chunk_size=chunk_size, compression=comp)
+            from mcap.writer import IndexType
+
+            lean = {} if summary else {"index_types": IndexType.NONE, "repeat_channels": False, "repeat_schemas": False,
+                                       "use_statistics": False, "use_summary_offsets": False}
+            self._w = Writer(self._f, chunk_size=chunk_size, compression=comp, **lean)
             self._w.start(profile="", library="geoloc_studio")
         else:
             raise ValueError(f"unknown encoding {encoding!r}")
