@@ -69,8 +69,9 @@ class EpochChosen(Message):
 
 
 class SegmentChosen(Message):
-    """A segment row was highlighted in the table."""
+    """The user picked a segment in the table; ``goto`` also moves the cursor to its start."""
 
-    def __init__(self, segment_id: str):
+    def __init__(self, segment_id: str, goto: bool = False):
         super().__init__()
         self.segment_id = segment_id
+        self.goto = goto

@@ -421,10 +421,14 @@ class GeolocApp(App):
         self._refresh_sky()
 
     def on_segment_chosen(self, message: SegmentChosen) -> None:
+        if not self.main.is_attached:
+            return  # a late highlight while the app shuts down
         if message.segment_id != self.selected_id:
             self.selected_id = message.segment_id
             self._refresh_table()
             self._refresh_status()
+        if message.goto:
+            self.action_goto_selected()
 
     def on_settings_edited(self, message: SettingsEdited) -> None:
         if self.history is None or message.settings == self.settings:
@@ -434,8 +438,18 @@ class GeolocApp(App):
         self.refresh_views()
 
     # ------------------------------------------------------------------ actions: views
+    # The widget that takes the keys on each tab (so arrows move the cursor, not the tabs).
+    TAB_FOCUS = {"route": "#map", "sky": "#donut", "segments": "#table", "log": "#log-panel"}
+
     def action_show_tab(self, tab: str) -> None:
         self.main.query_one("#tabs", TabbedContent).active = tab
+
+    def on_tabbed_content_tab_activated(self, event: TabbedContent.TabActivated) -> None:
+        target = self.TAB_FOCUS.get(event.pane.id or "")
+        if target:
+            self.main.query_one(target).focus()
+        else:
+            self.set_focus(None)
 
     def action_help(self) -> None:
         from geoloc_studio.app.screens.help import HelpScreen

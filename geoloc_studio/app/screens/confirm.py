@@ -28,9 +28,9 @@ class QuitScreen(ModalScreen[str]):
             yield Label("There are unsaved changes", id="quit-title")
             yield Label(self._summary, id="quit-summary")
             with Horizontal(id="quit-buttons"):
-                yield Button("Save and quit [s]", id="save", variant="primary")
-                yield Button("Quit without saving [d]", id="discard", variant="error")
-                yield Button("Stay [esc]", id="cancel")
+                yield Button("Save and quit (s)", id="save", variant="primary")
+                yield Button("Quit without saving (d)", id="discard", variant="error")
+                yield Button("Stay (esc)", id="cancel")
 
     def on_button_pressed(self, event: Button.Pressed) -> None:
         self.dismiss(event.button.id or "cancel")

@@ -5,7 +5,7 @@ from __future__ import annotations
 from textual.app import ComposeResult
 from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.screen import Screen
-from textual.widgets import Footer, Header, Static, TabbedContent, TabPane
+from textual.widgets import Footer, Header, Static, TabbedContent, TabPane, Tabs
 
 from geoloc_studio.app.widgets.chainage_strip import ChainageStrip
 from geoloc_studio.app.widgets.forecast_panel import ForecastPanel
@@ -35,6 +35,10 @@ SKY_LEGEND = (
 
 class MainScreen(Screen):
     CSS_PATH = "main.tcss"
+
+    def on_mount(self) -> None:
+        # Left/right belong to the route cursor; tabs switch with 1-6 or a click.
+        self.query_one(TabbedContent).query_one(Tabs).can_focus = False
 
     def compose(self) -> ComposeResult:
         yield Header()

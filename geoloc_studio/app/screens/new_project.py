@@ -31,7 +31,7 @@ class NewProjectScreen(ModalScreen[dict | None]):
             yield Label("", id="new-error")
             with Horizontal(id="new-buttons"):
                 yield Button("Create and open", id="create", variant="primary")
-                yield Button("Cancel [esc]", id="cancel")
+                yield Button("Cancel (esc)", id="cancel")
 
     def _values(self) -> dict | None:
         vals = {name: self.query_one(f"#new-{name}", Input).value.strip() for name, _, _ in FIELDS}

@@ -9,7 +9,12 @@ from geoloc_studio.app.canvas import CellCanvas
 
 
 class CanvasWidget(Widget):
-    """Subclasses implement :meth:`draw`; call :meth:`redraw` when their data changes."""
+    """Subclasses implement :meth:`draw`; call :meth:`redraw` when their data changes.
+
+    Focusable so that a tab's picture holds the focus and the app's keys reach the app.
+    """
+
+    can_focus = True
 
     def __init__(self, *, id: str | None = None, classes: str | None = None):
         super().__init__(id=id, classes=classes)

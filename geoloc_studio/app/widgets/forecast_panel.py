@@ -16,8 +16,8 @@ class ForecastPanel(Vertical):
 
     def compose(self) -> ComposeResult:
         with Horizontal(classes="buttons"):
-            yield Button("Run forecast  [f]", id="run-forecast", variant="primary")
-            yield Button("Cancel  [escape]", id="cancel-forecast", variant="error", disabled=True)
+            yield Button("Run forecast (f)", id="run-forecast", variant="primary")
+            yield Button("Cancel (esc)", id="cancel-forecast", variant="error", disabled=True)
         yield ProgressBar(total=1.0, show_eta=False, id="forecast-progress")
         yield Label("", id="forecast-status")
         yield Static("", id="forecast-summary")

@@ -23,7 +23,7 @@ class InputsPanel(Static):
         head = Table.grid(padding=(0, 1))
         head.add_column(style="dim")
         head.add_column()
-        head.add_row("project", Text(f"{m.name}  ({project.root})", style="bold"))
+        head.add_row("project", Text(f"{m.name}  (folder {project.root.name}/)", style="bold"))
         if m.description:
             head.add_row("", Text(m.description, style="italic"))
         head.add_row("CRS", m.crs)
@@ -47,9 +47,11 @@ class InputsPanel(Static):
             grid.add_column(width=1)
             grid.add_column(style="cyan", width=9)
             grid.add_column(ratio=1)
+            # Paths inside the project read better relative to it.
+            root = f"{project.root}/"
             for f in findings:
                 mark, style = _MARK.get(f.level, ("?", ""))
-                body = Text(f.message)
+                body = Text(f.message.replace(root, ""))
                 if f.fix and f.level != "ok":
                     body.append(f"\n→ {f.fix}", style="dim")
                 grid.add_row(Text(mark, style=style), f.topic, body)
