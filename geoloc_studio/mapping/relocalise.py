@@ -9,6 +9,7 @@ import math
 import threading
 import time
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -198,3 +199,51 @@ def summarise(results: list[FrameResult], ref: np.ndarray) -> RelocSummary:
         mean_ms=float(np.mean([r.ms for r in results])) if n else math.nan,
         with_reference=int(np.all(np.isfinite(ref), axis=1).sum()),
     )
+
+
+def drive_frames_in_window(frames: Sequence[Frame], fixes: Sequence[GnssFix], route_xy_m: np.ndarray,
+                           route_chainage_m: np.ndarray, window_m: tuple[float, float],
+                           good_sigma_h_m: float = 0.3, max_fix_gap_s: float = 1.0) -> list[Frame]:
+    """The frames whose chainage (from good fixes, interpolated in time) lies in ``window_m``."""
+    from geoloc_studio.mapping.keyframes import frame_chainage, is_good_fix, project_to_route
+
+    good = [f for f in fixes if is_good_fix(f, good_sigma_h_m)]
+    if not good or not frames:
+        return []
+    chain_fix, _ = project_to_route(np.array([[f.x_m, f.y_m] for f in good]), route_xy_m, route_chainage_m)
+    stamps = np.array([f.stamp_s for f in frames])
+    chain, _ = frame_chainage(stamps, np.array([f.stamp_s for f in good]), chain_fix, max_fix_gap_s)
+    order = np.argsort(stamps, kind="stable")
+    return [frames[i] for i in order if window_m[0] <= chain[i] <= window_m[1]]
+
+
+def relocalise_project(project, segment_id: str, drive: str, reference_csv: str | None = None, every: int = 1,
+                       geoid_height_m: float = 0.0, config: RelocConfig = RelocConfig(),
+                       progress: Progress | None = None, cancel: threading.Event | None = None) -> dict:
+    """Relocalise the frames of a project drive inside a segment (plus margin) against the
+    segment's map pack. The reference is ``reference_csv`` or, when present, the drive's
+    ``<stem>.gt.csv`` beside it. Returns {"frames": [...], "summary": {...}, ...}."""
+    from geoloc_studio.errors import InputError
+    from geoloc_studio.mapping.jobs import build_inputs, pack_path_for
+    from geoloc_studio.mapping.source import read_drive, read_reference
+
+    inputs = build_inputs(project, segment_id, drive, geoid_height_m)
+    pack_dir = pack_path_for(project, segment_id)
+    pack = MapPack.open(pack_dir)
+    frames, fixes, camera = inputs.load_drive()
+    if camera != pack.camera:
+        raise InputError(f"{project.resolve(project.model.drive(drive).path)}: camera {camera} differs from the map "
+                         f"pack's {pack.camera}")
+    window = inputs.window_m
+    chosen = drive_frames_in_window(frames, fixes, inputs.route_xy_m, inputs.route_chainage_m, window)[::max(every, 1)]
+    if not chosen:
+        raise InputError(f"drive '{drive}' has no frames in chainage {window[0]:.0f}-{window[1]:.0f} m of {segment_id}")
+    drive_path = project.resolve(project.model.drive(drive).path)
+    ref_path = Path(reference_csv) if reference_csv else drive_path.with_suffix(".gt.csv")
+    reference = read_reference(ref_path) if (reference_csv or ref_path.exists()) else None
+    results, summary = relocalise_frames(pack, chosen, fixes, reference, config, progress, cancel)
+    return {
+        "segment": segment_id, "drive": drive, "map_pack": project.relative(pack_dir),
+        "reference": project.relative(ref_path) if reference is not None else None,
+        "window_m": list(window), "summary": summary.to_dict(), "frames": [asdict(r) for r in results],
+    }

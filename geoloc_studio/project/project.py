@@ -226,10 +226,10 @@ def _dump(model: ProjectModel) -> dict:
         data["inputs"].pop("drives", None)
     for drive in data.get("inputs", {}).get("drives", []):
         if not drive.get("topics"):
-            drive.pop("topics")
+            drive.pop("topics", None)
     for row in data.get("map_builds", []):
         if not row.get("stats"):
-            row.pop("stats")
+            row.pop("stats", None)
     return data
 
 

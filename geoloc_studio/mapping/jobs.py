@@ -1,0 +1,187 @@
+"""Map build jobs: a queue worked by one thread (the builds share few cores), each job with
+stages, progress, a log file under the project cache, cancel, and its result recorded in the
+project's ``map_builds``."""
+
+from __future__ import annotations
+
+import datetime as dt
+import itertools
+import queue
+import threading
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from geoloc_studio.errors import CancelledError, GeolocError, InputError
+from geoloc_studio.mapping.build import BuildConfig, BuildInputs, BuildResult, build_map
+
+_PROJECT_LOCK = threading.Lock()
+
+
+def workspace_for(project, segment_id: str, drive: str) -> Path:
+    return project.cache_dir / "mapping" / f"{segment_id}--{drive}"
+
+
+def pack_path_for(project, segment_id: str) -> Path:
+    return project.root / "maps" / segment_id
+
+
+def record_build(project_root: Path, segment_id: str, drive: str, status: str, map_pack: str | None = None,
+                 stats: dict | None = None) -> None:
+    """Set the ``map_builds`` row of (segment, drive) in the project file (reloaded first, so
+    edits made meanwhile are kept)."""
+    from geoloc_studio.project import MapBuild, Project
+
+    with _PROJECT_LOCK:
+        project = Project.load(project_root)
+        rows = [b for b in project.model.map_builds if not (b.segment_id == segment_id and b.drive == drive)]
+        rows.append(MapBuild(segment_id=segment_id, drive=drive, status=status, map_pack=map_pack,
+                             stats={k: v for k, v in (stats or {}).items() if isinstance(v, (int, float, str))}))
+        project.model.map_builds = rows
+        project.save()
+
+
+def build_inputs(project, segment_id: str, drive: str, geoid_height_m: float = 0.0, margin_m: float | None = None) -> BuildInputs:
+    """BuildInputs of one project segment from one project drive (the drive read lazily)."""
+    import numpy as np
+
+    from geoloc_studio.mapping.source import drive_source, read_drive
+    from geoloc_studio.route import load_project_route
+
+    try:
+        seg = project.model.segment(segment_id)
+        drv = project.model.drive(drive)
+    except KeyError as exc:
+        raise InputError(f"{project.file}: {exc.args[0]}", project.file) from None
+    route = load_project_route(project)
+    source = drive_source(project, drive)
+    path = project.resolve(drv.path)
+    crs = project.model.crs
+    return BuildInputs(
+        segment_id=seg.id, start_m=seg.start_m, end_m=seg.end_m,
+        margin_m=project.model.forecast.margin_m if margin_m is None else margin_m,
+        crs=crs, route_xy_m=np.column_stack([route.x_m, route.y_m]), route_chainage_m=np.asarray(route.chainage_m),
+        source_drive=source, load_drive=lambda: read_drive(path, crs, drv.topics or None, geoid_height_m),
+    )
+
+
+@dataclass
+class MapJob:
+    """One segment built from one drive of a project."""
+
+    project_root: Path
+    segment_id: str
+    drive: str
+    config: BuildConfig = BuildConfig()
+    geoid_height_m: float = 0.0
+    id: int = 0
+    status: str = "queued"  # queued | running | done | failed | cancelled
+    fraction: float = 0.0
+    message: str = ""
+    error: str | None = None
+    result: BuildResult | None = None
+    log_path: Path | None = None
+    cancel_event: threading.Event = field(default_factory=threading.Event)
+    finished: threading.Event = field(default_factory=threading.Event)
+
+    def cancel(self) -> None:
+        self.cancel_event.set()
+
+
+def run_job(job: MapJob, on_update: Callable[[MapJob], None] | None = None) -> MapJob:
+    """Run one job to completion in this thread (what the queue worker does)."""
+    from geoloc_studio.project import Project
+
+    update = on_update or (lambda _j: None)
+    project = Project.load(job.project_root)
+    ws = workspace_for(project, job.segment_id, job.drive)
+    ws.mkdir(parents=True, exist_ok=True)
+    job.log_path = ws / "build.log"
+    pack = pack_path_for(project, job.segment_id)
+    with open(job.log_path, "a", encoding="utf-8") as log:
+        def say(msg: str) -> None:
+            log.write(f"{dt.datetime.now(dt.timezone.utc).isoformat(timespec='seconds')} {msg}\n")
+            log.flush()
+
+        def progress(frac: float, msg: str) -> None:
+            job.fraction, job.message = frac, msg
+            update(job)
+
+        job.status = "running"
+        update(job)
+        say(f"build {job.segment_id} from drive {job.drive}: started")
+        record_build(project.root, job.segment_id, job.drive, "running")
+        try:
+            inputs = build_inputs(project, job.segment_id, job.drive, job.geoid_height_m)
+            job.result = build_map(inputs, ws, pack, job.config, progress, job.cancel_event, say)
+        except CancelledError as exc:
+            job.status, job.error = "cancelled", str(exc)
+        except GeolocError as exc:
+            job.status, job.error = "failed", str(exc)
+        except Exception as exc:  # recorded for the user; the traceback goes to the log
+            job.status, job.error = "failed", f"{type(exc).__name__}: {exc}"
+            say(traceback.format_exc())
+        else:
+            job.status = "done"
+        if job.status == "done":
+            m = job.result.manifest
+            stats = {"points": m["counts"]["points"], "keyframes": m["counts"]["keyframes"], "bytes": m["bytes"]["total"],
+                     "bytes_per_100m": round(m["bytes_per_100m"] or 0.0, 1),
+                     "georef_rmse_m": round(m["georef"].get("rmse_m", float("nan")), 4)}
+            record_build(project.root, job.segment_id, job.drive, "done", project.relative(pack), stats)
+            say(f"done: {stats}")
+        else:
+            record_build(project.root, job.segment_id, job.drive, job.status, None, {"error": job.error[:300]})
+            say(f"{job.status}: {job.error}")
+    job.fraction = 1.0 if job.status == "done" else job.fraction
+    job.finished.set()
+    update(job)
+    return job
+
+
+class JobQueue:
+    """Jobs run one after another on a worker thread; submit, cancel, wait."""
+
+    def __init__(self, on_update: Callable[[MapJob], None] | None = None):
+        self.jobs: list[MapJob] = []
+        self._queue: queue.Queue[MapJob | None] = queue.Queue()
+        self._ids = itertools.count(1)
+        self._on_update = on_update
+        self._worker = threading.Thread(target=self._work, name="map-build-jobs", daemon=True)
+        self._worker.start()
+
+    def submit(self, job: MapJob) -> MapJob:
+        if job.id == 0:
+            job.id = next(self._ids)
+        self.jobs.append(job)
+        from geoloc_studio.project import Project
+
+        record_build(Project.load(job.project_root).root, job.segment_id, job.drive, "queued")
+        self._queue.put(job)
+        return job
+
+    def cancel(self, job_id: int) -> None:
+        for job in self.jobs:
+            if job.id == job_id:
+                job.cancel()
+
+    def wait(self, timeout_s: float | None = None) -> bool:
+        """Block until every submitted job has finished; False on timeout."""
+        for job in list(self.jobs):
+            if not job.finished.wait(timeout_s):
+                return False
+        return True
+
+    def close(self) -> None:
+        self._queue.put(None)
+        self._worker.join()
+
+    def _work(self) -> None:
+        while (job := self._queue.get()) is not None:
+            if job.cancel_event.is_set():
+                job.status, job.error = "cancelled", "cancelled before it started"
+                record_build(job.project_root, job.segment_id, job.drive, "cancelled", None, {"error": job.error})
+                job.finished.set()
+                continue
+            run_job(job, self._on_update)

@@ -1,0 +1,78 @@
+"""Adapters from a recorded drive (MCAP, via ``geoloc_studio.drives``) and a project to the
+plain inputs of the mapping stages."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from geoloc_studio.errors import InputError
+from geoloc_studio.mapping.frames import Camera, Frame, GnssFix, sigma_from_covariance
+from geoloc_studio.mapping.stages import sha256_file
+
+
+def read_drive(path: str | Path, crs: str, topics: dict[str, str] | None = None,
+               geoid_height_m: float = 0.0) -> tuple[list[Frame], list[GnssFix], Camera]:
+    """Frames (JPEG bytes kept encoded), GNSS fixes in ``crs`` and the camera of a drive.
+
+    NavSatFix altitude is above the WGS84 ellipsoid; ``geoid_height_m`` (geoid above the
+    ellipsoid, e.g. ~45.9 m in London) is subtracted so heights match the project's DSM.
+    """
+    from pyproj import Transformer
+
+    from geoloc_studio.drives.reader import CameraInfoMsg, GnssFix as RawFix, ImageMsg, open_drive
+
+    path = Path(path)
+    reader = open_drive(path, topics)
+    to_crs = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
+    frames: list[Frame] = []
+    raw_fixes: list[RawFix] = []
+    info: CameraInfoMsg | None = None
+    for msg in reader.messages(("image", "camera_info", "gnss")):
+        if isinstance(msg, ImageMsg):
+            frames.append(Frame(msg.stamp_ns * 1e-9, msg.data if msg.compressed else msg.decode()))
+        elif isinstance(msg, CameraInfoMsg):
+            info = info or msg
+        elif isinstance(msg, RawFix):
+            raw_fixes.append(msg)
+    if info is None:
+        raise InputError(f"{path}: no CameraInfo/CameraCalibration message; the mapping needs the intrinsics", path)
+    if np.any(np.abs(np.asarray(info.D, float)) > 1e-9) and info.distortion_model not in ("", "none"):
+        raise InputError(f"{path}: camera has lens distortion ({info.distortion_model}); "
+                         "map building expects rectified images", path)
+    k = np.asarray(info.K, float).reshape(3, 3)
+    camera = Camera(int(info.width), int(info.height), float(k[0, 0]), float(k[1, 1]), float(k[0, 2]), float(k[1, 2]))
+    fixes = []
+    if raw_fixes:
+        lon = np.array([f.lon_deg for f in raw_fixes])
+        lat = np.array([f.lat_deg for f in raw_fixes])
+        x, y = to_crs.transform(lon, lat)
+        for f, xi, yi in zip(raw_fixes, x, y):
+            sh, sv = sigma_from_covariance(f.covariance_m2) if f.covariance_type else (math.nan, math.nan)
+            status = f.status if np.isfinite(xi) and np.isfinite(yi) else -1
+            fixes.append(GnssFix(f.stamp_ns * 1e-9, float(xi), float(yi), float(f.alt_m - geoid_height_m), int(status), sh, sv))
+    return frames, fixes, camera
+
+
+def read_reference(path: str | Path) -> np.ndarray:
+    """Reference camera centres from a ``t_s,x_m,y_m,z_m,...`` CSV (e.g. a drive's ``.gt.csv``):
+    rows (stamp_s, x_m, y_m, z_m)."""
+    path = Path(path)
+    try:
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(f))
+        return np.array([[float(r["t_s"]), float(r["x_m"]), float(r["y_m"]), float(r["z_m"])] for r in rows]).reshape(-1, 4)
+    except (OSError, KeyError, ValueError) as exc:
+        raise InputError(f"{path}: not a reference CSV with t_s,x_m,y_m,z_m columns ({exc})", path) from exc
+
+
+def drive_source(project, drive_name: str) -> dict:
+    """name, project-relative path and sha256 of a project drive."""
+    drive = project.model.drive(drive_name)
+    path = project.resolve(drive.path)
+    if not path.is_file():
+        raise InputError(f"{path}: drive '{drive_name}' not found", path)
+    return {"name": drive.name, "path": drive.path, "sha256": sha256_file(path)}
