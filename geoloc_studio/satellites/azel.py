@@ -101,11 +101,16 @@ def topocentric_enu_m(lon_deg, lat_deg, height_m, sat_ecef_m: np.ndarray, dtype=
     lat = np.atleast_1d(lat_deg)
     obs = geodetic_to_ecef_m(lon, lat, np.broadcast_to(height_m, lon.shape))  # (n, 3)
     rot = enu_rotation(lon, lat)  # (n, 3, 3)
-    # ENU of the satellite = R sat - R obs; R sat for all samples is one BLAS matmul.
+    # ENU of the satellite = R sat - R obs, built component by component so that the result is
+    # contiguous in (3, n, e, s) and the reductions over satellites run on contiguous memory.
     n, (e, s, _) = len(lon), sat_ecef_m.shape
-    rs = (rot.reshape(n * 3, 3).astype(dtype) @ sat_ecef_m.reshape(e * s, 3).T.astype(dtype)).reshape(n, 3, e, s)
-    rs -= np.einsum("nij,nj->ni", rot, obs).astype(dtype)[:, :, None, None]
-    return rs.transpose(1, 0, 2, 3)
+    sat = sat_ecef_m.reshape(e * s, 3).T.astype(dtype)  # (3, e*s)
+    offset = np.einsum("nij,nj->ni", rot, obs).astype(dtype)  # (n, 3)
+    out = np.empty((3, n, e * s), dtype=dtype)
+    for k in range(3):
+        np.matmul(rot[:, k, :].astype(dtype), sat, out=out[k])
+        out[k] -= offset[:, k, None]
+    return out.reshape(3, n, e, s)
 
 
 def azel_from_enu(enu_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
