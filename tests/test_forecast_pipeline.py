@@ -13,7 +13,7 @@ from geoloc_studio.forecast import load_cached, run_forecast, sky_tracks
 from geoloc_studio.project import Project, Segment
 from terrain_fixtures import X0, Y0, write_tif
 
-SETS = sorted(Path("/work/shared/data/tle").glob("*.txt"))
+SETS = sorted((Path(__file__).resolve().parents[1] / "sample_projects" / "urban_canyon" / "tle").glob("*.txt"))
 pytestmark = pytest.mark.skipif(not SETS, reason="shared element sets not present")
 
 TOML = """schema_version = 1

@@ -9,7 +9,7 @@ from geoloc_studio.cli.main import main
 from geoloc_studio.satellites import azel_deg, load_elements, satellite_ecef_m, skyfield_times
 from geoloc_studio.satellites.azel import timescale
 
-SETS = sorted(Path("/work/shared/data/tle").glob("*.txt"))
+SETS = sorted((Path(__file__).resolve().parents[1] / "sample_projects" / "urban_canyon" / "tle").glob("*.txt"))
 pytestmark = pytest.mark.skipif(not SETS, reason="shared element sets not present")
 TIMES = np.arange(np.datetime64("2022-02-04T06:00:00"), np.datetime64("2022-02-04T18:00:01"), np.timedelta64(1800, "s"))
 

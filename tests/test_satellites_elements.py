@@ -8,7 +8,7 @@ from sgp4 import exporter
 from geoloc_studio.errors import InputError
 from geoloc_studio.satellites import constellation_of, load_elements, stale_warnings, tle_checksum
 
-TLE_DIR = Path("/work/shared/data/tle")
+TLE_DIR = Path(__file__).resolve().parents[1] / "sample_projects" / "urban_canyon" / "tle"
 SETS = sorted(TLE_DIR.glob("*.txt"))
 pytestmark = pytest.mark.skipif(not SETS, reason="shared element sets not present")
 
