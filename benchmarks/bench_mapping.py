@@ -1,0 +1,136 @@
+"""Map build + relocalisation benchmark.
+
+    /work/venv/bin/python benchmarks/bench_mapping.py [--project sample_projects/urban_canyon --segment ID]
+                                                      [--geoid-height-m 45.9] [--every N]
+
+Without ``--project`` it renders the small test street of ``tests/mapping_fixtures.py`` (a
+mapping drive and a QA drive in another lane). Prints: build frames/s and stage times, keyframe
+georeferencing RMSE against ground truth, QA relocalisation (success, median/p95 error, ms per
+frame), pack bytes per 100 m, and the size/quality curve over points kept and descriptor bytes,
+against the naive pack (every cleaned point, raw 128-byte SIFT).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+from geoloc_studio.mapping.build import BuildConfig, BuildInputs, build_map  # noqa: E402
+from geoloc_studio.mapping.cleanup import CleanupConfig  # noqa: E402
+from geoloc_studio.mapping.mappack import MapPack, PackConfig  # noqa: E402
+from geoloc_studio.mapping.relocalise import drive_frames_in_window, reference_positions, relocalise_frames  # noqa: E402
+
+
+def street_setup(tmp: Path):
+    from mapping_fixtures import CAMERA, Street, make_drive
+
+    street = Street(length_m=80)
+    frames, fixes, truth, route_xy, route_chain = make_drive(street, 0, 62, 0.5, good_until_m=8, good_from_m=54)
+    qa_frames, qa_fixes, qa_truth, _, _ = make_drive(street, 1.3, 60, 1.0, lateral_m=-0.6, seed=5)
+    inputs = BuildInputs("street", 40.0, 72.0, 10.0, "EPSG:27700", route_xy, route_chain,
+                         {"name": "mapping", "path": "(rendered)", "sha256": "0" * 64}, lambda: (frames, fixes, CAMERA))
+    n_window = len(drive_frames_in_window(frames, fixes, route_xy, route_chain, inputs.window_m))
+    return inputs, truth, qa_frames, qa_fixes, qa_truth, n_window
+
+
+def project_setup(args):
+    from geoloc_studio.mapping.jobs import build_inputs
+    from geoloc_studio.mapping.source import read_drive, read_reference
+    from geoloc_studio.project import Project
+
+    project = Project.load(args.project)
+    inputs = build_inputs(project, args.segment, args.drive, args.geoid_height_m)
+    frames, fixes, camera = inputs.load_drive()
+    inputs.load_drive = lambda: (frames, fixes, camera)
+    mpath = project.resolve(project.model.drive(args.drive).path)
+    truth = read_reference(mpath.with_suffix(".gt.csv"))
+    qpath = project.resolve(project.model.drive(args.qa_drive).path)
+    qa_frames, qa_fixes, _ = read_drive(qpath, project.model.crs, None, args.geoid_height_m)
+    qa_truth = read_reference(qpath.with_suffix(".gt.csv"))
+    qa_frames = drive_frames_in_window(qa_frames, qa_fixes, inputs.route_xy_m, inputs.route_chainage_m, inputs.window_m)
+    n_window = len(drive_frames_in_window(frames, fixes, inputs.route_xy_m, inputs.route_chainage_m, inputs.window_m))
+    return inputs, truth, qa_frames[:: args.every], qa_fixes, qa_truth, n_window
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--project")
+    ap.add_argument("--segment")
+    ap.add_argument("--drive", default="mapping")
+    ap.add_argument("--qa-drive", default="qa")
+    ap.add_argument("--geoid-height-m", type=float, default=0.0)
+    ap.add_argument("--every", type=int, default=1)
+    ap.add_argument("--keep", help="keep the workspace here")
+    args = ap.parse_args()
+    tmp = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="bench_mapping_"))
+    tmp.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    inputs, truth, qa_frames, qa_fixes, qa_truth, n_window = project_setup(args) if args.project else street_setup(tmp)
+    print(f"input: segment {inputs.segment_id} {inputs.start_m:.0f}-{inputs.end_m:.0f} m (+-{inputs.margin_m:.0f} m), "
+          f"{n_window} mapping frames in the window, {len(qa_frames)} QA frames (setup {time.perf_counter() - t0:.1f} s)")
+
+    config = BuildConfig()
+    t0 = time.perf_counter()
+    res = build_map(inputs, tmp / "ws", tmp / "pack", config)
+    build_s = time.perf_counter() - t0
+    print(f"\nbuild: {build_s:.1f} s, {n_window / build_s:.2f} input frames/s, {res.keyframes} keyframes "
+          f"({res.keyframes / build_s:.2f} keyframes/s); skipped {res.skipped or 'none'}")
+    for k, v in res.stage_s.items():
+        print(f"  {k:10s} {v:7.2f} s")
+    pack = MapPack.open(tmp / "pack")
+    kf = pack.keyframes()
+    ref = reference_positions(kf["stamps_s"], truth)
+    err = np.linalg.norm(kf["centres_m"] - ref, axis=1)
+    ok = np.isfinite(err)
+    geo = pack.manifest["georef"]
+    print(f"georeferencing: RMSE vs ground truth {np.sqrt(np.mean(err[ok] ** 2)):.3f} m over {ok.sum()} keyframes "
+          f"(max {err[ok].max():.3f} m; target <= 0.2 m); GNSS residual RMSE {geo['rmse_m']:.3f} m over "
+          f"{geo['inliers']}/{geo['fixes_used']} fixes, roll prior {'on' if geo['roll_prior_applied'] else 'off'} "
+          f"({geo['roll_correction_deg']:.2f} deg)")
+
+    def reloc(p: MapPack, frames):
+        _, s = relocalise_frames(p, frames, qa_fixes, qa_truth)
+        return s
+
+    s = reloc(pack, qa_frames)
+    m = pack.manifest
+    print(f"relocalisation (QA drive): {s.succeeded}/{s.frames} = {s.success_rate:.1%} (target >= 95 %), median "
+          f"{s.median_error_m:.3f} m (target <= 0.15 m), p95 {s.p95_error_m:.3f} m, {s.mean_ms:.0f} ms per frame")
+    print(f"pack: {m['counts']['points']} points, {m['counts']['tiles']} tiles, {m['bytes']['total'] / 1e6:.3f} MB over "
+          f"{m['mapped_length_m']:.0f} m = {m['bytes_per_100m'] / 1e6:.3f} MB/100 m (target <= 0.5)")
+
+    print("\nsize/quality curve (cleanup + pack rebuilt; SfM reused):")
+    print(f"  {'points/100m':>11s} {'dims':>4s} {'points':>7s} {'MB/100m':>8s} {'success':>8s} {'median_m':>9s} "
+          f"{'p95_m':>7s} {'ms':>5s}")
+    sub = qa_frames[::2]
+    rows = []
+    for budget, dims in [(None, 128), (None, 64), (None, 32), (9000, 32), (4500, 32), (2000, 32), (4500, 16), (1000, 32)]:
+        cfg = dataclasses.replace(config, cleanup=CleanupConfig(max_points_per_100m=budget), pack=PackConfig(descriptor_dims=dims))
+        dest = tmp / f"pack_{budget}_{dims}"
+        build_map(inputs, tmp / "ws", dest, cfg)
+        p = MapPack.open(dest)
+        q = reloc(p, sub)
+        rows.append((budget, dims, p.manifest, q))
+        print(f"  {str(budget or 'all'):>11s} {dims:4d} {p.manifest['counts']['points']:7d} "
+              f"{p.manifest['bytes_per_100m'] / 1e6:8.3f} {q.success_rate:8.1%} {q.median_error_m:9.3f} "
+              f"{q.p95_error_m:7.3f} {q.mean_ms:5.0f}")
+    naive = rows[0][2]["bytes_per_100m"]
+    chosen = next(r for r in rows if r[0] == 9000 and r[1] == 32)[2]["bytes_per_100m"]
+    print(f"\ndefault pack vs naive (all points, raw 128-byte SIFT): {chosen / 1e6:.3f} vs {naive / 1e6:.3f} MB/100 m "
+          f"= {naive / chosen:.1f}x smaller")
+    if not args.keep:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

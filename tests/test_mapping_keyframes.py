@@ -1,0 +1,55 @@
+"""Keyframe selection over arrays: GNSS chainage spacing, image-motion spacing, blur, duplicates."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from geoloc_studio.mapping.keyframes import KeyframeConfig, frame_chainage, project_to_route, select_keyframes
+
+
+def test_spacing_follows_gnss_chainage_where_backed():
+    chain = np.arange(0, 20, 0.1)  # 10 Hz at 1 m/s
+    flow = np.full(len(chain), 1.5)
+    idx, stats = select_keyframes(chain, np.ones(len(chain), bool), flow, np.ones(len(chain)), KeyframeConfig(spacing_m=0.75))
+    steps = np.diff(chain[idx])
+    assert np.all((steps >= 0.75 - 1e-9) & (steps <= 0.85))
+    assert abs(stats["flow_px_per_m"] - 15.0) < 1e-6
+
+
+def test_image_motion_spaces_keyframes_where_gnss_is_bad():
+    chain = np.arange(0, 40, 0.1)
+    backed = (chain < 10) | (chain > 30)
+    flow = np.full(len(chain), 2.0)  # 20 px per metre
+    # Inside the canyon the (time-interpolated) chainage is unreliable; spacing comes from flow.
+    noisy = chain + np.where(backed, 0.0, np.random.default_rng(0).normal(scale=3.0, size=len(chain)))
+    idx, stats = select_keyframes(noisy, backed, flow, np.ones(len(chain)), KeyframeConfig(spacing_m=1.0))
+    inside = idx[~backed[idx]]
+    assert abs(stats["flow_px_per_keyframe"] - 20.0) < 1e-6
+    assert np.all(np.abs(np.diff(chain[inside]) - 1.0) < 0.11)
+
+
+def test_blurred_and_stationary_frames_are_skipped():
+    n = 100
+    chain = np.concatenate([np.arange(0, 5, 0.1), np.full(50, 5.0) + np.random.default_rng(1).normal(0, 0.4, 50)])
+    flow = np.concatenate([np.full(50, 1.0), np.zeros(50)])  # the vehicle stops, GNSS jitters
+    sharp = np.ones(n)
+    sharp[[8, 9, 10]] = 0.1
+    idx, stats = select_keyframes(chain, np.ones(n, bool), flow, sharp, KeyframeConfig(spacing_m=0.5))
+    assert not set(idx) & {8, 9, 10}
+    assert idx.max() <= 50  # nothing from the stop
+    assert stats["blurred"] == 3 and stats["duplicates"] >= 45
+
+
+def test_frame_chainage_interpolates_between_good_fixes():
+    fix_t = np.array([0.0, 0.1, 0.2, 5.0, 5.1])
+    fix_c = np.array([100.0, 101.0, 102.0, 150.0, 151.0])
+    chain, backed = frame_chainage(np.array([0.05, 2.5, 5.05]), fix_t, fix_c, max_fix_gap_s=1.0)
+    np.testing.assert_allclose(chain, [100.5, 125.0, 150.5])
+    assert backed.tolist() == [True, False, True]
+
+
+def test_project_to_route_on_a_polyline():
+    route = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
+    chain, off = project_to_route(np.array([[5.0, 1.0], [11.0, 4.0]]), route, np.array([0.0, 10.0, 20.0]))
+    np.testing.assert_allclose(chain, [5.0, 14.0])
+    np.testing.assert_allclose(off, [1.0, 1.0])
