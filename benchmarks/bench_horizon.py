@@ -114,7 +114,7 @@ def main() -> None:
         stats("GRASS r.horizon 8.2", g, exact[k], t_grass, len(k))
         stats("geoloc_studio (same points)", fast.horizon_deg[k], exact[k], t_fast / len(x) * len(k), len(k))
         print(f"speed-up vs GRASS r.horizon: {t_grass / len(k) / (t_fast / len(x)):.0f}x per point")
-    else:
+    elif args.grass_points > 0:
         print("\nGRASS GIS not found: r.horizon not timed")
 
 
