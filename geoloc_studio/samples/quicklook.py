@@ -25,12 +25,13 @@ def render_png(
     dsm_path: str | Path,
     out_png: str | Path,
     route_xy_m: np.ndarray | None = None,
-    height_above_m: np.ndarray | None = None,
+    dtm_path: str | Path | None = None,
     max_px: int = 1100,
     marks: list[tuple[float, float, str]] | None = None,
     window: tuple[float, float, float, float] | None = None,
 ) -> Path:
-    """Write a PNG of the DSM (hillshade, tinted by ``height_above_m`` or the DSM itself) with the
+    """Write a PNG of the DSM (hillshade, tinted by height above ``dtm_path`` or above the DSM's
+    low ground) with the
     route in red and labelled ``marks`` (x_m, y_m, text); ``window`` = (west, south, east, north)."""
     import cv2
 
@@ -41,13 +42,13 @@ def render_png(
             win = rasterio.windows.Window(0, 0, src.width, src.height)
         z = src.read(1, window=win, masked=True).filled(np.nan).astype(np.float64)
         tr = src.window_transform(win)
+    if dtm_path is not None:
+        with rasterio.open(dtm_path) as src:
+            ground = src.read(1, window=win, masked=True).filled(np.nan).astype(np.float64)
     cell = tr.a
     zf = np.where(np.isfinite(z), z, np.nanmin(z))
     shade = hillshade(zf, cell)
-    if height_above_m is None:
-        tint_src = zf - np.nanpercentile(zf, 2)
-    else:
-        tint_src = height_above_m
+    tint_src = zf - np.nanpercentile(zf, 2) if dtm_path is None else np.nan_to_num(zf - ground)
     t = np.clip(tint_src / 60.0, 0, 1)
     # ground grey-green, high roofs warm: enough to read heights without a colour bar library
     base = np.stack([0.55 + 0.45 * t, 0.65 - 0.1 * t, 0.55 - 0.35 * t], axis=-1)
@@ -71,6 +72,7 @@ def render_png(
         p = px(np.array([[x, y]]))[0]
         cv2.putText(img, text, (int(p[0]) + 6, int(p[1]) - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 3, cv2.LINE_AA)
         cv2.putText(img, text, (int(p[0]) + 6, int(p[1]) - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
+    img = (img // 16) * 16 + 8  # 16 levels a channel: the PNG shrinks ~3x and still reads well
     ok, buf = cv2.imencode(".png", img, [cv2.IMWRITE_PNG_COMPRESSION, 9])
     if not ok:
         raise RuntimeError(f"{out_png}: PNG encoding failed")

@@ -127,7 +127,7 @@ def _layout() -> tuple[list[District], list[Leg], dict[str, object], dict[str, o
     b = District("city", q1, 28.0, 55.0, 40.0, 12.0, (25.0, 55.0), 0.0, (14.0, 36.0), tower_share=0.15)
     c = District("south", (1150.0, 600.0), -12.0, 90.0, 60.0, 20.0, (6.0, 22.0), 0.3, (14.0, 34.0))
     q2 = _frame_point(b, 6 * (b.block_u_m + b.street_m), 0.0)
-    q3 = _frame_point(b, 6 * (b.block_u_m + b.street_m), 5 * (b.block_v_m + b.street_m))
+    q3 = _frame_point(b, 6 * (b.block_u_m + b.street_m), 4 * (b.block_v_m + b.street_m))
     r1 = (1330.0, 1480.0)
     d = District("east", r1, 8.0, 60.0, 45.0, 13.0, (15.0, 40.0), 0.1, (14.0, 32.0))
     r2 = _frame_point(d, 3 * (d.block_u_m + d.street_m), 0.0)
@@ -148,7 +148,7 @@ def _layout() -> tuple[list[District], list[Leg], dict[str, object], dict[str, o
     open_spaces = {
         "avenue": box(0, y_av - _AVENUE_HALF_M, SIZE_M, y_av + _AVENUE_HALF_M),
         "square-1": box(850, 1000, 1000, 1085),
-        "square-2": box(1160, 1405, 1335, 1525),
+        "square-2": box(1190, 1400, 1335, 1525),
         "park-south": box(1250, 420, 1520, y_av - _AVENUE_HALF_M),
         "park-northwest": box(300, 1200, 550, 1400),
         "plaza-west": box(560, 900, 660, 980),
@@ -156,12 +156,13 @@ def _layout() -> tuple[list[District], list[Leg], dict[str, object], dict[str, o
     }
     whole = box(0, 0, SIZE_M, SIZE_M)
     north = box(0, y_av, SIZE_M, SIZE_M)
-    # The city district ends at canyon-3's line (north) and at the boulevard (east): district
-    # boundaries are streets, and both legs are streets anyway.
+    # The city district ends one east-district block row south of canyon-3 (so both canyon walls
+    # are blocks parallel to it) and at the boulevard: district boundaries are streets.
     far = 5000.0
     eu_d, _ = _unit(d.angle_deg)
-    p_w = np.asarray(r1) - far * eu_d
-    p_e = np.asarray(r1) + far * eu_d
+    edge = np.asarray(r1) - (d.block_v_m + d.street_m) * ev_d
+    p_w = edge - far * eu_d
+    p_e = edge + far * eu_d
     south_of_c3 = Polygon([tuple(p_w), tuple(p_e), (p_e[0], -far), (p_w[0], -far)])
     dir_blvd = np.asarray(r3) - np.asarray(r2)
     dir_blvd /= np.linalg.norm(dir_blvd)
