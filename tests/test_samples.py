@@ -60,6 +60,16 @@ def test_generate_writes_a_loadable_project(tmp_path):
     with rasterio.open(out / "dsm.tif") as src:
         assert (src.width, src.height) == (240, 200)
 
+    # Regenerating keeps the drives and segments other tools added to the project file.
+    text = (out / "project.toml").read_text()
+    text = text.replace("[forecast]", '[[inputs.drives]]\nname = "mapping"\npath = "drives/mapping.mcap"\n\n[forecast]')
+    text += '\n[[segments]]\nid = "seg-001"\nstart_m = 900.0\nend_m = 1250.0\nmode = "visual"\nsource = "manual"\n'
+    (out / "project.toml").write_text(text)
+    uc.generate(out, grid=_small_grid())
+    again = Project.load(out)
+    assert [d.name for d in again.model.inputs.drives] == ["mapping"]
+    assert [(g.id, g.source) for g in again.model.segments] == [("seg-001", "manual")]
+
 
 def test_committed_rasters_open_and_are_compressed():
     for folder, crs in ((UC, "EPSG:27700"), (BIL, "EPSG:25830")):

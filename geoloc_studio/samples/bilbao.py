@@ -319,7 +319,7 @@ only: trees, bridges and other structures are absent from the DSM.
 
 def generate(out_dir: str | Path, data_dir: str | Path = DATA_DIR, copy_tle: bool = True) -> dict:
     """Write the sample project into ``out_dir``; returns the route statistics."""
-    from geoloc_studio.samples.quicklook import render_png
+    from geoloc_studio.samples.urban_canyon import keep_user_entries
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -330,7 +330,7 @@ def generate(out_dir: str | Path, data_dir: str | Path = DATA_DIR, copy_tle: boo
     atomic_write_bytes(out / "dsm.tif", _geotiff_bytes(r.dsm, r))
     atomic_write_bytes(out / "dtm.tif", _geotiff_bytes(r.dtm, r))
     atomic_write_text(out / "route.geojson", _route_geojson(xy))
-    atomic_write_text(out / "project.toml", _project_toml())
+    atomic_write_text(out / "project.toml", keep_user_entries(_project_toml(), out / "project.toml"))
     atomic_write_text(out / "SOURCES.md", SOURCES_MD)
     if copy_tle:
         (out / "tle").mkdir(exist_ok=True)

@@ -592,6 +592,23 @@ GNSS-denied stretches there. Load footprints with `geoloc_studio.samples.city.lo
 """
 
 
+def keep_user_entries(new_toml: str, old_path: Path) -> str:
+    """``new_toml`` with the drives, segments and map builds of an existing project file kept, so
+    regenerating a sample never drops what other tools or the surveyor added to it."""
+    import tomlkit
+
+    if not old_path.is_file():
+        return new_toml
+    old = tomlkit.parse(old_path.read_text(encoding="utf-8"))
+    new = tomlkit.parse(new_toml)
+    if "drives" in old.get("inputs", {}):
+        new["inputs"]["drives"] = old["inputs"]["drives"]
+    for key in ("segments", "map_builds"):
+        if key in old:
+            new[key] = old[key]
+    return tomlkit.dumps(new)
+
+
 def generate(out_dir: str | Path, seed: int = SEED, grid: Grid | None = None, copy_tle: bool = True) -> City:
     """Write the sample project into ``out_dir``; ``grid`` (default: the full DSM) lets tests
     rasterise a small window of the same city."""
@@ -604,7 +621,7 @@ def generate(out_dir: str | Path, seed: int = SEED, grid: Grid | None = None, co
     atomic_write_bytes(out / "dtm.tif", geotiff_bytes(dtm, grid))
     atomic_write_text(out / "buildings.geojson", buildings_geojson(city))
     atomic_write_text(out / "route.geojson", route_geojson(city))
-    atomic_write_text(out / "project.toml", project_toml(city))
+    atomic_write_text(out / "project.toml", keep_user_entries(project_toml(city), out / "project.toml"))
     if copy_tle:
         (out / "tle").mkdir(exist_ok=True)
         for name in (*TLE_FILES, "SOURCES.md"):
