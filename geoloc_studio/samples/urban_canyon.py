@@ -308,10 +308,9 @@ def _place_trees(rng, legs, open_spaces, buildings, corridor) -> np.ndarray:
     """Tree rows on the avenue verges and clumps in parks and squares, clear of buildings and
     at least 5 m from the carved route corridor (the canopy never overhangs the driven lanes)."""
     from shapely import STRtree
-    from shapely.geometry import Point
+    from shapely.geometry import LineString, Point
 
     tree_index = STRtree([b.polygon for b in buildings])
-    route_core = corridor
     cand = []
     for x in np.arange(10.0, SIZE_M - 10.0, 15.0):
         for side in (-1, 1):
@@ -333,13 +332,11 @@ def _place_trees(rng, legs, open_spaces, buildings, corridor) -> np.ndarray:
         clear = r + 5.0
         if verge:
             other = [l for l in legs if l.kind != "avenue"]
-            from shapely.geometry import LineString
-
             if any(LineString([l.start, l.end]).distance(Point(x, y)) < l.half_width_m + clear for l in other):
                 continue
             if abs(y - _ROUTE_Y_AVENUE) - r < 5.0:
                 continue
-        elif route_core.distance(Point(x, y)) < clear:
+        elif corridor.distance(Point(x, y)) < clear:
             continue
         keep.append((x, y, h, r))
     return np.array(keep, dtype=np.float64).reshape(-1, 4)
