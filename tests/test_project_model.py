@@ -211,3 +211,20 @@ def test_atomic_save_survives_a_crash_mid_write(tmp_path, monkeypatch):
     assert (tmp_path / "project.toml").read_text() == GOOD
     assert Project.load(tmp_path).model.forecast.margin_m == 20.0
     assert not [f for f in os.listdir(tmp_path) if f.endswith(".tmp")]
+
+
+def test_saved_files_keep_their_mode_and_new_ones_follow_the_umask(tmp_path):
+    from geoloc_studio.fsutil import atomic_write_text
+
+    f = write(tmp_path, GOOD) / "project.toml"
+    f.chmod(0o640)
+    p = Project.load(tmp_path)
+    p.model.forecast.margin_m = 1.0
+    p.save()
+    assert f.stat().st_mode & 0o777 == 0o640
+    old = os.umask(0o022)
+    try:
+        atomic_write_text(tmp_path / "new.txt", "x")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "new.txt").stat().st_mode & 0o777 == 0o644
