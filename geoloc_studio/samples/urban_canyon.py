@@ -122,14 +122,16 @@ def _layout() -> tuple[list[District], list[Leg], dict[str, object], dict[str, o
     from shapely.geometry import Polygon, box
 
     y_av = _ROUTE_Y_AVENUE
-    a = District("west", (880.0, y_av), 0.0, 70.0, 50.0, 16.0, (10.0, 28.0), 0.15, (12.0, 30.0))
+    # West and east are low-rise (the open streets where RTK-GNSS holds); only the canyon
+    # walls, set in _buildings, are tall enough to deny GNSS.
+    a = District("west", (880.0, y_av), 0.0, 70.0, 50.0, 16.0, (6.0, 14.0), 0.5, (12.0, 30.0))
     q1 = (985.0, 1040.0)
     b = District("city", q1, 28.0, 55.0, 40.0, 12.0, (25.0, 55.0), 0.0, (14.0, 36.0), tower_share=0.15)
     c = District("south", (1150.0, 600.0), -12.0, 90.0, 60.0, 20.0, (6.0, 22.0), 0.3, (14.0, 34.0))
     q2 = _frame_point(b, 6 * (b.block_u_m + b.street_m), 0.0)
     q3 = _frame_point(b, 6 * (b.block_u_m + b.street_m), 4 * (b.block_v_m + b.street_m))
     r1 = (1330.0, 1480.0)
-    d = District("east", r1, 8.0, 60.0, 45.0, 13.0, (15.0, 40.0), 0.1, (14.0, 32.0))
+    d = District("east", r1, 8.0, 60.0, 45.0, 13.0, (8.0, 20.0), 0.4, (14.0, 32.0))
     r2 = _frame_point(d, 3 * (d.block_u_m + d.street_m), 0.0)
     _, ev_d = _unit(d.angle_deg)
     t = (r2[1] - y_av) / ev_d[1]
@@ -142,7 +144,7 @@ def _layout() -> tuple[list[District], list[Leg], dict[str, object], dict[str, o
         Leg("canyon-2", "canyon", q2, q3, b.street_m / 2),
         Leg("square-2", "square", q3, r1, 8.0),
         Leg("canyon-3", "canyon", r1, r2, d.street_m / 2),
-        Leg("boulevard", "street", r2, r3, 12.0),
+        Leg("boulevard", "street", r2, r3, 20.0),
         Leg("avenue-east", "avenue", r3, (1250.0, y_av), _AVENUE_HALF_M),
     ]
     open_spaces = {
