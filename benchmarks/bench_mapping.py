@@ -34,7 +34,7 @@ def street_setup(tmp: Path):
     from mapping_fixtures import CAMERA, Street, make_drive
 
     street = Street(length_m=80)
-    frames, fixes, truth, route_xy, route_chain = make_drive(street, 0, 62, 0.5, good_until_m=8, good_from_m=54)
+    frames, fixes, truth, route_xy, route_chain = make_drive(street, 0, 62, 0.5, good_until_m=8, good_from_m=44)
     qa_frames, qa_fixes, qa_truth, _, _ = make_drive(street, 1.3, 60, 1.0, lateral_m=-0.6, seed=5)
     inputs = BuildInputs("street", 40.0, 72.0, 10.0, "EPSG:27700", route_xy, route_chain,
                          {"name": "mapping", "path": "(rendered)", "sha256": "0" * 64}, lambda: (frames, fixes, CAMERA))
