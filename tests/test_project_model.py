@@ -118,6 +118,11 @@ def test_forecast_setting_rules(tmp_path, key, value, rule):
     assert rule in load_error(tmp_path, text)
 
 
+def test_mapping_geoid_height_rule(tmp_path):
+    text = GOOD.replace("[[segments]]", "[mapping]\ngeoid_height_m = 300\n\n[[segments]]")
+    assert "project.toml: mapping.geoid_height_m = 300: must be between -110 and 90" in load_error(tmp_path, text)
+
+
 def test_overlapping_and_duplicate_segments(tmp_path):
     extra = '\n[[segments]]\nid = "seg-002"\nstart_m = 150.0\nend_m = 300.0\n'
     assert "segments seg-001 (100-200 m) and seg-002 (150-300 m) overlap" in load_error(tmp_path, GOOD + extra)

@@ -40,8 +40,9 @@ def register(subparsers) -> None:
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--geoid-height-m", type=float, default=0.0, metavar="M",
-                   help="geoid height above the WGS84 ellipsoid, subtracted from GNSS altitudes (London ~45.9)")
+    p.add_argument("--geoid-height-m", type=float, default=None, metavar="M",
+                   help="geoid height above the WGS84 ellipsoid, subtracted from GNSS altitudes "
+                        "(default: the project's mapping.geoid_height_m; London ~45.9)")
 
 
 def _progress_printer(quiet: bool):

@@ -42,8 +42,12 @@ def record_build(project_root: Path, segment_id: str, drive: str, status: str, m
         project.save()
 
 
-def build_inputs(project, segment_id: str, drive: str, geoid_height_m: float = 0.0, margin_m: float | None = None) -> BuildInputs:
-    """BuildInputs of one project segment from one project drive (the drive read lazily)."""
+def build_inputs(project, segment_id: str, drive: str, geoid_height_m: float | None = None,
+                 margin_m: float | None = None) -> BuildInputs:
+    """BuildInputs of one project segment from one project drive (the drive read lazily).
+
+    ``geoid_height_m`` defaults to the project's ``mapping.geoid_height_m``.
+    """
     import numpy as np
 
     from geoloc_studio.mapping.source import drive_source, read_drive
@@ -58,6 +62,8 @@ def build_inputs(project, segment_id: str, drive: str, geoid_height_m: float = 0
     source = drive_source(project, drive)
     path = project.resolve(drv.path)
     crs = project.model.crs
+    if geoid_height_m is None:
+        geoid_height_m = project.model.mapping.geoid_height_m
     return BuildInputs(
         segment_id=seg.id, start_m=seg.start_m, end_m=seg.end_m,
         margin_m=project.model.forecast.margin_m if margin_m is None else margin_m,
@@ -74,7 +80,7 @@ class MapJob:
     segment_id: str
     drive: str
     config: BuildConfig = BuildConfig()
-    geoid_height_m: float = 0.0
+    geoid_height_m: float | None = None  # None: the project's mapping.geoid_height_m
     id: int = 0
     status: str = "queued"  # queued | running | done | failed | cancelled
     fraction: float = 0.0

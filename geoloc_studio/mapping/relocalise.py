@@ -218,7 +218,7 @@ def drive_frames_in_window(frames: Sequence[Frame], fixes: Sequence[GnssFix], ro
 
 
 def relocalise_project(project, segment_id: str, drive: str, reference_csv: str | None = None, every: int = 1,
-                       geoid_height_m: float = 0.0, config: RelocConfig = RelocConfig(),
+                       geoid_height_m: float | None = None, config: RelocConfig = RelocConfig(),
                        progress: Progress | None = None, cancel: threading.Event | None = None) -> dict:
     """Relocalise the frames of a project drive inside a segment (plus margin) against the
     segment's map pack. The reference is ``reference_csv`` or, when present, the drive's

@@ -220,6 +220,19 @@ class MapBuild(_Strict):
     stats: dict[str, float | int | str] = Field(default_factory=dict)
 
 
+class MappingSettings(_Strict):
+    # GNSS altitudes are ellipsoidal, DSM heights orthometric; no geoid grid ships with PROJ
+    # here, so the site's geoid height (N) is a setting. London: ~45.9 m (OSGM15 / EGM2008).
+    geoid_height_m: float = 0.0
+
+    @field_validator("geoid_height_m")
+    @classmethod
+    def _geoid(cls, v: float) -> float:
+        if not (-110 <= v <= 90):
+            raise ValueError("must be between -110 and 90 (the geoid's extremes above the WGS84 ellipsoid)")
+        return v
+
+
 class ProjectModel(_Strict):
     schema_version: int = SCHEMA_VERSION
     name: str = Field(min_length=1)
@@ -227,6 +240,7 @@ class ProjectModel(_Strict):
     crs: str
     inputs: Inputs
     forecast: ForecastSettings = Field(default_factory=ForecastSettings)
+    mapping: MappingSettings = Field(default_factory=MappingSettings)
     segments: list[Segment] = Field(default_factory=list)
     map_builds: list[MapBuild] = Field(default_factory=list)
 

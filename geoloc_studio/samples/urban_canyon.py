@@ -539,6 +539,10 @@ def project_toml(city: City) -> str:
     fc.add("merge_gap_m", 30.0)
     fc.add("margin_m", 20.0)
     doc.add("forecast", fc)
+    mapping = tomlkit.table()
+    mapping.add("geoid_height_m", 45.9)
+    mapping["geoid_height_m"].comment("sample drives' NavSatFix altitude = ODN height + 45.9 m (London)")
+    doc.add("mapping", mapping)
     return tomlkit.dumps(doc)
 
 
