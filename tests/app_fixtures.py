@@ -8,19 +8,25 @@ import time
 from pathlib import Path
 
 import pytest
+import tomlkit
 
 SAMPLE = Path(__file__).resolve().parent.parent / "sample_projects" / "urban_canyon"
 
 
 def make_small_project(folder: Path) -> Path:
-    """The sample project's real inputs with coarse settings: 25 m samples, 13 epochs over 6 h.
+    """The sample project's forecast inputs with coarse settings: 25 m samples, 13 epochs over 6 h.
 
     The forecast then takes about two seconds instead of a minute; the DSM, route and
     element sets are the sample's own.
     """
-    # Everything the project file refers to, but no cache, exports or large building footprints.
-    shutil.copytree(SAMPLE, folder, ignore=shutil.ignore_patterns("cache", "exports", "*.bak", "buildings.geojson"))
-    text = (SAMPLE / "project.toml").read_text()
+    # The forecast's inputs only: no cache, exports, drives (their panel is another issue's) or footprints.
+    shutil.copytree(
+        SAMPLE, folder, ignore=shutil.ignore_patterns("cache", "exports", "drives", "*.bak", "buildings.geojson")
+    )
+    doc = tomlkit.parse((SAMPLE / "project.toml").read_text())
+    doc["inputs"].pop("drives", None)
+    doc.pop("map_builds", None)
+    text = tomlkit.dumps(doc)
     for key, value in (("sample_spacing_m", "25.0"), ("step_s", "1800"), ("end_utc", "2022-02-04T12:00:00Z")):
         text, n = re.subn(rf"(?m)^{key} = [^#\n]*", f"{key} = {value} ", text)
         assert n == 1, key

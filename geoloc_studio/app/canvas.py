@@ -112,7 +112,10 @@ class CellCanvas:
 
     # -- output ------------------------------------------------------------------------------
     def lines(self) -> list[list[Segment]]:
-        """The canvas as one list of rich segments per cell row (runs of equal style merged)."""
+        """The canvas as one list of rich segments per cell row (runs of equal style merged).
+
+        Vectorised per cell; Python work is per run of equal style, not per cell.
+        """
         h, w = self.height, self.width
         cells = self.dots.reshape(h, 4, w, 2)
         codes = ((cells > 0) * _BRAILLE_BITS[None, :, None, :]).sum(axis=(1, 3))
@@ -120,52 +123,35 @@ class CellCanvas:
         top = self.fill[0::2]
         bottom = self.fill[1::2]
         mean = ((top.astype(np.uint16) + bottom) // 2).astype(np.uint8)
-        palette = self._palette
-        styles: dict[tuple, Style] = {}
-
-        def style(fg: RGB, bg: RGB | None) -> Style:
-            key = (fg, bg)
-            st = styles.get(key)
-            if st is None:
-                st = Style(
-                    color=Color.from_rgb(*fg),
-                    bgcolor=Color.from_rgb(*bg) if bg is not None else None,
-                )
-                styles[key] = st
-            return st
-
-        top_l = top.tolist()
-        bot_l = bottom.tolist()
-        mean_l = mean.tolist()
-        codes_l = codes.tolist()
-        fg_l = fg_idx.tolist()
+        palette = np.array(self._palette, dtype=np.uint8)
+        dotted = (codes > 0)[..., None]
+        fg = np.where(dotted, palette[fg_idx], top)
+        bg = np.where(dotted, mean, bottom)
+        flat = (top == bottom).all(axis=-1)
+        chars = np.where(codes > 0, 0x2800 + codes, np.where(flat, 0x20, 0x2580)).astype(np.uint32)
+        for (r, c), (ch, tfg, tbg) in self._text.items():
+            chars[r, c] = ord(ch)
+            fg[r, c] = tfg
+            bg[r, c] = tbg if tbg is not None else mean[r, c]
+        # A blank cell shows only its background: give it a matching foreground so runs merge.
+        blank = chars == 0x20
+        fg[blank] = bg[blank]
+        f32, b32 = fg.astype(np.int64), bg.astype(np.int64)
+        key = (f32[..., 0] << 40) | (f32[..., 1] << 32) | (f32[..., 2] << 24) | (b32[..., 0] << 16) | (b32[..., 1] << 8) | b32[..., 2]
+        styles: dict[int, Style] = {}
         out: list[list[Segment]] = []
         for r in range(h):
+            text = chars[r].astype("<u4").tobytes().decode("utf-32-le")
+            krow = key[r]
+            cuts = (np.flatnonzero(krow[1:] != krow[:-1]) + 1).tolist()
             segs: list[Segment] = []
-            run_text: list[str] = []
-            run_style: Style | None = None
-            for c in range(w):
-                t = self._text.get((r, c))
-                if t is not None:
-                    ch, fg, bg = t
-                    st = style(fg, bg if bg is not None else tuple(mean_l[r][c]))
-                elif codes_l[r][c]:
-                    ch = chr(0x2800 + codes_l[r][c])
-                    st = style(palette[fg_l[r][c]], tuple(mean_l[r][c]))
-                else:
-                    tp, bt = tuple(top_l[r][c]), tuple(bot_l[r][c])
-                    if tp == bt:
-                        ch, st = " ", style(tp, bt)
-                    else:
-                        ch, st = "▀", style(tp, bt)
-                if st is run_style:
-                    run_text.append(ch)
-                else:
-                    if run_text:
-                        segs.append(Segment("".join(run_text), run_style))
-                    run_text, run_style = [ch], st
-            if run_text:
-                segs.append(Segment("".join(run_text), run_style))
+            for a, b in zip([0, *cuts], [*cuts, w]):
+                k = int(krow[a])
+                st = styles.get(k)
+                if st is None:
+                    st = Style(color=Color.from_rgb(*fg[r, a].tolist()), bgcolor=Color.from_rgb(*bg[r, a].tolist()))
+                    styles[k] = st
+                segs.append(Segment(text[a:b], st))
             out.append(segs)
         return out
 

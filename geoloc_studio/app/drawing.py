@@ -65,11 +65,12 @@ class MapView:
     m_per_dot: float = 1.0
 
     def fit(self, xmin: float, ymin: float, xmax: float, ymax: float, width: int, height: int) -> None:
-        """Show the box (plus 5 %) on a canvas of ``width`` x ``height`` cells, north up."""
+        """Show the box (plus a margin) on a canvas of ``width`` x ``height`` cells, north up."""
         self.centre_x_m = (xmin + xmax) / 2
         self.centre_y_m = (ymin + ymax) / 2
-        span_x = max(xmax - xmin, 1.0) * 1.05
-        span_y = max(ymax - ymin, 1.0) * 1.05
+        # A margin keeps the route clear of the scale bar and the north arrow.
+        span_x = max(xmax - xmin, 1.0) * 1.08
+        span_y = max(ymax - ymin, 1.0) * 1.15
         self.m_per_dot = max(span_x / (2 * width), span_y / (4 * height))
 
     def to_dots(self, x_m: np.ndarray, y_m: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
@@ -82,7 +83,7 @@ def height_colours(height_above_ground_m: np.ndarray) -> np.ndarray:
     """RGB for heights above ground: dark open ground, buildings brighter the taller they are."""
     hag = np.asarray(height_above_ground_m, dtype=np.float32)
     out = np.empty(hag.shape + (3,), dtype=np.uint8)
-    t = np.clip((hag - 2.0) / 38.0, 0.0, 1.0)[..., None]
+    t = np.clip(np.nan_to_num((hag - 2.0) / 38.0, nan=0.0), 0.0, 1.0)[..., None]
     low = np.array([58, 62, 72], dtype=np.float32)
     high = np.array([125, 130, 145], dtype=np.float32)
     out[:] = (low + (high - low) * t).astype(np.uint8)
@@ -167,6 +168,7 @@ class StripData:
     min_satellites: int
     segments: list[tuple[float, float, str]] = field(default_factory=list)  # (start_m, end_m, mode)
     cursor_m: float = 0.0
+    selected: int | None = None  # index into ``segments`` drawn brighter
 
 
 STRIP_LABEL_COLS = 4
@@ -194,12 +196,18 @@ def draw_strip(canvas: CellCanvas, data: StripData) -> None:
     def ydot(v):
         return plot_h_dots - 1 - np.asarray(v, dtype=np.float64) / ymax * (plot_h_dots - 1)
 
-    for start_m, end_m, mode in data.segments:
+    for k, (start_m, end_m, mode) in enumerate(data.segments):
         c0 = int(np.floor(xdot(start_m) / 2))
         c1 = int(np.ceil(xdot(end_m) / 2))
-        colour = (90, 24, 24) if mode == "visual" else (20, 70, 35)
+        if k == data.selected:
+            colour = (150, 40, 40) if mode == "visual" else (30, 120, 60)
+        else:
+            colour = (90, 24, 24) if mode == "visual" else (20, 70, 35)
         canvas.fill[: 2 * (h - 1), max(c0, left) : max(c1, c0 + 1)] = colour
     grid = canvas.ink((70, 70, 70))
+    for start_m, end_m, _ in data.segments:
+        for c_m in (start_m, end_m):
+            canvas.vline(float(xdot(c_m)), 0, plot_h_dots - 1, grid, dash=1)
     min_ink = canvas.ink(YELLOW)
     mean_ink = canvas.ink(CYAN)
     worst_ok = canvas.ink(ORANGE)
@@ -217,10 +225,13 @@ def draw_strip(canvas: CellCanvas, data: StripData) -> None:
         row = int(ydot(v) // 4)
         canvas.text(row, 0, f"{v:>3d}"[:3], YELLOW if v == data.min_satellites else WHITE, BACKGROUND)
     step = nice_length(length / max(plot_w / 10, 1))
+    free_from = 0
     for c in np.arange(0.0, length + 1e-6, step):
-        col = int(xdot(c) // 2)
         label = f"{c:.0f}"
-        canvas.text(h - 1, min(col, w - len(label)), label, GREY, BACKGROUND)
+        col = min(int(xdot(c) // 2), w - len(label))
+        if col >= free_from:  # never let labels run into each other
+            canvas.text(h - 1, col, label, GREY, BACKGROUND)
+            free_from = col + len(label) + 1
     canvas.text(h - 1, 0, "m ", GREY, BACKGROUND)
 
 
@@ -301,31 +312,44 @@ def draw_donut(canvas: CellCanvas, data: DonutData) -> None:
     canvas.vline(cx, cy - r, cy + r, grid, dash=1)
     canvas.circle(cx, cy, r, rim)
     labels: list[tuple[float, float, str, tuple, bool]] = []
-    if data.az_deg is not None and data.el_deg is not None and data.usable is not None:
-        const_inks = {name: canvas.ink(constellation_rgb(name)) for name in sorted(set(data.constellations))}
-        for s in range(data.az_deg.shape[0]):
-            cname = data.constellations[s]
-            if cname not in data.shown:
-                continue
-            a = np.radians(data.az_deg[s])
-            e = np.array(data.el_deg[s], dtype=np.float64)
-            if data.span is not None:
-                e[: max(data.span[0], 0)] = np.nan
-                e[data.span[1] :] = np.nan
-            up = np.nan_to_num(e, nan=-1.0) >= 0
-            rad = r * (90.0 - np.clip(e, 0, 90)) / 90.0
-            x = np.where(up, cx + rad * np.sin(a), np.nan)
-            y = np.where(up, cy - rad * np.cos(a), np.nan)
-            ok = np.asarray(data.usable[s], dtype=bool)
-            # A track vertex takes the ink of the piece after it; dashing blocked pieces reads as "gaps".
-            xs_ok = np.where(ok | np.roll(ok, 1), x, np.nan)
-            canvas.polyline(np.where(~ok | np.roll(~ok, 1), x, np.nan), np.where(~ok | np.roll(~ok, 1), y, np.nan), blocked, dash=1)
-            canvas.polyline(xs_ok, np.where(ok | np.roll(ok, 1), y, np.nan), const_inks[cname])
-            t = int(np.clip(data.epoch, 0, data.az_deg.shape[1] - 1))
-            if np.isfinite(data.el_deg[s][t]) and data.el_deg[s][t] >= 0:
-                x[t] = cx + r * (90.0 - min(data.el_deg[s][t], 90.0)) / 90.0 * np.sin(a[t])
-                y[t] = cy - r * (90.0 - min(data.el_deg[s][t], 90.0)) / 90.0 * np.cos(a[t])
-                labels.append((x[t], y[t], short_label(data.names[s], cname), constellation_rgb(cname), bool(ok[t])))
+    if data.az_deg is not None and data.el_deg is not None and data.usable is not None and data.az_deg.size:
+        names = sorted(set(data.constellations))
+        const_inks = {name: canvas.ink(constellation_rgb(name)) for name in names}
+        consts = np.asarray(data.constellations)
+        shown = np.isin(consts, list(data.shown))
+        a = np.radians(np.asarray(data.az_deg, dtype=np.float64))
+        e = np.array(data.el_deg, dtype=np.float64)
+        if data.span is not None:
+            e[:, : max(data.span[0], 0)] = np.nan
+            e[:, data.span[1] :] = np.nan
+        e[~shown] = np.nan
+        rad = r * (90.0 - np.clip(e, 0, 90)) / 90.0
+        up = np.nan_to_num(e, nan=-1.0) >= 0
+        x = np.where(up, cx + rad * np.sin(a), np.nan)
+        y = np.where(up, cy - rad * np.cos(a), np.nan)
+        ok = np.asarray(data.usable, dtype=bool)
+        # A vertex colours the piece after it, so a piece belongs to a kind when its first vertex does;
+        # the kinds share their boundary vertex so tracks have no gaps.
+        prev_ok = np.concatenate([ok[:, :1], ok[:, :-1]], axis=1)
+        gap = np.full((x.shape[0], 1), np.nan)  # breaks the line between satellites
+        keep_ok = ok | prev_ok
+        keep_bad = ~ok | ~prev_ok
+        xb = np.hstack([np.where(keep_bad, x, np.nan), gap]).ravel()
+        yb = np.hstack([np.where(keep_bad, y, np.nan), gap]).ravel()
+        canvas.polyline(xb, yb, blocked, dash=1)
+        xo = np.hstack([np.where(keep_ok, x, np.nan), gap]).ravel()
+        yo = np.hstack([np.where(keep_ok, y, np.nan), gap]).ravel()
+        sat_ink = np.array([const_inks[c] for c in consts], dtype=np.uint8)
+        inks = np.repeat(sat_ink, x.shape[1] + 1)
+        canvas.polyline(xo, yo, inks)
+        t = int(np.clip(data.epoch, 0, data.az_deg.shape[1] - 1))
+        el_t = np.asarray(data.el_deg, dtype=np.float64)[:, t]
+        for k in np.flatnonzero(shown & np.isfinite(el_t) & (el_t >= 0)):
+            rr_t = r * (90.0 - min(el_t[k], 90.0)) / 90.0
+            labels.append((
+                cx + rr_t * np.sin(a[k, t]), cy - rr_t * np.cos(a[k, t]),
+                short_label(data.names[k], consts[k]), constellation_rgb(consts[k]), bool(ok[k, t]),
+            ))
     for label, az_deg in (("N", 0.0), ("E", 90.0), ("S", 180.0), ("W", 270.0)):
         a = np.radians(az_deg)
         lx = cx + (r + 3) * np.sin(a)

@@ -9,7 +9,8 @@ import numpy as np
 from geoloc_studio.app.drawing import MODE_GNSS, MODE_UNKNOWN, MODE_VISUAL, Raster
 
 # The DSM picture never needs more pixels than a large terminal shows at full zoom-out.
-OVERVIEW_MAX_PX = 1200
+OVERVIEW_MAX_PX = 800
+OVERVIEW_CACHE = "app_dsm_overview.npz"
 
 
 @dataclass
@@ -94,6 +95,37 @@ def read_dsm_overview(dsm_paths: list, dtm_path=None, max_px: int = OVERVIEW_MAX
     return Raster(dsm, box[0], box[3], step, float(np.percentile(finite, 5)) if finite.size else 0.0)
 
 
+def cached_overview(project) -> Raster:
+    """The DSM overview, kept in ``PROJECT/cache`` keyed by the rasters' sizes and times."""
+    dsm = [project.resolve(p) for p in project.model.inputs.dsm]
+    dtm = project.resolve(project.model.inputs.dtm) if project.model.inputs.dtm else None
+    files = dsm + ([dtm] if dtm else [])
+    try:
+        key = repr([(str(p), p.stat().st_size, p.stat().st_mtime_ns) for p in files] + [OVERVIEW_MAX_PX])
+    except OSError:
+        key = None  # a missing raster is reported by the read below
+    path = project.root / "cache" / OVERVIEW_CACHE
+    if key is not None and path.exists():
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                if str(z["key"]) == key:
+                    x0, y0, res, ground = (float(v) for v in z["geo"])
+                    return Raster(z["values"], x0, y0, res, ground)
+        except (OSError, ValueError, KeyError):
+            pass  # a damaged cache is rebuilt
+    raster = read_dsm_overview(dsm, dtm)
+    if key is not None:
+        import io
+
+        from geoloc_studio.fsutil import atomic_write_bytes
+
+        buf = io.BytesIO()
+        np.savez(buf, key=np.array(key), values=raster.values,
+                 geo=np.array([raster.x0_m, raster.y0_m, raster.res_m, raster.ground_m]))
+        atomic_write_bytes(project.cache_dir / OVERVIEW_CACHE, buf.getvalue())
+    return raster
+
+
 def load_studio_data(project) -> StudioData:
     """Route samples, DSM overview and cached forecast; each failure is reported, not raised."""
     from geoloc_studio.errors import GeolocError
@@ -121,10 +153,7 @@ def load_studio_data(project) -> StudioData:
             errors.append(str(exc))
     raster = None
     try:
-        dtm = project.model.inputs.dtm
-        raster = read_dsm_overview(
-            [project.resolve(p) for p in project.model.inputs.dsm], project.resolve(dtm) if dtm else None
-        )
+        raster = cached_overview(project)
     except GeolocError as exc:
         errors.append(str(exc))
     return StudioData(samples, raster, forecast, errors)

@@ -1,4 +1,4 @@
-"""The Textual app: a thin shell over the project model, the forecast and the segment edits."""
+"""The Textual app: a thin shell over the project model, the forecast and the segment _edits()."""
 
 from __future__ import annotations
 
@@ -17,7 +17,6 @@ from textual.screen import Screen
 from textual.widgets import Static, TabbedContent
 from textual.worker import Worker, get_current_worker
 
-from geoloc_studio.app import edits
 from geoloc_studio.app.actions import ACTIONS, bindings
 from geoloc_studio.app.drawing import DonutData, RouteLayer, StripData
 from geoloc_studio.app.history import History, Snapshot
@@ -82,13 +81,11 @@ class GeolocApp(App):
         self._sky_cache: tuple[int, tuple] | None = None
 
     # ------------------------------------------------------------------ start-up
-    def get_default_screen(self) -> Screen:
+    async def on_mount(self) -> None:
         from geoloc_studio.app.screens.main import MainScreen
 
         self.main = MainScreen()
-        return self.main
-
-    def on_mount(self) -> None:
+        await self.push_screen(self.main)
         if self.project_path is not None:
             self.open_project(self.project_path)
         else:
@@ -114,7 +111,6 @@ class GeolocApp(App):
             self.call_from_thread(self.report, "error", f"opening {path} failed: {exc}", detail=traceback.format_exc())
             return
         self.post_message(ProjectLoaded((project, data)))
-        self._checks_worker(project)
 
     @work(thread=True, exclusive=True, group="checks")
     def _checks_worker(self, project) -> None:
@@ -139,7 +135,7 @@ class GeolocApp(App):
         self._sky_cache = None
         forecast = data.forecast
         if forecast is not None and not project.model.segments and forecast.segments:
-            proposed, _ = edits.segments_from_result(forecast, [])
+            proposed, _ = _edits().segments_from_result(forecast, [])
             self.history.push(Snapshot(tuple(proposed), self.settings, "segments proposed by the cached forecast"))
             self.report("info", f"{len(proposed)} segment(s) proposed by the cached forecast (not saved yet: ctrl+s)")
         segs = self.segments
@@ -152,7 +148,12 @@ class GeolocApp(App):
             self.main.query_one("#forecast").status("no forecast yet: press f (or the button) to run it")
         self.refresh_views()
         self.report("info", f"opened {project.file}")
-        self.call_after_refresh(self.ready.set)
+        self.call_after_refresh(self._first_paint_done, project)
+
+    def _first_paint_done(self, project) -> None:
+        self.ready.set()
+        # The checks re-read every input: start them once the screen is up, not before.
+        self._checks_worker(project)
 
     def on_checks_done(self, message: ChecksDone) -> None:
         self.findings = message.problems
@@ -230,10 +231,13 @@ class GeolocApp(App):
         f = self.data.forecast
         if f is None or self.settings is None:
             return None
-        segs = [(x.start_m, x.end_m, x.mode) for x in self.segments]
+        ordered = sorted(self.segments, key=lambda x: x.start_m)
+        segs = [(x.start_m, x.end_m, x.mode) for x in ordered]
+        ids = [x.id for x in ordered]
         return StripData(
             f.chainage_m, np.asarray(f.min_usable), np.asarray(f.mean_usable),
             int(self.settings.min_satellites), segs, self.cursor_m,
+            ids.index(self.selected_id) if self.selected_id in ids else None,
         )
 
     def _segment_availability(self, seg) -> float | None:
@@ -271,7 +275,7 @@ class GeolocApp(App):
         if f is None or tracks is None:
             for d in ("#donut", "#mini-donut"):
                 self.main.query_one(d).set_data(None)
-            self.main.query_one("#scrubber").set_data(None, None, 4, 0)
+            self.main.query_one("#scrubber").set_data(None, None, 0)
             self._refresh_info()
             return
         az, el, usable = tracks
@@ -288,8 +292,14 @@ class GeolocApp(App):
         )
         self.main.query_one("#donut").set_data(data)
         self.main.query_one("#mini-donut").set_data(dataclasses.replace(data, labels=False))
-        self.main.query_one("#scrubber").set_data(f.times_utc, f.usable[self.cursor], int(self.settings.min_satellites), self.epoch)
+        self.main.query_one("#scrubber").set_data(f.times_utc, self._fix(self.cursor), self.epoch)
         self._refresh_info()
+
+    def _fix(self, i: int) -> np.ndarray:
+        """Epochs with a fix at sample ``i``, by the rule behind the forecast's availability."""
+        f = self.data.forecast
+        pdop = np.nan_to_num(np.asarray(f.pdop[i], dtype=np.float64), nan=np.inf)
+        return (np.asarray(f.usable[i]) >= self.settings.min_satellites) & (pdop <= self.settings.max_pdop)
 
     def _refresh_info(self) -> None:
         s = self.samples
@@ -350,7 +360,7 @@ class GeolocApp(App):
             n_use = int((usable[:, e] & sel).sum())
             lines.append(f"{c:<14} {n_use:>7d}  {int(above.sum()) - n_use:>7d}")
         n_use = int(f.usable[i, e])
-        fix = n_use >= self.settings.min_satellites and float(f.pdop[i, e]) <= self.settings.max_pdop
+        fix = bool(self._fix(i)[e])
         lines += [
             f"{'all selected':<14} {n_use:>7d}",
             "",
@@ -373,7 +383,7 @@ class GeolocApp(App):
             ("route length", f"{length:,.0f} m"),
             ("visual (GNSS-denied) length", f"{denied:,.0f} m  ({denied / length:.1%} of the route)" if length else "-"),
             ("segments", f"{len(self.segments)} ({len(visual)} visual)"),
-            ("predicted map-pack storage", edits.storage_text(denied)),
+            ("predicted map-pack storage", _edits().storage_text(denied)),
         ]
         if f is not None:
             rows.append(("forecast", f"{f.n_samples} samples x {f.n_epochs} epochs, {len(f.sat_name)} satellites"))
@@ -399,6 +409,13 @@ class GeolocApp(App):
         )
         self.main.query_one("#status", Static).update(status)
 
+    def _select(self, segment_id: str | None) -> None:
+        self.selected_id = segment_id
+        self._refresh_table()
+        strip = self._strip_data()
+        for sid in ("#strip", "#segments-strip"):
+            self.main.query_one(sid).set_data(strip)
+
     def _cursor_changed(self) -> None:
         """Cheap update path for cursor moves: no table rebuild, only what depends on the cursor."""
         self.main.query_one("#map").set_cursor(self.cursor)
@@ -406,8 +423,7 @@ class GeolocApp(App):
             self.main.query_one(sid).set_cursor(self.cursor_m)
         seg = self.segment_at_cursor()
         if seg is not None and seg.id != self.selected_id:
-            self.selected_id = seg.id
-            self._refresh_table()
+            self._select(seg.id)
         self._refresh_sky()
         self._refresh_status()
 
@@ -424,8 +440,7 @@ class GeolocApp(App):
         if not self.main.is_attached:
             return  # a late highlight while the app shuts down
         if message.segment_id != self.selected_id:
-            self.selected_id = message.segment_id
-            self._refresh_table()
+            self._select(message.segment_id)
             self._refresh_status()
         if message.goto:
             self.action_goto_selected()
@@ -485,9 +500,8 @@ class GeolocApp(App):
             cur = self.segment_at_cursor()
             behind = [x for x in segs if x.start_m < (cur.start_m if cur else c) - 1e-6]
             target = behind[-1] if behind else segs[-1]
-        self.selected_id = target.id
         self.cursor = int(np.argmin(np.abs(s.chainage_m - target.start_m)))
-        self._refresh_table()
+        self._select(target.id)
         self._cursor_changed()
 
     def action_goto_selected(self) -> None:
@@ -649,7 +663,7 @@ class GeolocApp(App):
         self.data.samples = Samples(result.chainage_m, result.x_m, result.y_m)
         self._sky_cache = None
         self.cursor = int(np.clip(self.cursor, 0, result.n_samples - 1))
-        new_segments, disagreements = edits.segments_from_result(result, self.segments)
+        new_segments, disagreements = _edits().segments_from_result(result, self.segments)
         if self.history is not None and tuple(new_segments) != self.history.current.segments:
             self.history.push(Snapshot(tuple(new_segments), self.settings, "forecast"))
         for d in disagreements:
@@ -680,7 +694,7 @@ class GeolocApp(App):
     def action_add_segment(self) -> None:
         if self.samples is None:
             return
-        new, seg_id = edits.add_at(self.segments, self.cursor_m, self.settings, float(self.samples.chainage_m[-1]))
+        new, seg_id = _edits().add_at(self.segments, self.cursor_m, self.settings, float(self.samples.chainage_m[-1]))
         self._edit(f"added {seg_id} at {self.cursor_m:.0f} m", new, seg_id)
 
     @guarded
@@ -689,7 +703,7 @@ class GeolocApp(App):
         if seg is None:
             self.notify("the cursor is not inside a segment", severity="warning", timeout=4)
             return
-        new, new_id = edits.split_at(self.segments, seg.id, self.cursor_m)
+        new, new_id = _edits().split_at(self.segments, seg.id, self.cursor_m)
         self._edit(f"split {seg.id} at {self.cursor_m:.0f} m into {seg.id} and {new_id}", new, seg.id)
 
     @guarded
@@ -697,7 +711,7 @@ class GeolocApp(App):
         seg = self._need_selected()
         if seg is None:
             return
-        new, merged = edits.merge_next(self.segments, seg.id)
+        new, merged = _edits().merge_next(self.segments, seg.id)
         self._edit(f"merged {merged} into {seg.id}", new, seg.id)
 
     @guarded
@@ -705,7 +719,7 @@ class GeolocApp(App):
         seg = self._need_selected()
         if seg is None:
             return
-        new = edits.move_end(self.segments, seg.id, which, self.cursor_m)
+        new = _edits().move_end(self.segments, seg.id, which, self.cursor_m)
         self._edit(f"moved the {which} of {seg.id} to {self.cursor_m:.0f} m", new, seg.id)
 
     @guarded
@@ -713,7 +727,7 @@ class GeolocApp(App):
         seg = self._need_selected()
         if seg is None:
             return
-        new = edits.delete(self.segments, seg.id)
+        new = _edits().delete(self.segments, seg.id)
         self._edit(f"deleted {seg.id}", new)
 
     @guarded
@@ -722,7 +736,7 @@ class GeolocApp(App):
         if seg is None:
             return
         mode = "gnss" if seg.mode == "visual" else "visual"
-        self._edit(f"{seg.id} mode -> {mode}", edits.set_mode(self.segments, seg.id, mode), seg.id)
+        self._edit(f"{seg.id} mode -> {mode}", _edits().set_mode(self.segments, seg.id, mode), seg.id)
 
     def action_edit_note(self) -> None:
         from geoloc_studio.app.screens.prompt import PromptScreen
@@ -739,7 +753,7 @@ class GeolocApp(App):
 
     @guarded
     def _set_note(self, seg_id: str, text: str) -> None:
-        self._edit(f"note of {seg_id} edited", edits.set_note(self.segments, seg_id, text), seg_id)
+        self._edit(f"note of {seg_id} edited", _edits().set_note(self.segments, seg_id, text), seg_id)
 
     def action_undo(self) -> None:
         if self.history is None or not self.history.can_undo:
@@ -839,6 +853,13 @@ class GeolocApp(App):
             if a.action == "quit":
                 continue  # the default palette already offers Quit
             yield SystemCommand(f"{a.title}", f"keys: {a.shown_keys}", functools.partial(self.run_action, a.action))
+
+
+def _edits():
+    """The edit commands, imported on first use (they pull in the forecast package)."""
+    from geoloc_studio.app import edits
+
+    return edits
 
 
 def _dop(value: float) -> str:

@@ -29,7 +29,7 @@ STRIP_LEGEND = (
 SKY_LEGEND = (
     "rim 0°, centre 90°, N up, E right   [on #6e5846] horizon mask [/]  [on #464646] no DSM [/]  "
     "solid: usable  [grey50]dotted[/]: blocked / below cut-off   ● usable now  [red]○[/] blocked now   "
-    "[dim], . time  G E R C J constellations  v export[/]"
+    "time bar: [on #16823c] fix [/] [on #961e1e] no fix [/]   [dim], . time  G E R C J constellations  v export[/]"
 )
 
 

@@ -9,7 +9,7 @@ from textual.widgets import DataTable
 from geoloc_studio.app.messages import SegmentChosen
 from geoloc_studio.app.widgets import css_beside
 
-COLUMNS = ("id", "start m", "end m", "length m", "mode", "source", "availability", "note")
+COLUMNS = ("id", "start m", "end m", "length m", "mode", "source", "worst availability", "note")
 
 
 class SegmentsTable(DataTable):

@@ -1,4 +1,4 @@
-"""The time window as a bar: one column per slice of epochs, coloured by usable satellites."""
+"""The time window as a bar: one column per slice of epochs, green where the sample has a fix."""
 
 from __future__ import annotations
 
@@ -16,19 +16,18 @@ _BAD = (150, 30, 30)
 
 
 class TimeScrubber(CanvasWidget):
-    """Row 0: the marker; row 1: the bar (green = enough usable satellites, red = too few); row 2: times."""
+    """Row 0: the marker; row 1: the bar (green = a fix at every epoch of the column, else red); row 2: times."""
 
     DEFAULT_CSS = css_beside(__file__)
 
     def __init__(self, *, id: str | None = None, classes: str | None = None):
         super().__init__(id=id, classes=classes)
         self.times_utc: np.ndarray | None = None
-        self.usable: np.ndarray | None = None  # (e,) usable satellites at the cursor sample
-        self.min_satellites = 4
+        self.fix: np.ndarray | None = None  # (e,) bool: a fix at the cursor sample
         self.epoch = 0
 
-    def set_data(self, times_utc: np.ndarray | None, usable: np.ndarray | None, min_satellites: int, epoch: int) -> None:
-        self.times_utc, self.usable, self.min_satellites, self.epoch = times_utc, usable, min_satellites, epoch
+    def set_data(self, times_utc: np.ndarray | None, fix: np.ndarray | None, epoch: int) -> None:
+        self.times_utc, self.fix, self.epoch = times_utc, fix, epoch
         self.redraw()
 
     def _column_of(self, epoch: int, width: int) -> int:
@@ -37,7 +36,7 @@ class TimeScrubber(CanvasWidget):
 
     def draw(self, canvas: CellCanvas) -> None:
         canvas.fill[:] = BACKGROUND
-        if self.times_utc is None or self.usable is None or len(self.times_utc) == 0:
+        if self.times_utc is None or self.fix is None or len(self.times_utc) == 0:
             canvas.text(0, 1, "no forecast yet", GREY)
             return
         w = canvas.width
@@ -45,8 +44,8 @@ class TimeScrubber(CanvasWidget):
         edges = np.linspace(0, n, w + 1).astype(np.int64)
         for c in range(w):
             a, b = edges[c], max(edges[c + 1], edges[c] + 1)
-            worst = self.usable[a:min(b, n)].min() if a < n else self.usable[-1]
-            canvas.fill[2:4, c] = _OK if worst >= self.min_satellites else _BAD
+            ok = self.fix[a:min(b, n)].all() if a < n else self.fix[-1]
+            canvas.fill[2:4, c] = _OK if ok else _BAD
         col = self._column_of(self.epoch, w)
         canvas.text(0, col, "▼", YELLOW)
         canvas.text(1, col, "┃", YELLOW, None)

@@ -1,0 +1,158 @@
+"""App responsiveness on the urban_canyon sample: launch -> first full screen, cursor move -> donut.
+
+Baselines measured in the same run:
+- launch: a bare Textual app (one Static) started the same way, i.e. the framework's floor;
+- cursor move: a bare Textual app whose key handler updates one Static (the floor of any
+  key -> repaint round trip), plus the parts of ours (sky tracks, donut drawing) on their own.
+
+Targets (issue 4): first full screen < 1.5 s, cursor move -> donut redrawn < 50 ms.
+
+    /work/venv/bin/python benchmarks/bench_app.py [--runs 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+SAMPLE = ROOT / "sample_projects" / "urban_canyon"
+
+CHILD_STUDIO = r"""
+import sys, threading, time
+from geoloc_studio.app.studio import GeolocApp
+app = GeolocApp(sys.argv[1])
+def watch():
+    app.ready.wait()
+    print(f"READY {time.time():.6f}", flush=True)
+    app.call_from_thread(app.exit)
+threading.Thread(target=watch, daemon=True).start()
+app.run(headless=True, size=(160, 50))
+"""
+
+CHILD_BARE = r"""
+import time
+from textual.app import App
+from textual.widgets import Static
+class Bare(App):
+    def compose(self):
+        yield Static("hello")
+    def on_mount(self):
+        self.call_after_refresh(self.done)
+    def done(self):
+        print(f"READY {time.time():.6f}", flush=True)
+        self.exit()
+Bare().run(headless=True, size=(160, 50))
+"""
+
+
+def launch_s(code: str, *args: str) -> float:
+    t0 = time.time()
+    out = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    for line in out.stdout.splitlines():
+        if line.startswith("READY"):
+            return float(line.split()[1]) - t0
+    raise RuntimeError(f"child did not report READY:\n{out.stdout}\n{out.stderr}")
+
+
+async def cursor_moves(n: int) -> dict[str, list[float]]:
+    from geoloc_studio.app.studio import GeolocApp
+
+    app = GeolocApp(SAMPLE)
+    times: dict[str, list[float]] = {"press->repaint": [], "move+donut draw": [], "sky_tracks": [], "donut draw": []}
+    async with app.run_test(size=(160, 50)) as pilot:
+        while not app.ready.is_set():
+            await pilot.pause(0.05)
+        if app.data.forecast is None:
+            raise SystemExit("no cached forecast for the sample: run `geoloc-studio forecast sample_projects/urban_canyon` first")
+        await pilot.press("3")
+        await pilot.pause()
+        donut = app.main.query_one("#donut")
+        start = app.cursor
+        for _ in range(n):
+            t0 = time.perf_counter()
+            await pilot.press("right")
+            await pilot.pause()
+            times["press->repaint"].append(time.perf_counter() - t0)
+        for _ in range(n):
+            t0 = time.perf_counter()
+            app.action_step(1)
+            donut.render_canvas()
+            times["move+donut draw"].append(time.perf_counter() - t0)
+        f = app.data.forecast
+        for k in range(n):
+            t0 = time.perf_counter()
+            f.sky_tracks(start + k)
+            times["sky_tracks"].append(time.perf_counter() - t0)
+        for _ in range(n):
+            donut.redraw()
+            t0 = time.perf_counter()
+            donut.render_canvas()
+            times["donut draw"].append(time.perf_counter() - t0)
+        times["donut size"] = [donut.size.width, donut.size.height]
+    return times
+
+
+async def bare_key_repaint(n: int) -> list[float]:
+    from textual.app import App
+    from textual.widgets import Static
+
+    class Bare(App):
+        BINDINGS = [("right", "bump", "bump")]
+        count = 0
+
+        def compose(self):
+            yield Static("0", id="s")
+
+        def action_bump(self):
+            self.count += 1
+            self.query_one("#s", Static).update(str(self.count))
+
+    app = Bare()
+    out = []
+    async with app.run_test(size=(160, 50)) as pilot:
+        for _ in range(n):
+            t0 = time.perf_counter()
+            await pilot.press("right")
+            await pilot.pause()
+            out.append(time.perf_counter() - t0)
+    return out
+
+
+def ms(values: list[float]) -> str:
+    return f"median {statistics.median(values) * 1e3:7.1f} ms  (min {min(values) * 1e3:.1f}, max {max(values) * 1e3:.1f})"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=3, help="launches of each app")
+    parser.add_argument("--moves", type=int, default=30, help="cursor moves measured")
+    args = parser.parse_args()
+
+    print(f"sample project: {SAMPLE}")
+    bare = [launch_s(CHILD_BARE) for _ in range(args.runs)]
+    studio = [launch_s(CHILD_STUDIO, str(SAMPLE)) for _ in range(args.runs)]
+    print("launch -> first full screen (fresh process, headless 160x50)")
+    print(f"  bare Textual app (baseline)  {ms(bare)}")
+    print(f"  geoloc-studio sample         {ms(studio)}   target < 1500 ms")
+    print(f"  ratio studio / bare          {statistics.median(studio) / statistics.median(bare):.2f}x")
+
+    t = asyncio.run(cursor_moves(args.moves))
+    floor = asyncio.run(bare_key_repaint(args.moves))
+    w, h = t.pop("donut size")
+    print(f"cursor move -> donut redrawn ({args.moves} moves, Sky tab, donut {w}x{h} cells)")
+    print(f"  bare Textual key -> repaint (baseline)  {ms(floor)}")
+    print(f"  studio key -> repaint (all widgets)     {ms(t['press->repaint'])}   target < 50 ms")
+    print(f"  studio cursor move + donut draw         {ms(t['move+donut draw'])}")
+    print(f"    of which sky_tracks (one sample)      {ms(t['sky_tracks'])}")
+    print(f"    of which donut canvas draw            {ms(t['donut draw'])}")
+    print(f"  ratio studio / bare key->repaint        {statistics.median(t['press->repaint']) / statistics.median(floor):.2f}x")
+
+
+if __name__ == "__main__":
+    main()
