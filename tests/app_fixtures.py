@@ -26,6 +26,7 @@ def make_small_project(folder: Path) -> Path:
     doc = tomlkit.parse((SAMPLE / "project.toml").read_text())
     doc["inputs"].pop("drives", None)
     doc.pop("map_builds", None)
+    doc.pop("segments", None)  # the forecast proposes them
     text = tomlkit.dumps(doc)
     for key, value in (("sample_spacing_m", "25.0"), ("step_s", "1800"), ("end_utc", "2022-02-04T12:00:00Z")):
         text, n = re.subn(rf"(?m)^{key} = [^#\n]*", f"{key} = {value} ", text)
