@@ -150,7 +150,7 @@ def gnss_fixes(traj: dict, forecast, t0_utc: datetime, seed: int, max_pdop: floa
     status = np.full(n, -1, int)
     sig_h = np.full(n, np.nan)
     ok = (usable >= 4) & (pdop <= max_pdop)
-    rtk = ok & (usable >= 8) & (pdop <= 2.5) & (blocked <= 4)
+    rtk = ok & (usable >= 10) & (pdop <= 2.5) & (blocked <= 1.5 * usable)
     flt = ok & ~rtk & (usable >= 6)
     status[ok] = 0
     status[flt] = 1
@@ -173,7 +173,7 @@ def gnss_fixes(traj: dict, forecast, t0_utc: datetime, seed: int, max_pdop: floa
     sig_h[status == 1] = 0.35 * pdop[status == 1]
     sig_h[status == 0] = 1.2 * pdop[status == 0]
     # multipath: reflections off facades when many satellites are blocked; jumps across the street
-    mp_sigma = np.where(status <= 1, 0.6 * np.maximum(blocked - 2, 0), 0.0)
+    mp_sigma = np.where((status >= 0) & (status <= 1) & (usable < 14), 0.15 * blocked, 0.0)
     yaw = traj["yaw_rad"]
     across = np.stack([np.cos(yaw), -np.sin(yaw)], 1)
     along = np.stack([np.sin(yaw), np.cos(yaw)], 1)
@@ -370,7 +370,7 @@ def generate(project_dir: Path, quick: bool = False, frame_margin_m: float = 60.
     from pyproj import Transformer
 
     from geoloc_studio.forecast.pipeline import run_forecast
-    from geoloc_studio.project import DriveInput, Project
+    from geoloc_studio.project import Project
 
     project = Project.load(project_dir)
     if progress:
@@ -414,12 +414,22 @@ def generate(project_dir: Path, quick: bool = False, frame_margin_m: float = 60.
             win = [(lo, lo + (hi - lo) / 10) for lo, hi in win]
         summaries.append(write_drive(drives_dir / f"{spec.name}.mcap", spec, sc, route_xy, forecast, win, to_wgs84,
                                      progress))
-        topics = {"image": "/camera/image/compressed", "camera_info": "/camera/camera_info", "gnss": "/gnss/fix"}
-        drives = [d for d in project.model.inputs.drives if d.name != spec.name]
-        drives.append(DriveInput(name=spec.name, path=f"drives/{spec.name}.mcap", topics=topics))
-        project.model.inputs.drives = drives
-        project.save()
+        register_drive(project_dir, spec.name)
     return summaries
+
+
+def register_drive(project_dir: Path, name: str) -> None:
+    """Record ``drives/NAME.mcap`` in the project file (re-read first: others may have edited it)."""
+    from geoloc_studio.project import DriveInput, Project
+
+    project = Project.load(project_dir)
+    topics = {"image": "/camera/image/compressed", "camera_info": "/camera/camera_info", "gnss": "/gnss/fix"}
+    entry = DriveInput(name=name, path=f"drives/{name}.mcap", topics=topics)
+    drives = list(project.model.inputs.drives)
+    if any(d == entry for d in drives):
+        return
+    project.model.inputs.drives = [d for d in drives if d.name != name] + [entry]
+    project.save()
 
 
 def main(argv: list[str] | None = None) -> int:
