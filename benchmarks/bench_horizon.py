@@ -1,6 +1,7 @@
-"""Horizon masks: the product's branch-and-bound scheme vs the obvious per-point ray march
+"""Horizon masks: the product's exact cell traversal (numba) vs the obvious per-point ray march
 (numpy, 0.5 m steps, nearest cell) and GRASS r.horizon, with accuracies against the exact
-horizon of the building polygons (not the raster).
+horizon of the building polygons (not the raster). The numba kernel's one-off JIT compile is
+timed separately (in a subprocess with an empty cache) and not counted in the ratio.
 
     /work/venv/bin/python benchmarks/bench_horizon.py [--points 120] [--grass-points 8]
 """
@@ -9,8 +10,10 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -63,6 +66,27 @@ def grass_horizon(dsm_path: Path, xs, ys, z0s, work: Path) -> tuple[np.ndarray, 
     return np.array(result), time.perf_counter() - t0
 
 
+COLD_CALL = """
+import time
+t0 = time.perf_counter()
+import numpy as np
+from rasterio.transform import from_origin
+from pyproj import CRS
+from geoloc_studio.terrain import DsmWindow, horizon_masks
+t1 = time.perf_counter()
+horizon_masks(DsmWindow(np.zeros((64, 64), np.float32), from_origin(0, 64, 1, 1), CRS.from_epsg(27700)), [32.0], [32.0], 1.5)
+print(time.perf_counter() - t1)
+"""
+
+
+def compile_seconds() -> float:
+    """First call in a fresh process with an empty numba cache: JIT compile of the kernel."""
+    with tempfile.TemporaryDirectory() as cache:
+        out = subprocess.run([sys.executable, "-c", COLD_CALL], env={**os.environ, "NUMBA_CACHE_DIR": cache},
+                             check=True, capture_output=True, text=True).stdout
+    return float(out.split()[-1])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--points", type=int, default=120)
@@ -85,6 +109,12 @@ def main() -> None:
     roofs = np.array([b.roof_m for b in buildings])
     print(f"sample DSM {dsm.z_m.shape[1]} x {dsm.z_m.shape[0]} cells of {dsm.cell_m[0]:g} m, {len(buildings)} buildings, "
           f"{args.points} route points, {360 / STEP_DEG:.0f} azimuths, {MAX_M:g} m")
+
+    t0 = time.perf_counter()
+    horizon_masks(dsm, x[:1], y[:1], z0[:1], STEP_DEG, MAX_M, convergence_deg=conv[:1])
+    t_warm = time.perf_counter() - t0
+    print(f"numba kernel: JIT compile {compile_seconds():.1f} s in a fresh process with an empty cache; "
+          f"first call here {t_warm:.2f} s (loads the on-disk cache); not counted below")
 
     t0 = time.perf_counter()
     fast = horizon_masks(dsm, x, y, z0, STEP_DEG, MAX_M, convergence_deg=conv)

@@ -11,7 +11,7 @@ from geoloc_studio.terrain import (
     sky_view_factor,
     unknown_rays,
 )
-from geoloc_studio.terrain.reference import march_horizon_deg, polygon_horizon_deg
+from geoloc_studio.terrain.reference import cell_block_horizon_deg, march_horizon_deg, polygon_horizon_deg
 from terrain_fixtures import CRS_BNG, X0, Y0, block_city
 
 
@@ -28,7 +28,7 @@ def test_wall_gives_atan_of_height_over_distance():
     east = hm.horizon_deg[0, 45]  # azimuth 90
     d = 100.0
     assert hm.azimuths_deg[45] == 90.0
-    # the ray enters the wall cell at exactly d (sampled every quarter cell)
+    # the ray enters the wall cell at exactly d: the block's entry distance scores it
     assert east == pytest.approx(np.degrees(np.arctan((40.0 - z0 - curvature_drop_m(d)) / d)), abs=1e-9)
     # at 60 deg off the wall normal the face is at d / cos(60)
     az60 = hm.horizon_deg[0, np.flatnonzero(hm.azimuths_deg == 30.0)[0]]
@@ -50,24 +50,57 @@ def test_curvature_lowers_a_distant_wall():
     assert expected < np.degrees(np.arctan((60.0 - 11.5) / d)) - 0.002
 
 
-def test_identical_to_the_dense_march_and_close_to_the_exact_polygons():
+def test_close_to_the_exact_polygons_and_never_worse_than_the_naive_march():
     dsm, polys, roofs, pts = block_city()
     hm = horizon_masks(dsm, pts[:, 0], pts[:, 1], 11.5, 2.0, 500.0)
     rings = [np.asarray(p.exterior.coords[:-1]) for p in polys]
-    dense, exact, naive = [], [], []
+    exact, naive = [], []
     for (x, y), conv in zip(pts, hm.convergence_deg):
-        dense.append(march_horizon_deg(dsm, x, y, 11.5, hm.azimuths_deg, conv, 500.0, hm.step_m))
         naive.append(march_horizon_deg(dsm, x, y, 11.5, hm.azimuths_deg, conv, 500.0, 0.5))
         exact.append(polygon_horizon_deg(rings, roofs, x, y, 11.5, hm.azimuths_deg, conv, 500.0, floor_z_m=10.0))
-    dense, exact, naive = map(np.array, (dense, exact, naive))
-    # branch and bound prunes only with true upper bounds: exactly the dense march
-    np.testing.assert_array_equal(hm.horizon_deg, dense)
+    exact, naive = map(np.array, (exact, naive))
+    # every nearest-cell march sample lies in a crossed cell: the block horizon is never below it
+    assert (hm.horizon_deg >= naive - 1e-9).all()
     err = np.abs(hm.horizon_deg - exact)
     naive_err = np.abs(naive - exact)
     assert np.median(err) < 0.1
     assert np.percentile(err, 95) < 2.0
     assert np.median(err) <= np.median(naive_err) + 1e-9
     assert np.percentile(err, 95) <= np.percentile(naive_err, 95) + 1e-9
+
+
+@pytest.mark.parametrize("scene", ["spikes", "spikes-and-hole", "cone"])
+def test_equal_to_brute_force_over_every_crossed_cell(scene):
+    """The traversal (with its block jumps and early stop) scores exactly the cells a brute-force
+    slab intersection of the ray with every cell finds, and stops at the same nodata cell.
+
+    On the cone seen from its apex every far cell's tangent is about 0.3 (within 3 %), so the
+    winner can be any block along the ray and a block jumped on a wrong bound (e.g. its exit
+    instead of its entry distance) changes the answer."""
+    rng = np.random.default_rng(["spikes", "spikes-and-hole", "cone"].index(scene))
+    size = 160
+    z0 = 13.0
+    if scene == "cone":
+        r = np.hypot(*np.meshgrid(np.arange(size) + 0.5 - 80.0, np.arange(size) + 0.5 - 80.0))
+        z = (z0 + 0.3 * (r - 0.75) * (1.0 + rng.uniform(-0.03, 0.03, r.shape))).astype(np.float32)
+        xs, ys = X0 + 80.0 + rng.uniform(-0.5, 0.5, 4), Y0 + 80.0 + rng.uniform(-0.5, 0.5, 4)
+    else:
+        z = (10.0 + rng.gamma(0.3, 8.0, (size, size))).astype(np.float32)  # mostly low, a few tall spikes
+        z[rng.integers(0, size, 40), rng.integers(0, size, 40)] = 60.0
+        if scene == "spikes-and-hole":
+            z[100:130, 20:70] = np.nan  # a nodata hole some rays run into
+        # antennas on a 64-cell block corner, an 8-cell block edge, and anywhere
+        xs, ys = X0 + np.r_[64.0, 72.0, rng.uniform(40, 120, 2)], Y0 + np.r_[96.0, 100.3, rng.uniform(40, 120, 2)]
+    dsm = DsmWindow(z, from_origin(X0, Y0 + size, 1.0, 1.0), CRS_BNG)
+    conv = rng.uniform(-2, 2, 4)
+    for x, y, c in zip(xs, ys, conv):
+        for max_d in (60.0, 300.0):
+            hm = horizon_masks(dsm, [x], [y], z0, 2.0, max_d, convergence_deg=c)
+            ref_h, ref_cov = cell_block_horizon_deg(dsm, x, y, z0, hm.azimuths_deg[::9], c, max_d)
+            np.testing.assert_allclose(hm.horizon_deg[0, ::9], ref_h, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(hm.covered_m[0, ::9], ref_cov, rtol=0, atol=1e-9)
+    if scene == "spikes-and-hole":
+        assert (hm.covered_m < 300).any()
 
 
 def test_grid_convergence_on_british_national_grid():

@@ -1,11 +1,12 @@
-"""Reference horizons for tests and benchmarks: the obvious ray march, and the exact polygon one."""
+"""Reference horizons for tests and benchmarks: the obvious ray march, a brute-force cell-block
+horizon (what the fast traversal must equal), and the exact polygon one."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from geoloc_studio.terrain.dsm import DsmWindow
-from geoloc_studio.terrain.horizon import curvature_drop_m
+from geoloc_studio.terrain.horizon import EARTH_RADIUS_M, curvature_drop_m
 
 
 def march_horizon_deg(dsm: DsmWindow, x_m: float, y_m: float, z0_m: float, azimuths_deg, convergence_deg: float,
@@ -30,6 +31,50 @@ def march_horizon_deg(dsm: DsmWindow, x_m: float, y_m: float, z0_m: float, azimu
     tan = np.where(seen, (z - z0_m - curvature_drop_m(d)) / d, -np.inf)
     best = tan.max(axis=1)
     return np.where(np.isfinite(best), np.degrees(np.arctan(best)), np.nan)
+
+
+def cell_block_horizon_deg(dsm: DsmWindow, x_m: float, y_m: float, z0_m: float, azimuths_deg,
+                           convergence_deg: float, max_distance_m: float = 500.0) -> tuple[np.ndarray, np.ndarray]:
+    """(horizon_deg, covered_m) of one point over the DSM taken as solid flat-topped cell blocks.
+
+    Brute force in plain numpy: every cell of the grid is intersected with each ray (slab
+    method); a cell counts when the ray runs through it for a positive length. Its score is the
+    highest ``(z - z0) / d - d / 2R`` over its stretch [t0, t1] of the ray (``d = t0`` for a
+    top above the eye, ``sqrt(2 R (z0 - z))`` clipped to the stretch below it). The ray stops at
+    the first nodata cell or the grid edge. Slow: for checking the fast traversal on a few rays.
+    """
+    nr, nc = dsm.z_m.shape
+    row0, col0 = dsm.pixel(x_m, y_m)
+    z = dsm.z_m.astype(np.float64)
+    two_r = 2.0 * EARTH_RADIUS_M
+    horizon, covered = [], []
+    for bearing in np.radians(np.asarray(azimuths_deg, dtype=float) - convergence_deg):
+        drow, dcol = np.cos(bearing) / dsm.transform.e, np.sin(bearing) / dsm.transform.a
+        lo_r, hi_r = _slabs(np.arange(nr), row0, drow)
+        lo_c, hi_c = _slabs(np.arange(nc), col0, dcol)
+        t0 = np.maximum(np.maximum(lo_r[:, None], lo_c[None, :]), 0.0)
+        t1 = np.minimum(np.minimum(hi_r[:, None], hi_c[None, :]), max_distance_m)
+        crossed = t1 > t0
+        t_edge = min(hi_r.max(), hi_c.max(), max_distance_m)  # where the ray leaves the grid
+        bad = crossed & np.isnan(z)
+        cover = min(t0[bad].min(), t_edge) if bad.any() else t_edge
+        use = crossed & ~bad & (t0 < cover)
+        c, a, b = z[use] - z0_m, t0[use], t1[use]
+        d = np.where(c >= 0, a, np.clip(np.sqrt(np.maximum(-c, 0.0) * two_r), a, b))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            f = np.where(d > 0, c / d - d / two_r, np.where(c >= 0, np.inf, -np.inf))
+        horizon.append(np.degrees(np.arctan(f.max())) if f.size and cover > 0 else np.nan)
+        covered.append(max(cover, 0.0))
+    return np.array(horizon), np.array(covered)
+
+
+def _slabs(index, origin, slope):
+    """Distances at which a ray origin + slope * t enters and leaves [index, index + 1) of one axis."""
+    if slope == 0:
+        inside = (index <= origin) & (origin < index + 1)
+        return np.where(inside, -np.inf, np.inf), np.where(inside, np.inf, -np.inf)
+    a, b = (index - origin) / slope, (index + 1 - origin) / slope
+    return np.minimum(a, b), np.maximum(a, b)
 
 
 def polygon_horizon_deg(rings_xy: list[np.ndarray], roof_z_m, x_m: float, y_m: float, z0_m: float, azimuths_deg,
