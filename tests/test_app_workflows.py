@@ -82,7 +82,8 @@ async def test_run_forecast_then_move_cursor_and_scrub_time(small_project):
         await pilot.press("home", "n")
         first = sorted(app.segments, key=lambda s: s.start_m)[0]
         assert app.selected_id == first.id
-        assert abs(app.cursor_m - first.start_m) <= 12.5 + 1e-6
+        assert first.start_m <= app.cursor_m < first.start_m + 25.0  # the first sample inside it
+        assert app.segment_at_cursor().id == first.id
         await pilot.press("n")
         assert app.selected_id == sorted(app.segments, key=lambda s: s.start_m)[1].id
         await pilot.press("p")
@@ -277,3 +278,57 @@ async def test_cancel_forecast(small_project):
         cancelled = any("cancelled" in t for _, t in log.entries)
         assert cancelled == (app.data.forecast is None)
         assert app.main.query_one("#cancel-forecast").disabled
+
+
+async def test_map_zoom_pan_and_clicks_move_the_cursor(forecast_project):
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=SIZE) as pilot:
+        await open_and_wait(pilot, checks=False)
+        await pilot.press("2")
+        route_map = app.main.query_one("#map")
+        route_map.render_canvas()
+        fitted = route_map.view.m_per_dot
+        await pilot.press("plus")
+        assert route_map.view.m_per_dot == pytest.approx(fitted / 2)
+        centre = (route_map.view.centre_x_m, route_map.view.centre_y_m)
+        await pilot.press("l", "k")
+        assert route_map.view.centre_x_m > centre[0] and route_map.view.centre_y_m > centre[1]
+        await pilot.press("0")
+        route_map.render_canvas()
+        assert route_map.view.m_per_dot == pytest.approx(fitted)
+        # A click on the map puts the cursor on the nearest sample to the clicked point.
+        s = app.samples
+        i = len(s.chainage_m) // 2
+        w, h = route_map.size.width, route_map.size.height
+        dx, dy = route_map.view.to_dots(s.x_m[i], s.y_m[i], w, h)
+        await pilot.click("#map", offset=(int(dx // 2), int(dy // 4)))
+        assert abs(app.cursor - i) <= 3
+        # A click on the strip picks the chainage under the mouse.
+        strip = app.main.query_one("#strip")
+        await pilot.click("#strip", offset=(4, 3))
+        assert app.cursor_m < 40.0
+        # A click on the time bar picks the epoch.
+        await pilot.press("3")
+        await pilot.click("#scrubber", offset=(app.main.query_one("#scrubber").size.width - 1, 1))
+        assert app.epoch == app.data.forecast.n_epochs - 1
+        assert strip.data is not None
+
+
+async def test_new_project_from_inside_the_app(tmp_path, small_project):
+    app = GeolocApp(None)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("ctrl+n")
+        screen = app.screen
+        values = {
+            "folder": str(tmp_path / "fresh"),
+            "route": str(small_project / "route.geojson"),
+            "dsm": str(small_project / "dsm.tif"),
+            "tle": ", ".join(str(p) for p in sorted((small_project / "tle").glob("*.txt"))),
+        }
+        for name, value in values.items():
+            screen.query_one(f"#new-{name}").value = value
+        await pilot.click("#create")
+        await wait_until(pilot, app.ready.is_set, what="the new project to open")
+        assert app.project.root == (tmp_path / "fresh").resolve()
+        assert (tmp_path / "fresh" / "project.toml").exists()
+        assert app.project.model.inputs.dsm == ["../canyon/dsm.tif"]

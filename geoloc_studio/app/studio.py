@@ -500,7 +500,7 @@ class GeolocApp(App):
             cur = self.segment_at_cursor()
             behind = [x for x in segs if x.start_m < (cur.start_m if cur else c) - 1e-6]
             target = behind[-1] if behind else segs[-1]
-        self.cursor = int(np.argmin(np.abs(s.chainage_m - target.start_m)))
+        self.cursor = self._first_sample_in(target)
         self._select(target.id)
         self._cursor_changed()
 
@@ -508,8 +508,16 @@ class GeolocApp(App):
         seg = self.selected_segment()
         s = self.samples
         if seg is not None and s is not None:
-            self.cursor = int(np.argmin(np.abs(s.chainage_m - seg.start_m)))
+            self.cursor = self._first_sample_in(seg)
             self._cursor_changed()
+
+    def _first_sample_in(self, seg) -> int:
+        """The first sample inside ``seg`` (so that split and the info panel see it)."""
+        ch = self.samples.chainage_m
+        i = int(np.searchsorted(ch, seg.start_m - 1e-9))
+        if i >= len(ch) or ch[i] > seg.end_m:
+            i = int(np.argmin(np.abs(ch - seg.start_m)))
+        return min(i, len(ch) - 1)
 
     # ------------------------------------------------------------------ actions: map
     def action_zoom(self, factor: float) -> None:
@@ -643,7 +651,8 @@ class GeolocApp(App):
 
     def on_forecast_progress(self, message: ForecastProgress) -> None:
         self._last_progress = f"{message.fraction:.0%} {message.text}"
-        self.main.query_one("#forecast").progress(message.fraction, self._last_progress)
+        elapsed = time.perf_counter() - self._forecast_t0
+        self.main.query_one("#forecast").progress(message.fraction, f"{self._last_progress}   elapsed {elapsed:.1f} s")
 
     def on_forecast_failed(self, message: ForecastFailed) -> None:
         self._forecast_stopped()
@@ -810,7 +819,8 @@ class GeolocApp(App):
             elif choice == "discard":
                 self.exit()
 
-        self.push_screen(QuitScreen(f"{self.project.model.name}: {self.history.current.label or 'edits'} (and earlier edits) are not saved."), chosen)
+        where = f"{self.project.root.name}/{self.project.file.name}"
+        self.push_screen(QuitScreen(f"{where} has unsaved edits (the last one: {self.history.current.label})."), chosen)
 
     def action_open_project(self) -> None:
         from geoloc_studio.app.screens.prompt import PromptScreen
