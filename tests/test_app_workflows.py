@@ -332,3 +332,13 @@ async def test_new_project_from_inside_the_app(tmp_path, small_project):
         assert app.project.root == (tmp_path / "fresh").resolve()
         assert (tmp_path / "fresh" / "project.toml").exists()
         assert app.project.model.inputs.dsm == ["../canyon/dsm.tif"]
+
+
+async def test_demo_mode_runs_the_forecast_when_none_is_cached(small_project):
+    app = GeolocApp(small_project, run_forecast=True)
+    async with app.run_test(size=SIZE) as pilot:
+        await open_and_wait(pilot, checks=False)
+        await wait_until(pilot, lambda: app.data.forecast is not None, 120, "the automatic forecast")
+        assert app.segments
+        route_map = app.main.query_one("#map")
+        assert {label for _, label, _ in route_map.route.labels} == {s.id for s in app.segments}

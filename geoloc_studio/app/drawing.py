@@ -99,6 +99,7 @@ class RouteLayer:
     chainage_m: np.ndarray
     mode: np.ndarray  # MODE_* per sample
     cursor: int = 0
+    labels: list[tuple[float, str, int]] = field(default_factory=list)  # (chainage_m, text, MODE_*)
 
 
 def draw_map(canvas: CellCanvas, view: MapView, raster: Raster | None, route: RouteLayer | None) -> None:
@@ -132,6 +133,9 @@ def draw_map(canvas: CellCanvas, view: MapView, raster: Raster | None, route: Ro
         canvas.circle(dx[i], dy[i], 3.0, cursor_ink)
         canvas.points(np.array([dx[i]]), np.array([dy[i]]), cursor_ink)
         _chainage_ticks(canvas, dx, dy, route.chainage_m)
+        for chainage_m, text, mode in route.labels:
+            i = int(np.argmin(np.abs(route.chainage_m - chainage_m)))
+            canvas.text(int(dy[i] // 4) - 1, int(dx[i] // 2) - len(text) // 2, text, (255, 255, 255), MODE_COLOURS[mode])
     _scale_bar(canvas, view)
     canvas.text(0, w - 3, "▲N", WHITE, BACKGROUND)
 

@@ -18,7 +18,7 @@ from textual.widgets import Static, TabbedContent
 from textual.worker import Worker, get_current_worker
 
 from geoloc_studio.app.actions import ACTIONS, bindings
-from geoloc_studio.app.drawing import DonutData, RouteLayer, StripData
+from geoloc_studio.app.drawing import MODE_GNSS, MODE_VISUAL, DonutData, RouteLayer, StripData
 from geoloc_studio.app.history import History, Snapshot
 from geoloc_studio.app.loader import Samples, StudioData, sample_modes
 from geoloc_studio.app.messages import (
@@ -61,9 +61,11 @@ class GeolocApp(App):
     TITLE = "geoloc-studio"
     BINDINGS = bindings()
 
-    def __init__(self, project_path: str | Path | None = None, *, watch_css: bool = False):
+    def __init__(self, project_path: str | Path | None = None, *, run_forecast: bool = False, watch_css: bool = False):
+        """``run_forecast``: start the forecast right after opening when none is cached (the demo)."""
         super().__init__(watch_css=watch_css)
         self.project_path = Path(project_path) if project_path else None
+        self.autorun_forecast = run_forecast
         self.project = None
         self.history: History | None = None
         self.data = StudioData(None, None, None, [])
@@ -154,6 +156,10 @@ class GeolocApp(App):
         self.ready.set()
         # The checks re-read every input: start them once the screen is up, not before.
         self._checks_worker(project)
+        if self.autorun_forecast and self.data.forecast is None:
+            self.autorun_forecast = False
+            self.report("info", "no cached forecast: running it now (escape cancels)")
+            self.action_run_forecast()
 
     def on_checks_done(self, message: ChecksDone) -> None:
         self.findings = message.problems
@@ -216,7 +222,10 @@ class GeolocApp(App):
         m = self.main.query_one("#map")
         if s is not None:
             modes = sample_modes(s.chainage_m, segs, forecast)
-            m.set_layers(self.data.raster, RouteLayer(s.x_m, s.y_m, s.chainage_m, modes, self.cursor))
+            labels = [
+                ((x.start_m + x.end_m) / 2, x.id, MODE_VISUAL if x.mode == "visual" else MODE_GNSS) for x in segs
+            ]
+            m.set_layers(self.data.raster, RouteLayer(s.x_m, s.y_m, s.chainage_m, modes, self.cursor, labels))
         else:
             m.set_layers(self.data.raster, None)
         strip = self._strip_data()

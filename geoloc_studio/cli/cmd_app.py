@@ -12,7 +12,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("open", help="open a project in the interactive app (also: geoloc-studio PROJECT)")
     p.add_argument("project", help="project folder or project.toml")
     p.set_defaults(func=run_open)
-    d = sub.add_parser("demo", help="open the bundled urban_canyon sample project in the app")
+    d = sub.add_parser("demo", help="open the bundled urban_canyon sample project in the app (runs its forecast if none is cached)")
     d.add_argument("--summary", action="store_true", help="print the sample project's summary instead of opening the app")
     d.set_defaults(func=run_demo)
 
@@ -36,10 +36,10 @@ def demo_project_dir() -> Path:
     )
 
 
-def _run_app(path: Path) -> int:
+def _run_app(path: Path, run_forecast: bool = False) -> int:
     from geoloc_studio.app.studio import GeolocApp
 
-    GeolocApp(path).run()
+    GeolocApp(path, run_forecast=run_forecast).run()
     return 0
 
 
@@ -60,7 +60,7 @@ def run_demo(args) -> int:
     if args.summary:
         print_summary(path)
         return 0
-    return _run_app(path)
+    return _run_app(path, run_forecast=True)
 
 
 def print_summary(path: Path) -> None:
