@@ -74,6 +74,16 @@ async def test_run_forecast_then_move_cursor_and_scrub_time(small_project):
         info = str(app.main.query_one("#sky-info").render())
         assert "epoch 13 of 13" in info
 
+        assert "out of date" not in dict(app._summary_rows())
+        app.main.query_one("#set-elevation_cutoff_deg").value = "15"
+        app.main.query_one("#set-elevation_cutoff_deg").focus()
+        await pilot.press("enter")
+        assert "out of date" in dict(app._summary_rows())
+        app.set_focus(None)
+        await pilot.pause()
+        await pilot.press("ctrl+z")
+        assert "out of date" not in dict(app._summary_rows())
+
         await pilot.press("G")
         assert "gps" not in app.main.query_one("#donut").data.shown
         await pilot.press("G")
@@ -191,6 +201,8 @@ async def test_settings_validated_as_you_type_and_undoable(small_project):
         await pilot.press("enter")
         assert app.settings.azimuth_step_deg == 5.0
         assert app.history.dirty and app.history.current.label == "set azimuth_step_deg"
+        summary = dict(app._summary_rows())
+        assert "out of date" not in summary  # no forecast yet, nothing to be out of date
         app.set_focus(None)  # inside a text field ctrl+z undoes typing, outside it undoes edits
         await pilot.pause()
         await pilot.press("ctrl+z")

@@ -396,9 +396,18 @@ class GeolocApp(App):
         ]
         if f is not None:
             rows.append(("forecast", f"{f.n_samples} samples x {f.n_epochs} epochs, {len(f.sat_name)} satellites"))
+            if self._forecast_outdated():
+                rows.append(("out of date", "the settings changed since this forecast: press f to re-run it"))
             for w in f.warnings:
                 rows.append(("warning", w))
         return rows
+
+    def _forecast_outdated(self) -> bool:
+        f = self.data.forecast
+        if f is None or self.settings is None:
+            return False
+        now = self.settings.model_dump(mode="json")
+        return any(f.settings.get(k) != v for k, v in now.items())
 
     def _refresh_summary(self) -> None:
         self.main.query_one("#forecast").summary(self._summary_rows())

@@ -34,7 +34,7 @@ def help_table() -> Table:
     table.add_row(Text("Anywhere", style="bold yellow"), "")
     table.add_row("ctrl+p", "Command palette (every action by name)")
     table.add_row("tab / shift+tab", "Move the focus between widgets")
-    table.add_row("mouse", "Click the map or the strip to move the cursor; click the time bar to scrub")
+    table.add_row("mouse", "Click the map or the strip to move the cursor; click the time bar to scrub; wheel zooms the map")
     return table
 
 

@@ -13,7 +13,7 @@ from geoloc_studio.app.widgets.canvas_widget import CanvasWidget
 
 
 class RouteMap(CanvasWidget):
-    """Zoom with :meth:`zoom`, pan with :meth:`pan`; a click moves the cursor to the nearest sample."""
+    """Zoom with :meth:`zoom` (or the mouse wheel), pan with :meth:`pan`; a click moves the cursor."""
 
     DEFAULT_CSS = css_beside(__file__)
 
@@ -78,6 +78,14 @@ class RouteMap(CanvasWidget):
             self.view.fit(*box, canvas.width, canvas.height)
             self._fitted = True
         draw_map(canvas, self.view, self.raster, self.route)
+
+    def on_mouse_scroll_up(self, event: events.MouseScrollUp) -> None:
+        event.stop()
+        self.zoom(1.25)
+
+    def on_mouse_scroll_down(self, event: events.MouseScrollDown) -> None:
+        event.stop()
+        self.zoom(0.8)
 
     def on_click(self, event: events.Click) -> None:
         if self.route is None or not len(self.route.x_m):
