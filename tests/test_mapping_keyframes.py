@@ -3,8 +3,15 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
-from geoloc_studio.mapping.keyframes import KeyframeConfig, frame_chainage, project_to_route, select_keyframes
+from geoloc_studio.mapping.keyframes import (
+    KeyframeConfig,
+    extend_window,
+    frame_chainage,
+    project_to_route,
+    select_keyframes,
+)
 
 
 def test_spacing_follows_gnss_chainage_where_backed():
@@ -53,3 +60,22 @@ def test_project_to_route_on_a_polyline():
     chain, off = project_to_route(np.array([[5.0, 1.0], [11.0, 4.0]]), route, np.array([0.0, 10.0, 20.0]))
     np.testing.assert_allclose(chain, [5.0, 14.0])
     np.testing.assert_allclose(off, [1.0, 1.0])
+
+
+def test_window_ends_move_out_to_good_fixes():
+    """After a canyon RTK comes back late: the window's far end moves out to take in 15 m of good
+    fixes (at most 60 m); an end that already holds them stays; with none nearby it stays too."""
+    seg, win = (867.5, 1477.5), (847.5, 1497.5)
+    before = np.arange(800.0, 870.0, 0.9)
+    after = np.arange(1502.0, 1600.0, 0.9)
+    lo, hi = extend_window(win, seg, np.r_[before, after], 15.0, 60.0)
+    assert lo == 847.5
+    assert hi == pytest.approx(1502.0 + 15.0, abs=0.9)
+    # RTK only 50 m beyond the end: capped at 60 m of extension, as far as the fixes go
+    lo, hi = extend_window(win, seg, np.r_[before, np.arange(1547.0, 1556.0, 0.9)], 15.0, 60.0)
+    assert hi == pytest.approx(1555.1, abs=0.9) and hi <= win[1] + 60.0
+    # nothing good within reach: unchanged
+    assert extend_window(win, seg, before, 15.0, 60.0) == (847.5, 1497.5)
+    # a few good fixes just inside the window, not 15 m of them: the start moves out to the earlier ones
+    lo, _ = extend_window(win, seg, np.r_[np.arange(830.0, 845.0, 1.0), np.arange(850.0, 856.0, 1.0)], 15.0, 60.0)
+    assert lo == pytest.approx(840.0, abs=1.0)

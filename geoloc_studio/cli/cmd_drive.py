@@ -1,4 +1,5 @@
-"""`geoloc-studio drive info|add|coverage`: inspect recorded drives and what they cover."""
+"""`geoloc-studio drive info|add|coverage|generate-sample`: inspect recorded drives, what they cover, and
+render the sample drives."""
 
 from __future__ import annotations
 
@@ -29,6 +30,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--margin-m", type=float, help="margin on both ends (default: forecast.margin_m)")
     c.add_argument("--json", action="store_true")
     c.set_defaults(func=run_coverage)
+
+    g = dsub.add_parser("generate-sample", help="render the sample drives of a sample project (mapping, qa, Foxglove clip)",
+                        description="Renders camera frames over every visual segment (+ margin) and GNSS/IMU over the "
+                                    "whole route, writes PROJECT/drives/*.mcap and registers them. Deterministic; "
+                                    "takes a while (~0.8 s a frame on 2 cores).")
+    g.add_argument("project", nargs="?", default="sample_projects/urban_canyon", help="default: sample_projects/urban_canyon")
+    g.add_argument("--only", nargs="+", choices=("mapping", "qa", "clip_foxglove"), help="drives to (re)generate")
+    g.add_argument("--frame-margin-m", type=float, default=60.0, help="frames this far beyond each visual segment (default 60)")
+    g.add_argument("--workers", type=int, default=2, help="render processes (default 2)")
+    g.add_argument("--quick", action="store_true", help="only the first tenth of each frame window")
+    g.set_defaults(func=run_generate_sample)
     p.set_defaults(func=lambda args: _usage(p))
 
 
@@ -48,6 +60,27 @@ def _topics(items: list[str]) -> dict[str, str]:
             raise UsageError(f"--topic {it!r}: expected ROLE=TOPIC with ROLE one of {', '.join(DRIVE_TOPIC_ROLES)}")
         out[role] = topic
     return out
+
+
+def run_generate_sample(args) -> int:
+    import sys
+    import time
+    from pathlib import Path
+
+    from geoloc_studio.cli.main import UsageError
+    from geoloc_studio.samples.drives import format_summary, generate
+
+    if args.workers < 1:
+        raise UsageError("--workers must be >= 1")
+
+    def progress(frac: float, msg: str) -> None:
+        print(f"[{frac * 100:5.1f}%] {msg}", file=sys.stderr, flush=True)
+
+    t0 = time.perf_counter()
+    for s in generate(Path(args.project), args.quick, args.frame_margin_m, progress, args.only, args.workers):
+        print(format_summary(s))
+    print(f"generated in {time.perf_counter() - t0:.0f} s")
+    return 0
 
 
 def run_info(args) -> int:

@@ -111,7 +111,8 @@ def build_map(
             if stage == "keyframes":
                 frames, fixes, camera = inputs.load_drive()
                 info = run_keyframes(frames, fixes, camera, inputs.route_xy_m, inputs.route_chainage_m, inputs.window_m,
-                                     workspace, keys[stage], config.keyframes, sub(stage), cancel)
+                                     workspace, keys[stage], config.keyframes, sub(stage), cancel,
+                                     segment_m=(inputs.start_m, inputs.end_m))
             elif stage == "sfm":
                 cam = Camera.from_dict(load_keyframes(workspace)["camera"])
                 info = run_sfm(workspace, cam, keys[stage], config.sfm, sub(stage), cancel)

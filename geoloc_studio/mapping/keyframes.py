@@ -37,6 +37,10 @@ class KeyframeConfig:
     analysis_width_px: int = 320
     max_fix_dt_s: float = 0.3  # GNSS attached to a keyframe only if this close in time
     jpeg_quality: int = 95
+    # Georeferencing needs good fixes at both ends; after a canyon RTK takes a while to fix
+    # again, so each end of the window moves outwards (at most this far) until it holds them.
+    min_good_stretch_m: float = 15.0
+    max_extend_m: float = 60.0
 
 
 def is_good_fix(fix: GnssFix, good_sigma_h_m: float) -> bool:
@@ -56,6 +60,36 @@ def project_to_route(xy_m: np.ndarray, route_xy_m: np.ndarray, route_chainage_m:
     rows = np.arange(len(xy))
     chain = route_chainage_m[seg] + t[rows, seg] * (route_chainage_m[seg + 1] - route_chainage_m[seg])
     return chain, dist[rows, seg]
+
+
+def extend_window(
+    window_m: tuple[float, float],
+    segment_m: tuple[float, float],
+    good_fix_chainage_m: np.ndarray,
+    min_stretch_m: float,
+    max_extend_m: float,
+) -> tuple[float, float]:
+    """``window_m`` with each end moved outwards (by at most ``max_extend_m``) until the good
+    fixes between that end and the segment span at least ``min_stretch_m``.
+
+    An end whose stretch already holds such fixes stays; when even the full extension holds
+    fewer, the end goes as far as the last good fix found (georeferencing then judges).
+    """
+    lo, hi = window_m
+    c = np.asarray(good_fix_chainage_m, float)
+    out = []
+    for end, inner, sign in ((lo, segment_m[0], -1.0), (hi, segment_m[1], 1.0)):
+        side = c[(sign * (c - inner) >= 0) & (sign * (c - end) <= max_extend_m)]  # between segment and max reach
+        within = side[sign * (side - end) <= 0]
+        if len(within) and np.ptp(within) >= min_stretch_m or len(side) == 0:
+            out.append(end)
+            continue
+        near = side[np.argmin(sign * (side - inner))]  # the good fix nearest the segment
+        want = near + sign * min_stretch_m
+        reach = side[np.argmax(sign * (side - inner))]
+        new = want if sign * (reach - want) >= 0 else reach
+        out.append(float(end + sign * min(max(sign * (new - end), 0.0), max_extend_m)))
+    return out[0], out[1]
 
 
 def frame_chainage(
@@ -193,8 +227,12 @@ def run_keyframes(
     config: KeyframeConfig = KeyframeConfig(),
     progress: Progress | None = None,
     cancel: threading.Event | None = None,
+    segment_m: tuple[float, float] | None = None,
 ) -> dict:
     """Select keyframes of ``frames`` whose chainage lies in ``window_m`` (segment +- margin).
+
+    With ``segment_m`` (the segment's own chainage) the window ends move outwards where
+    needed to take in good GNSS fixes (:func:`extend_window`).
 
     Writes ``keyframes/NNNNN.jpg`` and ``keyframes.json`` (camera, and per keyframe its image
     name, stamp, chainage, GNSS-backed flag and the nearest fix) under ``workspace``, then the
@@ -215,6 +253,9 @@ def run_keyframes(
     stamps = np.array([f.stamp_s for f in frames], float)
     order = np.argsort(stamps, kind="stable")
     chain, backed = frame_chainage(stamps[order], fix_stamps[good], fix_chain, config.max_fix_gap_s)
+    requested = tuple(window_m)
+    if segment_m is not None:
+        window_m = extend_window(window_m, segment_m, fix_chain, config.min_good_stretch_m, config.max_extend_m)
     inside = (chain >= window_m[0]) & (chain <= window_m[1])
     cand = order[inside]
     if len(cand) < 2:
@@ -255,6 +296,8 @@ def run_keyframes(
     h, w = images[0].shape[:2]
     if (w, h) != (camera.width_px, camera.height_px):
         raise InputError(f"keyframes: images are {w}x{h} px but the camera info says {camera.width_px}x{camera.height_px}")
+    stats["window_m"] = [float(window_m[0]), float(window_m[1])]
+    stats["requested_window_m"] = [float(requested[0]), float(requested[1])]
     doc = {"camera": camera.to_dict(), "window_m": list(window_m), "stats": stats, "keyframes": records}
     atomic_write_text(workspace / "keyframes.json", json.dumps(doc, indent=1))
     outputs.append(workspace / "keyframes.json")

@@ -58,12 +58,12 @@ def read_drive(path: str | Path, crs: str, topics: dict[str, str] | None = None,
 
 
 def read_reference(path: str | Path) -> np.ndarray:
-    """Reference camera centres from a ``t_s,x_m,y_m,z_m,...`` CSV (e.g. a drive's ``.gt.csv``):
-    rows (stamp_s, x_m, y_m, z_m)."""
+    """Reference camera centres from a ``t_s,x_m,y_m,z_m,...`` CSV (e.g. a drive's ``.gt.csv``;
+    lines starting with ``#`` are comments): rows (stamp_s, x_m, y_m, z_m)."""
     path = Path(path)
     try:
         with open(path, newline="") as f:
-            rows = list(csv.DictReader(f))
+            rows = list(csv.DictReader(line for line in f if not line.startswith("#")))
         return np.array([[float(r["t_s"]), float(r["x_m"]), float(r["y_m"]), float(r["z_m"])] for r in rows]).reshape(-1, 4)
     except (OSError, KeyError, ValueError) as exc:
         raise InputError(f"{path}: not a reference CSV with t_s,x_m,y_m,z_m columns ({exc})", path) from exc

@@ -1,20 +1,22 @@
 """Sample drives of ``sample_projects/urban_canyon``: rendered camera, GNSS that follows the forecast, IMU.
 
-Run ``python -m geoloc_studio.samples.drives [PROJECT] [--quick]``. Deterministic (fixed seeds).
-Writes into ``PROJECT/drives/``:
+Run ``python -m geoloc_studio.samples.drives [PROJECT] [--quick] [--workers 2]`` (or
+``geoloc-studio drive generate-sample [PROJECT]``). Deterministic (fixed seeds; the output does
+not depend on the number of render processes). Writes into ``PROJECT/drives/`` and registers
+each drive in ``project.toml`` as it is written:
 
 - ``mapping.mcap`` — ROS 2 messages (sensor_msgs CompressedImage, CameraInfo, NavSatFix, Imu),
   left lane, morning sun.
 - ``qa.mcap`` — ROS 2, another lane (2.2 m to the right), afternoon light, some parked cars moved.
-- ``clip_foxglove.mcap`` — a short clip in Foxglove protobuf schemas (foxglove.CompressedImage,
-  foxglove.CameraCalibration, foxglove.LocationFix).
+- ``clip_foxglove.mcap`` — a 60 m clip in Foxglove protobuf schemas (foxglove.CompressedImage,
+  foxglove.CameraCalibration, foxglove.LocationFix), small enough to commit.
 - ``<name>.gt.csv`` — ground-truth camera poses (product code never reads them).
 
-GNSS and IMU cover the whole route at 10 Hz / 50 Hz; camera frames (10 Hz) are rendered only
-where the visual map needs them: inside the project's GNSS-denied segments plus
-``--frame-margin-m`` on both ends. GNSS quality at every fix is taken from the forecast
-(``run_forecast``): usable satellites and PDOP at the nearest route sample and epoch decide
-RTK / float / single fix / no fix, the noise level and multipath jumps, and the reported
+GNSS and IMU cover the whole route at 10 Hz / 50 Hz; camera frames (10 Hz, JPEG) are rendered
+where the visual maps need them: every visual segment of the project plus ``--frame-margin-m``
+on both ends (windows that overlap are merged). GNSS quality at every fix is taken from the
+forecast (``run_forecast``): usable satellites and PDOP at the nearest route sample and epoch
+decide RTK / float / single fix / no fix, the noise level and multipath jumps, and the reported
 covariance is the variance the error model actually draws from.
 
 Camera: 640x480 pinhole fx = fy = 525, cx = 320, cy = 240, no distortion, 1.6 m above the
@@ -28,13 +30,15 @@ NavSatFix altitude is the ODN height + 45.9 m (WGS84 ellipsoid, London, approxim
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import sys
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -250,40 +254,121 @@ def _quat_wxyz(R: np.ndarray) -> np.ndarray:
     return np.array([w, x, y, z]) * (1 if w >= 0 else -1)
 
 
-# ----------------------------------------------------------------------------- writing
+# ----------------------------------------------------------------------------- rendering
+
+# One scene per drive in each render worker process (open3d scenes do not cross processes).
+_WORKER_SCENES: dict[str, StreetScene] = {}
 
 
-def write_drive(path: Path, spec: DriveSpec, scene: StreetScene, route_xy: np.ndarray, forecast,
-                frame_windows: list[tuple[float, float]], to_wgs84, progress: Callable[[float, str], None] | None = None,
-                jpeg_quality: int = 85) -> dict:
-    """Render and write one drive; returns a summary dict (counts, sizes)."""
+def project_scene(project_dir: str) -> tuple[StreetScene, np.ndarray]:
+    """:func:`build_scene` of the project in ``project_dir`` (a picklable scene factory)."""
+    from geoloc_studio.project import Project
+
+    return build_scene(Project.load(project_dir))
+
+
+def _worker_init(make_scene: Callable[[], tuple[StreetScene, np.ndarray]],
+                 vehicles_by_drive: dict[str, list[Vehicle]]) -> None:
+    scene, _ = make_scene()
+    _WORKER_SCENES.update({name: scene.with_vehicles(v) for name, v in vehicles_by_drive.items()})
+
+
+@contextmanager
+def frame_renderer(make_scene: Callable[[], tuple[StreetScene, np.ndarray]],
+                   vehicles_by_drive: dict[str, list[Vehicle]], workers: int = 2):
+    """Yield ``render(tasks) -> iterator of JPEG bytes`` (in task order), over ``workers`` processes.
+
+    ``make_scene`` (picklable, e.g. ``functools.partial(project_scene, dir)``) builds the scene
+    in every worker; tasks are ``(drive, cam_from_world, lighting, noise_seed, jpeg_quality)``.
+    Iterators made before any is consumed render concurrently.
+    """
+    if workers > 1:
+        import multiprocessing
+
+        # spawn, not fork: the parent may hold an open3d/Embree scene and its threads
+        ctx = multiprocessing.get_context("spawn")
+        with ctx.Pool(workers, initializer=_worker_init, initargs=(make_scene, vehicles_by_drive)) as pool:
+            yield lambda tasks: pool.imap(_render_task, tasks, chunksize=2)
+    else:
+        _worker_init(make_scene, vehicles_by_drive)
+        try:
+            yield lambda tasks: map(_render_task, tasks)
+        finally:
+            _WORKER_SCENES.clear()
+
+
+def _encode_jpeg(rgb: np.ndarray, quality: int) -> bytes:
     import cv2
 
-    from geoloc_studio.drives.write import DriveWriter
+    ok, jpg = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
+    return jpg.tobytes()
 
+
+def _render_task(task: tuple) -> bytes:
+    name, T, lighting, noise_seed, quality = task
+    rgb = _WORKER_SCENES[name].render(T, pinhole_K(), WIDTH, HEIGHT, lighting=lighting, noise_seed=noise_seed)
+    return _encode_jpeg(rgb, quality)
+
+
+@dataclass
+class DrivePlan:
+    """Everything about one drive except its pixels: states, fixes, poses, which epochs get frames."""
+
+    spec: DriveSpec
+    traj: dict[str, np.ndarray]
+    gnss: dict[str, np.ndarray]
+    z_ground_m: np.ndarray
+    cam_from_world: list[np.ndarray]
+    exposure: np.ndarray
+    has_image: np.ndarray
+
+    def render_tasks(self, jpeg_quality: int) -> list[tuple]:
+        return [(self.spec.name, self.cam_from_world[k],
+                 self.spec.lighting.with_exposure(self.spec.lighting.exposure * self.exposure[k]),
+                 self.spec.seed * 100000 + k, jpeg_quality) for k in np.flatnonzero(self.has_image)]
+
+
+def plan_drive(spec: DriveSpec, scene: StreetScene, route_xy: np.ndarray, forecast,
+               frame_windows: list[tuple[float, float]]) -> DrivePlan:
     traj = trajectory(route_xy, spec)
     n = len(traj["t_s"])
-    t0_ns = int(spec.start_utc.timestamp() * 1e9)
     gn = gnss_fixes(traj, forecast, spec.start_utc, spec.seed)
     z_ground = scene.ground_height(traj["x_m"], traj["y_m"])
-    rng = np.random.default_rng(spec.seed + 5)
+    rng = np.random.default_rng(spec.seed + 7)
     pitch = 0.25 * np.sin(traj["t_s"] * 1.3 + rng.uniform(0, 6)) + rng.normal(0, 0.05, n)
     roll = 0.20 * np.sin(traj["t_s"] * 0.9 + rng.uniform(0, 6)) + rng.normal(0, 0.05, n)
     exposure = 1.0 + 0.06 * np.sin(2 * np.pi * traj["t_s"] / 23.0) + 0.04 * np.sin(2 * np.pi * traj["t_s"] / 7.3)
-    in_window = np.zeros(n, bool)
+    has_image = np.zeros(n, bool)
     for lo, hi in frame_windows:
-        in_window |= (traj["chainage_m"] >= lo) & (traj["chainage_m"] <= hi)
+        has_image |= (traj["chainage_m"] >= lo) & (traj["chainage_m"] <= hi)
+    poses = [cam_from_world((traj["x_m"][k], traj["y_m"][k], z_ground[k] + CAMERA_HEIGHT_M),
+                            math.degrees(traj["yaw_rad"][k]), pitch[k], roll[k]) for k in range(n)]
+    return DrivePlan(spec, traj, gn, z_ground, poses, exposure, has_image)
+
+
+def write_drive(path: Path, plan: DrivePlan, jpegs, to_wgs84) -> dict:
+    """Write one planned drive; ``jpegs`` yields the encoded frames in epoch order.
+
+    Returns a summary dict (counts, sizes, fix-status histogram).
+    """
+    from geoloc_studio.drives.write import DriveWriter
+    from geoloc_studio.fsutil import atomic_write_text
+
+    spec, traj, gn, z_ground = plan.spec, plan.traj, plan.gnss, plan.z_ground_m
+    n = len(traj["t_s"])
+    t0_ns = int(spec.start_utc.timestamp() * 1e9)
+    rng = np.random.default_rng(spec.seed + 5)
     K = pinhole_K()
     gt_rows = []
     n_frames = 0
-    t_start = time.perf_counter()
+    jpeg_bytes = 0
     topics = {"image": "/camera/image/compressed", "camera_info": "/camera/camera_info", "gnss": "/gnss/fix"}
-    with DriveWriter(path, spec.encoding, topics=topics) as w:
+    tmp = path.with_name(path.name + ".tmp")
+    with DriveWriter(tmp, spec.encoding, topics=topics) as w:
         for k in range(n):
             stamp = t0_ns + int(round(traj["t_s"][k] * 1e9))
-            yaw_deg = math.degrees(traj["yaw_rad"][k])
+            T = plan.cam_from_world[k]
             cam_pos = (traj["x_m"][k], traj["y_m"][k], z_ground[k] + CAMERA_HEIGHT_M)
-            T = cam_from_world(cam_pos, yaw_deg, pitch[k], roll[k])
             q = _quat_wxyz(T[:3, :3].T)
             # IMU at 50 Hz between camera epochs
             if spec.encoding == "ros2":
@@ -299,48 +384,51 @@ def write_drive(path: Path, spec: DriveSpec, scene: StreetScene, route_xy: np.nd
                            9.81 + rng.normal(0, 0.05)])
             # GNSS antenna above the camera's ground point
             st = int(gn["status"][k])
-            xg = traj["x_m"][k] + gn["de_m"][k]
-            yg = traj["y_m"][k] + gn["dn_m"][k]
-            zg = z_ground[k] + ANTENNA_HEIGHT_M + gn["du_m"][k]
-            lon, lat = to_wgs84(xg, yg)
+            lon, lat = to_wgs84(traj["x_m"][k] + gn["de_m"][k], traj["y_m"][k] + gn["dn_m"][k])
             if st < 0:
                 lat = lon = alt = float("nan")
                 cov = [0.0] * 9
             else:
-                alt = zg + GEOID_ODN_TO_WGS84_M
+                alt = z_ground[k] + ANTENNA_HEIGHT_M + gn["du_m"][k] + GEOID_ODN_TO_WGS84_M
                 sh, sv = gn["sigma_h_m"][k] ** 2, gn["sigma_v_m"][k] ** 2
                 cov = [sh, 0, 0, 0, sh, 0, 0, 0, sv]
             w.navsat_fix(stamp, lat, lon, alt, st, cov, log_ns=stamp + int(rng.integers(2_000_000, 9_000_000)))
-            has_image = bool(in_window[k])
-            if has_image:
-                light = spec.lighting.with_exposure(spec.lighting.exposure * exposure[k])
-                img = scene.render(T, K, WIDTH, HEIGHT, lighting=light, noise_seed=spec.seed * 100000 + k)
-                ok, jpg = cv2.imencode(".jpg", cv2.cvtColor(img, cv2.COLOR_RGB2BGR),
-                                       [cv2.IMWRITE_JPEG_QUALITY, jpeg_quality])
+            if plan.has_image[k]:
+                jpg = next(jpegs)
                 log = stamp + int(rng.integers(15_000_000, 40_000_000))  # encode + transport latency
-                w.compressed_image(stamp, jpg.tobytes(), "jpeg", log_ns=log)
+                w.compressed_image(stamp, jpg, "jpeg", log_ns=log)
                 w.camera_info(stamp, K, WIDTH, HEIGHT, log_ns=log)
                 n_frames += 1
-                if progress and n_frames % 10 == 0:
-                    el = time.perf_counter() - t_start
-                    progress(k / n, f"{spec.name}: {n_frames} frames, {el:.0f} s")
-            gt_rows.append((stamp / 1e9, *cam_pos, *q, int(has_image)))
-    gt = path.with_suffix("").with_suffix(".gt.csv")
-    from geoloc_studio.fsutil import atomic_write_text
-
+                jpeg_bytes += len(jpg)
+            gt_rows.append((stamp / 1e9, *cam_pos, *q, int(plan.has_image[k])))
+    tmp.replace(path)
     lines = ["# ground truth, camera centre in EPSG:27700 + ODN height; q = world_from_cam (OpenCV camera axes)",
              "t_s,x_m,y_m,z_m,qw,qx,qy,qz,image"]
     lines += [f"{r[0]:.3f},{r[1]:.3f},{r[2]:.3f},{r[3]:.3f},{r[4]:.6f},{r[5]:.6f},{r[6]:.6f},{r[7]:.6f},{r[8]}"
               for r in gt_rows]
-    atomic_write_text(gt, "\n".join(lines) + "\n")
+    atomic_write_text(gt_path(path), "\n".join(lines) + "\n")
     hist = {int(s): int((gn["status"] == s).sum()) for s in (-1, 0, 1, 2)}
+    ch = traj["chainage_m"][plan.has_image]
     return {"name": spec.name, "path": str(path), "epochs": n, "frames": n_frames, "bytes": path.stat().st_size,
-            "duration_s": float(traj["t_s"][-1]), "status_histogram": hist,
-            "chainage_m": (float(traj["chainage_m"][0]), float(traj["chainage_m"][-1]))}
+            "jpeg_kib_mean": jpeg_bytes / max(n_frames, 1) / 1024, "duration_s": float(traj["t_s"][-1]),
+            "status_histogram": hist, "chainage_m": (float(traj["chainage_m"][0]), float(traj["chainage_m"][-1])),
+            "frame_chainage_m": (float(ch.min()), float(ch.max())) if len(ch) else None}
+
+
+def gt_path(mcap_path: Path) -> Path:
+    """``drives/NAME.gt.csv`` beside ``drives/NAME.mcap``."""
+    return mcap_path.with_suffix("").with_suffix(".gt.csv")
 
 
 def frame_windows(segments, margin_m: float) -> list[tuple[float, float]]:
-    return [(s.start_m - margin_m, s.end_m + margin_m) for s in segments if s.mode == "visual"]
+    """Chainage windows of every visual segment +- ``margin_m``, overlapping ones merged."""
+    out: list[list[float]] = []
+    for lo, hi in sorted((s.start_m - margin_m, s.end_m + margin_m) for s in segments if s.mode == "visual"):
+        if out and lo <= out[-1][1]:
+            out[-1][1] = max(out[-1][1], hi)
+        else:
+            out.append([lo, hi])
+    return [(lo, hi) for lo, hi in out]
 
 
 def build_scene(project, vehicles_seed: int = 7) -> tuple[StreetScene, np.ndarray]:
@@ -358,32 +446,36 @@ def build_scene(project, vehicles_seed: int = 7) -> tuple[StreetScene, np.ndarra
     return scene, route.xy_m
 
 
-def generate(project_dir: Path, quick: bool = False, frame_margin_m: float = 60.0,
-             progress: Callable[[float, str], None] | None = None, only: list[str] | None = None,
-             full: bool = False, segment_id: str = "seg-002", into_m: float = 140.0) -> list[dict]:
-    """Generate the sample drives (see the module docstring).
+DRIVE_NAMES = ("mapping", "qa", "clip_foxglove")
 
-    By default frames cover ``segment_id`` from ``frame_margin_m`` before its start to
-    ``into_m`` inside it (what is committed); ``full`` covers every visual segment plus margins
-    (~2,400 frames a drive on urban_canyon, ~170 MB each). ``quick`` renders a tenth of that.
+
+def generate(project_dir: Path, quick: bool = False, frame_margin_m: float = 60.0,
+             progress: Callable[[float, str], None] | None = None, only: Sequence[str] | None = None,
+             workers: int = 2, jpeg_quality: int = 85, clip_start_m: float | None = None) -> list[dict]:
+    """Generate the sample drives (see the module docstring) and register them in the project.
+
+    Frames of ``mapping`` and ``qa`` cover every visual segment +- ``frame_margin_m``
+    (``quick``: the first tenth of each window); ``clip_foxglove`` is 60 m from
+    ``clip_start_m`` (default: 20 m before the first visual segment). Frames are rendered in
+    ``workers`` processes (1: in this process); the output does not depend on ``workers``.
     """
     from pyproj import Transformer
 
+    from geoloc_studio.errors import InputError
     from geoloc_studio.forecast.pipeline import run_forecast
     from geoloc_studio.project import Project
 
     project = Project.load(project_dir)
-    if progress:
-        progress(0.0, "forecast (cached after the first run)")
+    say = progress or (lambda _f, _m: None)
+    say(0.0, "forecast (cached after the first run)")
     forecast = run_forecast(project)
     segments = project.model.segments or forecast.segments
-    if full:
-        windows = frame_windows(segments, frame_margin_m)
-    else:
-        seg = next((x for x in segments if x.id == segment_id), segments[0])
-        windows = [(seg.start_m - frame_margin_m, min(seg.end_m + frame_margin_m, seg.start_m + into_m))]
-    if progress:
-        progress(0.02, "scene: extruding buildings")
+    windows = frame_windows(segments, frame_margin_m)
+    if not windows:
+        raise InputError(f"{project.file}: no visual segments, so no stretch needs camera frames")
+    if quick:
+        windows = [(lo, lo + (hi - lo) / 10) for lo, hi in windows]
+    say(0.01, "scene: extruding buildings")
     scene, route_xy = build_scene(project)
     cars = parked_vehicles(scene, route_xy, seed=11)
     to_wgs84 = Transformer.from_crs(project.model.crs, "EPSG:4326", always_xy=True).transform
@@ -395,26 +487,44 @@ def generate(project_dir: Path, quick: bool = False, frame_margin_m: float = 60.
 
     t_map = datetime(2022, 2, 4, 9, 40, tzinfo=timezone.utc)
     t_qa = datetime(2022, 2, 4, 14, 20, tzinfo=timezone.utc)
-    clip_lo = windows[0][0] + frame_margin_m + 20.0
+    first = min(s.start_m for s in segments if s.mode == "visual")
+    clip_lo = first - 20.0 if clip_start_m is None else clip_start_m
+    clip_win = (clip_lo, clip_lo + 60.0)
     specs = [
-        (DriveSpec("mapping", t_map, -1.6, light(t_map, 0.85, 0.42, (1.05, 0.99, 0.92)), 101), cars),
-        (DriveSpec("qa", t_qa, 0.6, light(t_qa, 0.55, 0.55, (1.02, 1.0, 0.97)), 202), move_some(cars, 12)),
+        (DriveSpec("mapping", t_map, -1.6, light(t_map, 0.85, 0.42, (1.05, 0.99, 0.92)), 101), cars, windows),
+        (DriveSpec("qa", t_qa, 0.6, light(t_qa, 0.55, 0.55, (1.02, 1.0, 0.97)), 202), move_some(cars, 12), windows),
         (DriveSpec("clip_foxglove", datetime(2022, 2, 4, 12, 5, tzinfo=timezone.utc), -1.6,
-                   Lighting.overcast(), 303, "protobuf", 8.0, (clip_lo, clip_lo + 60.0)), cars),
+                   Lighting.overcast(), 303, "protobuf", 8.0, clip_win), cars, [clip_win]),
     ]
+    specs = [s for s in specs if not only or s[0].name in only]
+    plans = [plan_drive(spec, scene, route_xy, forecast, win) for spec, _v, win in specs]
+    tasks = [p.render_tasks(jpeg_quality) for p in plans]
+    total = sum(len(t) for t in tasks)
+    vehicles = {spec.name: v for spec, v, _w in specs}
+    say(0.02, f"rendering {total} frames ({', '.join(f'{p.spec.name} {len(t)}' for p, t in zip(plans, tasks))}) "
+              f"in {workers} process{'es' if workers > 1 else ''}")
     drives_dir = project.root / "drives"
     drives_dir.mkdir(exist_ok=True)
+    t_start = time.perf_counter()
+    done = 0
+
+    def counted(it):
+        nonlocal done
+        for jpg in it:
+            done += 1
+            if done % 20 == 0 or done == total:
+                el = time.perf_counter() - t_start
+                eta = el / done * (total - done)
+                say(0.02 + 0.98 * done / total, f"{done}/{total} frames, {el:.0f} s, {el / done:.2f} s/frame, "
+                                                 f"~{eta / 60:.0f} min left")
+            yield jpg
+
     summaries = []
-    for spec, vehicles in specs:
-        if only and spec.name not in only:
-            continue
-        sc = scene.with_vehicles(vehicles)
-        win = [(clip_lo, clip_lo + 60.0)] if spec.chainage_window_m else windows
-        if quick:
-            win = [(lo, lo + (hi - lo) / 10) for lo, hi in win]
-        summaries.append(write_drive(drives_dir / f"{spec.name}.mcap", spec, sc, route_xy, forecast, win, to_wgs84,
-                                     progress))
-        register_drive(project_dir, spec.name)
+    with frame_renderer(functools.partial(project_scene, str(project.root)), vehicles, workers) as render:
+        streams = [render(t) for t in tasks]
+        for plan, stream in zip(plans, streams):
+            summaries.append(write_drive(drives_dir / f"{plan.spec.name}.mcap", plan, counted(stream), to_wgs84))
+            register_drive(project.root, plan.spec.name)
     return summaries
 
 
@@ -432,25 +542,37 @@ def register_drive(project_dir: Path, name: str) -> None:
     project.save()
 
 
+def format_summary(s: dict) -> str:
+    frames = (f"{s['frames']} frames at {s['frame_chainage_m'][0]:.1f}-{s['frame_chainage_m'][1]:.1f} m "
+              f"(JPEG {s['jpeg_kib_mean']:.0f} KiB mean)" if s["frames"] else "no frames")
+    return (f"{s['name']}: {s['epochs']} GNSS epochs over {s['duration_s']:.0f} s, {frames}, "
+            f"{s['bytes'] / 1e6:.1f} MB, status {s['status_histogram']}")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m geoloc_studio.samples.drives", description=__doc__.split("\n")[0])
     ap.add_argument("project", nargs="?", default="sample_projects/urban_canyon")
-    ap.add_argument("--quick", action="store_true", help="render only a tenth of each frame window")
-    ap.add_argument("--frame-margin-m", type=float, default=60.0)
-    ap.add_argument("--only", nargs="*", help="drive names to (re)generate")
-    ap.add_argument("--full", action="store_true", help="frames over every denied segment (large: ~170 MB a drive)")
-    ap.add_argument("--segment", default="seg-002", help="segment whose start the committed frames cover")
+    ap.add_argument("--quick", action="store_true", help="render only the first tenth of each frame window")
+    ap.add_argument("--frame-margin-m", type=float, default=60.0,
+                    help="frames this far before/after every visual segment (default 60)")
+    ap.add_argument("--only", nargs="*", choices=DRIVE_NAMES, help="drive names to (re)generate")
+    ap.add_argument("--workers", type=int, default=2, help="render processes (default 2)")
+    ap.add_argument("--jpeg-quality", type=int, default=85)
     args = ap.parse_args(argv)
 
     def progress(f: float, msg: str) -> None:
         print(f"[{f * 100:5.1f}%] {msg}", file=sys.stderr, flush=True)
 
-    for s in generate(Path(args.project), args.quick, args.frame_margin_m, progress, args.only, args.full,
-                      args.segment):
-        print(f"{s['name']}: {s['epochs']} GNSS epochs over {s['duration_s']:.0f} s, {s['frames']} frames, "
-              f"{s['bytes'] / 1e6:.1f} MB, status {s['status_histogram']}")
+    t0 = time.perf_counter()
+    for s in generate(Path(args.project), args.quick, args.frame_margin_m, progress, args.only, args.workers,
+                      args.jpeg_quality):
+        print(format_summary(s))
+    print(f"generated in {time.perf_counter() - t0:.0f} s")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # Run through the package module, so that render workers (spawned) find the functions by name.
+    from geoloc_studio.samples.drives import main as _main
+
+    sys.exit(_main())
