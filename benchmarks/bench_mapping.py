@@ -4,7 +4,10 @@
                                                       [--geoid-height-m 45.9] [--every N]
 
 Without ``--project`` it renders the small test street of ``tests/mapping_fixtures.py`` (a
-mapping drive and a QA drive in another lane). Prints: build frames/s and stage times, keyframe
+mapping drive and a QA drive in another lane). With ``--project`` it builds in the project's
+own workspace and pack (``cache/mapping/SEG--DRIVE``, ``maps/SEG``), so stages that
+``geoloc-studio build-map`` already ran are reused and their times are those of that run; the
+size/quality variants run in a hard-linked copy of the workspace under ``cache/``. Prints: build frames/s and stage times, keyframe
 georeferencing RMSE against ground truth, QA relocalisation (success, median/p95 error, ms per
 frame), pack bytes per 100 m, and the size/quality curve over points kept and descriptor bytes,
 against the naive pack (every cleaned point, raw 128-byte SIFT).
@@ -14,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import shutil
 import sys
 import tempfile
@@ -26,6 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from geoloc_studio.mapping.build import BuildConfig, BuildInputs, build_map  # noqa: E402
 from geoloc_studio.mapping.cleanup import CleanupConfig  # noqa: E402
+from geoloc_studio.mapping.keyframes import load_keyframes  # noqa: E402
 from geoloc_studio.mapping.mappack import MapPack, PackConfig  # noqa: E402
 from geoloc_studio.mapping.relocalise import drive_frames_in_window, reference_positions, relocalise_frames  # noqa: E402
 
@@ -39,26 +44,29 @@ def street_setup(tmp: Path):
     inputs = BuildInputs("street", 40.0, 72.0, 10.0, "EPSG:27700", route_xy, route_chain,
                          {"name": "mapping", "path": "(rendered)", "sha256": "0" * 64}, lambda: (frames, fixes, CAMERA))
     n_window = len(drive_frames_in_window(frames, fixes, route_xy, route_chain, inputs.window_m))
-    return inputs, truth, qa_frames, qa_fixes, qa_truth, n_window
+    return inputs, truth, qa_frames, qa_fixes, qa_truth, n_window, (tmp / "ws", tmp / "pack", tmp)
 
 
 def project_setup(args):
-    from geoloc_studio.mapping.jobs import build_inputs
+    from geoloc_studio.mapping.jobs import build_inputs, pack_path_for, workspace_for
     from geoloc_studio.mapping.source import read_drive, read_reference
     from geoloc_studio.project import Project
 
     project = Project.load(args.project)
     inputs = build_inputs(project, args.segment, args.drive, args.geoid_height_m)
+    qa_geoid = inputs.source_drive["geoid_height_m"]
     frames, fixes, camera = inputs.load_drive()
     inputs.load_drive = lambda: (frames, fixes, camera)
     mpath = project.resolve(project.model.drive(args.drive).path)
     truth = read_reference(mpath.with_suffix(".gt.csv"))
     qpath = project.resolve(project.model.drive(args.qa_drive).path)
-    qa_frames, qa_fixes, _ = read_drive(qpath, project.model.crs, None, args.geoid_height_m)
+    qa_frames, qa_fixes, _ = read_drive(qpath, project.model.crs, None, qa_geoid)
     qa_truth = read_reference(qpath.with_suffix(".gt.csv"))
     qa_frames = drive_frames_in_window(qa_frames, qa_fixes, inputs.route_xy_m, inputs.route_chainage_m, inputs.window_m)
     n_window = len(drive_frames_in_window(frames, fixes, inputs.route_xy_m, inputs.route_chainage_m, inputs.window_m))
-    return inputs, truth, qa_frames[:: args.every], qa_fixes, qa_truth, n_window
+    places = (workspace_for(project, args.segment, args.drive), pack_path_for(project, args.segment),
+              project.cache_dir / "bench_mapping")
+    return inputs, truth, qa_frames[:: args.every], qa_fixes, qa_truth, n_window, places
 
 
 def main() -> int:
@@ -67,26 +75,30 @@ def main() -> int:
     ap.add_argument("--segment")
     ap.add_argument("--drive", default="mapping")
     ap.add_argument("--qa-drive", default="qa")
-    ap.add_argument("--geoid-height-m", type=float, default=0.0)
+    ap.add_argument("--geoid-height-m", type=float, default=None, help="default: the project's mapping.geoid_height_m")
     ap.add_argument("--every", type=int, default=1)
     ap.add_argument("--keep", help="keep the workspace here")
     args = ap.parse_args()
     tmp = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="bench_mapping_"))
     tmp.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    inputs, truth, qa_frames, qa_fixes, qa_truth, n_window = project_setup(args) if args.project else street_setup(tmp)
+    inputs, truth, qa_frames, qa_fixes, qa_truth, n_window, (ws, pack_dir, scratch) = (
+        project_setup(args) if args.project else street_setup(tmp))
     print(f"input: segment {inputs.segment_id} {inputs.start_m:.0f}-{inputs.end_m:.0f} m (+-{inputs.margin_m:.0f} m), "
           f"{n_window} mapping frames in the window, {len(qa_frames)} QA frames (setup {time.perf_counter() - t0:.1f} s)")
 
     config = BuildConfig()
-    t0 = time.perf_counter()
-    res = build_map(inputs, tmp / "ws", tmp / "pack", config)
-    build_s = time.perf_counter() - t0
+    res = build_map(inputs, ws, pack_dir, config)
+    build_s = sum(res.made_s.values())
     print(f"\nbuild: {build_s:.1f} s, {n_window / build_s:.2f} input frames/s, {res.keyframes} keyframes "
-          f"({res.keyframes / build_s:.2f} keyframes/s); skipped {res.skipped or 'none'}")
-    for k, v in res.stage_s.items():
+          f"({res.keyframes / build_s:.2f} keyframes/s); reused from an earlier run: {res.skipped or 'none'}")
+    for k, v in res.made_s.items():
         print(f"  {k:10s} {v:7.2f} s")
-    pack = MapPack.open(tmp / "pack")
+    kfw = load_keyframes(ws)["stats"]
+    if kfw.get("window_m"):
+        print(f"  keyframe window {kfw['window_m'][0]:.1f}-{kfw['window_m'][1]:.1f} m "
+              f"(requested {kfw['requested_window_m'][0]:.1f}-{kfw['requested_window_m'][1]:.1f} m)")
+    pack = MapPack.open(pack_dir)
     kf = pack.keyframes()
     ref = reference_positions(kf["stamps_s"], truth)
     err = np.linalg.norm(kf["centres_m"] - ref, axis=1)
@@ -108,6 +120,11 @@ def main() -> int:
     print(f"pack: {m['counts']['points']} points, {m['counts']['tiles']} tiles, {m['bytes']['total'] / 1e6:.3f} MB over "
           f"{m['mapped_length_m']:.0f} m = {m['bytes_per_100m'] / 1e6:.3f} MB/100 m (target <= 0.5)")
 
+    curve_ws = ws
+    if args.project:  # keep the project's workspace as build-map left it
+        curve_ws = scratch / "ws"
+        shutil.rmtree(scratch, ignore_errors=True)
+        shutil.copytree(ws, curve_ws, copy_function=os.link)
     print("\nsize/quality curve (cleanup + pack rebuilt; SfM reused):")
     print(f"  {'points/100m':>11s} {'dims':>4s} {'points':>7s} {'MB/100m':>8s} {'success':>8s} {'median_m':>9s} "
           f"{'p95_m':>7s} {'ms':>5s}")
@@ -115,8 +132,8 @@ def main() -> int:
     rows = []
     for budget, dims in [(None, 128), (None, 64), (None, 32), (9000, 32), (4500, 32), (2000, 32), (4500, 16), (1000, 32)]:
         cfg = dataclasses.replace(config, cleanup=CleanupConfig(max_points_per_100m=budget), pack=PackConfig(descriptor_dims=dims))
-        dest = tmp / f"pack_{budget}_{dims}"
-        build_map(inputs, tmp / "ws", dest, cfg)
+        dest = scratch / f"pack_{budget}_{dims}"
+        build_map(inputs, curve_ws, dest, cfg)
         p = MapPack.open(dest)
         q = reloc(p, sub)
         rows.append((budget, dims, p.manifest, q))
@@ -129,6 +146,8 @@ def main() -> int:
           f"= {naive / chosen:.1f}x smaller")
     if not args.keep:
         shutil.rmtree(tmp, ignore_errors=True)
+        if args.project:
+            shutil.rmtree(scratch, ignore_errors=True)
     return 0
 
 

@@ -92,7 +92,8 @@ def run_build(args) -> int:
     for j in jobs:
         if j.status == "done":
             m = j.result.manifest
-            t = ", ".join(f"{k} {v:.1f} s" for k, v in j.result.stage_s.items())
+            t = ", ".join(f"{k} {v:.1f} s" if k not in j.result.skipped else f"{k} {j.result.made_s[k]:.1f} s (earlier run)"
+                          for k, v in j.result.stage_s.items())
             skipped = f" (skipped: {', '.join(j.result.skipped)})" if j.result.skipped else ""
             print(f"{j.segment_id}: map pack {project.relative(project.root / 'maps' / j.segment_id)}: "
                   f"{m['counts']['points']} points, {m['counts']['keyframes']} keyframes, {m['counts']['tiles']} tiles, "

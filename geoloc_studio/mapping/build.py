@@ -18,7 +18,7 @@ from geoloc_studio.mapping.georef import GeorefConfig, run_georef
 from geoloc_studio.mapping.keyframes import KeyframeConfig, load_keyframes, run_keyframes
 from geoloc_studio.mapping.mappack import PackConfig, run_mappack
 from geoloc_studio.mapping.sfm import SfmConfig, run_sfm
-from geoloc_studio.mapping.stages import Progress, check_cancel, config_dict, is_done, stage_key
+from geoloc_studio.mapping.stages import Progress, check_cancel, config_dict, is_done, note_elapsed, read_marker, stage_key
 
 STAGES = ("keyframes", "sfm", "georef", "cleanup", "mappack")
 # Rough share of build time per stage, for one overall progress fraction.
@@ -45,7 +45,7 @@ class BuildInputs:
     crs: str
     route_xy_m: np.ndarray
     route_chainage_m: np.ndarray
-    source_drive: dict  # name, path, sha256
+    source_drive: dict  # name, path, sha256 (+ geoid_height_m when the fixes' heights were shifted)
     load_drive: Callable[[], tuple[Sequence[Frame], Sequence[GnssFix], Camera]]
 
     @property
@@ -56,7 +56,8 @@ class BuildInputs:
 @dataclass
 class BuildResult:
     manifest: dict
-    stage_s: dict[str, float] = field(default_factory=dict)
+    stage_s: dict[str, float] = field(default_factory=dict)  # this run (~0 for skipped stages)
+    made_s: dict[str, float] = field(default_factory=dict)  # the run that made each stage's outputs
     skipped: list[str] = field(default_factory=list)
     info: dict[str, dict] = field(default_factory=dict)
     keyframes: int = 0
@@ -65,7 +66,9 @@ class BuildResult:
 def stage_keys(inputs: BuildInputs, config: BuildConfig) -> dict[str, str]:
     """The key of every stage: its settings plus everything upstream of it."""
     keys: dict[str, str] = {}
-    upstream = [inputs.source_drive.get("sha256", ""), repr(inputs.window_m), inputs.crs,
+    # the geoid height changes every fix's height, so it is part of the input like the file itself
+    upstream = [inputs.source_drive.get("sha256", ""), repr(inputs.source_drive.get("geoid_height_m")),
+                repr(inputs.window_m), inputs.crs,
                 repr(np.round(inputs.route_xy_m, 3).tolist()[:2]), str(len(inputs.route_xy_m))]
     for name in STAGES:
         cfg = getattr(config, name if name != "mappack" else "pack")
@@ -133,6 +136,11 @@ def build_map(
             result.info[stage] = info
             say(f"{stage}: done {info}")
         result.stage_s[stage] = time.perf_counter() - t0
+        if stage in result.skipped:
+            result.made_s[stage] = float((read_marker(workspace, stage) or {}).get("elapsed_s", float("nan")))
+        else:
+            note_elapsed(workspace, stage, result.stage_s[stage])
+            result.made_s[stage] = result.stage_s[stage]
         done_share += _WEIGHTS[stage]
         if progress is not None:
             progress(done_share, f"{stage}: done")

@@ -19,6 +19,12 @@ from geoloc_studio.mapping.build import BuildConfig, BuildInputs, BuildResult, b
 _PROJECT_LOCK = threading.Lock()
 
 
+def project_file_lock() -> threading.Lock:
+    """The lock :func:`record_build` holds while it rewrites ``project.toml``: hold it to write the
+    file from another thread of this process (e.g. an app saving its edits) without interleaving."""
+    return _PROJECT_LOCK
+
+
 def workspace_for(project, segment_id: str, drive: str) -> Path:
     return project.cache_dir / "mapping" / f"{segment_id}--{drive}"
 
@@ -64,6 +70,7 @@ def build_inputs(project, segment_id: str, drive: str, geoid_height_m: float | N
     crs = project.model.crs
     if geoid_height_m is None:
         geoid_height_m = project.model.mapping.geoid_height_m
+    source = {**source, "geoid_height_m": float(geoid_height_m)}
     return BuildInputs(
         segment_id=seg.id, start_m=seg.start_m, end_m=seg.end_m,
         margin_m=project.model.forecast.margin_m if margin_m is None else margin_m,

@@ -27,7 +27,8 @@ class RelocConfig:
     ransac_max_error_px: float = 6.0
     min_inliers: int = 25
     min_inlier_ratio: float = 0.15
-    max_prior_age_s: float = 3.0  # older successful poses no longer serve as the prior
+    max_speed_m_s: float = 15.0  # the search widens by this much per second since the last pose
+    max_search_radius_m: float = 150.0  # beyond this the whole pack is searched
     num_threads: int = 2
 
 
@@ -79,8 +80,8 @@ class Relocaliser:
         self._tile_key: tuple[str, ...] | None = None
         self._local = None
 
-    def _map_near(self, prior_xy_m: np.ndarray | None):
-        names = tuple(sorted(self.pack.tiles_near(prior_xy_m, self.config.search_radius_m)))
+    def _map_near(self, prior_xy_m: np.ndarray | None, radius_m: float):
+        names = tuple(sorted(self.pack.tiles_near(prior_xy_m, radius_m)))
         if not names:
             names = tuple(sorted(t["name"] for t in self.pack.tiles))
         if names != self._tile_key:
@@ -92,8 +93,10 @@ class Relocaliser:
             self._tile_key = names
         return self._local
 
-    def locate(self, image_rgb: np.ndarray, prior_xy_m: np.ndarray | None) -> tuple[bool, int, int, np.ndarray | None]:
-        """(success, matches, inliers, camera centre in the project CRS or None) for one image."""
+    def locate(self, image_rgb: np.ndarray, prior_xy_m: np.ndarray | None,
+               radius_m: float | None = None) -> tuple[bool, int, int, np.ndarray | None]:
+        """(success, matches, inliers, camera centre in the project CRS or None) for one image,
+        matched against the tiles within ``radius_m`` (default ``search_radius_m``) of the prior."""
         import cv2
         import pycolmap
 
@@ -103,7 +106,7 @@ class Relocaliser:
         desc = np.asarray(desc.data, np.uint8)
         if len(kp) < self.config.min_inliers:
             return False, 0, 0, None
-        pts_local, map_desc, matcher = self._map_near(prior_xy_m)
+        pts_local, map_desc, matcher = self._map_near(prior_xy_m, radius_m or self.config.search_radius_m)
         if len(pts_local) < self.config.min_inliers:
             return False, 0, 0, None
         q = self.pack.codec.project(desc).astype(np.float32)
@@ -150,27 +153,28 @@ def relocalise_frames(
     progress: Progress | None = None,
     cancel: threading.Event | None = None,
 ) -> tuple[list[FrameResult], RelocSummary]:
-    """Relocalise every frame; the prior is the last recent success, else the nearest GNSS fix.
+    """Relocalise every frame against the tiles near a position prior.
 
+    The prior is whichever gives the tighter search: the last successful pose (the radius
+    grows with ``max_speed_m_s`` times its age) or the GNSS fix nearest in time that has a
+    position (the radius grows with three times its reported sigma). No-fix epochs and
+    fixes without a covariance are never priors; without any prior the whole pack is searched.
     ``reference`` rows are (stamp_s, x_m, y_m, z_m) of the true camera centre (ground truth or
     an RTK track); errors are NaN without it.
     """
     loc = Relocaliser(pack, config)
-    fix_t = np.array([f.stamp_s for f in fixes], float)
-    fix_xy = np.array([[f.x_m, f.y_m] for f in fixes], float).reshape(-1, 2)
+    valid = [f for f in fixes if f.status >= 0 and math.isfinite(f.x_m) and math.isfinite(f.y_m)]
+    fix_t = np.array([f.stamp_s for f in valid], float)
+    fix_xy = np.array([[f.x_m, f.y_m] for f in valid], float).reshape(-1, 2)
+    fix_sig = np.array([f.sigma_h_m if math.isfinite(f.sigma_h_m) else math.inf for f in valid], float)
     ref = reference_positions(np.array([f.stamp_s for f in frames], float), reference)
     results: list[FrameResult] = []
     last_ok: tuple[float, np.ndarray] | None = None
     for i, frame in enumerate(frames):
         check_cancel(cancel, "relocalisation")
-        if last_ok is not None and abs(frame.stamp_s - last_ok[0]) <= config.max_prior_age_s:
-            prior = last_ok[1][:2]
-        elif len(fix_t):
-            prior = fix_xy[int(np.argmin(np.abs(fix_t - frame.stamp_s)))]
-        else:
-            prior = None
+        prior, radius = prior_for(frame.stamp_s, last_ok, fix_t, fix_xy, fix_sig, config)
         t0 = time.perf_counter()
-        ok, n_match, n_inl, centre = loc.locate(frame.rgb(), prior)
+        ok, n_match, n_inl, centre = loc.locate(frame.rgb(), prior, radius)
         ms = (time.perf_counter() - t0) * 1000.0
         r = FrameResult(frame.stamp_s, ok, n_match, n_inl, ms=ms)
         if ok and centre is not None:
@@ -182,6 +186,22 @@ def relocalise_frames(
         results.append(r)
         report(progress, (i + 1) / len(frames), f"frame {i + 1}/{len(frames)}: {'ok' if ok else 'lost'} ({n_inl} inliers)")
     return results, summarise(results, ref)
+
+
+def prior_for(stamp_s: float, last_ok: tuple[float, np.ndarray] | None, fix_t: np.ndarray, fix_xy: np.ndarray,
+              fix_sigma_h_m: np.ndarray, config: RelocConfig) -> tuple[np.ndarray | None, float]:
+    """(prior xy or None, search radius) for a frame at ``stamp_s`` (see :func:`relocalise_frames`)."""
+    best: tuple[np.ndarray | None, float] = (None, math.inf)
+    if last_ok is not None:
+        best = (last_ok[1][:2], config.search_radius_m + config.max_speed_m_s * abs(stamp_s - last_ok[0]))
+    if len(fix_t):
+        j = int(np.argmin(np.abs(fix_t - stamp_s)))
+        r = config.search_radius_m + 3.0 * fix_sigma_h_m[j] + config.max_speed_m_s * abs(fix_t[j] - stamp_s)
+        if r < best[1]:
+            best = (fix_xy[j], r)
+    if best[0] is None or best[1] > config.max_search_radius_m:
+        return None, math.inf
+    return best
 
 
 def summarise(results: list[FrameResult], ref: np.ndarray) -> RelocSummary:

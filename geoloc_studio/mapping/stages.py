@@ -80,6 +80,14 @@ def mark_done(workspace: Path, stage: str, key: str, outputs: list[Path], info: 
     return marker
 
 
+def note_elapsed(workspace: Path, stage: str, seconds: float) -> None:
+    """Add how long the stage took to its marker (reported again when a rerun skips it)."""
+    marker = read_marker(workspace, stage)
+    if marker is not None:
+        marker["elapsed_s"] = round(float(seconds), 3)
+        atomic_write_text(marker_path(workspace, stage), json.dumps(marker, indent=2, sort_keys=True))
+
+
 def _rel(path: Path, workspace: Path) -> str:
     """Outputs inside the workspace are stored relative to it, others (the pack) absolute."""
     try:
