@@ -69,7 +69,10 @@ def test_close_to_the_exact_polygons_and_never_worse_than_the_naive_march():
     assert np.percentile(err, 95) <= np.percentile(naive_err, 95) + 1e-9
 
 
-@pytest.mark.parametrize("scene", ["spikes", "spikes-and-hole", "cone"])
+SCENES = ["spikes", "spikes-and-hole", "cone", "antenna-above-most"]
+
+
+@pytest.mark.parametrize("scene", SCENES)
 def test_equal_to_brute_force_over_every_crossed_cell(scene):
     """The traversal (with its block jumps and early stop) scores exactly the cells a brute-force
     slab intersection of the ray with every cell finds, and stops at the same nodata cell.
@@ -77,9 +80,9 @@ def test_equal_to_brute_force_over_every_crossed_cell(scene):
     On the cone seen from its apex every far cell's tangent is about 0.3 (within 3 %), so the
     winner can be any block along the ray and a block jumped on a wrong bound (e.g. its exit
     instead of its entry distance) changes the answer."""
-    rng = np.random.default_rng(["spikes", "spikes-and-hole", "cone"].index(scene))
+    rng = np.random.default_rng(SCENES.index(scene))
     size = 160
-    z0 = 13.0
+    z0 = 45.0 if scene == "antenna-above-most" else 13.0  # then most rays have a negative horizon
     if scene == "cone":
         r = np.hypot(*np.meshgrid(np.arange(size) + 0.5 - 80.0, np.arange(size) + 0.5 - 80.0))
         z = (z0 + 0.3 * (r - 0.75) * (1.0 + rng.uniform(-0.03, 0.03, r.shape))).astype(np.float32)
@@ -101,6 +104,8 @@ def test_equal_to_brute_force_over_every_crossed_cell(scene):
             np.testing.assert_allclose(hm.covered_m[0, ::9], ref_cov, rtol=0, atol=1e-9)
     if scene == "spikes-and-hole":
         assert (hm.covered_m < 300).any()
+    if scene == "antenna-above-most":
+        assert (hm.horizon_deg < 0).mean() > 0.5 and (hm.horizon_deg > 0).any()
 
 
 def test_grid_convergence_on_british_national_grid():

@@ -62,6 +62,22 @@ def sky_view_factor(horizon_deg: np.ndarray) -> np.ndarray:
     return np.mean(np.cos(h) ** 2, axis=-1)
 
 
+def block_max(z_m: np.ndarray, factor: int) -> np.ndarray:
+    """Max of ``z_m`` per ``factor`` x ``factor`` block (float64); +inf where a block holds nan or runs off the grid.
+
+    +inf makes such blocks impossible to jump over, so the traversal finds the first nodata
+    cell and the grid edge exactly. Applied to its own output it builds the next level.
+    """
+    nr, nc = z_m.shape
+    br, bc = nr // factor, nc // factor
+    # max propagates nan, which is what a block with nodata must become (then +inf).
+    rows = z_m[:br * factor].reshape(br, factor, nc).max(axis=1)
+    inner = np.maximum.reduce([rows[:, k:bc * factor:factor] for k in range(factor)]).astype(np.float64)
+    out = np.full((-(-nr // factor), -(-nc // factor)), np.inf)
+    out[:br, :bc] = np.where(np.isnan(inner), np.inf, inner)
+    return out
+
+
 def horizon_masks(
     dsm: DsmWindow,
     x_m,
@@ -94,9 +110,10 @@ def horizon_masks(
         convergence_deg = grid_convergence_deg(dsm.crs, x, y)
     conv = np.broadcast_to(np.asarray(convergence_deg, dtype=np.float64), x.shape)
     z = np.ascontiguousarray(dsm.z_m, dtype=np.float32)
-    bmax1 = _traverse.block_max(z, 1 << BLOCK_SHIFTS[0])
-    bmax2 = _traverse.block_max(bmax1, 1 << (BLOCK_SHIFTS[1] - BLOCK_SHIFTS[0]))
-    top_m = float(np.nanmax(z)) if np.isfinite(z).any() else -np.inf
+    bmax1 = block_max(z, 1 << BLOCK_SHIFTS[0])
+    bmax2 = block_max(bmax1, 1 << (BLOCK_SHIFTS[1] - BLOCK_SHIFTS[0]))
+    finite = np.isfinite(bmax1)
+    top_m = float(bmax1.max()) if finite.all() else (float(np.nanmax(z)) if np.isfinite(z).any() else -np.inf)
 
     bearing = np.radians(azimuths[None, :] - conv[:, None])  # grid bearings (n, a)
     row0, col0 = dsm.pixel(x, y)
