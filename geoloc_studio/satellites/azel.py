@@ -90,34 +90,63 @@ def enu_rotation(lon_deg, lat_deg) -> np.ndarray:
     )
 
 
-def topocentric_enu_m(lon_deg, lat_deg, height_m, sat_ecef_m: np.ndarray, dtype=np.float64) -> np.ndarray:
+def augmented_positions(sat_ecef_m: np.ndarray, dtype=np.float64) -> np.ndarray:
+    """(4, e*s) rows X, Y, Z, 1 of every satellite and epoch, for :func:`topocentric_enu_m`.
+
+    Made once per forecast: rebuilding this transposed copy for every chunk of observers cost
+    as much as the rotations themselves.
+    """
+    e, s, _ = sat_ecef_m.shape
+    out = np.ones((4, e * s), dtype=dtype)
+    out[:3] = sat_ecef_m.reshape(e * s, 3).T
+    return out
+
+
+def topocentric_enu_m(lon_deg, lat_deg, height_m, sat_ecef_m: np.ndarray, dtype=np.float64,
+                      augmented: np.ndarray | None = None) -> np.ndarray:
     """East, north, up offsets of every satellite from every observer, (3, n, e, s) metres.
 
     ``lon_deg, lat_deg, height_m`` (n,) are WGS84 geodetic observer positions (ellipsoidal
     height); ``sat_ecef_m`` (e, s, 3) comes from :func:`satellite_ecef_m`. ``float32`` halves
-    the cost and still resolves directions to ~1e-5 deg (3 m at GNSS range).
+    the cost and still resolves directions to ~1e-5 deg (3 m at GNSS range). Pass
+    ``augmented = augmented_positions(sat_ecef_m, dtype)`` when calling for many chunks.
     """
     lon = np.atleast_1d(lon_deg)
     lat = np.atleast_1d(lat_deg)
     obs = geodetic_to_ecef_m(lon, lat, np.broadcast_to(height_m, lon.shape))  # (n, 3)
     rot = enu_rotation(lon, lat)  # (n, 3, 3)
-    # ENU of the satellite = R sat - R obs, built component by component so that the result is
-    # contiguous in (3, n, e, s) and the reductions over satellites run on contiguous memory.
     n, (e, s, _) = len(lon), sat_ecef_m.shape
-    sat = sat_ecef_m.reshape(e * s, 3).T.astype(dtype)  # (3, e*s)
-    offset = np.einsum("nij,nj->ni", rot, obs).astype(dtype)  # (n, 3)
+    sat = augmented_positions(sat_ecef_m, dtype) if augmented is None else augmented
+    # ENU = R sat - R obs as one product [R | -R obs] @ [sat; 1], built component by component
+    # so that the result is contiguous in (3, n, e, s) and the reductions over satellites run
+    # on contiguous memory.
+    m = np.concatenate([rot, -np.einsum("nij,nj->ni", rot, obs)[:, :, None]], axis=2).astype(dtype)  # (n, 3, 4)
     out = np.empty((3, n, e * s), dtype=dtype)
     for k in range(3):
-        np.matmul(rot[:, k, :].astype(dtype), sat, out=out[k])
-        out[k] -= offset[:, k, None]
+        np.matmul(m[:, k, :], sat, out=out[k])
     return out.reshape(3, n, e, s)
 
 
-def azel_from_enu(enu_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Azimuth (clockwise from true north) and elevation in degrees from (3, ...) ENU offsets."""
+def azel_from_enu(enu_m: np.ndarray, out: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Azimuth (clockwise from true north) and elevation in degrees from (3, ...) ENU offsets.
+
+    ``out``: optional (azimuth, elevation) arrays to write into.
+    """
     east, north, up = enu_m[0], enu_m[1], enu_m[2]
-    az = np.degrees(np.arctan2(east, north)) % 360.0
-    el = np.degrees(np.arctan2(up, np.hypot(east, north)))
+    az, el = out if out is not None else (np.empty(east.shape, east.dtype), np.empty(east.shape, east.dtype))
+    # No np.hypot, no % 360, no masked add: each cost more than the SIMD arctan2 itself.
+    # GNSS ranges cannot overflow the squares; azimuth = pi - atan2(e, -n) lies in [0, 2 pi)
+    # (2 pi only for e = -0.0 exactly).
+    tmp = np.square(north)
+    horizontal = np.square(east)
+    horizontal += tmp
+    np.sqrt(horizontal, out=horizontal)
+    np.arctan2(up, horizontal, out=el)
+    el *= 180.0 / np.pi
+    np.negative(north, out=tmp)
+    np.arctan2(east, tmp, out=az)
+    az *= -180.0 / np.pi
+    az += 180.0
     return az, el
 
 
@@ -127,5 +156,18 @@ def azel_deg(lon_deg, lat_deg, height_m, sat_ecef_m: np.ndarray) -> tuple[np.nda
     Geometric directions, no refraction: what Skyfield's
     ``(sat - wgs84.latlon(lat, lon, elevation_m=h)).at(t).altaz()`` gives.
     """
-    az, el = azel_from_enu(topocentric_enu_m(lon_deg, lat_deg, height_m, sat_ecef_m))
+    lon = np.atleast_1d(np.asarray(lon_deg, dtype=np.float64))
+    lat = np.atleast_1d(np.asarray(lat_deg, dtype=np.float64))
+    h = np.broadcast_to(np.asarray(height_m, dtype=np.float64), lon.shape)
+    n, (e, s, _) = lon.size, sat_ecef_m.shape
+    az = np.empty((n, e, s))
+    el = np.empty((n, e, s))
+    sat = augmented_positions(sat_ecef_m)
+    # A few observers at a time keep the ENU arrays in cache (~1 MB each): several times
+    # faster on the 622-sample route than one big pass.
+    chunk = max(1, 150_000 // max(1, e * s))
+    for start in range(0, n, chunk):
+        sl = slice(start, min(n, start + chunk))
+        enu = topocentric_enu_m(lon[sl], lat[sl], h[sl], sat_ecef_m, augmented=sat)
+        azel_from_enu(enu, out=(az[sl], el[sl]))
     return az.transpose(0, 2, 1), el.transpose(0, 2, 1)
