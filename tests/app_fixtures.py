@@ -74,3 +74,64 @@ async def open_and_wait(pilot, checks: bool = True) -> None:
     if checks:
         await wait_until(pilot, lambda: app.findings is not None, what="the input checks")
     await pilot.pause()
+
+
+STREET_ORIGIN_M = (530000.0, 180000.0)  # British National Grid
+
+
+def write_poor_gnss_project(root: Path) -> Path:
+    """A 200 m straight route with one visual segment and one real MCAP drive along it whose GNSS
+    never gets better than a 4 m single fix: a map build of it fails at once, with a clear error.
+
+    No DSM or element sets (the app reports them missing and carries on).
+    """
+    import json
+
+    import cv2
+    import numpy as np
+    from pyproj import Transformer
+
+    from geoloc_studio.drives.write import DriveWriter
+
+    x0, y0 = STREET_ORIGIN_M
+    (root / "drives").mkdir(parents=True, exist_ok=True)
+    (root / "route.geojson").write_text(json.dumps({
+        "type": "FeatureCollection", "crs": {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::27700"}},
+        "features": [{"type": "Feature", "properties": {},
+                      "geometry": {"type": "LineString", "coordinates": [[x0, y0], [x0 + 200.0, y0]]}}]}))
+    (root / "project.toml").write_text('''schema_version = 1
+name = "poor_gnss"
+crs = "EPSG:27700"
+
+[inputs]
+dsm = ["dsm.tif"]
+elements = ["tle.txt"]
+
+[inputs.route]
+path = "route.geojson"
+
+[[inputs.drives]]
+name = "poor"
+path = "drives/poor.mcap"
+
+[forecast]
+margin_m = 10.0
+
+[[segments]]
+id = "seg-001"
+start_m = 80.0
+end_m = 120.0
+mode = "visual"
+''')
+    to_wgs = Transformer.from_crs("EPSG:27700", "EPSG:4326", always_xy=True)
+    rng = np.random.default_rng(3)
+    k = np.array([[60.0, 0, 32.0], [0, 60.0, 24.0], [0, 0, 1]])
+    with DriveWriter(root / "drives" / "poor.mcap") as w:
+        w.camera_info(1_000_000_000_000, k, 64, 48)
+        for i, along in enumerate(np.arange(50.0, 150.0, 2.0)):
+            t_ns = 1_000_000_000_000 + i * 200_000_000
+            ok, jpg = cv2.imencode(".jpg", rng.integers(0, 255, (48, 64, 3), dtype=np.uint8))
+            w.compressed_image(t_ns, jpg.tobytes())
+            lon, lat = to_wgs.transform(x0 + along + rng.normal(0, 3), y0 + rng.normal(0, 3))
+            w.navsat_fix(t_ns, lat, lon, 55.0, 0, [16.0, 0, 0, 0, 16.0, 0, 0, 0, 64.0])
+    return root

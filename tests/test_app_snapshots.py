@@ -6,10 +6,14 @@ and look at the SVGs in ``tests/__snapshots__/``.
 
 from __future__ import annotations
 
+import dataclasses
+import re
+
 import numpy as np
 
 from geoloc_studio.app.studio import GeolocApp
-from app_fixtures import forecast_project, open_and_wait  # noqa: F401
+from app_fixtures import forecast_project, open_and_wait, wait_until, write_poor_gnss_project  # noqa: F401
+from test_app_drives_jobs import _with_drives
 
 SIZE = (160, 50)
 
@@ -19,10 +23,12 @@ def _at(app, chainage_m: float) -> None:
     app._cursor_changed()
 
 
-def _before(*keys: str, chainage_m: float | None = None, epoch: int | None = None):
+def _before(*keys: str, chainage_m: float | None = None, epoch: int | None = None, drives: bool = False):
     async def run_before(pilot) -> None:
         app = pilot.app
         await open_and_wait(pilot)
+        if drives:
+            await wait_until(pilot, lambda: app.drives is not None, what="the drives")
         if chainage_m is not None:
             _at(app, chainage_m)
         if epoch is not None:
@@ -61,3 +67,38 @@ def test_snapshot_help(snap_compare, forecast_project):
 
 def test_snapshot_quit_asks(snap_compare, forecast_project):
     assert snap_compare(GeolocApp(forecast_project), terminal_size=SIZE, run_before=_before("2", "q"))
+
+
+def test_snapshot_drives(snap_compare, forecast_project, monkeypatch):
+    _with_drives(forecast_project)  # the committed Foxglove clip and a missing sample drive
+    monkeypatch.chdir(forecast_project.parent)  # the generate-sample hint names the project relative to here
+    assert snap_compare(GeolocApp(forecast_project), terminal_size=SIZE, run_before=_before("5", drives=True))
+
+
+def test_snapshot_route_with_a_drive_track(snap_compare, forecast_project):
+    _with_drives(forecast_project)
+    assert snap_compare(GeolocApp(forecast_project), terminal_size=SIZE,
+                        run_before=_before("2", "plus", "plus", chainage_m=960.0, drives=True))
+
+
+_STAMP = re.compile(r"^\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\+00:00")
+
+
+def test_snapshot_jobs_after_a_failed_build(snap_compare, tmp_path):
+    async def run_before(pilot) -> None:
+        app = pilot.app
+        await open_and_wait(pilot, checks=False)
+        await wait_until(pilot, lambda: app.drives is not None, what="the drives")
+        await pilot.press("4", "b", "enter")
+        await wait_until(pilot, lambda: any(j.status == "failed" for j in app.jobs.values()), 60, "the job")
+        # The wall clock is the only thing that differs between runs: the log's time stamps and
+        # the elapsed time. Mask them, keep everything the job reported.
+        view = app.jobs[1]
+        app.jobs[1] = dataclasses.replace(view, log_tail=tuple(_STAMP.sub("YYYY-MM-DDTHH:MM:SS", x) for x in view.log_tail))
+        app._job_started[1] = app._job_ended[1]
+        app._refresh_jobs()
+        app.clear_notifications()
+        await pilot.pause()
+
+    root = write_poor_gnss_project(tmp_path / "poor")
+    assert snap_compare(GeolocApp(root), terminal_size=SIZE, run_before=run_before)

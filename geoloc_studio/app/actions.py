@@ -35,7 +35,8 @@ ACTIONS: list[Action] = [
     Action("3", "show_tab('sky')", "Show Sky view", "Views"),
     Action("4", "show_tab('segments')", "Show Segments table", "Views"),
     Action("5", "show_tab('drives')", "Show Drives", "Views"),
-    Action("6", "show_tab('log')", "Show Log", "Views"),
+    Action("6", "show_tab('jobs')", "Show Jobs (map builds)", "Views"),
+    Action("7", "show_tab('log')", "Show Log", "Views"),
     # forecast
     Action("f", "run_forecast", "Run forecast", "Forecast", True, short="Forecast"),
     Action("escape", "cancel_forecast", "Cancel the running forecast", "Forecast"),
@@ -78,6 +79,10 @@ ACTIONS: list[Action] = [
     Action("delete,backspace", "delete_segment", "Delete the selected segment", "Segments", False, "delete / backspace"),
     Action("t", "toggle_mode", "Toggle the selected segment's mode (visual / gnss)", "Segments"),
     Action("e", "edit_note", "Edit the selected segment's note", "Segments"),
+    # drives and map builds
+    Action("d", "toggle_track", "Show/hide the selected drive's GNSS track on the Route map", "Drives"),
+    Action("b", "build_map", "Build a visual map of the selected segment from a drive", "Drives", True, short="Build map"),
+    Action("ctrl+x", "cancel_job", "Cancel the selected map build", "Drives"),
     Action("ctrl+z", "undo", "Undo", "Edit", True, short="Undo"),
     Action("ctrl+y", "redo", "Redo", "Edit", True, short="Redo"),
 ]

@@ -11,9 +11,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from geoloc_studio.app.canvas import CellCanvas, nice_length
+from geoloc_studio.forecast.segments import MODE_GNSS, MODE_UNKNOWN, MODE_VISUAL
 from geoloc_studio.forecast.skyplot import CONSTELLATION_COLOURS, OTHER_COLOUR
 
-MODE_UNKNOWN, MODE_GNSS, MODE_VISUAL = 0, 1, 2
 
 GREEN = (34, 197, 94)
 RED = (239, 68, 68)
@@ -102,8 +102,26 @@ class RouteLayer:
     labels: list[tuple[float, str, int]] = field(default_factory=list)  # (chainage_m, text, MODE_*)
 
 
-def draw_map(canvas: CellCanvas, view: MapView, raster: Raster | None, route: RouteLayer | None) -> None:
-    """The route over the shaded DSM, north up, with a scale bar, north arrow and chainage ticks."""
+# Drive track dots by GNSS fix status (-1 none, 0 single, 1 SBAS/float, 2 RTK); the Drives panel uses the same.
+# No fix is white: red and green already mean the route's modes.
+TRACK_COLOURS = {-1: (250, 250, 250), 0: (251, 146, 60), 1: (192, 132, 252), 2: (34, 211, 238)}
+
+
+@dataclass
+class TrackLayer:
+    """A drive's GNSS messages in the working CRS with their fix status."""
+
+    x_m: np.ndarray
+    y_m: np.ndarray
+    status: np.ndarray
+
+
+def draw_map(canvas: CellCanvas, view: MapView, raster: Raster | None, route: RouteLayer | None,
+             track: TrackLayer | None = None) -> None:
+    """The route over the shaded DSM, north up, with a scale bar, north arrow and chainage ticks.
+
+    ``track`` is drawn as dots coloured by fix status over the route line (the cursor stays on top).
+    """
     w, h = canvas.width, canvas.height
     if raster is not None:
         # One fill pixel is 2 x 2 dots; sample the raster at pixel centres (nearest cell).
@@ -120,7 +138,6 @@ def draw_map(canvas: CellCanvas, view: MapView, raster: Raster | None, route: Ro
         canvas.fill[:] = NO_DATA
     if route is not None and len(route.x_m):
         inks = {m: canvas.ink(c) for m, c in MODE_COLOURS.items()}
-        cursor_ink = canvas.ink(YELLOW)
         dx, dy = view.to_dots(route.x_m, route.y_m, w, h)
         lut = np.zeros(3, dtype=np.uint8)
         for m, ink in inks.items():
@@ -129,6 +146,10 @@ def draw_map(canvas: CellCanvas, view: MapView, raster: Raster | None, route: Ro
         # Three parallel passes make the line two dots thick so it reads over the buildings.
         for ox, oy in ((0.0, 0.0), (1.0, 0.0), (0.0, 1.0)):
             canvas.polyline(dx + ox, dy + oy, route_inks)
+    if track is not None and len(track.x_m):
+        _track_dots(canvas, view, track)
+    if route is not None and len(route.x_m):
+        cursor_ink = canvas.ink(YELLOW)
         i = int(np.clip(route.cursor, 0, len(route.x_m) - 1))
         canvas.circle(dx[i], dy[i], 3.0, cursor_ink)
         canvas.points(np.array([dx[i]]), np.array([dy[i]]), cursor_ink)
@@ -138,6 +159,17 @@ def draw_map(canvas: CellCanvas, view: MapView, raster: Raster | None, route: Ro
             canvas.text(int(dy[i] // 4) - 1, int(dx[i] // 2) - len(text) // 2, text, (255, 255, 255), MODE_COLOURS[mode])
     _scale_bar(canvas, view)
     canvas.text(0, w - 3, "▲N", WHITE, BACKGROUND)
+
+
+def _track_dots(canvas: CellCanvas, view: MapView, track: TrackLayer) -> None:
+    dx, dy = view.to_dots(track.x_m, track.y_m, canvas.width, canvas.height)
+    ok = np.isfinite(dx) & np.isfinite(dy)
+    # Dots stay apart (every few metres at 10 Hz) so the route shows through; the worse status wins a dot.
+    lut = np.zeros(4, dtype=np.uint8)
+    for status in (2, 1, 0, -1):
+        lut[status + 1] = canvas.ink(TRACK_COLOURS[status])
+    status = np.clip(np.asarray(track.status, dtype=np.int64), -1, 2)
+    canvas.points(dx[ok], dy[ok], lut[status[ok] + 1])
 
 
 def _chainage_ticks(canvas: CellCanvas, dx: np.ndarray, dy: np.ndarray, chainage_m: np.ndarray) -> None:

@@ -11,20 +11,7 @@ DEFAULT_NEW_LENGTH_M = 40.0
 def add_at(segments: list, cursor_m: float, settings, route_length_m: float) -> tuple[list, str]:
     """A manual visual segment centred on the cursor, shrunk to fit between its neighbours."""
     length = max(DEFAULT_NEW_LENGTH_M, float(settings.min_segment_length_m))
-    lo, hi = 0.0, route_length_m
-    for s in segments:
-        if s.start_m <= cursor_m <= s.end_m:
-            raise seg_ops.SegmentEditError(f"the cursor ({cursor_m:.0f} m) is inside {s.id}: split it (x) or move an end ([ ])")
-        if s.end_m <= cursor_m:
-            lo = max(lo, s.end_m)
-        if s.start_m >= cursor_m:
-            hi = min(hi, s.start_m)
-    start = max(lo, cursor_m - length / 2)
-    end = min(hi, cursor_m + length / 2)
-    if end - start < 1.0:
-        raise seg_ops.SegmentEditError(f"no room for a segment at {cursor_m:.0f} m")
-    new_id = seg_ops.next_id(segments)
-    return seg_ops.add_segment(segments, round(start, 1), round(end, 1)), new_id
+    return seg_ops.add_segment_at(segments, cursor_m, length, route_length_m)
 
 
 def split_at(segments: list, seg_id: str, at_m: float) -> tuple[list, str]:

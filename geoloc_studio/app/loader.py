@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from geoloc_studio.app.drawing import MODE_GNSS, MODE_UNKNOWN, MODE_VISUAL, Raster
+from geoloc_studio.app.drawing import Raster
 
 # The DSM picture never needs more pixels than a large terminal shows at full zoom-out.
 OVERVIEW_MAX_PX = 800
@@ -157,19 +157,3 @@ def load_studio_data(project) -> StudioData:
     except GeolocError as exc:
         errors.append(str(exc))
     return StudioData(samples, raster, forecast, errors)
-
-
-def sample_modes(chainage_m: np.ndarray, segments, forecast=None) -> np.ndarray:
-    """Mode per sample for drawing: visual inside visual segments, GNSS elsewhere once forecast.
-
-    Without a forecast, or where the forecast could not see the sky (``unknown``), samples
-    outside visual segments are unknown.
-    """
-    modes = np.full(chainage_m.shape, MODE_UNKNOWN, dtype=np.int8)
-    if forecast is not None and forecast.n_samples == chainage_m.size:
-        modes[:] = MODE_GNSS
-        modes[np.asarray(forecast.unknown, dtype=bool)] = MODE_UNKNOWN
-    for s in segments:
-        inside = (chainage_m >= s.start_m) & (chainage_m <= s.end_m)
-        modes[inside] = MODE_VISUAL if s.mode == "visual" else MODE_GNSS
-    return modes

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from typing import Any
 
 from textual.message import Message
@@ -75,3 +76,66 @@ class SegmentChosen(Message):
         super().__init__()
         self.segment_id = segment_id
         self.goto = goto
+
+
+class DrivesProgress(Message):
+    def __init__(self, fraction: float, text: str):
+        super().__init__()
+        self.fraction = fraction
+        self.text = text
+
+
+class DrivesLoaded(Message):
+    """The project's drives were read (``drives``: ProjectDrive list), or reading failed (``error``)."""
+
+    def __init__(self, drives: list[Any], error: str | None = None, select: str | None = None):
+        super().__init__()
+        self.drives = drives
+        self.error = error
+        self.select = select  # the drive to pick (one just added)
+
+
+class DriveAdded(Message):
+    def __init__(self, entry: Any, info: Any):
+        super().__init__()
+        self.entry = entry
+        self.info = info
+
+
+class DriveChosen(Message):
+    """The user picked a drive in the Drives table."""
+
+    def __init__(self, name: str):
+        super().__init__()
+        self.name = name
+
+
+@dataclass(frozen=True)
+class JobView:
+    """What the app shows of a map build job, copied in the job's thread (the job keeps changing)."""
+
+    id: int
+    segment_id: str
+    drive: str
+    status: str
+    fraction: float
+    message: str
+    error: str | None
+    numbers: dict = field(default_factory=dict)  # the pack's numbers when done
+    log_path: str | None = None
+    log_tail: tuple[str, ...] = ()
+    map_builds: tuple | None = None  # project.toml's map_builds as the job left them (terminal states)
+
+
+class JobUpdated(Message):
+    def __init__(self, view: JobView):
+        super().__init__()
+        self.view = view
+
+
+class JobChosen(Message):
+    """The user picked a job in the Jobs table."""
+
+    def __init__(self, job_id: int):
+        super().__init__()
+        self.job_id = job_id

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
+import sys
 import threading
 import time
 import traceback
@@ -18,16 +20,23 @@ from textual.widgets import Static, TabbedContent
 from textual.worker import Worker, get_current_worker
 
 from geoloc_studio.app.actions import ACTIONS, bindings
-from geoloc_studio.app.drawing import MODE_GNSS, MODE_VISUAL, DonutData, RouteLayer, StripData
+from geoloc_studio.app.drawing import MODE_GNSS, MODE_VISUAL, DonutData, RouteLayer, StripData, TrackLayer
 from geoloc_studio.app.history import History, Snapshot
-from geoloc_studio.app.loader import Samples, StudioData, sample_modes
+from geoloc_studio.app.loader import Samples, StudioData
 from geoloc_studio.app.messages import (
     ChecksDone,
     CursorMoved,
+    DriveAdded,
+    DriveChosen,
+    DrivesLoaded,
+    DrivesProgress,
     EpochChosen,
     ForecastFailed,
     ForecastFinished,
     ForecastProgress,
+    JobChosen,
+    JobUpdated,
+    JobView,
     ProjectLoaded,
     SegmentChosen,
     SettingsEdited,
@@ -36,6 +45,9 @@ from geoloc_studio.errors import CancelledError, GeolocError
 
 # Tracks drawn this long either side of the time marker (a whole day of tracks hides the mask).
 TRACK_HALF_SPAN_S = 3600.0
+TERMINAL = ("done", "failed", "cancelled")
+_RANK = {"queued": 0, "running": 1, "done": 2, "failed": 2, "cancelled": 2}
+LOG_TAIL_LINES = 14
 CONSTELLATION_KEYS = {"gps": "G", "galileo": "E", "glonass": "R", "beidou": "C", "qzss": "J"}
 
 
@@ -61,9 +73,14 @@ class GeolocApp(App):
     TITLE = "geoloc-studio"
     BINDINGS = bindings()
 
-    def __init__(self, project_path: str | Path | None = None, *, run_forecast: bool = False, watch_css: bool = False):
-        """``run_forecast``: start the forecast right after opening when none is cached (the demo)."""
+    def __init__(self, project_path: str | Path | None = None, *, run_forecast: bool = False, watch_css: bool = False,
+                 build_config=None):
+        """``run_forecast``: start the forecast right after opening when none is cached (the demo).
+
+        ``build_config``: the ``geoloc_studio.mapping.build.BuildConfig`` of map builds (default settings if None).
+        """
         super().__init__(watch_css=watch_css)
+        self.build_config = build_config
         self.project_path = Path(project_path) if project_path else None
         self.autorun_forecast = run_forecast
         self.project = None
@@ -81,6 +98,20 @@ class GeolocApp(App):
         self._forecast_t0 = 0.0
         self._elapsed_timer = None
         self._sky_cache: tuple[int, tuple] | None = None
+        # drives and map builds
+        self.drives: list | None = None  # ProjectDrive per project drive, once read
+        self.drive_selected: str | None = None
+        self.show_track = True
+        self.jobs: dict[int, JobView] = {}
+        self.job_selected: int | None = None
+        self._job_objects: dict[int, object] = {}  # id -> MapJob (owned by the queue's thread)
+        self._job_started: dict[int, float] = {}
+        self._job_ended: dict[int, float] = {}
+        self._job_posted: dict[int, tuple[float, str]] = {}
+        self._job_queue = None
+        self._job_queue_lock = threading.Lock()
+        self._job_timer = None
+        self._quit_armed = 0.0
 
     # ------------------------------------------------------------------ start-up
     async def on_mount(self) -> None:
@@ -142,6 +173,9 @@ class GeolocApp(App):
             self.report("info", f"{len(proposed)} segment(s) proposed by the cached forecast (not saved yet: ctrl+s)")
         segs = self.segments
         self.selected_id = segs[0].id if segs else None
+        self.drives = None
+        self.drive_selected = None
+        self.main.query_one("#drives-panel").progress(0.0, "reading the drives ...")
         self.main.query_one("#settings").show(self.settings)
         self.main.query_one("#inputs").show(project, None)
         if forecast is not None:
@@ -156,6 +190,7 @@ class GeolocApp(App):
         self.ready.set()
         # The checks re-read every input: start them once the screen is up, not before.
         self._checks_worker(project)
+        self._drives_worker(project)
         if self.autorun_forecast and self.data.forecast is None:
             self.autorun_forecast = False
             self.report("info", "no cached forecast: running it now (escape cancels)")
@@ -221,19 +256,21 @@ class GeolocApp(App):
         segs = self.segments
         m = self.main.query_one("#map")
         if s is not None:
-            modes = sample_modes(s.chainage_m, segs, forecast)
+            modes = _sample_modes(s.chainage_m, segs, forecast)
             labels = [
                 ((x.start_m + x.end_m) / 2, x.id, MODE_VISUAL if x.mode == "visual" else MODE_GNSS) for x in segs
             ]
             m.set_layers(self.data.raster, RouteLayer(s.x_m, s.y_m, s.chainage_m, modes, self.cursor, labels))
         else:
             m.set_layers(self.data.raster, None)
+        m.set_track(self._track_layer())
         strip = self._strip_data()
         for sid in ("#strip", "#segments-strip"):
             self.main.query_one(sid).set_data(strip)
         self._refresh_table()
         self._refresh_sky()
         self._refresh_summary()
+        self._refresh_drives()
         self._refresh_status()
 
     def _strip_data(self) -> StripData | None:
@@ -251,10 +288,7 @@ class GeolocApp(App):
 
     def _segment_availability(self, seg) -> float | None:
         f = self.data.forecast
-        if f is None:
-            return None
-        inside = (f.chainage_m >= seg.start_m) & (f.chainage_m <= seg.end_m)
-        return float(np.min(f.availability[inside])) if inside.any() else None
+        return None if f is None else f.worst_availability(seg.start_m, seg.end_m)
 
     def _refresh_table(self) -> None:
         rows = [
@@ -267,7 +301,7 @@ class GeolocApp(App):
         self.main.query_one("#segments-help", Static).update(
             f"[bold]{where}[/]   cursor at {self.cursor_m:.1f} m   "
             "[dim]a add  x split  m merge with next  [ ] move start/end to cursor  "
-            "del delete  t toggle mode  e note  ctrl+z/ctrl+y undo/redo  enter go to[/]"
+            "del delete  t toggle mode  e note  b build map  ctrl+z/ctrl+y undo/redo  enter go to[/]"
         )
 
     def _sky_tracks(self):
@@ -306,9 +340,10 @@ class GeolocApp(App):
 
     def _fix(self, i: int) -> np.ndarray:
         """Epochs with a fix at sample ``i``, by the rule behind the forecast's availability."""
+        from geoloc_studio.forecast.visibility import fix_mask
+
         f = self.data.forecast
-        pdop = np.nan_to_num(np.asarray(f.pdop[i], dtype=np.float64), nan=np.inf)
-        return (np.asarray(f.usable[i]) >= self.settings.min_satellites) & (pdop <= self.settings.max_pdop)
+        return fix_mask(f.usable[i], f.pdop[i], self.settings.min_satellites, self.settings.max_pdop)
 
     def _refresh_info(self) -> None:
         s = self.samples
@@ -404,10 +439,7 @@ class GeolocApp(App):
 
     def _forecast_outdated(self) -> bool:
         f = self.data.forecast
-        if f is None or self.settings is None:
-            return False
-        now = self.settings.model_dump(mode="json")
-        return any(f.settings.get(k) != v for k, v in now.items())
+        return f is not None and self.settings is not None and f.outdated_for(self.settings)
 
     def _refresh_summary(self) -> None:
         self.main.query_one("#forecast").summary(self._summary_rows())
@@ -472,7 +504,8 @@ class GeolocApp(App):
 
     # ------------------------------------------------------------------ actions: views
     # The widget that takes the keys on each tab (so arrows move the cursor, not the tabs).
-    TAB_FOCUS = {"route": "#map", "sky": "#donut", "segments": "#table", "log": "#log-panel"}
+    TAB_FOCUS = {"route": "#map", "sky": "#donut", "segments": "#table", "drives": "#drives-table",
+                 "jobs": "#jobs-table", "log": "#log-panel"}
 
     def action_show_tab(self, tab: str) -> None:
         self.main.query_one("#tabs", TabbedContent).active = tab
@@ -809,15 +842,13 @@ class GeolocApp(App):
     def action_save(self) -> bool:
         if self.project is None or self.history is None:
             return False
-        model = self.project.model
-        previous = (model.segments, model.forecast)
-        try:
-            model.segments = list(self.segments)
-            model.forecast = self.settings
-            self.project.save()
-        except Exception:
-            model.segments, model.forecast = previous
-            raise
+        segments, settings = list(self.segments), self.settings
+
+        def edits(model) -> None:
+            model.segments = segments
+            model.forecast = settings
+
+        self._write_project(edits)
         self.history.mark_saved()
         self.report("done", f"saved {self.project.file}")
         self._refresh_status()
@@ -826,6 +857,14 @@ class GeolocApp(App):
     async def action_quit(self) -> None:
         from geoloc_studio.app.screens.confirm import QuitScreen
 
+        active = self._active_jobs()
+        if active and time.monotonic() - self._quit_armed > 5.0:
+            self._quit_armed = time.monotonic()
+            self.notify(f"{len(active)} map build(s) queued or running: press q again to cancel them and quit",
+                        severity="warning", timeout=5)
+            return
+        for job in active:
+            job.cancel()
         if self.history is None or not self.history.dirty:
             self.exit()
             return
@@ -843,6 +882,9 @@ class GeolocApp(App):
     def action_open_project(self) -> None:
         from geoloc_studio.app.screens.prompt import PromptScreen
 
+        if self._active_jobs():
+            self.notify("map builds are running for this project: wait for them or cancel them (ctrl+x)", severity="warning")
+            return
         if self.history is not None and self.history.dirty:
             self.notify("save (ctrl+s) or undo your changes before opening another project", severity="warning")
             return
@@ -874,6 +916,374 @@ class GeolocApp(App):
         self.report("done", f"created {project.file}")
         self.open_project(project.root)
 
+    # ------------------------------------------------------------------ the project file
+    def _write_project(self, change) -> None:
+        """Apply ``change(model)`` to the project model and save it, as one step.
+
+        Map build jobs write ``map_builds`` into project.toml themselves (from their thread). So
+        the save holds the jobs' file lock and takes ``map_builds`` from the file first: a save
+        never writes stale build rows, and a job never interleaves with it.
+        """
+        model = self.project.model
+        previous = (model.segments, model.forecast, model.inputs.drives, model.map_builds)
+        with self._project_file_lock():
+            try:
+                builds = self._map_builds_on_disk()
+                if builds is not None:
+                    model.map_builds = builds
+                change(model)
+                self.project.save()
+            except Exception:
+                model.segments, model.forecast, model.inputs.drives, model.map_builds = previous
+                raise
+
+    def _project_file_lock(self):
+        # No job has run in this process unless the jobs module is loaded: nothing to wait for then.
+        jobs = sys.modules.get("geoloc_studio.mapping.jobs")
+        return jobs.project_file_lock() if jobs is not None else contextlib.nullcontext()
+
+    def _map_builds_on_disk(self) -> list | None:
+        """``map_builds`` as project.toml holds them now (None if the file cannot be read)."""
+        from geoloc_studio.project import Project
+
+        try:
+            return list(Project.load(self.project.root).model.map_builds)
+        except GeolocError:
+            return None
+
+    # ------------------------------------------------------------------ drives
+    @work(thread=True, exclusive=True, group="drives")
+    def _drives_worker(self, project, select: str | None = None) -> None:
+        from geoloc_studio.drives.project_drives import inspect_project_drives
+
+        last = [0.0]
+
+        def progress(fraction: float, text: str) -> None:
+            now = time.perf_counter()
+            if now - last[0] > 0.1 or fraction >= 1.0:
+                last[0] = now
+                self.post_message(DrivesProgress(fraction, text))
+
+        try:
+            drives = inspect_project_drives(project, progress=progress)
+        except GeolocError as exc:
+            self.post_message(DrivesLoaded([], str(exc)))
+            return
+        except Exception:  # noqa: BLE001 - shown in the log, never as a traceback on screen
+            self.post_message(DrivesLoaded([], traceback.format_exc()))
+            return
+        self.post_message(DrivesLoaded(drives, select=select))
+
+    def on_drives_progress(self, message: DrivesProgress) -> None:
+        self.main.query_one("#drives-panel").progress(message.fraction, message.text)
+
+    def on_drives_loaded(self, message: DrivesLoaded) -> None:
+        panel = self.main.query_one("#drives-panel")
+        if message.error:
+            first = message.error.strip().splitlines()[-1]
+            panel.progress(None, f"reading the drives failed: {first}", "bold red")
+            self.report("error", f"reading the drives failed: {first}", detail=message.error if "\n" in message.error else "")
+            self.drives = []
+        else:
+            self.drives = message.drives
+            n_bad = sum(d.info is None for d in self.drives)
+            panel.progress(None, f"{len(self.drives)} drive(s)" + (f", {n_bad} missing or unreadable" if n_bad else ""),
+                           "yellow" if n_bad else "")
+            for d in self.drives:
+                if d.error:
+                    self.report("warning", f"drive {d.name}: {d.error}", notify=False)
+        readable = [d.name for d in self.drives if d.info is not None]
+        if message.select in readable:
+            self.drive_selected = message.select
+        elif self.drive_selected not in readable:
+            self.drive_selected = readable[0] if readable else None
+        self._refresh_drives()
+        self.main.query_one("#map").set_track(self._track_layer())
+
+    def _drive(self, name: str | None):
+        return next((d for d in self.drives or [] if d.name == name), None)
+
+    def _track_layer(self) -> TrackLayer | None:
+        d = self._drive(self.drive_selected)
+        if not self.show_track or d is None or d.fix_x_m is None:
+            return None
+        return TrackLayer(d.fix_x_m, d.fix_y_m, d.fix_status)
+
+    def _coverage(self, segments) -> list:
+        from geoloc_studio.drives.project_drives import segment_coverage
+
+        return segment_coverage(self.drives or [], segments, float(self.settings.margin_m))
+
+    def _refresh_drives(self) -> None:
+        if self.project is None:
+            return
+        panel = self.main.query_one("#drives-panel")
+        if self.drives is None:
+            return  # still reading; the progress line says so
+        problems = [(d.name, d.error) for d in self.drives if d.error]
+        panel.show(self.drives, self.drive_selected, problems, self.show_track)
+        segs = sorted(self.segments, key=lambda x: x.start_m)
+        names = [d.name for d in self.drives if d.info is not None]
+        cells: dict[str, dict] = {x.id: {} for x in segs}
+        for r in self._coverage(segs):
+            cells[r.segment_id][r.drive] = (r.frames, r.covered_share)
+        rows = [(x.id, x.start_m, x.end_m, x.mode, cells[x.id], self._build_text(x.id)) for x in segs]
+        panel.coverage(names, rows, float(self.settings.margin_m))
+
+    def _build_text(self, segment_id: str) -> Text:
+        active = [j for j in self.jobs.values() if j.segment_id == segment_id and j.status not in TERMINAL]
+        if active:
+            j = active[-1]
+            return Text(f"{j.status} ← {j.drive} (Jobs tab)", style="bold yellow")
+        rows = [b for b in self.project.model.map_builds if b.segment_id == segment_id]
+        if not rows:
+            return Text("-", style="dim")
+        b = rows[-1]
+        style = {"done": "bold green", "failed": "bold red"}.get(b.status, "yellow")
+        return Text(f"{b.status} ← {b.drive}" + (f" ({b.map_pack})" if b.map_pack else ""), style=style)
+
+    def on_drive_chosen(self, message: DriveChosen) -> None:
+        if message.name == self.drive_selected:
+            return
+        self.drive_selected = message.name
+        self.main.query_one("#map").set_track(self._track_layer())
+        d = self._drive(message.name)
+        if d is not None and d.info is None:
+            self.notify(f"drive {d.name}: {d.error}", severity="warning", timeout=6)
+
+    def action_toggle_track(self) -> None:
+        self.show_track = not self.show_track
+        if self.show_track and self._track_layer() is None:
+            self.notify("no readable drive selected: pick one on the Drives tab (5)", severity="warning", timeout=4)
+        self.main.query_one("#map").set_track(self._track_layer())
+        self._refresh_drives()
+
+    def add_drive(self, path: str, name: str | None = None) -> None:
+        """Read the MCAP file at ``path`` and record it in the project (as ``geoloc-studio drive add``)."""
+        if self.project is None:
+            self.notify("open a project first", severity="warning")
+            return
+        self.main.query_one("#drives-panel").progress(0.0, f"reading {path} ...")
+        self._add_drive_worker(self.project, path, name)
+
+    @work(thread=True, exclusive=True, group="drive-add")
+    def _add_drive_worker(self, project, path: str, name: str | None) -> None:
+        from geoloc_studio.drives.project_drives import add_drive
+        from geoloc_studio.project import Project
+
+        # A copy to register on: the live model belongs to the UI thread, which applies the entry.
+        scratch = Project(project.root, project.model.model_copy(deep=True))
+        try:
+            entry, info = add_drive(scratch, Path(path) if Path(path).is_absolute() else project.root / path, name)
+        except GeolocError as exc:
+            self.call_from_thread(self._drive_add_failed, str(exc))
+            return
+        except Exception as exc:  # noqa: BLE001 - shown in the log, never as a traceback on screen
+            self.call_from_thread(self._drive_add_failed, f"cannot read {path}: {exc}", traceback.format_exc())
+            return
+        self.post_message(DriveAdded(entry, info))
+
+    def _drive_add_failed(self, text: str, detail: str = "") -> None:
+        self.main.query_one("#drives-panel").progress(None, f"drive add failed: {text}", "bold red")
+        self.report("error", f"drive add: {text}", detail=detail)
+
+    @guarded
+    def on_drive_added(self, message: DriveAdded) -> None:
+        entry, info = message.entry, message.info
+
+        def register(model) -> None:
+            model.inputs.drives = [d for d in model.inputs.drives if d.name != entry.name] + [entry]
+
+        self._write_project(register)
+        self.main.query_one("#drives-panel").clear_add()
+        self.main.query_one("#inputs").show(self.project, self.findings)
+        warn = f"; {len(info.warnings)} warning(s) in the log" if info.warnings else ""
+        self.report("done", f"added drive {entry.name} ({entry.path}): {info.image['decodable']} frames, "
+                            f"{info.gnss['count']} GNSS fixes; saved {self.project.file.name}{warn}")
+        for w in info.warnings:
+            self.report("warning", f"drive {entry.name}: {w}", notify=False)
+        self._drives_worker(self.project, select=entry.name)
+
+    # ------------------------------------------------------------------ map builds
+    def _active_jobs(self) -> list:
+        return [j for j in self._job_objects.values() if not j.finished.is_set()]
+
+    @guarded
+    def action_build_map(self) -> None:
+        from geoloc_studio.app.screens.build import BuildScreen
+        from geoloc_studio.drives.project_drives import best_drive_for
+
+        if self.project is None:
+            self.notify("open a project first", severity="warning")
+            return
+        seg = self._need_selected()
+        if seg is None:
+            return
+        if seg.mode != "visual":
+            self.notify(f"{seg.id} is a GNSS segment: only visual segments get a map (t toggles the mode)",
+                        severity="warning", timeout=5)
+            return
+        saved = {x.id: x for x in self.project.model.segments}
+        if saved.get(seg.id) != seg:
+            self.notify(f"save first (ctrl+s): the build reads {seg.id} from {self.project.file.name}",
+                        severity="warning", timeout=6)
+            return
+        if self.drives is None:
+            self.notify("the drives are still being read: try again in a moment", timeout=4)
+            return
+        readable = [d for d in self.drives if d.info is not None]
+        if not readable:
+            self.notify("no readable drive: add one on the Drives tab (5); missing files are listed there",
+                        severity="warning", timeout=6)
+            return
+        rows = {r.drive: r for r in self._coverage([seg])}
+        default = best_drive_for(seg.id, list(rows.values()), [d.name for d in readable])
+        choices = []
+        for d in readable:
+            r = rows.get(d.name)
+            if r is None or r.frames == 0:
+                text = f"{d.name}: no frames in {seg.id} ± margin (the build will fail)"
+            else:
+                text = f"{d.name}: {r.frames} frames in {seg.id} ± margin, {r.covered_share:.0%} of it covered"
+            choices.append((d.name, text + ("   ← default" if d.name == default else "")))
+
+        def chosen(name: str | None) -> None:
+            if name:
+                self._queue_build(seg.id, name)
+
+        self.push_screen(BuildScreen(f"Build a visual map of {seg.id} ({seg.start_m:.0f}-{seg.end_m:.0f} m) from",
+                                     choices, default), chosen)
+
+    def _queue_build(self, segment_id: str, drive: str) -> None:
+        self.report("info", f"queueing a map build of {segment_id} from drive {drive}")
+        self._submit_worker(self.project.root, segment_id, drive)
+        self.action_show_tab("jobs")
+
+    @work(thread=True, group="jobs-submit")
+    def _submit_worker(self, root: Path, segment_id: str, drive: str) -> None:
+        from geoloc_studio.mapping.build import BuildConfig
+        from geoloc_studio.mapping.jobs import JobQueue, MapJob
+
+        try:
+            with self._job_queue_lock:
+                if self._job_queue is None:
+                    self._job_queue = JobQueue(on_update=self._job_changed)
+            job = MapJob(root, segment_id, drive, config=self.build_config or BuildConfig())
+            self._job_queue.submit(job)
+        except GeolocError as exc:
+            self.call_from_thread(self.report, "error", f"map build of {segment_id}: {exc}")
+            return
+        except Exception as exc:  # noqa: BLE001 - shown in the log, never as a traceback on screen
+            self.call_from_thread(self.report, "error", f"map build of {segment_id}: {exc}", detail=traceback.format_exc())
+            return
+        self._job_objects[job.id] = job
+        self.post_message(JobUpdated(self._job_view(job, reload=True)))
+
+    def _job_changed(self, job) -> None:
+        """The queue's callback, in the job's thread: post a copy, at most every 0.25 s while running."""
+        now = time.monotonic()
+        last = self._job_posted.get(job.id)
+        terminal = job.finished.is_set()
+        if not terminal and last is not None and last[1] == job.status and now - last[0] < 0.25:
+            return
+        self._job_posted[job.id] = (now, job.status)
+        self.post_message(JobUpdated(self._job_view(job, reload=terminal)))
+
+    def _job_view(self, job, reload: bool) -> JobView:
+        """A copy of ``job`` for the UI (in a worker thread: it reads the log and maybe project.toml)."""
+        numbers = {}
+        if job.status == "done" and job.result is not None:
+            m = job.result.manifest
+            numbers = {"points": m["counts"]["points"], "keyframes": m["counts"]["keyframes"],
+                       "tiles": m["counts"]["tiles"], "bytes": m["bytes"]["total"],
+                       "bytes_per_100m": m.get("bytes_per_100m"), "georef_rmse_m": m["georef"].get("rmse_m"),
+                       "map_pack": self.project.relative(self.project.root / "maps" / job.segment_id)}
+        builds = None
+        if reload:
+            with self._project_file_lock():
+                builds = self._map_builds_on_disk()
+        return JobView(job.id, job.segment_id, job.drive, job.status, float(job.fraction), job.message, job.error,
+                       numbers, self.project.relative(job.log_path) if job.log_path else None,
+                       _tail(job.log_path, LOG_TAIL_LINES),
+                       tuple(builds) if builds is not None else None)
+
+    def on_job_updated(self, message: JobUpdated) -> None:
+        v = message.view
+        prev = self.jobs.get(v.id)
+        if prev is not None and _RANK[v.status] < _RANK[prev.status]:
+            return  # the submitter's "queued" copy can arrive after the job's thread said "running"
+        self.jobs[v.id] = v
+        now = time.perf_counter()
+        if v.status == "running":
+            self._job_started.setdefault(v.id, now)
+        if v.status in TERMINAL and v.id not in self._job_ended:
+            self._job_ended[v.id] = now
+            self._job_started.setdefault(v.id, now)
+            self._report_job(v)
+        if prev is None:
+            self.job_selected = v.id  # a new job: show it
+        if v.map_builds is not None and self.project is not None:
+            self.project.model.map_builds = list(v.map_builds)
+        if self._job_timer is None and self._active_jobs():
+            self._job_timer = self.set_interval(1.0, self._tick_jobs)
+        self._refresh_jobs()
+        if prev is None or prev.status != v.status:
+            self._refresh_drives()
+
+    def _report_job(self, v: JobView) -> None:
+        what = f"map build #{v.id} of {v.segment_id} from {v.drive}"
+        if v.status == "done":
+            n = v.numbers
+            mb100 = f", {n['bytes_per_100m'] / 1e6:.2f} MB/100 m" if n.get("bytes_per_100m") else ""
+            rmse = f", georef RMSE {n['georef_rmse_m']:.3f} m" if isinstance(n.get("georef_rmse_m"), float) else ""
+            self.report("done", f"{what} done: {n.get('points', 0):,} points, {n.get('bytes', 0) / 1e6:.2f} MB{mb100}{rmse}")
+        elif v.status == "cancelled":
+            self.report("warning", f"{what} cancelled")
+        else:
+            self.report("error", f"{what} failed: {v.error}")
+
+    def _tick_jobs(self) -> None:
+        # A job cancelled while queued finishes without a callback: notice it here.
+        for job_id, job in self._job_objects.items():
+            view = self.jobs.get(job_id)
+            if job.finished.is_set() and view is not None and view.status not in TERMINAL:
+                self._job_posted[job_id] = (time.monotonic(), job.status)
+                self._final_view_worker(job)
+        if not self._active_jobs() and self._job_timer is not None:
+            self._job_timer.stop()
+            self._job_timer = None
+        self._refresh_jobs()
+
+    @work(thread=True, group="jobs-view")
+    def _final_view_worker(self, job) -> None:
+        self.post_message(JobUpdated(self._job_view(job, reload=True)))
+
+    def _elapsed(self) -> dict[int, float | None]:
+        now = time.perf_counter()
+        return {i: (self._job_ended.get(i, now) - t0) for i, t0 in self._job_started.items()}
+
+    def _refresh_jobs(self) -> None:
+        jobs = sorted(self.jobs.values(), key=lambda j: j.id)
+        self.main.query_one("#jobs-panel").show(jobs, self._elapsed(), self.job_selected)
+
+    def on_job_chosen(self, message: JobChosen) -> None:
+        if message.job_id != self.job_selected:
+            self.job_selected = message.job_id
+            self._refresh_jobs()
+
+    def action_cancel_job(self) -> None:
+        job = self._job_objects.get(self.job_selected) if self.job_selected is not None else None
+        if job is None or job.finished.is_set():
+            self.notify("no queued or running map build selected (Jobs tab, 6)", timeout=3)
+            return
+        job.cancel()
+        self.report("info", f"cancelling map build #{job.id} of {job.segment_id} ...")
+
+    def on_unmount(self) -> None:
+        # Builds stop at their next cancel check instead of running on behind a closed app.
+        for job in self._active_jobs():
+            job.cancel()
+
     # ------------------------------------------------------------------ command palette
     def get_system_commands(self, screen: Screen):
         yield from super().get_system_commands(screen)
@@ -888,6 +1298,29 @@ def _edits():
     from geoloc_studio.app import edits
 
     return edits
+
+
+def _sample_modes(chainage_m: np.ndarray, segments, forecast) -> np.ndarray:
+    """The map's mode per route sample (the forecast's ``unknown`` only when it has these samples)."""
+    from geoloc_studio.forecast.segments import mode_per_sample
+
+    unknown = forecast.unknown if forecast is not None and forecast.n_samples == chainage_m.size else None
+    return mode_per_sample(chainage_m, segments, unknown)
+
+
+def _tail(path, n: int) -> tuple[str, ...]:
+    """The last ``n`` lines of a text file (its last 8 kB at most); () if it cannot be read."""
+    if path is None:
+        return ()
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(0, 2)
+            size = fh.tell()
+            fh.seek(max(size - 8192, 0))
+            lines = fh.read().decode("utf-8", "replace").splitlines()
+    except OSError:
+        return ()
+    return tuple(lines[-n:])
 
 
 def _dop(value: float) -> str:

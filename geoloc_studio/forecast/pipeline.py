@@ -17,8 +17,8 @@ import numpy as np
 
 from geoloc_studio.errors import CancelledError, InputError
 from geoloc_studio.forecast.result import ForecastResult, SegmentStats
-from geoloc_studio.forecast.segments import assign_ids, denied_intervals
-from geoloc_studio.forecast.visibility import dop, horizon_at_deg
+from geoloc_studio.forecast.segments import assign_ids, denied_intervals, samples_inside
+from geoloc_studio.forecast.visibility import dop, fix_mask, horizon_at_deg
 
 CACHE_FILE = "forecast.npz"
 #: Bumped whenever the computation changes in a way that makes old caches wrong.
@@ -213,7 +213,7 @@ def run_forecast(project, progress: Progress = None, cancel: threading.Event | N
         pdop[sl], hdop[sl], vdop[sl] = dop(unit, use, clock_group)
         say(0.5 + 0.45 * sl.stop / n, f"visibility and DOP: {sl.stop}/{n} samples")
 
-    fix = (usable >= settings.min_satellites) & (pdop <= settings.max_pdop)
+    fix = fix_mask(usable, pdop, settings.min_satellites, settings.max_pdop)
     availability = fix.mean(axis=1)
     min_usable = usable.min(axis=1)
     mean_usable = usable.mean(axis=1).astype(np.float32)
@@ -225,9 +225,7 @@ def run_forecast(project, progress: Progress = None, cancel: threading.Event | N
     ids = assign_ids(intervals, project.model.segments)
     segments = []
     for seg_id, (s, t) in zip(ids, intervals):
-        inside = (route.chainage_m >= s) & (route.chainage_m <= t)
-        if not inside.any():
-            inside = np.abs(route.chainage_m - (s + t) / 2) == np.abs(route.chainage_m - (s + t) / 2).min()
+        inside = samples_inside(route.chainage_m, s, t)
         note = "DSM coverage incomplete" if unknown[inside].any() else ""
         segments.append(SegmentStats(seg_id, s, t, "visual", "auto", note, float(availability[inside].min()),
                                      int(min_usable[inside].min())))

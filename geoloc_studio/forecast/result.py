@@ -91,6 +91,17 @@ class ForecastResult:
         """Index of the sample nearest to ``chainage_m``."""
         return int(np.argmin(np.abs(self.chainage_m - chainage_m)))
 
+    def worst_availability(self, start_m: float, end_m: float) -> float:
+        """The lowest sample availability in [start_m, end_m] (the nearest sample's if none is inside)."""
+        from geoloc_studio.forecast.segments import samples_inside
+
+        return float(np.min(self.availability[samples_inside(self.chainage_m, start_m, end_m)]))
+
+    def outdated_for(self, settings) -> bool:
+        """True when ``settings`` (ForecastSettings) differ from the ones this result was computed with."""
+        now = settings.model_dump(mode="json")
+        return any(self.settings.get(k) != v for k, v in now.items())
+
     def sky_tracks(self, sample_index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Azimuth, elevation (degrees, (s, e)) and usable mask of every satellite at one sample."""
         return sky_tracks(self, sample_index)

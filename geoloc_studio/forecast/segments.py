@@ -191,6 +191,56 @@ def add_segment(segments, start_m: float, end_m: float, mode: str = "visual", no
     return _checked([*segments, new])
 
 
+def add_segment_at(segments, at_m: float, length_m: float, route_length_m: float) -> tuple[list[Segment], str]:
+    """Add a manual visual segment of ``length_m`` centred on ``at_m``, shrunk to fit between its
+    neighbours and the route ends. Returns the new list and the new segment's id."""
+    lo, hi = 0.0, float(route_length_m)
+    for s in segments:
+        if s.start_m <= at_m <= s.end_m:
+            raise SegmentEditError(f"{at_m:.0f} m is inside {s.id}: split it or move one of its ends")
+        if s.end_m <= at_m:
+            lo = max(lo, s.end_m)
+        if s.start_m >= at_m:
+            hi = min(hi, s.start_m)
+    start = round(max(lo, at_m - length_m / 2), 1)
+    end = round(min(hi, at_m + length_m / 2), 1)
+    if end - start < 1.0:
+        raise SegmentEditError(f"no room for a segment at {at_m:.0f} m")
+    new_id = next_id(segments)
+    return add_segment(segments, start, end), new_id
+
+
+#: Localisation mode of a route sample, as :func:`mode_per_sample` codes it.
+MODE_UNKNOWN, MODE_GNSS, MODE_VISUAL = 0, 1, 2
+
+
+def mode_per_sample(chainage_m: np.ndarray, segments, unknown: np.ndarray | None = None) -> np.ndarray:
+    """Mode code per route sample (int8): visual inside visual segments, GNSS elsewhere.
+
+    ``unknown`` (per sample, from a forecast) marks samples where the DSM could not tell; they
+    stay ``MODE_UNKNOWN`` outside segments. Without ``unknown`` (no forecast yet) every sample
+    outside a segment is unknown. A GNSS-mode segment makes its samples GNSS.
+    """
+    chainage_m = np.asarray(chainage_m)
+    modes = np.full(chainage_m.shape, MODE_UNKNOWN, dtype=np.int8)
+    if unknown is not None:
+        modes[:] = MODE_GNSS
+        modes[np.asarray(unknown, dtype=bool)] = MODE_UNKNOWN
+    for s in segments:
+        inside = (chainage_m >= s.start_m) & (chainage_m <= s.end_m)
+        modes[inside] = MODE_VISUAL if s.mode == "visual" else MODE_GNSS
+    return modes
+
+
+def samples_inside(chainage_m: np.ndarray, start_m: float, end_m: float) -> np.ndarray:
+    """Mask of the samples in [start_m, end_m]; the one nearest the middle when none falls inside."""
+    chainage_m = np.asarray(chainage_m)
+    inside = (chainage_m >= start_m) & (chainage_m <= end_m)
+    if not inside.any() and chainage_m.size:
+        inside[np.argmin(np.abs(chainage_m - (start_m + end_m) / 2))] = True
+    return inside
+
+
 def split_segment(segments, seg_id: str, at_m: float) -> list[Segment]:
     """Split a segment in two at ``at_m``; the second half gets a new id."""
     i = _find(segments, seg_id)

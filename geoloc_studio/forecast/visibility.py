@@ -20,6 +20,16 @@ def horizon_at_deg(horizon_deg: np.ndarray, azimuth_step_deg: float, rows: np.nd
     return h0 + (h1 - h0) * frac
 
 
+def fix_mask(usable: np.ndarray, pdop: np.ndarray, min_satellites: int, max_pdop: float) -> np.ndarray:
+    """Where the receiver has a position fix: ``min_satellites`` or more usable and PDOP <= ``max_pdop``.
+
+    The one rule behind the forecast's availability. ``usable`` counts and ``pdop`` share any
+    shape, e.g. (n, e) or one sample's (e,); a nan or inf PDOP is no fix.
+    """
+    # nan and inf compare False, so an unsolvable geometry is no fix without a special case.
+    return (np.asarray(usable) >= min_satellites) & (np.asarray(pdop) <= max_pdop)
+
+
 def dop(enu_unit: np.ndarray, usable: np.ndarray, clock_group: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """PDOP, HDOP, VDOP with one receiver clock per group (constellation); reduces the last axis.
 

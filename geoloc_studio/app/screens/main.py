@@ -1,4 +1,4 @@
-"""The studio's one working screen: tabs for Overview, Route, Sky, Segments, Drives and Log."""
+"""The studio's one working screen: tabs for Overview, Route, Sky, Segments, Drives, Jobs and Log."""
 
 from __future__ import annotations
 
@@ -8,8 +8,10 @@ from textual.screen import Screen
 from textual.widgets import Footer, Header, Static, TabbedContent, TabPane, Tabs
 
 from geoloc_studio.app.widgets.chainage_strip import ChainageStrip
+from geoloc_studio.app.widgets.drives_panel import DrivesPanel
 from geoloc_studio.app.widgets.forecast_panel import ForecastPanel
 from geoloc_studio.app.widgets.inputs_panel import InputsPanel
+from geoloc_studio.app.widgets.jobs_panel import JobsPanel
 from geoloc_studio.app.widgets.log_panel import LogPanel
 from geoloc_studio.app.widgets.route_map import RouteMap
 from geoloc_studio.app.widgets.segments_table import SegmentsTable
@@ -19,8 +21,8 @@ from geoloc_studio.app.widgets.time_scrubber import TimeScrubber
 
 MAP_LEGEND = (
     "[bold green]━[/] GNSS  [bold red]━[/] visual  [grey62]━[/] not forecast / unknown  "
-    "[bold yellow]◯[/] cursor   buildings: brighter = taller   "
-    "[dim]←/→ cursor  n/p segment  +/- zoom  h j k l pan  0 fit[/]"
+    "[bold yellow]◯[/] cursor   buildings: brighter = taller   drive track: [#22d3ee]●[/] RTK [#c084fc]●[/] float "
+    "[#fb923c]●[/] single [#fafafa]●[/] none   [dim]←/→ cursor  n/p segment  +/- zoom  h j k l pan  0 fit  d track[/]"
 )
 STRIP_LEGEND = (
     "usable satellites along the route: [#fb923c]━[/] worst epoch ([red]red[/] below the minimum)  "
@@ -37,7 +39,7 @@ class MainScreen(Screen):
     CSS_PATH = "main.tcss"
 
     def on_mount(self) -> None:
-        # Left/right belong to the route cursor; tabs switch with 1-6 or a click.
+        # Left/right belong to the route cursor; tabs switch with 1-7 or a click.
         self.query_one(TabbedContent).query_one(Tabs).can_focus = False
 
     def compose(self) -> ComposeResult:
@@ -73,12 +75,10 @@ class MainScreen(Screen):
                 yield Static(STRIP_LEGEND, classes="legend")
                 yield ChainageStrip(id="segments-strip")
             with TabPane("Drives [5]", id="drives"):
-                yield Static(
-                    "Recorded drives (MCAP) and the visual map builds appear here.\n"
-                    "Add drives under [inputs.drives] in project.toml.",
-                    id="drives-placeholder",
-                )
-            with TabPane("Log [6]", id="log"):
+                yield DrivesPanel(id="drives-panel")
+            with TabPane("Jobs [6]", id="jobs"):
+                yield JobsPanel(id="jobs-panel")
+            with TabPane("Log [7]", id="log"):
                 yield LogPanel(id="log-panel")
         yield Static("", id="status")
         yield Footer()

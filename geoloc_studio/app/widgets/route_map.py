@@ -6,7 +6,7 @@ import numpy as np
 from textual import events
 
 from geoloc_studio.app.canvas import CellCanvas
-from geoloc_studio.app.drawing import GREY, MapView, Raster, RouteLayer, draw_map
+from geoloc_studio.app.drawing import GREY, MapView, Raster, RouteLayer, TrackLayer, draw_map
 from geoloc_studio.app.messages import CursorMoved
 from geoloc_studio.app.widgets import css_beside
 from geoloc_studio.app.widgets.canvas_widget import CanvasWidget
@@ -21,6 +21,7 @@ class RouteMap(CanvasWidget):
         super().__init__(id=id, classes=classes)
         self.raster: Raster | None = None
         self.route: RouteLayer | None = None
+        self.track: TrackLayer | None = None
         self.view = MapView()
         self.message = "loading the route and the DSM..."
         self._fitted = False
@@ -28,6 +29,11 @@ class RouteMap(CanvasWidget):
     def set_layers(self, raster: Raster | None, route: RouteLayer | None) -> None:
         self.raster = raster
         self.route = route
+        self.redraw()
+
+    def set_track(self, track: TrackLayer | None) -> None:
+        """A drive's GNSS track drawn over the route (None: none)."""
+        self.track = track
         self.redraw()
 
     def set_cursor(self, index: int) -> None:
@@ -77,7 +83,7 @@ class RouteMap(CanvasWidget):
                 box = (self.route.x_m.min(), self.route.y_m.min(), self.route.x_m.max(), self.route.y_m.max())
             self.view.fit(*box, canvas.width, canvas.height)
             self._fitted = True
-        draw_map(canvas, self.view, self.raster, self.route)
+        draw_map(canvas, self.view, self.raster, self.route, self.track)
 
     def on_mouse_scroll_up(self, event: events.MouseScrollUp) -> None:
         event.stop()

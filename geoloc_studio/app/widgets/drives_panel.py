@@ -1,0 +1,177 @@
+"""The project's drives (what each file holds), which segments each covers, and adding a drive."""
+
+from __future__ import annotations
+
+from rich.text import Text
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.containers import Horizontal, Vertical
+from textual.widgets import Button, DataTable, Input, Label, ProgressBar, Static
+
+from geoloc_studio.app.messages import DriveChosen
+from geoloc_studio.app.widgets import css_beside
+
+DRIVE_COLUMNS = ("drive", "file", "size", "time span (UTC)", "frames", "GNSS fixes")
+# How the fix statuses read in the table, with the colour the map draws them in.
+STATUS_LABELS = {"GBAS/RTK": ("RTK", "#22d3ee"), "SBAS/float": ("float", "#c084fc"),
+                 "fix": ("single", "#fb923c"), "no fix": ("none", "#fafafa")}
+
+
+def _size(n: int) -> str:
+    return f"{n / 1e6:.1f} MB" if n >= 1e5 else f"{n / 1e3:.0f} kB"
+
+
+def _span(info) -> str:
+    if not info.start_utc:
+        return "-"
+    start = info.start_utc.replace("T", " ")[:19]
+    return f"{start} +{info.duration_s:.0f} s"
+
+
+def fix_summary(shares: dict[str, float]) -> Text:
+    out = Text()
+    for name, share in shares.items():
+        label, colour = STATUS_LABELS.get(name, (name, "white"))
+        if out:
+            out.append("  ")
+        out.append("■ ", style=colour)
+        out.append(f"{label} {share:.0%}")
+    return out if out else Text("no GNSS", style="yellow")
+
+
+class DrivesTable(DataTable):
+    """Up/down pick the drive whose track the route map draws."""
+
+    BINDINGS = [Binding("left", "app.step(-1)", show=False), Binding("right", "app.step(1)", show=False)]
+
+    def __init__(self, *, id: str | None = None):
+        super().__init__(id=id, cursor_type="row", zebra_stripes=True)
+        self._names: list[str] = []
+
+    def on_mount(self) -> None:
+        self.add_columns(*DRIVE_COLUMNS)
+
+    def show(self, drives, selected: str | None) -> None:
+        self.clear()
+        self._names = []
+        for d in drives:
+            name = Text(d.name, style="bold")
+            if not d.exists:
+                row = (name, Text(d.path, style="bold red"), Text("missing", style="bold red"), "-", "-", "-")
+            elif d.info is None:
+                row = (name, d.path, _size(d.bytes), Text("unreadable", style="bold red"), "-", "-")
+            else:
+                row = (name, d.path, _size(d.bytes), _span(d.info), str(d.frames), fix_summary(d.status_shares()))
+            self.add_row(*row, key=d.name)
+            self._names.append(d.name)
+        if selected in self._names:
+            self.move_cursor(row=self._names.index(selected), animate=False)
+
+    def _chosen(self) -> None:
+        if 0 <= self.cursor_row < len(self._names):
+            self.post_message(DriveChosen(self._names[self.cursor_row]))
+
+    def action_cursor_up(self) -> None:
+        super().action_cursor_up()
+        self._chosen()
+
+    def action_cursor_down(self) -> None:
+        super().action_cursor_down()
+        self._chosen()
+
+    def on_data_table_row_selected(self, event: DataTable.RowSelected) -> None:
+        event.stop()
+        self._chosen()
+
+
+class DrivesPanel(Vertical):
+    DEFAULT_CSS = css_beside(__file__)
+
+    def compose(self) -> ComposeResult:
+        yield Static("", id="drives-help", classes="legend")
+        yield DrivesTable(id="drives-table")
+        yield Static("", id="drives-problems")
+        with Horizontal(id="drives-progress-row"):
+            yield ProgressBar(total=1.0, show_eta=False, id="drives-progress")
+            yield Label("", id="drives-status")
+        yield Static("", id="coverage-title", classes="legend")
+        yield DataTable(id="coverage-table", cursor_type="none", zebra_stripes=True)
+        with Horizontal(id="drive-add-row"):
+            yield Input(placeholder="add a drive: path of an MCAP file", id="drive-add-path")
+            yield Input(placeholder="name (default: file name)", id="drive-add-name")
+            yield Button("Add drive", id="drive-add", variant="primary")
+
+    def on_button_pressed(self, event: Button.Pressed) -> None:
+        event.stop()
+        self._add()
+
+    def on_input_submitted(self, event: Input.Submitted) -> None:
+        event.stop()
+        self._add()
+
+    def _add(self) -> None:
+        path = self.query_one("#drive-add-path", Input).value.strip()
+        name = self.query_one("#drive-add-name", Input).value.strip()
+        if not path:
+            self.app.notify("type the path of an MCAP file first", severity="warning", timeout=4)
+            return
+        self.app.add_drive(path, name or None)
+
+    def clear_add(self) -> None:
+        self.query_one("#drive-add-path", Input).value = ""
+        self.query_one("#drive-add-name", Input).value = ""
+
+    def progress(self, fraction: float | None, text: str, style: str = "") -> None:
+        """``fraction`` None hides the bar (idle)."""
+        bar = self.query_one("#drives-progress", ProgressBar)
+        bar.display = fraction is not None
+        if fraction is not None:
+            bar.update(progress=max(0.0, min(fraction, 1.0)))
+        self.query_one("#drives-status", Label).update(Text(text, style=style))
+
+    def show(self, drives, selected: str | None, problems: list[tuple[str, str]], track_shown: bool) -> None:
+        """``problems``: (drive name, what is wrong and what to do) for missing or unreadable files."""
+        self.query_one(DrivesTable).show(drives, selected)
+        if drives:
+            track = "shown" if track_shown else "hidden"
+            self.query_one("#drives-help", Static).update(
+                f"[bold]{len(drives)} drive(s)[/]   ↑ ↓ pick the drive whose GNSS track the Route map draws "
+                f"(track {track}: [bold]d[/] toggles)   track dots: "
+                + "  ".join(f"[{c}]■[/] {label}" for label, c in STATUS_LABELS.values())
+            )
+        else:
+            self.query_one("#drives-help", Static).update(
+                "[bold]no drives yet[/]: add a recorded MCAP file below (the same as `geoloc-studio drive add`)"
+            )
+        body = Text()
+        for name, text in problems:
+            if body:
+                body.append("\n")
+            body.append("✖ ", style="bold red")
+            body.append(f"{name}: ", style="bold")
+            body.append(text)
+        self.query_one("#drives-problems", Static).update(body)
+        self.query_one("#drives-problems", Static).display = bool(problems)
+
+    def coverage(self, drive_names: list[str], rows: list[tuple], margin_m: float) -> None:
+        """``rows``: (segment id, start_m, end_m, mode, {drive: (frames, covered share)}, build text)."""
+        self.query_one("#coverage-title", Static).update(
+            f"[bold]coverage[/]: frames of each drive inside each segment ± {margin_m:g} m margin "
+            "(share of that stretch within 2 m of a frame)   [dim]b on the Segments tab builds a map[/]"
+        )
+        table = self.query_one("#coverage-table", DataTable)
+        table.clear(columns=True)
+        table.add_columns("segment", "start m", "end m", "mode", *drive_names, "map build")
+        for seg_id, start_m, end_m, mode, cells, build in rows:
+            out = []
+            for name in drive_names:
+                frames, share = cells.get(name, (None, None))
+                if frames is None:
+                    out.append(Text("-", style="dim"))
+                elif frames == 0:
+                    out.append(Text("0", style="dim"))
+                else:
+                    style = "bold green" if share >= 0.95 else "yellow"
+                    out.append(Text(f"{frames} ({share:.0%})", style=style))
+            mode_txt = Text(mode, style="bold red" if mode == "visual" else "bold green")
+            table.add_row(seg_id, f"{start_m:.1f}", f"{end_m:.1f}", mode_txt, *out, build)

@@ -1,0 +1,138 @@
+"""Map build jobs: status, stage, progress and elapsed time of each; the selected one's log and numbers."""
+
+from __future__ import annotations
+
+from rich.table import Table
+from rich.text import Text
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.containers import Vertical
+from textual.widgets import DataTable, Label, ProgressBar, Static
+
+from geoloc_studio.app.messages import JobChosen, JobView
+from geoloc_studio.app.widgets import css_beside
+
+JOB_COLUMNS = ("job", "segment", "drive", "status", "progress", "stage", "elapsed")
+STATUS_STYLES = {"queued": "dim", "running": "bold yellow", "done": "bold green", "failed": "bold red",
+                 "cancelled": "yellow"}
+BAR_CELLS = 20
+
+
+def text_bar(fraction: float, status: str) -> Text:
+    """A progress bar in a table cell: ``██████░░░░ 60%``."""
+    f = max(0.0, min(fraction, 1.0))
+    full = int(round(f * BAR_CELLS))
+    colour = {"done": "green", "failed": "red", "cancelled": "yellow"}.get(status, "cyan")
+    return Text.assemble(("█" * full, colour), ("░" * (BAR_CELLS - full), "grey35"), f" {f:4.0%}")
+
+
+def elapsed_text(seconds: float | None) -> str:
+    if seconds is None:
+        return "-"
+    m, s = divmod(int(seconds), 60)
+    return f"{m}:{s:02d}"
+
+
+def _clip(text: str, n: int) -> str:
+    return text if len(text) <= n else text[: n - 1] + "…"
+
+
+def numbers_table(numbers: dict) -> Table:
+    grid = Table.grid(padding=(0, 2))
+    grid.add_column(style="dim")
+    grid.add_column(style="bold")
+    rmse = numbers.get("georef_rmse_m")
+    rows = [
+        ("points", f"{numbers['points']:,}" if "points" in numbers else "-"),
+        ("keyframes", f"{numbers['keyframes']:,}" if "keyframes" in numbers else "-"),
+        ("tiles", f"{numbers['tiles']:,}" if "tiles" in numbers else "-"),
+        ("size", f"{numbers['bytes'] / 1e6:.2f} MB" if "bytes" in numbers else "-"),
+        ("per 100 m", f"{numbers['bytes_per_100m'] / 1e6:.3f} MB" if numbers.get("bytes_per_100m") else "-"),
+        ("georef RMSE", f"{rmse:.3f} m" if isinstance(rmse, (int, float)) else "-"),
+        ("map pack", str(numbers.get("map_pack", "-"))),
+    ]
+    for k, v in rows:
+        grid.add_row(k, v)
+    return grid
+
+
+class JobsTable(DataTable):
+    BINDINGS = [Binding("delete,backspace", "app.cancel_job", "cancel job", show=False)]
+
+    def __init__(self, *, id: str | None = None):
+        super().__init__(id=id, cursor_type="row", zebra_stripes=True)
+        self._ids: list[int] = []
+
+    def on_mount(self) -> None:
+        self.add_columns(*JOB_COLUMNS)
+
+    def show(self, jobs: list[JobView], elapsed: dict[int, float | None], selected: int | None) -> None:
+        self.clear()
+        self._ids = []
+        for j in jobs:
+            self.add_row(
+                f"#{j.id}", j.segment_id, j.drive, Text(j.status, style=STATUS_STYLES.get(j.status, "")),
+                text_bar(j.fraction, j.status), _clip(j.message if j.status == "running" else (j.error or ""), 60),
+                elapsed_text(elapsed.get(j.id)), key=str(j.id),
+            )
+            self._ids.append(j.id)
+        if selected in self._ids:
+            self.move_cursor(row=self._ids.index(selected), animate=False)
+
+    def _chosen(self) -> None:
+        if 0 <= self.cursor_row < len(self._ids):
+            self.post_message(JobChosen(self._ids[self.cursor_row]))
+
+    def action_cursor_up(self) -> None:
+        super().action_cursor_up()
+        self._chosen()
+
+    def action_cursor_down(self) -> None:
+        super().action_cursor_down()
+        self._chosen()
+
+
+class JobsPanel(Vertical):
+    DEFAULT_CSS = css_beside(__file__)
+
+    def compose(self) -> ComposeResult:
+        yield Static(
+            "[bold]map builds[/]: [bold]b[/] on the Segments tab queues one for the selected visual segment; "
+            "jobs run one after another in the background   [dim]↑ ↓ pick a job  ctrl+x (or delete) cancels it[/]",
+            id="jobs-help", classes="legend",
+        )
+        yield JobsTable(id="jobs-table")
+        with Vertical(id="job-detail"):
+            yield Label("no map builds yet", id="job-title")
+            yield ProgressBar(total=1.0, show_eta=False, id="job-progress")
+            yield Static("", id="job-numbers")
+            yield Static("", id="job-log")
+
+    def show(self, jobs: list[JobView], elapsed: dict[int, float | None], selected: int | None) -> None:
+        self.query_one(JobsTable).show(jobs, elapsed, selected)
+        job = next((j for j in jobs if j.id == selected), None)
+        title = self.query_one("#job-title", Label)
+        bar = self.query_one("#job-progress", ProgressBar)
+        numbers = self.query_one("#job-numbers", Static)
+        log = self.query_one("#job-log", Static)
+        if job is None:
+            title.update(Text("no map builds yet", style="dim"))
+            bar.display = False
+            numbers.update("")
+            log.update("")
+            return
+        bar.display = True
+        bar.update(progress=max(0.0, min(job.fraction, 1.0)))
+        title.update(Text.assemble(
+            (f"job #{job.id}  {job.segment_id} from drive {job.drive}  ", "bold"),
+            (job.status, STATUS_STYLES.get(job.status, "")), f"   elapsed {elapsed_text(elapsed.get(job.id))}",
+        ))
+        if job.status == "done":
+            numbers.update(numbers_table(job.numbers))
+        elif job.error:
+            numbers.update(Text(f"✖ {job.error}", style="bold red" if job.status == "failed" else "yellow"))
+        else:
+            numbers.update(Text(job.message or "waiting for the jobs before it", style="dim"))
+        body = Text(f"log: {job.log_path or '-'}\n", style="dim")
+        body.append("\n".join(job.log_tail))
+        log.update(body)

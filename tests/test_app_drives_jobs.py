@@ -1,0 +1,226 @@
+"""Pilot-driven Drives and Jobs panels: real MCAP drives, real map build jobs, the project file."""
+
+from __future__ import annotations
+
+import io
+import shutil
+
+import numpy as np
+import pytest
+import tomlkit
+
+from geoloc_studio.app.screens.build import BuildScreen
+from geoloc_studio.app.studio import GeolocApp
+from geoloc_studio.drives.coverage import coverage_for
+from geoloc_studio.drives.info import drive_info
+from geoloc_studio.project import Project
+from app_fixtures import SAMPLE, forecast_project, open_and_wait, wait_until, write_poor_gnss_project  # noqa: F401
+
+SIZE = (160, 50)
+CLIP = SAMPLE / "drives" / "clip_foxglove.mcap"  # committed; the big sample drives may not exist
+
+
+def _with_drives(folder) -> None:
+    """Register the committed Foxglove clip and a sample drive whose file is not there."""
+    (folder / "drives").mkdir(exist_ok=True)
+    shutil.copy(CLIP, folder / "drives" / "clip_foxglove.mcap")
+    doc = tomlkit.parse((folder / "project.toml").read_text())
+    drives = tomlkit.aot()
+    for name in ("clip_foxglove", "mapping"):
+        t = tomlkit.table()
+        t["name"] = name
+        t["path"] = f"drives/{name}.mcap"
+        drives.append(t)
+    doc["inputs"]["drives"] = drives
+    (folder / "project.toml").write_text(tomlkit.dumps(doc))
+
+
+def _shown(static) -> str:
+    """A Static's content as plain text, the way the terminal shows it (tables included)."""
+    from rich.console import Console
+
+    console = Console(width=400, file=io.StringIO(), color_system=None)
+    console.print(static.content)
+    return console.file.getvalue()
+
+
+def _cells(table) -> list[list[str]]:
+    return [[str(c) for c in table.get_row_at(r)] for r in range(table.row_count)]
+
+
+async def test_drives_panel_table_missing_file_coverage_and_track(forecast_project, monkeypatch):
+    _with_drives(forecast_project)
+    monkeypatch.chdir(forecast_project.parent)  # the hint names the project as the user would type it
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=SIZE) as pilot:
+        await open_and_wait(pilot, checks=False)
+        await wait_until(pilot, lambda: app.drives is not None, what="the drives")
+        await pilot.press("5")
+        rows = _cells(app.main.query_one("#drives-table"))
+        assert [r[0] for r in rows] == ["clip_foxglove", "mapping"]
+        info = drive_info(CLIP)
+        clip = rows[0]
+        assert clip[1] == "drives/clip_foxglove.mcap" and clip[2] == f"{CLIP.stat().st_size / 1e6:.1f} MB"
+        assert clip[3].startswith(info.start_utc.replace("T", " ")[:19]) and clip[4] == str(info.image["decodable"])
+        shares = {k: v / info.gnss["count"] for k, v in info.gnss["status"].items()}
+        assert f"none {shares['no fix']:.0%}" in clip[5] and f"single {shares['fix']:.0%}" in clip[5]
+        # The missing sample drive: marked in the table, and the panel says how to generate it.
+        assert rows[1][1:3] == ["drives/mapping.mcap", "missing"]
+        problems = _shown(app.main.query_one("#drives-problems"))
+        assert "generate it: geoloc-studio drive generate-sample canyon --only mapping" in problems
+
+        # Coverage: per segment, the clip's frames inside it (with margin), as the domain counts them.
+        d = app._drive("clip_foxglove")
+        segs = sorted(app.segments, key=lambda s: s.start_m)
+        expected = coverage_for(d.frame_chainage_m, segs, "clip_foxglove", app.settings.margin_m)
+        cov = app.main.query_one("#coverage-table")
+        assert [str(c.label) for c in cov.columns.values()] == ["segment", "start m", "end m", "mode", "clip_foxglove", "map build"]
+        got = {r[0]: r[4] for r in _cells(cov)}
+        assert any(e.frames > 0 for e in expected)
+        for e in expected:
+            assert got[e.segment_id] == (f"{e.frames} ({e.covered_share:.0%})" if e.frames else "0")
+
+        # The selected drive's track is on the route map; d hides and shows it.
+        track = app.main.query_one("#map").track
+        assert app.drive_selected == "clip_foxglove" and len(track.x_m) == info.gnss["count"]
+        np.testing.assert_array_equal(track.status, d.fix_status)
+        assert np.isfinite(track.x_m).sum() > 0
+        await pilot.press("d")
+        assert app.main.query_one("#map").track is None
+        await pilot.press("d")
+        assert app.main.query_one("#map").track is not None
+        # Picking the missing drive draws no track and says why.
+        await pilot.press("down")
+        assert app.drive_selected == "mapping" and app.main.query_one("#map").track is None
+        assert any("mapping" in str(n.message) for n in app._notifications)
+
+    # Reopening reads no MCAP: the scan comes from the cache (keyed by the file's size and time).
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=SIZE) as pilot:
+        await open_and_wait(pilot, checks=False)
+        await wait_until(pilot, lambda: app.drives is not None, what="the drives")
+        assert app._drive("clip_foxglove").cached
+
+
+async def test_drive_add_from_the_app_saves_only_the_drive(forecast_project, tmp_path):
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=SIZE) as pilot:
+        await open_and_wait(pilot, checks=False)
+        await wait_until(pilot, lambda: app.drives is not None, what="the drives")
+        assert app.history.dirty  # the cached forecast's proposals are not saved yet
+        await pilot.press("5")
+        assert "no drives yet" in _shown(app.main.query_one("#drives-help"))
+
+        # A file that is not there: a readable error, nothing recorded.
+        app.main.query_one("#drive-add-path").value = str(tmp_path / "nope.mcap")
+        app.main.query_one("#drive-add").press()
+        await wait_until(pilot, lambda: any("drive add" in t for _, t in app.main.query_one("#log-panel").entries),
+                         what="the error")
+        assert "no such file" in app.main.query_one("#log-panel").entries[-1][1]
+        assert Project.load(forecast_project).model.inputs.drives == []
+
+        outside = tmp_path / "recordings" / "clip.mcap"
+        outside.parent.mkdir()
+        shutil.copy(CLIP, outside)
+        app.main.query_one("#drive-add-path").value = str(outside)
+        app.main.query_one("#drive-add-name").value = "morning"
+        app.main.query_one("#drive-add-path").focus()
+        await pilot.press("enter")
+        await wait_until(pilot, lambda: app.drives and app.drives[0].name == "morning", what="the new drive")
+        saved = Project.load(forecast_project).model
+        assert [(d.name, d.path) for d in saved.inputs.drives] == [("morning", "../recordings/clip.mcap")]
+        assert saved.inputs.drives[0].topics["image"] == drive_info(outside).topics["image"]
+        # The drive add saved the drive, not the unsaved segment edits.
+        assert saved.segments == [] and app.history.dirty
+        assert app.drive_selected == "morning" and app.main.query_one("#map").track is not None
+        assert app.main.query_one("#drive-add-path").value == ""
+
+
+async def test_build_job_fails_fast_with_a_clear_error_and_keeps_unsaved_edits(tmp_path):
+    root = write_poor_gnss_project(tmp_path / "poor")
+    app = GeolocApp(root)
+    async with app.run_test(size=SIZE) as pilot:
+        await open_and_wait(pilot, checks=False)
+        await wait_until(pilot, lambda: app.drives is not None, what="the drives")
+        assert app.drives[0].frames == 50
+        await pilot.press("4")
+        # An unsaved edit elsewhere: a new segment at the cursor (route start).
+        await pilot.press("a")
+        added = app.selected_id
+        assert added != "seg-001" and app.history.dirty
+        # A segment that is not in project.toml yet cannot be built: the job reads the file.
+        await pilot.press("b")
+        assert not isinstance(app.screen, BuildScreen)
+        assert any("save first" in n.message for n in app._notifications)
+
+        app.selected_id = "seg-001"
+        await pilot.press("b")
+        assert isinstance(app.screen, BuildScreen)
+        await pilot.press("enter")  # the default: the one drive
+        await wait_until(pilot, lambda: any(j.status == "failed" for j in app.jobs.values()), 60, "the job to fail")
+        await pilot.pause(0.2)
+        assert app.main.query_one("#tabs").active == "jobs"
+        job = app.jobs[1]
+        assert (job.segment_id, job.drive, job.status) == ("seg-001", "poor", "failed")
+        assert "keyframes: only 0 frames of the drive fall in chainage" in job.error
+        row = _cells(app.main.query_one("#jobs-table"))[0]
+        assert row[:4] == ["#1", "seg-001", "poor", "failed"] and "keyframes: only 0 frames" in row[5]
+        assert "keyframes: only 0 frames" in _shown(app.main.query_one("#job-numbers"))
+        log_text = _shown(app.main.query_one("#job-log"))
+        assert "build seg-001 from drive poor: started" in log_text and "failed: keyframes" in log_text
+        assert any(level == "error" and "failed: keyframes" in text for level, text in app.main.query_one("#log-panel").entries)
+
+        # The job wrote map_builds into project.toml; the app took them into its model, its edits unsaved.
+        disk = Project.load(root).model
+        assert [(b.segment_id, b.status) for b in disk.map_builds] == [("seg-001", "failed")]
+        assert [s.id for s in disk.segments] == ["seg-001"]
+        assert app.project.model.map_builds == disk.map_builds
+        assert app.history.dirty and added in [s.id for s in app.segments]
+        assert "failed ← poor" in _cells(app.main.query_one("#coverage-table"))[-1][-1]
+
+        # Saving writes the edits and keeps the job's record.
+        await pilot.press("ctrl+s")
+        disk = Project.load(root).model
+        assert sorted(s.id for s in disk.segments) == sorted(["seg-001", added])
+        assert [(b.segment_id, b.status) for b in disk.map_builds] == [("seg-001", "failed")]
+
+
+@pytest.mark.slow
+async def test_real_build_shows_progress_and_the_pack_numbers(tmp_path):
+    from geoloc_studio.mapping.build import BuildConfig
+    from geoloc_studio.mapping.keyframes import KeyframeConfig
+    from geoloc_studio.mapping.mappack import MapPack
+    from mapping_fixtures import Street, write_project
+
+    write_project(tmp_path, Street(length_m=60))
+    app = GeolocApp(tmp_path, build_config=BuildConfig(keyframes=KeyframeConfig(spacing_m=1.0)))
+    seen: list[tuple[str, float]] = []
+    async with app.run_test(size=SIZE) as pilot:
+        await open_and_wait(pilot, checks=False)
+        await wait_until(pilot, lambda: app.drives is not None, what="the drives")
+        await pilot.press("4", "b")
+        assert isinstance(app.screen, BuildScreen)
+        await pilot.press("enter")  # default: the first drive covering seg-t (mapping)
+
+        def progressed() -> bool:
+            for j in app.jobs.values():
+                seen.append((j.status, j.fraction))
+            return any(j.status in ("done", "failed") for j in app.jobs.values())
+
+        await wait_until(pilot, progressed, 600, "the build")
+        await pilot.pause(0.2)
+        job = app.jobs[1]
+        assert (job.drive, job.status) == ("mapping", "done"), job.error
+        # Progress went through running states between 0 and 1 before it finished.
+        assert any(s == "running" and 0.0 < f < 1.0 for s, f in seen)
+        manifest = MapPack.open(tmp_path / "maps" / "seg-t").manifest
+        numbers = _shown(app.main.query_one("#job-numbers"))
+        assert f"{manifest['counts']['points']:,}" in numbers
+        assert f"{manifest['counts']['tiles']:,}" in numbers
+        assert f"{manifest['bytes']['total'] / 1e6:.2f} MB" in numbers
+        assert f"{manifest['bytes_per_100m'] / 1e6:.3f} MB" in numbers
+        assert f"{manifest['georef']['rmse_m']:.3f} m" in numbers
+        assert "100%" in _cells(app.main.query_one("#jobs-table"))[0][4]
+        build = app.project.model.map_builds[0]
+        assert (build.status, build.map_pack) == ("done", "maps/seg-t")
+        assert build.stats["points"] == manifest["counts"]["points"]

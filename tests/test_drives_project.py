@@ -1,0 +1,74 @@
+"""A project's drives as the app shows them: scan cache, track in the working CRS, coverage, drive add."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+
+from geoloc_studio.drives.coverage import SegmentCoverage
+from geoloc_studio.drives.project_drives import (_bridge_gaps, add_drive, best_drive_for, inspect_project_drives,
+                                                 segment_coverage)
+from geoloc_studio.errors import InputError
+from geoloc_studio.project import Project
+from app_fixtures import write_poor_gnss_project
+
+
+def test_bridge_gaps_interpolates_in_time_only_between_fixes():
+    t = np.array([0, 1, 2, 3, 4, 5], np.int64) * 10**9
+    ok = np.array([False, True, False, False, True, False])
+    x = np.array([0.0, 10.0, 0.0, 0.0, 40.0, 0.0])
+    xs, ys = _bridge_gaps(t, ok, x, x * 2)
+    np.testing.assert_allclose(xs, [np.nan, 10, 20, 30, 40, np.nan])
+    np.testing.assert_allclose(ys, [np.nan, 20, 40, 60, 80, np.nan])
+
+
+def test_best_drive_prefers_project_order_among_covering_then_most_frames():
+    rows = [SegmentCoverage("s", 0, 10, "a", 40, 0.5, False), SegmentCoverage("s", 0, 10, "b", 90, 0.99, True),
+            SegmentCoverage("s", 0, 10, "c", 80, 0.97, True)]
+    assert best_drive_for("s", rows, ["a", "c", "b"]) == "c"
+    assert best_drive_for("s", rows[:1], ["a"]) == "a"
+    assert best_drive_for("s", [SegmentCoverage("s", 0, 10, "a", 0, 0.0, False)], ["a"]) is None
+
+
+def test_inspect_caches_scans_and_reports_missing_files(tmp_path):
+    root = write_poor_gnss_project(tmp_path / "p")
+    project = Project.load(root)
+    first = inspect_project_drives(project)[0]
+    assert first.exists and not first.cached and first.frames == 50
+    assert first.status_shares() == {"fix": 1.0}
+    # Fixes land on the 200 m route (x from 530000 + 50 to + 148, 3 m noise).
+    assert 530040 < np.nanmin(first.fix_x_m) and np.nanmax(first.fix_x_m) < 530160
+    again = inspect_project_drives(project)[0]
+    assert again.cached and again.info == first.info
+    np.testing.assert_array_equal(again.fix_status, first.fix_status)
+    rows = segment_coverage([again], project.model.segments, 10.0)
+    # Coverage places frames with fixes up to 5 m sigma (the build's keyframes want RTK-grade ones):
+    # a frame every 2 m from 50 to 148 m, 31 of them in 70-130 m (give or take the 3 m noise).
+    assert rows[0].segment_id == "seg-001" and 25 <= rows[0].frames <= 35
+
+    (root / "drives" / "poor.mcap").unlink()
+    gone = inspect_project_drives(project)[0]
+    assert not gone.exists and gone.info is None and "poor.mcap is missing" in gone.error
+
+
+def test_add_drive_records_it_and_rejects_bad_files(tmp_path):
+    root = write_poor_gnss_project(tmp_path / "p")
+    project = Project.load(root)
+    copy = tmp_path / "p" / "drives" / "second.mcap"
+    shutil.copy(root / "drives" / "poor.mcap", copy)
+    entry, info = add_drive(project, copy)
+    assert (entry.name, entry.path) == ("second", "drives/second.mcap")
+    assert entry.topics["gnss"] == info.topics["gnss"] and info.image["decodable"] == 50
+    project.save()
+    assert [d.name for d in Project.load(root).model.inputs.drives] == ["poor", "second"]
+
+    with pytest.raises(InputError, match="nope.mcap: no such file"):
+        add_drive(project, tmp_path / "nope.mcap")
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"not an mcap file at all" * 10)
+    with pytest.raises(InputError, match="junk.mcap"):
+        add_drive(project, junk)
+    with pytest.raises(InputError, match="drive name 'a b'"):
+        add_drive(project, copy, name="a b")
