@@ -92,25 +92,17 @@ def run_info(args) -> int:
 
 
 def run_add(args) -> int:
-    from pathlib import Path
-
     from geoloc_studio.drives.coverage import format_coverage, project_coverage
-    from geoloc_studio.drives.info import drive_info, format_info
-    from geoloc_studio.project import DriveInput, Project
+    from geoloc_studio.drives.info import format_info
+    from geoloc_studio.drives.project_drives import add_drive
+    from geoloc_studio.project import Project
 
     project = Project.load(args.project)
-    path = Path(args.file).resolve()
-    overrides = _topics(args.topic)
-    info = drive_info(path, overrides or None)
+    entry, info = add_drive(project, args.file, args.name, _topics(args.topic) or None)
     print(format_info(info))
-    name = args.name or path.stem
-    topics = {r: t for r, t in info.topics.items() if t} | overrides
-    drives = [d for d in project.model.inputs.drives if d.name != name]
-    drives.append(DriveInput(name=name, path=project.relative(path), topics=topics))
-    project.model.inputs.drives = drives
     project.save()
-    print(f"added drive {name!r} ({project.relative(path)}) to {project.file}")
-    rows = [r for r in project_coverage(project) if r.drive == name]
+    print(f"added drive {entry.name!r} ({entry.path}) to {project.file}")
+    rows = [r for r in project_coverage(project) if r.drive == entry.name]
     print(format_coverage(rows))
     return 0
 
