@@ -19,8 +19,17 @@ def test_spacing_follows_gnss_chainage_where_backed():
     flow = np.full(len(chain), 1.5)
     idx, stats = select_keyframes(chain, np.ones(len(chain), bool), flow, np.ones(len(chain)), KeyframeConfig(spacing_m=0.75))
     steps = np.diff(chain[idx])
-    assert np.all((steps >= 0.75 - 1e-9) & (steps <= 0.85))
+    # the frame nearest the target travel each time: 0.7 / 0.8 m, 0.75 m on average
+    assert np.all((steps >= 0.65) & (steps <= 0.85)) and abs(steps.mean() - 0.75) < 0.02
     assert abs(stats["flow_px_per_m"] - 15.0) < 1e-6
+    # frames 0.9 m apart (9 m/s at 10 Hz): every frame, not every second one (1.8 m)
+    chain = np.arange(0, 90, 0.9)
+    idx, _ = select_keyframes(chain, np.ones(len(chain), bool), np.full(len(chain), 30.0), np.ones(len(chain)),
+                              KeyframeConfig(spacing_m=0.75))
+    assert len(idx) == len(chain)
+    idx, _ = select_keyframes(chain, np.zeros(len(chain), bool), np.full(len(chain), 30.0), np.ones(len(chain)),
+                              KeyframeConfig(spacing_m=0.75, flow_px_per_keyframe=25.0))
+    assert len(idx) == len(chain)
 
 
 def test_image_motion_spaces_keyframes_where_gnss_is_bad():
@@ -79,3 +88,15 @@ def test_window_ends_move_out_to_good_fixes():
     # a few good fixes just inside the window, not 15 m of them: the start moves out to the earlier ones
     lo, _ = extend_window(win, seg, np.r_[np.arange(830.0, 845.0, 1.0), np.arange(850.0, 856.0, 1.0)], 15.0, 60.0)
     assert lo == pytest.approx(840.0, abs=1.0)
+
+
+def test_blur_is_judged_against_the_neighbouring_frames():
+    """A drive out of a busy canyon onto a plain square: sharpness falls to a third, gradually;
+    none of that is blur. One frame far below its neighbours is."""
+    n = 300
+    chain = np.arange(n) * 0.9
+    sharp = np.where(np.arange(n) < 150, 1400.0, 420.0) + np.random.default_rng(2).normal(0, 20, n)
+    sharp[220] = 100.0
+    idx, stats = select_keyframes(chain, np.ones(n, bool), np.full(n, 30.0), sharp, KeyframeConfig(spacing_m=0.75))
+    assert stats["blurred"] == 1 and 220 not in idx
+    assert len(idx) == n - 1

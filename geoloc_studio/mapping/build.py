@@ -21,6 +21,9 @@ from geoloc_studio.mapping.sfm import SfmConfig, run_sfm
 from geoloc_studio.mapping.stages import Progress, check_cancel, config_dict, is_done, note_elapsed, read_marker, stage_key
 
 STAGES = ("keyframes", "sfm", "georef", "cleanup", "mappack")
+# Bumped when a stage's algorithm changes its output for the same settings, so that a
+# workspace made by older code is rebuilt from that stage on instead of being reused.
+STAGE_VERSIONS = {"keyframes": 2, "sfm": 1, "georef": 1, "cleanup": 1, "mappack": 1}
 # Rough share of build time per stage, for one overall progress fraction.
 _WEIGHTS = {"keyframes": 0.15, "sfm": 0.7, "georef": 0.02, "cleanup": 0.05, "mappack": 0.08}
 
@@ -72,7 +75,7 @@ def stage_keys(inputs: BuildInputs, config: BuildConfig) -> dict[str, str]:
                 repr(np.round(inputs.route_xy_m, 3).tolist()[:2]), str(len(inputs.route_xy_m))]
     for name in STAGES:
         cfg = getattr(config, name if name != "mappack" else "pack")
-        keys[name] = stage_key(cfg, upstream)
+        keys[name] = stage_key(cfg, upstream + [f"{name} v{STAGE_VERSIONS[name]}"])
         upstream = [keys[name]]
     return keys
 

@@ -1,9 +1,11 @@
 """Keyframe selection: the frames of a drive inside a segment (plus margin), one per ~0.75 m.
 
-Spacing is measured by GNSS chainage where the fixes are good and by image motion (median
-sparse optical flow, calibrated in pixels per metre on the good stretches) where they are not.
-Blurred frames (sharpness well below the segment's median) and near-duplicates (no image
-motion, e.g. a stopped vehicle with jittering GNSS) are skipped.
+Spacing is measured by GNSS chainage where the fixes are good and by image motion where they
+are not: the median sparse optical flow in the lower middle of the image (the road just ahead,
+whose distance is fixed by the camera's mounting, so pixels per metre calibrated on the good
+stretches hold in a narrow canyon and on an open square alike). Blurred frames (sharpness well
+below that of their neighbours) and near-duplicates (no image motion, e.g. a stopped vehicle
+with jittering GNSS) are skipped.
 """
 
 from __future__ import annotations
@@ -33,7 +35,9 @@ class KeyframeConfig:
     flow_px_per_keyframe: float | None = None  # None: spacing_m x calibrated px per metre
     fallback_flow_px: float = 12.0  # when no good stretch exists to calibrate on
     min_flow_px: float = 0.5  # less motion than this since the last keyframe: a duplicate
-    blur_ratio: float = 0.4  # sharpness below blur_ratio x median: blurred
+    blur_ratio: float = 0.4  # sharpness below blur_ratio x the median of its neighbours: blurred
+    blur_window: int = 31  # frames in that running median (texture changes along a drive, blur does not last)
+    flow_band: tuple[float, float, float, float] = (0.2, 0.8, 0.62, 0.97)  # x0, x1, y0, y1 (image fractions): the road ahead
     analysis_width_px: int = 320
     max_fix_dt_s: float = 0.3  # GNSS attached to a keyframe only if this close in time
     jpeg_quality: int = 95
@@ -119,6 +123,13 @@ def frame_chainage(
     return chain, backed
 
 
+def running_median(x: np.ndarray, window: int) -> np.ndarray:
+    """Median of each element's neighbourhood of ``window`` elements (clipped at the ends)."""
+    x = np.asarray(x, float)
+    h = max(window // 2, 0)
+    return np.array([np.median(x[max(0, i - h):i + h + 1]) for i in range(len(x))])
+
+
 def select_keyframes(
     chainage_m: np.ndarray,
     gnss_backed: np.ndarray,
@@ -145,11 +156,11 @@ def select_keyframes(
         flow_step = config.spacing_m * px_per_m
     else:
         flow_step = config.fallback_flow_px
-    sharp_floor = config.blur_ratio * float(np.median(sharpness))
+    sharp_floor = config.blur_ratio * running_median(sharpness, config.blur_window)
     chosen: list[int] = []
     blurred = duplicates = 0
     for i in range(n):
-        if sharpness[i] < sharp_floor:
+        if sharpness[i] < sharp_floor[i]:
             blurred += 1
             continue
         if not chosen:
@@ -160,11 +171,16 @@ def select_keyframes(
         if moved_px < config.min_flow_px:
             duplicates += 1
             continue
+        # Travel since the last keyframe, in metres or flow pixels, against its target; a frame a
+        # little short of the target is taken when the next one would overshoot by more (with
+        # frames 0.9 m apart and 0.75 m wanted, every frame, not every second one).
         if gnss_backed[i] and gnss_backed[last]:
-            take = abs(chainage_m[i] - chainage_m[last]) >= config.spacing_m
+            moved, target = abs(chainage_m[i] - chainage_m[last]), config.spacing_m
+            moved_next = abs(chainage_m[i + 1] - chainage_m[last]) if i + 1 < n and gnss_backed[i + 1] else math.inf
         else:
-            take = moved_px >= flow_step
-        if take:
+            moved, target = moved_px, flow_step
+            moved_next = cum_flow[i + 1] - cum_flow[last] if i + 1 < n else math.inf
+        if moved >= target or (moved >= 0.5 * target and target - moved < moved_next - target):
             chosen.append(i)
     stats = {
         "candidates": n,
@@ -178,21 +194,28 @@ def select_keyframes(
     return np.asarray(chosen, int), stats
 
 
-def image_measures(images: Sequence[np.ndarray], analysis_width_px: int) -> tuple[np.ndarray, np.ndarray]:
+def image_measures(images: Sequence[np.ndarray], analysis_width_px: int,
+                   band: tuple[float, float, float, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Sharpness (variance of the Laplacian) of each image and median flow (px, full
-    resolution) from the previous image, by pyramidal Lucas-Kanade on corners."""
+    resolution) from the previous image, by pyramidal Lucas-Kanade on corners inside ``band``
+    (x0, x1, y0, y1 as fractions of the image; None: the whole image)."""
     import cv2
 
     sharp = np.zeros(len(images))
     flow = np.zeros(len(images))
     prev = None
+    mask = None
     for i, img in enumerate(images):
         scale = analysis_width_px / img.shape[1]
         grey = cv2.cvtColor(np.ascontiguousarray(img), cv2.COLOR_RGB2GRAY)
         small = cv2.resize(grey, (analysis_width_px, round(img.shape[0] * scale)), interpolation=cv2.INTER_AREA)
         sharp[i] = cv2.Laplacian(small, cv2.CV_64F).var()
+        if band is not None and mask is None:
+            h, w = small.shape
+            mask = np.zeros((h, w), np.uint8)
+            mask[int(band[2] * h):int(band[3] * h), int(band[0] * w):int(band[1] * w)] = 255
         if prev is not None:
-            pts = cv2.goodFeaturesToTrack(prev, maxCorners=300, qualityLevel=0.01, minDistance=7)
+            pts = cv2.goodFeaturesToTrack(prev, maxCorners=300, qualityLevel=0.01, minDistance=7, mask=mask)
             if pts is not None and len(pts) >= 8:
                 nxt, st, _ = cv2.calcOpticalFlowPyrLK(prev, small, pts, None, winSize=(21, 21), maxLevel=3)
                 ok = st.ravel() == 1
@@ -269,7 +292,7 @@ def run_keyframes(
         images.append(frames[i].rgb())
         if k % 50 == 0:
             report(progress, 0.5 * k / len(cand), f"decoding frame {k}/{len(cand)}")
-    sharp, flow = image_measures(images, config.analysis_width_px)
+    sharp, flow = image_measures(images, config.analysis_width_px, config.flow_band)
     sel, stats = select_keyframes(chain[inside], backed[inside], flow, sharp, config)
     out_dir = workspace / "keyframes"
     out_dir.mkdir(parents=True, exist_ok=True)
