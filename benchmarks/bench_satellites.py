@@ -2,7 +2,7 @@
 ENU frame) vs the obvious per-sample Skyfield loop `(sat - wgs84.latlon(...)).at(t).altaz()`
 (one call per sample and satellite, t the whole epoch vector), on the shared real element sets.
 
-    /work/venv/bin/python benchmarks/bench_satellites.py [--samples N] [--loop-budget-s 60]
+    /work/venv/bin/python benchmarks/bench_satellites.py [--samples N] [--loop-budget-s 90]
 
 By default every route sample of sample_projects/urban_canyon (5 m spacing) at the antenna
 height of the forecast (DTM + 1.5 m), 24 h at 5 min. The loop shares no work between samples,
@@ -44,7 +44,7 @@ def skyfield_loop(earth_sats, t, lat, lon, h):
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--samples", type=int, default=0, help="route samples to use (default: all)")
-    ap.add_argument("--loop-budget-s", type=float, default=60.0)
+    ap.add_argument("--loop-budget-s", type=float, default=90.0)
     args = ap.parse_args()
 
     project = Project.load(SAMPLE)
