@@ -2,12 +2,17 @@
 
     /work/venv/bin/python docs/app_screenshots.py
 
-Runs the forecast first when the sample has no cached one (about a minute on two cores).
+Runs the forecast first when the sample has no cached one (about a minute on two cores). The
+Drives pictures show the sample's drives as they are on disk (the big ones are generated on
+demand). The Jobs pictures come from a real map build of the small generated street of the
+mapping tests (tests/mapping_fixtures.py, about a minute), in a temporary folder.
 """
 
 from __future__ import annotations
 
 import asyncio
+import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -41,7 +46,60 @@ async def shoot() -> None:
             await pilot.pause()
             app.save_screenshot(str(OUT / f"{name}.svg"))
             print(f"wrote {OUT / name}.svg")
+        while app.drives is None:
+            await pilot.pause(0.2)
+        app.action_show_tab("drives")
+        await pilot.pause(0.3)
+        app.clear_notifications()
+        await pilot.pause()
+        app.save_screenshot(str(OUT / "app-drives.svg"))
+        print(f"wrote {OUT / 'app-drives.svg'}")
+        # The mapping drive's track where it leaves open sky for the first canyon.
+        app.drive_selected = next((d.name for d in app.drives if d.name == "mapping" and d.info), app.drive_selected)
+        app.cursor = int(np.argmin(np.abs(f.chainage_m - 870.0)))
+        app._cursor_changed()
+        app.action_show_tab("route")
+        app.refresh_views()
+        app.action_zoom(4.0)
+        app.action_centre_map()
+        await pilot.pause(0.3)
+        app.clear_notifications()
+        await pilot.pause()
+        app.save_screenshot(str(OUT / "app-route-track.svg"))
+        print(f"wrote {OUT / 'app-route-track.svg'}")
+
+
+async def shoot_jobs(folder: Path) -> None:
+    from geoloc_studio.app.studio import GeolocApp
+    from geoloc_studio.mapping.build import BuildConfig
+    from geoloc_studio.mapping.keyframes import KeyframeConfig
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from mapping_fixtures import Street, write_project
+
+    write_project(folder, Street(length_m=60))
+    app = GeolocApp(folder, build_config=BuildConfig(keyframes=KeyframeConfig(spacing_m=1.0)))
+    async with app.run_test(size=SIZE) as pilot:
+        while not app.ready.is_set() or app.drives is None:
+            await pilot.pause(0.05)
+        await pilot.press("4", "b", "enter")
+        while not any(j.status == "running" and "sfm" in j.message for j in app.jobs.values()):
+            await pilot.pause(0.2)
+        await pilot.pause(3.0)
+        app.clear_notifications()
+        await pilot.pause()
+        app.save_screenshot(str(OUT / "app-jobs-running.svg"))
+        print(f"wrote {OUT / 'app-jobs-running.svg'}")
+        while not any(j.status in ("done", "failed") for j in app.jobs.values()):
+            await pilot.pause(0.5)
+        await pilot.pause(0.5)
+        app.clear_notifications()
+        await pilot.pause()
+        app.save_screenshot(str(OUT / "app-jobs.svg"))
+        print(f"wrote {OUT / 'app-jobs.svg'}")
 
 
 if __name__ == "__main__":
     asyncio.run(shoot())
+    with tempfile.TemporaryDirectory() as tmp:
+        asyncio.run(shoot_jobs(Path(tmp) / "street"))

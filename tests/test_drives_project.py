@@ -15,13 +15,19 @@ from geoloc_studio.project import Project
 from app_fixtures import write_poor_gnss_project
 
 
-def test_bridge_gaps_interpolates_in_time_only_between_fixes():
-    t = np.array([0, 1, 2, 3, 4, 5], np.int64) * 10**9
+def test_bridge_gaps_puts_no_fix_epochs_on_the_route_by_time():
+    # An L-shaped route: 0..100 m east, then 100 m north. Fixes at chainage 50 and 150, a gap between.
+    route = np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 100.0]])
+    t = np.arange(6, dtype=np.int64) * 10**9
     ok = np.array([False, True, False, False, True, False])
-    x = np.array([0.0, 10.0, 0.0, 0.0, 40.0, 0.0])
-    xs, ys = _bridge_gaps(t, ok, x, x * 2)
-    np.testing.assert_allclose(xs, [np.nan, 10, 20, 30, 40, np.nan])
-    np.testing.assert_allclose(ys, [np.nan, 20, 40, 60, 80, np.nan])
+    x = np.array([0.0, 50.0, 0.0, 0.0, 101.0, 0.0])
+    y = np.array([0.0, 1.0, 0.0, 0.0, 50.0, 0.0])
+    xs, ys = _bridge_gaps(t, ok, x, y, route)
+    # Chainage 50 + 100/3 and 50 + 200/3, on the centreline round the corner (not on the chord).
+    np.testing.assert_allclose(xs, [np.nan, 50, 83.333333, 100, 101, np.nan], atol=1e-5)
+    np.testing.assert_allclose(ys, [np.nan, 1, 0, 16.666667, 50, np.nan], atol=1e-5)
+    xs, _ = _bridge_gaps(t, ok, x, y, None)
+    assert np.isnan(xs[2]) and xs[1] == 50
 
 
 def test_best_drive_prefers_project_order_among_covering_then_most_frames():

@@ -987,8 +987,7 @@ class GeolocApp(App):
         else:
             self.drives = message.drives
             n_bad = sum(d.info is None for d in self.drives)
-            panel.progress(None, f"{len(self.drives)} drive(s)" + (f", {n_bad} missing or unreadable" if n_bad else ""),
-                           "yellow" if n_bad else "")
+            panel.progress(None, f"{n_bad} of {len(self.drives)} drive(s) missing or unreadable" if n_bad else "", "yellow")
             for d in self.drives:
                 if d.error:
                     self.report("warning", f"drive {d.name}: {d.error}", notify=False)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from geoloc_studio.drives.coverage import SegmentCoverage, coverage_for, track_chainage
+from geoloc_studio.drives.coverage import SegmentCoverage, coverage_for, match_to_route, track_chainage
 from geoloc_studio.drives.info import STATUS_NAMES, DriveInfo, DriveTrack, scan_drive
 from geoloc_studio.errors import InputError
 from geoloc_studio.fsutil import atomic_write_bytes
@@ -35,7 +35,7 @@ class ProjectDrive:
     bytes: int = 0
     info: DriveInfo | None = None
     # (n,) every GNSS message in the working CRS: the fix's position, or for a message without one
-    # (no fix) where the drive was, interpolated in time between the positioned fixes either side.
+    # (no fix) where the drive was: on the route, at the chainage interpolated in time.
     fix_x_m: np.ndarray | None = None
     fix_y_m: np.ndarray | None = None
     fix_status: np.ndarray | None = None  # (n,) -1 no fix, 0 fix, 1 SBAS/float, 2 GBAS/RTK
@@ -165,7 +165,8 @@ def inspect_project_drives(project, route_xy_m: np.ndarray | None = None,
         entry.info = info
         ok = (track.status >= 0) & np.isfinite(track.lat_deg) & np.isfinite(track.lon_deg)
         x, y = to_crs.transform(np.where(ok, track.lon_deg, 0.0), np.where(ok, track.lat_deg, 0.0))
-        entry.fix_x_m, entry.fix_y_m = _bridge_gaps(track.fix_stamp_ns, ok, np.asarray(x, float), np.asarray(y, float))
+        entry.fix_x_m, entry.fix_y_m = _bridge_gaps(track.fix_stamp_ns, ok, np.asarray(x, float), np.asarray(y, float),
+                                                    route_xy_m)
         entry.fix_status = np.asarray(track.status, np.int8)
         if route_xy_m is not None and len(track.lat_deg):
             entry.frame_chainage_m, _, _ = track_chainage(track, route_xy_m, project.model.crs)
@@ -177,15 +178,22 @@ def inspect_project_drives(project, route_xy_m: np.ndarray | None = None,
     return out
 
 
-def _bridge_gaps(stamp_ns: np.ndarray, ok: np.ndarray, x_m: np.ndarray, y_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Positions of the fixes, with the ones that have none interpolated in time (nan beyond the ends)."""
-    if ok.sum() < 2:
-        return np.where(ok, x_m, np.nan), np.where(ok, y_m, np.nan)
+def _bridge_gaps(stamp_ns: np.ndarray, ok: np.ndarray, x_m: np.ndarray, y_m: np.ndarray,
+                 route_xy_m: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Positions of the fixes; the ones without a position are put on the route, at the chainage
+    interpolated in time between the positioned fixes either side (nan beyond the ends, or
+    everywhere without a route)."""
+    xs, ys = np.where(ok, x_m, np.nan), np.where(ok, y_m, np.nan)
+    if ok.sum() < 2 or route_xy_m is None or ok.all():
+        return xs, ys
+    route = np.asarray(route_xy_m, float)
+    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(route, axis=0).T))])
+    chain = match_to_route(x_m[ok], y_m[ok], route).chainage_m
     t = stamp_ns.astype(np.float64)
     order = np.argsort(t[ok], kind="stable")
-    tk = t[ok][order]
-    xs = np.where(ok, x_m, np.interp(t, tk, x_m[ok][order], left=np.nan, right=np.nan))
-    ys = np.where(ok, y_m, np.interp(t, tk, y_m[ok][order], left=np.nan, right=np.nan))
+    ch = np.interp(t[~ok], t[ok][order], chain[order], left=np.nan, right=np.nan)
+    xs[~ok] = np.interp(ch, along, route[:, 0])
+    ys[~ok] = np.interp(ch, along, route[:, 1])
     return xs, ys
 
 

@@ -122,7 +122,8 @@ class DrivesPanel(Vertical):
         self.query_one("#drive-add-name", Input).value = ""
 
     def progress(self, fraction: float | None, text: str, style: str = "") -> None:
-        """``fraction`` None hides the bar (idle)."""
+        """``fraction`` None hides the bar (idle); the line goes when there is nothing to say."""
+        self.query_one("#drives-progress-row").display = fraction is not None or bool(text)
         bar = self.query_one("#drives-progress", ProgressBar)
         bar.display = fraction is not None
         if fraction is not None:

@@ -33,6 +33,14 @@ def elapsed_text(seconds: float | None) -> str:
     return f"{m}:{s:02d}"
 
 
+def _stage(j: JobView) -> str:
+    if j.status == "done" and j.numbers:
+        return f"{j.numbers.get('points', 0):,} points, {j.numbers.get('bytes', 0) / 1e6:.2f} MB → {j.numbers.get('map_pack', '')}"
+    if j.status == "queued":
+        return "waiting for the jobs before it"
+    return j.message if j.status == "running" else (j.error or "")
+
+
 def _clip(text: str, n: int) -> str:
     return text if len(text) <= n else text[: n - 1] + "…"
 
@@ -72,7 +80,7 @@ class JobsTable(DataTable):
         for j in jobs:
             self.add_row(
                 f"#{j.id}", j.segment_id, j.drive, Text(j.status, style=STATUS_STYLES.get(j.status, "")),
-                text_bar(j.fraction, j.status), _clip(j.message if j.status == "running" else (j.error or ""), 60),
+                text_bar(j.fraction, j.status), _clip(_stage(j), 60),
                 elapsed_text(elapsed.get(j.id)), key=str(j.id),
             )
             self._ids.append(j.id)
