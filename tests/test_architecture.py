@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-HEAVY = ("open3d", "pycolmap", "geopandas", "cv2", "viser", "textual")
+HEAVY = ("open3d", "pycolmap", "geopandas", "cv2", "viser", "textual", "numba", "mcap")
 
 
 def test_import_linter_contracts_hold():
