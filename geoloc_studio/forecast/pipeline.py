@@ -182,17 +182,19 @@ def run_forecast(project, progress: Progress = None, cancel: threading.Event | N
     pdop = np.full((n, e), np.inf, np.float32)
     hdop = np.full((n, e), np.inf, np.float32)
     vdop = np.full((n, e), np.inf, np.float32)
-    from geoloc_studio.satellites.azel import topocentric_enu_m
+    from geoloc_studio.satellites.azel import augmented_positions, topocentric_enu_m
 
     cutoff_sin = np.sin(np.radians(settings.elevation_cutoff_deg))
     mask = np.nan_to_num(masks.horizon_deg, nan=0.0)
     onehot = (sat_const[:, None] == np.array(present)[None, :]).astype(np.float32)
     chunk = 16
+    augmented = augmented_positions(sat_ecef, np.float32)  # once, not per chunk
     for start in range(0, n, chunk):
         _check(cancel)
         sl = slice(start, min(n, start + chunk))
         z = np.nan_to_num(antenna_z[sl], nan=float(np.nanmean(antenna_z)))
-        unit = topocentric_enu_m(route.lon_deg[sl], route.lat_deg[sl], z, sat_ecef, np.float32)  # (3, c, e, s)
+        unit = topocentric_enu_m(route.lon_deg[sl], route.lat_deg[sl], z, sat_ecef, np.float32,
+                                 augmented=augmented)  # (3, c, e, s)
         unit /= np.sqrt(unit[0] ** 2 + unit[1] ** 2 + unit[2] ** 2)
         above = unit[2] > cutoff_sin
         # Only satellites above the cut-off need an azimuth and a look at the mask.
