@@ -134,6 +134,7 @@ async def test_drive_add_from_the_app_saves_only_the_drive(forecast_project, tmp
         assert saved.segments == [] and app.history.dirty
         assert app.drive_selected == "morning" and app.main.query_one("#map").track is not None
         assert app.main.query_one("#drive-add-path").value == ""
+        assert app.focused is app.main.query_one("#drives-table")
 
 
 async def test_build_job_fails_fast_with_a_clear_error_and_keeps_unsaved_edits(tmp_path):
@@ -207,6 +208,10 @@ async def test_real_build_shows_progress_and_the_pack_numbers(tmp_path):
                 seen.append((j.status, j.fraction))
             return any(j.status in ("done", "failed") for j in app.jobs.values())
 
+        await wait_until(pilot, lambda: any(j.status == "running" for j in app.jobs.values()), 60, "the start")
+        # Quitting while a build runs asks for a second q (which would cancel it).
+        await pilot.press("q")
+        assert app.is_running and any("press q again" in n.message for n in app._notifications)
         await wait_until(pilot, progressed, 600, "the build")
         await pilot.pause(0.2)
         job = app.jobs[1]

@@ -1095,6 +1095,7 @@ class GeolocApp(App):
 
         self._write_project(register)
         self.main.query_one("#drives-panel").clear_add()
+        self.main.query_one("#drives-table").focus()  # give the app's keys back from the path field
         self.main.query_one("#inputs").show(self.project, self.findings)
         warn = f"; {len(info.warnings)} warning(s) in the log" if info.warnings else ""
         self.report("done", f"added drive {entry.name} ({entry.path}): {info.image['decodable']} frames, "
