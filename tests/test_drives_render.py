@@ -42,7 +42,6 @@ def test_camera_convention(scene):
 def test_texture_is_anchored_to_the_world(scene):
     """A wall point keeps its colour when the camera moves (lighting without shadows or auto gain)."""
     light = Lighting.overcast()
-    K = np.array([[525.0, 0, 320], [0, 525, 240], [0, 0, 1]])
     pos1, pos2 = np.array([-1.5, 40.0, 1.6]), np.array([0.5, 46.0, 1.6])
     img1 = scene.render(position_m=pos1, yaw_deg=60.0, lighting=light, auto_exposure=None).astype(float)
     img2 = scene.render(position_m=pos2, yaw_deg=55.0, lighting=light, auto_exposure=None).astype(float)

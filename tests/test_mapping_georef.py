@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from geoloc_studio.mapping.georef import GeorefConfig, GeorefError, Similarity, _axis_rotation, estimate_georef, umeyama
+from geoloc_studio.mapping.georef import GeorefError, Similarity, _axis_rotation, estimate_georef, umeyama
 
 
 def level_camera_rotations(headings_rad: np.ndarray) -> np.ndarray:
@@ -42,7 +42,6 @@ def drive(n=120, curve=0.0, seed=1):
 
 def fixes_for(world, s, rng, margin_m=25.0, sigma_good=0.03):
     """Good RTK fixes in both margins, bad ones inside, a few confident multipath outliers."""
-    n = len(s)
     in_margin = (s < margin_m) | (s > s[-1] - margin_m)
     fixes = world + rng.normal(scale=sigma_good, size=world.shape)
     status = np.where(in_margin, 2, 0)

@@ -245,7 +245,7 @@ def relocalise_project(project, segment_id: str, drive: str, reference_csv: str 
     ``<stem>.gt.csv`` beside it. Returns {"frames": [...], "summary": {...}, ...}."""
     from geoloc_studio.errors import InputError
     from geoloc_studio.mapping.jobs import build_inputs, pack_path_for
-    from geoloc_studio.mapping.source import read_drive, read_reference
+    from geoloc_studio.mapping.source import read_reference
 
     inputs = build_inputs(project, segment_id, drive, geoid_height_m)
     pack_dir = pack_path_for(project, segment_id)

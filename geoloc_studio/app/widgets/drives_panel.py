@@ -10,6 +10,7 @@ from textual.widgets import Button, DataTable, Input, Label, ProgressBar, Static
 
 from geoloc_studio.app.messages import DriveChosen
 from geoloc_studio.app.widgets import css_beside
+from geoloc_studio.app.widgets.keyed_table import KeyedTable
 
 DRIVE_COLUMNS = ("drive", "file", "size", "time span (UTC)", "frames", "GNSS fixes")
 # How the fix statuses read in the table, with the colour the map draws them in.
@@ -39,21 +40,19 @@ def fix_summary(shares: dict[str, float]) -> Text:
     return out if out else Text("no GNSS", style="yellow")
 
 
-class DrivesTable(DataTable):
+class DrivesTable(KeyedTable):
     """Up/down pick the drive whose track the route map draws."""
 
     BINDINGS = [Binding("left", "app.step(-1)", show=False), Binding("right", "app.step(1)", show=False)]
 
-    def __init__(self, *, id: str | None = None):
-        super().__init__(id=id, cursor_type="row", zebra_stripes=True)
-        self._names: list[str] = []
-
     def on_mount(self) -> None:
         self.add_columns(*DRIVE_COLUMNS)
 
+    def chosen(self, key: str, by_enter: bool) -> DriveChosen:
+        return DriveChosen(key)
+
     def show(self, drives, selected: str | None) -> None:
-        self.clear()
-        self._names = []
+        self.start_rows()
         for d in drives:
             name = Text(d.name, style="bold")
             if not d.exists:
@@ -62,26 +61,8 @@ class DrivesTable(DataTable):
                 row = (name, d.path, _size(d.bytes), Text("unreadable", style="bold red"), "-", "-")
             else:
                 row = (name, d.path, _size(d.bytes), _span(d.info), str(d.frames), fix_summary(d.status_shares()))
-            self.add_row(*row, key=d.name)
-            self._names.append(d.name)
-        if selected in self._names:
-            self.move_cursor(row=self._names.index(selected), animate=False)
-
-    def _chosen(self) -> None:
-        if 0 <= self.cursor_row < len(self._names):
-            self.post_message(DriveChosen(self._names[self.cursor_row]))
-
-    def action_cursor_up(self) -> None:
-        super().action_cursor_up()
-        self._chosen()
-
-    def action_cursor_down(self) -> None:
-        super().action_cursor_down()
-        self._chosen()
-
-    def on_data_table_row_selected(self, event: DataTable.RowSelected) -> None:
-        event.stop()
-        self._chosen()
+            self.add_keyed_row(d.name, *row)
+        self.select(selected)
 
 
 class DrivesPanel(Vertical):

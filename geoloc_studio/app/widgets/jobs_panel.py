@@ -7,10 +7,11 @@ from rich.text import Text
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Vertical
-from textual.widgets import DataTable, Label, ProgressBar, Static
+from textual.widgets import Label, ProgressBar, Static
 
 from geoloc_studio.app.messages import JobChosen, JobView
 from geoloc_studio.app.widgets import css_beside
+from geoloc_studio.app.widgets.keyed_table import KeyedTable
 
 JOB_COLUMNS = ("job", "segment", "drive", "status", "progress", "stage", "elapsed")
 STATUS_STYLES = {"queued": "dim", "running": "bold yellow", "done": "bold green", "failed": "bold red",
@@ -64,40 +65,23 @@ def numbers_table(numbers: dict) -> Table:
     return grid
 
 
-class JobsTable(DataTable):
+class JobsTable(KeyedTable):
     BINDINGS = [Binding("delete,backspace", "app.cancel_job", "cancel job", show=False)]
-
-    def __init__(self, *, id: str | None = None):
-        super().__init__(id=id, cursor_type="row", zebra_stripes=True)
-        self._ids: list[int] = []
 
     def on_mount(self) -> None:
         self.add_columns(*JOB_COLUMNS)
 
+    def chosen(self, key: int, by_enter: bool) -> JobChosen:
+        return JobChosen(key)
+
     def show(self, jobs: list[JobView], elapsed: dict[int, float | None], selected: int | None) -> None:
-        self.clear()
-        self._ids = []
+        self.start_rows()
         for j in jobs:
-            self.add_row(
-                f"#{j.id}", j.segment_id, j.drive, Text(j.status, style=STATUS_STYLES.get(j.status, "")),
-                text_bar(j.fraction, j.status), _clip(_stage(j), 60),
-                elapsed_text(elapsed.get(j.id)), key=str(j.id),
+            self.add_keyed_row(
+                j.id, f"#{j.id}", j.segment_id, j.drive, Text(j.status, style=STATUS_STYLES.get(j.status, "")),
+                text_bar(j.fraction, j.status), _clip(_stage(j), 60), elapsed_text(elapsed.get(j.id)),
             )
-            self._ids.append(j.id)
-        if selected in self._ids:
-            self.move_cursor(row=self._ids.index(selected), animate=False)
-
-    def _chosen(self) -> None:
-        if 0 <= self.cursor_row < len(self._ids):
-            self.post_message(JobChosen(self._ids[self.cursor_row]))
-
-    def action_cursor_up(self) -> None:
-        super().action_cursor_up()
-        self._chosen()
-
-    def action_cursor_down(self) -> None:
-        super().action_cursor_down()
-        self._chosen()
+        self.select(selected)
 
 
 class JobsPanel(Vertical):
