@@ -68,6 +68,7 @@ def run(args) -> int:
     from geoloc_studio.forecast.segments import (
         COMPACT_PACK_BYTES_PER_M,
         PAPER_BYTES_PER_M,
+        measured_pack_bytes_per_m,
         predicted_storage_bytes,
         update_auto_segments,
     )
@@ -93,12 +94,16 @@ def run(args) -> int:
     if args.samples_csv:
         write_samples_csv(result, args.samples_csv)
     storage = predicted_storage_bytes(denied_m)
-    compact = predicted_storage_bytes(denied_m, COMPACT_PACK_BYTES_PER_M)
+    measured = measured_pack_bytes_per_m(project.model.map_builds)
+    pack_rate = measured if measured is not None else COMPACT_PACK_BYTES_PER_M
+    pack_source = "measured on this project's packs" if measured is not None else "the map-pack size budget"
+    compact = predicted_storage_bytes(denied_m, pack_rate)
     if args.json:
         print(json.dumps({
             "route_length_m": round(result.route_length_m, 2), "samples": result.n_samples, "epochs": result.n_epochs,
             "denied_length_m": round(denied_m, 2), "segments": rows,
-            "predicted_storage_bytes": round(storage), "disagreements": [d.message for d in disagreements],
+            "predicted_storage_bytes": round(storage), "predicted_pack_bytes": round(compact),
+            "disagreements": [d.message for d in disagreements],
             "warnings": result.warnings,
         }, indent=2))
         return 0
@@ -116,7 +121,7 @@ def run(args) -> int:
     print(f"denied (visual) length {denied_m:.0f} m of {result.route_length_m:.0f} m ({share:.0%}); "
           f"unknown samples {int(result.unknown.sum())}")
     print(f"predicted map storage: {storage / 1e6:.0f} MB at paper 1's {PAPER_BYTES_PER_M * 100 / 1e6:.0f} MB/100 m "
-          f"(compact pack target {COMPACT_PACK_BYTES_PER_M * 100 / 1e6:.1f} MB/100 m: {compact / 1e6:.1f} MB); "
+          f"(as map packs: {compact / 1e6:.1f} MB at {pack_rate * 100 / 1e6:.2f} MB/100 m, {pack_source}); "
           f"whole route at paper rate {predicted_storage_bytes(result.route_length_m) / 1e6:.0f} MB")
     for d in disagreements:
         print(f"disagreement: {d.message}")

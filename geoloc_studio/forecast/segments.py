@@ -19,8 +19,9 @@ _ID = re.compile(r"^seg-(\d+)$")
 
 #: Bytes of visual map per metre of route: paper 1 stores ~30 MB of geotagged features per 100 m.
 PAPER_BYTES_PER_M = 30e6 / 100.0
-#: Compact map-pack target (points + colour + one descriptor: ~1.9 MB per 100 m, measured in TECH-NOTES).
-COMPACT_PACK_BYTES_PER_M = 1.9e6 / 100.0
+#: Map-pack size budget (docs/map-pack.md: <= 0.5 MB per 100 m with PCA-32 descriptors; the test
+#: street measured 0.44). Used until the project has built packs of its own.
+COMPACT_PACK_BYTES_PER_M = 0.5e6 / 100.0
 
 
 class SegmentEditError(GeolocError):
@@ -293,6 +294,13 @@ def set_note(segments, seg_id: str, note: str) -> list[Segment]:
     """Set a segment's free-text note."""
     i = _find(segments, seg_id)
     return [*segments[:i], _manual(segments[i], note=note), *segments[i + 1:]]
+
+
+def measured_pack_bytes_per_m(map_builds) -> float | None:
+    """Mean bytes per metre of the project's finished map packs, or None before the first one."""
+    rates = [float(b.stats["bytes_per_100m"]) / 100.0 for b in map_builds
+             if b.status == "done" and isinstance(b.stats.get("bytes_per_100m"), (int, float))]
+    return sum(rates) / len(rates) if rates else None
 
 
 def predicted_storage_bytes(denied_length_m: float, bytes_per_m: float = PAPER_BYTES_PER_M) -> float:

@@ -1,0 +1,30 @@
+"""Predicted map storage: the paper's rate, and the project's own packs once built."""
+
+from __future__ import annotations
+
+import pytest
+
+from geoloc_studio.forecast.segments import (
+    COMPACT_PACK_BYTES_PER_M,
+    PAPER_BYTES_PER_M,
+    measured_pack_bytes_per_m,
+    predicted_storage_bytes,
+)
+from geoloc_studio.project import MapBuild
+
+
+def test_paper_rate_is_30_mb_per_100_m():
+    assert predicted_storage_bytes(300.0) == pytest.approx(90e6)  # paper 1: 300 m denied
+    assert predicted_storage_bytes(100.0, COMPACT_PACK_BYTES_PER_M) == pytest.approx(0.5e6)
+    assert PAPER_BYTES_PER_M / COMPACT_PACK_BYTES_PER_M == pytest.approx(60.0)
+
+
+def test_measured_rate_uses_only_finished_builds():
+    builds = [
+        MapBuild(segment_id="seg-001", drive="mapping", status="done", stats={"bytes_per_100m": 400000.0}),
+        MapBuild(segment_id="seg-002", drive="mapping", status="done", stats={"bytes_per_100m": 480000}),
+        MapBuild(segment_id="seg-003", drive="mapping", status="failed", stats={"bytes_per_100m": 9e9}),
+        MapBuild(segment_id="seg-004", drive="mapping", status="done"),
+    ]
+    assert measured_pack_bytes_per_m(builds) == pytest.approx(4400.0)
+    assert measured_pack_bytes_per_m(builds[2:]) is None
