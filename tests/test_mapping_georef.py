@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from geoloc_studio.mapping.georef import GeorefError, Similarity, _axis_rotation, estimate_georef, umeyama
+from geoloc_studio.mapping.georef import GeorefConfig, GeorefError, Similarity, _axis_rotation, estimate_georef, umeyama
 
 
 def level_camera_rotations(headings_rad: np.ndarray) -> np.ndarray:
@@ -136,3 +136,59 @@ def test_clustered_good_fixes_is_a_clear_error():
     status = np.where(near_start, 2, -1)
     with pytest.raises(GeorefError, match="clustered within"):
         estimate_georef(model, rot_m, fixes, status, sigma, s, what="segment seg-001")
+
+
+def _l_route():
+    """A 300 m street north, a 20 deg bend, 200 m on: the route polyline and its chainage."""
+    b = math.radians(20.0)
+    pts = np.array([[0.0, 0.0], [0.0, 300.0], [200.0 * math.sin(b), 300.0 + 200.0 * math.cos(b)]])
+    return pts, np.array([0.0, 300.0, 500.0])
+
+
+def _drifted_drive(route_xy, lane_m=-1.6, step_m=0.9):
+    """True camera centres along the route (lane offset, on a 10 m high flat ground + 1.6 m) and
+    the same trajectory with monocular-SfM-like drift: heading creeping 1.5 deg and scale 1 %
+    over the drive, growing faster and faster."""
+    seg = np.diff(route_xy, axis=0)
+    lens = np.linalg.norm(seg, axis=1)
+    s = np.arange(0.0, lens.sum(), step_m)
+    i = np.minimum(np.searchsorted(np.cumsum(lens), s, side="right"), len(seg) - 1)
+    t0 = s - np.concatenate([[0.0], np.cumsum(lens)])[i]
+    u = seg[i] / lens[i][:, None]
+    xy = route_xy[i] + u * t0[:, None] + np.stack([u[:, 1], -u[:, 0]], 1) * lane_m
+    truth = np.column_stack([xy, np.full(len(s), 11.6)])
+    steps = np.diff(truth, axis=0)
+    frac = np.linspace(0, 1, len(steps))
+    ang = np.radians(1.5) * frac ** 2
+    c, sn = np.cos(ang), np.sin(ang)
+    rot = np.stack([c * steps[:, 0] - sn * steps[:, 1], sn * steps[:, 0] + c * steps[:, 1]], 1) * (1 + 0.01 * frac ** 2)[:, None]
+    drifted = np.vstack([truth[:1], truth[:1] + np.column_stack([np.cumsum(rot, axis=0), np.cumsum(steps[:, 2])])])
+    drifted[:, 2] += 0.3 * frac.max() * np.linspace(0, 1, len(s)) ** 2  # and sinking/rising a little
+    return truth, drifted
+
+
+def test_refinement_along_the_route_takes_out_drift_the_similarity_cannot():
+    from geoloc_studio.mapping.georef import refine_along_route
+
+    route, chain = _l_route()
+    truth, drifted = _drifted_drive(route)
+    k = len(truth)
+    ends = np.zeros(k, bool)
+    ends[:30] = ends[-30:] = True  # RTK only in the first and last ~27 m
+    rng = np.random.default_rng(4)
+    fixes = np.where(ends[:, None], truth + rng.normal(0, 0.02, (k, 3)), np.nan)
+    sig = np.full((k, 3), 0.02)
+    sim = umeyama(drifted[ends], fixes[ends])
+    world = sim.apply(drifted)
+    before = np.linalg.norm(world - truth, axis=1)
+    delta, info = refine_along_route(world, fixes, sig, route, chain, lambda x, y: np.full(np.shape(x), 10.0),
+                                     GeorefConfig())
+    after = np.linalg.norm(world + delta - truth, axis=1)
+    assert before.max() > 1.0
+    assert after.max() < 0.5 * before.max() and np.sqrt(np.mean(after ** 2)) < 0.35 * np.sqrt(np.mean(before ** 2))
+    assert info["lane_offset_m"] == pytest.approx(-1.6, abs=0.1)
+    assert info["camera_height_m"] == pytest.approx(1.6, abs=0.05)
+    assert info["route_constrained_keyframes"] < k  # the bend itself is left out
+    # the lane-keeping term is what removes the cross-track drift: without it much less goes
+    d1, _ = refine_along_route(world, fixes, sig, route, chain, None, GeorefConfig(route_lateral_sigma_m=0.0))
+    assert np.sqrt(np.mean(np.linalg.norm(world + d1 - truth, axis=1) ** 2)) > 2 * np.sqrt(np.mean(after ** 2))

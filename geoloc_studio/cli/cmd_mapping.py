@@ -22,6 +22,10 @@ def register(subparsers) -> None:
     b.add_argument("--spacing-m", type=float, default=0.75, help="keyframe spacing (default 0.75)")
     b.add_argument("--descriptor-dims", type=int, default=32, help="PCA dimensions kept per descriptor (default 32)")
     b.add_argument("--max-points-per-100m", type=int, default=9000, help="point budget (default 9000)")
+    b.add_argument("--antenna-above-camera-m", type=float, default=0.0, metavar="M",
+                   help="GNSS antenna height above the camera centre (lever arm; the sample drives: -0.1)")
+    b.add_argument("--no-route-prior", action="store_true",
+                   help="georeference with the similarity alone (no lane-keeping / ground priors along the route)")
     b.add_argument("--quiet", action="store_true", help="no progress lines")
     b.set_defaults(func=run_build)
 
@@ -60,6 +64,7 @@ def run_build(args) -> int:
     from geoloc_studio.cli.main import UsageError
     from geoloc_studio.mapping.build import BuildConfig
     from geoloc_studio.mapping.cleanup import CleanupConfig
+    from geoloc_studio.mapping.georef import GeorefConfig
     from geoloc_studio.mapping.jobs import JobQueue, MapJob
     from geoloc_studio.mapping.keyframes import KeyframeConfig
     from geoloc_studio.mapping.mappack import PackConfig
@@ -72,7 +77,9 @@ def run_build(args) -> int:
             raise UsageError(f"{project.file}: no segments with mode 'visual' (run `geoloc-studio forecast` first)")
     else:
         segments = [args.segment]
-    config = BuildConfig(keyframes=KeyframeConfig(spacing_m=args.spacing_m),
+    georef = GeorefConfig(antenna_above_camera_m=args.antenna_above_camera_m,
+                          **({"route_lateral_sigma_m": 0.0, "ground_sigma_m": 0.0} if args.no_route_prior else {}))
+    config = BuildConfig(keyframes=KeyframeConfig(spacing_m=args.spacing_m), georef=georef,
                          cleanup=CleanupConfig(max_points_per_100m=args.max_points_per_100m),
                          pack=PackConfig(descriptor_dims=args.descriptor_dims))
     show = _progress_printer(args.quiet)

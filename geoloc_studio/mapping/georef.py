@@ -10,6 +10,17 @@ On a nearly straight drive the camera centres leave the roll about the trajector
 undetermined; a level-camera prior (the mean camera "down" axis, seen across the trajectory,
 points down) then fixes it. The fit fails with a ``GeorefError`` when the good fixes are too
 few or too clustered along the segment to fix scale and heading.
+
+One similarity cannot undo the drift of monocular SfM over a long canyon (on the sample's
+610 m seg-001: 4.7 m in the middle, from ~0.5 deg of heading drift and ~0.6 % of scale drift,
+with the fixes only at the ends). :func:`refine_along_route` then bends the trajectory
+smoothly (a correction field along the drive, knots every ``knot_m``) so that it keeps to the
+GNSS fixes, keeps a constant lateral offset from the route where the route is straight (a
+vehicle keeps its lane: ``route_lateral_sigma_m``) and a constant height above the DTM (it
+drives on the ground: ``ground_sigma_m``); points and camera yaw follow the field. The lane
+offset and the camera height are estimated, not assumed. This assumes the route is drawn
+along the road (a centreline or any line parallel to it): disable it with
+``route_lateral_sigma_m = 0`` where it is not.
 """
 
 from __future__ import annotations
@@ -45,6 +56,15 @@ class GeorefConfig:
     huber_m: float = 0.15
     straight_ratio: float = 0.05  # lateral/along spread below this: roll from the level prior
     seed: int = 0
+    antenna_above_camera_m: float = 0.0  # GNSS antenna height above the camera centre (lever arm)
+    # refine_along_route (0 disables a term; both 0: the similarity alone)
+    route_lateral_sigma_m: float = 0.3
+    ground_sigma_m: float = 0.15
+    knot_m: float = 20.0
+    smooth_sigma_m: float = 0.05  # second difference of the correction between knots
+    straight_window_m: float = 15.0  # route straight within +- this (heading change below ...)
+    straight_max_turn_deg: float = 3.0
+    min_refine_length_m: float = 80.0  # shorter maps keep the similarity alone
 
 
 @dataclass
@@ -160,7 +180,7 @@ def estimate_georef(
     describe each fix; ``chainage_m`` (k,) places every keyframe along the route.
     """
     c = np.asarray(centres_model, float)
-    f = np.asarray(fixes_m, float)
+    f = np.asarray(fixes_m, float) - np.array([0.0, 0.0, config.antenna_above_camera_m])
     has = np.all(np.isfinite(f), axis=1)
     w = np.where(has, fix_weights(np.where(has, status, -1), np.where(has, sigma_h_m, np.nan), config), 0.0)
     used = w > 0
@@ -242,11 +262,182 @@ def estimate_georef(
     )
 
 
-def run_georef(workspace: Path, key: str, config: GeorefConfig = GeorefConfig(), what: str = "georeferencing") -> dict:
-    """Georeference ``sfm/export.npz`` with the fixes in ``keyframes.json``.
+def _hat_basis(a: np.ndarray, knots: np.ndarray) -> np.ndarray:
+    """Linear B-spline (hat) weights of positions ``a`` on ``knots``: (len(a), len(knots))."""
+    j = np.clip(np.searchsorted(knots, a, side="right") - 1, 0, len(knots) - 2)
+    w = np.clip((a - knots[j]) / (knots[j + 1] - knots[j]), 0.0, 1.0)
+    B = np.zeros((len(a), len(knots)))
+    B[np.arange(len(a)), j] = 1.0 - w
+    B[np.arange(len(a)), j + 1] = w
+    return B
+
+
+def _route_frames(xy: np.ndarray, route_xy_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per point: signed offset from the route (+ right of travel), unit right normal, and the
+    route segment index it projects onto."""
+    a = route_xy_m[:-1]
+    d = route_xy_m[1:] - a
+    len2 = np.maximum((d ** 2).sum(1), 1e-12)
+    t = np.clip((((xy[:, None, :] - a[None]) * d[None]).sum(2)) / len2[None], 0.0, 1.0)
+    proj = a[None] + t[..., None] * d[None]
+    seg = np.linalg.norm(xy[:, None, :] - proj, axis=2).argmin(1)
+    rows = np.arange(len(xy))
+    u = d[seg] / np.sqrt(len2[seg])[:, None]
+    normal = np.stack([u[:, 1], -u[:, 0]], 1)
+    offset = ((xy - proj[rows, seg]) * normal).sum(1)
+    return offset, normal, seg
+
+
+def straight_route_mask(chainage_m: np.ndarray, route_xy_m: np.ndarray, route_chainage_m: np.ndarray,
+                        window_m: float, max_turn_deg: float) -> np.ndarray:
+    """True where the route's heading changes less than ``max_turn_deg`` within +- ``window_m``."""
+    d = np.diff(route_xy_m, axis=0)
+    head = np.unwrap(np.arctan2(d[:, 0], d[:, 1]))
+    mid = 0.5 * (route_chainage_m[1:] + route_chainage_m[:-1])
+    lo = np.interp(chainage_m - window_m, mid, head)
+    hi = np.interp(chainage_m + window_m, mid, head)
+    here = np.interp(chainage_m, mid, head)
+    turn = np.maximum(np.abs(hi - here), np.abs(here - lo))
+    # a polyline vertex inside the window is a turn however small the interpolated change
+    for c in route_chainage_m[1:-1][np.abs(np.diff(head)) > math.radians(max_turn_deg)]:
+        turn[np.abs(chainage_m - c) <= window_m] = math.inf
+    return np.degrees(turn) < max_turn_deg
+
+
+def refine_along_route(
+    world_m: np.ndarray,
+    fixes_m: np.ndarray,
+    fix_sigma_m: np.ndarray,
+    route_xy_m: np.ndarray | None,
+    route_chainage_m: np.ndarray | None,
+    ground_m=None,
+    config: GeorefConfig = GeorefConfig(),
+    iterations: int = 4,
+) -> tuple[np.ndarray, dict]:
+    """Smooth correction (k, 3) of camera centres ``world_m`` (time order, after the similarity).
+
+    ``fixes_m`` (k, 3) are the fixes to keep to (NaN rows: none) with per-axis sigmas
+    ``fix_sigma_m`` (k, 3); ``ground_m(x, y)`` gives the ground height (None: no ground term).
+    Solves a linear least-squares problem for the correction at knots every ``knot_m`` of
+    travel, a lane offset and a camera height, re-linearising the route projection; lateral
+    residuals get Huber weights (lane changes, a swerve round a parked car). Returns the
+    correction and a summary.
+    """
+    w = np.asarray(world_m, float)
+    k = len(w)
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(w[:, :2], axis=0), axis=1))])
+    n_knots = max(2, int(math.ceil(arc[-1] / config.knot_m)) + 1)
+    knots = np.linspace(0.0, arc[-1], n_knots)
+    B = _hat_basis(arc, knots)
+    nk = n_knots
+    n_unk = 3 * nk + 2  # corrections (x, y, z at each knot), lane offset, camera height
+    use_route = route_xy_m is not None and config.route_lateral_sigma_m > 0
+    use_ground = ground_m is not None and config.ground_sigma_m > 0
+    has_fix = np.all(np.isfinite(fixes_m), axis=1)
+    straight = np.zeros(k, bool)
+    if use_route:
+        chain, _ = _chainage(w[:, :2], route_xy_m, route_chainage_m)
+        straight = straight_route_mask(chain, route_xy_m, route_chainage_m, config.straight_window_m,
+                                       config.straight_max_turn_deg)
+    g0 = ground_m(w[:, 0], w[:, 1]) if use_ground else np.full(k, np.nan)
+    ground_ok = np.isfinite(g0)
+    lat_w = np.ones(k)
+    delta = np.zeros((k, 3))
+    lane = height = math.nan
+    for _ in range(iterations):
+        p = w + delta
+        rows, rhs = [], []
+        for axis in range(3):  # GNSS
+            sel = np.flatnonzero(has_fix)
+            A = np.zeros((len(sel), n_unk))
+            A[:, axis * nk:(axis + 1) * nk] = B[sel]
+            sig = fix_sigma_m[sel, axis]
+            rows.append(A / sig[:, None])
+            rhs.append((fixes_m[sel, axis] - w[sel, axis]) / sig)
+        if use_route and straight.any():
+            off, normal, _ = _route_frames(p[:, :2], route_xy_m)
+            sel = np.flatnonzero(straight)
+            # offset(p) ~ offset(w + delta_now) + n . (delta - delta_now); residual offset - lane
+            A = np.zeros((len(sel), n_unk))
+            A[:, 0:nk] = B[sel] * normal[sel, 0:1]
+            A[:, nk:2 * nk] = B[sel] * normal[sel, 1:2]
+            A[:, 3 * nk] = -1.0
+            base = off[sel] - (normal[sel] * delta[sel, :2]).sum(1)
+            wt = np.sqrt(lat_w[sel]) / config.route_lateral_sigma_m
+            rows.append(A * wt[:, None])
+            rhs.append(-base * wt)
+        if use_ground and ground_ok.any():
+            gz = ground_m(p[:, 0], p[:, 1])
+            sel = np.flatnonzero(np.isfinite(gz))
+            A = np.zeros((len(sel), n_unk))
+            A[:, 2 * nk:3 * nk] = B[sel]
+            A[:, 3 * nk + 1] = -1.0
+            rows.append(A / config.ground_sigma_m)
+            rhs.append((gz[sel] - w[sel, 2]) / config.ground_sigma_m)
+        for axis in range(3):  # smoothness
+            D = np.zeros((nk - 2, n_unk))
+            for j in range(nk - 2):
+                D[j, axis * nk + j:axis * nk + j + 3] = [1.0, -2.0, 1.0]
+            rows.append(D / config.smooth_sigma_m)
+            rhs.append(np.zeros(nk - 2))
+        # weak priors keep the lane offset / height defined when their terms are absent
+        P = np.zeros((2, n_unk))
+        P[0, 3 * nk] = P[1, 3 * nk + 1] = 1e-3
+        rows.append(P)
+        rhs.append(np.zeros(2))
+        x, *_ = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)
+        delta = np.stack([B @ x[a * nk:(a + 1) * nk] for a in range(3)], 1)
+        lane, height = float(x[3 * nk]), float(x[3 * nk + 1])
+        if use_route and straight.any():
+            off, _, _ = _route_frames((w + delta)[:, :2], route_xy_m)
+            r = np.abs(off - lane)
+            h = 2.0 * config.route_lateral_sigma_m
+            lat_w = np.where(r <= h, 1.0, h / np.maximum(r, 1e-9))
+    p = w + delta
+    info = {"knots": int(nk), "correction_max_m": float(np.linalg.norm(delta, axis=1).max()),
+            "correction_rms_m": float(np.sqrt(np.mean((delta ** 2).sum(1)))),
+            "route_constrained_keyframes": int(straight.sum()) if use_route else 0,
+            "ground_constrained_keyframes": int(ground_ok.sum()) if use_ground else 0}
+    if use_route and straight.any():
+        off, _, _ = _route_frames(p[:, :2], route_xy_m)
+        info["lane_offset_m"] = lane
+        info["lateral_rmse_m"] = float(np.sqrt(np.mean((off[straight] - lane) ** 2)))
+    if use_ground and ground_ok.any():
+        gz = ground_m(p[:, 0], p[:, 1])
+        ok = np.isfinite(gz)
+        info["camera_height_m"] = height
+        info["height_rmse_m"] = float(np.sqrt(np.mean((p[ok, 2] - gz[ok] - height) ** 2)))
+    return delta, info
+
+
+def _chainage(xy: np.ndarray, route_xy_m: np.ndarray, route_chainage_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    from geoloc_studio.mapping.keyframes import project_to_route
+
+    return project_to_route(xy, route_xy_m, route_chainage_m)
+
+
+def _yaw_rotations(before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """Rotations about the vertical (k, 3, 3) that turn the local direction of travel of
+    trajectory ``before`` into that of ``after`` (both (k, 3), time order)."""
+    def heading(t):
+        d = np.gradient(t[:, :2], axis=0)
+        return np.arctan2(d[:, 1], d[:, 0])
+    ang = np.angle(np.exp(1j * (heading(after) - heading(before))))
+    c, s = np.cos(ang), np.sin(ang)
+    R = np.zeros((len(ang), 3, 3))
+    R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = c, -s, s, c, 1.0
+    return R
+
+
+def run_georef(workspace: Path, key: str, config: GeorefConfig = GeorefConfig(), what: str = "georeferencing",
+               route_xy_m: np.ndarray | None = None, route_chainage_m: np.ndarray | None = None,
+               ground_m=None) -> dict:
+    """Georeference ``sfm/export.npz`` with the fixes in ``keyframes.json``: the similarity,
+    then (maps longer than ``min_refine_length_m``, with a route and/or ground given)
+    :func:`refine_along_route`.
 
     Writes ``georef/model.npz`` (points, keyframe poses in the project CRS) and
-    ``georef/georef.json`` (transform, residuals, summary), then the stage marker.
+    ``georef/georef.json`` (transform, correction, residuals, summary), then the stage marker.
     """
     from geoloc_studio.mapping.keyframes import load_keyframes
 
@@ -267,22 +458,63 @@ def run_georef(workspace: Path, key: str, config: GeorefConfig = GeorefConfig(),
             fixes[i] = [fx["x_m"], fx["y_m"], fx["z_m"]]
             status[i] = fx["status"]
             sigma[i] = fx["sigma_h_m"] if fx["sigma_h_m"] is not None else np.nan
+    sigma_v = np.full(len(names), np.nan)
+    for i, n in enumerate(names):
+        fx = kf[n]["fix"]
+        if fx is not None and fx.get("sigma_v_m") is not None:
+            sigma_v[i] = fx["sigma_v_m"]
     result = estimate_georef(centres, rot_wc, fixes, status, sigma, chain, config, what)
     sim = result.sim
+    centres_w = sim.apply(centres)
+    world_rot = np.einsum("ij,kjl->kil", sim.rotation, rot_wc)
+    points_w = sim.apply(sfm["points"])
+    summary = result.summary()
+    stamps = np.array([kf[n]["stamp_s"] for n in names])
+    order = np.argsort(stamps, kind="stable")
+    length = float(np.linalg.norm(np.diff(centres_w[order, :2], axis=0), axis=1).sum()) if len(order) > 1 else 0.0
+    refined = None
+    priors = ((route_xy_m is not None and config.route_lateral_sigma_m > 0)
+              or (ground_m is not None and config.ground_sigma_m > 0))
+    if length >= config.min_refine_length_m and priors:
+        lever = np.array([0.0, 0.0, config.antenna_above_camera_m])
+        tgt = np.where(result.inlier[:, None], fixes - lever, np.nan)
+        sig_h = np.maximum(np.nan_to_num(sigma, nan=1.0), config.sigma_floor_m)
+        sig_z = np.maximum(np.where(np.isfinite(sigma_v), sigma_v, 2.0 * sig_h), config.sigma_floor_m)
+        fsig = np.stack([sig_h, sig_h, sig_z], 1)
+        delta, refined = refine_along_route(centres_w[order], tgt[order], fsig[order], route_xy_m, route_chainage_m,
+                                            ground_m, config)
+        new_centres = centres_w[order] + delta
+        yaw = _yaw_rotations(centres_w[order], new_centres)
+        # points follow the correction of their nearest keyframe, turned with its yaw change
+        from scipy.spatial import cKDTree
+
+        _, near = cKDTree(centres_w[order]).query(points_w, k=1)
+        rel = points_w - centres_w[order][near]
+        points_w = new_centres[near] + np.einsum("nij,nj->ni", yaw[near], rel)
+        world_rot[order] = np.einsum("kij,kjl->kil", yaw, world_rot[order])
+        centres_w[order] = new_centres
+        d = centres_w - (fixes - lever)
+        res = np.linalg.norm(d, axis=1)
+        inl = result.inlier & np.isfinite(res)
+        refined["gnss_rmse_m"] = float(np.sqrt(np.mean(res[inl] ** 2))) if inl.any() else math.nan
+        refined["gnss_rmse_h_m"] = float(np.sqrt(np.mean((d[inl, :2] ** 2).sum(1)))) if inl.any() else math.nan
+        summary["similarity_rmse_m"] = summary["rmse_m"]
+        summary["rmse_m"], summary["rmse_h_m"] = refined["gnss_rmse_m"], refined["gnss_rmse_h_m"]
+        result.residual_m = np.where(np.isfinite(result.residual_m), res, np.nan)
+    summary["refined"] = refined
     out = workspace / "georef"
     out.mkdir(exist_ok=True)
-    world_rot = np.einsum("ij,kjl->kil", sim.rotation, rot_wc)
     import io
 
     buf = io.BytesIO()
     np.savez(
         buf,
         image_names=sfm["image_names"],
-        stamps_s=np.array([kf[n]["stamp_s"] for n in names]),
+        stamps_s=stamps,
         chainage_m=chain,
-        centres_m=sim.apply(centres),
+        centres_m=centres_w,
         world_from_cam_rot=world_rot,
-        points_m=sim.apply(sfm["points"]),
+        points_m=points_w,
         colors=sfm["colors"],
         track_len=sfm["track_len"],
         descriptors=sfm["descriptors"],
@@ -291,7 +523,7 @@ def run_georef(workspace: Path, key: str, config: GeorefConfig = GeorefConfig(),
     atomic_write_bytes(out / "model.npz", buf.getvalue())
     doc = {
         "transform": sim.to_dict(),
-        "summary": result.summary(),
+        "summary": summary,
         "residuals": [
             {"name": n, "chainage_m": float(chain[i]), "residual_m": None if np.isnan(result.residual_m[i]) else float(result.residual_m[i]),
              "used": bool(result.used[i]), "inlier": bool(result.inlier[i])}
@@ -299,5 +531,5 @@ def run_georef(workspace: Path, key: str, config: GeorefConfig = GeorefConfig(),
         ],
     }
     atomic_write_text(out / "georef.json", json.dumps(doc, indent=1))
-    mark_done(workspace, STAGE, key, [out / "model.npz", out / "georef.json"], result.summary())
-    return result.summary()
+    mark_done(workspace, STAGE, key, [out / "model.npz", out / "georef.json"], summary)
+    return summary

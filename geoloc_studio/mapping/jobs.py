@@ -71,11 +71,21 @@ def build_inputs(project, segment_id: str, drive: str, geoid_height_m: float | N
     if geoid_height_m is None:
         geoid_height_m = project.model.mapping.geoid_height_m
     source = {**source, "geoid_height_m": float(geoid_height_m)}
+    ground, ground_source = None, ""
+    if project.model.inputs.dtm:
+        from geoloc_studio.mapping.stages import sha256_file
+        from geoloc_studio.terrain import open_dsm
+
+        dtm_path = project.resolve(project.model.inputs.dtm)
+        lo, hi = np.min([route.x_m, route.y_m], axis=1), np.max([route.x_m, route.y_m], axis=1)
+        window = open_dsm([dtm_path], crs).read((lo[0] - 100, lo[1] - 100, hi[0] + 100, hi[1] + 100))
+        ground, ground_source = window.sample, f"dtm {sha256_file(dtm_path)}"
     return BuildInputs(
         segment_id=seg.id, start_m=seg.start_m, end_m=seg.end_m,
         margin_m=project.model.forecast.margin_m if margin_m is None else margin_m,
         crs=crs, route_xy_m=np.column_stack([route.x_m, route.y_m]), route_chainage_m=np.asarray(route.chainage_m),
         source_drive=source, load_drive=lambda: read_drive(path, crs, drv.topics or None, geoid_height_m),
+        ground_m=ground, ground_source=ground_source,
     )
 
 
