@@ -30,6 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from geoloc_studio.mapping.build import BuildConfig, BuildInputs, build_map  # noqa: E402
 from geoloc_studio.mapping.cleanup import CleanupConfig  # noqa: E402
+from geoloc_studio.mapping.georef import GeorefConfig  # noqa: E402
 from geoloc_studio.mapping.keyframes import load_keyframes  # noqa: E402
 from geoloc_studio.mapping.mappack import MapPack, PackConfig  # noqa: E402
 from geoloc_studio.mapping.relocalise import drive_frames_in_window, reference_positions, relocalise_frames  # noqa: E402
@@ -69,6 +70,35 @@ def project_setup(args):
     return inputs, truth, qa_frames[:: args.every], qa_fixes, qa_truth, n_window, places
 
 
+def similarity_only_error(ws: Path, truth: np.ndarray, config: GeorefConfig) -> float:
+    """Keyframe RMSE vs ground truth of the SfM model mapped by the GNSS similarity alone."""
+    from geoloc_studio.mapping.georef import estimate_georef
+
+    sfm = dict(np.load(ws / "sfm" / "export.npz"))
+    kf = {k["name"]: k for k in load_keyframes(ws)["keyframes"]}
+    names = [str(n) for n in sfm["image_names"]]
+    rot_wc = np.transpose(sfm["cam_from_world"][:, :, :3], (0, 2, 1))
+    centres = -np.einsum("kij,kj->ki", rot_wc, sfm["cam_from_world"][:, :, 3])
+    fx = [kf[n]["fix"] for n in names]
+    fixes = np.array([[f["x_m"], f["y_m"], f["z_m"]] if f else [np.nan] * 3 for f in fx])
+    status = np.array([f["status"] if f else -1 for f in fx])
+    sigma = np.array([f["sigma_h_m"] if f and f["sigma_h_m"] is not None else np.nan for f in fx])
+    chain = np.array([kf[n]["chainage_m"] for n in names])
+    g = estimate_georef(centres, rot_wc, fixes, status, sigma, chain, config)
+    ref = reference_positions(np.array([kf[n]["stamp_s"] for n in names]), truth)
+    e = np.linalg.norm(g.sim.apply(centres) - ref, axis=1)
+    return float(np.sqrt(np.nanmean(e ** 2)))
+
+
+def _refined(geo: dict) -> str:
+    r = geo.get("refined")
+    if not r:
+        return "not applied"
+    return (f"max {r['correction_max_m']:.2f} m, lane offset {r.get('lane_offset_m', float('nan')):.2f} m "
+            f"(lateral RMSE {r.get('lateral_rmse_m', float('nan')):.3f} m over {r['route_constrained_keyframes']} keyframes), "
+            f"camera height {r.get('camera_height_m', float('nan')):.2f} m above the DTM")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--project")
@@ -76,6 +106,9 @@ def main() -> int:
     ap.add_argument("--drive", default="mapping")
     ap.add_argument("--qa-drive", default="qa")
     ap.add_argument("--geoid-height-m", type=float, default=None, help="default: the project's mapping.geoid_height_m")
+    ap.add_argument("--antenna-above-camera-m", type=float, default=0.0,
+                    help="lever arm, as for build-map (the sample drives: -0.1)")
+    ap.add_argument("--curve-every", type=int, default=2, help="QA frames used per curve point: every N-th (default 2)")
     ap.add_argument("--every", type=int, default=1)
     ap.add_argument("--keep", help="keep the workspace here")
     args = ap.parse_args()
@@ -87,7 +120,7 @@ def main() -> int:
     print(f"input: segment {inputs.segment_id} {inputs.start_m:.0f}-{inputs.end_m:.0f} m (+-{inputs.margin_m:.0f} m), "
           f"{n_window} mapping frames in the window, {len(qa_frames)} QA frames (setup {time.perf_counter() - t0:.1f} s)")
 
-    config = BuildConfig()
+    config = BuildConfig(georef=GeorefConfig(antenna_above_camera_m=args.antenna_above_camera_m))
     res = build_map(inputs, ws, pack_dir, config)
     build_s = sum(res.made_s.values())
     print(f"\nbuild: {build_s:.1f} s, {n_window / build_s:.2f} input frames/s, {res.keyframes} keyframes "
@@ -109,6 +142,11 @@ def main() -> int:
           f"{geo['inliers']}/{geo['fixes_used']} fixes, roll prior {'on' if geo['roll_prior_applied'] else 'off'} "
           f"({geo['roll_correction_deg']:.2f} deg)")
 
+    ref_err = similarity_only_error(ws, truth, config.georef)
+    print(f"  baseline, the similarity alone: RMSE vs ground truth {ref_err:.3f} m "
+          f"({ref_err / np.sqrt(np.mean(err[ok] ** 2)):.1f}x the refined map's); refinement "
+          f"{_refined(geo)}")
+
     def reloc(p: MapPack, frames):
         _, s = relocalise_frames(p, frames, qa_fixes, qa_truth)
         return s
@@ -125,10 +163,10 @@ def main() -> int:
         curve_ws = scratch / "ws"
         shutil.rmtree(scratch, ignore_errors=True)
         shutil.copytree(ws, curve_ws, copy_function=os.link)
-    print("\nsize/quality curve (cleanup + pack rebuilt; SfM reused):")
+    print(f"\nsize/quality curve (cleanup + pack rebuilt; SfM reused; every {args.curve_every}th QA frame):")
     print(f"  {'points/100m':>11s} {'dims':>4s} {'points':>7s} {'MB/100m':>8s} {'success':>8s} {'median_m':>9s} "
           f"{'p95_m':>7s} {'ms':>5s}")
-    sub = qa_frames[::2]
+    sub = qa_frames[::args.curve_every]
     rows = []
     for budget, dims in [(None, 128), (None, 64), (None, 32), (9000, 32), (4500, 32), (2000, 32), (4500, 16), (1000, 32)]:
         cfg = dataclasses.replace(config, cleanup=CleanupConfig(max_points_per_100m=budget), pack=PackConfig(descriptor_dims=dims))
