@@ -34,6 +34,7 @@ from geoloc_studio.mapping.georef import GeorefConfig  # noqa: E402
 from geoloc_studio.mapping.keyframes import load_keyframes  # noqa: E402
 from geoloc_studio.mapping.mappack import MapPack, PackConfig  # noqa: E402
 from geoloc_studio.mapping.relocalise import drive_frames_in_window, reference_positions, relocalise_frames  # noqa: E402
+from geoloc_studio.project import Project  # noqa: E402
 
 
 def street_setup(tmp: Path):
@@ -90,6 +91,25 @@ def similarity_only_error(ws: Path, truth: np.ndarray, config: GeorefConfig) -> 
     return float(np.sqrt(np.nanmean(e ** 2)))
 
 
+def refined_without_walls_error(ws: Path, scratch: Path, inputs: BuildInputs, truth: np.ndarray,
+                                config: GeorefConfig) -> float:
+    """Keyframe RMSE vs ground truth of the along-route refinement without the DSM's walls (lane
+    and ground priors only), georeferenced again in a scratch copy of the workspace."""
+    from geoloc_studio.mapping.georef import run_georef
+
+    tmp = scratch / "no_walls"
+    shutil.rmtree(tmp, ignore_errors=True)
+    (tmp / "sfm").mkdir(parents=True)
+    os.link(ws / "sfm" / "export.npz", tmp / "sfm" / "export.npz")
+    shutil.copy(ws / "keyframes.json", tmp / "keyframes.json")
+    run_georef(tmp, "no-walls", dataclasses.replace(config, wall_shift_sigma_m=0.0), "no walls", inputs.route_xy_m,
+               inputs.route_chainage_m, inputs.ground_m)
+    m = np.load(tmp / "georef" / "model.npz")
+    e = np.linalg.norm(m["centres_m"] - reference_positions(m["stamps_s"], truth), axis=1)
+    shutil.rmtree(tmp, ignore_errors=True)
+    return float(np.sqrt(np.nanmean(e ** 2)))
+
+
 def _refined(geo: dict) -> str:
     r = geo.get("refined")
     if not r:
@@ -106,8 +126,8 @@ def main() -> int:
     ap.add_argument("--drive", default="mapping")
     ap.add_argument("--qa-drive", default="qa")
     ap.add_argument("--geoid-height-m", type=float, default=None, help="default: the project's mapping.geoid_height_m")
-    ap.add_argument("--antenna-above-camera-m", type=float, default=0.0,
-                    help="lever arm, as for build-map (the sample drives: -0.1)")
+    ap.add_argument("--antenna-above-camera-m", type=float, default=None,
+                    help="lever arm, as for build-map (default: the project's mapping.antenna_above_camera_m)")
     ap.add_argument("--curve-every", type=int, default=2, help="QA frames used per curve point: every N-th (default 2)")
     ap.add_argument("--every", type=int, default=1)
     ap.add_argument("--keep", help="keep the workspace here")
@@ -120,7 +140,10 @@ def main() -> int:
     print(f"input: segment {inputs.segment_id} {inputs.start_m:.0f}-{inputs.end_m:.0f} m (+-{inputs.margin_m:.0f} m), "
           f"{n_window} mapping frames in the window, {len(qa_frames)} QA frames (setup {time.perf_counter() - t0:.1f} s)")
 
-    config = BuildConfig(georef=GeorefConfig(antenna_above_camera_m=args.antenna_above_camera_m))
+    lever = args.antenna_above_camera_m
+    if lever is None:
+        lever = Project.load(args.project).model.mapping.antenna_above_camera_m if args.project else 0.0
+    config = BuildConfig(georef=GeorefConfig(antenna_above_camera_m=lever))
     res = build_map(inputs, ws, pack_dir, config)
     build_s = sum(res.made_s.values())
     print(f"\nbuild: {build_s:.1f} s, {n_window / build_s:.2f} input frames/s, {res.keyframes} keyframes "
@@ -142,10 +165,16 @@ def main() -> int:
           f"{geo['inliers']}/{geo['fixes_used']} fixes, roll prior {'on' if geo['roll_prior_applied'] else 'off'} "
           f"({geo['roll_correction_deg']:.2f} deg)")
 
+    rmse = np.sqrt(np.mean(err[ok] ** 2))
     ref_err = similarity_only_error(ws, truth, config.georef)
     print(f"  baseline, the similarity alone: RMSE vs ground truth {ref_err:.3f} m "
-          f"({ref_err / np.sqrt(np.mean(err[ok] ** 2)):.1f}x the refined map's); refinement "
-          f"{_refined(geo)}")
+          f"({ref_err / rmse:.1f}x the refined map's); refinement {_refined(geo)}")
+    if (geo.get("refined") or {}).get("wall_points"):
+        r = geo["refined"]
+        nw_err = refined_without_walls_error(ws, scratch, inputs, truth, config.georef)
+        print(f"  baseline, refined without the DSM's walls: {nw_err:.3f} m ({nw_err / rmse:.1f}x); walls: "
+              f"{r['wall_points']} facade points, {r['wall_windows_along']} windows fixed along the street, "
+              f"{r['wall_windows_across']} across")
 
     def reloc(p: MapPack, frames):
         _, s = relocalise_frames(p, frames, qa_fixes, qa_truth)

@@ -192,3 +192,97 @@ def test_refinement_along_the_route_takes_out_drift_the_similarity_cannot():
     # the lane-keeping term is what removes the cross-track drift: without it much less goes
     d1, _ = refine_along_route(world, fixes, sig, route, chain, None, GeorefConfig(route_lateral_sigma_m=0.0))
     assert np.sqrt(np.mean(np.linalg.norm(world + d1 - truth, axis=1) ** 2)) > 2 * np.sqrt(np.mean(after ** 2))
+
+
+def _canyon(length_m=420.0, half_width_m=9.0, block_m=50.0, gap_m=10.0, angle_deg=31.0):
+    """A straight street (along +y before turning by ``angle_deg``) lined on both sides by 40 m
+    deep blocks of varied height, broken by side streets: (dsm, dtm, polygons with heights,
+    the route polyline, its chainage, rotation)."""
+    from rasterio.features import rasterize
+    from rasterio.transform import from_origin
+    from shapely import affinity
+    from shapely.geometry import box
+
+    from geoloc_studio.terrain.dsm import DsmWindow
+
+    rng = np.random.default_rng(3)
+    x0, y0, size = 530000.0, 181000.0, 700
+    c = np.array([x0 + size / 2, y0 + size / 2])
+    a = math.radians(angle_deg)
+    rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+    polys = []
+    for side in (-1, 1):
+        y = -length_m / 2 - 40
+        while y < length_m / 2 + 40:
+            x_in, x_out = (half_width_m, half_width_m + 40) if side > 0 else (-half_width_m - 40, -half_width_m)
+            b = box(x_in, y, x_out, y + block_m * rng.uniform(0.6, 1.2))
+            polys.append((affinity.translate(affinity.rotate(b, angle_deg, origin=(0, 0)), *c), 10.0 + rng.uniform(8, 30)))
+            y = b.bounds[3] + gap_m
+    tr = from_origin(x0, y0 + size, 1.0, 1.0)
+    roofs = rasterize(((p, h) for p, h in polys), out_shape=(size, size), transform=tr, fill=np.nan, dtype="float32")
+    z = np.where(np.isnan(roofs), 10.0, roofs).astype(np.float32)
+    from pyproj import CRS
+
+    crs = CRS.from_epsg(27700)
+    route = (np.array([[0.0, -length_m / 2 - 30], [0.0, length_m / 2 + 30]]) @ rot.T) + c
+    return DsmWindow(z, tr, crs), DsmWindow(np.full_like(z, 10.0), tr, crs), polys, route, rot
+
+
+def _facade_points(polys, traj, rng, per_keyframe=12, max_range_m=25.0):
+    """Points on the walls a camera on ``traj`` sees: (points, index of the keyframe each belongs to)."""
+    pts, owner = [], []
+    for j in range(0, len(traj), 2):
+        for poly, roof in polys:
+            ring = np.asarray(poly.exterior.coords)
+            for a, b in zip(ring[:-1], ring[1:]):
+                t = rng.uniform(0, 1, per_keyframe)
+                p = a + (b - a) * t[:, None]
+                near = np.linalg.norm(p - traj[j, :2], axis=1) < max_range_m
+                if not near.any():
+                    continue
+                z = rng.uniform(12.5, roof, near.sum())
+                pts.append(np.column_stack([p[near], z]))
+                owner.append(np.full(near.sum(), j))
+    return np.vstack(pts), np.concatenate(owner)
+
+
+def test_facades_against_the_dsm_walls_take_out_the_along_track_drift():
+    """Monocular drift along a straight canyon cannot be seen by the lane or the ground; the side
+    streets and steps in the roof line of the DSM's walls see it."""
+    from scipy.spatial import cKDTree
+
+    from geoloc_studio.mapping.georef import WallTerm, moved_points, refine_along_route
+    from geoloc_studio.terrain.walls import wall_field
+
+    dsm, dtm, polys, route, rot = _canyon()
+    chain = np.array([0.0, np.linalg.norm(route[1] - route[0])])
+    truth, _ = _drifted_drive(route, lane_m=-1.6, step_m=0.9)
+    # scale drifting +-2 % and back (the sample's canyons: ~1 m along-track in the middle)
+    steps = np.diff(truth, axis=0)
+    frac = np.linspace(0, 1, len(steps))
+    drifted = np.vstack([truth[:1], truth[:1] + np.cumsum(steps * (1 + 0.02 * np.sin(2 * np.pi * frac))[:, None], 0)])
+    rng = np.random.default_rng(5)
+    pts_true, owner = _facade_points(polys, truth, rng)
+    # the points drift with the keyframe that saw them: its offset, turned with its heading error
+    pts_drift = moved_points(pts_true, owner, truth, drifted)
+    k = len(truth)
+    ends = np.zeros(k, bool)
+    ends[:25] = ends[-25:] = True
+    fixes = np.where(ends[:, None], truth + rng.normal(0, 0.02, (k, 3)), np.nan)
+    sig = np.full((k, 3), 0.02)
+    # the drift starts at the first keyframe, so the drifted model is already in the world frame
+    # (a similarity fitted to the collinear fixes alone could leave the roll about the street)
+    world, pts_w = drifted, pts_drift
+    _, near = cKDTree(world).query(pts_w)
+    field = wall_field(dsm, dtm)
+    term = WallTerm(field, pts_w, near, field.level_index(pts_w[:, 2] - 10.0))
+    ground = lambda x, y: np.full(np.shape(x), 10.0)  # noqa: E731
+    d0, _ = refine_along_route(world, fixes, sig, route, chain, ground, GeorefConfig())
+    d1, info = refine_along_route(world, fixes, sig, route, chain, ground, GeorefConfig(), walls=term)
+    u = (route[1] - route[0]) / np.linalg.norm(route[1] - route[0])
+    along0 = (world + d0 - truth)[:, :2] @ u
+    along1 = (world + d1 - truth)[:, :2] @ u
+    assert np.sqrt(np.mean(along0 ** 2)) > 0.5  # the drift the lane and the ground leave
+    assert np.sqrt(np.mean(along1 ** 2)) < 0.2 * np.sqrt(np.mean(along0 ** 2))
+    assert np.sqrt(np.mean(along1 ** 2)) < 0.1
+    assert info["wall_windows_along"] >= 8 and info["wall_windows_across"] > info["wall_windows_along"]

@@ -22,10 +22,13 @@ def register(subparsers) -> None:
     b.add_argument("--spacing-m", type=float, default=0.75, help="keyframe spacing (default 0.75)")
     b.add_argument("--descriptor-dims", type=int, default=32, help="PCA dimensions kept per descriptor (default 32)")
     b.add_argument("--max-points-per-100m", type=int, default=9000, help="point budget (default 9000)")
-    b.add_argument("--antenna-above-camera-m", type=float, default=0.0, metavar="M",
-                   help="GNSS antenna height above the camera centre (lever arm; the sample drives: -0.1)")
+    b.add_argument("--antenna-above-camera-m", type=float, default=None, metavar="M",
+                   help="GNSS antenna height above the camera centre (lever arm; default: the project's "
+                        "mapping.antenna_above_camera_m)")
+    b.add_argument("--no-walls", action="store_true",
+                   help="do not register facade points to the DSM's walls (e.g. when the DSM predates the drive)")
     b.add_argument("--no-route-prior", action="store_true",
-                   help="georeference with the similarity alone (no lane-keeping / ground priors along the route)")
+                   help="georeference with the similarity alone (no lane-keeping, ground or wall priors)")
     b.add_argument("--quiet", action="store_true", help="no progress lines")
     b.set_defaults(func=run_build)
 
@@ -77,14 +80,19 @@ def run_build(args) -> int:
             raise UsageError(f"{project.file}: no segments with mode 'visual' (run `geoloc-studio forecast` first)")
     else:
         segments = [args.segment]
-    georef = GeorefConfig(antenna_above_camera_m=args.antenna_above_camera_m,
-                          **({"route_lateral_sigma_m": 0.0, "ground_sigma_m": 0.0} if args.no_route_prior else {}))
+    off = {}
+    if args.no_walls or args.no_route_prior:
+        off["wall_shift_sigma_m"] = 0.0
+    if args.no_route_prior:
+        off.update(route_lateral_sigma_m=0.0, ground_sigma_m=0.0)
+    georef = GeorefConfig(**off)
     config = BuildConfig(keyframes=KeyframeConfig(spacing_m=args.spacing_m), georef=georef,
                          cleanup=CleanupConfig(max_points_per_100m=args.max_points_per_100m),
                          pack=PackConfig(descriptor_dims=args.descriptor_dims))
     show = _progress_printer(args.quiet)
     jobs_q = JobQueue(on_update=lambda j: show(j.fraction, f"{j.segment_id}: {j.message}"))
-    jobs = [jobs_q.submit(MapJob(project.root, s, args.drive, config, args.geoid_height_m)) for s in segments]
+    jobs = [jobs_q.submit(MapJob(project.root, s, args.drive, config, args.geoid_height_m,
+                                        args.antenna_above_camera_m)) for s in segments]
     try:
         while not jobs_q.wait(0.5):
             pass

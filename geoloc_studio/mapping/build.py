@@ -23,7 +23,7 @@ from geoloc_studio.mapping.stages import Progress, check_cancel, config_dict, is
 STAGES = ("keyframes", "sfm", "georef", "cleanup", "mappack")
 # Bumped when a stage's algorithm changes its output for the same settings, so that a
 # workspace made by older code is rebuilt from that stage on instead of being reused.
-STAGE_VERSIONS = {"keyframes": 2, "sfm": 1, "georef": 2, "cleanup": 1, "mappack": 1}
+STAGE_VERSIONS = {"keyframes": 2, "sfm": 1, "georef": 4, "cleanup": 1, "mappack": 1}
 # Rough share of build time per stage, for one overall progress fraction.
 _WEIGHTS = {"keyframes": 0.15, "sfm": 0.7, "georef": 0.02, "cleanup": 0.05, "mappack": 0.08}
 
@@ -52,6 +52,8 @@ class BuildInputs:
     load_drive: Callable[[], tuple[Sequence[Frame], Sequence[GnssFix], Camera]]
     ground_m: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None  # z(x, y) of the bare ground (DTM)
     ground_source: str = ""  # what ground_m reads (e.g. the DTM's sha256), for the stage keys
+    load_walls: Callable[[], object] | None = None  # the segment's WallField, only made if georef runs
+    walls_source: str = ""  # what load_walls reads (the DSM tiles' sha256), for the stage keys
 
     @property
     def window_m(self) -> tuple[float, float]:
@@ -77,7 +79,7 @@ def stage_keys(inputs: BuildInputs, config: BuildConfig) -> dict[str, str]:
                 repr(np.round(inputs.route_xy_m, 3).tolist()[:2]), str(len(inputs.route_xy_m))]
     for name in STAGES:
         cfg = getattr(config, name if name != "mappack" else "pack")
-        extra = [inputs.ground_source] if name == "georef" else []
+        extra = [inputs.ground_source, inputs.walls_source] if name == "georef" else []
         keys[name] = stage_key(cfg, upstream + [f"{name} v{STAGE_VERSIONS[name]}"] + extra)
         upstream = [keys[name]]
     return keys
@@ -126,8 +128,12 @@ def build_map(
                 cam = Camera.from_dict(load_keyframes(workspace)["camera"])
                 info = run_sfm(workspace, cam, keys[stage], config.sfm, sub(stage), cancel)
             elif stage == "georef":
+                walls = None
+                if inputs.load_walls is not None and config.georef.wall_shift_sigma_m > 0:
+                    say("georef: building the DSM's wall field")
+                    walls = inputs.load_walls()
                 info = run_georef(workspace, keys[stage], config.georef, f"georeferencing {what}", inputs.route_xy_m,
-                                  inputs.route_chainage_m, inputs.ground_m)
+                                  inputs.route_chainage_m, inputs.ground_m, walls)
             elif stage == "cleanup":
                 info = run_cleanup(workspace, keys[stage], inputs.route_xy_m, inputs.route_chainage_m, inputs.window_m,
                                    config.cleanup)

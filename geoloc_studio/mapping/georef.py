@@ -29,12 +29,16 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from geoloc_studio.errors import GeolocError
 from geoloc_studio.fsutil import atomic_write_bytes, atomic_write_text
 from geoloc_studio.mapping.stages import mark_done
+
+if TYPE_CHECKING:
+    from geoloc_studio.terrain.walls import WallField
 
 STAGE = "georef"
 STATUS_WEIGHT = {0: 0.25, 1: 0.5, 2: 1.0}
@@ -65,6 +69,16 @@ class GeorefConfig:
     straight_window_m: float = 15.0  # route straight within +- this (heading change below ...)
     straight_max_turn_deg: float = 3.0
     min_refine_length_m: float = 80.0  # shorter maps keep the similarity alone
+    # facade points against the DSM's walls (wall_shift_sigma_m = 0 disables): see _wall_shift_rows
+    wall_shift_sigma_m: float = 0.15  # one window's shift observation
+    wall_window_m: float = 20.0
+    wall_capture_m: float = 3.0  # the first iteration's search reach; it shrinks to wall_min_capture_m
+    wall_min_capture_m: float = 0.8
+    wall_min_contrast: float = 1.25  # shifts the walls do not decide clearly are not used
+    wall_min_height_m: float = 2.5  # above the ground: below this, cars and kerbs, not walls
+    wall_max_range_m: float = 30.0  # from the keyframe the point follows (far points are noisy)
+    wall_points_per_keyframe: int = 400
+    wall_iterations: int = 10
 
 
 @dataclass
@@ -313,6 +327,7 @@ def refine_along_route(
     ground_m=None,
     config: GeorefConfig = GeorefConfig(),
     iterations: int = 4,
+    walls: WallTerm | None = None,
 ) -> tuple[np.ndarray, dict]:
     """Smooth correction (k, 3) of camera centres ``world_m`` (time order, after the similarity).
 
@@ -320,8 +335,11 @@ def refine_along_route(
     ``fix_sigma_m`` (k, 3); ``ground_m(x, y)`` gives the ground height (None: no ground term).
     Solves a linear least-squares problem for the correction at knots every ``knot_m`` of
     travel, a lane offset and a camera height, re-linearising the route projection; lateral
-    residuals get Huber weights (lane changes, a swerve round a parked car). Returns the
-    correction and a summary.
+    residuals get Huber weights (lane changes, a swerve round a parked car). With ``walls``,
+    every iteration adds the along- and across-track shifts that lay each window's facade
+    points onto the DSM's walls (:func:`_wall_shift_rows`; each point follows its keyframe's
+    correction and yaw change), searched within a reach that shrinks every iteration.
+    Returns the correction and a summary.
     """
     w = np.asarray(world_m, float)
     k = len(w)
@@ -344,9 +362,18 @@ def refine_along_route(
     lat_w = np.ones(k)
     delta = np.zeros((k, 3))
     lane = height = math.nan
-    for _ in range(iterations):
+    use_walls = walls is not None and config.wall_shift_sigma_m > 0 and len(walls.points_m) > 0
+    if use_walls:
+        iterations = max(iterations, config.wall_iterations)
+    wall_stats: dict = {}
+    for it in range(iterations):
         p = w + delta
         rows, rhs = [], []
+        if use_walls:
+            reach = max(config.wall_min_capture_m, config.wall_capture_m * 0.75 ** it)
+            A, b, wall_stats = _wall_shift_rows(walls, w, p, B, arc, nk, n_unk, reach, config)
+            rows.append(A)
+            rhs.append(b)
         for axis in range(3):  # GNSS
             sel = np.flatnonzero(has_fix)
             A = np.zeros((len(sel), n_unk))
@@ -402,12 +429,129 @@ def refine_along_route(
         off, _, _ = _route_frames(p[:, :2], route_xy_m)
         info["lane_offset_m"] = lane
         info["lateral_rmse_m"] = float(np.sqrt(np.mean((off[straight] - lane) ** 2)))
+    if use_walls:
+        info.update(wall_stats)
     if use_ground and ground_ok.any():
         gz = ground_m(p[:, 0], p[:, 1])
         ok = np.isfinite(gz)
         info["camera_height_m"] = height
         info["height_rmse_m"] = float(np.sqrt(np.mean((p[ok, 2] - gz[ok] - height) ** 2)))
     return delta, info
+
+
+@dataclass
+class WallTerm:
+    """Facade points for :func:`refine_along_route`: positions after the similarity, the
+    (time-ordered) keyframe each one follows, and its height level in ``field``."""
+
+    field: WallField
+    points_m: np.ndarray  # (n, 3)
+    near: np.ndarray  # (n,) int
+    level: np.ndarray  # (n,) int
+
+
+def local_scale(before: np.ndarray, after: np.ndarray, window_m: float = 10.0) -> np.ndarray:
+    """Per keyframe, how much trajectory ``before`` is stretched into ``after`` (both (k, 3),
+    time order) over +- ``window_m`` of travel: the length ratio of that stretch of the drive."""
+    def arc(t):
+        return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(t[:, :2], axis=0), axis=1))])
+    a0, a1 = arc(before), arc(after)
+    lo = np.interp(a0 - window_m, a0, a1)
+    hi = np.interp(a0 + window_m, a0, a1)
+    span = np.interp(a0 + window_m, a0, a0) - np.interp(a0 - window_m, a0, a0)
+    return np.where(span > 0, (hi - lo) / np.maximum(span, 1e-9), 1.0)
+
+
+def moved_points(points_m: np.ndarray, near: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """Points carried by the keyframe each follows when the trajectory ``before`` becomes
+    ``after`` (both (k, 3), time order): its shift, turned with its yaw change and scaled with
+    the local stretch of the drive. Monocular drift is a drift of scale, and it scales the street
+    as much as the stretch of road along it: a map whose trajectory were made right but whose
+    street stayed 2 % too wide would put a camera that sees it 20 m ahead 0.4 m off along it."""
+    yaw = _yaw_rotations(before, after)
+    scale = local_scale(before, after)
+    rel = (points_m - before[near]) * scale[near][:, None]
+    return after[near] + np.einsum("nij,nj->ni", yaw[near], rel)
+
+
+def _best_shift(field: WallField, q: np.ndarray, level: np.ndarray, u: np.ndarray, reach_m: float,
+                step_m: float = 0.1, tau_m: float = 1.0) -> tuple[float, float]:
+    """The shift along unit vector ``u`` (within +- ``reach_m``) that lays points ``q`` best onto
+    the walls (mean squared wall distance, truncated at ``tau_m``), and its contrast: the lowest
+    cost at least 0.7 m away over the best cost (1: the walls do not decide the shift). The
+    search is exhaustive, so it cannot be caught in the wrong corner the way ICP can."""
+    shifts = np.arange(-reach_m, reach_m + 1e-9, step_m)
+    qs = q[:, None, :2] + shifts[None, :, None] * u[None, None, :]
+    d, _ = field.sample(qs[..., 0].ravel(), qs[..., 1].ravel(), np.repeat(level, len(shifts)))
+    r = np.minimum(np.abs(np.nan_to_num(d.reshape(len(q), len(shifts)), nan=tau_m)), tau_m)
+    cost = np.mean(r ** 2, axis=0)
+    i = int(np.argmin(cost))
+    if i == 0 or i == len(shifts) - 1:
+        return 0.0, 1.0
+    contrast = float(cost[np.abs(shifts - shifts[i]) >= 0.7].min() / max(cost[i], 1e-9))
+    a, b, c = cost[i - 1], cost[i], cost[i + 1]
+    sub = 0.5 * (a - c) / (a - 2 * b + c) if (a - 2 * b + c) > 0 else 0.0
+    return float(shifts[i] + step_m * np.clip(sub, -0.5, 0.5)), contrast
+
+
+def _wall_shift_rows(walls: WallTerm, w: np.ndarray, p: np.ndarray, B: np.ndarray, arc: np.ndarray, nk: int,
+                     n_unk: int, reach_m: float, config: GeorefConfig) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Wall observations at the current trajectory ``p``: for each window of the drive, the
+    shift of its facade points along the direction of travel, then across it, that lays them
+    onto the DSM's walls, kept where the walls decide it (side streets and steps in the roof
+    line decide the along-track shift; the facades lining the street the across-track one)."""
+    q = moved_points(walls.points_m, walls.near, w, p)
+    half = 0.5 * config.wall_window_m
+    tangent = np.gradient(p[:, :2], axis=0)
+    tangent /= np.maximum(np.linalg.norm(tangent, axis=1), 1e-12)[:, None]
+    rows, rhs = [], []
+    found = {"along": [], "across": []}
+    for centre in np.arange(0.0, arc[-1] + 1e-9, half):
+        ks = np.flatnonzero(np.abs(arc - centre) <= half)
+        sel = np.flatnonzero((walls.near >= ks[0]) & (walls.near <= ks[-1])) if len(ks) >= 3 else []
+        if len(sel) < 50:
+            continue
+        t = tangent[ks].mean(0)
+        t /= np.linalg.norm(t)
+        offset = np.zeros(2)
+        for name, u in (("along", t), ("across", np.array([t[1], -t[0]]))):
+            s_m, contrast = _best_shift(walls.field, q[sel] + np.append(offset, 0.0), walls.level[sel], u, reach_m)
+            if contrast < config.wall_min_contrast:
+                continue
+            offset = offset + s_m * u
+            found[name].append(s_m)
+            # the window's keyframes move by s_m along u, shared out so that one window weighs sigma
+            wt = 1.0 / (config.wall_shift_sigma_m * math.sqrt(len(ks)))
+            A = np.zeros((len(ks), n_unk))
+            A[:, 0:nk] = B[ks] * u[0]
+            A[:, nk:2 * nk] = B[ks] * u[1]
+            rows.append(A * wt)
+            rhs.append(((p[ks, :2] - w[ks, :2]) @ u + s_m) * wt)
+    stats = {"wall_points": len(walls.points_m)}
+    for name, v in found.items():
+        stats[f"wall_windows_{name}"] = len(v)
+        stats[f"wall_last_shift_{name}_rms_m"] = float(np.sqrt(np.mean(np.square(v)))) if v else 0.0
+    if not rows:
+        return np.zeros((0, n_unk)), np.zeros(0), stats
+    return np.vstack(rows), np.concatenate(rhs), stats
+
+def _facade_points(field: WallField, ground_m, points_m: np.ndarray, near: np.ndarray, dist_m: np.ndarray,
+                   config: GeorefConfig) -> WallTerm:
+    """The points that may be on a wall: high enough above the ground, close enough to their
+    keyframe and within reach of a wall; at most ``wall_points_per_keyframe`` per keyframe."""
+    hag = points_m[:, 2] - ground_m(points_m[:, 0], points_m[:, 1])
+    level = field.level_index(np.where(np.isfinite(hag), hag, -1.0))
+    cand = np.flatnonzero((hag > config.wall_min_height_m) & (level >= 0) & (dist_m < config.wall_max_range_m))
+    d, _ = field.sample(points_m[cand, 0], points_m[cand, 1], level[cand])
+    cand = cand[np.isfinite(d) & (np.abs(d) < config.wall_capture_m)]
+    rng = np.random.default_rng(config.seed)
+    cand = cand[rng.permutation(len(cand))]
+    # keep the first few of each keyframe in the shuffled order: an even spread along the drive
+    order = np.argsort(near[cand], kind="stable")
+    cand = cand[order]
+    first = np.searchsorted(near[cand], near[cand], side="left")
+    keep = cand[np.arange(len(cand)) - first < config.wall_points_per_keyframe]
+    return WallTerm(field, points_m[keep], near[keep], level[keep])
 
 
 def _chainage(xy: np.ndarray, route_xy_m: np.ndarray, route_chainage_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -431,10 +575,11 @@ def _yaw_rotations(before: np.ndarray, after: np.ndarray) -> np.ndarray:
 
 def run_georef(workspace: Path, key: str, config: GeorefConfig = GeorefConfig(), what: str = "georeferencing",
                route_xy_m: np.ndarray | None = None, route_chainage_m: np.ndarray | None = None,
-               ground_m=None) -> dict:
+               ground_m=None, walls: WallField | None = None) -> dict:
     """Georeference ``sfm/export.npz`` with the fixes in ``keyframes.json``: the similarity,
     then (maps longer than ``min_refine_length_m``, with a route and/or ground given)
-    :func:`refine_along_route`.
+    :func:`refine_along_route`, with the facade points against ``walls`` (a
+    :class:`~geoloc_studio.terrain.walls.WallField`) when it and ``ground_m`` are given.
 
     Writes ``georef/model.npz`` (points, keyframe poses in the project CRS) and
     ``georef/georef.json`` (transform, correction, residuals, summary), then the stage marker.
@@ -481,16 +626,18 @@ def run_georef(workspace: Path, key: str, config: GeorefConfig = GeorefConfig(),
         sig_h = np.maximum(np.nan_to_num(sigma, nan=1.0), config.sigma_floor_m)
         sig_z = np.maximum(np.where(np.isfinite(sigma_v), sigma_v, 2.0 * sig_h), config.sigma_floor_m)
         fsig = np.stack([sig_h, sig_h, sig_z], 1)
-        delta, refined = refine_along_route(centres_w[order], tgt[order], fsig[order], route_xy_m, route_chainage_m,
-                                            ground_m, config)
-        new_centres = centres_w[order] + delta
-        yaw = _yaw_rotations(centres_w[order], new_centres)
         # points follow the correction of their nearest keyframe, turned with its yaw change
         from scipy.spatial import cKDTree
 
-        _, near = cKDTree(centres_w[order]).query(points_w, k=1)
-        rel = points_w - centres_w[order][near]
-        points_w = new_centres[near] + np.einsum("nij,nj->ni", yaw[near], rel)
+        dist, near = cKDTree(centres_w[order]).query(points_w, k=1)
+        term = None
+        if walls is not None and ground_m is not None and config.wall_shift_sigma_m > 0:
+            term = _facade_points(walls, ground_m, points_w, near, dist, config)
+        delta, refined = refine_along_route(centres_w[order], tgt[order], fsig[order], route_xy_m, route_chainage_m,
+                                            ground_m, config, walls=term)
+        new_centres = centres_w[order] + delta
+        points_w = moved_points(points_w, near, centres_w[order], new_centres)
+        yaw = _yaw_rotations(centres_w[order], new_centres)
         world_rot[order] = np.einsum("kij,kjl->kil", yaw, world_rot[order])
         centres_w[order] = new_centres
         d = centres_w - (fixes - lever)

@@ -4,12 +4,14 @@ project's ``map_builds``."""
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 import itertools
 import queue
 import threading
 import traceback
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Callable
 
@@ -72,6 +74,7 @@ def build_inputs(project, segment_id: str, drive: str, geoid_height_m: float | N
         geoid_height_m = project.model.mapping.geoid_height_m
     source = {**source, "geoid_height_m": float(geoid_height_m)}
     ground, ground_source = None, ""
+    load_walls, walls_source = None, ""  # walls need the DTM: the DSM alone cannot say what is ground
     if project.model.inputs.dtm:
         from geoloc_studio.mapping.stages import sha256_file
         from geoloc_studio.terrain import open_dsm
@@ -80,13 +83,40 @@ def build_inputs(project, segment_id: str, drive: str, geoid_height_m: float | N
         lo, hi = np.min([route.x_m, route.y_m], axis=1), np.max([route.x_m, route.y_m], axis=1)
         window = open_dsm([dtm_path], crs).read((lo[0] - 100, lo[1] - 100, hi[0] + 100, hi[1] + 100))
         ground, ground_source = window.sample, f"dtm {sha256_file(dtm_path)}"
+        dsm_paths = [project.resolve(p) for p in project.model.inputs.dsm]
+        load_walls = partial(segment_walls, dsm_paths, dtm_path, crs, route, seg.start_m, seg.end_m,
+                             project.model.forecast.margin_m if margin_m is None else margin_m)
+        walls_source = "dsm " + " ".join(sha256_file(p) for p in dsm_paths)
     return BuildInputs(
         segment_id=seg.id, start_m=seg.start_m, end_m=seg.end_m,
         margin_m=project.model.forecast.margin_m if margin_m is None else margin_m,
         crs=crs, route_xy_m=np.column_stack([route.x_m, route.y_m]), route_chainage_m=np.asarray(route.chainage_m),
         source_drive=source, load_drive=lambda: read_drive(path, crs, drv.topics or None, geoid_height_m),
-        ground_m=ground, ground_source=ground_source,
+        ground_m=ground, ground_source=ground_source, load_walls=load_walls, walls_source=walls_source,
     )
+
+
+def segment_walls(dsm_paths, dtm_path, crs, route, start_m: float, end_m: float, margin_m: float,
+                  reach_m: float = 60.0):
+    """The :class:`~geoloc_studio.terrain.walls.WallField` around a segment (plus margin) of the route."""
+    import numpy as np
+
+    from geoloc_studio.terrain import open_dsm
+    from geoloc_studio.terrain.walls import wall_field
+
+    ch = np.asarray(route.chainage_m)
+    lo_m, hi_m = start_m - margin_m - reach_m, end_m + margin_m + reach_m
+    sel = (ch >= lo_m) & (ch <= hi_m)
+    x = np.concatenate([np.asarray(route.x_m)[sel], np.interp([lo_m, hi_m], ch, route.x_m)])
+    y = np.concatenate([np.asarray(route.y_m)[sel], np.interp([lo_m, hi_m], ch, route.y_m)])
+    bounds = (x.min() - reach_m, y.min() - reach_m, x.max() + reach_m, y.max() + reach_m)
+    with open_dsm(dsm_paths, crs) as dsm, open_dsm([dtm_path], crs) as dtm:
+        surface, ground = dsm.read(bounds), dtm.read(bounds)
+    # the DTM may lie on another grid: take its height at every DSM cell centre
+    rows, cols = surface.z_m.shape
+    cc, rr = np.meshgrid(np.arange(cols) + 0.5, np.arange(rows) + 0.5)
+    xs, ys = surface.transform * (cc, rr)
+    return wall_field(surface, ground.sample(xs, ys))
 
 
 @dataclass
@@ -98,6 +128,7 @@ class MapJob:
     drive: str
     config: BuildConfig = BuildConfig()
     geoid_height_m: float | None = None  # None: the project's mapping.geoid_height_m
+    antenna_above_camera_m: float | None = None  # None: the project's mapping.antenna_above_camera_m
     id: int = 0
     status: str = "queued"  # queued | running | done | failed | cancelled
     fraction: float = 0.0
@@ -137,7 +168,11 @@ def run_job(job: MapJob, on_update: Callable[[MapJob], None] | None = None) -> M
         record_build(project.root, job.segment_id, job.drive, "running")
         try:
             inputs = build_inputs(project, job.segment_id, job.drive, job.geoid_height_m)
-            job.result = build_map(inputs, ws, pack, job.config, progress, job.cancel_event, say)
+            lever = job.antenna_above_camera_m
+            lever = project.model.mapping.antenna_above_camera_m if lever is None else lever
+            config = dataclasses.replace(job.config, georef=dataclasses.replace(job.config.georef,
+                                                                                antenna_above_camera_m=lever))
+            job.result = build_map(inputs, ws, pack, config, progress, job.cancel_event, say)
         except CancelledError as exc:
             job.status, job.error = "cancelled", str(exc)
         except GeolocError as exc:

@@ -224,6 +224,15 @@ class MappingSettings(_Strict):
     # GNSS altitudes are ellipsoidal, DSM heights orthometric; no geoid grid ships with PROJ
     # here, so the site's geoid height (N) is a setting. London: ~45.9 m (OSGM15 / EGM2008).
     geoid_height_m: float = 0.0
+    # lever arm: how far the GNSS antenna's phase centre stands above the camera centre
+    antenna_above_camera_m: float = 0.0
+
+    @field_validator("antenna_above_camera_m")
+    @classmethod
+    def _lever(cls, v: float) -> float:
+        if not (-5 <= v <= 5):
+            raise ValueError("must be between -5 and 5 (the antenna is on the same vehicle as the camera)")
+        return v
 
     @field_validator("geoid_height_m")
     @classmethod

@@ -542,6 +542,8 @@ def project_toml(city: City) -> str:
     mapping = tomlkit.table()
     mapping.add("geoid_height_m", 45.9)
     mapping["geoid_height_m"].comment("sample drives' NavSatFix altitude = ODN height + 45.9 m (London)")
+    mapping.add("antenna_above_camera_m", -0.1)
+    mapping["antenna_above_camera_m"].comment("the sample drives' antenna is 0.1 m below the camera centre")
     doc.add("mapping", mapping)
     return tomlkit.dumps(doc)
 
