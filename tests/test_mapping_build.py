@@ -65,6 +65,11 @@ def test_interrupted_build_resumes_at_the_unfinished_stage(built):
     again = build_map(built["inputs"], built["root"] / "ws", built["root"] / "pack",
                       BuildConfig(keyframes=KeyframeConfig(spacing_m=1.0)))
     assert again.skipped == ["keyframes", "sfm", "georef", "cleanup", "mappack"]
+    # the same build into another pack folder writes that pack (the first is not "it")
+    other = build_map(built["inputs"], built["root"] / "ws", built["root"] / "pack2",
+                      BuildConfig(keyframes=KeyframeConfig(spacing_m=1.0)))
+    assert other.skipped == ["keyframes", "sfm", "georef", "cleanup"]
+    assert MapPack.open(built["root"] / "pack2").manifest["counts"] == MapPack.open(built["root"] / "pack").manifest["counts"]
 
 
 def test_build_registers_and_georeferences(built):

@@ -259,12 +259,12 @@ def test_facades_against_the_dsm_walls_take_out_the_along_track_drift():
     truth, _ = _drifted_drive(route, lane_m=-1.6, step_m=0.9)
     # scale drifting +-2 % and back (the sample's canyons: ~1 m along-track in the middle)
     steps = np.diff(truth, axis=0)
-    frac = np.linspace(0, 1, len(steps))
-    drifted = np.vstack([truth[:1], truth[:1] + np.cumsum(steps * (1 + 0.02 * np.sin(2 * np.pi * frac))[:, None], 0)])
+    scale = 1 + 0.02 * np.sin(2 * np.pi * np.linspace(0, 1, len(truth)))
+    drifted = np.vstack([truth[:1], truth[:1] + np.cumsum(steps * scale[1:, None], 0)])
     rng = np.random.default_rng(5)
     pts_true, owner = _facade_points(polys, truth, rng)
-    # the points drift with the keyframe that saw them: its offset, turned with its heading error
-    pts_drift = moved_points(pts_true, owner, truth, drifted)
+    # a drift of scale: the model around each keyframe is that much too big, the street too
+    pts_drift = drifted[owner] + (pts_true - truth[owner]) * scale[owner, None]
     k = len(truth)
     ends = np.zeros(k, bool)
     ends[:25] = ends[-25:] = True
@@ -286,3 +286,6 @@ def test_facades_against_the_dsm_walls_take_out_the_along_track_drift():
     assert np.sqrt(np.mean(along1 ** 2)) < 0.2 * np.sqrt(np.mean(along0 ** 2))
     assert np.sqrt(np.mean(along1 ** 2)) < 0.1
     assert info["wall_windows_along"] >= 8 and info["wall_windows_across"] > info["wall_windows_along"]
+    # the points come back too, the street's width with them (they follow the local stretch)
+    pts_back = moved_points(pts_w, near, world, world + d1)
+    assert np.sqrt(np.mean(np.sum((pts_back - pts_true) ** 2, axis=1))) < 0.15

@@ -114,7 +114,11 @@ def build_map(
     for stage in STAGES:
         check_cancel(cancel, f"build of {what}")
         t0 = time.perf_counter()
-        if is_done(workspace, stage, keys[stage]):
+        done = is_done(workspace, stage, keys[stage])
+        if done and stage == "mappack":  # a pack written elsewhere is not this one
+            outputs = (read_marker(workspace, stage) or {}).get("outputs", {})
+            done = str((Path(pack_dir) / "manifest.json").resolve()) in outputs
+        if done:
             result.skipped.append(stage)
             say(f"{stage}: already done, skipped")
         else:

@@ -22,8 +22,12 @@ STAGE = "cleanup"
 
 @dataclass(frozen=True)
 class CleanupConfig:
-    corridor_half_width_m: float = 30.0
-    look_ahead_m: float = 25.0  # kept beyond the window ends: cameras there look ahead
+    # Wide on purpose: in a canyon the walls are all a camera sees, so nothing is lost, but
+    # where the street opens onto a square what it sees stands across it (on the sample's
+    # seg-001, with the relocaliser's wide retry, 99 % of the QA frames relocalise instead of
+    # 89 %, the pack 3 % larger).
+    corridor_half_width_m: float = 150.0
+    look_ahead_m: float = 150.0  # kept beyond the window ends: cameras there look ahead
     below_camera_m: float = 4.0  # points further below the lowest camera are dropped
     above_camera_m: float = 40.0
     min_track_len: int = 3

@@ -29,6 +29,9 @@ class RelocConfig:
     min_inlier_ratio: float = 0.15
     max_speed_m_s: float = 15.0  # the search widens by this much per second since the last pose
     max_search_radius_m: float = 150.0  # beyond this the whole pack is searched
+    # a frame the near tiles do not place is tried once more against the tiles this far: where
+    # the street opens onto a square, what the camera sees stands across it
+    wide_search_radius_m: float = 120.0
     num_threads: int = 2
 
 
@@ -77,39 +80,48 @@ class Relocaliser:
         self._est = pycolmap.AbsolutePoseEstimationOptions()
         self._est.ransac.max_error = config.ransac_max_error_px
         self._ref = pycolmap.AbsolutePoseRefinementOptions()
-        self._tile_key: tuple[str, ...] | None = None
-        self._local = None
+        self._tiles: dict[tuple[str, ...], tuple] = {}  # the last two tile sets (near and wide)
 
     def _map_near(self, prior_xy_m: np.ndarray | None, radius_m: float):
         names = tuple(sorted(self.pack.tiles_near(prior_xy_m, radius_m)))
         if not names:
             names = tuple(sorted(t["name"] for t in self.pack.tiles))
-        if names != self._tile_key:
+        if names not in self._tiles:
             import cv2
 
             data = self.pack.load(list(names))
             matcher = cv2.BFMatcher(cv2.NORM_L2)
-            self._local = (data.points_m - self.pack.origin_m, self.pack.codec.decode(data.descriptors), matcher)
-            self._tile_key = names
-        return self._local
+            while len(self._tiles) >= 2:
+                del self._tiles[next(iter(self._tiles))]
+            self._tiles[names] = (data.points_m - self.pack.origin_m, self.pack.codec.decode(data.descriptors), matcher)
+        return self._tiles[names]
 
-    def locate(self, image_rgb: np.ndarray, prior_xy_m: np.ndarray | None,
-               radius_m: float | None = None) -> tuple[bool, int, int, np.ndarray | None]:
+    def locate(self, image_rgb: np.ndarray, prior_xy_m: np.ndarray | None, radius_m: float | None = None,
+               retry_radius_m: float | None = None) -> tuple[bool, int, int, np.ndarray | None]:
         """(success, matches, inliers, camera centre in the project CRS or None) for one image,
-        matched against the tiles within ``radius_m`` (default ``search_radius_m``) of the prior."""
+        matched against the tiles within ``radius_m`` (default ``search_radius_m``) of the prior;
+        if that fails and ``retry_radius_m`` is larger, against the tiles within it."""
         import cv2
-        import pycolmap
 
         grey = cv2.cvtColor(np.ascontiguousarray(image_rgb), cv2.COLOR_RGB2GRAY)
         kp, desc = self._extractor.extract_from_uint8_array(grey)
         kp = np.array([(k.x, k.y) for k in kp], np.float64).reshape(-1, 2)
-        desc = np.asarray(desc.data, np.uint8)
         if len(kp) < self.config.min_inliers:
             return False, 0, 0, None
-        pts_local, map_desc, matcher = self._map_near(prior_xy_m, radius_m or self.config.search_radius_m)
+        q = self.pack.codec.project(np.asarray(desc.data, np.uint8)).astype(np.float32)
+        radius = radius_m or self.config.search_radius_m
+        result = self._pose(kp, q, prior_xy_m, radius)
+        if not result[0] and prior_xy_m is not None and retry_radius_m is not None and retry_radius_m > radius:
+            result = self._pose(kp, q, prior_xy_m, retry_radius_m)
+        return result
+
+    def _pose(self, kp: np.ndarray, q: np.ndarray, prior_xy_m: np.ndarray | None,
+              radius_m: float) -> tuple[bool, int, int, np.ndarray | None]:
+        import pycolmap
+
+        pts_local, map_desc, matcher = self._map_near(prior_xy_m, radius_m)
         if len(pts_local) < self.config.min_inliers:
             return False, 0, 0, None
-        q = self.pack.codec.project(desc).astype(np.float32)
         knn = matcher.knnMatch(q, map_desc, k=2)
         pairs = [(m[0].queryIdx, m[0].trainIdx) for m in knn
                  if len(m) == 2 and m[0].distance < self.config.ratio * m[1].distance]
@@ -159,6 +171,8 @@ def relocalise_frames(
     grows with ``max_speed_m_s`` times its age) or the GNSS fix nearest in time that has a
     position (the radius grows with three times its reported sigma). No-fix epochs and
     fixes without a covariance are never priors; without any prior the whole pack is searched.
+    A frame the near tiles do not place is tried again against those within
+    ``wide_search_radius_m``.
     ``reference`` rows are (stamp_s, x_m, y_m, z_m) of the true camera centre (ground truth or
     an RTK track); errors are NaN without it.
     """
@@ -174,7 +188,7 @@ def relocalise_frames(
         check_cancel(cancel, "relocalisation")
         prior, radius = prior_for(frame.stamp_s, last_ok, fix_t, fix_xy, fix_sig, config)
         t0 = time.perf_counter()
-        ok, n_match, n_inl, centre = loc.locate(frame.rgb(), prior, radius)
+        ok, n_match, n_inl, centre = loc.locate(frame.rgb(), prior, radius, config.wide_search_radius_m)
         ms = (time.perf_counter() - t0) * 1000.0
         r = FrameResult(frame.stamp_s, ok, n_match, n_inl, ms=ms)
         if ok and centre is not None:
