@@ -25,6 +25,9 @@ from rasterio.transform import Affine
 from geoloc_studio.terrain.dsm import DsmWindow
 
 DEFAULT_LEVELS_M = (2.5, 5.0, 8.0, 12.0, 16.0, 21.0, 27.0, 34.0, 42.0, 52.0, 64.0)
+# Distances are kept to +- this, in float16 (a millimetre near the walls, where they are used):
+# the 11 levels of a 2 x 2 km window at 0.5 m take 350 MB instead of 700 MB.
+CLIP_M = 16.0
 
 
 @dataclass
@@ -32,7 +35,7 @@ class WallField:
     """Signed distance to building walls, one grid per height level (above the ground)."""
 
     levels_m: np.ndarray  # (L,) ascending heights above the ground
-    sdf_m: np.ndarray  # (L, rows, cols) float32: + outside buildings, - inside, nan unknown
+    sdf_m: np.ndarray  # (L, rows, cols) float16: + outside buildings, - inside, within +-CLIP_M; nan unknown
     transform: Affine  # of the fine grid (north-up)
 
     @property
@@ -59,10 +62,10 @@ class WallField:
             return d, grad
         L, r, c = lev[ok], r0[ok], c0[ok]
         fr, fc = row[ok] - r, col[ok] - c
-        z00 = self.sdf_m[L, r, c]
-        z01 = self.sdf_m[L, r, c + 1]
-        z10 = self.sdf_m[L, r + 1, c]
-        z11 = self.sdf_m[L, r + 1, c + 1]
+        z00 = self.sdf_m[L, r, c].astype(np.float64)
+        z01 = self.sdf_m[L, r, c + 1].astype(np.float64)
+        z10 = self.sdf_m[L, r + 1, c].astype(np.float64)
+        z11 = self.sdf_m[L, r + 1, c + 1].astype(np.float64)
         d[ok] = (z00 * (1 - fr) * (1 - fc) + z01 * (1 - fr) * fc + z10 * fr * (1 - fc) + z11 * fr * fc)
         d_dc = ((z01 - z00) * (1 - fr) + (z11 - z10) * fr) / self.transform.a
         d_dr = ((z10 - z00) * (1 - fc) + (z11 - z01) * fc) / self.transform.e
@@ -71,9 +74,10 @@ class WallField:
 
 
 def wall_field(dsm: DsmWindow, ground: DsmWindow | np.ndarray, levels_m=DEFAULT_LEVELS_M,
-               upsample: int = 2) -> WallField:
+               upsample: int = 2, max_bytes: int = 1 << 30) -> WallField:
     """The :class:`WallField` of ``dsm`` over ``ground`` (a DTM window on the same grid, or an
-    array of ground heights of the DSM's shape), on a grid ``upsample`` times finer."""
+    array of ground heights of the DSM's shape), on a grid ``upsample`` times finer (less, down
+    to the DSM's own grid, if the field would take more than ``max_bytes``)."""
     from scipy import ndimage
 
     g = ground.z_m if isinstance(ground, DsmWindow) else np.asarray(ground)
@@ -82,24 +86,26 @@ def wall_field(dsm: DsmWindow, ground: DsmWindow | np.ndarray, levels_m=DEFAULT_
     hag = dsm.z_m.astype(np.float64) - g
     known = np.isfinite(hag)
     rows, cols = hag.shape
+    levels = np.asarray(sorted(levels_m), float)
+    while upsample > 1 and 2 * len(levels) * rows * cols * upsample ** 2 > max_bytes:
+        upsample -= 1
     fine = float(dsm.cell_m[0]) / upsample
     # fine cell centres in coarse pixel coordinates, where coarse centres sit at i + 0.5
     fr = (np.arange(rows * upsample) + 0.5) / upsample - 0.5
     fc = (np.arange(cols * upsample) + 0.5) / upsample - 0.5
     grid = np.meshgrid(fr, fc, indexing="ij")
     known_f = ndimage.map_coordinates(known.astype(np.float32), grid, order=1, mode="nearest") > 0.999
-    levels = np.asarray(sorted(levels_m), float)
-    sdf = np.empty((len(levels), rows * upsample, cols * upsample), np.float32)
+    sdf = np.empty((len(levels), rows * upsample, cols * upsample), np.float16)
     for i, level in enumerate(levels):
         mask = np.where(known, hag > level, False).astype(np.float32)
         inside = ndimage.map_coordinates(mask, grid, order=1, mode="nearest") >= 0.5
         if not inside.any():  # no building this high: every point is far from any wall
-            sdf[i] = np.where(known_f, np.float32(1e6), np.float32(np.nan))
+            sdf[i] = np.where(known_f, CLIP_M, np.nan)
             continue
         # distances between fine cell centres; the wall lies half a fine cell from either side
         out_d = ndimage.distance_transform_edt(~inside, sampling=fine) - 0.5 * fine
         in_d = ndimage.distance_transform_edt(inside, sampling=fine) - 0.5 * fine
-        s = np.where(inside, -in_d, out_d).astype(np.float32)
+        s = np.clip(np.where(inside, -in_d, out_d), -CLIP_M, CLIP_M)
         s[~known_f] = np.nan
         sdf[i] = s
     t = dsm.transform
