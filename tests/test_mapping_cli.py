@@ -19,7 +19,7 @@ def test_build_map_then_relocalise_the_qa_drive(tmp_path, capsys):
     assert main(["build-map", str(tmp_path), "--segment", "seg-t", "--drive", "mapping", "--spacing-m", "1.0",
                  "--quiet"]) == 0
     out = capsys.readouterr().out
-    assert "seg-t: map pack maps/seg-t:" in out and "georef RMSE" in out
+    assert "seg-t: map pack maps/seg-t:" in out and "residual to GNSS" in out
     build = Project.load(tmp_path).model.map_builds[0]
     assert (build.segment_id, build.drive, build.status, build.map_pack) == ("seg-t", "mapping", "done", "maps/seg-t")
     assert build.stats["points"] == MapPack.open(tmp_path / "maps" / "seg-t").manifest["counts"]["points"]

@@ -1235,7 +1235,7 @@ class GeolocApp(App):
         if v.status == "done":
             n = v.numbers
             mb100 = f", {n['bytes_per_100m'] / 1e6:.2f} MB/100 m" if n.get("bytes_per_100m") else ""
-            rmse = f", georef RMSE {n['georef_rmse_m']:.3f} m" if isinstance(n.get("georef_rmse_m"), float) else ""
+            rmse = f", residual to GNSS {n['georef_rmse_m']:.3f} m" if isinstance(n.get("georef_rmse_m"), float) else ""
             self.report("done", f"{what} done: {n.get('points', 0):,} points, {n.get('bytes', 0) / 1e6:.2f} MB{mb100}{rmse}")
         elif v.status == "cancelled":
             self.report("warning", f"{what} cancelled")

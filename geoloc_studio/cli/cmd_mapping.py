@@ -113,7 +113,7 @@ def run_build(args) -> int:
             print(f"{j.segment_id}: map pack {project.relative(project.root / 'maps' / j.segment_id)}: "
                   f"{m['counts']['points']} points, {m['counts']['keyframes']} keyframes, {m['counts']['tiles']} tiles, "
                   f"{m['bytes']['total'] / 1e6:.2f} MB ({(m['bytes_per_100m'] or 0) / 1e6:.2f} MB/100 m), "
-                  f"georef RMSE {m['georef']['rmse_m']:.3f} m over {m['georef']['inliers']} fixes{skipped}")
+                  f"residual to GNSS {m['georef']['rmse_m']:.3f} m RMSE over {m['georef']['inliers']} fixes{skipped}")
             print(f"  stages: {t}; log {project.relative(j.log_path)}")
         else:
             failed += 1

@@ -57,7 +57,7 @@ def numbers_table(numbers: dict) -> Table:
         ("tiles", f"{numbers['tiles']:,}" if "tiles" in numbers else "-"),
         ("size", f"{numbers['bytes'] / 1e6:.2f} MB" if "bytes" in numbers else "-"),
         ("per 100 m", f"{numbers['bytes_per_100m'] / 1e6:.3f} MB" if numbers.get("bytes_per_100m") else "-"),
-        ("georef RMSE", f"{rmse:.3f} m" if isinstance(rmse, (int, float)) else "-"),
+        ("residual to GNSS", f"{rmse:.3f} m" if isinstance(rmse, (int, float)) else "-"),
         ("map pack", str(numbers.get("map_pack", "-"))),
     ]
     for k, v in rows:
