@@ -233,3 +233,8 @@ def test_saved_files_keep_their_mode_and_new_ones_follow_the_umask(tmp_path):
     finally:
         os.umask(old)
     assert (tmp_path / "new.txt").stat().st_mode & 0o777 == 0o644
+
+
+def test_mapping_lever_arm_rule(tmp_path):
+    text = GOOD.replace("[[segments]]", "[mapping]\nantenna_above_camera_m = -12\n\n[[segments]]")
+    assert "project.toml: mapping.antenna_above_camera_m = -12: must be between -5 and 5" in load_error(tmp_path, text)
