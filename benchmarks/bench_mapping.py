@@ -28,6 +28,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
+from geoloc_studio.fsutil import atomic_write_text  # noqa: E402
 from geoloc_studio.mapping.build import BuildConfig, BuildInputs, build_map  # noqa: E402
 from geoloc_studio.mapping.cleanup import CleanupConfig  # noqa: E402
 from geoloc_studio.mapping.georef import GeorefConfig  # noqa: E402
@@ -71,8 +72,8 @@ def project_setup(args):
     return inputs, truth, qa_frames[:: args.every], qa_fixes, qa_truth, n_window, places
 
 
-def similarity_only_error(ws: Path, truth: np.ndarray, config: GeorefConfig) -> float:
-    """Keyframe RMSE vs ground truth of the SfM model mapped by the GNSS similarity alone."""
+def similarity_only_centres(ws: Path, config: GeorefConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(stamps_s, keyframe centres) of the SfM model mapped by the GNSS similarity alone."""
     from geoloc_studio.mapping.georef import estimate_georef
 
     sfm = dict(np.load(ws / "sfm" / "export.npz"))
@@ -86,14 +87,12 @@ def similarity_only_error(ws: Path, truth: np.ndarray, config: GeorefConfig) -> 
     sigma = np.array([f["sigma_h_m"] if f and f["sigma_h_m"] is not None else np.nan for f in fx])
     chain = np.array([kf[n]["chainage_m"] for n in names])
     g = estimate_georef(centres, rot_wc, fixes, status, sigma, chain, config)
-    ref = reference_positions(np.array([kf[n]["stamp_s"] for n in names]), truth)
-    e = np.linalg.norm(g.sim.apply(centres) - ref, axis=1)
-    return float(np.sqrt(np.nanmean(e ** 2)))
+    return np.array([kf[n]["stamp_s"] for n in names]), g.sim.apply(centres)
 
 
-def refined_without_walls_error(ws: Path, scratch: Path, inputs: BuildInputs, truth: np.ndarray,
-                                config: GeorefConfig) -> float:
-    """Keyframe RMSE vs ground truth of the along-route refinement without the DSM's walls (lane
+def refined_without_walls_centres(ws: Path, scratch: Path, inputs: BuildInputs,
+                                  config: GeorefConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(stamps_s, keyframe centres) of the along-route refinement without the DSM's walls (lane
     and ground priors only), georeferenced again in a scratch copy of the workspace."""
     from geoloc_studio.mapping.georef import run_georef
 
@@ -105,9 +104,54 @@ def refined_without_walls_error(ws: Path, scratch: Path, inputs: BuildInputs, tr
     run_georef(tmp, "no-walls", dataclasses.replace(config, wall_shift_sigma_m=0.0), "no walls", inputs.route_xy_m,
                inputs.route_chainage_m, inputs.ground_m)
     m = np.load(tmp / "georef" / "model.npz")
-    e = np.linalg.norm(m["centres_m"] - reference_positions(m["stamps_s"], truth), axis=1)
+    out = (m["stamps_s"], m["centres_m"])
     shutil.rmtree(tmp, ignore_errors=True)
+    return out
+
+
+def rmse_vs_truth(stamps_s: np.ndarray, centres_m: np.ndarray, truth: np.ndarray) -> float:
+    e = np.linalg.norm(centres_m - reference_positions(stamps_s, truth), axis=1)
     return float(np.sqrt(np.nanmean(e ** 2)))
+
+
+def along_track_error_m(stamps_s: np.ndarray, centres_m: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """Signed error along the true direction of travel, in time order."""
+    o = np.argsort(stamps_s)
+    ref = reference_positions(stamps_s[o], truth)
+    u = np.gradient(ref[:, :2], axis=0)
+    u /= np.maximum(np.linalg.norm(u, axis=1), 1e-12)[:, None]
+    return ((centres_m[o, :2] - ref[:, :2]) * u).sum(1)
+
+
+def along_track_svg(path: Path, chainage_m: np.ndarray, curves: dict[str, np.ndarray], title: str) -> None:
+    """A plain SVG line chart of along-track error against chainage, one line per curve."""
+    w, h, left, right, top, bottom = 760, 300, 60, 20, 34, 40
+    lo = min(-0.5, float(np.floor(min(np.nanmin(c) for c in curves.values()) * 2) / 2))
+    hi = max(0.5, float(np.ceil(max(np.nanmax(c) for c in curves.values()) * 2) / 2))
+    step = 0.5 if hi - lo <= 4 else 1.0
+    x0, x1 = float(np.nanmin(chainage_m)), float(np.nanmax(chainage_m))
+
+    def px(c, e):
+        return left + (c - x0) / (x1 - x0) * (w - left - right), top + (hi - e) / (hi - lo) * (h - top - bottom)
+    parts = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12">',
+             f'<rect width="{w}" height="{h}" fill="white"/>',
+             f'<text x="{left}" y="20" font-size="14">{title}</text>']
+    for e in np.arange(np.ceil(lo / step) * step, hi + 1e-9, step):
+        _, y = px(x0, e)
+        parts.append(f'<line x1="{left}" y1="{y:.1f}" x2="{w - right}" y2="{y:.1f}" stroke="{"#888" if e == 0 else "#ddd"}"/>')
+        parts.append(f'<text x="{left - 6}" y="{y + 4:.1f}" text-anchor="end">{e:+.1f}</text>')
+    for c in np.arange(np.ceil(x0 / 100) * 100, x1, 100):
+        x, _ = px(c, lo)
+        parts.append(f'<text x="{x:.1f}" y="{h - bottom + 16}" text-anchor="middle">{c:.0f}</text>')
+    parts.append(f'<text x="{(left + w - right) / 2}" y="{h - 6}" text-anchor="middle">chainage (m); '
+                 f'along-track error of the keyframes vs ground truth (m)</text>')
+    colours = ["#c0392b", "#e67e22", "#2471a3", "#27ae60"]
+    for i, (label, e) in enumerate(curves.items()):
+        pts = " ".join(f"{px(c, v)[0]:.1f},{px(c, v)[1]:.1f}" for c, v in zip(chainage_m, e) if np.isfinite(v))
+        parts.append(f'<polyline fill="none" stroke="{colours[i % 4]}" stroke-width="1.5" points="{pts}"/>')
+        parts.append(f'<text x="{w - right - 4}" y="{top + 14 + 14 * i}" text-anchor="end" fill="{colours[i % 4]}">{label}</text>')
+    parts.append("</svg>")
+    atomic_write_text(path, "\n".join(parts) + "\n")
 
 
 def _refined(geo: dict) -> str:
@@ -131,6 +175,7 @@ def main() -> int:
     ap.add_argument("--curve-every", type=int, default=2, help="QA frames used per curve point: every N-th (default 2)")
     ap.add_argument("--every", type=int, default=1)
     ap.add_argument("--keep", help="keep the workspace here")
+    ap.add_argument("--along-svg", metavar="PATH", help="write the keyframes' along-track error curves (SVG)")
     args = ap.parse_args()
     tmp = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="bench_mapping_"))
     tmp.mkdir(parents=True, exist_ok=True)
@@ -166,15 +211,24 @@ def main() -> int:
           f"({geo['roll_correction_deg']:.2f} deg)")
 
     rmse = np.sqrt(np.mean(err[ok] ** 2))
-    ref_err = similarity_only_error(ws, truth, config.georef)
+    sim_only = similarity_only_centres(ws, config.georef)
+    ref_err = rmse_vs_truth(*sim_only, truth)
     print(f"  baseline, the similarity alone: RMSE vs ground truth {ref_err:.3f} m "
           f"({ref_err / rmse:.1f}x the refined map's); refinement {_refined(geo)}")
     if (geo.get("refined") or {}).get("wall_points"):
         r = geo["refined"]
-        nw_err = refined_without_walls_error(ws, scratch, inputs, truth, config.georef)
+        no_walls = refined_without_walls_centres(ws, scratch, inputs, config.georef)
+        nw_err = rmse_vs_truth(*no_walls, truth)
         print(f"  baseline, refined without the DSM's walls: {nw_err:.3f} m ({nw_err / rmse:.1f}x); walls: "
               f"{r['wall_points']} facade points, {r['wall_windows_along']} windows fixed along the street, "
               f"{r['wall_windows_across']} across")
+        if args.along_svg:
+            curves = {f"similarity alone ({ref_err:.2f} m RMSE)": along_track_error_m(*sim_only, truth),
+                      f"+ lane and ground ({nw_err:.2f} m)": along_track_error_m(*no_walls, truth),
+                      f"+ DSM walls ({rmse:.2f} m)": along_track_error_m(kf["stamps_s"], kf["centres_m"], truth)}
+            along_track_svg(Path(args.along_svg), np.asarray(kf["chainage_m"])[np.argsort(kf["stamps_s"])], curves,
+                            f"{inputs.segment_id}: georeferencing along the street")
+            print(f"  along-track error curve: {args.along_svg}")
 
     def reloc(p: MapPack, frames):
         _, s = relocalise_frames(p, frames, qa_fixes, qa_truth)
