@@ -133,9 +133,12 @@ def build_map(
                 info = run_sfm(workspace, cam, keys[stage], config.sfm, sub(stage), cancel)
             elif stage == "georef":
                 walls = None
-                if inputs.load_walls is not None and config.georef.wall_shift_sigma_m > 0:
-                    say("georef: building the DSM's wall field")
-                    walls = inputs.load_walls()
+                if config.georef.wall_shift_sigma_m > 0:
+                    if inputs.load_walls is not None:
+                        say("georef: building the DSM's wall field")
+                        walls = inputs.load_walls()
+                    else:
+                        say("georef: no DTM in the project, so no wall term (the DSM alone cannot say what is ground)")
                 info = run_georef(workspace, keys[stage], config.georef, f"georeferencing {what}", inputs.route_xy_m,
                                   inputs.route_chainage_m, inputs.ground_m, walls)
             elif stage == "cleanup":
