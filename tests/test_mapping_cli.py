@@ -8,6 +8,7 @@ import pytest
 
 from geoloc_studio.cli.main import main
 from geoloc_studio.mapping.mappack import MapPack
+from geoloc_studio.mapping.relocalise import load_run, saved_runs
 from geoloc_studio.project import Project
 from mapping_fixtures import Street, write_project
 
@@ -35,6 +36,11 @@ def test_build_map_then_relocalise_the_qa_drive(tmp_path, capsys):
     assert doc["summary"]["success_rate"] >= 0.9
     assert doc["summary"]["median_error_m"] < 0.1
     assert len(doc["frames"]) == doc["summary"]["frames"] >= 10
+
+    # The run is kept for the viewer and the QA report, tied to the pack it was made against.
+    saved = load_run(Project.load(tmp_path), "seg-t", "qa")
+    assert saved["summary"] == doc["summary"] and saved["stale"] is False
+    assert [r["drive"] for r in saved_runs(Project.load(tmp_path), "seg-t")] == ["qa"]
 
 
 def test_build_map_errors_name_the_problem(tmp_path, capsys):

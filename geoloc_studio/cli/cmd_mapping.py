@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 
 
@@ -124,7 +123,7 @@ def run_build(args) -> int:
 
 
 def run_relocalise(args) -> int:
-    from geoloc_studio.mapping.relocalise import relocalise_project
+    from geoloc_studio.mapping.relocalise import relocalise_project, run_path
     from geoloc_studio.project import Project
 
     project = Project.load(args.project)
@@ -133,26 +132,16 @@ def run_relocalise(args) -> int:
                              progress=show)
     s = out["summary"]
     if args.json:
-        print(json.dumps(_clean(out), indent=1, allow_nan=False))
+        print(json.dumps(out, indent=1, allow_nan=False))
     else:
         print(f"{args.segment} <- drive {args.drive}: {s['succeeded']}/{s['frames']} frames relocalised "
               f"({s['success_rate']:.1%}), {s['mean_ms']:.0f} ms per frame")
-        if out["reference"]:
+        if out["reference"] and s["median_error_m"] is not None:
             print(f"  error vs {out['reference']}: median {s['median_error_m']:.3f} m, 95th percentile "
                   f"{s['p95_error_m']:.3f} m (horizontal median {s['median_error_h_m']:.3f} m)")
+        elif out["reference"]:
+            print(f"  error vs {out['reference']}: no relocalised frame has a reference pose")
         else:
             print("  no reference trajectory: errors not computed")
+        print(f"  saved {project.relative(run_path(project, args.segment, args.drive))}")
     return 0 if s["success_rate"] > 0 else 1
-
-
-def _clean(v):
-    """NaN -> None, numpy scalars -> Python: strict JSON."""
-    if isinstance(v, dict):
-        return {k: _clean(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_clean(x) for x in v]
-    if hasattr(v, "item"):
-        v = v.item()
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v

@@ -5,10 +5,13 @@ project CRS, with its error against a reference trajectory where one exists.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import threading
 import time
 from dataclasses import asdict, dataclass
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Sequence
 
@@ -253,10 +256,11 @@ def drive_frames_in_window(frames: Sequence[Frame], fixes: Sequence[GnssFix], ro
 
 def relocalise_project(project, segment_id: str, drive: str, reference_csv: str | None = None, every: int = 1,
                        geoid_height_m: float | None = None, config: RelocConfig = RelocConfig(),
-                       progress: Progress | None = None, cancel: threading.Event | None = None) -> dict:
+                       progress: Progress | None = None, cancel: threading.Event | None = None, save: bool = True) -> dict:
     """Relocalise the frames of a project drive inside a segment (plus margin) against the
     segment's map pack. The reference is ``reference_csv`` or, when present, the drive's
-    ``<stem>.gt.csv`` beside it. Returns {"frames": [...], "summary": {...}, ...}."""
+    ``<stem>.gt.csv`` beside it. Returns {"frames": [...], "summary": {...}, ...} (strict JSON
+    values: NaN is None) and, with ``save``, keeps it at :func:`run_path`."""
     from geoloc_studio.errors import InputError
     from geoloc_studio.mapping.jobs import build_inputs, pack_path_for
     from geoloc_studio.mapping.source import read_reference
@@ -276,8 +280,75 @@ def relocalise_project(project, segment_id: str, drive: str, reference_csv: str 
     ref_path = Path(reference_csv) if reference_csv else drive_path.with_suffix(".gt.csv")
     reference = read_reference(ref_path) if (reference_csv or ref_path.exists()) else None
     results, summary = relocalise_frames(pack, chosen, fixes, reference, config, progress, cancel)
-    return {
+    run = {
         "segment": segment_id, "drive": drive, "map_pack": project.relative(pack_dir),
+        "map_pack_manifest_sha256": hashlib.sha256((pack_dir / "manifest.json").read_bytes()).hexdigest(),
         "reference": project.relative(ref_path) if reference is not None else None,
+        "created_utc": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "every": max(every, 1),
         "window_m": list(window), "summary": summary.to_dict(), "frames": [asdict(r) for r in results],
     }
+    if save:
+        save_run(project, run)
+    return json_safe(run)
+
+
+RUNS_DIR = Path("qa") / "relocalise"
+
+
+def run_path(project, segment_id: str, drive: str) -> Path:
+    """Where the last relocalisation of ``drive`` against ``segment_id``'s pack is kept: the
+    viewer and the QA report read it instead of relocalising again (minutes of SIFT)."""
+    return project.root / RUNS_DIR / f"{segment_id}--{drive}.json"
+
+
+def save_run(project, run: dict) -> Path:
+    from geoloc_studio.fsutil import atomic_write_text
+
+    path = run_path(project, run["segment"], run["drive"])
+    atomic_write_text(path, json.dumps(json_safe(run), indent=1, allow_nan=False) + "\n")
+    return path
+
+
+def load_run(project, segment_id: str, drive: str) -> dict | None:
+    """The saved run, or None when there is none. A run whose pack has been rebuilt since is
+    returned with ``"stale": True`` (its poses describe another map)."""
+    from geoloc_studio.errors import InputError
+
+    path = run_path(project, segment_id, drive)
+    if not path.is_file():
+        return None
+    try:
+        run = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"{path}: relocalisation result unreadable ({exc})", path) from exc
+    if not isinstance(run, dict) or not isinstance(run.get("frames"), list) or not isinstance(run.get("summary"), dict):
+        raise InputError(f"{path}: not a relocalisation result (no 'frames' list or 'summary')", path)
+    manifest = project.root / "maps" / segment_id / "manifest.json"
+    try:
+        current = hashlib.sha256(manifest.read_bytes()).hexdigest()
+    except OSError:
+        current = None
+    run["stale"] = current != run.get("map_pack_manifest_sha256")
+    return run
+
+
+def saved_runs(project, segment_id: str) -> list[dict]:
+    """Every saved run against ``segment_id``'s pack, newest first."""
+    folder = project.root / RUNS_DIR
+    runs = [load_run(project, segment_id, p.name.removesuffix(".json").split("--", 1)[1])
+            for p in folder.glob(f"{segment_id}--*.json")] if folder.is_dir() else []
+    return sorted((r for r in runs if r is not None), key=lambda r: r.get("created_utc", ""), reverse=True)
+
+
+def json_safe(v):
+    """NaN -> None, numpy scalars -> Python: strict JSON."""
+    if isinstance(v, dict):
+        return {k: json_safe(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [json_safe(x) for x in v]
+    if hasattr(v, "item"):
+        v = v.item()
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
