@@ -17,7 +17,7 @@ def nmea(body: str) -> str:
 
 
 def test_nmea_plugin_is_registered():
-    assert "nmea" in installed()["geoloc_studio.route_importers"]
+    assert "nmea" in [p.name for p in installed()["geoloc_studio.route_importers"]]
     assert route_importer_for(".NMEA") is not None
 
 

@@ -23,6 +23,9 @@ COMMAND_MODULES = [
     "geoloc_studio.cli.cmd_drive",
     "geoloc_studio.cli.cmd_mapping",
     "geoloc_studio.cli.cmd_app",
+    "geoloc_studio.cli.forecast_network",
+    "geoloc_studio.cli.availability_map",
+    "geoloc_studio.cli.plugins",
 ]
 
 

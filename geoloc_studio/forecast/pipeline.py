@@ -18,7 +18,7 @@ import numpy as np
 from geoloc_studio.errors import CancelledError, InputError
 from geoloc_studio.forecast.result import ForecastResult, SegmentStats
 from geoloc_studio.forecast.segments import assign_ids, denied_intervals, samples_inside
-from geoloc_studio.forecast.visibility import dop, fix_mask, horizon_at_deg
+from geoloc_studio.forecast.visibility import clock_groups, dop, fix_mask, horizon_at_deg
 
 CACHE_FILE = "forecast.npz"
 #: Bumped whenever the computation changes in a way that makes old caches wrong.
@@ -173,7 +173,7 @@ def run_forecast(project, progress: Progress = None, cancel: threading.Event | N
         raise InputError(f"{element_paths[0]}: no satellites of the selected constellations "
                          f"{settings.constellations} in the element sets", element_paths[0])
     present = [c for c in ("gps", "galileo", "glonass", "beidou", "qzss", "other") if (sat_const == c).any()]
-    clock_group = np.array([present.index(c) for c in sat_const])
+    clock_group = clock_groups(sat_const, settings.clock_model)
 
     e = times.size
     usable = np.zeros((n, e), np.int16)

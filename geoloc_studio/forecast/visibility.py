@@ -60,3 +60,18 @@ def dop(enu_unit: np.ndarray, usable: np.ndarray, clock_group: np.ndarray) -> tu
     var = np.stack([cov[..., 0, 0], cov[..., 1, 1], cov[..., 2, 2]])
     var[:, ~solvable] = np.inf
     return np.sqrt(var.sum(axis=0)), np.sqrt(var[0] + var[1]), np.sqrt(var[2])
+
+
+def clock_groups(constellations, clock_model: str) -> np.ndarray:
+    """(s,) receiver-clock group of each satellite for :func:`dop` under ``clock_model``.
+
+    ``"per_constellation"``: one clock unknown per constellation (a receiver that solves every
+    inter-system bias itself, so each system costs one measurement); ``"single"``: one clock for
+    all, the inter-system biases known (broadcast, e.g. GPS-Galileo GGTO, or calibrated).
+    """
+    const = np.asarray(constellations)
+    if clock_model == "single":
+        return np.zeros(const.size, dtype=np.int64)
+    if clock_model != "per_constellation":
+        raise ValueError(f"unknown clock_model {clock_model!r}: 'per_constellation' or 'single'")
+    return np.unique(const, return_inverse=True)[1].reshape(-1).astype(np.int64)

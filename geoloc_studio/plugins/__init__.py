@@ -1,33 +1,129 @@
-"""Plugins: Python packages that add route importers, DSM sources, drive decoders and exporters.
+"""Plugins: Python packages that add route importers, DSM sources, element sources, drive decoders
+and exporters.
 
-A plugin declares entry points in its own ``pyproject.toml``; geoloc_studio finds them with
-``importlib.metadata`` at the moment they are needed, so an installed plugin costs nothing at
-start-up. Groups:
+A plugin declares entry points in its own ``pyproject.toml``; geoloc_studio lists them from the
+installed packages' metadata (``importlib.metadata``, no plugin code runs) and imports one only
+when it is used, so an installed plugin costs nothing at start-up. A plugin that fails to import
+or is not what its group expects is reported (:func:`problems`) and skipped; it never stops the
+command that looked for it. One mechanism serves every group; the groups and what each entry
+point's object must be (see docs/plugins.md):
 
 - ``geoloc_studio.route_importers``: name = file suffix without the dot (``"nmea"``), value = a
   callable ``(path: Path, layer: str | None) -> (parts: list[ndarray (k, 2)], crs: pyproj.CRS)``.
+- ``geoloc_studio.dsm_sources``: name = source kind (``"footprints"``), value = a callable
+  ``(path: Path, *, crs, cell_m: float, bounds=None, **options) -> (z_m: ndarray (rows, cols)
+  float32 nan = no data, transform: affine.Affine, crs: pyproj.CRS)``.
+- ``geoloc_studio.element_sources``: name = file suffix, value = a callable
+  ``(path: Path) -> list[tuple[str, str, str]]`` of (name, TLE line 1, TLE line 2) element sets.
+- ``geoloc_studio.drive_decoders``: name = MCAP schema name (``"my_pkg/msg/Fix"``), value = a
+  callable ``(data: bytes) -> dict`` with the fields of the drive role it decodes.
+- ``geoloc_studio.exporters``: name = export format, value = a callable (see docs/plugins.md).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import lru_cache
-from importlib.metadata import entry_points
-from typing import Callable
+from importlib.metadata import EntryPoint, entry_points
+from typing import Any, Callable
 
-ROUTE_IMPORTERS = "geoloc_studio.route_importers"
+PREFIX = "geoloc_studio."
+ROUTE_IMPORTERS = PREFIX + "route_importers"
+DSM_SOURCES = PREFIX + "dsm_sources"
+ELEMENT_SOURCES = PREFIX + "element_sources"
+DRIVE_DECODERS = PREFIX + "drive_decoders"
+EXPORTERS = PREFIX + "exporters"
+GROUPS = (ROUTE_IMPORTERS, DSM_SOURCES, ELEMENT_SOURCES, DRIVE_DECODERS, EXPORTERS)
+
+
+@dataclass(frozen=True)
+class PluginInfo:
+    """One installed entry point, read from metadata only."""
+
+    group: str
+    name: str
+    value: str  # "module:attribute"
+    distribution: str
+    version: str
+
+
+@dataclass(frozen=True)
+class PluginProblem:
+    group: str
+    name: str
+    distribution: str
+    error: str
+
+
+_problems: dict[tuple[str, str], PluginProblem] = {}
+
+
+def _full(group: str) -> str:
+    return group if group.startswith(PREFIX) else PREFIX + group
 
 
 @lru_cache(maxsize=None)
-def _group(group: str) -> dict:
+def _group(group: str) -> dict[str, EntryPoint]:
     return {ep.name.lower(): ep for ep in entry_points(group=group)}
+
+
+def _info(group: str, ep: EntryPoint) -> PluginInfo:
+    dist = getattr(ep, "dist", None)
+    return PluginInfo(group, ep.name, ep.value, dist.name if dist else "?", dist.version if dist else "?")
+
+
+def installed(group: str | None = None) -> dict[str, list[PluginInfo]]:
+    """Every installed plugin entry point by group (all groups, or ``group``), without importing any."""
+    groups = GROUPS if group is None else (_full(group),)
+    return {g: sorted((_info(g, ep) for ep in _group(g).values()), key=lambda p: p.name) for g in groups}
+
+
+def load(group: str, name: str) -> Callable | None:
+    """The object of plugin ``name`` in ``group``, imported now; None when no such plugin is
+    installed or when it is broken (then recorded in :func:`problems`)."""
+    group = _full(group)
+    ep = _group(group).get(name.lower().lstrip("."))
+    if ep is None:
+        return None
+    return _load(group, ep)
+
+
+def load_all(group: str) -> dict[str, Callable]:
+    """Every working plugin of ``group`` by name; broken ones are skipped and recorded."""
+    group = _full(group)
+    loaded = {name: _load(group, ep) for name, ep in _group(group).items()}
+    return {name: obj for name, obj in loaded.items() if obj is not None}
+
+
+def _load(group: str, ep: EntryPoint) -> Any:
+    try:
+        obj = ep.load()
+    except Exception as exc:  # a plugin's bug must not stop the command: report it, skip it
+        _record(group, ep, f"{type(exc).__name__}: {exc}")
+        return None
+    if not callable(obj):
+        _record(group, ep, f"{ep.value} is a {type(obj).__name__}, not a callable")
+        return None
+    return obj
+
+
+def _record(group: str, ep: EntryPoint, error: str) -> None:
+    info = _info(group, ep)
+    _problems[(group, ep.name)] = PluginProblem(group, ep.name, info.distribution, error)
+
+
+def problems() -> list[PluginProblem]:
+    """Plugins that failed to load in this process (each reported once, then skipped)."""
+    return list(_problems.values())
+
+
+def check(group: str | None = None) -> list[PluginProblem]:
+    """Import every plugin (of ``group``) to find the broken ones: for `geoloc-studio plugins --check`."""
+    for g in GROUPS if group is None else (_full(group),):
+        load_all(g)
+    return [p for p in problems() if group is None or p.group == _full(group)]
 
 
 def route_importer_for(suffix: str) -> Callable | None:
     """The installed route importer for ``suffix`` (``".nmea"`` or ``"nmea"``), if any."""
-    ep = _group(ROUTE_IMPORTERS).get(suffix.lower().lstrip("."))
-    return ep.load() if ep is not None else None
-
-
-def installed() -> dict[str, list[str]]:
-    """Every installed plugin entry point, by group."""
-    return {ROUTE_IMPORTERS: sorted(_group(ROUTE_IMPORTERS))}
+    return load(ROUTE_IMPORTERS, suffix)

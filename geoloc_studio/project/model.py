@@ -15,6 +15,8 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 SCHEMA_VERSION = 1
 
 CONSTELLATIONS = ("gps", "galileo", "glonass", "beidou", "qzss", "other")
+#: How many receiver clock unknowns the position solution carries (see docs/forecast.md).
+CLOCK_MODELS = ("per_constellation", "single")
 DRIVE_TOPIC_ROLES = ("image", "camera_info", "gnss", "imu")
 
 
@@ -81,6 +83,9 @@ class ForecastSettings(_Strict):
     constellations: list[str] = Field(default_factory=lambda: ["gps", "galileo", "glonass", "beidou"])
     min_satellites: int = 4
     max_pdop: float = 6.0
+    # per_constellation: one clock unknown per constellation used; single: one clock, the
+    # inter-system biases known (broadcast or estimated by the receiver).
+    clock_model: Literal["per_constellation", "single"] = "per_constellation"
     availability_threshold: float = 0.95
     min_segment_length_m: float = 20.0
     merge_gap_m: float = 30.0

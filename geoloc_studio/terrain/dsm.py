@@ -157,6 +157,12 @@ def robust_ground_m(dsm: DsmWindow, x_m, y_m, radius_m: float = 4.0, percentile:
     vals[inside] = dsm.z_m[r[inside], c[inside]]
     enough = np.count_nonzero(~np.isnan(vals), axis=1) >= max(1, disc.sum() // 4)
     out = np.full(r.shape[0], np.nan)
-    if enough.any():
-        out[enough] = np.nanpercentile(vals[enough], percentile, axis=1)
+    # np.percentile over the whole (points, disc) block at once; nanpercentile, which loops over
+    # rows in Python, only for the points whose disc holds nodata (same values either way).
+    full = enough & ~np.isnan(vals).any(axis=1)
+    if full.any():
+        out[full] = np.percentile(vals[full], percentile, axis=1)
+    partial = enough & ~full
+    if partial.any():
+        out[partial] = np.nanpercentile(vals[partial], percentile, axis=1)
     return out

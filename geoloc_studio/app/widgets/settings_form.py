@@ -25,6 +25,7 @@ FIELD_HELP = {
     "constellations": "comma-separated: gps, galileo, glonass, beidou, qzss",
     "min_satellites": "usable satellites needed for a fix",
     "max_pdop": "largest PDOP that still counts as a fix",
+    "clock_model": "per_constellation (a clock per system) or single",
     "availability_threshold": "share of epochs with a fix for GNSS mode",
     "min_segment_length_m": "shorter denied stretches are dropped, m",
     "merge_gap_m": "segments closer than this are merged, m",

@@ -1,0 +1,131 @@
+"""A dask.distributed cluster for the network and region commands, and tasks run on it with progress.
+
+Workers have one thread each: the numba horizon kernel and numpy already use the core they run
+on, and one thread per process keeps a task's memory and speed predictable. Task functions are
+plain module-level functions of picklable arguments; each reads its own DSM window, so no DSM
+goes through the scheduler.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+
+from geoloc_studio.errors import GeolocError
+
+#: Seconds to wait for an existing scheduler before saying it is unreachable.
+CONNECT_TIMEOUT_S = 10.0
+
+
+class ClusterError(GeolocError):
+    """The cluster cannot be reached or started."""
+
+
+@dataclass
+class Progress:
+    done: int
+    total: int
+    elapsed_s: float
+    skipped: int = 0  # already done by an earlier run
+
+    @property
+    def rate_per_s(self) -> float:
+        computed = self.done - self.skipped
+        return computed / self.elapsed_s if self.elapsed_s > 0 else 0.0
+
+    @property
+    def eta_s(self) -> float:
+        rate = self.rate_per_s
+        return (self.total - self.done) / rate if rate > 0 else float("inf")
+
+    def text(self, unit: str = "tiles") -> str:
+        eta = f"{self.eta_s:.0f} s" if self.eta_s != float("inf") else "?"
+        return (f"{self.done}/{self.total} {unit} ({100.0 * self.done / max(self.total, 1):.0f} %), "
+                f"{self.rate_per_s * 60:.1f} {unit}/min, ETA {eta}")
+
+
+def _one_thread_numba() -> None:
+    """Run on every worker: the numba kernels use the worker's single thread."""
+    import numba
+
+    numba.set_num_threads(1)
+
+
+@contextlib.contextmanager
+def open_client(workers: int | None = None, scheduler: str | None = None) -> Iterator:
+    """A ``distributed.Client``: on ``scheduler`` (``tcp://HOST:PORT``) if given, else on a new
+    ``LocalCluster`` of ``workers`` one-thread worker processes (default: one per core).
+
+    An unreachable scheduler raises :class:`ClusterError` after ``CONNECT_TIMEOUT_S``.
+    """
+    import os
+
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+        except (OSError, TimeoutError) as exc:
+            raise ClusterError(f"cannot reach the dask scheduler at {scheduler} within {CONNECT_TIMEOUT_S:g} s "
+                               f"({type(exc).__name__}: {exc}); start one with `dask scheduler` and workers with "
+                               f"`dask worker {scheduler} --nthreads 1`, or leave out --scheduler") from None
+        try:
+            if not client.scheduler_info().get("workers"):
+                client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S * 3)
+        except TimeoutError:
+            client.close()
+            raise ClusterError(f"the dask scheduler at {scheduler} has no workers; start some with "
+                               f"`dask worker {scheduler} --nthreads 1`") from None
+        try:
+            client.run(_one_thread_numba)
+            yield client
+        finally:
+            client.close()
+        return
+    n = workers if workers is not None else (os.cpu_count() or 1)
+    if n < 1:
+        raise ClusterError(f"--workers must be >= 1, not {n}")
+    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                      host="127.0.0.1", silence_logs=40) as cluster, Client(cluster) as client:
+        client.run(_one_thread_numba)
+        yield client
+
+
+def run_tasks(client, fn: Callable, tasks: Iterable[tuple], *, skipped: int = 0, total: int | None = None,
+              on_result: Callable | None = None, progress: Callable[[Progress], None] | None = None,
+              shared: dict | None = None) -> None:
+    """Submit ``fn(*task, **shared)`` for every task and hand each result to ``on_result(task, result)``
+    as it completes (in completion order); ``progress`` is told after each.
+
+    ``shared`` values (e.g. satellite positions) are scattered to the workers once, not per task.
+    A task's exception is raised here after the other running tasks are cancelled.
+    """
+    from distributed import as_completed
+
+    tasks = list(tasks)
+    total = (len(tasks) + skipped) if total is None else total
+    kwargs = {}
+    for key, value in (shared or {}).items():
+        kwargs[key] = client.scatter(value, broadcast=True, hash=False)
+    t0 = time.perf_counter()
+    futures = {}
+    for task in tasks:
+        fut = client.submit(fn, *task, **kwargs, pure=False)
+        futures[fut] = task
+    done = skipped
+    if progress is not None:
+        progress(Progress(done, total, 0.0, skipped))
+    try:
+        for fut in as_completed(futures):
+            result = fut.result()
+            if on_result is not None:
+                on_result(futures[fut], result)
+            done += 1
+            fut.release()
+            if progress is not None:
+                progress(Progress(done, total, time.perf_counter() - t0, skipped))
+    except BaseException:
+        client.cancel(list(futures))
+        raise
