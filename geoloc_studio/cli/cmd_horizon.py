@@ -52,13 +52,13 @@ def _read_points(path):
 
 
 def run(args) -> int:
-    import io
     import sys
 
     import numpy as np
 
-    from geoloc_studio.fsutil import atomic_write_text
-    from geoloc_studio.terrain import horizon_masks, open_dsm, robust_ground_m
+    from geoloc_studio.fsutil import atomic_write_bytes
+    from geoloc_studio.terrain import horizon_masks, open_dsm, robust_ground_m, sky_view_factor
+    from geoloc_studio.terrain.masks_csv import masks_csv_bytes
 
     if len(args.inputs) < 2:
         raise UsageError("give at least one DSM tile and then the POINTS.csv file")
@@ -72,20 +72,18 @@ def run(args) -> int:
     ground = robust_ground_m(dsm, x, y)
     z0 = np.where(np.isnan(z), ground + args.antenna_height_m, z)
     masks = horizon_masks(dsm, x, y, z0, args.azimuth_step_deg, args.max_distance_m)
-    out = io.StringIO()
-    out.write("id,azimuth_deg,horizon_deg,covered_m\n")
-    for i, pid in enumerate(ids):
-        for az, h, cov in zip(masks.azimuths_deg, masks.horizon_deg[i], masks.covered_m[i]):
-            out.write(f"{pid},{az:g},{'' if np.isnan(h) else f'{h:.3f}'},{cov:.2f}\n")
-    atomic_write_text(args.output, out.getvalue())
+    atomic_write_bytes(args.output, masks_csv_bytes(ids, masks.azimuths_deg, masks.horizon_deg, masks.covered_m))
     short = (masks.covered_m < args.max_distance_m).any(axis=1)
     outside = np.isnan(z0)
-    print(f"wrote {args.output}: {len(ids)} points x {masks.azimuths_deg.size} azimuths "
-          f"(step {args.azimuth_step_deg:g} deg, max {args.max_distance_m:g} m)")
-    for i, pid in enumerate(ids):
-        print(f"  {pid}: antenna {z0[i]:.2f} m, max horizon {np.nanmax(masks.horizon_deg[i]) if not outside[i] else np.nan:.1f} deg, "
-              f"sky-view factor {np.mean(np.cos(np.radians(np.clip(np.nan_to_num(masks.horizon_deg[i]), 0, 90))) ** 2):.3f}"
-              + (", rays leave the DSM early" if short[i] else ""))
+    with np.errstate(all="ignore"):
+        top = np.max(np.where(np.isnan(masks.horizon_deg), -np.inf, masks.horizon_deg), axis=1)
+    top[outside | np.isneginf(top)] = np.nan
+    svf = sky_view_factor(masks.horizon_deg)
+    lines = [f"wrote {args.output}: {len(ids)} points x {masks.azimuths_deg.size} azimuths "
+             f"(step {args.azimuth_step_deg:g} deg, max {args.max_distance_m:g} m)"]
+    lines += [f"  {pid}: antenna {z0[i]:.2f} m, max horizon {top[i]:.1f} deg, sky-view factor {svf[i]:.3f}"
+              + (", rays leave the DSM early" if short[i] else "") for i, pid in enumerate(ids)]
+    print("\n".join(lines))
     if outside.any():
         print(f"{int(outside.sum())} point(s) have no DSM data under them: "
               + ", ".join(np.array(ids)[outside][:10]), file=sys.stderr)
