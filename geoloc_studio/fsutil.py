@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import tempfile
 from pathlib import Path
@@ -42,3 +43,32 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
 
 def atomic_write_text(path: str | Path, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+@contextlib.contextmanager
+def atomic_output(path: str | Path, suffix: str | None = None):
+    """Yield a temp path beside ``path`` for a library to write (GDAL, SQLite), then rename it over
+    ``path`` once the block ends without error; on error the temp file goes and ``path`` is untouched.
+
+    Refuses when ``path`` exists and is not a regular file (a device, FIFO or folder is never
+    replaced); a symlinked file is written at its target.
+    """
+    path = Path(path)
+    if path.is_symlink():
+        path = path.resolve()
+    if path.exists() and not path.is_file():
+        from geoloc_studio.errors import InputError
+
+        raise InputError(f"{path}: exists and is not a regular file; not replacing it", path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix if suffix is not None else path.suffix,
+                               dir=path.parent)
+    os.close(fd)
+    os.unlink(tmp)  # libraries that create their file refuse an existing empty one (GeoPackage)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        for leftover in Path(tmp).parent.glob(Path(tmp).name + "*"):
+            leftover.unlink(missing_ok=True)
+        raise

@@ -288,6 +288,11 @@ class DriveReader:
                 dec = DecoderFactory().decoder_for(enc, schema)
             elif enc == "json":
                 dec = lambda data: json.loads(data)  # noqa: E731
+            else:
+                from geoloc_studio.plugins import DRIVE_DECODERS, load
+
+                factory = load(DRIVE_DECODERS, enc)
+                dec = factory(schema) if factory is not None else None
             if dec is None:
                 raise ValueError(f"no decoder for message encoding {enc!r}")
             self._decoders[channel.id] = dec

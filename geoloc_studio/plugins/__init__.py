@@ -13,10 +13,13 @@ point's object must be (see docs/plugins.md):
 - ``geoloc_studio.dsm_sources``: name = source kind (``"footprints"``), value = a callable
   ``(path: Path, *, crs, cell_m: float, bounds=None, **options) -> (z_m: ndarray (rows, cols)
   float32 nan = no data, transform: affine.Affine, crs: pyproj.CRS)``.
-- ``geoloc_studio.element_sources``: name = file suffix, value = a callable
-  ``(path: Path) -> list[tuple[str, str, str]]`` of (name, TLE line 1, TLE line 2) element sets.
-- ``geoloc_studio.drive_decoders``: name = MCAP schema name (``"my_pkg/msg/Fix"``), value = a
-  callable ``(data: bytes) -> dict`` with the fields of the drive role it decodes.
+- ``geoloc_studio.element_sources``: name = file suffix without the dot, value = a callable
+  ``(path: Path) -> str``: the element sets as 3LE text (name line, TLE line 1, TLE line 2),
+  then checked like any element file.
+- ``geoloc_studio.drive_decoders``: name = an MCAP message encoding the reader does not know
+  (it knows ``cdr``, ``protobuf``, ``json``), value = a callable ``(schema) -> decode`` where
+  ``decode(data: bytes)`` returns the message as a dict or object with the fields of the ROS 2 or
+  Foxglove schema it stands for.
 - ``geoloc_studio.exporters``: name = export format, value = a callable (see docs/plugins.md).
 """
 

@@ -149,6 +149,11 @@ def _omm_satellites(path: Path, records: list[dict], first_record: int) -> tuple
 
 
 def _parse_file(path: Path) -> tuple[list[Satellite], list[str]]:
+    from geoloc_studio.plugins import ELEMENT_SOURCES, load
+
+    plugin = load(ELEMENT_SOURCES, path.suffix) if path.suffix else None
+    if plugin is not None:  # a format of its own, turned into 3LE text that is checked like any other
+        return _parse_tle_text(path, plugin(path))
     try:
         text = path.read_text(encoding="utf-8-sig")
     except FileNotFoundError:

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import contextlib
 import time
-from collections.abc import Callable, Iterable, Iterator
+import uuid
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 from geoloc_studio.errors import GeolocError
@@ -93,35 +94,30 @@ def open_client(workers: int | None = None, scheduler: str | None = None) -> Ite
         yield client
 
 
-def run_tasks(client, fn: Callable, tasks: Iterable[tuple], *, skipped: int = 0, total: int | None = None,
-              on_result: Callable | None = None, progress: Callable[[Progress], None] | None = None,
+def run_tasks(client, fn: Callable, tasks: dict[str, tuple], *, on_result: Callable[[str, object], None],
+              skipped: int = 0, progress: Callable[[Progress], None] | None = None,
               shared: dict | None = None) -> None:
-    """Submit ``fn(*task, **shared)`` for every task and hand each result to ``on_result(task, result)``
-    as it completes (in completion order); ``progress`` is told after each.
+    """Submit ``fn(*args, **shared)`` for every ``name: args`` of ``tasks`` and hand each result to
+    ``on_result(name, result)`` as it completes; ``progress`` is told after each.
 
     ``shared`` values (e.g. satellite positions) are scattered to the workers once, not per task.
-    A task's exception is raised here after the other running tasks are cancelled.
+    A task's exception is raised here after the other tasks are cancelled; the results already
+    handed over stay (that is what makes a run resumable).
     """
     from distributed import as_completed
 
-    tasks = list(tasks)
-    total = (len(tasks) + skipped) if total is None else total
-    kwargs = {}
-    for key, value in (shared or {}).items():
-        kwargs[key] = client.scatter(value, broadcast=True, hash=False)
+    total = len(tasks) + skipped
+    kwargs = {key: client.scatter(value, broadcast=True, hash=False) for key, value in (shared or {}).items()}
     t0 = time.perf_counter()
-    futures = {}
-    for task in tasks:
-        fut = client.submit(fn, *task, **kwargs, pure=False)
-        futures[fut] = task
+    run = uuid.uuid4().hex[:8]  # readable, unique task keys on a shared scheduler
+    futures = {client.submit(fn, *args, **kwargs, key=f"{getattr(fn, '__name__', 'task')}-{name}-{run}",
+                             pure=False): name for name, args in tasks.items()}
     done = skipped
     if progress is not None:
         progress(Progress(done, total, 0.0, skipped))
     try:
         for fut in as_completed(futures):
-            result = fut.result()
-            if on_result is not None:
-                on_result(futures[fut], result)
+            on_result(futures[fut], fut.result())
             done += 1
             fut.release()
             if progress is not None:

@@ -16,6 +16,7 @@ import math
 import os
 import re
 import tempfile
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -85,7 +86,7 @@ def footprint_height_m(tags: dict, level_height_m: float, default_height_m: floa
     return default_height_m, "default"
 
 
-def read_footprints(path: str | Path, layer: str | None = None):
+def read_footprints(path: str | Path, layer: str | None = None, stats: FootprintStats | None = None):
     """(shapely polygons, attribute dicts, CRS) of the polygon features of ``path``."""
     import pyogrio
     import shapely
@@ -97,18 +98,35 @@ def read_footprints(path: str | Path, layer: str | None = None):
     if osm and layer is None:
         layer = "multipolygons"
     try:
-        meta, _, wkb, columns = pyogrio.raw.read(path, layer=layer)
+        with warnings.catch_warnings():  # unclosed rings of ways cut at an extract's edge: dropped below
+            warnings.simplefilter("ignore", RuntimeWarning)
+            meta, _, wkb, columns = pyogrio.raw.read(path, layer=layer)
     except Exception as exc:  # GDAL's message says what is wrong with the file
         raise FootprintError(f"{path}: cannot read footprints ({exc})") from None
-    geoms = shapely.from_wkb(wkb)
+    geoms = shapely.from_wkb(wkb, on_invalid="ignore")
     names = list(meta["fields"])
     rows = [dict(zip(names, values)) for values in zip(*columns)] if names else [{} for _ in geoms]
     crs = CRS.from_user_input(meta["crs"]) if meta.get("crs") else CRS.from_epsg(4326) if osm else None
     if crs is None:
         raise FootprintError(f"{path}: the file has no CRS; footprints need one")
-    keep = [i for i, g in enumerate(geoms) if g is not None and shapely.get_type_id(g) in (3, 6)]
     if osm:  # the multipolygons layer also holds land use, parks...: keep the buildings
-        keep = [i for i in keep if rows[i].get("building") not in (None, "", "no")]
+        wanted = [i for i in range(len(geoms)) if rows[i].get("building") not in (None, "", "no")]
+    else:
+        wanted = range(len(geoms))
+    keep = []
+    for i in wanted:
+        g = geoms[i]
+        if g is None or shapely.get_type_id(g) not in (3, 6):
+            continue
+        if not shapely.is_valid(g):  # self-touching rings are common in OSM: keep their polygonal part
+            g = shapely.make_valid(g)
+            polys = [p for p in getattr(g, "geoms", [g]) if shapely.get_type_id(p) in (3, 6)]
+            g = shapely.union_all(polys) if polys else None
+        if g is not None and g.area > 0:
+            geoms[i] = g
+            keep.append(i)
+    if stats is not None and len(keep) < len(wanted):
+        stats.skipped["without a valid polygon"] = len(wanted) - len(keep)
     return [geoms[i] for i in keep], [_tags(rows[i]) for i in keep], crs
 
 
@@ -149,7 +167,8 @@ def build_dsm(path: str | Path, *, crs=None, cell_m: float = 1.0, bounds=None, g
     import shapely
     from rasterio.transform import from_origin
 
-    polygons, tags, src_crs = read_footprints(path, layer)
+    stats = stats if stats is not None else FootprintStats()
+    polygons, tags, src_crs = read_footprints(path, layer, stats)
     target = CRS.from_user_input(crs) if crs is not None else src_crs
     if not target.is_projected:
         raise FootprintError(f"{path}: {target.name} is not projected; give a metric crs for the DSM grid")
@@ -158,7 +177,6 @@ def build_dsm(path: str | Path, *, crs=None, cell_m: float = 1.0, bounds=None, g
     if src_crs != target:
         tr = Transformer.from_crs(src_crs, target, always_xy=True)
         polygons = [shapely.transform(g, lambda xy: np.column_stack(tr.transform(xy[:, 0], xy[:, 1]))) for g in polygons]
-    stats = stats if stats is not None else FootprintStats()
     heights = []
     for t in tags:
         h, source = footprint_height_m(t, level_height_m, default_height_m)
@@ -195,6 +213,9 @@ def write_geotiff(path: str | Path, z_m: np.ndarray, transform, crs) -> None:
     path = path.resolve()
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tif", dir=path.parent)
     os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a DSM is shared like any other file
     profile = dict(driver="GTiff", width=z_m.shape[1], height=z_m.shape[0], count=1, dtype="float32", crs=crs,
                    transform=transform, nodata=np.nan, compress="deflate", predictor=3,
                    tiled=z_m.shape[0] >= 256 and z_m.shape[1] >= 256)

@@ -1,0 +1,49 @@
+"""`geoloc-studio availability-map`: a GNSS availability raster (COG) of every street cell in a box."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("availability-map", help="availability raster of every street cell in a box, tiled on a dask "
+                                                "cluster, written as a Cloud-Optimised GeoTIFF")
+    p.add_argument("--bbox", required=True, metavar="XMIN,YMIN,XMAX,YMAX", help="the box, in --crs (default: the DSM's)")
+    p.add_argument("--spacing-m", type=float, default=10.0, help="cell size of the raster (default 10)")
+    p.add_argument("--tile-cells", type=int, default=32, help="task size: tiles of N x N cells (default 32)")
+    p.add_argument("--open-ground-m", type=float, default=1.0,
+                   help="a cell is street when the DSM is within this of the ground (default 1)")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.tif")
+    from geoloc_studio.scale.options import add_arguments
+
+    add_arguments(p, region=True)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import sys
+
+    from geoloc_studio.cli.main import UsageError
+    from geoloc_studio.forecast.region import availability_map
+    from geoloc_studio.scale.options import progress_printer, resolve_inputs
+
+    try:
+        bbox = [float(v) for v in args.bbox.split(",")]
+    except ValueError:
+        raise UsageError(f"--bbox {args.bbox!r}: give four numbers XMIN,YMIN,XMAX,YMAX") from None
+    if len(bbox) != 4:
+        raise UsageError(f"--bbox {args.bbox!r}: give four numbers XMIN,YMIN,XMAX,YMAX")
+    if args.tile_cells < 1:
+        raise UsageError("--tile-cells must be >= 1")
+    dsm, dtm, tle, crs, settings = resolve_inputs(args)
+    print(f"availability map of {args.bbox} at {args.spacing_m:g} m ({settings.start_utc:%Y-%m-%dT%H:%MZ} .. "
+          f"{settings.end_utc:%Y-%m-%dT%H:%MZ}, every {settings.step_s} s, clock model {settings.clock_model})",
+          file=sys.stderr)
+    s = availability_map(dsm, tle, bbox, args.spacing_m, args.output, settings, dtm_path=dtm, crs=crs,
+                         tile_cells=args.tile_cells, open_ground_m=args.open_ground_m, workers=args.workers,
+                         scheduler=args.scheduler, progress=progress_printer("tiles"))
+    print(f"wrote {args.output} (Cloud-Optimised GeoTIFF, {s.cols} x {s.rows} cells of {s.spacing_m:g} m, 4 bands): "
+          f"{s.street_cells} street cells ({s.street_km2:.3f} km2), mean availability {s.mean_availability:.3f}, "
+          f"{s.denied_cells} cells denied, {s.unknown_cells} unknown; {s.tiles} tiles on {s.workers} worker(s) in "
+          f"{s.seconds:.1f} s" + (f" ({s.tiles_resumed} resumed)" if s.tiles_resumed else ""))
+    return 0

@@ -1,0 +1,370 @@
+"""Road networks: split into edges, each edge forecast with the route forecast's engine and rules.
+
+Stage shape (files to files): ``forecast_network(NETWORK, DSM..., ELEMENTS..., OUT.gpkg)`` writes
+``OUT.gpkg`` (edges with their GNSS/visual split, the visual segments, QGIS styles) and
+``OUT.json`` (the same numbers and the network totals).
+
+Edges: an OSM extract (``.osm.pbf`` / ``.osm``, read with pyosmium) gives its ``highway`` ways of
+the chosen classes, split at every node another selected way shares (junctions) and where the
+extract cut a way; any line file GDAL reads (GeoPackage, Shapefile, GeoJSON) gives its lines,
+split at vertices they share. Tasks are the edges whose midpoints fall in one square tile of
+``tile_m``; each reads its own DSM window (tile + ``max_distance_m``) on the worker.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pyproj import CRS, Transformer
+
+from geoloc_studio.errors import InputError
+
+#: OSM highway classes a vehicle drives on (the default selection).
+DRIVABLE = ("motorway", "trunk", "primary", "secondary", "tertiary", "unclassified", "residential",
+            "living_street", "service", "road", "motorway_link", "trunk_link", "primary_link",
+            "secondary_link", "tertiary_link")
+ALGORITHM_VERSION = "network-1"
+
+
+@dataclass
+class Edge:
+    id: str
+    source_id: str  # OSM way id or feature index
+    name: str
+    highway: str
+    xy_m: np.ndarray  # (k, 2) in the network CRS
+
+    @property
+    def length_m(self) -> float:
+        return float(np.hypot(*np.diff(self.xy_m, axis=0).T).sum())
+
+
+@dataclass
+class Network:
+    edges: list[Edge]
+    crs: CRS
+    source: Path
+    notes: list[str] = field(default_factory=list)
+
+
+def _split(refs: list, coords: np.ndarray, shared: set) -> list[tuple[int, int]]:
+    """(start, end) vertex index ranges of a polyline cut at its interior vertices in ``shared``."""
+    cuts = [0] + [i for i in range(1, len(refs) - 1) if refs[i] in shared] + [len(refs) - 1]
+    return [(a, b) for a, b in zip(cuts, cuts[1:]) if b > a]
+
+
+def _read_osm(path: Path, highways: tuple[str, ...] | None) -> tuple[list, list, Counter]:
+    import osmium
+
+    ways, skipped = [], Counter()
+    fp = (osmium.FileProcessor(str(path)).with_locations()
+          .with_filter(osmium.filter.EntityFilter(osmium.osm.WAY)).with_filter(osmium.filter.KeyFilter("highway")))
+    try:
+        for w in fp:
+            hw = w.tags.get("highway", "")
+            if (highways is not None and hw not in highways) or w.tags.get("area") == "yes":
+                skipped[hw] += 1
+                continue
+            run: list = []
+            for nd in w.nodes:  # a way the extract cut has nodes without a location: keep the located runs
+                if nd.location.valid():
+                    run.append((nd.ref, nd.location.lon, nd.location.lat))
+                elif run:
+                    ways.append((w.id, w.tags.get("name", ""), hw, run))
+                    run = []
+            if len(run) >= 2:
+                ways.append((w.id, w.tags.get("name", ""), hw, run))
+    except RuntimeError as exc:  # libosmium's message says what is wrong with the file
+        raise InputError(f"{path}: cannot read the OSM extract ({exc})", path) from None
+    ways = [w for w in ways if len(w[3]) >= 2]
+    return ways, [w[3] for w in ways], skipped
+
+
+def read_network(path: str | Path, crs=None, layer: str | None = None,
+                 highways: tuple[str, ...] | None = DRIVABLE) -> Network:
+    """The edges of a road network file in ``crs`` (default: the file's own if projected, else UTM).
+
+    ``highways`` selects OSM classes (None: every ``highway`` way); it does not apply to other
+    formats, whose every line is a road.
+    """
+    from geoloc_studio.route import utm_crs_for
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: network file not found", path)
+    notes = []
+    if path.name.lower().endswith((".osm.pbf", ".osm", ".pbf")):
+        ways, _, skipped = _read_osm(path, highways)
+        src = CRS.from_epsg(4326)
+        lines = [(str(wid), name, hw, [r for r, _, _ in run], np.array([(lon, lat) for _, lon, lat in run]))
+                 for wid, name, hw, run in ways]
+        if skipped:
+            notes.append(f"{sum(skipped.values())} highway ways of other classes left out "
+                         f"({', '.join(f'{k} {v}' for k, v in skipped.most_common(6))})")
+    else:
+        lines, src = _read_lines(path, layer)
+    if not lines:
+        raise InputError(f"{path}: no road lines" + (f" of the classes {list(highways)}" if highways else ""), path)
+    count = Counter(r for line in lines for r in set(line[3]))
+    shared = {r for r, k in count.items() if k > 1}
+    for line in lines:  # a way that crosses itself or loops back is cut there too
+        shared.update(r for r, k in Counter(line[3]).items() if k > 1)
+    allxy = np.vstack([line[4] for line in lines])
+    target = CRS.from_user_input(crs) if crs is not None else (src if src.is_projected else utm_crs_for(allxy, src))
+    if not target.is_projected:
+        raise InputError(f"{path}: the working CRS {target.name} is not projected; give a metric --crs", path)
+    tr = Transformer.from_crs(src, target, always_xy=True) if src != target else None
+    edges = []
+    for sid, name, hw, refs, xy in lines:
+        if tr is not None:
+            xy = np.column_stack(tr.transform(xy[:, 0], xy[:, 1]))
+        for k, (a, b) in enumerate(_split(refs, xy, shared)):
+            part = xy[a:b + 1]
+            keep = np.r_[True, np.hypot(*np.diff(part, axis=0).T) > 1e-3]
+            part = part[keep]
+            if len(part) >= 2:
+                edges.append(Edge(f"{sid}-{k}", sid, name or "", hw, part))
+    if not np.isfinite(np.vstack([e.xy_m for e in edges])).all():
+        raise InputError(f"{path}: coordinates do not transform to {target.to_string()}", path)
+    return Network(edges, target, path, notes)
+
+
+def _read_lines(path: Path, layer: str | None):
+    import pyogrio
+    import shapely
+
+    try:
+        meta, _, wkb, columns = pyogrio.raw.read(path, layer=layer)
+    except Exception as exc:  # GDAL's message says what is wrong with the file
+        raise InputError(f"{path}: cannot read the network ({exc})", path) from None
+    if not meta.get("crs"):
+        raise InputError(f"{path}: the file has no CRS", path)
+    names = [f.lower() for f in meta["fields"]]
+    col = {n: columns[i] for i, n in enumerate(names)}
+    lines = []
+    for i, g in enumerate(shapely.from_wkb(wkb, on_invalid="ignore")):
+        if g is None or g.is_empty:
+            continue
+        parts = list(g.geoms) if hasattr(g, "geoms") else [g]
+        for j, part in enumerate(p for p in parts if p.geom_type == "LineString"):
+            xy = np.asarray(part.coords)[:, :2]
+            if len(xy) < 2:
+                continue
+            refs = [(round(x, 2), round(y, 2)) for x, y in xy]  # shared vertices are junctions
+            name = str(col["name"][i]) if "name" in col and col["name"][i] is not None else ""
+            hw = str(col["highway"][i]) if "highway" in col and col["highway"][i] is not None else ""
+            lines.append((f"{i}" if len(parts) == 1 else f"{i}.{j}", name, hw, refs, xy))
+    return lines, CRS.from_user_input(meta["crs"])
+
+
+# ----------------------------------------------------------------------------- tasks
+
+
+def plan_tasks(network: Network, tile_m: float) -> dict[str, list[int]]:
+    """Edge indices per tile ``"col_row"`` of the midpoint, tiles in row-major order."""
+    tasks: dict[str, list[int]] = {}
+    for i, e in enumerate(network.edges):
+        mx, my = e.xy_m[len(e.xy_m) // 2] if len(e.xy_m) > 2 else e.xy_m.mean(axis=0)
+        key = f"{math.floor(mx / tile_m)}_{math.floor(my / tile_m)}"
+        tasks.setdefault(key, []).append(i)
+    return dict(sorted(tasks.items(), key=lambda kv: tuple(int(v) for v in kv[0].split("_"))[::-1]))
+
+
+def edge_samples(xy_m: np.ndarray, spacing_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(chainage, x, y) every ``spacing_m`` along a polyline, its end included."""
+    seg = np.hypot(*np.diff(xy_m, axis=0).T)
+    vertex_m = np.concatenate([[0.0], np.cumsum(seg)])
+    chain = np.arange(0.0, vertex_m[-1], spacing_m)
+    if vertex_m[-1] - (chain[-1] if chain.size else -1.0) > 1e-9:
+        chain = np.append(chain, vertex_m[-1])
+    return chain, np.interp(chain, vertex_m, xy_m[:, 0]), np.interp(chain, vertex_m, xy_m[:, 1])
+
+
+def edges_task(edge_xy: list[np.ndarray], dsm_paths: list[str], dtm_path: str | None, crs_wkt: str, settings,
+               sky) -> dict[str, np.ndarray]:
+    """Run on a worker: the point forecast of every sample of a tile's edges, its DSM window read here."""
+    from geoloc_studio.forecast.points import forecast_points
+    from geoloc_studio.terrain import open_dsm
+
+    samples = [edge_samples(xy, settings.sample_spacing_m) for xy in edge_xy]
+    x = np.concatenate([s[1] for s in samples])
+    y = np.concatenate([s[2] for s in samples])
+    pad = settings.max_distance_m + 10.0
+    bounds = (x.min() - pad, y.min() - pad, x.max() + pad, y.max() + pad)
+    with open_dsm(dsm_paths, crs=crs_wkt) as mosaic:
+        dsm = mosaic.read(bounds)
+    ground = None
+    if dtm_path:
+        with open_dsm([dtm_path], crs=crs_wkt) as dtm:
+            ground = dtm.read((x.min() - 5, y.min() - 5, x.max() + 5, y.max() + 5)).sample(x, y)
+    pf = forecast_points(dsm, x, y, settings, sky, ground_m=ground)
+    return {"count": np.array([s[0].size for s in samples]), "chainage_m": np.concatenate([s[0] for s in samples]),
+            "availability": pf.availability, "min_usable": pf.min_usable, "unknown": pf.unknown,
+            "sky_view_factor": pf.sky_view_factor}
+
+
+# ----------------------------------------------------------------------------- the stage
+
+
+@dataclass
+class EdgeForecast:
+    edge: Edge
+    chainage_m: np.ndarray
+    availability: np.ndarray
+    min_usable: np.ndarray
+    unknown: np.ndarray
+    sky_view_factor: np.ndarray
+    visual: list[tuple[float, float]]
+
+    @property
+    def visual_m(self) -> float:
+        return float(sum(e - s for s, e in self.visual))
+
+    @property
+    def mode(self) -> str:
+        if not self.visual:
+            return "gnss"
+        return "visual" if self.visual_m >= self.edge.length_m - 1e-6 else "mixed"
+
+
+def edge_rules(edge: Edge, part: dict[str, np.ndarray], settings) -> EdgeForecast:
+    """The route's segment rule on one edge; an edge shorter than ``min_segment_length_m`` that is
+    denied all along still counts (it is a piece of a longer denied stretch of the network)."""
+    from geoloc_studio.forecast.segments import denied_intervals
+
+    denied = (part["availability"] < settings.availability_threshold) | part["unknown"]
+    length = edge.length_m
+    visual = denied_intervals(part["chainage_m"], denied, length, min(settings.min_segment_length_m, length),
+                              settings.merge_gap_m, settings.margin_m)
+    return EdgeForecast(edge, part["chainage_m"], part["availability"], part["min_usable"], part["unknown"],
+                        part["sky_view_factor"], visual)
+
+
+@dataclass
+class NetworkSummary:
+    edges: int
+    samples: int
+    length_m: float
+    visual_m: float
+    unknown_samples: int
+    storage_paper_bytes: float
+    storage_compact_bytes: float
+    tasks: int
+    tasks_resumed: int
+    workers: int
+    seconds: float
+    notes: list[str]
+
+    def as_dict(self) -> dict:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+def forecast_network(network_path, dsm_paths, element_paths, output, settings, *, dtm_path=None, crs=None,
+                     layer=None, highways=DRIVABLE, tile_m: float = 500.0, workers: int | None = None,
+                     scheduler: str | None = None, progress: Callable | None = None) -> NetworkSummary:
+    """Forecast every edge of ``network_path``; write ``output`` (.gpkg) and its ``.json`` beside it."""
+    import time
+
+    from geoloc_studio.forecast.points import sky_inputs
+    from geoloc_studio.scale.cluster import open_client, run_tasks
+    from geoloc_studio.scale.tiles import PartStore, run_key
+
+    t0 = time.perf_counter()
+    output = Path(output)
+    if output.suffix.lower() != ".gpkg":
+        raise InputError(f"{output}: the output must be a .gpkg (a .json is written beside it)", output)
+    dsm_paths = [str(p) for p in dsm_paths]
+    for p in [*dsm_paths, *([dtm_path] if dtm_path else []), *element_paths]:
+        if not Path(p).is_file():
+            raise InputError(f"{p}: file not found", Path(p))
+    network = read_network(network_path, crs=crs, layer=layer, highways=highways)
+    sky = sky_inputs([Path(p) for p in element_paths], settings)
+    plan = plan_tasks(network, tile_m)
+    key = run_key(ALGORITHM_VERSION, settings.model_dump(mode="json"), network.crs.to_string(), tile_m,
+                  list(highways or []), layer, *[Path(p) for p in [network_path, *dsm_paths, *element_paths]],
+                  *([Path(dtm_path)] if dtm_path else []))
+    store = PartStore(output, key)
+    todo = {k: v for k, v in plan.items() if not store.done(k)}
+    crs_wkt = network.crs.to_wkt()
+    n_workers = 0
+    with open_client(workers, scheduler) as client:
+        n_workers = len(client.scheduler_info()["workers"])
+        run_tasks(client, edges_task,
+                  {k: ([network.edges[i].xy_m for i in idx], dsm_paths, dtm_path, crs_wkt, settings)
+                   for k, idx in todo.items()},
+                  on_result=store.save, skipped=len(plan) - len(todo), progress=progress, shared={"sky": sky})
+    results: list[EdgeForecast] = []
+    for k, idx in plan.items():
+        part = store.load(k)
+        offsets = np.concatenate([[0], np.cumsum(part["count"])])
+        for j, i in enumerate(idx):
+            sl = slice(offsets[j], offsets[j + 1])
+            results.append(edge_rules(network.edges[i], {name: part[name][sl] for name in
+                                                         ("chainage_m", "availability", "min_usable", "unknown",
+                                                          "sky_view_factor")}, settings))
+    results.sort(key=lambda r: [int(v) if v.isdigit() else v for v in r.edge.id.replace(".", "-").split("-")])
+    summary = _summary(results, len(plan), len(plan) - len(todo), n_workers, time.perf_counter() - t0, network.notes)
+    _write_outputs(output, network, results, summary, settings)
+    store.remove()
+    return summary
+
+
+def _summary(results, tasks, resumed, workers, seconds, notes) -> NetworkSummary:
+    from geoloc_studio.forecast.segments import COMPACT_PACK_BYTES_PER_M, predicted_storage_bytes
+
+    visual = sum(r.visual_m for r in results)
+    return NetworkSummary(
+        edges=len(results), samples=int(sum(r.chainage_m.size for r in results)),
+        length_m=round(sum(r.edge.length_m for r in results), 1), visual_m=round(visual, 1),
+        unknown_samples=int(sum(r.unknown.sum() for r in results)),
+        storage_paper_bytes=predicted_storage_bytes(visual),
+        storage_compact_bytes=predicted_storage_bytes(visual, COMPACT_PACK_BYTES_PER_M),
+        tasks=tasks, tasks_resumed=resumed, workers=workers, seconds=round(seconds, 2), notes=notes)
+
+
+def _edge_record(r: EdgeForecast) -> dict:
+    from geoloc_studio.forecast.segments import COMPACT_PACK_BYTES_PER_M, predicted_storage_bytes
+
+    return {"edge_id": r.edge.id, "source_id": r.edge.source_id, "name": r.edge.name, "highway": r.edge.highway,
+            "length_m": round(r.edge.length_m, 2), "visual_m": round(r.visual_m, 2),
+            "gnss_m": round(r.edge.length_m - r.visual_m, 2), "mode": r.mode,
+            "min_availability": round(float(r.availability.min()), 4),
+            "mean_availability": round(float(r.availability.mean()), 4),
+            "min_usable": int(r.min_usable.min()), "unknown_samples": int(r.unknown.sum()),
+            "mean_sky_view_factor": round(float(r.sky_view_factor.mean()), 4),
+            "storage_compact_mb": round(predicted_storage_bytes(r.visual_m, COMPACT_PACK_BYTES_PER_M) / 1e6, 4)}
+
+
+def _write_outputs(output: Path, network: Network, results: list[EdgeForecast], summary: NetworkSummary,
+                   settings) -> None:
+    from shapely import LineString, line_interpolate_point, to_wkb
+    from shapely.ops import substring
+
+    from geoloc_studio.fsutil import atomic_write_text
+    from geoloc_studio.scale.gpkg import EDGES_QML, SEGMENTS_QML, GpkgLayer, write_gpkg
+
+    records = [_edge_record(r) for r in results]
+    lines = [LineString(r.edge.xy_m) for r in results]
+    seg_rows, seg_geoms = [], []
+    for r, line in zip(results, lines):
+        for s, e in r.visual:
+            inside = (r.chainage_m >= s) & (r.chainage_m <= e)
+            seg_rows.append({"edge_id": r.edge.id, "name": r.edge.name, "start_m": s, "end_m": e,
+                             "length_m": round(e - s, 2),
+                             "min_availability": round(float(r.availability[inside].min()) if inside.any() else 0.0, 4)})
+            seg_geoms.append(substring(line, s, e) if e - s > 1e-6 else line_interpolate_point(line, s))
+    fields = list(records[0]) if records else ["edge_id"]
+    layers = [GpkgLayer("edges", to_wkb(lines), records, fields, "LineString", EDGES_QML),
+              GpkgLayer("visual_segments", to_wkb(seg_geoms) if seg_geoms else [], seg_rows,
+                        ["edge_id", "name", "start_m", "end_m", "length_m", "min_availability"], "LineString",
+                        SEGMENTS_QML)]
+    write_gpkg(output, layers, network.crs)
+    doc = {"network": str(network.source), "crs": network.crs.to_string(), "settings": settings.model_dump(mode="json"),
+           "totals": summary.as_dict(), "edges": [{**rec, "visual": r.visual} for rec, r in zip(records, results)]}
+    atomic_write_text(output.with_suffix(".json"), json.dumps(doc, indent=1))
