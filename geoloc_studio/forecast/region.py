@@ -9,7 +9,8 @@ writes a Cloud-Optimised GeoTIFF with four float32 bands (nodata nan off the str
 4. unknown: 1 where rays leave the DSM early where a hidden obstruction could matter.
 
 A cell is a street cell when the DSM at its centre is open ground: within ``open_ground_m`` of
-the DTM (or, without one, of the DSM's robust ground). The grid is cut into square tiles of
+the DTM (or, without one, of the 5th percentile of the DSM within 30 m: give a DTM where
+buildings are wider than 60 m). The grid is cut into square tiles of
 ``tile_cells``; each task reads its own DSM window, the tile grown by the horizon distance, so no
 DSM goes through the scheduler and a tile's values do not depend on which worker or how many
 computed it. Tiles are kept in ``OUT.tif.parts/`` until the raster is written, so a run resumes.
@@ -28,6 +29,8 @@ import numpy as np
 from geoloc_studio.errors import InputError
 
 ALGORITHM_VERSION = "region-1"
+#: Without a DTM, a cell is open ground when the DSM is near the 5th percentile within this radius.
+OPEN_GROUND_RADIUS_M = 30.0
 BANDS = ("min usable satellites", "availability (share of epochs with a fix)", "sky-view factor",
          "unknown (1: rays leave the DSM where an obstruction could matter)")
 
@@ -93,9 +96,14 @@ def region_task(grid: RegionGrid, window: tuple[int, int, int, int], dsm_paths: 
     if dtm_path:
         with open_dsm([dtm_path], crs=crs_wkt) as dtm:
             ground = dtm.read((x.min() - 5, y.min() - 5, x.max() + 5, y.max() + 5)).sample(x, y)
+        street = np.isfinite(surface) & np.isfinite(ground) & (surface - ground <= open_ground_m)
     else:
+        # The 4 m disc the route forecast stands the antenna on finds a roof's own surface in the
+        # middle of a roof; the low percentile of a wider disc reaches the street beside it.
+        wide = robust_ground_m(dsm, x, y, radius_m=OPEN_GROUND_RADIUS_M, percentile=5.0)
+        street = np.isfinite(surface) & np.isfinite(wide) & (surface - wide <= open_ground_m)
         ground = robust_ground_m(dsm, x, y)
-    street = np.isfinite(surface) & np.isfinite(ground) & (surface - ground <= open_ground_m)
+        street &= np.isfinite(ground)
     bands = np.full((4, rows * cols), np.nan, np.float32)
     idx = np.flatnonzero(street)
     if idx.size:

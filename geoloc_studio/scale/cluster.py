@@ -89,7 +89,7 @@ def open_client(workers: int | None = None, scheduler: str | None = None) -> Ite
     if n < 1:
         raise ClusterError(f"--workers must be >= 1, not {n}")
     with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                      host="127.0.0.1", silence_logs=40) as cluster, Client(cluster) as client:
+                      scheduler_kwargs={"dashboard": False}, host="127.0.0.1", silence_logs=40) as cluster, Client(cluster) as client:
         client.run(_one_thread_numba)
         yield client
 

@@ -1,0 +1,93 @@
+"""forecast-network (issue 14, Deliver 1): edges split at junctions, each forecast with the route
+rules on a real LocalCluster; GeoPackage with QGIS styles and JSON."""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+
+import numpy as np
+import pyogrio
+import pytest
+
+from geoloc_studio.cli.main import main
+from geoloc_studio.errors import InputError
+from geoloc_studio.forecast.network import edge_rules, forecast_network, read_network
+from geoloc_studio.forecast.network import DRIVABLE
+from scale_fixtures import TLE, city_dsm, network_geojson, settings
+
+
+def test_edges_split_at_shared_vertices(tmp_path):
+    net = read_network(network_geojson(tmp_path))
+    assert net.crs.to_epsg() == 27700
+    lengths = sorted(round(e.length_m, 3) for e in net.edges)
+    # the cross gives four 100 m arms, the spur 70 m, the lone lane three 28.28 m legs in one edge
+    assert lengths == [70.0, 84.853, 100.0, 100.0, 100.0, 100.0]
+    assert {e.id for e in net.edges} >= {"0-0", "0-1", "1-0", "1-1", "2-0", "3-0"}
+
+
+def test_osm_extract_edges():
+    net = read_network("sample_projects/helsinki/Helsinki.osm.pbf", crs="EPSG:3067")
+    assert len(net.edges) == 1112
+    assert sum(e.length_m for e in net.edges) == pytest.approx(32264.7, abs=1.0)
+    assert {e.highway for e in net.edges} <= set(DRIVABLE)
+    assert "footway 1097" in net.notes[0]
+
+
+def test_short_fully_denied_edge_counts():
+    from geoloc_studio.forecast.network import Edge
+
+    edge = Edge("e", "e", "", "", np.array([[0.0, 0.0], [12.0, 0.0]]))
+    part = {"chainage_m": np.array([0.0, 10.0, 12.0]), "availability": np.zeros(3), "min_usable": np.zeros(3, np.int16),
+            "unknown": np.zeros(3, bool), "sky_view_factor": np.ones(3)}
+    r = edge_rules(edge, part, settings())
+    assert r.visual == [(0.0, 12.0)] and r.mode == "visual"
+    part["availability"] = np.ones(3)
+    assert edge_rules(edge, part, settings()).mode == "gnss"
+
+
+def test_network_forecast_outputs(tmp_path):
+    dsm = city_dsm(tmp_path)
+    out = tmp_path / "net.gpkg"
+    s = forecast_network(network_geojson(tmp_path), [dsm], TLE, out, settings(), tile_m=200.0, workers=1)
+    assert s.edges == 6 and s.workers == 1 and s.tasks >= 2
+    assert s.length_m == pytest.approx(554.9, abs=0.1)
+    assert 0 <= s.visual_m <= s.length_m
+    assert not out.with_name("net.gpkg.parts").exists()
+    layers = {name for name, _ in pyogrio.list_layers(out)}
+    assert {"edges", "visual_segments"} <= layers
+    meta, _, wkb, cols = pyogrio.raw.read(out, layer="edges")
+    fields = dict(zip(meta["fields"], cols))
+    assert len(wkb) == 6 and set(fields["mode"]) <= {"gnss", "visual", "mixed"}
+    np.testing.assert_allclose(fields["gnss_m"] + fields["visual_m"], fields["length_m"], atol=0.02)
+    assert ((fields["min_availability"] >= 0) & (fields["min_availability"] <= fields["mean_availability"])).all()
+    con = sqlite3.connect(out)
+    styles = dict(con.execute("SELECT f_table_name, styleQML FROM layer_styles WHERE useAsDefault = 1"))
+    con.close()
+    assert set(styles) == {"edges", "visual_segments"} and 'attr="mode"' in styles["edges"]
+    doc = json.loads(out.with_suffix(".json").read_text())
+    assert doc["totals"]["edges"] == 6 and len(doc["edges"]) == 6
+    assert sum(e["visual_m"] for e in doc["edges"]) == pytest.approx(doc["totals"]["visual_m"], abs=0.1)
+    assert doc["totals"]["storage_paper_bytes"] == pytest.approx(doc["totals"]["visual_m"] * 3e5, abs=3e5 * 0.05)
+    # The same street forecast with more buildings' worth of horizon (a longer ray) can only lose sky.
+    s2 = forecast_network(network_geojson(tmp_path), [dsm], TLE, tmp_path / "net2.gpkg", settings(max_distance_m=300.0),
+                          tile_m=200.0, workers=1)
+    assert s2.visual_m >= s.visual_m - 1e-6
+
+
+def test_network_command_and_errors(tmp_path, capsys):
+    dsm = city_dsm(tmp_path)
+    roads = network_geojson(tmp_path)
+    args = ["forecast-network", str(roads), "--dsm", str(dsm), "--tle", *map(str, TLE), "--start",
+            "2022-02-04T09:00:00Z", "--end", "2022-02-04T10:00:00Z", "--step-s", "1800", "--max-distance-m", "120",
+            "--azimuth-step-deg", "10", "--workers", "1", "-o"]
+    assert main(args + [str(tmp_path / "n.gpkg")]) == 0
+    out = capsys.readouterr()
+    assert "wrote" in out.out and "6 edges, 0.55 km" in out.out and "predicted map-pack storage" in out.out
+    assert "tiles (100 %)" in out.err
+    assert main(args + [str(tmp_path / "n.csv")]) == 1
+    assert "n.csv: the output must be a .gpkg" in capsys.readouterr().err
+    with pytest.raises(InputError, match="no road lines"):
+        empty = tmp_path / "empty.geojson"
+        empty.write_text('{"type": "FeatureCollection", "features": []}')
+        read_network(empty, crs="EPSG:27700")
