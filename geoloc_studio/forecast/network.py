@@ -230,7 +230,7 @@ class EdgeForecast:
     def mode(self) -> str:
         if not self.visual:
             return "gnss"
-        return "visual" if self.visual_m >= self.edge.length_m - 1e-6 else "mixed"
+        return "visual" if self.visual_m >= self.edge.length_m - 0.01 else "mixed"  # intervals are rounded to 1 cm
 
 
 def edge_rules(edge: Edge, part: dict[str, np.ndarray], settings) -> EdgeForecast:
@@ -259,6 +259,8 @@ class NetworkSummary:
     tasks_resumed: int
     workers: int
     seconds: float
+    worker_cpu_s: float  # CPU time all workers spent on this run
+    peak_worker_rss_mb: float
     notes: list[str]
 
     def as_dict(self) -> dict:
@@ -272,7 +274,7 @@ def forecast_network(network_path, dsm_paths, element_paths, output, settings, *
     import time
 
     from geoloc_studio.forecast.points import sky_inputs
-    from geoloc_studio.scale.cluster import open_client, run_tasks
+    from geoloc_studio.scale.cluster import open_client, run_tasks, worker_usage
     from geoloc_studio.scale.tiles import PartStore, run_key
 
     t0 = time.perf_counter()
@@ -295,10 +297,13 @@ def forecast_network(network_path, dsm_paths, element_paths, output, settings, *
     n_workers = 0
     with open_client(workers, scheduler) as client:
         n_workers = len(client.scheduler_info()["workers"])
+        before = worker_usage(client)
         run_tasks(client, edges_task,
                   {k: ([network.edges[i].xy_m for i in idx], dsm_paths, dtm_path, crs_wkt, settings)
                    for k, idx in todo.items()},
                   on_result=store.save, skipped=len(plan) - len(todo), progress=progress, shared={"sky": sky})
+        after = worker_usage(client)
+    usage = (sum(after[w][0] - before.get(w, (0.0, 0.0))[0] for w in after), max(v[1] for v in after.values()))
     results: list[EdgeForecast] = []
     for k, idx in plan.items():
         part = store.load(k)
@@ -309,13 +314,14 @@ def forecast_network(network_path, dsm_paths, element_paths, output, settings, *
                                                          ("chainage_m", "availability", "min_usable", "unknown",
                                                           "sky_view_factor")}, settings))
     results.sort(key=lambda r: [int(v) if v.isdigit() else v for v in r.edge.id.replace(".", "-").split("-")])
-    summary = _summary(results, len(plan), len(plan) - len(todo), n_workers, time.perf_counter() - t0, network.notes)
+    summary = _summary(results, len(plan), len(plan) - len(todo), n_workers, time.perf_counter() - t0, network.notes,
+                       usage)
     _write_outputs(output, network, results, summary, settings)
     store.remove()
     return summary
 
 
-def _summary(results, tasks, resumed, workers, seconds, notes) -> NetworkSummary:
+def _summary(results, tasks, resumed, workers, seconds, notes, usage) -> NetworkSummary:
     from geoloc_studio.forecast.segments import COMPACT_PACK_BYTES_PER_M, predicted_storage_bytes
 
     visual = sum(r.visual_m for r in results)
@@ -325,7 +331,8 @@ def _summary(results, tasks, resumed, workers, seconds, notes) -> NetworkSummary
         unknown_samples=int(sum(r.unknown.sum() for r in results)),
         storage_paper_bytes=predicted_storage_bytes(visual),
         storage_compact_bytes=predicted_storage_bytes(visual, COMPACT_PACK_BYTES_PER_M),
-        tasks=tasks, tasks_resumed=resumed, workers=workers, seconds=round(seconds, 2), notes=notes)
+        tasks=tasks, tasks_resumed=resumed, workers=workers, seconds=round(seconds, 2),
+        worker_cpu_s=round(usage[0], 2), peak_worker_rss_mb=round(usage[1], 1), notes=notes)
 
 
 def _edge_record(r: EdgeForecast) -> dict:

@@ -129,6 +129,8 @@ class RegionSummary:
     tiles_resumed: int
     workers: int
     seconds: float
+    worker_cpu_s: float  # CPU time all workers spent on this run
+    peak_worker_rss_mb: float
 
     def as_dict(self) -> dict:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
@@ -141,7 +143,7 @@ def availability_map(dsm_paths, element_paths, bbox, spacing_m: float, output, s
     import rasterio
 
     from geoloc_studio.forecast.points import sky_inputs
-    from geoloc_studio.scale.cluster import open_client, run_tasks
+    from geoloc_studio.scale.cluster import open_client, run_tasks, worker_usage
     from geoloc_studio.scale.tiles import PartStore, run_key
 
     t0 = time.perf_counter()
@@ -171,8 +173,10 @@ def availability_map(dsm_paths, element_paths, bbox, spacing_m: float, output, s
             for k, w in plan.items() if not store.done(k)}
     with open_client(workers, scheduler) as client:
         n_workers = len(client.scheduler_info()["workers"])
+        before = worker_usage(client)
         run_tasks(client, region_task, todo, on_result=store.save, skipped=len(plan) - len(todo), progress=progress,
                   shared={"sky": sky})
+        after = worker_usage(client)
     bands = np.full((4, grid.rows, grid.cols), np.nan, np.float32)
     for k, (r0, c0, rows, cols) in plan.items():
         bands[:, r0:r0 + rows, c0:c0 + cols] = store.load(k)["bands"]
@@ -186,7 +190,9 @@ def availability_map(dsm_paths, element_paths, bbox, spacing_m: float, output, s
         unknown_cells=int((bands[3] > 0).sum()),
         mean_availability=round(float(np.nanmean(bands[1])), 4) if street.any() else float("nan"),
         tiles=len(plan), tiles_resumed=len(plan) - len(todo), workers=n_workers,
-        seconds=round(time.perf_counter() - t0, 2))
+        seconds=round(time.perf_counter() - t0, 2),
+        worker_cpu_s=round(sum(after[w][0] - before.get(w, (0.0, 0.0))[0] for w in after), 2),
+        peak_worker_rss_mb=round(max(v[1] for v in after.values()), 1))
 
 
 def write_cog(path: Path, bands: np.ndarray, transform, crs, descriptions) -> None:

@@ -47,6 +47,18 @@ class Progress:
                 f"{self.rate_per_s * 60:.1f} {unit}/min, ETA {eta}")
 
 
+def _usage() -> tuple[float, float]:
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime, r.ru_maxrss / 1024.0
+
+
+def worker_usage(client) -> dict[str, tuple[float, float]]:
+    """(CPU seconds so far, peak RSS in MB) of every worker process."""
+    return client.run(_usage)
+
+
 def _one_thread_numba() -> None:
     """Run on every worker: the numba kernels use the worker's single thread."""
     import numba
