@@ -20,5 +20,9 @@ class InputError(GeolocError):
     """An input file is missing, unreadable or malformed."""
 
 
+class UsageError(GeolocError):
+    """Bad command-line usage (a wrong option value, a missing choice): the CLI exits with code 2."""
+
+
 class CancelledError(GeolocError):
     """A long job was cancelled by the user."""

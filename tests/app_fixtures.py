@@ -1,4 +1,5 @@
-"""Fixtures for the app tests: a small copy of the urban_canyon sample and Pilot helpers."""
+"""Helpers for the app tests: a small copy of the urban_canyon sample and Pilot helpers (the
+fixtures built on them are in conftest.py)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,6 @@ import shutil
 import time
 from pathlib import Path
 
-import pytest
 import tomlkit
 
 SAMPLE = Path(__file__).resolve().parent.parent / "sample_projects" / "urban_canyon"
@@ -33,29 +33,6 @@ def make_small_project(folder: Path) -> Path:
         assert n == 1, key
     (folder / "project.toml").write_text(text)
     return folder
-
-
-@pytest.fixture
-def small_project(tmp_path) -> Path:
-    return make_small_project(tmp_path / "canyon")
-
-
-_FORECAST_CACHE: dict[str, Path] = {}
-
-
-@pytest.fixture
-def forecast_project(tmp_path_factory, tmp_path) -> Path:
-    """A small project whose forecast is already in its cache (computed once per session)."""
-    if "dir" not in _FORECAST_CACHE:
-        from geoloc_studio.forecast import run_forecast
-        from geoloc_studio.project import Project
-
-        base = make_small_project(tmp_path_factory.mktemp("forecast") / "canyon")
-        run_forecast(Project.load(base))
-        _FORECAST_CACHE["dir"] = base
-    dst = tmp_path / "canyon"
-    shutil.copytree(_FORECAST_CACHE["dir"], dst)
-    return dst
 
 
 async def wait_until(pilot, predicate, timeout_s: float = 60.0, what: str = "condition") -> None:

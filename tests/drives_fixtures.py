@@ -19,7 +19,7 @@ def write_drive(path, encoding="ros2", n=30, stamps_ns=None, images=True, gnss=T
                 chunk_size=2048, summary=True, zero_stamps=(), latlon=None, status=None):
     """A drive of ``n`` epochs at 10 Hz: image + camera info + fix per epoch (+ IMU for ros2)."""
     from geoloc_studio.drives.write import DriveWriter
-    from geoloc_studio.samples.render import pinhole_K
+    from geoloc_samples.render import pinhole_K
 
     stamps = stamps_ns if stamps_ns is not None else [T0_NS + k * 100_000_000 for k in range(n)]
     with DriveWriter(path, encoding, chunk_size=chunk_size, summary=summary) as w:

@@ -12,7 +12,7 @@ from geoloc_studio.forecast.segments import (MODE_GNSS, MODE_UNKNOWN, MODE_VISUA
                                              mode_per_sample, samples_inside)
 from geoloc_studio.forecast.visibility import fix_mask
 from geoloc_studio.project import Project, Segment
-from app_fixtures import forecast_project, open_and_wait  # noqa: F401
+from app_fixtures import open_and_wait
 
 
 def test_fix_mask_rule_and_edge_cases():

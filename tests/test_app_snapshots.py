@@ -12,7 +12,7 @@ import re
 import numpy as np
 
 from geoloc_studio.app.studio import GeolocApp
-from app_fixtures import forecast_project, open_and_wait, wait_until, write_poor_gnss_project  # noqa: F401
+from app_fixtures import open_and_wait, wait_until, write_poor_gnss_project
 from test_app_drives_jobs import _with_drives
 
 SIZE = (160, 50)

@@ -12,7 +12,7 @@ from geoloc_studio.app.screens.help import HelpScreen
 from geoloc_studio.app.screens.prompt import PromptScreen
 from geoloc_studio.app.studio import GeolocApp
 from geoloc_studio.project import Project
-from app_fixtures import forecast_project, open_and_wait, small_project, wait_until  # noqa: F401
+from app_fixtures import open_and_wait, wait_until
 
 SIZE = (160, 50)
 

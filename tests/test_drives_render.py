@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from geoloc_studio.samples.render import Lighting, StreetScene, box_street_buildings, cam_from_world, demo_scene, sift_count
+from geoloc_samples.render import Lighting, StreetScene, box_street_buildings, cam_from_world, demo_scene, sift_count
 
 
 @pytest.fixture(scope="module")

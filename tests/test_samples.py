@@ -11,12 +11,13 @@ import pytest
 import rasterio
 import shapely
 
+from geoloc_samples import bilbao, city, urban_canyon as uc
 from geoloc_studio.errors import InputError
-from geoloc_studio.samples import bilbao, city, urban_canyon as uc
 
 ROOT = Path(__file__).resolve().parents[1]
 UC = ROOT / "sample_projects" / "urban_canyon"
 BIL = ROOT / "sample_projects" / "bilbao"
+BILBAO_DATA = Path("/work/shared/data/dsm")  # the source rasters, where this machine has them
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +49,7 @@ def test_generate_writes_a_loadable_project(tmp_path):
     from geoloc_studio.project import Project
 
     out = tmp_path / "uc"
-    uc.generate(out, grid=_small_grid())
+    uc.generate(out, grid=_small_grid(), tle_dir=UC / "tle")  # the committed element sets
     first = (out / "dsm.tif").read_bytes()
     uc.generate(out, grid=_small_grid())
     assert (out / "dsm.tif").read_bytes() == first
@@ -219,9 +220,9 @@ def test_bilbao_sources_attributed():
     assert (BIL / "tle" / "SOURCES.md").is_file()
 
 
-@pytest.mark.skipif(not (bilbao.DATA_DIR / bilbao.NDSM_NAME).is_file(), reason="shared Bilbao rasters not on this machine")
+@pytest.mark.skipif(not (BILBAO_DATA / bilbao.NDSM_NAME).is_file(), reason="shared Bilbao rasters not on this machine")
 def test_bilbao_committed_dsm_is_dem_plus_ndsm():
-    r = bilbao.compose()
+    r = bilbao.compose(BILBAO_DATA)
     with rasterio.open(BIL / "dsm.tif") as src:
         np.testing.assert_array_equal(src.read(1), r.dsm)
     np.testing.assert_allclose(r.dsm, r.dtm + r.ndsm, atol=1e-4)

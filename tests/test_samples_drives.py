@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from geoloc_studio.project import Segment
-from geoloc_studio.samples import drives as sd
-from geoloc_studio.samples.render import Lighting, cam_from_world, demo_scene
+from geoloc_samples import drives as sd
+from geoloc_samples.render import Lighting, cam_from_world, demo_scene
 
 T0 = datetime(2022, 2, 4, 9, 40, tzinfo=timezone.utc)
 

@@ -1,59 +1,98 @@
-"""The `geoloc-studio` command: one sub-command per module in this package.
+"""The `geoloc-studio` command: a table of sub-commands, one module per command.
 
-Each command module exposes ``register(subparsers)`` which adds its parser and sets
-``func=run`` where ``run(args) -> int``. Command modules import their domain code inside
-``run`` so that ``geoloc-studio --help`` stays fast.
+Each command lives in ``geoloc_studio/cli/<command>.py`` (dashes become underscores: `build-map`
+is ``build_map.py``) and exposes two functions:
+
+- ``register(subparsers)`` adds the command's parser with ``subparsers.add_parser("<command>", ...)``
+  and sets ``func=run`` (a group such as `drive` adds its own sub-commands, each with a ``func``);
+- ``run(args) -> int`` does the work and returns the exit code. It imports its domain code
+  inside the function, so that ``geoloc-studio --help`` never loads pycolmap, open3d or Textual.
+
+To add a command, write its module and add one line to ``COMMANDS`` below: the key is the command
+name, the order is the order of ``--help``. Plugin packages add commands without touching this
+file, through the ``geoloc_studio.commands`` entry-point group (see ``geoloc_studio.plugins``).
+
+Exit codes: 0 success, 1 a problem with the user's input (``GeolocError``), 2 bad usage
+(``UsageError``, argparse errors, unknown command), 130 interrupted.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
+import difflib
 import sys
+from pathlib import Path
+from types import ModuleType
 
 from geoloc_studio import __version__
-from geoloc_studio.errors import GeolocError
+from geoloc_studio.cli import (
+    build_map,
+    check,
+    demo,
+    drive,
+    forecast,
+    horizon,
+    new,
+    relocalise,
+    satellites,
+)
+from geoloc_studio.cli import open as open_command
+from geoloc_studio.errors import GeolocError, UsageError
 
-# Order is the order shown in --help.
-COMMAND_MODULES = [
-    "geoloc_studio.cli.cmd_project",
-    "geoloc_studio.cli.cmd_horizon",
-    "geoloc_studio.cli.cmd_satellites",
-    "geoloc_studio.cli.cmd_forecast",
-    "geoloc_studio.cli.cmd_drive",
-    "geoloc_studio.cli.cmd_mapping",
-    "geoloc_studio.cli.cmd_app",
-]
+# Kept importable from here for command modules written against the first layout.
+__all__ = ["COMMANDS", "UsageError", "build_parser", "command_table", "main"]
+
+COMMANDS: dict[str, ModuleType] = {
+    "new": new,
+    "check": check,
+    "horizon": horizon,
+    "satellites": satellites,
+    "forecast": forecast,
+    "drive": drive,
+    "build-map": build_map,
+    "relocalise": relocalise,
+    "open": open_command,
+    "demo": demo,
+}
 
 
-class UsageError(Exception):
-    """Bad command-line usage: exit code 2."""
+def command_table() -> dict[str, ModuleType]:
+    """Every command: the built-in ones, then those installed plugins add (a plugin cannot replace one)."""
+    from geoloc_studio.plugins import commands
+
+    plugins = {name: ep.load() for name, ep in commands().items() if name not in COMMANDS}
+    return {**COMMANDS, **plugins}
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(table: dict[str, ModuleType] | None = None) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="geoloc-studio",
         description="Forecast GNSS along a route, build visual maps where it fails, check and export them.",
     )
     parser.add_argument("--version", action="version", version=f"geoloc-studio {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name == name:
-                continue  # command not built yet
-            raise
-        module.register(sub)
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for module in (command_table() if table is None else table).values():
+        module.register(subparsers)
     return parser
+
+
+def _unknown_command(word: str, names: list[str]) -> str:
+    close = difflib.get_close_matches(word, names, n=3, cutoff=0.6)
+    hint = f"did you mean {' or '.join(repr(c) for c in close)}?" if close else f"commands: {', '.join(names)}"
+    return f"geoloc-studio: {word!r} is neither a command nor an existing project folder; {hint}"
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    parser = build_parser()
-    # `geoloc-studio PROJECT` is short for `geoloc-studio open PROJECT`.
-    known = set(parser._subparsers._group_actions[0].choices) if parser._subparsers else set()
-    if argv and not argv[0].startswith("-") and argv[0] not in known and "open" in known:
+    table = command_table()
+    names = list(table)
+    parser = build_parser(table)
+    if argv and not argv[0].startswith("-") and argv[0] not in names:
+        # `geoloc-studio PROJECT` is short for `geoloc-studio open PROJECT`, but only for a path that
+        # exists: a mistyped command must not be reported as a missing project.
+        if not Path(argv[0]).exists():
+            print(_unknown_command(argv[0], names), file=sys.stderr)
+            return 2
         argv = ["open", *argv]
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

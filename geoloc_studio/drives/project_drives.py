@@ -57,20 +57,15 @@ class ProjectDrive:
 
 
 def missing_hint(project, name: str) -> str:
-    """What to do about a drive whose file is missing."""
-    from geoloc_studio.samples.drives import DRIVE_NAMES
+    """What to do about a drive whose file is missing: an installed plugin's hint (geoloc-samples knows
+    how to regenerate its sample drives), else the general advice."""
+    from geoloc_studio.plugins import drive_hints
 
-    if name in DRIVE_NAMES:
-        return f"generate it: geoloc-studio drive generate-sample {_shown_path(project.root)} --only {name}"
+    for hint in drive_hints():
+        text = hint(project.root, name)
+        if text:
+            return text
     return "copy the recording there, or fix the path in project.toml"
-
-
-def _shown_path(path: Path) -> str:
-    """``path`` relative to the working directory when it lies inside it (shorter to type), else absolute."""
-    import os
-
-    rel = os.path.relpath(path)
-    return rel if not rel.startswith("..") else str(path)
 
 
 def _scan_key(file: Path, topics: dict) -> str:

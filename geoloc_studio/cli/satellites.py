@@ -3,27 +3,19 @@
 from __future__ import annotations
 
 import argparse
-from datetime import datetime, timezone
 
-from geoloc_studio.cli.main import UsageError
-
-
-def _iso(text: str) -> datetime:
-    try:
-        value = datetime.fromisoformat(text.replace("Z", "+00:00"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not ISO 8601 (e.g. 2022-02-04T06:00:00Z)") from None
-    return (value if value.tzinfo else value.replace(tzinfo=timezone.utc)).astimezone(timezone.utc)
+from geoloc_studio.cli.options import iso_utc
+from geoloc_studio.errors import UsageError
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("satellites", help="azimuth/elevation of every satellite above the horizon at one place")
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("satellites", help="azimuth/elevation of every satellite above the horizon at one place")
     p.add_argument("elements", nargs="+", metavar="TLE", help="TLE/3LE or OMM (JSON, CSV, XML) files")
     p.add_argument("--lat", type=float, required=True, help="WGS84 latitude, degrees")
     p.add_argument("--lon", type=float, required=True, help="WGS84 longitude, degrees")
     p.add_argument("--height-m", type=float, default=0.0, help="height above the WGS84 ellipsoid")
-    p.add_argument("--start", type=_iso, required=True, help="ISO 8601; UTC when no offset is given")
-    p.add_argument("--end", type=_iso, required=True)
+    p.add_argument("--start", type=iso_utc, required=True, help="ISO 8601; UTC when no offset is given")
+    p.add_argument("--end", type=iso_utc, required=True)
     p.add_argument("--step-s", type=int, default=300)
     p.add_argument("-o", "--output", required=True, metavar="OUT.csv",
                    help="rows time_utc,norad_id,name,constellation,azimuth_deg,elevation_deg")

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("forecast", help="forecast GNSS along the route, update the auto segments, print a summary")
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("forecast", help="forecast GNSS along the route, update the auto segments, print a summary")
     p.add_argument("project", help="project folder or project.toml")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--samples-csv", metavar="FILE", help="write one row per sample and epoch")

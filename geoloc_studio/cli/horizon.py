@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import argparse
 
-from geoloc_studio.cli.main import UsageError
+from geoloc_studio.errors import UsageError
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("horizon", help="horizon elevation per azimuth at points, from DSM tiles")
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("horizon", help="horizon elevation per azimuth at points, from DSM tiles")
     p.add_argument("inputs", nargs="+", metavar="DSM [DSM ...] POINTS.csv",
                    help="DSM GeoTIFF tiles, then a CSV with id,x,y (DSM CRS) and optional z (absolute antenna height)")
     p.add_argument("-o", "--output", required=True, metavar="OUT.csv", help="rows id,azimuth_deg,horizon_deg,covered_m")

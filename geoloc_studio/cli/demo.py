@@ -1,4 +1,4 @@
-"""`geoloc-studio open PROJECT` and `geoloc-studio demo`: the Textual app (imported only when run)."""
+"""`geoloc-studio demo`: the bundled urban_canyon sample project in the app (or its summary as text)."""
 
 from __future__ import annotations
 
@@ -8,13 +8,11 @@ from pathlib import Path
 DEMO_PROJECT = "urban_canyon"
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("open", help="open a project in the interactive app (also: geoloc-studio PROJECT)")
-    p.add_argument("project", help="project folder or project.toml")
-    p.set_defaults(func=run_open)
-    d = sub.add_parser("demo", help="open the bundled urban_canyon sample project in the app (runs its forecast if none is cached)")
-    d.add_argument("--summary", action="store_true", help="print the sample project's summary instead of opening the app")
-    d.set_defaults(func=run_demo)
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("demo", help="open the bundled urban_canyon sample project in the app "
+                                           "(runs its forecast if none is cached)")
+    p.add_argument("--summary", action="store_true", help="print the sample project's summary instead of opening the app")
+    p.set_defaults(func=run)
 
 
 def demo_project_dir() -> Path:
@@ -32,35 +30,18 @@ def demo_project_dir() -> Path:
             return c
     raise InputError(
         f"sample project not found (looked in {', '.join(str(c) for c in candidates)}); "
-        f"generate it with `python -m geoloc_studio.samples.urban_canyon`"
+        f"generate it with `python -m geoloc_samples.urban_canyon`"
     )
 
 
-def _run_app(path: Path, run_forecast: bool = False) -> int:
-    from geoloc_studio.app.studio import GeolocApp
-
-    GeolocApp(path, run_forecast=run_forecast).run()
-    return 0
-
-
-def run_open(args) -> int:
-    from geoloc_studio.cli.main import UsageError
-
-    path = Path(args.project)
-    if not path.exists():
-        raise UsageError(f"{path}: no such project folder or file")
-    from geoloc_studio.project import Project
-
-    Project.load(path)  # bad project files are reported here, before the screen switches
-    return _run_app(path)
-
-
-def run_demo(args) -> int:
+def run(args) -> int:
     path = demo_project_dir()
     if args.summary:
         print_summary(path)
         return 0
-    return _run_app(path, run_forecast=True)
+    from geoloc_studio.cli.open import run_app
+
+    return run_app(path, run_forecast=True)
 
 
 def print_summary(path: Path) -> None:

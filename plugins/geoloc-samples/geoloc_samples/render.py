@@ -21,17 +21,17 @@ pitch is positive looking up. Pixel centres are at integer + 0.5 (COLMAP convent
 
 Usage::
 
-    from geoloc_studio.samples.render import (StreetScene, Lighting, Building, pinhole_K,
-                                              cam_from_world, box_street_buildings)
+    from geoloc_samples.city import load_buildings
+    from geoloc_samples.render import StreetScene, Lighting, pinhole_K, cam_from_world, box_street_buildings
 
-    buildings, route_xy = box_street_buildings(seed=1)   # or Building.from_geojson(path)
+    buildings, route_xy = box_street_buildings(seed=1)   # or load_buildings(path)
     scene = StreetScene.from_buildings(buildings, ground=0.0, route_xy=route_xy, seed=1)
     K = pinhole_K()                                       # fx=fy=525, cx=320, cy=240
     T = cam_from_world(position_m=(x, y, 1.6), yaw_deg=0.0)
     rgb = scene.render(T, K, width=640, height=480, lighting=Lighting.morning())  # uint8 HxWx3
 
 ``scene.render(position_m=..., yaw_deg=..., K=K)`` builds ``T`` itself; ``ground`` may also
-be ``(dtm_array, affine_transform)``. ``python -m geoloc_studio.samples.render OUT_DIR``
+be ``(dtm_array, affine_transform)``. ``python -m geoloc_samples.render OUT_DIR``
 renders a few demo frames and prints timings and SIFT counts.
 """
 
@@ -45,43 +45,10 @@ from typing import Sequence
 
 import numpy as np
 
+from geoloc_samples.city import Building
 from geoloc_studio.errors import InputError
 
 # ----------------------------------------------------------------------------- geometry
-
-
-@dataclass(frozen=True)
-class Building:
-    """One extruded footprint: ``footprint`` a shapely (Multi)Polygon in world metres."""
-
-    footprint: object
-    ground_m: float
-    roof_m: float
-    id: int = 0
-
-    @staticmethod
-    def from_geojson(path: str | Path) -> list["Building"]:
-        """Read footprints with ``ground_m`` and ``roof_m`` (or ``height_m`` above ground)."""
-        import shapely.geometry
-
-        path = Path(path)
-        try:
-            data = json.loads(path.read_text())
-        except (OSError, ValueError) as exc:
-            raise InputError(f"{path}: cannot read buildings GeoJSON: {exc}", path) from exc
-        out = []
-        for i, feat in enumerate(data.get("features", [])):
-            props = feat.get("properties") or {}
-            geom = shapely.geometry.shape(feat["geometry"])
-            ground = float(props.get("ground_m", 0.0))
-            if "roof_m" in props:
-                roof = float(props["roof_m"])
-            elif "height_m" in props:
-                roof = ground + float(props["height_m"])
-            else:
-                raise InputError(f"{path}: feature {i} has neither roof_m nor height_m", path)
-            out.append(Building(geom, ground, roof, i))
-        return out
 
 
 @dataclass(frozen=True)
@@ -331,7 +298,7 @@ class StreetScene:
 
         if not buildings:
             raise InputError("StreetScene: no buildings given")
-        bounds = np.array([b.footprint.bounds for b in buildings])
+        bounds = np.array([b.polygon.bounds for b in buildings])
         lo, hi = bounds[:, :2].min(0), bounds[:, 2:].max(0)
         origin = np.array([math.floor((lo[0] + hi[0]) / 2000.0) * 1000.0,
                            math.floor((lo[1] + hi[1]) / 2000.0) * 1000.0, 0.0])
@@ -340,7 +307,7 @@ class StreetScene:
         verts, tris, kind, owner, a_xy, dir_xy, elen, eid = [], [], [], [], [], [], [], []
         nv = 0
         for bi, b in enumerate(buildings):
-            polys = list(b.footprint.geoms) if hasattr(b.footprint, "geoms") else [b.footprint]
+            polys = list(b.polygon.geoms) if hasattr(b.polygon, "geoms") else [b.polygon]
             z0, z1 = b.ground_m - 1.0, b.roof_m
             for poly in polys:
                 poly = shapely.geometry.polygon.orient(poly, 1.0)

@@ -1,6 +1,6 @@
 """Sample drives of ``sample_projects/urban_canyon``: rendered camera, GNSS that follows the forecast, IMU.
 
-Run ``python -m geoloc_studio.samples.drives [PROJECT] [--quick] [--workers 2]`` (or
+Run ``python -m geoloc_samples.drives [PROJECT] [--quick] [--workers 2]`` (or
 ``geoloc-studio drive generate-sample [PROJECT]``). Deterministic (fixed seeds; the output does
 not depend on the number of render processes). Writes into ``PROJECT/drives/`` and registers
 each drive in ``project.toml`` as it is written:
@@ -42,7 +42,9 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from geoloc_studio.samples.render import CAR_COLOURS, Building, Lighting, StreetScene, Vehicle, cam_from_world, pinhole_K
+from geoloc_samples import DRIVE_NAMES
+from geoloc_samples.city import load_buildings
+from geoloc_samples.render import CAR_COLOURS, Lighting, StreetScene, Vehicle, cam_from_world, pinhole_K
 
 GEOID_ODN_TO_WGS84_M = 45.9
 CAMERA_HEIGHT_M = 1.6
@@ -431,22 +433,19 @@ def frame_windows(segments, margin_m: float) -> list[tuple[float, float]]:
     return [(lo, hi) for lo, hi in out]
 
 
-def build_scene(project, vehicles_seed: int = 7) -> tuple[StreetScene, np.ndarray]:
+def build_scene(project) -> tuple[StreetScene, np.ndarray]:
     import rasterio
 
     from geoloc_studio.route import read_route
 
     root = project.root
-    buildings = Building.from_geojson(root / "buildings.geojson")
+    buildings = load_buildings(root / "buildings.geojson")
     with rasterio.open(project.resolve(project.model.inputs.dtm)) as ds:
         dtm = (ds.read(1, masked=True).filled(np.nan), ds.transform)
     route = read_route(project.resolve(project.model.inputs.route.path), project.model.inputs.route.layer,
                        project.model.crs)
     scene = StreetScene.from_buildings(buildings, dtm, route.xy_m, seed=20220204)
     return scene, route.xy_m
-
-
-DRIVE_NAMES = ("mapping", "qa", "clip_foxglove")
 
 
 def generate(project_dir: Path, quick: bool = False, frame_margin_m: float = 60.0,
@@ -550,7 +549,7 @@ def format_summary(s: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m geoloc_studio.samples.drives", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m geoloc_samples.drives", description=__doc__.split("\n")[0])
     ap.add_argument("project", nargs="?", default="sample_projects/urban_canyon")
     ap.add_argument("--quick", action="store_true", help="render only the first tenth of each frame window")
     ap.add_argument("--frame-margin-m", type=float, default=60.0,
@@ -573,6 +572,6 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     # Run through the package module, so that render workers (spawned) find the functions by name.
-    from geoloc_studio.samples.drives import main as _main
+    from geoloc_samples.drives import main as _main
 
     sys.exit(_main())

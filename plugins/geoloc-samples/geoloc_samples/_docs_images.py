@@ -1,4 +1,4 @@
-"""Render the sample projects' pictures for docs/sample-projects.md (``python -m geoloc_studio.samples._docs_images``)."""
+"""Render the sample projects' pictures for docs/sample-projects.md (``python -m geoloc_samples._docs_images``)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import rasterio
 
-from geoloc_studio.samples import urban_canyon as uc
-from geoloc_studio.samples.quicklook import render_png
+from geoloc_samples import urban_canyon as uc
+from geoloc_samples.quicklook import render_png
 
 
 def main(root: str | Path = ".") -> None:

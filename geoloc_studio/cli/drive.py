@@ -1,14 +1,18 @@
-"""`geoloc-studio drive info|add|coverage|generate-sample`: inspect recorded drives, what they cover, and
-render the sample drives."""
+"""`geoloc-studio drive info|add|coverage`: inspect recorded drives and what they cover.
+
+Plugins add further `drive` sub-commands through ``geoloc_studio.commands`` entries named
+``drive.<sub-command>`` (geoloc-samples adds `generate-sample`)."""
 
 from __future__ import annotations
 
 import argparse
 import json
 
+from geoloc_studio.plugins import commands
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("drive", help="inspect MCAP drives, add them to a project, show segment coverage")
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("drive", help="inspect MCAP drives, add them to a project, show segment coverage")
     dsub = p.add_subparsers(dest="drive_command", metavar="SUBCOMMAND")
 
     i = dsub.add_parser("info", help="channels, counts, rates, time span, image size, GNSS fix status; exit 1 on problems")
@@ -31,16 +35,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--json", action="store_true")
     c.set_defaults(func=run_coverage)
 
-    g = dsub.add_parser("generate-sample", help="render the sample drives of a sample project (mapping, qa, Foxglove clip)",
-                        description="Renders camera frames over every visual segment (+ margin) and GNSS/IMU over the "
-                                    "whole route, writes PROJECT/drives/*.mcap and registers them. Deterministic; "
-                                    "takes a while (~0.8 s a frame on 2 cores).")
-    g.add_argument("project", nargs="?", default="sample_projects/urban_canyon", help="default: sample_projects/urban_canyon")
-    g.add_argument("--only", nargs="+", choices=("mapping", "qa", "clip_foxglove"), help="drives to (re)generate")
-    g.add_argument("--frame-margin-m", type=float, default=60.0, help="frames this far beyond each visual segment (default 60)")
-    g.add_argument("--workers", type=int, default=2, help="render processes (default 2)")
-    g.add_argument("--quick", action="store_true", help="only the first tenth of each frame window")
-    g.set_defaults(func=run_generate_sample)
+    # Sub-commands that plugins add (e.g. `generate-sample` from geoloc-samples).
+    for ep in commands("drive").values():
+        ep.load().register(dsub)
     p.set_defaults(func=lambda args: _usage(p))
 
 
@@ -50,7 +47,7 @@ def _usage(p) -> int:
 
 
 def _topics(items: list[str]) -> dict[str, str]:
-    from geoloc_studio.cli.main import UsageError
+    from geoloc_studio.errors import UsageError
     from geoloc_studio.project.model import DRIVE_TOPIC_ROLES
 
     out = {}
@@ -60,27 +57,6 @@ def _topics(items: list[str]) -> dict[str, str]:
             raise UsageError(f"--topic {it!r}: expected ROLE=TOPIC with ROLE one of {', '.join(DRIVE_TOPIC_ROLES)}")
         out[role] = topic
     return out
-
-
-def run_generate_sample(args) -> int:
-    import sys
-    import time
-    from pathlib import Path
-
-    from geoloc_studio.cli.main import UsageError
-    from geoloc_studio.samples.drives import format_summary, generate
-
-    if args.workers < 1:
-        raise UsageError("--workers must be >= 1")
-
-    def progress(frac: float, msg: str) -> None:
-        print(f"[{frac * 100:5.1f}%] {msg}", file=sys.stderr, flush=True)
-
-    t0 = time.perf_counter()
-    for s in generate(Path(args.project), args.quick, args.frame_margin_m, progress, args.only, args.workers):
-        print(format_summary(s))
-    print(f"generated in {time.perf_counter() - t0:.0f} s")
-    return 0
 
 
 def run_info(args) -> int:

@@ -1,0 +1,44 @@
+"""Argument types and output helpers shared by several command modules."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable
+from datetime import datetime, timezone
+
+
+def iso_with_offset(text: str) -> datetime:
+    """An ISO 8601 time that must carry its UTC offset (project time windows are never guessed)."""
+    value = datetime.fromisoformat(text.replace("Z", "+00:00"))
+    if value.tzinfo is None:
+        raise argparse.ArgumentTypeError(f"{text!r} needs a UTC offset, e.g. 2022-02-04T06:00:00Z")
+    return value
+
+
+def iso_utc(text: str) -> datetime:
+    """An ISO 8601 time, read as UTC when it has no offset."""
+    try:
+        value = datetime.fromisoformat(text.replace("Z", "+00:00"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not ISO 8601 (e.g. 2022-02-04T06:00:00Z)") from None
+    return (value if value.tzinfo else value.replace(tzinfo=timezone.utc)).astimezone(timezone.utc)
+
+
+def add_geoid_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--geoid-height-m", type=float, default=None, metavar="M",
+                   help="geoid height above the WGS84 ellipsoid, subtracted from GNSS altitudes "
+                        "(default: the project's mapping.geoid_height_m; London ~45.9)")
+
+
+def percent_printer(quiet: bool) -> Callable[[float, str], None]:
+    """A progress callback that prints a line to stderr each time the whole percentage changes."""
+    last = -1
+
+    def show(fraction: float, message: str) -> None:
+        nonlocal last
+        pct = int(fraction * 100)
+        if not quiet and pct != last:
+            last = pct
+            print(f"[{pct:3d}%] {message}", file=sys.stderr, flush=True)
+    return show

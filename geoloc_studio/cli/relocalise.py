@@ -1,0 +1,48 @@
+"""`geoloc-studio relocalise PROJECT --segment ID --drive NAME`: check a segment's map pack against another drive."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from geoloc_studio.cli.options import add_geoid_option, percent_printer
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    r = subparsers.add_parser("relocalise", help="relocalise a drive's frames against a segment's map pack",
+                              description="SIFT -> matches with the map pack tiles near the prior -> PnP RANSAC "
+                                          "(pycolmap); errors against the drive's reference (<drive>.gt.csv) "
+                                          "when there is one.")
+    r.add_argument("project", metavar="PROJECT")
+    r.add_argument("--segment", metavar="ID", required=True)
+    r.add_argument("--drive", metavar="NAME", required=True)
+    add_geoid_option(r)
+    r.add_argument("--reference", metavar="CSV", help="reference poses (t_s,x_m,y_m,z_m,...)")
+    r.add_argument("--every", type=int, default=1, metavar="N", help="use every N-th frame (default 1)")
+    r.add_argument("--json", action="store_true", help="print the per-frame results and summary as JSON")
+    r.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from geoloc_studio.mapping.relocalise import relocalise_project, run_path
+    from geoloc_studio.project import Project
+
+    project = Project.load(args.project)
+    show = percent_printer(args.json)
+    out = relocalise_project(project, args.segment, args.drive, args.reference, args.every, args.geoid_height_m,
+                             progress=show)
+    s = out["summary"]
+    if args.json:
+        print(json.dumps(out, indent=1, allow_nan=False))
+    else:
+        print(f"{args.segment} <- drive {args.drive}: {s['succeeded']}/{s['frames']} frames relocalised "
+              f"({s['success_rate']:.1%}), {s['mean_ms']:.0f} ms per frame")
+        if out["reference"] and s["median_error_m"] is not None:
+            print(f"  error vs {out['reference']}: median {s['median_error_m']:.3f} m, 95th percentile "
+                  f"{s['p95_error_m']:.3f} m (horizontal median {s['median_error_h_m']:.3f} m)")
+        elif out["reference"]:
+            print(f"  error vs {out['reference']}: no relocalised frame has a reference pose")
+        else:
+            print("  no reference trajectory: errors not computed")
+        print(f"  saved {project.relative(run_path(project, args.segment, args.drive))}")
+    return 0 if s["success_rate"] > 0 else 1

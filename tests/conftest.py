@@ -1,0 +1,34 @@
+"""Fixtures shared by the test modules (pytest finds them here; helpers stay in *_fixtures.py)."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from app_fixtures import make_small_project
+
+
+@pytest.fixture
+def small_project(tmp_path) -> Path:
+    return make_small_project(tmp_path / "canyon")
+
+
+@pytest.fixture(scope="session")
+def forecasted_base(tmp_path_factory) -> Path:
+    """A small project with its forecast in its cache, computed once per session; copy it before use."""
+    from geoloc_studio.forecast import run_forecast
+    from geoloc_studio.project import Project
+
+    base = make_small_project(tmp_path_factory.mktemp("forecast") / "canyon")
+    run_forecast(Project.load(base))
+    return base
+
+
+@pytest.fixture
+def forecast_project(forecasted_base, tmp_path) -> Path:
+    """A small project whose forecast is already in its cache (a fresh copy for each test)."""
+    dst = tmp_path / "canyon"
+    shutil.copytree(forecasted_base, dst)
+    return dst
