@@ -53,7 +53,7 @@ Bare().run(headless=True, size=(160, 50))
 
 def launch_s(code: str, *args: str) -> float:
     t0 = time.time()
-    out = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    out = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=120, cwd=ROOT, check=False)
     for line in out.stdout.splitlines():
         if line.startswith("READY"):
             return float(line.split()[1]) - t0

@@ -31,10 +31,10 @@ from pathlib import Path
 import numpy as np
 import rasterio
 
-from geoloc_studio.project import Project
-from geoloc_studio.route import load_project_route
 from geoloc_samples import urban_canyon
 from geoloc_samples.city import load_buildings
+from geoloc_studio.project import Project
+from geoloc_studio.route import load_project_route
 from geoloc_studio.terrain import DsmWindow, curvature_drop_m, grid_convergence_deg, horizon_masks, open_dsm
 from geoloc_studio.terrain.reference import march_horizon_deg, polygon_horizon_deg
 

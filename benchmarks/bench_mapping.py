@@ -28,14 +28,14 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from geoloc_studio.fsutil import atomic_write_text  # noqa: E402
-from geoloc_studio.mapping.build import BuildConfig, BuildInputs, build_map  # noqa: E402
-from geoloc_studio.mapping.cleanup import CleanupConfig  # noqa: E402
-from geoloc_studio.mapping.georef import GeorefConfig  # noqa: E402
-from geoloc_studio.mapping.keyframes import load_keyframes  # noqa: E402
-from geoloc_studio.mapping.mappack import MapPack, PackConfig  # noqa: E402
-from geoloc_studio.mapping.relocalise import drive_frames_in_window, reference_positions, relocalise_frames  # noqa: E402
-from geoloc_studio.project import Project  # noqa: E402
+from geoloc_studio.fsutil import atomic_write_text
+from geoloc_studio.mapping.build import BuildConfig, BuildInputs, build_map
+from geoloc_studio.mapping.cleanup import CleanupConfig
+from geoloc_studio.mapping.georef import GeorefConfig
+from geoloc_studio.mapping.keyframes import load_keyframes
+from geoloc_studio.mapping.mappack import MapPack, PackConfig
+from geoloc_studio.mapping.relocalise import drive_frames_in_window, reference_positions, relocalise_frames
+from geoloc_studio.project import Project
 
 
 def street_setup(tmp: Path):
@@ -258,7 +258,7 @@ def main() -> int:
         p = MapPack.open(dest)
         q = reloc(p, sub)
         rows.append((budget, dims, p.manifest, q))
-        print(f"  {str(budget or 'all'):>11s} {dims:4d} {p.manifest['counts']['points']:7d} "
+        print(f"  {budget or 'all'!s:>11s} {dims:4d} {p.manifest['counts']['points']:7d} "
               f"{p.manifest['bytes_per_100m'] / 1e6:8.3f} {q.success_rate:8.1%} {q.median_error_m:9.3f} "
               f"{q.p95_error_m:7.3f} {q.mean_ms:5.0f}")
     naive = rows[0][2]["bytes_per_100m"]

@@ -107,7 +107,7 @@ mode = "visual"
         w.camera_info(1_000_000_000_000, k, 64, 48)
         for i, along in enumerate(np.arange(50.0, 150.0, 2.0)):
             t_ns = 1_000_000_000_000 + i * 200_000_000
-            ok, jpg = cv2.imencode(".jpg", rng.integers(0, 255, (48, 64, 3), dtype=np.uint8))
+            _ok, jpg = cv2.imencode(".jpg", rng.integers(0, 255, (48, 64, 3), dtype=np.uint8))
             w.compressed_image(t_ns, jpg.tobytes())
             lon, lat = to_wgs.transform(x0 + along + rng.normal(0, 3), y0 + rng.normal(0, 3))
             w.navsat_fix(t_ns, lat, lon, 55.0, 0, [16.0, 0, 0, 0, 16.0, 0, 0, 0, 64.0])

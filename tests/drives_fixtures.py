@@ -11,15 +11,15 @@ def jpeg(seed: int, w: int = 64, h: int = 48) -> bytes:
     import cv2
 
     img = np.random.default_rng(seed).integers(0, 255, (h, w, 3), dtype=np.uint8)
-    ok, buf = cv2.imencode(".jpg", img)
+    _ok, buf = cv2.imencode(".jpg", img)
     return buf.tobytes()
 
 
 def write_drive(path, encoding="ros2", n=30, stamps_ns=None, images=True, gnss=True, bad_images=(),
                 chunk_size=2048, summary=True, zero_stamps=(), latlon=None, status=None):
     """A drive of ``n`` epochs at 10 Hz: image + camera info + fix per epoch (+ IMU for ros2)."""
-    from geoloc_studio.drives.write import DriveWriter
     from geoloc_samples.render import pinhole_K
+    from geoloc_studio.drives.write import DriveWriter
 
     stamps = stamps_ns if stamps_ns is not None else [T0_NS + k * 100_000_000 for k in range(n)]
     with DriveWriter(path, encoding, chunk_size=chunk_size, summary=summary) as w:

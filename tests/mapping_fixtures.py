@@ -105,7 +105,7 @@ def make_drive(street: Street, start_m: float, end_m: float, step_m: float, late
     s = np.arange(start_m, end_m + 1e-9, step_m)
     frames, fixes, truth = [], [], []
     good_from_m = end_m - 10.0 if good_from_m is None else good_from_m
-    for i, x in enumerate(s):
+    for x in s:
         stamp = 1000.0 + x / speed_mps
         y = lateral_m + 0.15 * math.sin(x / 9.0)
         centre = np.array([x, y, CAMERA_HEIGHT_M])
@@ -179,7 +179,7 @@ mode = "visual"
             w.camera_info(int(frames[0].stamp_s * 1e9), k, CAMERA.width_px, CAMERA.height_px, D=(0, 0, 0, 0, 0))
             for fr, fx in zip(frames, fixes):
                 t_ns = int(round(fr.stamp_s * 1e9))
-                ok, buf = cv2.imencode(".jpg", fr.data[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 92])
+                _ok, buf = cv2.imencode(".jpg", fr.data[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 92])
                 w.compressed_image(t_ns, buf.tobytes())
                 lon, lat = to_wgs.transform(fx.x_m, fx.y_m)
                 var_h, var_v = fx.sigma_h_m**2, fx.sigma_v_m**2

@@ -6,13 +6,20 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from app_fixtures import open_and_wait
 from geoloc_studio.app.studio import GeolocApp
 from geoloc_studio.forecast import load_cached
-from geoloc_studio.forecast.segments import (MODE_GNSS, MODE_UNKNOWN, MODE_VISUAL, SegmentEditError, add_segment_at,
-                                             mode_per_sample, samples_inside)
+from geoloc_studio.forecast.segments import (
+    MODE_GNSS,
+    MODE_UNKNOWN,
+    MODE_VISUAL,
+    SegmentEditError,
+    add_segment_at,
+    mode_per_sample,
+    samples_inside,
+)
 from geoloc_studio.forecast.visibility import fix_mask
 from geoloc_studio.project import Project, Segment
-from app_fixtures import open_and_wait
 
 
 def test_fix_mask_rule_and_edge_cases():

@@ -77,7 +77,7 @@ def _donut(h_deg=None, **kw):
 def test_donut_is_round_in_dots_despite_two_to_one_cells():
     c = CellCanvas(60, 25)
     draw_donut(c, _donut())
-    cx, cy, r = donut_geometry(60, 25)
+    _cx, _cy, r = donut_geometry(60, 25)
     # The rim is drawn in the brightest ink registered second ("rim").
     ys, xs = np.nonzero(c.dots == 2)
     width_dots = xs.max() - xs.min()

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 import tomlkit
 
+from app_fixtures import SAMPLE, open_and_wait, wait_until, write_poor_gnss_project
 from geoloc_studio.app.screens.build import BuildScreen
 from geoloc_studio.app.studio import GeolocApp
 from geoloc_studio.drives.coverage import coverage_for
 from geoloc_studio.drives.info import drive_info
 from geoloc_studio.project import Project
-from app_fixtures import SAMPLE, open_and_wait, wait_until, write_poor_gnss_project
 
 SIZE = (160, 50)
 CLIP = SAMPLE / "drives" / "clip_foxglove.mcap"  # committed; the big sample drives may not exist

@@ -11,8 +11,8 @@ import re
 
 import numpy as np
 
-from geoloc_studio.app.studio import GeolocApp
 from app_fixtures import open_and_wait, wait_until, write_poor_gnss_project
+from geoloc_studio.app.studio import GeolocApp
 from test_app_drives_jobs import _with_drives
 
 SIZE = (160, 50)

@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 import tomlkit
 
+from app_fixtures import open_and_wait, wait_until
 from geoloc_studio.app.actions import ACTIONS
 from geoloc_studio.app.screens.confirm import QuitScreen
 from geoloc_studio.app.screens.help import HelpScreen
 from geoloc_studio.app.screens.prompt import PromptScreen
 from geoloc_studio.app.studio import GeolocApp
 from geoloc_studio.project import Project
-from app_fixtures import open_and_wait, wait_until
 
 SIZE = (160, 50)
 
@@ -60,7 +60,7 @@ async def test_run_forecast_then_move_cursor_and_scrub_time(small_project):
         assert app.cursor == 22
         donut = app.main.query_one("#donut").data
         np.testing.assert_array_equal(donut.horizon_deg, f.horizon_deg[22])
-        az, el, usable = f.sky_tracks(22)
+        _az, _el, usable = f.sky_tracks(22)
         np.testing.assert_array_equal(donut.usable, usable)
 
         await pilot.press("3")

@@ -105,6 +105,6 @@ def test_broken_project_file_gets_precise_errors(tmp_path, inputs, capsys):
 
 
 def test_usage_error_exit_code_is_2():
-    result = subprocess.run([sys.executable, "-m", "geoloc_studio.cli.main", "check"], capture_output=True, text=True)
+    result = subprocess.run([sys.executable, "-m", "geoloc_studio.cli.main", "check"], capture_output=True, text=True, check=False)
     assert result.returncode == 2
     assert "the following arguments are required: project" in result.stderr

@@ -22,7 +22,7 @@ def test_truncated_file(tmp_path):
     cut = int(len(data) * 0.6)
     path.write_bytes(data[:cut])
     rd = DriveReader(path)
-    fixes = [m for m in rd.messages(("gnss",))]
+    fixes = list(rd.messages(("gnss",)))
     assert 10 < len(fixes) < 60
     assert [f.stamp_ns for f in fixes] == [T0_NS + k * 100_000_000 for k in range(len(fixes))]
     (w,) = [w for w in rd.report.warnings if "truncated" in w]
@@ -41,7 +41,7 @@ def test_damaged_chunk_is_skipped(tmp_path):
         data[i] ^= 0x5A
     path.write_bytes(bytes(data))
     rd = DriveReader(path)
-    fixes = [m for m in rd.messages(("gnss",))]
+    fixes = list(rd.messages(("gnss",)))
     damaged = [w for w in rd.report.warnings if "damaged chunk" in w]
     assert damaged == [w for w in damaged if f"offset {start} " in w] and len(damaged) == 1
     assert 30 < len(fixes) < 60  # the chunks after the damaged one are still read
@@ -72,7 +72,7 @@ def test_undecodable_images_counted(tmp_path):
     info = drive_info(path)
     assert info.image["count"] == 10 and info.image["decodable"] == 7
     assert f"{path}: topic /camera/image/compressed: 3 of 10 messages do not decode" in info.warnings
-    imgs = [m for m in DriveReader(path).messages(("image",))]
+    imgs = list(DriveReader(path).messages(("image",)))
     assert [m.decode() is None for m in imgs].count(True) == 3
 
 

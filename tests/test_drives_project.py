@@ -7,12 +7,17 @@ import shutil
 import numpy as np
 import pytest
 
+from app_fixtures import write_poor_gnss_project
 from geoloc_studio.drives.coverage import SegmentCoverage
-from geoloc_studio.drives.project_drives import (_bridge_gaps, add_drive, best_drive_for, inspect_project_drives,
-                                                 segment_coverage)
+from geoloc_studio.drives.project_drives import (
+    _bridge_gaps,
+    add_drive,
+    best_drive_for,
+    inspect_project_drives,
+    segment_coverage,
+)
 from geoloc_studio.errors import InputError
 from geoloc_studio.project import Project
-from app_fixtures import write_poor_gnss_project
 
 
 def test_bridge_gaps_puts_no_fix_epochs_on_the_route_by_time():
@@ -45,7 +50,7 @@ def test_inspect_caches_scans_and_reports_missing_files(tmp_path):
     assert first.exists and not first.cached and first.frames == 50
     assert first.status_shares() == {"fix": 1.0}
     # Fixes land on the 200 m route (x from 530000 + 50 to + 148, 3 m noise).
-    assert 530040 < np.nanmin(first.fix_x_m) and np.nanmax(first.fix_x_m) < 530160
+    assert np.nanmin(first.fix_x_m) > 530040 and np.nanmax(first.fix_x_m) < 530160
     again = inspect_project_drives(project)[0]
     assert again.cached and again.info == first.info
     np.testing.assert_array_equal(again.fix_status, first.fix_status)
@@ -70,11 +75,11 @@ def test_add_drive_records_it_and_rejects_bad_files(tmp_path):
     project.save()
     assert [d.name for d in Project.load(root).model.inputs.drives] == ["poor", "second"]
 
-    with pytest.raises(InputError, match="nope.mcap: no such file"):
+    with pytest.raises(InputError, match=r"nope\.mcap: no such file"):
         add_drive(project, tmp_path / "nope.mcap")
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"not an mcap file at all" * 10)
-    with pytest.raises(InputError, match="junk.mcap"):
+    with pytest.raises(InputError, match=r"junk\.mcap"):
         add_drive(project, junk)
     with pytest.raises(InputError, match="drive name 'a b'"):
         add_drive(project, copy, name="a b")

@@ -40,7 +40,7 @@ def test_no_fix_round_trips(tmp_path):
     for enc in ("ros2", "protobuf"):
         path = write_drive(tmp_path / f"s_{enc}.mcap", enc, n=4, status=st,
                            latlon=[(51.5, -0.1), (float("nan"), float("nan")), (51.5, -0.1), (51.5, -0.1)])
-        fixes = [m for m in DriveReader(path).messages(("gnss",))]
+        fixes = list(DriveReader(path).messages(("gnss",)))
         got = [f.status for f in fixes]
         assert got == (st if enc == "ros2" else [0, -1, 0, 0])
         assert not fixes[1].valid and fixes[0].valid
@@ -69,10 +69,10 @@ def test_auto_topics_and_override(tmp_path):
             w.compressed_image(t, jpeg(k + 100), topic="/rear/image/compressed")
             w.navsat_fix(t, 51.5, -0.1, 40.0, 2, [1e-4] * 9)
     auto = DriveReader(path)
-    imgs = [m for m in auto.messages(("image",))]
+    imgs = list(auto.messages(("image",)))
     assert {m.topic for m in imgs} == {"/front/image/compressed"}  # first channel of the schema
     over = DriveReader(path, {"image": "/rear/image/compressed"})
-    imgs = [m for m in over.messages(("image",))]
+    imgs = list(over.messages(("image",)))
     assert {m.topic for m in imgs} == {"/rear/image/compressed"} and imgs[0].data == jpeg(100)
     info = drive_info(path, {"gnss": "/gps/does_not_exist"})
     assert info.topics["gnss"] is None

@@ -39,7 +39,7 @@ def test_one_clock_per_constellation_matches_the_full_normal_matrix():
 def test_too_few_satellites_for_the_clocks_is_inf_and_batches_work():
     u = unit([0, 90, 180, 270, 45], [20, 35, 50, 65, 80])
     use = np.array([[1, 1, 1, 1, 0], [1, 1, 1, 1, 1], [1, 1, 1, 0, 0]], bool)
-    p, h, v = dop(np.repeat(u[:, None, :], 3, axis=1), use, np.array([0, 0, 0, 0, 1]))
+    p, _h, _v = dop(np.repeat(u[:, None, :], 3, axis=1), use, np.array([0, 0, 0, 0, 1]))
     assert np.isfinite(p[0]) and np.isinf(p[2])
     # a lone satellite of a second constellation only pays for its own clock
     assert p[1] == pytest.approx(p[0])

@@ -77,7 +77,7 @@ def mini(tmp_path_factory):
 
 
 def test_canyon_is_denied_and_open_street_is_not(mini):
-    project, r, seen = mini
+    _project, r, seen = mini
     assert r.n_samples == 81 and r.n_epochs == 25 and r.route_length_m == pytest.approx(400.0)
     assert r.horizon_deg.shape == (81, 90) and r.usable.shape == (81, 25)
     assert len(r.segments) == 1

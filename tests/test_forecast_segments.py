@@ -24,7 +24,7 @@ CH = np.arange(0.0, 1001.0, 5.0)  # samples every 5 m on a 1000 m route
 def denied_between(*ranges):
     d = np.zeros(CH.size, bool)
     for a, b in ranges:
-        d |= (CH >= a) & (CH <= b)
+        d |= (a <= CH) & (b >= CH)
     return d
 
 
@@ -108,5 +108,5 @@ def test_bad_edits_raise():
 
 
 def test_storage_uses_the_papers_figure():
-    assert PAPER_BYTES_PER_M == pytest.approx(300e3)
+    assert pytest.approx(300e3) == PAPER_BYTES_PER_M
     assert predicted_storage_bytes(300.0) == pytest.approx(90e6)  # paper 1: 300 m denied ~ 90 MB

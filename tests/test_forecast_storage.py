@@ -16,7 +16,7 @@ from geoloc_studio.project import MapBuild
 def test_paper_rate_is_30_mb_per_100_m():
     assert predicted_storage_bytes(300.0) == pytest.approx(90e6)  # paper 1: 300 m denied
     assert predicted_storage_bytes(100.0, COMPACT_PACK_BYTES_PER_M) == pytest.approx(0.5e6)
-    assert PAPER_BYTES_PER_M / COMPACT_PACK_BYTES_PER_M == pytest.approx(60.0)
+    assert pytest.approx(60.0) == PAPER_BYTES_PER_M / COMPACT_PACK_BYTES_PER_M
 
 
 def test_measured_rate_uses_only_finished_builds():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -89,7 +90,7 @@ def test_straight_drive_rejects_bad_fixes_and_fixes_roll_with_level_prior():
 
 
 def test_centres_cannot_tell_roll_on_a_straight_drive_but_the_level_prior_can():
-    s, world, rot_w, model, rot_m, sim_true = drive(seed=3)
+    s, world, rot_w, model, rot_m, _sim_true = drive(seed=3)
     rng = np.random.default_rng(4)
     fixes, status, sigma, _ = fixes_for(world, s, rng)
     res = estimate_georef(model, rot_m, fixes, status, sigma, s)
@@ -109,7 +110,7 @@ def test_centres_cannot_tell_roll_on_a_straight_drive_but_the_level_prior_can():
 
 def test_curved_drive_needs_no_prior():
     # Good fixes along a curve: the centres alone fix the roll.
-    s, world, rot_w, model, rot_m, _ = drive(curve=3.0, seed=5)
+    s, world, _rot_w, model, rot_m, _ = drive(curve=3.0, seed=5)
     rng = np.random.default_rng(6)
     fixes, status, sigma, _ = fixes_for(world, s, rng, margin_m=61.0)
     res = estimate_georef(model, rot_m, fixes, status, sigma, s)
@@ -119,7 +120,7 @@ def test_curved_drive_needs_no_prior():
 
 
 def test_too_few_good_fixes_is_a_clear_error():
-    s, world, rot_w, model, rot_m, _ = drive(seed=7)
+    s, world, _rot_w, model, rot_m, _ = drive(seed=7)
     rng = np.random.default_rng(8)
     fixes, status, sigma, _ = fixes_for(world, s, rng)
     status = np.where(s < 2.5, 2, 0)
@@ -129,7 +130,7 @@ def test_too_few_good_fixes_is_a_clear_error():
 
 
 def test_clustered_good_fixes_is_a_clear_error():
-    s, world, rot_w, model, rot_m, _ = drive(seed=9)
+    s, world, _rot_w, model, rot_m, _ = drive(seed=9)
     rng = np.random.default_rng(10)
     fixes, status, sigma, _ = fixes_for(world, s, rng)
     near_start = s < 10
@@ -234,7 +235,7 @@ def _facade_points(polys, traj, rng, per_keyframe=12, max_range_m=25.0):
     for j in range(0, len(traj), 2):
         for poly, roof in polys:
             ring = np.asarray(poly.exterior.coords)
-            for a, b in zip(ring[:-1], ring[1:]):
+            for a, b in itertools.pairwise(ring):
                 t = rng.uniform(0, 1, per_keyframe)
                 p = a + (b - a) * t[:, None]
                 near = np.linalg.norm(p - traj[j, :2], axis=1) < max_range_m
@@ -254,7 +255,7 @@ def test_facades_against_the_dsm_walls_take_out_the_along_track_drift():
     from geoloc_studio.mapping.georef import WallTerm, moved_points, refine_along_route
     from geoloc_studio.terrain.walls import wall_field
 
-    dsm, dtm, polys, route, rot = _canyon()
+    dsm, dtm, polys, route, _rot = _canyon()
     chain = np.array([0.0, np.linalg.norm(route[1] - route[0])])
     truth, _ = _drifted_drive(route, lane_m=-1.6, step_m=0.9)
     # scale drifting +-2 % and back (the sample's canyons: ~1 m along-track in the middle)
@@ -276,7 +277,7 @@ def test_facades_against_the_dsm_walls_take_out_the_along_track_drift():
     _, near = cKDTree(world).query(pts_w)
     field = wall_field(dsm, dtm)
     term = WallTerm(field, pts_w, near, field.level_index(pts_w[:, 2] - 10.0))
-    ground = lambda x, y: np.full(np.shape(x), 10.0)  # noqa: E731
+    ground = lambda x, y: np.full(np.shape(x), 10.0)
     d0, _ = refine_along_route(world, fixes, sig, route, chain, ground, GeorefConfig())
     d1, info = refine_along_route(world, fixes, sig, route, chain, ground, GeorefConfig(), walls=term)
     u = (route[1] - route[0]) / np.linalg.norm(route[1] - route[0])

@@ -138,7 +138,7 @@ def test_missing_file_and_bad_manifest_are_rejected(tmp_path):
     c, _ = content(n=800)
     write_map_pack(c, tmp_path / "p")
     (tmp_path / "p" / "keyframes.csv").unlink()
-    with pytest.raises(MapPackError, match="keyframes.csv: map pack file missing"):
+    with pytest.raises(MapPackError, match=r"keyframes\.csv: map pack file missing"):
         MapPack.open(tmp_path / "p")
     write_map_pack(c, tmp_path / "q")
     m = json.loads((tmp_path / "q" / "manifest.json").read_text())

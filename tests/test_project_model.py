@@ -64,7 +64,7 @@ def test_load_good_project(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "old, new, expected",
+    ("old", "new", "expected"),
     [
         ("azimuth_step_deg = 2.0", "azimuth_step_deg = -2",
          "project.toml: forecast.azimuth_step_deg = -2: must be > 0 and divide 360"),
@@ -96,7 +96,7 @@ def test_each_rule_has_a_precise_message(tmp_path, old, new, expected):
 
 
 @pytest.mark.parametrize(
-    "key, value, rule",
+    ("key", "value", "rule"),
     [
         ("sample_spacing_m", "0", "must be > 0 and <= 100"),
         ("antenna_height_m", "-1", "must be between 0 and 20"),
@@ -138,7 +138,7 @@ def test_all_problems_are_reported_together(tmp_path):
 
 def test_not_toml_and_missing(tmp_path):
     assert "project.toml: not valid TOML" in load_error(tmp_path, "name = \n")
-    with pytest.raises(ProjectError, match="no project file at .*geoloc-studio new"):
+    with pytest.raises(ProjectError, match=r"no project file at .*geoloc-studio new"):
         Project.load(tmp_path / "nowhere")
 
 
@@ -171,7 +171,7 @@ def _migrate_from_zero(migrate):
 def test_save_keeps_comments_and_order_and_writes_backup(tmp_path):
     p = Project.load(write(tmp_path, GOOD))
     p.model.forecast.margin_m = 35.0
-    p.model.segments = p.model.segments + [Segment(id="seg-002", start_m=400, end_m=450)]
+    p.model.segments = [*p.model.segments, Segment(id="seg-002", start_m=400, end_m=450)]
     p.save()
     text = (tmp_path / "project.toml").read_text()
     assert text.startswith("# Survey of the test street: keep this comment\n")

@@ -146,7 +146,7 @@ def test_resample_end_not_on_spacing():
 
 
 @pytest.mark.parametrize(
-    "name, content, message",
+    ("name", "content", "message"),
     [
         ("r.csv", "a,b\n1,2\n", "CSV needs 'x,y' (in the working CRS) or 'lon,lat' columns"),
         ("r.csv", "x,y\n1,2\nfoo,3\n", "r.csv:3: 'foo', '3' is not a pair of numbers"),

@@ -11,7 +11,8 @@ import pytest
 import rasterio
 import shapely
 
-from geoloc_samples import bilbao, city, urban_canyon as uc
+from geoloc_samples import bilbao, city
+from geoloc_samples import urban_canyon as uc
 from geoloc_studio.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -111,7 +112,7 @@ def test_building_heights_and_loader():
 
 def test_loader_rejects_bad_files(tmp_path):
     missing = tmp_path / "nope.geojson"
-    with pytest.raises(InputError, match="nope.geojson"):
+    with pytest.raises(InputError, match=r"nope\.geojson"):
         city.load_buildings(missing)
     bad = tmp_path / "bad.geojson"
     bad.write_text(json.dumps({"type": "FeatureCollection", "features": [

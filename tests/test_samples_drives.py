@@ -4,24 +4,24 @@ that does not change a byte, and a written drive that reads back truthfully."""
 from __future__ import annotations
 
 import functools
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from geoloc_studio.project import Segment
 from geoloc_samples import drives as sd
 from geoloc_samples.render import Lighting, cam_from_world, demo_scene
+from geoloc_studio.project import Segment
 
-T0 = datetime(2022, 2, 4, 9, 40, tzinfo=timezone.utc)
+T0 = datetime(2022, 2, 4, 9, 40, tzinfo=UTC)
 
 
 def _forecast(chainage_m: np.ndarray, usable: np.ndarray, pdop: np.ndarray, blocked: np.ndarray | None = None):
     """A forecast's arrays (samples x one 24 h span of 5-min epochs), constant in time."""
     times = np.arange(np.datetime64("2022-02-04T06:00:00"), np.datetime64("2022-02-05T06:00:01"), np.timedelta64(300, "s"))
     e = len(times)
-    tile = lambda a: np.repeat(np.asarray(a)[:, None], e, axis=1)  # noqa: E731
+    tile = lambda a: np.repeat(np.asarray(a)[:, None], e, axis=1)
     blocked = np.zeros_like(usable) if blocked is None else blocked
     return SimpleNamespace(chainage_m=chainage_m, n_samples=len(chainage_m), times_utc=times.astype("datetime64[s]"),
                            usable=tile(usable).astype(np.int16), blocked=tile(blocked).astype(np.int16),
@@ -96,7 +96,7 @@ def test_written_drive_reads_back(tmp_path):
     assert 3 <= n_img <= 8
     to_wgs84 = Transformer.from_crs("EPSG:27700", "EPSG:4326", always_xy=True).transform
     # the box street is in local metres: its fixes are written as if it stood on the British National Grid
-    shifted = lambda x, y: to_wgs84(x + 530000.0, y + 180000.0)  # noqa: E731
+    shifted = lambda x, y: to_wgs84(x + 530000.0, y + 180000.0)
     with sd.frame_renderer(functools.partial(demo_scene, 1), {"t": scene.vehicles}, 1) as render:
         summary = sd.write_drive(tmp_path / "t.mcap", plan, iter(render(plan.render_tasks(85))), shifted)
     assert summary["frames"] == n_img and summary["epochs"] == len(plan.traj["t_s"])

@@ -1,5 +1,5 @@
 import json
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import pytest
@@ -102,8 +102,8 @@ def test_bad_omm_names_the_file(tmp_path):
 
 def test_stale_element_sets_warn_per_file():
     sats, _ = load_elements(SETS)
-    start = datetime(2022, 2, 20, tzinfo=timezone.utc)
-    warnings = stale_warnings(sats, start, datetime(2022, 2, 21, tzinfo=timezone.utc))
+    start = datetime(2022, 2, 20, tzinfo=UTC)
+    warnings = stale_warnings(sats, start, datetime(2022, 2, 21, tzinfo=UTC))
     assert len(warnings) == 4 and all("days from the time window" in w for w in warnings)
-    near = stale_warnings(sats, datetime(2022, 2, 4, tzinfo=timezone.utc), datetime(2022, 2, 5, tzinfo=timezone.utc))
+    near = stale_warnings(sats, datetime(2022, 2, 4, tzinfo=UTC), datetime(2022, 2, 5, tzinfo=UTC))
     assert len(near) < 4

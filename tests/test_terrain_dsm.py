@@ -41,15 +41,15 @@ def test_tile_in_another_crs_is_warped(tmp_path):
 
 
 def test_bad_inputs_name_the_file(tmp_path):
-    with pytest.raises(InputError, match="missing.tif: DSM tile not found"):
+    with pytest.raises(InputError, match=r"missing\.tif: DSM tile not found"):
         open_dsm(tmp_path / "missing.tif")
     junk = tmp_path / "junk.tif"
     junk.write_bytes(b"not a tiff")
-    with pytest.raises(InputError, match="junk.tif: not a readable raster"):
+    with pytest.raises(InputError, match=r"junk\.tif: not a readable raster"):
         open_dsm(junk)
     geo = write_tif(tmp_path / "geo.tif", np.zeros((10, 10), np.float32), from_origin(-0.1, 51.5, 1e-4, 1e-4),
                     crs="EPSG:4326")
-    with pytest.raises(InputError, match="geo.tif: DSM CRS .* is not projected"):
+    with pytest.raises(InputError, match=r"geo\.tif: DSM CRS .* is not projected"):
         open_dsm(geo)
 
 

@@ -17,9 +17,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def demo_project_dir() -> Path:
     """The sample project, looked up beside the package (a source checkout) or the working folder."""
-    from geoloc_studio.errors import InputError
-
     import geoloc_studio
+    from geoloc_studio.errors import InputError
 
     candidates = [
         Path(geoloc_studio.__file__).resolve().parent.parent / "sample_projects" / DEMO_PROJECT,
@@ -58,14 +57,17 @@ def print_summary(path: Path) -> None:
     print(f"crs       {m.crs}")
     print(f"route     {m.inputs.route.path}: {route.length_m:,.0f} m, {len(route)} samples every {m.forecast.sample_spacing_m:g} m")
     print(f"dsm       {', '.join(m.inputs.dsm)}" + (f"   dtm {m.inputs.dtm}" if m.inputs.dtm else ""))
-    print(f"elements  {len(m.inputs.elements)} file(s)   window {m.forecast.start_utc:%Y-%m-%d %H:%M} .. {m.forecast.end_utc:%Y-%m-%d %H:%M} UTC every {m.forecast.step_s} s")
+    print(f"elements  {len(m.inputs.elements)} file(s)   window {m.forecast.start_utc:%Y-%m-%d %H:%M} .. "
+          f"{m.forecast.end_utc:%Y-%m-%d %H:%M} UTC every {m.forecast.step_s} s")
     result = load_cached(project)
     segments = m.segments
     if result is not None and not segments:
         segments = result.segments
     visual = [s for s in segments if s.mode == "visual"]
     denied = sum(s.end_m - s.start_m for s in visual)
-    print(f"forecast  {'cached: ' + str(result.n_samples) + ' samples x ' + str(result.n_epochs) + ' epochs' if result is not None else 'not run yet (geoloc-studio forecast ' + str(path) + ')'}")
+    cached = (f"cached: {result.n_samples} samples x {result.n_epochs} epochs" if result is not None
+              else f"not run yet (geoloc-studio forecast {path})")
+    print(f"forecast  {cached}")
     print(f"segments  {len(segments)} ({len(visual)} visual), visual length {denied:,.0f} m = {denied / route.length_m:.1%} of the route")
     for s in sorted(segments, key=lambda s: s.start_m):
         print(f"  {s.id}  {s.start_m:8.1f} - {s.end_m:8.1f} m  {s.end_m - s.start_m:6.1f} m  {s.mode:<6}  {s.source}")

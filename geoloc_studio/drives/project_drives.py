@@ -153,7 +153,7 @@ def inspect_project_drives(project, route_xy_m: np.ndarray | None = None,
             entry.error = str(exc)
             out.append(entry)
             continue
-        except Exception as exc:  # noqa: BLE001 - a recording the readers choke on is reported, not fatal
+        except Exception as exc:
             entry.error = f"{d.path}: cannot read the drive ({type(exc).__name__}: {exc})"
             out.append(entry)
             continue
@@ -212,7 +212,7 @@ def best_drive_for(segment_id: str, rows: list[SegmentCoverage], order: list[str
 
 
 def add_drive(project, file: str | Path, name: str | None = None,
-              topics: dict[str, str] | None = None) -> tuple["object", DriveInfo]:
+              topics: dict[str, str] | None = None) -> tuple[object, DriveInfo]:
     """Record the MCAP ``file`` in ``project.model.inputs.drives`` (replacing a drive of the same
     name) after reading it once; the caller saves the project. Returns (DriveInput, DriveInfo).
 

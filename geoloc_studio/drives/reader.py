@@ -17,9 +17,9 @@ from __future__ import annotations
 import base64
 import json
 import struct
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 
@@ -287,7 +287,7 @@ class DriveReader:
 
                 dec = DecoderFactory().decoder_for(enc, schema)
             elif enc == "json":
-                dec = lambda data: json.loads(data)  # noqa: E731
+                dec = json.loads
             if dec is None:
                 raise ValueError(f"no decoder for message encoding {enc!r}")
             self._decoders[channel.id] = dec
@@ -384,5 +384,13 @@ def open_drive(path: str | Path, topics: dict[str, str] | None = None) -> DriveR
     return DriveReader(path, topics)
 
 
-__all__ = ["DriveReader", "open_drive", "ImageMsg", "CameraInfoMsg", "GnssFix", "ImuMsg", "ROLE_SCHEMAS",
-           "role_of"]
+__all__ = [
+    "ROLE_SCHEMAS",
+    "CameraInfoMsg",
+    "DriveReader",
+    "GnssFix",
+    "ImageMsg",
+    "ImuMsg",
+    "open_drive",
+    "role_of",
+]

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import base64
 import json
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -76,7 +76,7 @@ class DriveWriter:
         self.encoding = encoding
         self.topics = {"image": "/camera/image/compressed", "camera_info": "/camera/camera_info",
                        "gnss": "/gnss/fix", "imu": "/imu/data", "raw_image": "/camera/image_raw"} | (topics or {})
-        self._f = open(self.path, "wb")
+        self._f = open(self.path, "wb")  # noqa: SIM115 -- the writer owns it; close() and __exit__ close it
         comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[compression]
         self._schemas: dict[str, object] = {}
         self._channels: dict[str, int] = {}
@@ -90,9 +90,7 @@ class DriveWriter:
 
             self._w = Writer(self._f, chunk_size=chunk_size, compression=comp)
         elif encoding == "json":
-            from mcap.writer import Writer
-
-            from mcap.writer import IndexType
+            from mcap.writer import IndexType, Writer
 
             lean = {} if summary else {"index_types": IndexType.NONE, "repeat_channels": False, "repeat_schemas": False,
                                        "use_statistics": False, "use_summary_offsets": False}
@@ -101,7 +99,7 @@ class DriveWriter:
         else:
             raise ValueError(f"unknown encoding {encoding!r}")
 
-    def __enter__(self) -> "DriveWriter":
+    def __enter__(self) -> DriveWriter:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -10,7 +10,7 @@ import hashlib
 import json
 import threading
 from collections.abc import Callable
-from datetime import timezone
+from datetime import UTC
 from pathlib import Path
 
 import numpy as np
@@ -67,8 +67,8 @@ def load_cached(project) -> ForecastResult | None:
 
 
 def _epochs(settings) -> np.ndarray:
-    start = np.datetime64(settings.start_utc.astimezone(timezone.utc).replace(tzinfo=None), "s")
-    end = np.datetime64(settings.end_utc.astimezone(timezone.utc).replace(tzinfo=None), "s")
+    start = np.datetime64(settings.start_utc.astimezone(UTC).replace(tzinfo=None), "s")
+    end = np.datetime64(settings.end_utc.astimezone(UTC).replace(tzinfo=None), "s")
     step = np.timedelta64(int(settings.step_s), "s")
     times = np.arange(start, end + step, step)
     return times[times <= end]

@@ -138,7 +138,7 @@ class ForecastResult:
         atomic_write_bytes(path, buf.getvalue())
 
     @classmethod
-    def load(cls, path: str | Path) -> "ForecastResult | None":
+    def load(cls, path: str | Path) -> ForecastResult | None:
         """Read a result written by :meth:`save`; None if absent or of another format version."""
         path = Path(path)
         if not path.exists():

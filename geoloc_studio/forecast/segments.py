@@ -7,6 +7,7 @@ are ``seg-001``, ``seg-002``, ... never reused within a list.
 
 from __future__ import annotations
 
+import itertools
 import re
 from dataclasses import dataclass
 
@@ -170,7 +171,7 @@ def _find(segments, seg_id: str) -> int:
 
 def _checked(segments: list[Segment]) -> list[Segment]:
     ordered = sorted(segments, key=lambda s: s.start_m)
-    for a, b in zip(ordered, ordered[1:]):
+    for a, b in itertools.pairwise(ordered):
         if b.start_m < a.end_m - 1e-9:
             raise SegmentEditError(f"{a.id} ({a.start_m:g}-{a.end_m:g} m) and {b.id} ({b.start_m:g}-{b.end_m:g} m) would overlap")
     return ordered

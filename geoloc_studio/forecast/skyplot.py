@@ -151,17 +151,20 @@ def skyplot_svg(
         )
     for el in (30, 60):
         rr = r * (90 - el) / 90
-        out.append(f'<circle cx="{cx:.1f}" cy="{cy:.1f}" r="{rr:.1f}" fill="none" stroke="#6b7280" stroke-width="0.7" stroke-dasharray="3,3"/>')
+        out.append(f'<circle cx="{cx:.1f}" cy="{cy:.1f}" r="{rr:.1f}" fill="none" stroke="#6b7280" '
+                   'stroke-width="0.7" stroke-dasharray="3,3"/>')
         out.append(f'<text x="{cx + 3:.1f}" y="{cy - rr - 2:.1f}" font-size="10" fill="#4b5563">{el}°</text>')
     if cutoff_deg is not None and cutoff_deg > 0:
         rr = r * (90 - cutoff_deg) / 90
-        out.append(f'<circle cx="{cx:.1f}" cy="{cy:.1f}" r="{rr:.1f}" fill="none" stroke="#dc2626" stroke-width="0.8" stroke-dasharray="1,3"/>')
+        out.append(f'<circle cx="{cx:.1f}" cy="{cy:.1f}" r="{rr:.1f}" fill="none" stroke="#dc2626" '
+                   'stroke-width="0.8" stroke-dasharray="1,3"/>')
     out.append(f'<circle cx="{cx:.1f}" cy="{cy:.1f}" r="{r:.1f}" fill="none" stroke="#111827" stroke-width="1.2"/>')
     out.append(f'<line x1="{cx - r:.1f}" y1="{cy:.1f}" x2="{cx + r:.1f}" y2="{cy:.1f}" stroke="#6b7280" stroke-width="0.5"/>')
     out.append(f'<line x1="{cx:.1f}" y1="{cy - r:.1f}" x2="{cx:.1f}" y2="{cy + r:.1f}" stroke="#6b7280" stroke-width="0.5"/>')
     for label, az in (("N", 0), ("E", 90), ("S", 180), ("W", 270)):
         lx, ly = polar_xy(np.array([az]), np.array([0.0]), r + 14)
-        out.append(f'<text x="{cx + lx[0]:.1f}" y="{cy + ly[0] + 5:.1f}" text-anchor="middle" font-size="13" font-weight="bold">{label}</text>')
+        out.append(f'<text x="{cx + lx[0]:.1f}" y="{cy + ly[0] + 5:.1f}" text-anchor="middle" font-size="13" '
+                   f'font-weight="bold">{label}</text>')
     for tr in tracks:
         col = _colour(tr.constellation)
         for az, el, ok in _track_runs(tr):

@@ -45,7 +45,7 @@ def dop(enu_unit: np.ndarray, usable: np.ndarray, clock_group: np.ndarray) -> tu
     w = usable.astype(np.float64)
     u = np.asarray(enu_unit, dtype=np.float64) * w
     lead = usable.shape[:-1]
-    normal = np.empty(lead + (3, 3))
+    normal = np.empty((*lead, 3, 3))
     for i in range(3):
         for j in range(i, 3):
             normal[..., i, j] = normal[..., j, i] = np.einsum("...s,...s->...", u[i], u[j])

@@ -6,9 +6,9 @@ from __future__ import annotations
 import dataclasses
 import threading
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Sequence
 
 import numpy as np
 
@@ -18,7 +18,15 @@ from geoloc_studio.mapping.georef import GeorefConfig, run_georef
 from geoloc_studio.mapping.keyframes import KeyframeConfig, load_keyframes, run_keyframes
 from geoloc_studio.mapping.mappack import PackConfig, run_mappack
 from geoloc_studio.mapping.sfm import SfmConfig, run_sfm
-from geoloc_studio.mapping.stages import Progress, check_cancel, config_dict, is_done, note_elapsed, read_marker, stage_key
+from geoloc_studio.mapping.stages import (
+    Progress,
+    check_cancel,
+    config_dict,
+    is_done,
+    note_elapsed,
+    read_marker,
+    stage_key,
+)
 
 STAGES = ("keyframes", "sfm", "georef", "cleanup", "mappack")
 # Bumped when a stage's algorithm changes its output for the same settings, so that a
@@ -30,11 +38,11 @@ _WEIGHTS = {"keyframes": 0.15, "sfm": 0.7, "georef": 0.02, "cleanup": 0.05, "map
 
 @dataclass(frozen=True)
 class BuildConfig:
-    keyframes: KeyframeConfig = KeyframeConfig()
-    sfm: SfmConfig = SfmConfig()
-    georef: GeorefConfig = GeorefConfig()
-    cleanup: CleanupConfig = CleanupConfig()
-    pack: PackConfig = PackConfig()
+    keyframes: KeyframeConfig = field(default_factory=KeyframeConfig)
+    sfm: SfmConfig = field(default_factory=SfmConfig)
+    georef: GeorefConfig = field(default_factory=GeorefConfig)
+    cleanup: CleanupConfig = field(default_factory=CleanupConfig)
+    pack: PackConfig = field(default_factory=PackConfig)
 
 
 @dataclass
@@ -80,7 +88,7 @@ def stage_keys(inputs: BuildInputs, config: BuildConfig) -> dict[str, str]:
     for name in STAGES:
         cfg = getattr(config, name if name != "mappack" else "pack")
         extra = [inputs.ground_source, inputs.walls_source] if name == "georef" else []
-        keys[name] = stage_key(cfg, upstream + [f"{name} v{STAGE_VERSIONS[name]}"] + extra)
+        keys[name] = stage_key(cfg, [*upstream, f"{name} v{STAGE_VERSIONS[name]}", *extra])
         upstream = [keys[name]]
     return keys
 

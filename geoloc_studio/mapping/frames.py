@@ -37,7 +37,7 @@ class Camera:
         return {"model": "PINHOLE", **dataclasses.asdict(self)}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Camera":
+    def from_dict(cls, d: dict) -> Camera:
         return cls(**{f.name: d[f.name] for f in dataclasses.fields(cls)})
 
 
@@ -82,6 +82,6 @@ def sigma_from_covariance(cov_enu_m2: np.ndarray | list[float] | None) -> tuple[
     if cov_enu_m2 is None:
         return math.nan, math.nan
     c = np.asarray(cov_enu_m2, float).reshape(3, 3)
-    if not np.all(np.isfinite(c)) or c[0, 0] <= 0 and c[1, 1] <= 0:
+    if not np.all(np.isfinite(c)) or (c[0, 0] <= 0 and c[1, 1] <= 0):
         return math.nan, math.nan
     return math.sqrt(max(c[0, 0] + c[1, 1], 0.0) / 2.0), math.sqrt(max(c[2, 2], 0.0))

@@ -96,7 +96,7 @@ class Similarity:
         return {"scale": self.scale, "rotation": self.rotation.tolist(), "translation_m": self.translation_m.tolist()}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Similarity":
+    def from_dict(cls, d: dict) -> Similarity:
         return cls(float(d["scale"]), np.asarray(d["rotation"], float), np.asarray(d["translation_m"], float))
 
 
@@ -672,7 +672,8 @@ def run_georef(workspace: Path, key: str, config: GeorefConfig = GeorefConfig(),
         "transform": sim.to_dict(),
         "summary": summary,
         "residuals": [
-            {"name": n, "chainage_m": float(chain[i]), "residual_m": None if np.isnan(result.residual_m[i]) else float(result.residual_m[i]),
+            {"name": n, "chainage_m": float(chain[i]),
+             "residual_m": None if np.isnan(result.residual_m[i]) else float(result.residual_m[i]),
              "used": bool(result.used[i]), "inlier": bool(result.inlier[i])}
             for i, n in enumerate(names)
         ],

@@ -10,10 +10,10 @@ import itertools
 import queue
 import threading
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
-from typing import Callable
 
 from geoloc_studio.errors import CancelledError, GeolocError, InputError
 from geoloc_studio.mapping.build import BuildConfig, BuildInputs, BuildResult, build_map
@@ -126,7 +126,7 @@ class MapJob:
     project_root: Path
     segment_id: str
     drive: str
-    config: BuildConfig = BuildConfig()
+    config: BuildConfig = field(default_factory=BuildConfig)
     geoid_height_m: float | None = None  # None: the project's mapping.geoid_height_m
     antenna_above_camera_m: float | None = None  # None: the project's mapping.antenna_above_camera_m
     id: int = 0
@@ -155,7 +155,7 @@ def run_job(job: MapJob, on_update: Callable[[MapJob], None] | None = None) -> M
     pack = pack_path_for(project, job.segment_id)
     with open(job.log_path, "a", encoding="utf-8") as log:
         def say(msg: str) -> None:
-            log.write(f"{dt.datetime.now(dt.timezone.utc).isoformat(timespec='seconds')} {msg}\n")
+            log.write(f"{dt.datetime.now(dt.UTC).isoformat(timespec='seconds')} {msg}\n")
             log.flush()
 
         def progress(frac: float, msg: str) -> None:
@@ -226,10 +226,7 @@ class JobQueue:
 
     def wait(self, timeout_s: float | None = None) -> bool:
         """Block until every submitted job has finished; False on timeout."""
-        for job in list(self.jobs):
-            if not job.finished.wait(timeout_s):
-                return False
-        return True
+        return all(job.finished.wait(timeout_s) for job in list(self.jobs))
 
     def close(self) -> None:
         self._queue.put(None)

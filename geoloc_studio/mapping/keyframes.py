@@ -13,9 +13,9 @@ from __future__ import annotations
 import json
 import math
 import threading
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -85,7 +85,7 @@ def extend_window(
     for end, inner, sign in ((lo, segment_m[0], -1.0), (hi, segment_m[1], 1.0)):
         side = c[(sign * (c - inner) >= 0) & (sign * (c - end) <= max_extend_m)]  # between segment and max reach
         within = side[sign * (side - end) <= 0]
-        if len(within) and np.ptp(within) >= min_stretch_m or len(side) == 0:
+        if (len(within) and np.ptp(within) >= min_stretch_m) or len(side) == 0:
             out.append(end)
             continue
         near = side[np.argmin(sign * (side - inner))]  # the good fix nearest the segment
@@ -304,7 +304,7 @@ def run_keyframes(
         check_cancel(cancel, "keyframes")
         i = cand[s]
         name = f"{k:05d}.jpg"
-        ok, buf = cv2.imencode(".jpg", images[s][:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, config.jpeg_quality])
+        _ok, buf = cv2.imencode(".jpg", images[s][:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, config.jpeg_quality])
         atomic_write_bytes(out_dir / name, buf.tobytes())
         outputs.append(out_dir / name)
         records.append({

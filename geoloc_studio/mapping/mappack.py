@@ -10,6 +10,7 @@ descriptor per point), ``pointcloud_map_metadata.yaml`` (Autoware's tile index),
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import datetime as dt
 import hashlib
@@ -55,7 +56,7 @@ class DescriptorCodec:
         return int(self.components.shape[0])
 
     @classmethod
-    def fit(cls, descriptors: np.ndarray, dims: int, max_samples: int = 20000, seed: int = 0) -> "DescriptorCodec":
+    def fit(cls, descriptors: np.ndarray, dims: int, max_samples: int = 20000, seed: int = 0) -> DescriptorCodec:
         """Learn the projection from (n,128) SIFT descriptors (uint8 or float in COLMAP scale)."""
         x = np.asarray(descriptors, np.float32) / SIFT_SCALE
         if len(x) > max_samples:
@@ -88,7 +89,7 @@ class DescriptorCodec:
         return buf.getvalue()
 
     @classmethod
-    def from_bytes(cls, data: bytes) -> "DescriptorCodec":
+    def from_bytes(cls, data: bytes) -> DescriptorCodec:
         z = np.load(io.BytesIO(data), allow_pickle=False)
         return cls(z["mean"], z["components"], z["step"])
 
@@ -168,10 +169,8 @@ def _software() -> dict:
 
     out = {"name": "geoloc-studio", "version": __version__}
     for dist in ("pycolmap", "open3d-cpu", "open3d", "numpy"):
-        try:
+        with contextlib.suppress(PackageNotFoundError):
             out[dist] = version(dist)
-        except PackageNotFoundError:
-            pass
     return out
 
 
@@ -222,7 +221,7 @@ def write_map_pack(content: MapContent, dest: str | Path) -> dict:
         "format": FORMAT,
         "schema_version": SCHEMA_VERSION,
         "software": _software(),
-        "created_utc": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+        "created_utc": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
         "segment": content.segment,
         "crs": content.crs,
         "origin_m": origin.tolist(),
@@ -277,7 +276,7 @@ class MapPack:
         self._cache: dict[str, TileData] = {}
 
     @classmethod
-    def open(cls, path: str | Path, verify: bool = True) -> "MapPack":
+    def open(cls, path: str | Path, verify: bool = True) -> MapPack:
         """Open the pack at ``path``; raise MapPackError naming the file when anything is off."""
         root = Path(path)
         mpath = root / "manifest.json"

@@ -10,10 +10,10 @@ import json
 import math
 import threading
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -284,7 +284,7 @@ def relocalise_project(project, segment_id: str, drive: str, reference_csv: str 
         "segment": segment_id, "drive": drive, "map_pack": project.relative(pack_dir),
         "map_pack_manifest_sha256": hashlib.sha256((pack_dir / "manifest.json").read_bytes()).hexdigest(),
         "reference": project.relative(ref_path) if reference is not None else None,
-        "created_utc": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "created_utc": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "every": max(every, 1),
         "window_m": list(window), "summary": summary.to_dict(), "frames": [asdict(r) for r in results],
     }

@@ -23,7 +23,8 @@ def read_drive(path: str | Path, crs: str, topics: dict[str, str] | None = None,
     """
     from pyproj import Transformer
 
-    from geoloc_studio.drives.reader import CameraInfoMsg, GnssFix as RawFix, ImageMsg, open_drive
+    from geoloc_studio.drives.reader import CameraInfoMsg, ImageMsg, open_drive
+    from geoloc_studio.drives.reader import GnssFix as RawFix
 
     path = Path(path)
     reader = open_drive(path, topics)

@@ -13,8 +13,9 @@ import dataclasses
 import hashlib
 import json
 import threading
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from geoloc_studio.errors import CancelledError
 from geoloc_studio.fsutil import atomic_write_text

@@ -16,16 +16,16 @@ start-up. Groups:
 
 from __future__ import annotations
 
-from functools import lru_cache
+from collections.abc import Callable
+from functools import cache
 from importlib.metadata import entry_points
-from typing import Callable
 
 ROUTE_IMPORTERS = "geoloc_studio.route_importers"
 COMMANDS = "geoloc_studio.commands"
 DRIVE_HINTS = "geoloc_studio.drive_hints"
 
 
-@lru_cache(maxsize=None)
+@cache
 def _group(group: str) -> dict:
     return {ep.name.lower(): ep for ep in entry_points(group=group)}
 

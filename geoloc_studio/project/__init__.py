@@ -14,8 +14,8 @@ from geoloc_studio.project.model import (
 from geoloc_studio.project.project import PROJECT_FILE, Project, ProjectError
 
 __all__ = [
-    "SCHEMA_VERSION",
     "PROJECT_FILE",
+    "SCHEMA_VERSION",
     "DriveInput",
     "ForecastSettings",
     "Inputs",

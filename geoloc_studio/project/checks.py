@@ -59,12 +59,10 @@ def _check_route(project, findings: list[Finding]):
 
 def _check_rasters(project, rel_paths: list[str], topic: str, findings: list[Finding]):
     import rasterio
-    from pyproj import CRS
+    from pyproj import CRS, Transformer
     from rasterio.errors import RasterioIOError
     from shapely.geometry import box
     from shapely.ops import transform as shp_transform
-
-    from pyproj import Transformer
 
     work = CRS.from_user_input(project.model.crs)
     footprints = []

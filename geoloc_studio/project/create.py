@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import tomlkit
@@ -101,7 +101,7 @@ def create_project(
         route_t["layer"] = route_layer
     inputs_t["route"] = route_t
     doc["inputs"] = inputs_t
-    forecast = ForecastSettings(start_utc=start_utc.astimezone(timezone.utc), end_utc=end_utc.astimezone(timezone.utc))
+    forecast = ForecastSettings(start_utc=start_utc.astimezone(UTC), end_utc=end_utc.astimezone(UTC))
     doc["forecast"] = forecast.model_dump(mode="python")
     model = validate(doc.unwrap(), file)
     root.mkdir(parents=True, exist_ok=True)

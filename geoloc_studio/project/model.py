@@ -6,8 +6,9 @@ Every rule a value must satisfy lives here, worded so that the message can follo
 
 from __future__ import annotations
 
+import itertools
 import math
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
@@ -66,7 +67,7 @@ class Inputs(_Strict):
 
 
 def _default_start() -> datetime:
-    return datetime(2022, 2, 4, 6, 0, tzinfo=timezone.utc)
+    return datetime(2022, 2, 4, 6, 0, tzinfo=UTC)
 
 
 class ForecastSettings(_Strict):
@@ -127,7 +128,7 @@ class ForecastSettings(_Strict):
     def _aware(cls, v: datetime) -> datetime:
         if v.tzinfo is None:
             raise ValueError("must include a UTC offset, e.g. 2022-02-04T06:00:00Z")
-        return v.astimezone(timezone.utc)
+        return v.astimezone(UTC)
 
     @field_validator("step_s")
     @classmethod
@@ -278,7 +279,7 @@ class ProjectModel(_Strict):
         if dup:
             raise ValueError(f"segment ids must be unique; repeated: {dup}")
         ordered = sorted(v, key=lambda s: s.start_m)
-        for a, b in zip(ordered, ordered[1:]):
+        for a, b in itertools.pairwise(ordered):
             if b.start_m < a.end_m:
                 raise ValueError(
                     f"segments {a.id} ({a.start_m:g}-{a.end_m:g} m) and {b.id} "

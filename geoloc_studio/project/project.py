@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import difflib
 import os
+from collections.abc import Callable
 from datetime import datetime
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import tomlkit
 from pydantic import BaseModel, ValidationError
@@ -100,16 +101,16 @@ def _unknown_keys(data: Any, model: type[BaseModel], prefix: tuple) -> list[str]
         if key not in fields:
             close = difflib.get_close_matches(key, list(fields), n=1, cutoff=0.6)
             hint = f" (did you mean '{close[0]}'?)" if close else f" (known keys: {', '.join(fields)})"
-            problems.append(f"{_fmt_loc(prefix + (key,))}: unknown key{hint}")
+            problems.append(f"{_fmt_loc((*prefix, key))}: unknown key{hint}")
             continue
         sub = _submodel(fields[key].annotation)
         if sub is None:
             continue
         if isinstance(value, list):
             for i, item in enumerate(value):
-                problems += _unknown_keys(item, sub, prefix + (key, i))
+                problems += _unknown_keys(item, sub, (*prefix, key, i))
         else:
-            problems += _unknown_keys(value, sub, prefix + (key,))
+            problems += _unknown_keys(value, sub, (*prefix, key))
     return problems
 
 

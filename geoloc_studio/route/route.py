@@ -160,7 +160,7 @@ def _read_csv(path: Path, crs: CRS | str | None) -> tuple[list[np.ndarray], CRS]
             rows = list(reader)
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
         raise InputError(f"{path}: cannot read CSV: {exc}", path) from None
-    for (cx, cy), col_crs in _CSV_COLUMNS:
+    for (cx, cy), col_crs in _CSV_COLUMNS:  # noqa: B007 -- the matching pair and its CRS are used below
         if cx in header and cy in header:
             break
     else:

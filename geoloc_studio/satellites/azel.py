@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from functools import cache
+
 import numpy as np
 
 WGS84_A_M = 6378137.0
@@ -22,17 +24,12 @@ def geodetic_to_ecef_m(lon_deg, lat_deg, height_m) -> np.ndarray:
     )
 
 
-_TS = None
-
-
+@cache
 def timescale():
     """Skyfield's timescale from its built-in tables (never downloads)."""
-    global _TS
-    if _TS is None:
-        from skyfield.api import load
+    from skyfield.api import load
 
-        _TS = load.timescale(builtin=True)
-    return _TS
+    return load.timescale(builtin=True)
 
 
 def skyfield_times(times_utc: np.ndarray):

@@ -6,7 +6,7 @@ import io
 import json
 import re
 from dataclasses import dataclass
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 from sgp4 import omm
@@ -66,7 +66,7 @@ def tle_checksum(line: str) -> int:
 
 def _epoch_utc(satrec: Satrec) -> datetime:
     jd = satrec.jdsatepoch + satrec.jdsatepochF
-    return datetime(2000, 1, 1, 12, tzinfo=timezone.utc) + timedelta(days=jd - 2451545.0)
+    return datetime(2000, 1, 1, 12, tzinfo=UTC) + timedelta(days=jd - 2451545.0)
 
 
 def _check_tle_line(path: Path, lineno: int, line: str, number: str) -> list[str]:

@@ -16,9 +16,9 @@ import numpy as np
 # 30 ms -> 22 ms for 120 sample points). libgomp reads this when numba first loads it.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from numba import njit, prange  # noqa: E402
+from numba import njit, prange
 
-_JIT = dict(cache=True, fastmath=False, error_model="numpy")
+_JIT = {"cache": True, "fastmath": False, "error_model": "numpy"}
 
 
 @njit(**_JIT)

@@ -48,16 +48,16 @@ def _mosaic(paths: list, box: tuple[float, float, float, float], step: float, re
     for p in paths:
         with rasterio.open(p) as ds:
             b = ds.bounds
-            l, bt, r, tp = max(b.left, x0), max(b.bottom, y0), min(b.right, x1), min(b.top, y1)
-            if r <= l or tp <= bt:
+            lf, bt, r, tp = max(b.left, x0), max(b.bottom, y0), min(b.right, x1), min(b.top, y1)
+            if r <= lf or tp <= bt:
                 continue
-            c0 = int(np.floor((l - x0) / step))
+            c0 = int(np.floor((lf - x0) / step))
             r0 = int(np.floor((y1 - tp) / step))
-            tw = min(max(int(round((r - l) / step)), 1), w - c0)
+            tw = min(max(int(round((r - lf) / step)), 1), w - c0)
             th = min(max(int(round((tp - bt) / step)), 1), h - r0)
             data = ds.read(
                 1, out_shape=(th, tw), resampling=getattr(Resampling, resampling),
-                window=from_bounds(l, bt, r, tp, ds.transform), masked=True,
+                window=from_bounds(lf, bt, r, tp, ds.transform), masked=True,
             )
             tile = np.ma.filled(data.astype(np.float32), np.nan)
             dst = out[r0 : r0 + th, c0 : c0 + tw]

@@ -17,7 +17,8 @@ def main(root: str | Path = ".") -> None:
     img = root / "docs" / "img"
     ucp = root / "sample_projects" / "urban_canyon"
     city = uc.build_city()
-    marks = [((l.start[0] + l.end[0]) / 2, (l.start[1] + l.end[1]) / 2, l.name) for l, _, _ in uc.leg_chainages(city) if l.kind != "square"]
+    marks = [((lg.start[0] + lg.end[0]) / 2, (lg.start[1] + lg.end[1]) / 2, lg.name)
+             for lg, _, _ in uc.leg_chainages(city) if lg.kind != "square"]
     render_png(ucp / "dsm.tif", img / "urban_canyon.png", city.route_xy_m, ucp / "dtm.tif", max_px=700, marks=marks)
     x0, y0 = uc.ORIGIN_XY_M
     render_png(ucp / "dsm.tif", img / "urban_canyon_canyons.png", city.route_xy_m, ucp / "dtm.tif", max_px=600,

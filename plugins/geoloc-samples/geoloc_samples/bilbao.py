@@ -14,9 +14,11 @@ checked sample by sample against the building mask.
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 import sys
 from dataclasses import dataclass
+from datetime import UTC
 from pathlib import Path
 
 import numpy as np
@@ -187,7 +189,7 @@ def trace_route(r: Rasters, waypoints_rc=WAYPOINTS_RC, min_clear_m: float = MIN_
             raise InputError(f"waypoint {w} is not within 7 m of a street cell with {min_clear_m} m clearance")
         snapped.append(p)
     cells: list[tuple[int, int]] = []
-    for a, b in zip(snapped[:-1], snapped[1:]):
+    for a, b in itertools.pairwise(snapped):
         leg = least_cost_path(clear, a, b, min_clear_m, allowed)
         cells += leg if not cells else leg[1:]
     rc = (np.asarray(cells, dtype=np.float64) + 0.5) / FINE  # fractional coarse row, col
@@ -224,11 +226,11 @@ def route_samples(xy_m: np.ndarray, spacing_m: float = 1.0) -> tuple[np.ndarray,
 def _geotiff_bytes(array: np.ndarray, r: Rasters) -> bytes:
     from rasterio.io import MemoryFile
 
-    profile = dict(
-        driver="GTiff", width=array.shape[1], height=array.shape[0], count=1, dtype="float32",
-        crs=r.crs, transform=r.transform, nodata=NODATA, tiled=True, blockxsize=256, blockysize=256,
-        compress="deflate", predictor=3, zlevel=9,
-    )
+    profile = {
+        "driver": "GTiff", "width": array.shape[1], "height": array.shape[0], "count": 1, "dtype": "float32",
+        "crs": r.crs, "transform": r.transform, "nodata": NODATA, "tiled": True, "blockxsize": 256, "blockysize": 256,
+        "compress": "deflate", "predictor": 3, "zlevel": 9,
+    }
     with MemoryFile() as mem:
         with mem.open(**profile) as dst:
             dst.write(array.astype(np.float32), 1)
@@ -254,7 +256,7 @@ def _route_geojson(xy_m: np.ndarray) -> str:
 
 
 def _project_toml() -> str:
-    from datetime import datetime, timezone
+    from datetime import datetime
 
     import tomlkit
 
@@ -279,14 +281,16 @@ def _project_toml() -> str:
     inputs.add("route", route)
     doc.add("inputs", inputs)
     fc = tomlkit.table()
-    for k, v in (("sample_spacing_m", 5.0), ("antenna_height_m", 1.5), ("azimuth_step_deg", 2.0), ("max_distance_m", 500.0), ("elevation_cutoff_deg", 10.0)):
+    for k, v in (("sample_spacing_m", 5.0), ("antenna_height_m", 1.5), ("azimuth_step_deg", 2.0),
+                 ("max_distance_m", 500.0), ("elevation_cutoff_deg", 10.0)):
         fc.add(k, v)
-    fc.add("start_utc", datetime(2022, 2, 4, 6, 0, tzinfo=timezone.utc))
+    fc.add("start_utc", datetime(2022, 2, 4, 6, 0, tzinfo=UTC))
     fc["start_utc"].comment("inside the element sets' validity (epochs 2022-01-29..02-04)")
-    fc.add("end_utc", datetime(2022, 2, 5, 6, 0, tzinfo=timezone.utc))
+    fc.add("end_utc", datetime(2022, 2, 5, 6, 0, tzinfo=UTC))
     fc.add("step_s", 300)
     fc.add("constellations", ["gps", "galileo", "glonass", "beidou"])
-    for k, v in (("min_satellites", 4), ("max_pdop", 6.0), ("availability_threshold", 0.95), ("min_segment_length_m", 20.0), ("merge_gap_m", 30.0), ("margin_m", 20.0)):
+    for k, v in (("min_satellites", 4), ("max_pdop", 6.0), ("availability_threshold", 0.95),
+                 ("min_segment_length_m", 20.0), ("merge_gap_m", 30.0), ("margin_m", 20.0)):
         fc.add(k, v)
     doc.add("forecast", fc)
     return tomlkit.dumps(doc)
@@ -311,7 +315,7 @@ Leioa/Lamiako, Erandio, Sestao, Barakaldo), not Bilbao's city centre. The nDSM h
 only: trees, bridges and other structures are absent from the DSM.
 
 `tle/` holds real GNSS element sets; see `tle/SOURCES.md`.
-"""
+"""  # noqa: E501 -- a Markdown table: its rows cannot wrap
 
 
 def generate(out_dir: str | Path, data_dir: str | Path, tle_dir: str | Path | None = None) -> dict:

@@ -34,11 +34,11 @@ import functools
 import math
 import sys
 import time
+from collections.abc import Callable, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Callable, Sequence
 
 import numpy as np
 
@@ -66,7 +66,7 @@ class DriveSpec:
 
 def sun_azel_deg(t_utc: datetime, lon_deg: float, lat_deg: float) -> tuple[float, float]:
     """Approximate solar azimuth (clockwise from true north) and elevation, ~0.1 deg."""
-    d = (t_utc - datetime(2000, 1, 1, 12, tzinfo=timezone.utc)).total_seconds() / 86400.0
+    d = (t_utc - datetime(2000, 1, 1, 12, tzinfo=UTC)).total_seconds() / 86400.0
     g = math.radians(357.529 + 0.98560028 * d)
     q = 280.459 + 0.98564736 * d
     lam = math.radians(q + 1.915 * math.sin(g) + 0.020 * math.sin(2 * g))
@@ -302,7 +302,7 @@ def frame_renderer(make_scene: Callable[[], tuple[StreetScene, np.ndarray]],
 def _encode_jpeg(rgb: np.ndarray, quality: int) -> bytes:
     import cv2
 
-    ok, jpg = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
+    _ok, jpg = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
     return jpg.tobytes()
 
 
@@ -484,15 +484,15 @@ def generate(project_dir: Path, quick: bool = False, frame_margin_m: float = 60.
         az, el = sun_azel_deg(t, lon0, lat0)
         return Lighting(az, max(el, 2.0), strength, ambient, 1.0, tint)
 
-    t_map = datetime(2022, 2, 4, 9, 40, tzinfo=timezone.utc)
-    t_qa = datetime(2022, 2, 4, 14, 20, tzinfo=timezone.utc)
+    t_map = datetime(2022, 2, 4, 9, 40, tzinfo=UTC)
+    t_qa = datetime(2022, 2, 4, 14, 20, tzinfo=UTC)
     first = min(s.start_m for s in segments if s.mode == "visual")
     clip_lo = first - 20.0 if clip_start_m is None else clip_start_m
     clip_win = (clip_lo, clip_lo + 60.0)
     specs = [
         (DriveSpec("mapping", t_map, -1.6, light(t_map, 0.85, 0.42, (1.05, 0.99, 0.92)), 101), cars, windows),
         (DriveSpec("qa", t_qa, 0.6, light(t_qa, 0.55, 0.55, (1.02, 1.0, 0.97)), 202), move_some(cars, 12), windows),
-        (DriveSpec("clip_foxglove", datetime(2022, 2, 4, 12, 5, tzinfo=timezone.utc), -1.6,
+        (DriveSpec("clip_foxglove", datetime(2022, 2, 4, 12, 5, tzinfo=UTC), -1.6,
                    Lighting.overcast(), 303, "protobuf", 8.0, clip_win), cars, [clip_win]),
     ]
     specs = [s for s in specs if not only or s[0].name in only]
@@ -572,6 +572,6 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     # Run through the package module, so that render workers (spawned) find the functions by name.
-    from geoloc_samples.drives import main as _main
+    from geoloc_samples.drives import main as _main  # noqa: PLW0406 -- see above
 
     sys.exit(_main())

@@ -37,11 +37,10 @@ renders a few demo frames and prints timings and SIFT counts.
 
 from __future__ import annotations
 
-import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -206,22 +205,22 @@ class Lighting:
     shadows: bool = True
 
     @staticmethod
-    def morning() -> "Lighting":
+    def morning() -> Lighting:
         return Lighting(105.0, 18.0, 0.80, 0.42, 1.05, (1.06, 0.98, 0.88), (0.35, 0.52, 0.82), (0.92, 0.85, 0.78))
 
     @staticmethod
-    def noon() -> "Lighting":
+    def noon() -> Lighting:
         return Lighting(180.0, 55.0, 0.70, 0.50, 1.0)
 
     @staticmethod
-    def afternoon() -> "Lighting":
+    def afternoon() -> Lighting:
         return Lighting(240.0, 30.0, 0.75, 0.45, 0.95, (1.03, 1.0, 0.95))
 
     @staticmethod
-    def overcast() -> "Lighting":
+    def overcast() -> Lighting:
         return Lighting(180.0, 40.0, 0.10, 0.85, 0.95, (0.97, 0.99, 1.02), (0.62, 0.65, 0.70), (0.80, 0.82, 0.85), False)
 
-    def with_exposure(self, exposure: float) -> "Lighting":
+    def with_exposure(self, exposure: float) -> Lighting:
         from dataclasses import replace
 
         return replace(self, exposure=exposure)
@@ -285,7 +284,7 @@ class StreetScene:
     def from_buildings(cls, buildings: Sequence[Building], ground: float | tuple[np.ndarray, object] = 0.0,
                        route_xy: np.ndarray | None = None, vehicles: Sequence[Vehicle] = (),
                        seed: int = 0, ground_margin_m: float = 300.0, ground_step_m: float = 4.0,
-                       road_half_width_m: float | None = None) -> "StreetScene":
+                       road_half_width_m: float | None = None) -> StreetScene:
         """Build the meshes.
 
         ``ground`` is a flat height (m) or ``(dtm_array, affine_transform)`` of a raster DTM.
@@ -324,15 +323,23 @@ class StreetScene:
                         nv += 4
                         e = len(eid)
                         for _ in range(2):
-                            kind.append(_WALL); owner.append(bi); a_xy.append(p); dir_xy.append(d / L)
-                            elen.append(L); eid.append(e)
+                            kind.append(_WALL)
+                            owner.append(bi)
+                            a_xy.append(p)
+                            dir_xy.append(d / L)
+                            elen.append(L)
+                            eid.append(e)
                 for t in shapely.constrained_delaunay_triangles(poly).geoms:
                     c = np.asarray(t.exterior.coords)[:3, :2] - origin[:2]
                     verts += [[c[0, 0], c[0, 1], z1], [c[1, 0], c[1, 1], z1], [c[2, 0], c[2, 1], z1]]
                     tris.append([nv, nv + 1, nv + 2])
                     nv += 3
-                    kind.append(_ROOF); owner.append(bi); a_xy.append((0.0, 0.0)); dir_xy.append((1.0, 0.0))
-                    elen.append(1.0); eid.append(-1)
+                    kind.append(_ROOF)
+                    owner.append(bi)
+                    a_xy.append((0.0, 0.0))
+                    dir_xy.append((1.0, 0.0))
+                    elen.append(1.0)
+                    eid.append(-1)
         rc = o3d.t.geometry.RaycastingScene()
         tables: dict[int, _Tri] = {}
         meshes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -367,7 +374,7 @@ class StreetScene:
             scene._route = scene._prepare_route(np.asarray(route_xy, float), road_half_width_m)
         return scene.with_vehicles(vehicles) if vehicles else scene
 
-    def with_vehicles(self, vehicles: Sequence[Vehicle]) -> "StreetScene":
+    def with_vehicles(self, vehicles: Sequence[Vehicle]) -> StreetScene:
         """The same scene with another set of parked vehicles (other meshes shared, textures unchanged)."""
         import open3d as o3d
 

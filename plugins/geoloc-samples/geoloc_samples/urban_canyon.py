@@ -17,7 +17,7 @@ import math
 import shutil
 import sys
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -239,9 +239,9 @@ def build_city(seed: int = SEED) -> City:
 
     rng = np.random.default_rng(seed)
     districts, legs, open_spaces, regions = _layout()
-    corridor = unary_union([LineString([l.start, l.end]).buffer(l.half_width_m, cap_style="square") for l in legs])
+    corridor = unary_union([LineString([lg.start, lg.end]).buffer(lg.half_width_m, cap_style="square") for lg in legs])
     blocked = unary_union([corridor, *open_spaces.values()])
-    canyon_lines = {l.name: LineString([l.start, l.end]) for l in legs if l.kind == "canyon"}
+    canyon_lines = {lg.name: LineString([lg.start, lg.end]) for lg in legs if lg.kind == "canyon"}
     canyon_district = {"canyon-1": "city", "canyon-2": "city", "canyon-3": None}
     canyon_height = {"city": (50.0, 80.0), "east": (35.0, 62.0)}
 
@@ -278,10 +278,10 @@ def build_city(seed: int = SEED) -> City:
     for bld in buildings:
         bld.polygon = to_world(bld.polygon)
     world_legs = [
-        Leg(l.name, l.kind, (l.start[0] + x0, l.start[1] + y0), (l.end[0] + x0, l.end[1] + y0), l.half_width_m)
-        for l in legs
+        Leg(lg.name, lg.kind, (lg.start[0] + x0, lg.start[1] + y0), (lg.end[0] + x0, lg.end[1] + y0), lg.half_width_m)
+        for lg in legs
     ]
-    route = np.array([world_legs[0].start] + [l.end for l in world_legs])
+    route = np.array([world_legs[0].start] + [lg.end for lg in world_legs])
     trees[:, 0] += x0
     trees[:, 1] += y0
     return City(
@@ -321,8 +321,8 @@ def _place_trees(rng, legs, open_spaces, buildings, corridor) -> np.ndarray:
         # Verge trees stand beside the avenue's lanes; elsewhere keep clear of every carved street.
         clear = r + 5.0
         if verge:
-            other = [l for l in legs if l.kind != "avenue"]
-            if any(LineString([l.start, l.end]).distance(Point(x, y)) < l.half_width_m + clear for l in other):
+            other = [lg for lg in legs if lg.kind != "avenue"]
+            if any(LineString([lg.start, lg.end]).distance(Point(x, y)) < lg.half_width_m + clear for lg in other):
                 continue
             if abs(y - _ROUTE_Y_AVENUE) - r < 5.0:
                 continue
@@ -411,22 +411,22 @@ def geotiff_bytes(array: np.ndarray, grid: Grid, crs: str = CRS, nodata: float =
     """A tiled, DEFLATE-compressed float32 GeoTIFF of ``array`` on ``grid``."""
     from rasterio.io import MemoryFile
 
-    profile = dict(
-        driver="GTiff",
-        width=grid.width,
-        height=grid.height,
-        count=1,
-        dtype="float32",
-        crs=crs,
-        transform=grid.transform,
-        nodata=nodata,
-        tiled=True,
-        blockxsize=256,
-        blockysize=256,
-        compress="deflate",
-        predictor=3,
-        zlevel=9,
-    )
+    profile = {
+        "driver": "GTiff",
+        "width": grid.width,
+        "height": grid.height,
+        "count": 1,
+        "dtype": "float32",
+        "crs": crs,
+        "transform": grid.transform,
+        "nodata": nodata,
+        "tiled": True,
+        "blockxsize": 256,
+        "blockysize": 256,
+        "compress": "deflate",
+        "predictor": 3,
+        "zlevel": 9,
+    }
     with MemoryFile() as mem:
         with mem.open(**profile) as dst:
             dst.write(array.astype(np.float32), 1)
@@ -468,7 +468,7 @@ def route_geojson(city: City) -> str:
         "features": [
             {
                 "type": "Feature",
-                "properties": {"name": "urban_canyon sample route", "legs": [l.name for l in city.legs]},
+                "properties": {"name": "urban_canyon sample route", "legs": [lg.name for lg in city.legs]},
                 "geometry": {"type": "LineString", "coordinates": coords},
             }
         ],
@@ -515,9 +515,9 @@ def project_toml(city: City) -> str:
     fc.add("max_distance_m", 500.0)
     fc["max_distance_m"].comment("the DSM covers the route buffered by this distance")
     fc.add("elevation_cutoff_deg", 10.0)
-    fc.add("start_utc", datetime(2022, 2, 4, 6, 0, tzinfo=timezone.utc))
+    fc.add("start_utc", datetime(2022, 2, 4, 6, 0, tzinfo=UTC))
     fc["start_utc"].comment("inside the element sets' validity (epochs 2022-01-29..02-04)")
-    fc.add("end_utc", datetime(2022, 2, 5, 6, 0, tzinfo=timezone.utc))
+    fc.add("end_utc", datetime(2022, 2, 5, 6, 0, tzinfo=UTC))
     fc.add("step_s", 300)
     fc.add("constellations", ["gps", "galileo", "glonass", "beidou"])
     fc.add("min_satellites", 4)
@@ -546,7 +546,7 @@ def readme(city: City, sizes: dict[str, int]) -> str:
 
 A synthetic London-like city on British National Grid (EPSG:27700), lower-left corner
 ({ORIGIN_XY_M[0]:.0f}, {ORIGIN_XY_M[1]:.0f}) (Holborn / City of London), {SIZE_M} x {SIZE_M} m at
-{CELL_M:g} m cells, with a {sum(l.length_m for l in city.legs):.0f} m route. Made for testing the
+{CELL_M:g} m cells, with a {sum(lg.length_m for lg in city.legs):.0f} m route. Made for testing the
 GNSS forecast: it has open avenues, squares and parks, and three deep street canyons.
 
 Generated by
@@ -644,7 +644,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=SEED)
     args = parser.parse_args(argv)
     city = generate(args.out, seed=args.seed, tle_dir=args.tle_dir)
-    length = sum(l.length_m for l in city.legs)
+    length = sum(lg.length_m for lg in city.legs)
     print(f"wrote {args.out}: {len(city.buildings)} buildings, {len(city.trees)} trees, route {length:.1f} m")
     for leg, s0, s1 in leg_chainages(city):
         print(f"  {leg.name:12s} {leg.kind:7s} {s0:7.1f}-{s1:7.1f} m  width {2 * leg.half_width_m:.0f} m")
