@@ -153,7 +153,7 @@ def inspect_project_drives(project, route_xy_m: np.ndarray | None = None,
             entry.error = str(exc)
             out.append(entry)
             continue
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 -- any failure of one drive is shown on its row, not fatal
             entry.error = f"{d.path}: cannot read the drive ({type(exc).__name__}: {exc})"
             out.append(entry)
             continue

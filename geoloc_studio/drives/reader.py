@@ -213,7 +213,7 @@ class DriveReader:
                 if isinstance(rec, Chunk):
                     try:
                         inner = breakup_chunk(rec, validate_crc=True)
-                    except Exception as exc:  # zstd/lz4/CRC errors have no common base class
+                    except Exception as exc:  # noqa: BLE001 -- zstd/lz4/CRC errors have no common base class
                         rep.warnings.append(f"{self.path}: damaged chunk at byte offset {offset} "
                                             f"({type(exc).__name__}: {exc}); skipped its messages")
                         continue
@@ -257,7 +257,7 @@ class DriveReader:
         try:
             with open(self.path, "rb") as f:
                 summ = make_reader(f).get_summary()
-        except Exception:  # no footer, no summary or a damaged one: the linear pass must do
+        except Exception:  # noqa: BLE001 -- no footer, no summary or a damaged one: the linear pass must do
             return {}, {}
         if summ is None:
             return {}, {}
@@ -310,7 +310,7 @@ class DriveReader:
             try:
                 obj = self._decoder(schema, ch)(msg.data)
                 out = _convert(role, st.schema, ch.topic, obj, msg.log_time)
-            except Exception:  # a message the schema cannot parse is counted, not fatal
+            except Exception:  # noqa: BLE001 -- a message the schema cannot parse is counted, not fatal
                 st.undecodable += 1
                 continue
             if out.stamp_ns == 0:

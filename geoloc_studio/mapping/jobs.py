@@ -177,7 +177,7 @@ def run_job(job: MapJob, on_update: Callable[[MapJob], None] | None = None) -> M
             job.status, job.error = "cancelled", str(exc)
         except GeolocError as exc:
             job.status, job.error = "failed", str(exc)
-        except Exception as exc:  # recorded for the user; the traceback goes to the log
+        except Exception as exc:  # noqa: BLE001 -- recorded for the user; the traceback goes to the log
             job.status, job.error = "failed", f"{type(exc).__name__}: {exc}"
             say(traceback.format_exc())
         else:

@@ -195,7 +195,7 @@ def _read_ogr(path: Path, layer: str | None) -> tuple[list[np.ndarray], CRS]:
 
     try:
         layers = [str(name) for name, _ in pyogrio.list_layers(path)]
-    except Exception as exc:  # GDAL raises many types for unreadable files
+    except Exception as exc:  # noqa: BLE001 -- GDAL raises many types for unreadable files
         raise InputError(f"{path}: GDAL cannot open it as a vector file: {exc}", path) from None
     if layer is None:
         layer = _pick_layer(path, layers)
@@ -203,7 +203,7 @@ def _read_ogr(path: Path, layer: str | None) -> tuple[list[np.ndarray], CRS]:
         raise InputError(f"{path}: no layer {layer!r}; layers are {layers}", path)
     try:
         meta, _, geometry, _ = pyogrio.raw.read(path, layer=layer, read_geometry=True)
-    except Exception as exc:
+    except Exception as exc:  # noqa: BLE001 -- GDAL raises many types for unreadable layers
         raise InputError(f"{path}: cannot read layer {layer!r}: {exc}", path) from None
     src = meta.get("crs")
     if src is None:

@@ -168,7 +168,7 @@ def _parse_file(path: Path) -> tuple[list[Satellite], list[str]]:
     if head.startswith("<"):
         try:
             records = list(omm.parse_xml(io.StringIO(text)))
-        except Exception as exc:  # xml.etree raises ParseError, a SyntaxError subclass
+        except Exception as exc:  # noqa: BLE001 -- xml.etree raises ParseError, a SyntaxError subclass
             raise InputError(f"{path}: invalid OMM XML ({exc})", path) from None
         return _omm_satellites(path, records, 1)
     if "OBJECT_NAME" in head.splitlines()[0] and "," in head:
