@@ -41,7 +41,7 @@ def block_city(seed: int = 1, size_m: int = 1000, n_buildings: int = 250, ground
         z[rasterize([(p, 1)], out_shape=z.shape, transform=tr, fill=0).astype(bool)] = roof
     pts = []
     while len(pts) < 30:
-        px, py = (*rng.uniform(0.3 * size_m, 0.7 * size_m, 2), X0, Y0)
+        px, py = rng.uniform(0.3 * size_m, 0.7 * size_m, 2) + np.array([X0, Y0])
         if not any(p.buffer(3).contains(Point(px, py)) for p in polys):
             pts.append((px, py))
     return DsmWindow(z, tr, CRS_BNG), polys, np.array(roofs), np.array(pts)

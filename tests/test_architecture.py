@@ -45,3 +45,33 @@ def test_no_textual_outside_the_app_package():
         and any(line.lstrip().startswith(("import textual", "from textual")) for line in p.read_text().splitlines())
     ]
     assert offenders == []
+
+
+def test_every_entry_point_docs_architecture_lists_exists():
+    import contextlib
+    import importlib
+    import re
+
+    from geoloc_studio.cli.main import command_table
+
+    rows = [line.split("|")[1:4] for line in (ROOT / "docs" / "architecture.md").read_text().splitlines()
+            if line.startswith("| `")]
+    assert len(rows) >= 10
+    missing = []
+    for package_cell, _domain, names_cell in rows:
+        module = importlib.import_module(f"geoloc_studio.{package_cell.strip().strip('`')}")
+        for name in re.findall(r"`([^`]+)`", names_cell):
+            if name.startswith("geoloc-studio "):
+                if name.split()[1] not in command_table():
+                    missing.append(name)
+                continue
+            obj, path = module, module.__name__
+            for part in name.split("."):
+                path = f"{path}.{part}"
+                if obj is not None and not hasattr(obj, part) and isinstance(obj, type(module)):
+                    with contextlib.suppress(ImportError):
+                        importlib.import_module(path)  # a submodule, e.g. cli.main
+                obj = getattr(obj, part, None)
+            if obj is None:
+                missing.append(f"{module.__name__}.{name}")
+    assert missing == []

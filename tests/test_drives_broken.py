@@ -6,7 +6,7 @@ import re
 
 from drives_fixtures import T0_NS, write_drive
 from geoloc_studio.drives.info import drive_info
-from geoloc_studio.drives.reader import DriveReader, GnssFix, ImageMsg
+from geoloc_studio.drives.reader import DriveReader, GnssMsg, ImageMsg
 
 
 def _chunks(path):
@@ -81,7 +81,7 @@ def test_non_monotonic_and_missing_stamps(tmp_path):
     stamps[4], stamps[7] = stamps[2], stamps[1]  # two stamps go backwards
     path = write_drive(tmp_path / "m.mcap", n=10, stamps_ns=stamps, zero_stamps=(9,))
     rd = DriveReader(path)
-    fixes = [m for m in rd.messages(("gnss",)) if isinstance(m, GnssFix)]
+    fixes = [m for m in rd.messages(("gnss",)) if isinstance(m, GnssMsg)]
     assert fixes[9].stamp_ns == stamps[9] + 5_000_000  # header stamp 0 -> the log time
     info = drive_info(path)
     assert f"{path}: topic /gnss/fix: 2 stamps go backwards" in info.warnings

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from drives_fixtures import T0_NS, jpeg
-from geoloc_studio.drives.coverage import match_to_route, project_coverage
+from geoloc_studio.drives.coverage import project_coverage
+from geoloc_studio.route.geometry import project_onto_route
 
 X0, Y0 = 530000.0, 180000.0
 
@@ -19,7 +20,7 @@ def _route(radius_m=60.0):
     ang = np.radians(np.arange(1, 91))
     arc = np.stack([radius_m * (1 - np.cos(ang)), 80 + radius_m * np.sin(ang)], 1)
     straight2 = np.stack([radius_m + np.linspace(10, 80, 8), np.full(8, 80 + radius_m)], 1)
-    return [*np.concatenate([straight1, arc, straight2]), X0, Y0]
+    return np.concatenate([straight1, arc, straight2]) + np.array([X0, Y0])
 
 
 def _point_at(s, lat, radius_m=60.0):
@@ -43,7 +44,7 @@ def test_match_on_curved_route():
     s_true = np.array([5.0, 60.0, 100.0, 150.0, 170.0, 230.0])
     lat_true = np.array([1.5, -2.0, 3.0, -1.0, 0.5, -3.5])
     pts = np.array([_point_at(s, lat) for s, lat in zip(s_true, lat_true)])
-    m = match_to_route(pts[:, 0], pts[:, 1], route)
+    m = project_onto_route(pts, route)
     assert m.chainage_m == pytest.approx(s_true, abs=0.03)
     assert m.lateral_m == pytest.approx(lat_true, abs=0.02)
     assert m.distance_m == pytest.approx(np.abs(lat_true), abs=0.02)

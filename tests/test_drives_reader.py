@@ -7,7 +7,7 @@ import pytest
 
 from drives_fixtures import T0_NS, jpeg, write_drive
 from geoloc_studio.drives.info import drive_info, scan_drive
-from geoloc_studio.drives.reader import CameraInfoMsg, DriveReader, GnssFix, ImageMsg, ImuMsg
+from geoloc_studio.drives.reader import CameraInfoMsg, DriveReader, GnssMsg, ImageMsg, ImuMsg
 from geoloc_studio.errors import InputError
 
 
@@ -16,7 +16,7 @@ def test_round_trip(tmp_path, encoding):
     path = write_drive(tmp_path / f"d_{encoding}.mcap", encoding, n=12)
     msgs = list(DriveReader(path).messages())
     imgs = [m for m in msgs if isinstance(m, ImageMsg)]
-    fixes = [m for m in msgs if isinstance(m, GnssFix)]
+    fixes = [m for m in msgs if isinstance(m, GnssMsg)]
     cams = [m for m in msgs if isinstance(m, CameraInfoMsg)]
     assert len(imgs) == len(fixes) == len(cams) == 12
     assert [m.stamp_ns for m in imgs] == [T0_NS + k * 100_000_000 for k in range(12)]

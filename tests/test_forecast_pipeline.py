@@ -110,7 +110,7 @@ def test_sky_tracks_agree_with_the_stored_counts(mini):
         assert az.shape == el.shape == usable.shape == (r.sat_name.size, r.n_epochs)
         diff = np.abs(usable.sum(axis=0) - r.usable[i])
         assert diff.max() <= 1 and (diff > 0).mean() < 0.05  # float32 vs float64 at the mask edge only
-    az2, _, _ = sky_tracks(project, 0)  # through the project's cache
+    az2, _, _ = sky_tracks(load_cached(project), 0)  # the project's cached result
     np.testing.assert_allclose(az2, sky_tracks(r, 0)[0])
 
 

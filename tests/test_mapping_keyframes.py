@@ -8,10 +8,9 @@ import pytest
 from geoloc_studio.mapping.keyframes import (
     KeyframeConfig,
     extend_window,
-    frame_chainage,
-    project_to_route,
     select_keyframes,
 )
+from geoloc_studio.route.geometry import place_in_time, project_onto_route
 
 
 def test_spacing_follows_gnss_chainage_where_backed():
@@ -59,14 +58,15 @@ def test_blurred_and_stationary_frames_are_skipped():
 def test_frame_chainage_interpolates_between_good_fixes():
     fix_t = np.array([0.0, 0.1, 0.2, 5.0, 5.1])
     fix_c = np.array([100.0, 101.0, 102.0, 150.0, 151.0])
-    chain, backed = frame_chainage(np.array([0.05, 2.5, 5.05]), fix_t, fix_c, max_fix_gap_s=1.0)
+    chain, _, backed = place_in_time(np.array([0.05, 2.5, 5.05]), fix_t, fix_c, max_fix_gap_s=1.0)
     np.testing.assert_allclose(chain, [100.5, 125.0, 150.5])
     assert backed.tolist() == [True, False, True]
 
 
 def test_project_to_route_on_a_polyline():
     route = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
-    chain, off = project_to_route(np.array([[5.0, 1.0], [11.0, 4.0]]), route, np.array([0.0, 10.0, 20.0]))
+    on_route = project_onto_route(np.array([[5.0, 1.0], [11.0, 4.0]]), route, np.array([0.0, 10.0, 20.0]))
+    chain, off = on_route.chainage_m, on_route.distance_m
     np.testing.assert_allclose(chain, [5.0, 14.0])
     np.testing.assert_allclose(off, [1.0, 1.0])
 

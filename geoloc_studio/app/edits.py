@@ -50,7 +50,7 @@ def segments_from_result(result, existing: list) -> tuple[list, list]:
     return seg_ops.update_auto_segments(existing, result.segments)
 
 
-def storage_text(visual_length_m: float) -> str:
-    paper = seg_ops.predicted_storage_bytes(visual_length_m)
-    compact = seg_ops.predicted_storage_bytes(visual_length_m, seg_ops.COMPACT_PACK_BYTES_PER_M)
-    return f"{paper / 1e6:,.1f} MB at 30 MB/100 m (paper); {compact / 1e6:,.1f} MB as a compact map pack"
+def storage_text(visual_length_m: float, map_builds=()) -> str:
+    from geoloc_studio.forecast.summary import predict_storage
+
+    return predict_storage(visual_length_m, map_builds).text()

@@ -69,8 +69,3 @@ class History:
 
     def mark_saved(self) -> None:
         self._saved = self._pos
-
-    def reset(self, state: Snapshot) -> None:
-        """Forget all history (a project was reloaded)."""
-        self._states = [state]
-        self._pos = self._saved = 0

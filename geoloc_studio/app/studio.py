@@ -42,10 +42,11 @@ from geoloc_studio.app.messages import (
     SettingsEdited,
 )
 from geoloc_studio.errors import CancelledError, GeolocError
+from geoloc_studio.project.model import TERMINAL_STATUSES
 
 # Tracks drawn this long either side of the time marker (a whole day of tracks hides the mask).
 TRACK_HALF_SPAN_S = 3600.0
-TERMINAL = ("done", "failed", "cancelled")
+TERMINAL = TERMINAL_STATUSES
 _RANK = {"queued": 0, "running": 1, "done": 2, "failed": 2, "cancelled": 2}
 LOG_TAIL_LINES = 14
 CONSTELLATION_KEYS = {"gps": "G", "galileo": "E", "glonass": "R", "beidou": "C", "qzss": "J"}
@@ -427,7 +428,7 @@ class GeolocApp(App):
             ("route length", f"{length:,.0f} m"),
             ("visual (GNSS-denied) length", f"{denied:,.0f} m  ({denied / length:.1%} of the route)" if length else "-"),
             ("segments", f"{len(self.segments)} ({len(visual)} visual)"),
-            ("predicted map-pack storage", _edits().storage_text(denied)),
+            ("predicted map-pack storage", _edits().storage_text(denied, self.project.model.map_builds if self.project else ())),
         ]
         if f is not None:
             rows.append(("forecast", f"{f.n_samples} samples x {f.n_epochs} epochs, {len(f.sat_name)} satellites"))

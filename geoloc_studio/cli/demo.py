@@ -46,7 +46,7 @@ def run(args) -> int:
 def print_summary(path: Path) -> None:
     """What the app's Overview shows, as text."""
     from geoloc_studio.forecast import load_cached
-    from geoloc_studio.forecast.segments import COMPACT_PACK_BYTES_PER_M, predicted_storage_bytes
+    from geoloc_studio.forecast.summary import predict_storage, visual_length_m
     from geoloc_studio.project import Project
     from geoloc_studio.route import load_project_route
 
@@ -64,13 +64,12 @@ def print_summary(path: Path) -> None:
     if result is not None and not segments:
         segments = result.segments
     visual = [s for s in segments if s.mode == "visual"]
-    denied = sum(s.end_m - s.start_m for s in visual)
+    denied = visual_length_m(segments)
     cached = (f"cached: {result.n_samples} samples x {result.n_epochs} epochs" if result is not None
               else f"not run yet (geoloc-studio forecast {path})")
     print(f"forecast  {cached}")
     print(f"segments  {len(segments)} ({len(visual)} visual), visual length {denied:,.0f} m = {denied / route.length_m:.1%} of the route")
     for s in sorted(segments, key=lambda s: s.start_m):
         print(f"  {s.id}  {s.start_m:8.1f} - {s.end_m:8.1f} m  {s.end_m - s.start_m:6.1f} m  {s.mode:<6}  {s.source}")
-    print(f"storage   {predicted_storage_bytes(denied) / 1e6:,.1f} MB at 30 MB/100 m (paper), "
-          f"{predicted_storage_bytes(denied, COMPACT_PACK_BYTES_PER_M) / 1e6:,.1f} MB as a compact map pack")
+    print(f"storage   {predict_storage(denied, m.map_builds).text()}")
     print("open it:  geoloc-studio demo")

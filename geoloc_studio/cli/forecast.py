@@ -65,13 +65,8 @@ def run(args) -> int:
     import sys
 
     from geoloc_studio.forecast import run_forecast
-    from geoloc_studio.forecast.segments import (
-        COMPACT_PACK_BYTES_PER_M,
-        PAPER_BYTES_PER_M,
-        measured_pack_bytes_per_m,
-        predicted_storage_bytes,
-        update_auto_segments,
-    )
+    from geoloc_studio.forecast.segments import PAPER_BYTES_PER_M, predicted_storage_bytes, update_auto_segments
+    from geoloc_studio.forecast.summary import predict_storage, visual_length_m
     from geoloc_studio.project import Project
 
     project = Project.load(args.project)
@@ -89,15 +84,13 @@ def run(args) -> int:
     if [s.model_dump() for s in segments] != [s.model_dump() for s in project.model.segments]:
         project.model.segments = segments
         project.save()
-    denied_m = sum(s.length_m for s in segments if s.mode == "visual")
+    denied_m = visual_length_m(segments)
     rows = segment_rows(result, segments)
     if args.samples_csv:
         write_samples_csv(result, args.samples_csv)
-    storage = predicted_storage_bytes(denied_m)
-    measured = measured_pack_bytes_per_m(project.model.map_builds)
-    pack_rate = measured if measured is not None else COMPACT_PACK_BYTES_PER_M
-    pack_source = "measured on this project's packs" if measured is not None else "the map-pack size budget"
-    compact = predicted_storage_bytes(denied_m, pack_rate)
+    predicted = predict_storage(denied_m, project.model.map_builds)
+    storage, compact = predicted.paper_bytes, predicted.pack_bytes
+    pack_rate, pack_source = predicted.pack_bytes_per_m, predicted.pack_rate_source
     if args.json:
         print(json.dumps({
             "route_length_m": round(result.route_length_m, 2), "samples": result.n_samples, "epochs": result.n_epochs,

@@ -16,48 +16,7 @@ import numpy as np
 
 from geoloc_studio.drives.info import DriveTrack, scan_drive
 from geoloc_studio.fsutil import atomic_write_text
-
-
-@dataclass
-class RouteMatch:
-    chainage_m: np.ndarray  # (n,) along the route
-    lateral_m: np.ndarray  # (n,) + to the right of the direction of travel
-    distance_m: np.ndarray  # (n,) |lateral| or the distance to an end point beyond the route
-
-
-def match_to_route(x_m: np.ndarray, y_m: np.ndarray, route_xy_m: np.ndarray, candidates: int = 8) -> RouteMatch:
-    """Project points onto the route polyline (working CRS metres)."""
-    from scipy.spatial import cKDTree
-
-    route = np.asarray(route_xy_m, float)
-    a, b = route[:-1], route[1:]
-    d = b - a
-    L = np.hypot(d[:, 0], d[:, 1])
-    keep = L > 1e-9
-    a, d, L = a[keep], d[keep], L[keep]
-    cum = np.concatenate([[0.0], np.cumsum(L)])[:-1]
-    # long segments are split for the candidate search only (their midpoints may be far away)
-    pieces = np.maximum(1, np.ceil(L / 5.0)).astype(int)
-    seg_of = np.repeat(np.arange(len(L)), pieces)
-    frac = (np.concatenate([np.arange(k) for k in pieces]) + 0.5) / np.repeat(pieces, pieces)
-    tree = cKDTree(a[seg_of] + d[seg_of] * frac[:, None])
-    p = np.stack([np.asarray(x_m, float), np.asarray(y_m, float)], 1)
-    k = min(candidates, len(seg_of))
-    _, idx = tree.query(p, k=k)
-    idx = np.asarray(idx).reshape(len(p), k)
-    segs = seg_of[idx]  # (n, k)
-    ap = p[:, None, :] - a[segs]
-    t = np.clip(np.einsum("nkj,nkj->nk", ap, d[segs]) / (L[segs] ** 2), 0.0, 1.0)
-    foot = a[segs] + d[segs] * t[..., None]
-    dist = np.hypot(*(p[:, None, :] - foot).transpose(2, 0, 1))
-    j = np.argmin(dist, axis=1)
-    r = np.arange(len(p))
-    s = segs[r, j]
-    tt = t[r, j]
-    rel = p - foot[r, j]
-    u = d[s] / L[s, None]
-    lateral = rel[:, 0] * u[:, 1] - rel[:, 1] * u[:, 0]
-    return RouteMatch(cum[s] + tt * L[s], lateral, dist[r, j])
+from geoloc_studio.route.geometry import RouteProjection, good_fixes, place_in_time, project_onto_route
 
 
 @dataclass
@@ -72,23 +31,22 @@ class SegmentCoverage:
 
 
 def track_chainage(track: DriveTrack, route_xy_m: np.ndarray, crs: str, max_sigma_m: float = 5.0,
-                   max_lateral_m: float = 15.0) -> tuple[np.ndarray, RouteMatch, np.ndarray]:
-    """Chainage of every frame (nan outside the good fixes' time span), the fixes' match, good mask."""
+                   max_lateral_m: float = 15.0) -> tuple[np.ndarray, RouteProjection, np.ndarray]:
+    """Chainage of every frame (nan outside the good fixes' time span), the fixes' projection, good mask."""
     from pyproj import Transformer
 
     tr = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
     ok = (track.status >= 0) & np.isfinite(track.lat_deg) & np.isfinite(track.lon_deg)
     x, y = tr.transform(np.where(ok, track.lon_deg, 0.0), np.where(ok, track.lat_deg, 0.0))
-    m = match_to_route(np.asarray(x), np.asarray(y), route_xy_m)
-    sig = np.where(np.isfinite(track.sigma_h_m), track.sigma_h_m, 0.0)
-    good = ok & (sig <= max_sigma_m) & (m.distance_m <= max_lateral_m)
+    m = project_onto_route(np.column_stack([x, y]), route_xy_m)
+    # Coverage asks only where the drive went: a fix that reports no accuracy still places it.
+    good = ok & good_fixes(track.status, track.sigma_h_m, max_sigma_m, unknown_sigma_ok=True)
+    good &= m.distance_m <= max_lateral_m
     if good.sum() < 2 or len(track.frame_stamp_ns) == 0:
         return np.full(len(track.frame_stamp_ns), np.nan), m, good
-    t = track.fix_stamp_ns[good].astype(np.float64)
-    order = np.argsort(t)
-    fs = track.frame_stamp_ns.astype(np.float64)
-    ch = np.interp(fs, t[order], m.chainage_m[good][order], left=np.nan, right=np.nan)
-    return ch, m, good
+    ch, inside, _ = place_in_time(track.frame_stamp_ns.astype(np.float64), track.fix_stamp_ns[good].astype(np.float64),
+                                  m.chainage_m[good])
+    return np.where(inside, ch, np.nan), m, good
 
 
 def coverage_for(frame_chainage_m: np.ndarray, segments, drive: str, margin_m: float) -> list[SegmentCoverage]:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from geoloc_studio.drives.reader import CameraInfoMsg, DriveReader, GnssFix, ImageMsg
+from geoloc_studio.drives.reader import CameraInfoMsg, DriveReader, GnssMsg, ImageMsg
 
 STATUS_NAMES = {-1: "no fix", 0: "fix", 1: "SBAS/float", 2: "GBAS/RTK"}
 
@@ -67,7 +67,7 @@ def scan_drive(path: str | Path, topics: dict[str, str] | None = None,
     img_fmt = Counter()
     frame_ns: list[int] = []
     cam: CameraInfoMsg | None = None
-    fixes: list[GnssFix] = []
+    fixes: list[GnssMsg] = []
     for m in rd.messages():
         if isinstance(m, ImageMsg):
             img_n += 1
@@ -94,7 +94,7 @@ def scan_drive(path: str | Path, topics: dict[str, str] | None = None,
                 st.undecodable += 1
         elif isinstance(m, CameraInfoMsg):
             cam = cam or m
-        elif isinstance(m, GnssFix):
+        elif isinstance(m, GnssMsg):
             fixes.append(m)
     rep = rd.report
     warnings = list(rep.warnings)

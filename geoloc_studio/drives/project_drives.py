@@ -9,16 +9,17 @@ from __future__ import annotations
 
 import io
 import json
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from geoloc_studio.drives.coverage import SegmentCoverage, coverage_for, match_to_route, track_chainage
+from geoloc_studio.drives.coverage import SegmentCoverage, coverage_for, track_chainage
 from geoloc_studio.drives.info import STATUS_NAMES, DriveInfo, DriveTrack, scan_drive
 from geoloc_studio.errors import InputError
 from geoloc_studio.fsutil import atomic_write_bytes
+from geoloc_studio.progress import Progress, check_cancel
+from geoloc_studio.route.geometry import place_in_time, project_onto_route
 
 SCAN_CACHE_VERSION = 1
 _TRACK_FIELDS = ("fix_stamp_ns", "lat_deg", "lon_deg", "status", "sigma_h_m", "frame_stamp_ns")
@@ -116,7 +117,7 @@ def scan_project_drive(project, drive) -> tuple[DriveInfo, DriveTrack, bool]:
 
 
 def inspect_project_drives(project, route_xy_m: np.ndarray | None = None,
-                           progress: Callable[[float, str], None] | None = None,
+                           progress: Progress | None = None,
                            cancel=None) -> list[ProjectDrive]:
     """Every drive of the project with its summary, track and frame chainage; never raises for a
     missing or broken file (the entry carries the ``error``).
@@ -125,7 +126,7 @@ def inspect_project_drives(project, route_xy_m: np.ndarray | None = None,
     """
     from pyproj import Transformer
 
-    from geoloc_studio.errors import CancelledError, GeolocError
+    from geoloc_studio.errors import GeolocError
 
     drives = list(project.model.inputs.drives)
     if route_xy_m is None and drives:
@@ -136,8 +137,7 @@ def inspect_project_drives(project, route_xy_m: np.ndarray | None = None,
     to_crs = Transformer.from_crs("EPSG:4326", project.model.crs, always_xy=True)
     out: list[ProjectDrive] = []
     for k, d in enumerate(drives):
-        if cancel is not None and cancel.is_set():
-            raise CancelledError("reading the drives: cancelled")
+        check_cancel(cancel, "reading the drives")
         file = project.resolve(d.path)
         entry = ProjectDrive(d.name, d.path, file, file.is_file())
         if progress:
@@ -183,10 +183,10 @@ def _bridge_gaps(stamp_ns: np.ndarray, ok: np.ndarray, x_m: np.ndarray, y_m: np.
         return xs, ys
     route = np.asarray(route_xy_m, float)
     along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(route, axis=0).T))])
-    chain = match_to_route(x_m[ok], y_m[ok], route).chainage_m
+    chain = project_onto_route(np.column_stack([x_m[ok], y_m[ok]]), route).chainage_m
     t = stamp_ns.astype(np.float64)
-    order = np.argsort(t[ok], kind="stable")
-    ch = np.interp(t[~ok], t[ok][order], chain[order], left=np.nan, right=np.nan)
+    ch, inside, _ = place_in_time(t[~ok], t[ok], chain)
+    ch = np.where(inside, ch, np.nan)
     xs[~ok] = np.interp(ch, along, route[:, 0])
     ys[~ok] = np.interp(ch, along, route[:, 1])
     return xs, ys

@@ -101,7 +101,10 @@ class CameraInfoMsg:
 
 
 @dataclass
-class GnssFix:
+class GnssMsg:
+    """A decoded NavSatFix / LocationFix message: WGS84, as recorded (see mapping.frames.GnssFix for
+    the fix in the working CRS)."""
+
     topic: str
     stamp_ns: int
     log_ns: int
@@ -294,7 +297,7 @@ class DriveReader:
         return dec
 
     def messages(self, roles: tuple[str, ...] = ("image", "camera_info", "gnss", "imu")) -> Iterator[object]:
-        """Decoded messages of the chosen topics, in file order (ImageMsg, CameraInfoMsg, GnssFix, ImuMsg).
+        """Decoded messages of the chosen topics, in file order (ImageMsg, CameraInfoMsg, GnssMsg, ImuMsg).
 
         Per-topic counts (messages, undecodable, log-time stamps, non-monotonic stamps) and the
         damage found accumulate in :attr:`report` as the iteration goes.
@@ -373,7 +376,7 @@ def _convert(role: str, schema: str, topic: str, m, log_ns: int):
             status = int(m.status.status)
         else:  # LocationFix has no status: an unknown covariance marks a position without a fix
             status = 0 if ctype > 0 else -1
-        return GnssFix(topic, stamp, log_ns, float(_get(m, "latitude")), float(_get(m, "longitude")),
+        return GnssMsg(topic, stamp, log_ns, float(_get(m, "latitude")), float(_get(m, "longitude")),
                        float(_get(m, "altitude", 0.0)), status, cov, ctype)
     q, g, a = m.orientation, m.angular_velocity, m.linear_acceleration
     return ImuMsg(topic, stamp, np.array([q.x, q.y, q.z, q.w]), np.array([g.x, g.y, g.z]), np.array([a.x, a.y, a.z]))
@@ -388,7 +391,7 @@ __all__ = [
     "ROLE_SCHEMAS",
     "CameraInfoMsg",
     "DriveReader",
-    "GnssFix",
+    "GnssMsg",
     "ImageMsg",
     "ImuMsg",
     "open_drive",

@@ -9,23 +9,21 @@ from __future__ import annotations
 import hashlib
 import json
 import threading
-from collections.abc import Callable
 from datetime import UTC
 from pathlib import Path
 
 import numpy as np
 
-from geoloc_studio.errors import CancelledError, InputError
+from geoloc_studio.errors import InputError
 from geoloc_studio.forecast.result import ForecastResult, SegmentStats
 from geoloc_studio.forecast.segments import assign_ids, denied_intervals, samples_inside
-from geoloc_studio.forecast.visibility import dop, fix_mask, horizon_at_deg
+from geoloc_studio.forecast.visibility import fix_mask, visible_and_dop
+from geoloc_studio.fsutil import sha256_file
+from geoloc_studio.progress import Progress, check_cancel, sub_progress
 
 CACHE_FILE = "forecast.npz"
 #: Bumped whenever the computation changes in a way that makes old caches wrong.
 ALGORITHM_VERSION = "forecast-2"
-
-Progress = Callable[[float, str], None] | None
-
 
 def _settings_snapshot(project) -> dict:
     f = project.model.forecast
@@ -35,14 +33,10 @@ def _settings_snapshot(project) -> dict:
 
 
 def _file_digest(path: Path) -> str:
-    h = hashlib.sha256()
     try:
-        with open(path, "rb") as fh:
-            for block in iter(lambda: fh.read(1 << 20), b""):
-                h.update(block)
+        return sha256_file(path)
     except FileNotFoundError:
         return "missing"
-    return h.hexdigest()
 
 
 def inputs_hash(project) -> str:
@@ -74,18 +68,7 @@ def _epochs(settings) -> np.ndarray:
     return times[times <= end]
 
 
-def _check(cancel):
-    if cancel is not None and cancel.is_set():
-        raise CancelledError("forecast cancelled")
-
-
-def _report(progress, lo: float, hi: float):
-    if progress is None:
-        return None
-    return lambda f, msg: progress(lo + (hi - lo) * f, msg)
-
-
-def run_forecast(project, progress: Progress = None, cancel: threading.Event | None = None,
+def run_forecast(project, progress: Progress | None = None, cancel: threading.Event | None = None,
                  use_cache: bool = True) -> ForecastResult:
     """Forecast GNSS along the project's route; cached in ``PROJECT/cache``.
 
@@ -145,12 +128,12 @@ def run_forecast(project, progress: Progress = None, cancel: threading.Event | N
     antenna_z = ground + settings.antenna_height_m
     if np.isnan(antenna_z).all():
         raise InputError(f"{dsm_paths[0]}: the DSM has no data under any route sample", dsm_paths[0])
-    _check(cancel)
+    check_cancel(cancel, "forecast")
 
     say(0.05, "horizon masks")
     conv = grid_convergence_deg(dsm.crs, route.x_m, route.y_m)
     masks = horizon_masks(dsm, route.x_m, route.y_m, antenna_z, settings.azimuth_step_deg, settings.max_distance_m,
-                          convergence_deg=conv, progress=_report(progress, 0.05, 0.45), cancel=cancel)
+                          convergence_deg=conv, progress=sub_progress(progress, 0.05, 0.45), cancel=cancel)
     top_m = float(np.nanmax(dsm.z_m))
     ray_unknown = unknown_rays(masks, antenna_z, top_m, settings.elevation_cutoff_deg)
     unknown = ray_unknown.any(axis=1) | np.isnan(antenna_z)
@@ -158,7 +141,7 @@ def run_forecast(project, progress: Progress = None, cancel: threading.Event | N
         warnings.append(f"{int(unknown.sum())} of {n} samples have rays leaving the DSM where a hidden obstruction "
                         f"could matter: flagged unknown and treated as denied")
     svf = sky_view_factor(masks.horizon_deg)
-    _check(cancel)
+    check_cancel(cancel, "forecast")
 
     say(0.45, "satellites")
     element_paths = [project.resolve(p) for p in project.model.inputs.elements]
@@ -173,47 +156,11 @@ def run_forecast(project, progress: Progress = None, cancel: threading.Event | N
         raise InputError(f"{element_paths[0]}: no satellites of the selected constellations "
                          f"{settings.constellations} in the element sets", element_paths[0])
     present = [c for c in ("gps", "galileo", "glonass", "beidou", "qzss", "other") if (sat_const == c).any()]
-    clock_group = np.array([present.index(c) for c in sat_const])
 
-    e = times.size
-    usable = np.zeros((n, e), np.int16)
-    blocked = np.zeros((n, e), np.int16)
-    by_const = {c: np.zeros((n, e), np.int16) for c in present}
-    pdop = np.full((n, e), np.inf, np.float32)
-    hdop = np.full((n, e), np.inf, np.float32)
-    vdop = np.full((n, e), np.inf, np.float32)
-    from geoloc_studio.satellites.azel import augmented_positions, topocentric_enu_m
-
-    cutoff_sin = np.sin(np.radians(settings.elevation_cutoff_deg))
-    mask = np.nan_to_num(masks.horizon_deg, nan=0.0)
-    onehot = (sat_const[:, None] == np.array(present)[None, :]).astype(np.float32)
-    chunk = 16
-    augmented = augmented_positions(sat_ecef, np.float32)  # once, not per chunk
-    for start in range(0, n, chunk):
-        _check(cancel)
-        sl = slice(start, min(n, start + chunk))
-        z = np.nan_to_num(antenna_z[sl], nan=float(np.nanmean(antenna_z)))
-        unit = topocentric_enu_m(route.lon_deg[sl], route.lat_deg[sl], z, sat_ecef, np.float32,
-                                 augmented=augmented)  # (3, c, e, s)
-        unit /= np.sqrt(unit[0] ** 2 + unit[1] ** 2 + unit[2] ** 2)
-        above = unit[2] > cutoff_sin
-        # Only satellites above the cut-off need an azimuth and a look at the mask.
-        idx = np.flatnonzero(above)
-        east, north, up = (unit[k].reshape(-1)[idx] for k in range(3))
-        az = np.degrees(np.arctan2(east, north)) % 360.0
-        el = np.degrees(np.arcsin(np.clip(up, -1.0, 1.0)))
-        rows = idx // (e * unit.shape[-1]) + start
-        clear = el > horizon_at_deg(mask, settings.azimuth_step_deg, rows, az)
-        ok = np.zeros(above.shape, dtype=bool)
-        ok.reshape(-1)[idx[clear]] = True
-        counts = ok.astype(np.float32) @ onehot  # (c, e, constellations)
-        for k, c in enumerate(present):
-            by_const[c][sl] = counts[..., k]
-        use = ok & selected
-        usable[sl] = use.sum(axis=-1)
-        blocked[sl] = (above & ~ok & selected).sum(axis=-1)
-        pdop[sl], hdop[sl], vdop[sl] = dop(unit, use, clock_group)
-        say(0.5 + 0.45 * sl.stop / n, f"visibility and DOP: {sl.stop}/{n} samples")
+    vis = visible_and_dop(route.lon_deg, route.lat_deg, antenna_z, sat_ecef, sat_const, selected, present,
+                          np.nan_to_num(masks.horizon_deg, nan=0.0), settings.azimuth_step_deg,
+                          settings.elevation_cutoff_deg, progress=sub_progress(progress, 0.5, 0.95), cancel=cancel)
+    usable, blocked, by_const, pdop, hdop, vdop = vis.usable, vis.blocked, vis.by_constellation, vis.pdop, vis.hdop, vis.vdop
 
     fix = fix_mask(usable, pdop, settings.min_satellites, settings.max_pdop)
     availability = fix.mean(axis=1)

@@ -164,35 +164,19 @@ class ForecastResult:
         return cls(**kwargs)
 
 
-def _enu_basis(lon_deg: float, lat_deg: float) -> np.ndarray:
-    """Rows: east, north, up unit vectors in ECEF at a geodetic position."""
-    lon, lat = np.radians(lon_deg), np.radians(lat_deg)
-    sl, cl, sp, cp = np.sin(lon), np.cos(lon), np.sin(lat), np.cos(lat)
-    return np.array([[-sl, cl, 0.0], [-sp * cl, -sp * sl, cp], [cp * cl, cp * sl, sp]])
-
-
-def sky_tracks(result_or_project, sample_index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def sky_tracks(result: ForecastResult, sample_index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Azimuth and elevation in degrees, each (s, e), and the usable mask (s, e) at one sample.
 
-    ``result_or_project`` is a :class:`ForecastResult` or a project whose cached result is
-    used. Usable means above the cut-off and above the horizon mask at that azimuth, and of
-    a selected constellation. Costs a few milliseconds: one (e, s, 3) rotation.
+    Usable means above the cut-off and above the horizon mask at that azimuth, and of a
+    selected constellation. Costs a few milliseconds: one (e, s, 3) rotation. (For a project,
+    pass ``load_cached(project)``.)
     """
-    result = result_or_project
-    if not isinstance(result, ForecastResult):
-        from geoloc_studio.forecast.pipeline import load_cached
-
-        result = load_cached(result_or_project)
-        if result is None:
-            raise ValueError("no cached forecast for this project: run the forecast first")
-    from geoloc_studio.satellites.azel import geodetic_to_ecef_m
+    from geoloc_studio.satellites.azel import azel_from_enu, enu_rotation, geodetic_to_ecef_m
 
     i = int(sample_index)
     observer = geodetic_to_ecef_m(result.lon_deg[i], result.lat_deg[i], result.antenna_z_m[i])
-    enu = (result.sat_ecef_m - observer) @ _enu_basis(result.lon_deg[i], result.lat_deg[i]).T
-    e, n, u = enu[..., 0].T, enu[..., 1].T, enu[..., 2].T
-    az_deg = np.mod(np.degrees(np.arctan2(e, n)), 360.0)
-    el_deg = np.degrees(np.arctan2(u, np.hypot(e, n)))
+    enu = (result.sat_ecef_m - observer) @ enu_rotation(result.lon_deg[i], result.lat_deg[i]).T  # (e, s, 3)
+    az_deg, el_deg = azel_from_enu(np.moveaxis(enu, -1, 0).transpose(0, 2, 1))  # each (s, e)
     cutoff = float(result.settings.get("elevation_cutoff_deg", 0.0))
     selected = np.isin(result.sat_constellation, list(result.settings.get("constellations", [])))
     usable = (el_deg > cutoff) & (el_deg > result.horizon_at(i, az_deg)) & selected[:, None]

@@ -18,15 +18,8 @@ from geoloc_studio.mapping.georef import GeorefConfig, run_georef
 from geoloc_studio.mapping.keyframes import KeyframeConfig, load_keyframes, run_keyframes
 from geoloc_studio.mapping.mappack import PackConfig, run_mappack
 from geoloc_studio.mapping.sfm import SfmConfig, run_sfm
-from geoloc_studio.mapping.stages import (
-    Progress,
-    check_cancel,
-    config_dict,
-    is_done,
-    note_elapsed,
-    read_marker,
-    stage_key,
-)
+from geoloc_studio.mapping.stages import config_dict, is_done, note_elapsed, read_marker, stage_key
+from geoloc_studio.progress import Progress, check_cancel
 
 STAGES = ("keyframes", "sfm", "georef", "cleanup", "mappack")
 # Bumped when a stage's algorithm changes its output for the same settings, so that a

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from geoloc_studio.fsutil import atomic_write_bytes
-from geoloc_studio.mapping.keyframes import project_to_route
 from geoloc_studio.mapping.stages import mark_done
+from geoloc_studio.route.geometry import project_onto_route
 
 STAGE = "cleanup"
 
@@ -53,7 +53,8 @@ def clean_points(
     import open3d as o3d
 
     n0 = len(points_m)
-    chain, offset = project_to_route(points_m[:, :2], route_xy_m, route_chainage_m)
+    on_route = project_onto_route(points_m[:, :2], route_xy_m, route_chainage_m)
+    chain, offset = on_route.chainage_m, on_route.distance_m
     keep = (
         (offset <= config.corridor_half_width_m)
         & (chain >= window_m[0] - config.look_ahead_m) & (chain <= window_m[1] + config.look_ahead_m)

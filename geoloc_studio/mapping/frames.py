@@ -11,12 +11,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-# sensor_msgs/NavSatStatus values.
-STATUS_NO_FIX = -1
-STATUS_FIX = 0
-STATUS_SBAS_FIX = 1
-STATUS_GBAS_FIX = 2
-
 
 @dataclass(frozen=True)
 class Camera:

@@ -36,6 +36,7 @@ import numpy as np
 from geoloc_studio.errors import GeolocError
 from geoloc_studio.fsutil import atomic_write_bytes, atomic_write_text
 from geoloc_studio.mapping.stages import mark_done
+from geoloc_studio.route.geometry import project_onto_route
 
 if TYPE_CHECKING:
     from geoloc_studio.terrain.walls import WallField
@@ -286,22 +287,6 @@ def _hat_basis(a: np.ndarray, knots: np.ndarray) -> np.ndarray:
     return B
 
 
-def _route_frames(xy: np.ndarray, route_xy_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per point: signed offset from the route (+ right of travel), unit right normal, and the
-    route segment index it projects onto."""
-    a = route_xy_m[:-1]
-    d = route_xy_m[1:] - a
-    len2 = np.maximum((d ** 2).sum(1), 1e-12)
-    t = np.clip((((xy[:, None, :] - a[None]) * d[None]).sum(2)) / len2[None], 0.0, 1.0)
-    proj = a[None] + t[..., None] * d[None]
-    seg = np.linalg.norm(xy[:, None, :] - proj, axis=2).argmin(1)
-    rows = np.arange(len(xy))
-    u = d[seg] / np.sqrt(len2[seg])[:, None]
-    normal = np.stack([u[:, 1], -u[:, 0]], 1)
-    offset = ((xy - proj[rows, seg]) * normal).sum(1)
-    return offset, normal, seg
-
-
 def straight_route_mask(chainage_m: np.ndarray, route_xy_m: np.ndarray, route_chainage_m: np.ndarray,
                         window_m: float, max_turn_deg: float) -> np.ndarray:
     """True where the route's heading changes less than ``max_turn_deg`` within +- ``window_m``."""
@@ -354,7 +339,7 @@ def refine_along_route(
     has_fix = np.all(np.isfinite(fixes_m), axis=1)
     straight = np.zeros(k, bool)
     if use_route:
-        chain, _ = _chainage(w[:, :2], route_xy_m, route_chainage_m)
+        chain = project_onto_route(w[:, :2], route_xy_m, route_chainage_m).chainage_m
         straight = straight_route_mask(chain, route_xy_m, route_chainage_m, config.straight_window_m,
                                        config.straight_max_turn_deg)
     g0 = ground_m(w[:, 0], w[:, 1]) if use_ground else np.full(k, np.nan)
@@ -382,7 +367,8 @@ def refine_along_route(
             rows.append(A / sig[:, None])
             rhs.append((fixes_m[sel, axis] - w[sel, axis]) / sig)
         if use_route and straight.any():
-            off, normal, _ = _route_frames(p[:, :2], route_xy_m)
+            on_route = project_onto_route(p[:, :2], route_xy_m)
+            off, normal = on_route.lateral_m, on_route.normal_xy
             sel = np.flatnonzero(straight)
             # offset(p) ~ offset(w + delta_now) + n . (delta - delta_now); residual offset - lane
             A = np.zeros((len(sel), n_unk))
@@ -416,7 +402,7 @@ def refine_along_route(
         delta = np.stack([B @ x[a * nk:(a + 1) * nk] for a in range(3)], 1)
         lane, height = float(x[3 * nk]), float(x[3 * nk + 1])
         if use_route and straight.any():
-            off, _, _ = _route_frames((w + delta)[:, :2], route_xy_m)
+            off = project_onto_route((w + delta)[:, :2], route_xy_m).lateral_m
             r = np.abs(off - lane)
             h = 2.0 * config.route_lateral_sigma_m
             lat_w = np.where(r <= h, 1.0, h / np.maximum(r, 1e-9))
@@ -426,7 +412,7 @@ def refine_along_route(
             "route_constrained_keyframes": int(straight.sum()) if use_route else 0,
             "ground_constrained_keyframes": int(ground_ok.sum()) if use_ground else 0}
     if use_route and straight.any():
-        off, _, _ = _route_frames(p[:, :2], route_xy_m)
+        off = project_onto_route(p[:, :2], route_xy_m).lateral_m
         info["lane_offset_m"] = lane
         info["lateral_rmse_m"] = float(np.sqrt(np.mean((off[straight] - lane) ** 2)))
     if use_walls:
@@ -552,12 +538,6 @@ def _facade_points(field: WallField, ground_m, points_m: np.ndarray, near: np.nd
     first = np.searchsorted(near[cand], near[cand], side="left")
     keep = cand[np.arange(len(cand)) - first < config.wall_points_per_keyframe]
     return WallTerm(field, points_m[keep], near[keep], level[keep])
-
-
-def _chainage(xy: np.ndarray, route_xy_m: np.ndarray, route_chainage_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    from geoloc_studio.mapping.keyframes import project_to_route
-
-    return project_to_route(xy, route_xy_m, route_chainage_m)
 
 
 def _yaw_rotations(before: np.ndarray, after: np.ndarray) -> np.ndarray:

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from geoloc_studio.errors import CancelledError, GeolocError, InputError
 from geoloc_studio.mapping.build import BuildConfig, BuildInputs, BuildResult, build_map
+from geoloc_studio.project.model import JobStatus
 
 _PROJECT_LOCK = threading.Lock()
 
@@ -76,7 +77,7 @@ def build_inputs(project, segment_id: str, drive: str, geoid_height_m: float | N
     ground, ground_source = None, ""
     load_walls, walls_source = None, ""  # walls need the DTM: the DSM alone cannot say what is ground
     if project.model.inputs.dtm:
-        from geoloc_studio.mapping.stages import sha256_file
+        from geoloc_studio.fsutil import sha256_file
         from geoloc_studio.terrain import open_dsm
 
         dtm_path = project.resolve(project.model.inputs.dtm)
@@ -130,7 +131,7 @@ class MapJob:
     geoid_height_m: float | None = None  # None: the project's mapping.geoid_height_m
     antenna_above_camera_m: float | None = None  # None: the project's mapping.antenna_above_camera_m
     id: int = 0
-    status: str = "queued"  # queued | running | done | failed | cancelled
+    status: JobStatus = "queued"
     fraction: float = 0.0
     message: str = ""
     error: str | None = None

@@ -22,7 +22,9 @@ import numpy as np
 from geoloc_studio.errors import InputError
 from geoloc_studio.fsutil import atomic_write_bytes, atomic_write_text
 from geoloc_studio.mapping.frames import Camera, Frame, GnssFix
-from geoloc_studio.mapping.stages import Progress, check_cancel, mark_done, report
+from geoloc_studio.mapping.stages import mark_done
+from geoloc_studio.progress import Progress, check_cancel, report
+from geoloc_studio.route.geometry import good_fixes, place_in_time, project_onto_route
 
 STAGE = "keyframes"
 
@@ -45,25 +47,6 @@ class KeyframeConfig:
     # again, so each end of the window moves outwards (at most this far) until it holds them.
     min_good_stretch_m: float = 15.0
     max_extend_m: float = 60.0
-
-
-def is_good_fix(fix: GnssFix, good_sigma_h_m: float) -> bool:
-    return fix.status >= 0 and math.isfinite(fix.sigma_h_m) and fix.sigma_h_m <= good_sigma_h_m
-
-
-def project_to_route(xy_m: np.ndarray, route_xy_m: np.ndarray, route_chainage_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Chainage (m) of points projected onto the route polyline, and their offset (m) from it."""
-    xy = np.atleast_2d(np.asarray(xy_m, float))
-    a = route_xy_m[:-1]
-    d = route_xy_m[1:] - a
-    len2 = np.maximum((d**2).sum(1), 1e-12)
-    t = np.clip((((xy[:, None, :] - a[None]) * d[None]).sum(2)) / len2[None], 0.0, 1.0)
-    proj = a[None] + t[..., None] * d[None]
-    dist = np.linalg.norm(xy[:, None, :] - proj, axis=2)
-    seg = dist.argmin(1)
-    rows = np.arange(len(xy))
-    chain = route_chainage_m[seg] + t[rows, seg] * (route_chainage_m[seg + 1] - route_chainage_m[seg])
-    return chain, dist[rows, seg]
 
 
 def extend_window(
@@ -94,33 +77,6 @@ def extend_window(
         new = want if sign * (reach - want) >= 0 else reach
         out.append(float(end + sign * min(max(sign * (new - end), 0.0), max_extend_m)))
     return out[0], out[1]
-
-
-def frame_chainage(
-    frame_stamps_s: np.ndarray,
-    fix_stamps_s: np.ndarray,
-    fix_chainage_m: np.ndarray,
-    max_fix_gap_s: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Per-frame chainage interpolated in time between good fixes, and whether it is GNSS-backed.
-
-    A frame is GNSS-backed when good fixes lie within ``max_fix_gap_s`` on both sides of it.
-    Outside those stretches the time interpolation only places the frame (segment membership);
-    spacing there comes from image motion.
-    """
-    t = np.asarray(frame_stamps_s, float)
-    if len(fix_stamps_s) == 0:
-        return np.full(len(t), np.nan), np.zeros(len(t), bool)
-    order = np.argsort(fix_stamps_s)
-    ft, fc = np.asarray(fix_stamps_s, float)[order], np.asarray(fix_chainage_m, float)[order]
-    chain = np.interp(t, ft, fc)
-    hi = np.clip(np.searchsorted(ft, t), 0, len(ft) - 1)
-    lo = np.clip(hi - 1, 0, len(ft) - 1)
-    gap_before = np.where(ft[lo] <= t, t - ft[lo], np.inf)
-    gap_before = np.minimum(gap_before, np.where(ft[hi] <= t, t - ft[hi], np.inf))
-    gap_after = np.where(ft[hi] >= t, ft[hi] - t, np.inf)
-    backed = (gap_before <= max_fix_gap_s) & (gap_after <= max_fix_gap_s)
-    return chain, backed
 
 
 def running_median(x: np.ndarray, window: int) -> np.ndarray:
@@ -267,15 +223,16 @@ def run_keyframes(
     if len(frames) == 0:
         raise InputError("keyframes: the drive has no image frames")
     fix_stamps = np.array([f.stamp_s for f in fixes], float)
-    good = np.array([is_good_fix(f, config.good_sigma_h_m) for f in fixes], bool)
+    good = good_fixes(np.array([f.status for f in fixes]), np.array([f.sigma_h_m for f in fixes]),
+                      config.good_sigma_h_m) if fixes else np.zeros(0, bool)
     if good.any():
         good_xy = np.array([[f.x_m, f.y_m] for f, g in zip(fixes, good) if g])
-        fix_chain, _ = project_to_route(good_xy, route_xy_m, route_chainage_m)
+        fix_chain = project_onto_route(good_xy, route_xy_m, route_chainage_m).chainage_m
     else:
         fix_chain = np.zeros(0)
     stamps = np.array([f.stamp_s for f in frames], float)
     order = np.argsort(stamps, kind="stable")
-    chain, backed = frame_chainage(stamps[order], fix_stamps[good], fix_chain, config.max_fix_gap_s)
+    chain, _, backed = place_in_time(stamps[order], fix_stamps[good], fix_chain, config.max_fix_gap_s)
     requested = tuple(window_m)
     if segment_m is not None:
         window_m = extend_window(window_m, segment_m, fix_chain, config.min_good_stretch_m, config.max_extend_m)

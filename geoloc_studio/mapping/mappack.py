@@ -17,7 +17,6 @@ import hashlib
 import io
 import json
 import math
-import os
 import re
 import shutil
 import tempfile
@@ -28,7 +27,7 @@ import numpy as np
 
 from geoloc_studio import __version__
 from geoloc_studio.errors import InputError
-from geoloc_studio.fsutil import atomic_write_bytes
+from geoloc_studio.fsutil import atomic_write_bytes, replace_folder
 from geoloc_studio.mapping.frames import Camera
 
 FORMAT = "geoloc-studio-map-pack"
@@ -243,13 +242,7 @@ def write_map_pack(content: MapContent, dest: str | Path) -> dict:
     try:
         for rel, data in files.items():
             atomic_write_bytes(tmp / rel, data)
-        old = None
-        if dest.exists():
-            old = dest.parent / f".{dest.name}.old-{os.getpid()}"
-            os.replace(dest, old)
-        os.replace(tmp, dest)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+        replace_folder(tmp, dest)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -5,7 +5,6 @@ project CRS, with its error against a reference trajectory where one exists.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import threading
@@ -17,9 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
+from geoloc_studio.fsutil import sha256_file
 from geoloc_studio.mapping.frames import Frame, GnssFix
 from geoloc_studio.mapping.mappack import MapPack
-from geoloc_studio.mapping.stages import Progress, check_cancel, report
+from geoloc_studio.progress import Progress, check_cancel, report
 
 
 @dataclass(frozen=True)
@@ -242,14 +242,17 @@ def drive_frames_in_window(frames: Sequence[Frame], fixes: Sequence[GnssFix], ro
                            route_chainage_m: np.ndarray, window_m: tuple[float, float],
                            good_sigma_h_m: float = 0.3, max_fix_gap_s: float = 1.0) -> list[Frame]:
     """The frames whose chainage (from good fixes, interpolated in time) lies in ``window_m``."""
-    from geoloc_studio.mapping.keyframes import frame_chainage, is_good_fix, project_to_route
+    from geoloc_studio.route.geometry import good_fixes, place_in_time, project_onto_route
 
-    good = [f for f in fixes if is_good_fix(f, good_sigma_h_m)]
-    if not good or not frames:
+    if not fixes or not frames:
         return []
-    chain_fix, _ = project_to_route(np.array([[f.x_m, f.y_m] for f in good]), route_xy_m, route_chainage_m)
+    ok = good_fixes(np.array([f.status for f in fixes]), np.array([f.sigma_h_m for f in fixes]), good_sigma_h_m)
+    good = [f for f, g in zip(fixes, ok) if g]
+    if not good:
+        return []
+    chain_fix = project_onto_route(np.array([[f.x_m, f.y_m] for f in good]), route_xy_m, route_chainage_m).chainage_m
     stamps = np.array([f.stamp_s for f in frames])
-    chain, _ = frame_chainage(stamps, np.array([f.stamp_s for f in good]), chain_fix, max_fix_gap_s)
+    chain, _, _ = place_in_time(stamps, np.array([f.stamp_s for f in good]), chain_fix, max_fix_gap_s)
     order = np.argsort(stamps, kind="stable")
     return [frames[i] for i in order if window_m[0] <= chain[i] <= window_m[1]]
 
@@ -282,7 +285,7 @@ def relocalise_project(project, segment_id: str, drive: str, reference_csv: str 
     results, summary = relocalise_frames(pack, chosen, fixes, reference, config, progress, cancel)
     run = {
         "segment": segment_id, "drive": drive, "map_pack": project.relative(pack_dir),
-        "map_pack_manifest_sha256": hashlib.sha256((pack_dir / "manifest.json").read_bytes()).hexdigest(),
+        "map_pack_manifest_sha256": sha256_file(pack_dir / "manifest.json"),
         "reference": project.relative(ref_path) if reference is not None else None,
         "created_utc": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "every": max(every, 1),
@@ -326,7 +329,7 @@ def load_run(project, segment_id: str, drive: str) -> dict | None:
         raise InputError(f"{path}: not a relocalisation result (no 'frames' list or 'summary')", path)
     manifest = project.root / "maps" / segment_id / "manifest.json"
     try:
-        current = hashlib.sha256(manifest.read_bytes()).hexdigest()
+        current = sha256_file(manifest)
     except OSError:
         current = None
     run["stale"] = current != run.get("map_pack_manifest_sha256")

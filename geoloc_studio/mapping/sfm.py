@@ -18,9 +18,10 @@ from pathlib import Path
 import numpy as np
 
 from geoloc_studio.errors import CancelledError, GeolocError
-from geoloc_studio.fsutil import atomic_write_bytes
+from geoloc_studio.fsutil import atomic_write_bytes, replace_folder
 from geoloc_studio.mapping.frames import Camera
-from geoloc_studio.mapping.stages import Progress, check_cancel, is_done, mark_done, report
+from geoloc_studio.mapping.stages import is_done, mark_done
+from geoloc_studio.progress import Progress, check_cancel, report
 
 STAGE = "sfm"
 
@@ -157,8 +158,7 @@ def run_sfm(
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir()
         rec.write_binary(str(tmp))
-        shutil.rmtree(model_dir, ignore_errors=True)
-        tmp.rename(model_dir)
+        replace_folder(tmp, model_dir)
         shutil.rmtree(out / "models", ignore_errors=True)
         mark_done(workspace, "sfm_map", k_map, sorted(model_dir.iterdir()),
                   {"registered": rec.num_reg_images(), "points": rec.num_points3D(), "models": len(recs)})

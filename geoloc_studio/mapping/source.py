@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from geoloc_studio.errors import InputError
+from geoloc_studio.fsutil import sha256_file
 from geoloc_studio.mapping.frames import Camera, Frame, GnssFix, sigma_from_covariance
-from geoloc_studio.mapping.stages import sha256_file
 
 
 def read_drive(path: str | Path, crs: str, topics: dict[str, str] | None = None,

@@ -12,24 +12,10 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import threading
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from geoloc_studio.errors import CancelledError
-from geoloc_studio.fsutil import atomic_write_text
-
-Progress = Callable[[float, str], None]
-
-
-def sha256_file(path: str | Path, chunk_bytes: int = 1 << 20) -> str:
-    """Hex sha256 of a file's content."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while block := f.read(chunk_bytes):
-            h.update(block)
-    return h.hexdigest()
+from geoloc_studio.fsutil import atomic_write_text, sha256_file
 
 
 def config_dict(config: Any) -> dict:
@@ -95,18 +81,3 @@ def _rel(path: Path, workspace: Path) -> str:
         return str(path.resolve().relative_to(workspace.resolve()))
     except ValueError:
         return str(path.resolve())
-
-
-def clear_marker(workspace: Path, stage: str) -> None:
-    marker_path(workspace, stage).unlink(missing_ok=True)
-
-
-def check_cancel(cancel: threading.Event | None, what: str) -> None:
-    """Raise CancelledError when the user asked to stop."""
-    if cancel is not None and cancel.is_set():
-        raise CancelledError(f"{what}: cancelled")
-
-
-def report(progress: Progress | None, fraction: float, message: str) -> None:
-    if progress is not None:
-        progress(min(max(fraction, 0.0), 1.0), message)

@@ -1,10 +1,18 @@
-"""The project: a folder with a human-readable ``project.toml`` and a regenerable ``cache/``."""
+"""The project: a folder with a human-readable ``project.toml`` and a regenerable ``cache/``.
 
+Entry points: `Project.load` / `Project.save`, the pydantic models of the file, `check_project`
+(the input checks behind `geoloc-studio check`) and the job vocabulary `JobStatus`.
+"""
+
+from geoloc_studio.project.checks import Finding, check_project
 from geoloc_studio.project.model import (
+    JOB_STATUSES,
     SCHEMA_VERSION,
+    TERMINAL_STATUSES,
     DriveInput,
     ForecastSettings,
     Inputs,
+    JobStatus,
     MapBuild,
     MappingSettings,
     ProjectModel,
@@ -14,11 +22,15 @@ from geoloc_studio.project.model import (
 from geoloc_studio.project.project import PROJECT_FILE, Project, ProjectError
 
 __all__ = [
+    "JOB_STATUSES",
     "PROJECT_FILE",
     "SCHEMA_VERSION",
+    "TERMINAL_STATUSES",
     "DriveInput",
+    "Finding",
     "ForecastSettings",
     "Inputs",
+    "JobStatus",
     "MapBuild",
     "MappingSettings",
     "Project",
@@ -26,4 +38,5 @@ __all__ = [
     "ProjectModel",
     "RouteInput",
     "Segment",
+    "check_project",
 ]

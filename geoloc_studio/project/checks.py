@@ -22,10 +22,6 @@ class Finding:
     message: str
     fix: str = ""
 
-    @property
-    def is_problem(self) -> bool:
-        return self.level == "error"
-
 
 def check_project(project) -> list[Finding]:
     """All input checks of ``project``, in the order a user would fix them."""

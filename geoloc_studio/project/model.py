@@ -9,7 +9,7 @@ from __future__ import annotations
 import itertools
 import math
 from datetime import UTC, datetime, timedelta
-from typing import Literal
+from typing import Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
@@ -213,10 +213,16 @@ class Segment(_Strict):
         return self.end_m - self.start_m
 
 
+#: The life of a long job (a map build): queued -> running -> one of the terminal statuses.
+JobStatus = Literal["queued", "running", "done", "failed", "cancelled"]
+JOB_STATUSES: tuple[JobStatus, ...] = get_args(JobStatus)
+TERMINAL_STATUSES: frozenset[JobStatus] = frozenset({"done", "failed", "cancelled"})
+
+
 class MapBuild(_Strict):
     segment_id: str = Field(min_length=1)
     drive: str = Field(min_length=1)
-    status: Literal["queued", "running", "done", "failed", "cancelled"] = "queued"
+    status: JobStatus = "queued"
     map_pack: str | None = None
     stats: dict[str, float | int | str] = Field(default_factory=dict)
 

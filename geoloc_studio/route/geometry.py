@@ -93,11 +93,15 @@ def _feet(p: np.ndarray, a: np.ndarray, d: np.ndarray, length: np.ndarray, segs:
     return t, np.hypot(off[..., 0], off[..., 1])
 
 
-def good_fixes(status: np.ndarray, sigma_h_m: np.ndarray, max_sigma_h_m: float) -> np.ndarray:
+def good_fixes(status: np.ndarray, sigma_h_m: np.ndarray, max_sigma_h_m: float,
+               unknown_sigma_ok: bool = False) -> np.ndarray:
     """The one rule for a fix good enough to place frames: a position (status >= 0) whose
-    reported horizontal sigma is finite and at most ``max_sigma_h_m``."""
+    reported horizontal sigma is at most ``max_sigma_h_m``. A fix that reports no sigma (nan,
+    inf) counts only with ``unknown_sigma_ok``: enough to say where a drive went (coverage),
+    not to georeference a map."""
     sigma = np.asarray(sigma_h_m, float)
-    return (np.asarray(status) >= 0) & np.isfinite(sigma) & (sigma <= max_sigma_h_m)
+    known = np.isfinite(sigma)
+    return (np.asarray(status) >= 0) & np.where(known, sigma <= max_sigma_h_m, unknown_sigma_ok)
 
 
 def place_in_time(frame_stamps_s: np.ndarray, fix_stamps_s: np.ndarray, fix_chainage_m: np.ndarray,

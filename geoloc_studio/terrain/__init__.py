@@ -1,4 +1,4 @@
-"""DSM mosaics read by window, robust ground, horizon masks and sky-view factor."""
+"""DSM mosaics read by window, robust ground, horizon masks, sky-view factor and the wall field."""
 
 from geoloc_studio.terrain.dsm import DsmMosaic, DsmWindow, open_dsm, robust_ground_m
 from geoloc_studio.terrain.horizon import (
@@ -9,8 +9,19 @@ from geoloc_studio.terrain.horizon import (
     sky_view_factor,
     unknown_rays,
 )
+from geoloc_studio.terrain.walls import WallField, wall_field
 
 __all__ = [
-    "DsmMosaic", "DsmWindow", "HorizonMasks", "curvature_drop_m", "grid_convergence_deg", "horizon_masks",
-    "open_dsm", "robust_ground_m", "sky_view_factor", "unknown_rays",
+    "DsmMosaic",
+    "DsmWindow",
+    "HorizonMasks",
+    "WallField",
+    "curvature_drop_m",
+    "grid_convergence_deg",
+    "horizon_masks",
+    "open_dsm",
+    "robust_ground_m",
+    "sky_view_factor",
+    "unknown_rays",
+    "wall_field",
 ]

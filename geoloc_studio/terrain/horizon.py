@@ -12,13 +12,12 @@ The kernel is compiled with numba (``geoloc_studio.terrain._traverse``), importe
 from __future__ import annotations
 
 import threading
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from pyproj import CRS, Proj, Transformer
 
-from geoloc_studio.errors import CancelledError
+from geoloc_studio.progress import Progress, check_cancel
 from geoloc_studio.terrain.dsm import DsmWindow
 
 EARTH_RADIUS_M = 6371000.0
@@ -86,7 +85,7 @@ def horizon_masks(
     azimuth_step_deg: float = 2.0,
     max_distance_m: float = 500.0,
     convergence_deg=None,
-    progress: Callable[[float, str], None] | None = None,
+    progress: Progress | None = None,
     cancel: threading.Event | None = None,
     chunk_rays: int = 16384,
 ) -> HorizonMasks:
@@ -127,8 +126,7 @@ def horizon_masks(
     covered = np.empty(n * a)
     per_chunk = max(a, (chunk_rays // a) * a)
     for start in range(0, n * a, per_chunk):
-        if cancel is not None and cancel.is_set():
-            raise CancelledError("horizon computation cancelled")
+        check_cancel(cancel, "horizon computation")
         sl = slice(start, min(start + per_chunk, n * a))
         _traverse.trace_rays(z, bmax1, BLOCK_SHIFTS[0], bmax2, BLOCK_SHIFTS[1], top_m, rows[sl], cols[sl], drow[sl],
                              dcol[sl], zr[sl], float(max_distance_m), 1.0 / (2.0 * EARTH_RADIUS_M), tan_best[sl],
