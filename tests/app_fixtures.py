@@ -72,7 +72,7 @@ async def open_and_wait(pilot, checks: bool = True) -> None:
     app = pilot.app
     await wait_until(pilot, app.ready.is_set, what="the project to load")
     if checks:
-        await wait_until(pilot, lambda: app.findings is not None, what="the input checks")
+        await wait_until(pilot, lambda: app.session.findings is not None, what="the input checks")
     await pilot.pause()
 
 

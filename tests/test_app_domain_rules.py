@@ -32,13 +32,12 @@ async def test_sky_time_bar_shows_the_domain_fix_mask(forecast_project):
     app = GeolocApp(forecast_project)
     async with app.run_test(size=(160, 50)) as pilot:
         await open_and_wait(pilot, checks=False)
-        f = app.data.forecast
+        f = app.session.data.forecast
         mixed = np.flatnonzero((f.availability > 0) & (f.availability < 1))
         i = int(mixed[0]) if mixed.size else int(np.argmin(f.availability))  # epochs with and without a fix
-        app.cursor = i
-        app._cursor_changed()
+        app.move_cursor(i)
         scrubber = app.main.query_one("#scrubber")
-        expected = fix_mask(f.usable[i], f.pdop[i], app.settings.min_satellites, app.settings.max_pdop)
+        expected = fix_mask(f.usable[i], f.pdop[i], app.session.settings.min_satellites, app.session.settings.max_pdop)
         np.testing.assert_array_equal(scrubber.fix, expected)
         assert expected.mean() == pytest.approx(f.availability[i])
 

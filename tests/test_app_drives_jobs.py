@@ -54,7 +54,7 @@ async def test_drives_panel_table_missing_file_coverage_and_track(forecast_proje
     app = GeolocApp(forecast_project)
     async with app.run_test(size=SIZE) as pilot:
         await open_and_wait(pilot, checks=False)
-        await wait_until(pilot, lambda: app.drives is not None, what="the drives")
+        await wait_until(pilot, lambda: app.session.drives is not None, what="the drives")
         await pilot.press("5")
         rows = _cells(app.main.query_one("#drives-table"))
         assert [r[0] for r in rows] == ["clip_foxglove", "mapping"]
@@ -70,9 +70,9 @@ async def test_drives_panel_table_missing_file_coverage_and_track(forecast_proje
         assert "generate it: geoloc-studio drive generate-sample canyon --only mapping" in problems
 
         # Coverage: per segment, the clip's frames inside it (with margin), as the domain counts them.
-        d = app._drive("clip_foxglove")
-        segs = sorted(app.segments, key=lambda s: s.start_m)
-        expected = coverage_for(d.frame_chainage_m, segs, "clip_foxglove", app.settings.margin_m)
+        d = app.session.drive("clip_foxglove")
+        segs = sorted(app.session.segments, key=lambda s: s.start_m)
+        expected = coverage_for(d.frame_chainage_m, segs, "clip_foxglove", app.session.settings.margin_m)
         cov = app.main.query_one("#coverage-table")
         assert [str(c.label) for c in cov.columns.values()] == ["segment", "start m", "end m", "mode", "clip_foxglove", "map build"]
         got = {r[0]: r[4] for r in _cells(cov)}
@@ -82,7 +82,7 @@ async def test_drives_panel_table_missing_file_coverage_and_track(forecast_proje
 
         # The selected drive's track is on the route map; d hides and shows it.
         track = app.main.query_one("#map").track
-        assert app.drive_selected == "clip_foxglove" and len(track.x_m) == info.gnss["count"]
+        assert app.session.drive_selected == "clip_foxglove" and len(track.x_m) == info.gnss["count"]
         np.testing.assert_array_equal(track.status, d.fix_status)
         assert np.isfinite(track.x_m).sum() > 0
         await pilot.press("d")
@@ -91,23 +91,23 @@ async def test_drives_panel_table_missing_file_coverage_and_track(forecast_proje
         assert app.main.query_one("#map").track is not None
         # Picking the missing drive draws no track and says why.
         await pilot.press("down")
-        assert app.drive_selected == "mapping" and app.main.query_one("#map").track is None
+        assert app.session.drive_selected == "mapping" and app.main.query_one("#map").track is None
         assert any("mapping" in str(n.message) for n in app._notifications)
 
     # Reopening reads no MCAP: the scan comes from the cache (keyed by the file's size and time).
     app = GeolocApp(forecast_project)
     async with app.run_test(size=SIZE) as pilot:
         await open_and_wait(pilot, checks=False)
-        await wait_until(pilot, lambda: app.drives is not None, what="the drives")
-        assert app._drive("clip_foxglove").cached
+        await wait_until(pilot, lambda: app.session.drives is not None, what="the drives")
+        assert app.session.drive("clip_foxglove").cached
 
 
 async def test_drive_add_from_the_app_saves_only_the_drive(forecast_project, tmp_path):
     app = GeolocApp(forecast_project)
     async with app.run_test(size=SIZE) as pilot:
         await open_and_wait(pilot, checks=False)
-        await wait_until(pilot, lambda: app.drives is not None, what="the drives")
-        assert app.history.dirty  # the cached forecast's proposals are not saved yet
+        await wait_until(pilot, lambda: app.session.drives is not None, what="the drives")
+        assert app.session.history.dirty  # the cached forecast's proposals are not saved yet
         await pilot.press("5")
         assert "no drives yet" in _shown(app.main.query_one("#drives-help"))
 
@@ -126,13 +126,13 @@ async def test_drive_add_from_the_app_saves_only_the_drive(forecast_project, tmp
         app.main.query_one("#drive-add-name").value = "morning"
         app.main.query_one("#drive-add-path").focus()
         await pilot.press("enter")
-        await wait_until(pilot, lambda: app.drives and app.drives[0].name == "morning", what="the new drive")
+        await wait_until(pilot, lambda: app.session.drives and app.session.drives[0].name == "morning", what="the new drive")
         saved = Project.load(forecast_project).model
         assert [(d.name, d.path) for d in saved.inputs.drives] == [("morning", "../recordings/clip.mcap")]
         assert saved.inputs.drives[0].topics["image"] == drive_info(outside).topics["image"]
         # The drive add saved the drive, not the unsaved segment edits.
-        assert saved.segments == [] and app.history.dirty
-        assert app.drive_selected == "morning" and app.main.query_one("#map").track is not None
+        assert saved.segments == [] and app.session.history.dirty
+        assert app.session.drive_selected == "morning" and app.main.query_one("#map").track is not None
         assert app.main.query_one("#drive-add-path").value == ""
         assert app.focused is app.main.query_one("#drives-table")
 
@@ -142,26 +142,26 @@ async def test_build_job_fails_fast_with_a_clear_error_and_keeps_unsaved_edits(t
     app = GeolocApp(root)
     async with app.run_test(size=SIZE) as pilot:
         await open_and_wait(pilot, checks=False)
-        await wait_until(pilot, lambda: app.drives is not None, what="the drives")
-        assert app.drives[0].frames == 50
+        await wait_until(pilot, lambda: app.session.drives is not None, what="the drives")
+        assert app.session.drives[0].frames == 50
         await pilot.press("4")
         # An unsaved edit elsewhere: a new segment at the cursor (route start).
         await pilot.press("a")
-        added = app.selected_id
-        assert added != "seg-001" and app.history.dirty
+        added = app.session.selected_id
+        assert added != "seg-001" and app.session.history.dirty
         # A segment that is not in project.toml yet cannot be built: the job reads the file.
         await pilot.press("b")
         assert not isinstance(app.screen, BuildScreen)
         assert any("save first" in n.message for n in app._notifications)
 
-        app.selected_id = "seg-001"
+        app.session.selected_id = "seg-001"
         await pilot.press("b")
         assert isinstance(app.screen, BuildScreen)
         await pilot.press("enter")  # the default: the one drive
-        await wait_until(pilot, lambda: any(j.status == "failed" for j in app.jobs.values()), 60, "the job to fail")
+        await wait_until(pilot, lambda: any(j.status == "failed" for j in app.session.jobs.values()), 60, "the job to fail")
         await pilot.pause(0.2)
         assert app.main.query_one("#tabs").active == "jobs"
-        job = app.jobs[1]
+        job = app.session.jobs[1]
         assert (job.segment_id, job.drive, job.status) == ("seg-001", "poor", "failed")
         assert "keyframes: only 0 frames of the drive fall in chainage" in job.error
         row = _cells(app.main.query_one("#jobs-table"))[0]
@@ -175,8 +175,8 @@ async def test_build_job_fails_fast_with_a_clear_error_and_keeps_unsaved_edits(t
         disk = Project.load(root).model
         assert [(b.segment_id, b.status) for b in disk.map_builds] == [("seg-001", "failed")]
         assert [s.id for s in disk.segments] == ["seg-001"]
-        assert app.project.model.map_builds == disk.map_builds
-        assert app.history.dirty and added in [s.id for s in app.segments]
+        assert app.session.project.model.map_builds == disk.map_builds
+        assert app.session.history.dirty and added in [s.id for s in app.session.segments]
         assert "failed ← poor" in _cells(app.main.query_one("#coverage-table"))[-1][-1]
 
         # Saving writes the edits and keeps the job's record.
@@ -198,23 +198,23 @@ async def test_real_build_shows_progress_and_the_pack_numbers(tmp_path):
     seen: list[tuple[str, float]] = []
     async with app.run_test(size=SIZE) as pilot:
         await open_and_wait(pilot, checks=False)
-        await wait_until(pilot, lambda: app.drives is not None, what="the drives")
+        await wait_until(pilot, lambda: app.session.drives is not None, what="the drives")
         await pilot.press("4", "b")
         assert isinstance(app.screen, BuildScreen)
         await pilot.press("enter")  # default: the first drive covering seg-t (mapping)
 
         def progressed() -> bool:
-            for j in app.jobs.values():
+            for j in app.session.jobs.values():
                 seen.append((j.status, j.fraction))
-            return any(j.status in ("done", "failed") for j in app.jobs.values())
+            return any(j.status in ("done", "failed") for j in app.session.jobs.values())
 
-        await wait_until(pilot, lambda: any(j.status == "running" for j in app.jobs.values()), 60, "the start")
+        await wait_until(pilot, lambda: any(j.status == "running" for j in app.session.jobs.values()), 60, "the start")
         # Quitting while a build runs asks for a second q (which would cancel it).
         await pilot.press("q")
         assert app.is_running and any("press q again" in n.message for n in app._notifications)
         await wait_until(pilot, progressed, 600, "the build")
         await pilot.pause(0.2)
-        job = app.jobs[1]
+        job = app.session.jobs[1]
         assert (job.drive, job.status) == ("mapping", "done"), job.error
         # Progress went through running states between 0 and 1 before it finished.
         assert any(s == "running" and 0.0 < f < 1.0 for s, f in seen)
@@ -226,6 +226,6 @@ async def test_real_build_shows_progress_and_the_pack_numbers(tmp_path):
         assert f"{manifest['bytes_per_100m'] / 1e6:.3f} MB" in numbers
         assert f"{manifest['georef']['rmse_m']:.3f} m" in numbers
         assert "100%" in _cells(app.main.query_one("#jobs-table"))[0][4]
-        build = app.project.model.map_builds[0]
+        build = app.session.project.model.map_builds[0]
         assert (build.status, build.map_pack) == ("done", "maps/seg-t")
         assert build.stats["points"] == manifest["counts"]["points"]

@@ -11,6 +11,7 @@ import re
 
 import numpy as np
 
+from geoloc_studio.app.session import Change
 from geoloc_studio.app.studio import GeolocApp
 from app_fixtures import forecast_project, open_and_wait, wait_until, write_poor_gnss_project  # noqa: F401
 from test_app_drives_jobs import _with_drives
@@ -19,8 +20,7 @@ SIZE = (160, 50)
 
 
 def _at(app, chainage_m: float) -> None:
-    app.cursor = int(np.argmin(np.abs(app.samples.chainage_m - chainage_m)))
-    app._cursor_changed()
+    app.move_cursor(int(np.argmin(np.abs(app.session.samples.chainage_m - chainage_m))))
 
 
 def _before(*keys: str, chainage_m: float | None = None, epoch: int | None = None, drives: bool = False):
@@ -28,12 +28,12 @@ def _before(*keys: str, chainage_m: float | None = None, epoch: int | None = Non
         app = pilot.app
         await open_and_wait(pilot)
         if drives:
-            await wait_until(pilot, lambda: app.drives is not None, what="the drives")
+            await wait_until(pilot, lambda: app.session.drives is not None, what="the drives")
         if chainage_m is not None:
             _at(app, chainage_m)
         if epoch is not None:
-            app.epoch = epoch
-            app._refresh_sky()
+            app.session.epoch = epoch
+            app.refresh_panes(Change.SKY)
         for key in keys:
             await pilot.press(key)
         await pilot.pause()
@@ -88,15 +88,15 @@ def test_snapshot_jobs_after_a_failed_build(snap_compare, tmp_path):
     async def run_before(pilot) -> None:
         app = pilot.app
         await open_and_wait(pilot, checks=False)
-        await wait_until(pilot, lambda: app.drives is not None, what="the drives")
+        await wait_until(pilot, lambda: app.session.drives is not None, what="the drives")
         await pilot.press("4", "b", "enter")
-        await wait_until(pilot, lambda: any(j.status == "failed" for j in app.jobs.values()), 60, "the job")
+        await wait_until(pilot, lambda: any(j.status == "failed" for j in app.session.jobs.values()), 60, "the job")
         # The wall clock is the only thing that differs between runs: the log's time stamps and
         # the elapsed time. Mask them, keep everything the job reported.
-        view = app.jobs[1]
-        app.jobs[1] = dataclasses.replace(view, log_tail=tuple(_STAMP.sub("YYYY-MM-DDTHH:MM:SS", x) for x in view.log_tail))
-        app._job_started[1] = app._job_ended[1]
-        app._refresh_jobs()
+        view = app.session.jobs[1]
+        app.session.jobs[1] = dataclasses.replace(view, log_tail=tuple(_STAMP.sub("YYYY-MM-DDTHH:MM:SS", x) for x in view.log_tail))
+        app.session.job_times.started[1] = app.session.job_times.ended[1]
+        app.refresh_panes(Change.JOBS)
         app.clear_notifications()
         await pilot.pause()
 

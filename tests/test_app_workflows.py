@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import tomlkit
 
-from geoloc_studio.app.actions import ACTIONS
+from geoloc_studio.app.panes import all_actions
 from geoloc_studio.app.screens.confirm import QuitScreen
 from geoloc_studio.app.screens.help import HelpScreen
 from geoloc_studio.app.screens.prompt import PromptScreen
@@ -21,18 +21,18 @@ async def test_open_sample_shows_inputs_checks_and_route(small_project):
     app = GeolocApp(small_project)
     async with app.run_test(size=SIZE) as pilot:
         await open_and_wait(pilot)
-        assert app.project.model.name == "urban_canyon"
-        assert app.samples is not None and len(app.samples.chainage_m) == 126
-        assert app.data.forecast is None  # nothing cached in a fresh copy
-        assert {f.topic for f in app.findings} >= {"route", "dsm", "elements"}
-        assert not [f for f in app.findings if f.level == "error"]
+        assert app.session.project.model.name == "urban_canyon"
+        assert app.session.samples is not None and len(app.session.samples.chainage_m) == 126
+        assert app.session.data.forecast is None  # nothing cached in a fresh copy
+        assert {f.topic for f in app.session.findings} >= {"route", "dsm", "elements"}
+        assert not [f for f in app.session.findings if f.level == "error"]
         route_map = app.main.query_one("#map")
         assert route_map.route is not None and route_map.raster is not None
         # The map actually drew the route: route inks appear in the painted canvas.
         strips = route_map.render_canvas()
         assert len(strips) == route_map.size.height
         assert "no forecast yet" in app.main.query_one("#strip").message
-        assert not app.history.dirty
+        assert not app.session.history.dirty
 
 
 async def test_run_forecast_then_move_cursor_and_scrub_time(small_project):
@@ -40,24 +40,24 @@ async def test_run_forecast_then_move_cursor_and_scrub_time(small_project):
     async with app.run_test(size=SIZE) as pilot:
         await open_and_wait(pilot, checks=False)
         await pilot.press("f")
-        await wait_until(pilot, lambda: app.data.forecast is not None, 120, "the forecast")
-        f = app.data.forecast
+        await wait_until(pilot, lambda: app.session.data.forecast is not None, 120, "the forecast")
+        f = app.session.data.forecast
         assert f.n_samples == 126 and f.n_epochs == 13
         assert (small_project / "cache").is_dir()
         # The forecast's proposals became the (unsaved, undoable) segments.
-        assert len(app.segments) == len(f.segments) > 0
-        assert app.history.dirty and app.history.current.label == "forecast"
+        assert len(app.session.segments) == len(f.segments) > 0
+        assert app.session.history.dirty and app.session.history.current.label == "forecast"
         assert app.main.query_one("#cancel-forecast").disabled  # idle again
         assert not app.main.query_one("#run-forecast").disabled
 
         await pilot.press("2")
         for _ in range(3):
             await pilot.press("right")
-        assert app.cursor == 3
+        assert app.session.cursor == 3
         await pilot.press("shift+right")
-        assert app.cursor == 23
+        assert app.session.cursor == 23
         await pilot.press("left")
-        assert app.cursor == 22
+        assert app.session.cursor == 22
         donut = app.main.query_one("#donut").data
         np.testing.assert_array_equal(donut.horizon_deg, f.horizon_deg[22])
         az, el, usable = f.sky_tracks(22)
@@ -65,113 +65,110 @@ async def test_run_forecast_then_move_cursor_and_scrub_time(small_project):
 
         await pilot.press("3")
         await pilot.press("full_stop", "full_stop")
-        assert app.epoch == 2
+        assert app.session.epoch == 2
         assert app.main.query_one("#scrubber").epoch == 2
         await pilot.press("comma")
-        assert app.epoch == 1
+        assert app.session.epoch == 1
         await pilot.press("greater_than_sign")
-        assert app.epoch == f.n_epochs - 1  # clamped to the window
+        assert app.session.epoch == f.n_epochs - 1  # clamped to the window
         info = str(app.main.query_one("#sky-info").render())
         assert "epoch 13 of 13" in info
 
-        assert "out of date" not in dict(app._summary_rows())
+        assert "out of date" not in dict(app.session.summary_rows())
         app.main.query_one("#set-elevation_cutoff_deg").value = "15"
         app.main.query_one("#set-elevation_cutoff_deg").focus()
         await pilot.press("enter")
-        assert "out of date" in dict(app._summary_rows())
+        assert "out of date" in dict(app.session.summary_rows())
         app.set_focus(None)
         await pilot.pause()
         await pilot.press("ctrl+z")
-        assert "out of date" not in dict(app._summary_rows())
+        assert "out of date" not in dict(app.session.summary_rows())
 
-        await pilot.press("G")
+        await pilot.press("3", "G")  # the constellation keys are the Sky tab's (focusing a field showed Overview)
         assert "gps" not in app.main.query_one("#donut").data.shown
         await pilot.press("G")
         assert "gps" in app.main.query_one("#donut").data.shown
 
         await pilot.press("home", "n")
-        first = sorted(app.segments, key=lambda s: s.start_m)[0]
-        assert app.selected_id == first.id
-        assert first.start_m <= app.cursor_m < first.start_m + 25.0  # the first sample inside it
-        assert app.segment_at_cursor().id == first.id
+        first = sorted(app.session.segments, key=lambda s: s.start_m)[0]
+        assert app.session.selected_id == first.id
+        assert first.start_m <= app.session.cursor_m < first.start_m + 25.0  # the first sample inside it
+        assert app.session.segment_at_cursor().id == first.id
         await pilot.press("n")
-        assert app.selected_id == sorted(app.segments, key=lambda s: s.start_m)[1].id
+        assert app.session.selected_id == sorted(app.session.segments, key=lambda s: s.start_m)[1].id
         await pilot.press("p")
-        assert app.selected_id == first.id
+        assert app.session.selected_id == first.id
 
 
 async def test_segment_edits_undo_redo_save_and_reopen(forecast_project):
     app = GeolocApp(forecast_project)
     async with app.run_test(size=SIZE) as pilot:
         await open_and_wait(pilot, checks=False)
-        proposed = sorted(app.segments, key=lambda s: s.start_m)
+        proposed = sorted(app.session.segments, key=lambda s: s.start_m)
         assert len(proposed) >= 2
         await pilot.press("4")
 
         # Split the first segment in the middle.
         s0 = proposed[0]
         mid = (s0.start_m + s0.end_m) / 2
-        app.cursor = int(np.argmin(np.abs(app.samples.chainage_m - mid)))
-        app._cursor_changed()
+        app.move_cursor(int(np.argmin(np.abs(app.session.samples.chainage_m - mid))))
         await pilot.press("x")
-        assert len(app.segments) == len(proposed) + 1
-        halves = [s for s in app.segments if s.start_m == s0.start_m or s.end_m == s0.end_m]
+        assert len(app.session.segments) == len(proposed) + 1
+        halves = [s for s in app.session.segments if s.start_m == s0.start_m or s.end_m == s0.end_m]
         assert len(halves) == 2 and all(s.source == "manual" for s in halves)
 
         # Merge them again (the selected one is the first half).
-        app.selected_id = min(halves, key=lambda s: s.start_m).id
+        app.session.selected_id = min(halves, key=lambda s: s.start_m).id
         await pilot.press("m")
-        assert len(app.segments) == len(proposed)
-        merged = min(app.segments, key=lambda s: s.start_m)
+        assert len(app.session.segments) == len(proposed)
+        merged = min(app.session.segments, key=lambda s: s.start_m)
         assert (merged.start_m, merged.end_m) == (s0.start_m, s0.end_m)
 
         # Add a segment at the route start (no segment there), then delete it.
         await pilot.press("home")
         await pilot.press("a")
-        added = [s for s in app.segments if s.start_m == 0.0]
+        added = [s for s in app.session.segments if s.start_m == 0.0]
         assert len(added) == 1 and added[0].source == "manual" and added[0].mode == "visual"
-        assert app.selected_id == added[0].id
+        assert app.session.selected_id == added[0].id
         await pilot.press("delete")
-        assert not [s for s in app.segments if s.start_m == 0.0]
+        assert not [s for s in app.session.segments if s.start_m == 0.0]
 
         # Undo brings the added segment back, redo deletes it again.
         await pilot.press("ctrl+z")
-        assert [s for s in app.segments if s.start_m == 0.0]
+        assert [s for s in app.session.segments if s.start_m == 0.0]
         await pilot.press("ctrl+y")
-        assert not [s for s in app.segments if s.start_m == 0.0]
+        assert not [s for s in app.session.segments if s.start_m == 0.0]
 
         # Toggle mode; moving an end into the next segment is refused and changes nothing.
-        app.selected_id = merged.id
+        app.session.selected_id = merged.id
         await pilot.press("t")
-        assert app.selected_segment().mode == "gnss"
-        before = app.segments
-        nxt = sorted(app.segments, key=lambda s: s.start_m)[1]
-        app.cursor = int(np.argmin(np.abs(app.samples.chainage_m - (nxt.start_m + nxt.end_m) / 2)))
-        app._cursor_changed()
-        app.selected_id = merged.id
+        assert app.session.selected_segment().mode == "gnss"
+        before = app.session.segments
+        nxt = sorted(app.session.segments, key=lambda s: s.start_m)[1]
+        app.move_cursor(int(np.argmin(np.abs(app.session.samples.chainage_m - (nxt.start_m + nxt.end_m) / 2))))
+        app.session.selected_id = merged.id
         await pilot.press("right_square_bracket")
-        assert app.segments == before
+        assert app.session.segments == before
         assert any("overlap" in t for _, t in app.main.query_one("#log-panel").entries)
 
         # Extend the last segment's end to the cursor.
-        last = max(app.segments, key=lambda s: s.start_m)
-        app.cursor = int(np.argmin(np.abs(app.samples.chainage_m - (last.end_m + 60.0))))
-        app._cursor_changed()
-        app.selected_id = last.id
+        last = max(app.session.segments, key=lambda s: s.start_m)
+        app.move_cursor(int(np.argmin(np.abs(app.session.samples.chainage_m - (last.end_m + 60.0)))))
+        app.session.selected_id = last.id
         await pilot.press("right_square_bracket")
-        assert app.selected_segment().end_m == pytest.approx(round(app.cursor_m, 1))
-        assert app.selected_segment().end_m > last.end_m
+        assert app.session.selected_segment().end_m == pytest.approx(round(app.session.cursor_m, 1))
+        assert app.session.selected_segment().end_m > last.end_m
         await pilot.press("e")
         assert isinstance(app.screen, PromptScreen)
         await pilot.press(*"bus lane")
         await pilot.press("enter")
-        assert app.selected_segment().note == "bus lane"
-        expected = sorted((s.id, s.start_m, s.end_m, s.mode, s.note) for s in app.segments)
+        assert app.session.selected_segment().note == "bus lane"
+        expected = sorted((s.id, s.start_m, s.end_m, s.mode, s.note) for s in app.session.segments)
 
-        assert app.history.dirty
+        assert app.session.history.dirty
         assert "unsaved" in app.sub_title
         await pilot.press("ctrl+s")
-        assert not app.history.dirty
+        assert not app.session.history.dirty
         assert "unsaved" not in app.sub_title
 
     reopened = Project.load(forecast_project)
@@ -195,27 +192,27 @@ async def test_settings_validated_as_you_type_and_undoable(small_project):
         assert inp.has_class("-invalid")
         assert "divide 360" in str(app.main.query_one("#msg-azimuth_step_deg").render())
         await pilot.press("enter")
-        assert app.settings.azimuth_step_deg == 2.0  # invalid values are never applied
+        assert app.session.settings.azimuth_step_deg == 2.0  # invalid values are never applied
         await pilot.press("backspace", "5")
         assert not inp.has_class("-invalid")
         await pilot.press("enter")
-        assert app.settings.azimuth_step_deg == 5.0
-        assert app.history.dirty and app.history.current.label == "set azimuth_step_deg"
-        summary = dict(app._summary_rows())
+        assert app.session.settings.azimuth_step_deg == 5.0
+        assert app.session.history.dirty and app.session.history.current.label == "set azimuth_step_deg"
+        summary = dict(app.session.summary_rows())
         assert "out of date" not in summary  # no forecast yet, nothing to be out of date
         app.set_focus(None)  # inside a text field ctrl+z undoes typing, outside it undoes edits
         await pilot.pause()
         await pilot.press("ctrl+z")
-        assert app.settings.azimuth_step_deg == 2.0
+        assert app.session.settings.azimuth_step_deg == 2.0
         assert inp.value == "2"
-        assert not app.history.dirty
+        assert not app.session.history.dirty
 
 
 async def test_quit_with_unsaved_changes_asks(forecast_project):
     app = GeolocApp(forecast_project)
     async with app.run_test(size=SIZE) as pilot:
         await open_and_wait(pilot, checks=False)
-        assert app.history.dirty  # proposals from the cached forecast are not saved yet
+        assert app.session.history.dirty  # proposals from the cached forecast are not saved yet
         await pilot.press("q")
         assert isinstance(app.screen, QuitScreen)
         await pilot.press("escape")
@@ -223,7 +220,7 @@ async def test_quit_with_unsaved_changes_asks(forecast_project):
         await pilot.press("q")
         await pilot.press("s")
         await pilot.pause()
-    assert len(Project.load(forecast_project).model.segments) == len(app.segments) > 0
+    assert len(Project.load(forecast_project).model.segments) == len(app.session.segments) > 0
 
 
 async def test_help_lists_every_key_and_palette_has_every_action(small_project):
@@ -237,12 +234,12 @@ async def test_help_lists_every_key_and_palette_has_every_action(small_project):
         table = help_table()
         titles = list(table.columns[1].cells)
         keys = list(table.columns[0].cells)
-        for a in ACTIONS:
+        for _, a in all_actions():
             assert a.title in titles
             assert a.shown_keys in [str(k) for k in keys]
         await pilot.press("escape")
         palette = {c.title for c in app.get_system_commands(app.screen)}
-        for a in ACTIONS:
+        for _, a in all_actions():
             assert a.action == "quit" or a.title in palette
 
 
@@ -254,7 +251,7 @@ async def test_broken_project_is_reported_not_a_traceback(tmp_path):
     async with app.run_test(size=SIZE) as pilot:
         log = app.main.query_one("#log-panel")
         await wait_until(pilot, lambda: any(level == "error" for level, _ in log.entries), what="the error")
-        assert app.project is None and app.is_running
+        assert app.session.project is None and app.is_running
         text = " ".join(t for _, t in log.entries)
         assert "project.toml" in text and "not valid TOML" in text
         # Keys that need a project do nothing harmful.
@@ -288,7 +285,7 @@ async def test_cancel_forecast(small_project):
         )
         # Either it was cancelled in time, or it finished before the cancel landed: never both.
         cancelled = any("cancelled" in t for _, t in log.entries)
-        assert cancelled == (app.data.forecast is None)
+        assert cancelled == (app.session.data.forecast is None)
         assert app.main.query_one("#cancel-forecast").disabled
 
 
@@ -309,20 +306,20 @@ async def test_map_zoom_pan_and_clicks_move_the_cursor(forecast_project):
         route_map.render_canvas()
         assert route_map.view.m_per_dot == pytest.approx(fitted)
         # A click on the map puts the cursor on the nearest sample to the clicked point.
-        s = app.samples
+        s = app.session.samples
         i = len(s.chainage_m) // 2
         w, h = route_map.size.width, route_map.size.height
         dx, dy = route_map.view.to_dots(s.x_m[i], s.y_m[i], w, h)
         await pilot.click("#map", offset=(int(dx // 2), int(dy // 4)))
-        assert abs(app.cursor - i) <= 3
+        assert abs(app.session.cursor - i) <= 3
         # A click on the strip picks the chainage under the mouse.
         strip = app.main.query_one("#strip")
         await pilot.click("#strip", offset=(4, 3))
-        assert app.cursor_m < 40.0
+        assert app.session.cursor_m < 40.0
         # A click on the time bar picks the epoch.
         await pilot.press("3")
         await pilot.click("#scrubber", offset=(app.main.query_one("#scrubber").size.width - 1, 1))
-        assert app.epoch == app.data.forecast.n_epochs - 1
+        assert app.session.epoch == app.session.data.forecast.n_epochs - 1
         assert strip.data is not None
 
 
@@ -341,16 +338,16 @@ async def test_new_project_from_inside_the_app(tmp_path, small_project):
             screen.query_one(f"#new-{name}").value = value
         await pilot.click("#create")
         await wait_until(pilot, app.ready.is_set, what="the new project to open")
-        assert app.project.root == (tmp_path / "fresh").resolve()
+        assert app.session.project.root == (tmp_path / "fresh").resolve()
         assert (tmp_path / "fresh" / "project.toml").exists()
-        assert app.project.model.inputs.dsm == ["../canyon/dsm.tif"]
+        assert app.session.project.model.inputs.dsm == ["../canyon/dsm.tif"]
 
 
 async def test_demo_mode_runs_the_forecast_when_none_is_cached(small_project):
     app = GeolocApp(small_project, run_forecast=True)
     async with app.run_test(size=SIZE) as pilot:
         await open_and_wait(pilot, checks=False)
-        await wait_until(pilot, lambda: app.data.forecast is not None, 120, "the automatic forecast")
-        assert app.segments
+        await wait_until(pilot, lambda: app.session.data.forecast is not None, 120, "the automatic forecast")
+        assert app.session.segments
         route_map = app.main.query_one("#map")
-        assert {label for _, label, _ in route_map.route.labels} == {s.id for s in app.segments}
+        assert {label for _, label, _ in route_map.route.labels} == {s.id for s in app.session.segments}

@@ -1,26 +1,17 @@
-"""Messages that workers and widgets post to the app (workers never touch widgets directly)."""
+"""Typed messages between the studio's parts (workers and widgets never reach across the screen).
+
+Widgets post what the user asked for (``CursorMoved``, ``SegmentChosen``, ...); they bubble to the
+app, which applies them to the session. Panes post :class:`Changed` after changing the session
+themselves, and :class:`BuildRequested` to hand a map build to the Jobs pane.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Any
 
 from textual.message import Message
 
-
-class ProjectLoaded(Message):
-    """The slow parts of a project are ready: route samples, the DSM overview, a cached forecast."""
-
-    def __init__(self, data: Any):
-        super().__init__()
-        self.data = data
-
-
-class ChecksDone(Message):
-    def __init__(self, problems: list[Any], error: str | None = None):
-        super().__init__()
-        self.problems = problems
-        self.error = error
+from geoloc_studio.app.session import Change, JobView
 
 
 class ForecastProgress(Message):
@@ -28,20 +19,6 @@ class ForecastProgress(Message):
         super().__init__()
         self.fraction = fraction
         self.text = text
-
-
-class ForecastFinished(Message):
-    def __init__(self, result: Any, elapsed_s: float):
-        super().__init__()
-        self.result = result
-        self.elapsed_s = elapsed_s
-
-
-class ForecastFailed(Message):
-    def __init__(self, error: str, cancelled: bool = False):
-        super().__init__()
-        self.error = error
-        self.cancelled = cancelled
 
 
 class CursorMoved(Message):
@@ -85,46 +62,12 @@ class DrivesProgress(Message):
         self.text = text
 
 
-class DrivesLoaded(Message):
-    """The project's drives were read (``drives``: ProjectDrive list), or reading failed (``error``)."""
-
-    def __init__(self, drives: list[Any], error: str | None = None, select: str | None = None):
-        super().__init__()
-        self.drives = drives
-        self.error = error
-        self.select = select  # the drive to pick (one just added)
-
-
-class DriveAdded(Message):
-    def __init__(self, entry: Any, info: Any):
-        super().__init__()
-        self.entry = entry
-        self.info = info
-
-
 class DriveChosen(Message):
     """The user picked a drive in the Drives table."""
 
     def __init__(self, name: str):
         super().__init__()
         self.name = name
-
-
-@dataclass(frozen=True)
-class JobView:
-    """What the app shows of a map build job, copied in the job's thread (the job keeps changing)."""
-
-    id: int
-    segment_id: str
-    drive: str
-    status: str
-    fraction: float
-    message: str
-    error: str | None
-    numbers: dict = field(default_factory=dict)  # the pack's numbers when done
-    log_path: str | None = None
-    log_tail: tuple[str, ...] = ()
-    map_builds: tuple | None = None  # project.toml's map_builds as the job left them (terminal states)
 
 
 class JobUpdated(Message):
@@ -139,3 +82,21 @@ class JobChosen(Message):
     def __init__(self, job_id: int):
         super().__init__()
         self.job_id = job_id
+
+
+class Changed(Message):
+    """A pane changed the session (``changes`` says what); ``label`` is logged when given."""
+
+    def __init__(self, changes: Change, label: str = ""):
+        super().__init__()
+        self.changes = changes
+        self.label = label
+
+
+class BuildRequested(Message):
+    """Queue a map build of ``segment_id`` from ``drive`` (the Jobs pane runs it)."""
+
+    def __init__(self, segment_id: str, drive: str):
+        super().__init__()
+        self.segment_id = segment_id
+        self.drive = drive

@@ -10,7 +10,6 @@ from textual.containers import VerticalScroll
 from textual.screen import ModalScreen
 from textual.widgets import Static
 
-from geoloc_studio.app.actions import ACTIONS
 
 INTRO = (
     "geoloc-studio shows where GNSS will fail along a route (red: visual localisation needed, "
@@ -22,11 +21,13 @@ INTRO = (
 
 
 def help_table() -> Table:
+    from geoloc_studio.app.panes import all_actions
+
     table = Table(show_header=True, header_style="bold", box=None, padding=(0, 2), expand=True)
     table.add_column("keys", style="bold cyan", no_wrap=True)
     table.add_column("action")
     group = None
-    for a in ACTIONS:
+    for _, a in all_actions():
         if a.group != group:
             group = a.group
             table.add_row(Text(group, style="bold yellow"), "")

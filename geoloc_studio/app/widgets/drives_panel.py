@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from rich.text import Text
 from textual.app import ComposeResult
-from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
+from textual.message import Message
 from textual.widgets import Button, DataTable, Input, Label, ProgressBar, Static
 
 from geoloc_studio.app.messages import DriveChosen
@@ -43,8 +43,6 @@ def fix_summary(shares: dict[str, float]) -> Text:
 class DrivesTable(KeyedTable):
     """Up/down pick the drive whose track the route map draws."""
 
-    BINDINGS = [Binding("left", "app.step(-1)", show=False), Binding("right", "app.step(1)", show=False)]
-
     def on_mount(self) -> None:
         self.add_columns(*DRIVE_COLUMNS)
 
@@ -67,6 +65,14 @@ class DrivesTable(KeyedTable):
 
 class DrivesPanel(Vertical):
     DEFAULT_CSS = css_beside(__file__)
+
+    class AddRequested(Message):
+        """The user asked to add the MCAP file at ``path`` as a drive (``name``: None = the file's)."""
+
+        def __init__(self, path: str, name: str | None):
+            super().__init__()
+            self.path = path
+            self.name = name
 
     def compose(self) -> ComposeResult:
         yield Static("", id="drives-help", classes="legend")
@@ -96,7 +102,7 @@ class DrivesPanel(Vertical):
         if not path:
             self.app.notify("type the path of an MCAP file first", severity="warning", timeout=4)
             return
-        self.app.add_drive(path, name or None)
+        self.post_message(self.AddRequested(path, name or None))
 
     def clear_add(self) -> None:
         self.query_one("#drive-add-path", Input).value = ""

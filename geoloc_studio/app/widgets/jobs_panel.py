@@ -5,11 +5,11 @@ from __future__ import annotations
 from rich.table import Table
 from rich.text import Text
 from textual.app import ComposeResult
-from textual.binding import Binding
 from textual.containers import Vertical
 from textual.widgets import Label, ProgressBar, Static
 
-from geoloc_studio.app.messages import JobChosen, JobView
+from geoloc_studio.app.messages import JobChosen
+from geoloc_studio.app.session import JobView
 from geoloc_studio.app.widgets import css_beside
 from geoloc_studio.app.widgets.keyed_table import KeyedTable
 
@@ -66,8 +66,6 @@ def numbers_table(numbers: dict) -> Table:
 
 
 class JobsTable(KeyedTable):
-    BINDINGS = [Binding("delete,backspace", "app.cancel_job", "cancel job", show=False)]
-
     def on_mount(self) -> None:
         self.add_columns(*JOB_COLUMNS)
 

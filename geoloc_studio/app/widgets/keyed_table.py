@@ -20,6 +20,12 @@ class KeyedTable(DataTable):
         super().__init__(id=id, cursor_type="row", zebra_stripes=True)
         self.row_keys: list[Any] = []
 
+    # The row cursor has no use for these: they go on to the pane (the route cursor's keys).
+    PASSED_ON = frozenset({"cursor_left", "cursor_right", "scroll_home", "scroll_end"})
+
+    def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
+        return action not in self.PASSED_ON and super().check_action(action, parameters)
+
     def chosen(self, key: Any, by_enter: bool) -> Message:
         raise NotImplementedError
 

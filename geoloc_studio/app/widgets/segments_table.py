@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from rich.text import Text
-from textual.binding import Binding
 
 from geoloc_studio.app.messages import SegmentChosen
 from geoloc_studio.app.widgets import css_beside
@@ -20,13 +19,6 @@ class SegmentsTable(KeyedTable):
     """
 
     DEFAULT_CSS = css_beside(__file__)
-    # Left/right move the route cursor (as everywhere else), not a cell cursor.
-    BINDINGS = [
-        Binding("left", "app.step(-1)", "cursor back", show=False),
-        Binding("right", "app.step(1)", "cursor forward", show=False),
-        Binding("home", "app.step_to('start')", "cursor to start", show=False),
-        Binding("end", "app.step_to('end')", "cursor to end", show=False),
-    ]
 
     def on_mount(self) -> None:
         self.add_columns(*COLUMNS)

@@ -1,0 +1,140 @@
+"""The Jobs tab: map builds queued from the Segments tab, run one after another in the background."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+from textual import on, work
+from textual.app import ComposeResult
+from textual.widget import Widget
+
+from geoloc_studio.app.actions import Action
+from geoloc_studio.app.messages import JobChosen, JobUpdated
+from geoloc_studio.app.panes.base import Pane
+from geoloc_studio.app.session import TERMINAL, Change, JobView
+from geoloc_studio.app.widgets.jobs_panel import JobsPanel, JobsTable
+
+
+class JobsPane(Pane):
+    TAB, KEY, LABEL, TITLE = "jobs", "6", "Jobs", "Jobs (map builds)"
+    ACTIONS = [
+        Action("ctrl+x,delete,backspace", "cancel_job", "Cancel the selected map build", "Jobs", False,
+               "ctrl+x / delete"),
+    ]
+    WORKER_LABELS = {"submit": "map build"}
+
+    def __init__(self) -> None:
+        super().__init__(id="jobs-pane")
+        self.panel = JobsPanel(id="jobs-panel")
+        self._queue = None  # geoloc_studio.mapping.jobs.JobQueue, made on the first build
+        self._queue_lock = threading.Lock()
+        self._posted: dict[int, tuple[float, str]] = {}
+        self._timer = None
+
+    def compose(self) -> ComposeResult:
+        yield self.panel
+
+    def focus_target(self) -> Widget:
+        return self.panel.query_one(JobsTable)
+
+    def show_changes(self, changes: Change) -> None:
+        if changes & (Change.JOBS | Change.PROJECT):
+            s = self.session
+            self.panel.show(sorted(s.jobs.values(), key=lambda j: j.id), s.job_times.elapsed(), s.job_selected)
+
+    # ------------------------------------------------------------------ queueing
+    def queue_build(self, segment_id: str, drive: str) -> None:
+        self.report("info", f"queueing a map build of {segment_id} from drive {drive}")
+        self._submit(self.session.project.root, segment_id, drive)
+
+    @work(thread=True, name="submit", exit_on_error=False)
+    def _submit(self, root, segment_id: str, drive: str) -> JobView:
+        from geoloc_studio.mapping.build import BuildConfig
+        from geoloc_studio.mapping.jobs import JobQueue, MapJob
+
+        with self._queue_lock:
+            if self._queue is None:
+                self._queue = JobQueue(on_update=self._job_changed)
+        job = MapJob(root, segment_id, drive, config=self.session.build_config or BuildConfig())
+        self._queue.submit(job)
+        self.session.job_objects[job.id] = job
+        return self.session.job_view(job, reload=True)
+
+    def submit_done(self, view: JobView) -> None:
+        self._take(view)
+
+    def _job_changed(self, job) -> None:
+        """The queue's callback, in the job's thread: post a copy, at most every 0.25 s while running."""
+        now = time.monotonic()
+        last = self._posted.get(job.id)
+        terminal = job.finished.is_set()
+        if not terminal and last is not None and last[1] == job.status and now - last[0] < 0.25:
+            return
+        self._posted[job.id] = (now, job.status)
+        self.post_message(JobUpdated(self.session.job_view(job, reload=terminal)))
+
+    @on(JobUpdated)
+    def _job_updated(self, message: JobUpdated) -> None:
+        self._take(message.view)
+
+    def _take(self, view: JobView) -> None:
+        changes, _, ended = self.session.take_job_view(view)
+        if ended:
+            self._report_end(view)
+        if self._timer is None and self.session.active_jobs():
+            self._timer = self.set_interval(1.0, self._tick)
+        self.changed(changes)
+
+    def _report_end(self, v: JobView) -> None:
+        what = f"map build #{v.id} of {v.segment_id} from {v.drive}"
+        if v.status == "done":
+            n = v.numbers
+            mb100 = f", {n['bytes_per_100m'] / 1e6:.2f} MB/100 m" if n.get("bytes_per_100m") else ""
+            rmse = f", residual to GNSS {n['georef_rmse_m']:.3f} m" if isinstance(n.get("georef_rmse_m"), float) else ""
+            self.report("done", f"{what} done: {n.get('points', 0):,} points, {n.get('bytes', 0) / 1e6:.2f} MB{mb100}{rmse}")
+        elif v.status == "cancelled":
+            self.report("warning", f"{what} cancelled")
+        else:
+            self.report("error", f"{what} failed: {v.error}")
+
+    def _tick(self) -> None:
+        s = self.session
+        # A job cancelled while queued finishes without a callback: notice it here.
+        for job_id, job in s.job_objects.items():
+            view = s.jobs.get(job_id)
+            if job.finished.is_set() and view is not None and view.status not in TERMINAL:
+                self._posted[job_id] = (time.monotonic(), job.status)
+                self._final_view(job)
+        if not s.active_jobs() and self._timer is not None:
+            self._timer.stop()
+            self._timer = None
+        self.show_changes(Change.JOBS)
+
+    @work(thread=True, name="final_view", exit_on_error=False)
+    def _final_view(self, job) -> JobView:
+        return self.session.job_view(job, reload=True)
+
+    def final_view_done(self, view: JobView) -> None:
+        self._take(view)
+
+    # ------------------------------------------------------------------ choosing, cancelling
+    @on(JobChosen)
+    def _job_chosen(self, message: JobChosen) -> None:
+        if message.job_id != self.session.job_selected:
+            self.session.job_selected = message.job_id
+            self.show_changes(Change.JOBS)
+
+    def action_cancel_job(self) -> None:
+        s = self.session
+        job = s.job_objects.get(s.job_selected) if s.job_selected is not None else None
+        if job is None or job.finished.is_set():
+            self.notify("no queued or running map build selected (Jobs tab, 6)", timeout=3)
+            return
+        job.cancel()
+        self.report("info", f"cancelling map build #{job.id} of {job.segment_id} ...")
+
+    def cancel_all(self) -> None:
+        # Builds stop at their next cancel check instead of running on behind a closed app.
+        for job in self.session.active_jobs():
+            job.cancel()

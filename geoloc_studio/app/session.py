@@ -1,0 +1,586 @@
+"""What the studio works on, without any Textual: the project, its edit history, the forecast, the
+route cursor, the drives, the map build jobs, and saving.
+
+The panes read from one :class:`Session` and change it through its methods; each method returns
+the :class:`Change` flags of what it changed, which the app hands to every pane to redraw.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import enum
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from geoloc_studio.app.history import History, Snapshot
+from geoloc_studio.app.loader import Samples, StudioData
+from geoloc_studio.errors import GeolocError
+
+# Tracks drawn this long either side of the time marker (a whole day of tracks hides the mask).
+TRACK_HALF_SPAN_S = 3600.0
+CONSTELLATION_KEYS = {"gps": "G", "galileo": "E", "glonass": "R", "beidou": "C", "qzss": "J"}
+LOG_TAIL_LINES = 14
+TERMINAL = ("done", "failed", "cancelled")
+_RANK = {"queued": 0, "running": 1, "done": 2, "failed": 2, "cancelled": 2}
+
+
+class Change(enum.Flag):
+    """What a session method changed (the panes redraw only what depends on it)."""
+
+    NONE = 0
+    PROJECT = enum.auto()  # a project was opened: everything
+    SEGMENTS = enum.auto()  # segments or settings (the history moved)
+    FORECAST = enum.auto()
+    CURSOR = enum.auto()
+    SELECTION = enum.auto()  # the selected segment
+    SKY = enum.auto()  # epoch, shown constellations, track span
+    CHECKS = enum.auto()
+    DRIVES = enum.auto()  # the drives, the selected drive, the track shown
+    JOBS = enum.auto()
+    SAVED = enum.auto()
+
+    @classmethod
+    def everything(cls) -> Change:
+        out = cls.NONE
+        for c in cls:
+            out |= c
+        return out
+
+
+@dataclass(frozen=True)
+class JobView:
+    """What the app shows of a map build job, copied in the job's thread (the job keeps changing)."""
+
+    id: int
+    segment_id: str
+    drive: str
+    status: str
+    fraction: float
+    message: str
+    error: str | None
+    numbers: dict = field(default_factory=dict)  # the pack's numbers when done
+    log_path: str | None = None
+    log_tail: tuple[str, ...] = ()
+    map_builds: tuple | None = None  # project.toml's map_builds as the job left them (terminal states)
+
+
+@dataclass
+class JobTimes:
+    """When the UI first saw each job running and finished (for the elapsed column)."""
+
+    started: dict[int, float] = field(default_factory=dict)
+    ended: dict[int, float] = field(default_factory=dict)
+
+    def elapsed(self) -> dict[int, float]:
+        now = time.perf_counter()
+        return {i: self.ended.get(i, now) - t0 for i, t0 in self.started.items()}
+
+
+class Session:
+    """The open project and everything the surveyor does with it (one per app)."""
+
+    def __init__(self, build_config=None):
+        self.build_config = build_config
+        self.project = None
+        self.history: History | None = None
+        self.data = StudioData(None, None, None, [])
+        self.findings: list | None = None
+        self.checks_error: str | None = None
+        self.cursor = 0
+        self.epoch = 0
+        self.shown = set(CONSTELLATION_KEYS)
+        self.whole_window = False
+        self.selected_id: str | None = None
+        self._sky_cache: tuple[int, tuple] | None = None
+        self.drives: list | None = None  # ProjectDrive per project drive, once read
+        self.drive_selected: str | None = None
+        self.show_track = True
+        self.jobs: dict[int, JobView] = {}
+        self.job_selected: int | None = None
+        self.job_objects: dict[int, object] = {}  # id -> MapJob (owned by the queue's thread)
+        self.job_times = JobTimes()
+
+    # ------------------------------------------------------------------ opening
+    def open(self, project, data: StudioData) -> list[str]:
+        """Take a freshly loaded project; returns what to tell the user about it."""
+        self.project = project
+        self.data = data
+        self.findings = None
+        self.checks_error = None
+        self.history = History(Snapshot(tuple(project.model.segments), project.model.forecast, "opened"))
+        self.cursor = 0
+        self.epoch = 0
+        self._sky_cache = None
+        notes = []
+        forecast = data.forecast
+        if forecast is not None and not project.model.segments and forecast.segments:
+            proposed, _ = _edits().segments_from_result(forecast, [])
+            self.history.push(Snapshot(tuple(proposed), self.settings, "segments proposed by the cached forecast"))
+            notes.append(f"{len(proposed)} segment(s) proposed by the cached forecast (not saved yet: ctrl+s)")
+        segs = self.segments
+        self.selected_id = segs[0].id if segs else None
+        self.drives = None
+        self.drive_selected = None
+        return notes
+
+    # ------------------------------------------------------------------ state
+    @property
+    def segments(self) -> list:
+        return list(self.history.current.segments) if self.history else []
+
+    @property
+    def ordered_segments(self) -> list:
+        return sorted(self.segments, key=lambda x: x.start_m)
+
+    @property
+    def settings(self):
+        return self.history.current.settings if self.history else None
+
+    @property
+    def dirty(self) -> bool:
+        return self.history is not None and self.history.dirty
+
+    @property
+    def samples(self) -> Samples | None:
+        return self.data.samples
+
+    @property
+    def forecast(self):
+        return self.data.forecast
+
+    @property
+    def n_samples(self) -> int:
+        s = self.samples
+        return 0 if s is None else len(s.chainage_m)
+
+    @property
+    def cursor_m(self) -> float:
+        s = self.samples
+        return float(s.chainage_m[self.cursor]) if s is not None and len(s.chainage_m) else 0.0
+
+    def selected_segment(self):
+        return next((s for s in self.segments if s.id == self.selected_id), None)
+
+    def segment_at_cursor(self):
+        c = self.cursor_m
+        return next((s for s in self.segments if s.start_m <= c <= s.end_m), None)
+
+    def forecast_outdated(self) -> bool:
+        f = self.forecast
+        return f is not None and self.settings is not None and f.outdated_for(self.settings)
+
+    # ------------------------------------------------------------------ cursor, selection, time
+    def move_cursor(self, index: int) -> Change:
+        """Put the cursor on sample ``index`` (clamped); the segment under it becomes the selected one."""
+        if not self.n_samples:
+            return Change.NONE
+        self.cursor = int(np.clip(index, 0, self.n_samples - 1))
+        changed = Change.CURSOR
+        seg = self.segment_at_cursor()
+        if seg is not None and seg.id != self.selected_id:
+            self.selected_id = seg.id
+            changed |= Change.SELECTION
+        return changed
+
+    def select(self, segment_id: str | None) -> Change:
+        if segment_id == self.selected_id:
+            return Change.NONE
+        self.selected_id = segment_id
+        return Change.SELECTION
+
+    def first_sample_in(self, seg) -> int:
+        """The first sample inside ``seg`` (so that split and the info panel see it)."""
+        ch = self.samples.chainage_m
+        i = int(np.searchsorted(ch, seg.start_m - 1e-9))
+        if i >= len(ch) or ch[i] > seg.end_m:
+            i = int(np.argmin(np.abs(ch - seg.start_m)))
+        return min(i, len(ch) - 1)
+
+    def goto_segment(self, seg) -> Change:
+        changed = self.select(seg.id)
+        return changed | self.move_cursor(self.first_sample_in(seg))
+
+    def neighbour_segment(self, direction: int):
+        """The next (``direction`` > 0) or previous segment from the cursor, wrapping round."""
+        segs = self.ordered_segments
+        if not segs:
+            return None
+        c = self.cursor_m
+        if direction > 0:
+            ahead = [x for x in segs if x.start_m > c + 1e-6]
+            return ahead[0] if ahead else segs[0]
+        cur = self.segment_at_cursor()
+        behind = [x for x in segs if x.start_m < (cur.start_m if cur else c) - 1e-6]
+        return behind[-1] if behind else segs[-1]
+
+    def set_epoch(self, index: int) -> Change:
+        f = self.forecast
+        if f is None:
+            return Change.NONE
+        self.epoch = int(np.clip(index, 0, f.n_epochs - 1))
+        return Change.SKY
+
+    def toggle_constellation(self, name: str) -> Change:
+        self.shown ^= {name}
+        return Change.SKY
+
+    def toggle_window(self) -> Change:
+        self.whole_window = not self.whole_window
+        return Change.SKY
+
+    # ------------------------------------------------------------------ what the views show
+    def sky_tracks(self):
+        """(az, el, usable) per satellite and epoch at the cursor sample (cached per sample)."""
+        f = self.forecast
+        if f is None:
+            return None
+        if self._sky_cache is None or self._sky_cache[0] != self.cursor:
+            self._sky_cache = (self.cursor, f.sky_tracks(self.cursor))
+        return self._sky_cache[1]
+
+    def track_span(self) -> tuple[int, int] | None:
+        """Epochs of the tracks drawn around the marker (None: the whole window)."""
+        if self.whole_window:
+            return None
+        step_s = max(float(self.settings.step_s), 1.0)
+        half = max(int(round(TRACK_HALF_SPAN_S / step_s)), 1)
+        return (self.epoch - half, self.epoch + half + 1)
+
+    def route_layer(self):
+        """The route map's route: samples coloured by mode, the cursor, the segment labels."""
+        from geoloc_studio.app.drawing import MODE_GNSS, MODE_VISUAL, RouteLayer
+
+        s = self.samples
+        if s is None:
+            return None
+        labels = [((x.start_m + x.end_m) / 2, x.id, MODE_VISUAL if x.mode == "visual" else MODE_GNSS)
+                  for x in self.segments]
+        return RouteLayer(s.x_m, s.y_m, s.chainage_m, self.sample_modes(), self.cursor, labels)
+
+    def track_layer(self):
+        """The selected drive's GNSS track for the map (None: hidden, or no readable drive)."""
+        from geoloc_studio.app.drawing import TrackLayer
+
+        d = self.drive(self.drive_selected)
+        if not self.show_track or d is None or d.fix_x_m is None:
+            return None
+        return TrackLayer(d.fix_x_m, d.fix_y_m, d.fix_status)
+
+    def strip_data(self):
+        """The chainage strip: usable satellites along the route, the segments, the cursor."""
+        from geoloc_studio.app.drawing import StripData
+
+        f = self.forecast
+        if f is None or self.settings is None:
+            return None
+        ordered = self.ordered_segments
+        ids = [x.id for x in ordered]
+        return StripData(
+            f.chainage_m, np.asarray(f.min_usable), np.asarray(f.mean_usable),
+            int(self.settings.min_satellites), [(x.start_m, x.end_m, x.mode) for x in ordered], self.cursor_m,
+            ids.index(self.selected_id) if self.selected_id in ids else None,
+        )
+
+    def donut_data(self, labels: bool = True):
+        """The sky donut at the cursor sample and epoch (None before a forecast)."""
+        from geoloc_studio.app.drawing import DonutData
+
+        f = self.forecast
+        tracks = self.sky_tracks()
+        if f is None or tracks is None:
+            return None
+        az, el, usable = tracks
+        self.epoch = int(np.clip(self.epoch, 0, f.n_epochs - 1))
+        return DonutData(
+            f.azimuths_deg, f.horizon_deg[self.cursor], az, el, usable,
+            [str(n) for n in f.sat_name], [str(c) for c in f.sat_constellation],
+            self.epoch, frozenset(self.shown), float(self.settings.elevation_cutoff_deg), self.track_span(),
+            labels=labels,
+        )
+
+    def fix(self, i: int) -> np.ndarray:
+        """Epochs with a fix at sample ``i``, by the rule behind the forecast's availability."""
+        from geoloc_studio.forecast.visibility import fix_mask
+
+        f = self.forecast
+        return fix_mask(f.usable[i], f.pdop[i], self.settings.min_satellites, self.settings.max_pdop)
+
+    def segment_availability(self, seg) -> float | None:
+        f = self.forecast
+        return None if f is None else f.worst_availability(seg.start_m, seg.end_m)
+
+    def sample_modes(self) -> np.ndarray:
+        """The map's mode per route sample (the forecast's ``unknown`` only when it has these samples)."""
+        from geoloc_studio.forecast.segments import mode_per_sample
+
+        s, f = self.samples, self.forecast
+        unknown = f.unknown if f is not None and f.n_samples == s.chainage_m.size else None
+        return mode_per_sample(s.chainage_m, self.segments, unknown)
+
+    def summary_rows(self) -> list[tuple[str, str]] | None:
+        f = self.forecast
+        s = self.samples
+        if s is None:
+            return None
+        length = float(s.chainage_m[-1]) if len(s.chainage_m) else 0.0
+        visual = [x for x in self.segments if x.mode == "visual"]
+        denied = sum(x.end_m - x.start_m for x in visual)
+        rows = [
+            ("route length", f"{length:,.0f} m"),
+            ("visual (GNSS-denied) length", f"{denied:,.0f} m  ({denied / length:.1%} of the route)" if length else "-"),
+            ("segments", f"{len(self.segments)} ({len(visual)} visual)"),
+            ("predicted map-pack storage", _edits().storage_text(denied)),
+        ]
+        if f is not None:
+            rows.append(("forecast", f"{f.n_samples} samples x {f.n_epochs} epochs, {len(f.sat_name)} satellites"))
+            if self.forecast_outdated():
+                rows.append(("out of date", "the settings changed since this forecast: press f to re-run it"))
+            for w in f.warnings:
+                rows.append(("warning", w))
+        return rows
+
+    # ------------------------------------------------------------------ edits
+    def edit(self, label: str, new_segments: list, select: str | None = None) -> Change:
+        """Record a segment edit (undoable); ``select`` becomes the selected segment."""
+        if self.history is None:
+            return Change.NONE
+        self.history.push(Snapshot(tuple(new_segments), self.settings, label))
+        if select is not None:
+            self.selected_id = select
+        elif self.selected_segment() is None:
+            self.selected_id = None
+        return Change.SEGMENTS | Change.SELECTION
+
+    def set_settings(self, settings, field_name: str) -> Change:
+        if self.history is None or settings == self.settings:
+            return Change.NONE
+        self.history.push(Snapshot(self.history.current.segments, settings, f"set {field_name}"))
+        return Change.SEGMENTS
+
+    def step_history(self, forward: bool) -> Snapshot | None:
+        """Undo (or redo) one edit; returns the edit's snapshot, None when there is nothing to step."""
+        if self.history is None:
+            return None
+        done = self.history.redo() if forward else self.history.undo()
+        if done is not None and self.selected_segment() is None:
+            seg = self.segment_at_cursor()
+            self.selected_id = seg.id if seg else None
+        return done
+
+    def take_forecast(self, result) -> list:
+        """A new forecast result: its samples, its proposals merged into the segments (undoable).
+
+        Returns the disagreements between the proposals and manual segments.
+        """
+        self.data.forecast = result
+        self.data.samples = Samples(result.chainage_m, result.x_m, result.y_m)
+        self._sky_cache = None
+        self.cursor = int(np.clip(self.cursor, 0, result.n_samples - 1))
+        new_segments, disagreements = _edits().segments_from_result(result, self.segments)
+        if self.history is not None and tuple(new_segments) != self.history.current.segments:
+            self.history.push(Snapshot(tuple(new_segments), self.settings, "forecast"))
+        return disagreements
+
+    def project_for_forecast(self):
+        """The project as edited (unsaved settings and segments included), without saving it."""
+        from geoloc_studio.project import Project
+
+        model = self.project.model.model_copy(update={"forecast": self.settings, "segments": self.segments})
+        return Project(self.project.root, model, self.project._document)
+
+    # ------------------------------------------------------------------ the project file
+    def save(self) -> None:
+        """Write the edited segments and settings to project.toml (atomically, keeping comments)."""
+        segments, settings = list(self.segments), self.settings
+
+        def edits(model) -> None:
+            model.segments = segments
+            model.forecast = settings
+
+        self.write_project(edits)
+        self.history.mark_saved()
+
+    def write_project(self, change) -> None:
+        """Apply ``change(model)`` to the project model and save it, as one step.
+
+        Map build jobs write ``map_builds`` into project.toml themselves (from their thread). So
+        the save holds the jobs' file lock and takes ``map_builds`` from the file first: a save
+        never writes stale build rows, and a job never interleaves with it.
+        """
+        model = self.project.model
+        previous = (model.segments, model.forecast, model.inputs.drives, model.map_builds)
+        with self.project_file_lock():
+            try:
+                builds = self.map_builds_on_disk()
+                if builds is not None:
+                    model.map_builds = builds
+                change(model)
+                self.project.save()
+            except Exception:
+                model.segments, model.forecast, model.inputs.drives, model.map_builds = previous
+                raise
+
+    @staticmethod
+    def project_file_lock():
+        # No job has run in this process unless the jobs module is loaded: nothing to wait for then.
+        jobs = sys.modules.get("geoloc_studio.mapping.jobs")
+        return jobs.project_file_lock() if jobs is not None else contextlib.nullcontext()
+
+    def map_builds_on_disk(self) -> list | None:
+        """``map_builds`` as project.toml holds them now (None if the file cannot be read)."""
+        from geoloc_studio.project import Project
+
+        try:
+            return list(Project.load(self.project.root).model.map_builds)
+        except GeolocError:
+            return None
+
+    def register_drive(self, entry) -> None:
+        """Record a drive entry in project.toml (only the drive: unsaved edits stay unsaved)."""
+
+        def register(model) -> None:
+            model.inputs.drives = [d for d in model.inputs.drives if d.name != entry.name] + [entry]
+
+        self.write_project(register)
+
+    # ------------------------------------------------------------------ drives
+    def drive(self, name: str | None):
+        return next((d for d in self.drives or [] if d.name == name), None)
+
+    def readable_drives(self) -> list:
+        return [d for d in self.drives or [] if d.info is not None]
+
+    def take_drives(self, drives: list, select: str | None = None) -> Change:
+        self.drives = drives
+        readable = [d.name for d in self.readable_drives()]
+        if select in readable:
+            self.drive_selected = select
+        elif self.drive_selected not in readable:
+            self.drive_selected = readable[0] if readable else None
+        return Change.DRIVES
+
+    def coverage(self, segments) -> list:
+        from geoloc_studio.drives.project_drives import segment_coverage
+
+        return segment_coverage(self.drives or [], segments, float(self.settings.margin_m))
+
+    # ------------------------------------------------------------------ map build jobs
+    def active_jobs(self) -> list:
+        return [j for j in self.job_objects.values() if not j.finished.is_set()]
+
+    def take_job_view(self, view) -> tuple[Change, bool, bool]:
+        """Record a job's new state; returns (changes, is it new, did it just end)."""
+        prev = self.jobs.get(view.id)
+        if prev is not None and _RANK[view.status] < _RANK[prev.status]:
+            return Change.NONE, False, False  # the submitter's "queued" copy can arrive after "running"
+        self.jobs[view.id] = view
+        now = time.perf_counter()
+        times = self.job_times
+        if view.status == "running":
+            times.started.setdefault(view.id, now)
+        ended = view.status in TERMINAL and view.id not in times.ended
+        if ended:
+            times.ended[view.id] = now
+            times.started.setdefault(view.id, now)
+        if prev is None:
+            self.job_selected = view.id  # a new job: show it
+        if view.map_builds is not None and self.project is not None:
+            self.project.model.map_builds = list(view.map_builds)
+        changed = Change.JOBS
+        if prev is None or prev.status != view.status:
+            changed |= Change.DRIVES  # the coverage table's build column
+        return changed, prev is None, ended
+
+    def job_view(self, job, reload: bool) -> JobView:
+        """A copy of ``job`` for the UI (in a worker thread: it reads the log and maybe project.toml)."""
+        numbers = {}
+        if job.status == "done" and job.result is not None:
+            m = job.result.manifest
+            numbers = {"points": m["counts"]["points"], "keyframes": m["counts"]["keyframes"],
+                       "tiles": m["counts"]["tiles"], "bytes": m["bytes"]["total"],
+                       "bytes_per_100m": m.get("bytes_per_100m"), "georef_rmse_m": m["georef"].get("rmse_m"),
+                       "map_pack": self.project.relative(self.project.root / "maps" / job.segment_id)}
+        builds = None
+        if reload:
+            with self.project_file_lock():
+                builds = self.map_builds_on_disk()
+        return JobView(job.id, job.segment_id, job.drive, job.status, float(job.fraction), job.message, job.error,
+                       numbers, self.project.relative(job.log_path) if job.log_path else None,
+                       _tail(job.log_path, LOG_TAIL_LINES),
+                       tuple(builds) if builds is not None else None)
+
+    def active_job_for(self, segment_id: str):
+        active = [j for j in self.jobs.values() if j.segment_id == segment_id and j.status not in TERMINAL]
+        return active[-1] if active else None
+
+    def last_build_of(self, segment_id: str):
+        rows = [b for b in self.project.model.map_builds if b.segment_id == segment_id]
+        return rows[-1] if rows else None
+
+    def build_blocker(self, seg) -> str | None:
+        """Why ``seg`` cannot be built now (None: it can)."""
+        if seg.mode != "visual":
+            return f"{seg.id} is a GNSS segment: only visual segments get a map (t toggles the mode)"
+        saved = {x.id: x for x in self.project.model.segments}
+        if saved.get(seg.id) != seg:
+            return f"save first (ctrl+s): the build reads {seg.id} from {self.project.file.name}"
+        if self.drives is None:
+            return "the drives are still being read: try again in a moment"
+        if not self.readable_drives():
+            return "no readable drive: add one on the Drives tab (5); missing files are listed there"
+        return None
+
+    # ------------------------------------------------------------------ exports
+    def export_sky(self) -> Path:
+        """Write the sky plot at the cursor as SVG and PNG under PROJECT/exports; returns the SVG path."""
+        from geoloc_studio.app.drawing import short_label
+        from geoloc_studio.forecast.skyplot import SkyTrack, skyplot_png, skyplot_svg
+        from geoloc_studio.fsutil import atomic_write_bytes, atomic_write_text
+
+        f = self.forecast
+        az, el, usable = self.sky_tracks()
+        names = [str(n) for n in f.sat_name]
+        consts = [str(c) for c in f.sat_constellation]
+        sky = [
+            SkyTrack(short_label(names[k], consts[k]), consts[k], az[k], el[k], usable[k])
+            for k in range(az.shape[0]) if consts[k] in self.shown
+        ]
+        t0, t1, te = (_minute(f.times_utc[i]) for i in (0, -1, self.epoch))
+        title = f"{self.project.model.name}: sample at {self.cursor_m:.0f} m"
+        subtitle = f"tracks {t0} to {t1} UTC, markers at {te} UTC"
+        kwargs = dict(marker_index=self.epoch, cutoff_deg=float(self.settings.elevation_cutoff_deg), title=title)
+        stem = self.project.root / "exports" / f"sky_{self.cursor_m:06.0f}m_epoch{self.epoch:03d}"
+        horizon = f.horizon_deg[self.cursor]
+        atomic_write_text(stem.with_suffix(".svg"), skyplot_svg(f.azimuths_deg, horizon, sky, subtitle=subtitle, **kwargs))
+        atomic_write_bytes(stem.with_suffix(".png"), skyplot_png(f.azimuths_deg, horizon, sky, **kwargs))
+        return stem.with_suffix(".svg")
+
+
+def _tail(path, n: int) -> tuple[str, ...]:
+    """The last ``n`` lines of a text file (its last 8 kB at most); () if it cannot be read."""
+    if path is None:
+        return ()
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(0, 2)
+            size = fh.tell()
+            fh.seek(max(size - 8192, 0))
+            lines = fh.read().decode("utf-8", "replace").splitlines()
+    except OSError:
+        return ()
+    return tuple(lines[-n:])
+
+
+def _minute(t: np.datetime64) -> str:
+    return str(t.astype("datetime64[m]")).replace("T", " ")
+
+
+def _edits():
+    """The edit commands, imported on first use (they pull in the forecast package)."""
+    from geoloc_studio.app import edits
+
+    return edits
