@@ -34,7 +34,7 @@ class DrivesPane(Pane):
 
     @property
     def table(self) -> DrivesTable:
-        return self.panel.query_one(DrivesTable)
+        return self.panel.table
 
     def focus_target(self) -> Widget:
         return self.table

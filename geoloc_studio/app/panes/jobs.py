@@ -13,7 +13,7 @@ from geoloc_studio.app.actions import Action
 from geoloc_studio.app.messages import JobChosen, JobUpdated
 from geoloc_studio.app.panes.base import Pane
 from geoloc_studio.app.session import TERMINAL, Change, JobView
-from geoloc_studio.app.widgets.jobs_panel import JobsPanel, JobsTable
+from geoloc_studio.app.widgets.jobs_panel import JobsPanel
 
 
 class JobsPane(Pane):
@@ -36,7 +36,7 @@ class JobsPane(Pane):
         yield self.panel
 
     def focus_target(self) -> Widget:
-        return self.panel.query_one(JobsTable)
+        return self.panel.table
 
     def show_changes(self, changes: Change) -> None:
         if changes & (Change.JOBS | Change.PROJECT):

@@ -74,18 +74,31 @@ class DrivesPanel(Vertical):
             self.path = path
             self.name = name
 
+    def __init__(self, *, id: str | None = None):
+        super().__init__(id=id)
+        self.help_line = Static("", id="drives-help", classes="legend")
+        self.table = DrivesTable(id="drives-table")
+        self.problems = Static("", id="drives-problems")
+        self.progress_row = Horizontal(id="drives-progress-row")
+        self.bar = ProgressBar(total=1.0, show_eta=False, id="drives-progress")
+        self.status_line = Label("", id="drives-status")
+        self.coverage_title = Static("", id="coverage-title", classes="legend")
+        self.coverage_table = DataTable(id="coverage-table", cursor_type="none", zebra_stripes=True)
+        self.add_path = Input(placeholder="add a drive: path of an MCAP file", id="drive-add-path")
+        self.add_name = Input(placeholder="name (default: file name)", id="drive-add-name")
+
     def compose(self) -> ComposeResult:
-        yield Static("", id="drives-help", classes="legend")
-        yield DrivesTable(id="drives-table")
-        yield Static("", id="drives-problems")
-        with Horizontal(id="drives-progress-row"):
-            yield ProgressBar(total=1.0, show_eta=False, id="drives-progress")
-            yield Label("", id="drives-status")
-        yield Static("", id="coverage-title", classes="legend")
-        yield DataTable(id="coverage-table", cursor_type="none", zebra_stripes=True)
+        yield self.help_line
+        yield self.table
+        yield self.problems
+        with self.progress_row:
+            yield self.bar
+            yield self.status_line
+        yield self.coverage_title
+        yield self.coverage_table
         with Horizontal(id="drive-add-row"):
-            yield Input(placeholder="add a drive: path of an MCAP file", id="drive-add-path")
-            yield Input(placeholder="name (default: file name)", id="drive-add-name")
+            yield self.add_path
+            yield self.add_name
             yield Button("Add drive", id="drive-add", variant="primary")
 
     def on_button_pressed(self, event: Button.Pressed) -> None:
@@ -97,38 +110,38 @@ class DrivesPanel(Vertical):
         self._add()
 
     def _add(self) -> None:
-        path = self.query_one("#drive-add-path", Input).value.strip()
-        name = self.query_one("#drive-add-name", Input).value.strip()
+        path = self.add_path.value.strip()
+        name = self.add_name.value.strip()
         if not path:
             self.app.notify("type the path of an MCAP file first", severity="warning", timeout=4)
             return
         self.post_message(self.AddRequested(path, name or None))
 
     def clear_add(self) -> None:
-        self.query_one("#drive-add-path", Input).value = ""
-        self.query_one("#drive-add-name", Input).value = ""
+        self.add_path.value = ""
+        self.add_name.value = ""
 
     def progress(self, fraction: float | None, text: str, style: str = "") -> None:
         """``fraction`` None hides the bar (idle); the line goes when there is nothing to say."""
-        self.query_one("#drives-progress-row").display = fraction is not None or bool(text)
-        bar = self.query_one("#drives-progress", ProgressBar)
+        self.progress_row.display = fraction is not None or bool(text)
+        bar = self.bar
         bar.display = fraction is not None
         if fraction is not None:
             bar.update(progress=max(0.0, min(fraction, 1.0)))
-        self.query_one("#drives-status", Label).update(Text(text, style=style))
+        self.status_line.update(Text(text, style=style))
 
     def show(self, drives, selected: str | None, problems: list[tuple[str, str]], track_shown: bool) -> None:
         """``problems``: (drive name, what is wrong and what to do) for missing or unreadable files."""
-        self.query_one(DrivesTable).show(drives, selected)
+        self.table.show(drives, selected)
         if drives:
             track = "shown" if track_shown else "hidden"
-            self.query_one("#drives-help", Static).update(
+            self.help_line.update(
                 f"[bold]{len(drives)} drive(s)[/]   ↑ ↓ pick the drive whose GNSS track the Route map draws "
                 f"(track {track}: [bold]d[/] toggles)   track dots: "
                 + "  ".join(f"[{c}]■[/] {label}" for label, c in STATUS_LABELS.values())
             )
         else:
-            self.query_one("#drives-help", Static).update(
+            self.help_line.update(
                 "[bold]no drives yet[/]: add a recorded MCAP file below (the same as `geoloc-studio drive add`)"
             )
         body = Text()
@@ -138,16 +151,16 @@ class DrivesPanel(Vertical):
             body.append("✖ ", style="bold red")
             body.append(f"{name}: ", style="bold")
             body.append(text)
-        self.query_one("#drives-problems", Static).update(body)
-        self.query_one("#drives-problems", Static).display = bool(problems)
+        self.problems.update(body)
+        self.problems.display = bool(problems)
 
     def coverage(self, drive_names: list[str], rows: list[tuple], margin_m: float) -> None:
         """``rows``: (segment id, start_m, end_m, mode, {drive: (frames, covered share)}, build text)."""
-        self.query_one("#coverage-title", Static).update(
+        self.coverage_title.update(
             f"[bold]coverage[/]: frames of each drive inside each segment ± {margin_m:g} m margin "
             "(share of that stretch within 2 m of a frame)   [dim]b on the Segments tab builds a map[/]"
         )
-        table = self.query_one("#coverage-table", DataTable)
+        table = self.coverage_table
         table.clear(columns=True)
         table.add_columns("segment", "start m", "end m", "mode", *drive_names, "map build")
         for seg_id, start_m, end_m, mode, cells, build in rows:

@@ -85,26 +85,31 @@ class JobsTable(KeyedTable):
 class JobsPanel(Vertical):
     DEFAULT_CSS = css_beside(__file__)
 
+    def __init__(self, *, id: str | None = None):
+        super().__init__(id=id)
+        self.table = JobsTable(id="jobs-table")
+        self.title_line = Label("no map builds yet", id="job-title")
+        self.bar = ProgressBar(total=1.0, show_eta=False, id="job-progress")
+        self.numbers = Static("", id="job-numbers")
+        self.log_box = Static("", id="job-log")
+
     def compose(self) -> ComposeResult:
         yield Static(
             "[bold]map builds[/]: [bold]b[/] on the Segments tab queues one for the selected visual segment; "
             "jobs run one after another in the background   [dim]↑ ↓ pick a job  ctrl+x (or delete) cancels it[/]",
             id="jobs-help", classes="legend",
         )
-        yield JobsTable(id="jobs-table")
+        yield self.table
         with Vertical(id="job-detail"):
-            yield Label("no map builds yet", id="job-title")
-            yield ProgressBar(total=1.0, show_eta=False, id="job-progress")
-            yield Static("", id="job-numbers")
-            yield Static("", id="job-log")
+            yield self.title_line
+            yield self.bar
+            yield self.numbers
+            yield self.log_box
 
     def show(self, jobs: list[JobView], elapsed: dict[int, float | None], selected: int | None) -> None:
-        self.query_one(JobsTable).show(jobs, elapsed, selected)
+        self.table.show(jobs, elapsed, selected)
         job = next((j for j in jobs if j.id == selected), None)
-        title = self.query_one("#job-title", Label)
-        bar = self.query_one("#job-progress", ProgressBar)
-        numbers = self.query_one("#job-numbers", Static)
-        log = self.query_one("#job-log", Static)
+        title, bar, numbers, log = self.title_line, self.bar, self.numbers, self.log_box
         if job is None:
             title.update(Text("no map builds yet", style="dim"))
             bar.display = False

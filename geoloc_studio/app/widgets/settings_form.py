@@ -69,19 +69,23 @@ class SettingsForm(VerticalScroll):
     def __init__(self, *, id: str | None = None):
         super().__init__(id=id)
         self.settings: ForecastSettings | None = None
+        self.fields = {name: Input(id=f"set-{name}", classes="field-input", select_on_focus=False)
+                       for name in ForecastSettings.model_fields}
+        self.messages = {name: Label(FIELD_HELP.get(name, ""), id=f"msg-{name}", classes="field-msg")
+                         for name in ForecastSettings.model_fields}
 
     def compose(self) -> ComposeResult:
         yield Static("Forecast settings  [dim](Enter applies; undo with ctrl+z)[/]", classes="form-title")
         for name in ForecastSettings.model_fields:
             with Horizontal(classes="field-row"):
                 yield Label(name, classes="field-name")
-                yield Input(id=f"set-{name}", classes="field-input", select_on_focus=False)
-            yield Label(FIELD_HELP.get(name, ""), id=f"msg-{name}", classes="field-msg")
+                yield self.fields[name]
+            yield self.messages[name]
 
     def show(self, settings: ForecastSettings) -> None:
         self.settings = settings
         for name in ForecastSettings.model_fields:
-            inp = self.query_one(f"#set-{name}", Input)
+            inp = self.fields[name]
             text = format_value(getattr(settings, name))
             if inp.value != text:
                 with inp.prevent(Input.Changed):
@@ -90,7 +94,7 @@ class SettingsForm(VerticalScroll):
             self._message(name, "")
 
     def _message(self, name: str, error: str) -> None:
-        msg = self.query_one(f"#msg-{name}", Label)
+        msg = self.messages[name]
         msg.update(error or FIELD_HELP.get(name, ""))
         msg.set_class(bool(error), "-error")
 
