@@ -23,7 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args) -> int:
     import sys
 
-    from geoloc_studio.cli.main import UsageError
+    from geoloc_studio.errors import UsageError
     from geoloc_studio.forecast.region import availability_map
     from geoloc_studio.scale.options import progress_printer, resolve_inputs
 

@@ -2,8 +2,9 @@
 
 A route forecast (:mod:`geoloc_studio.forecast.pipeline`) and each task of a road network or an
 availability map apply the same steps to their points: ground from the DTM (else the DSM's
-robust ground), antenna above it, horizon masks in the DSM window, unknown rays, satellites
-behind the mask with the cut-off, DOP under the receiver's clock model, and the fix rule
+robust ground), antenna above it, horizon masks in the DSM window, unknown rays, the visibility
+loop (:func:`geoloc_studio.forecast.visibility.visible_and_dop`: satellites behind the mask
+above the cut-off, DOP under the receiver's clock model) and the fix rule
 (:func:`geoloc_studio.forecast.visibility.fix_mask`).
 """
 
@@ -14,7 +15,7 @@ from datetime import timezone
 
 import numpy as np
 
-from geoloc_studio.forecast.visibility import clock_groups, dop, fix_mask, horizon_at_deg
+from geoloc_studio.forecast.visibility import fix_mask, visible_and_dop
 
 
 @dataclass
@@ -67,7 +68,6 @@ def forecast_points(dsm, x_m, y_m, settings, sky: SkyInputs, ground_m=None, chun
     """
     from pyproj import Transformer
 
-    from geoloc_studio.satellites.azel import augmented_positions, topocentric_enu_m
     from geoloc_studio.terrain import grid_convergence_deg, horizon_masks, robust_ground_m, sky_view_factor, unknown_rays
 
     x = np.asarray(x_m, dtype=np.float64)
@@ -83,33 +83,13 @@ def forecast_points(dsm, x_m, y_m, settings, sky: SkyInputs, ground_m=None, chun
     lon, lat = Transformer.from_crs(dsm.crs, "EPSG:4326", always_xy=True).transform(x, y)
     lon, lat = np.asarray(lon), np.asarray(lat)
 
-    sat_const = sky.sat_constellation
-    selected = np.isin(sat_const, settings.constellations)
-    group = clock_groups(sat_const, settings.clock_model)
+    const = sky.sat_constellation
+    present = list(dict.fromkeys(const.tolist()))
+    vis = visible_and_dop(lon, lat, antenna_z, sky.sat_ecef_m, const, np.isin(const, settings.constellations),
+                          present, np.nan_to_num(masks.horizon_deg, nan=0.0), settings.azimuth_step_deg,
+                          settings.elevation_cutoff_deg, chunk=chunk, clock_model=settings.clock_model)
+    usable, pdop = vis.usable, vis.pdop
     e = sky.times_utc.size
-    usable = np.zeros((n, e), np.int16)
-    pdop = np.full((n, e), np.inf, np.float32)
-    cutoff_sin = np.sin(np.radians(settings.elevation_cutoff_deg))
-    mask = np.nan_to_num(masks.horizon_deg, nan=0.0)
-    augmented = augmented_positions(sky.sat_ecef_m, np.float32)
-    fill_z = float(np.nanmean(antenna_z)) if np.isfinite(antenna_z).any() else 0.0
-    for start in range(0, n, chunk):
-        sl = slice(start, min(n, start + chunk))
-        z = np.nan_to_num(antenna_z[sl], nan=fill_z)
-        unit = topocentric_enu_m(lon[sl], lat[sl], z, sky.sat_ecef_m, np.float32, augmented=augmented)
-        unit /= np.sqrt(unit[0] ** 2 + unit[1] ** 2 + unit[2] ** 2)
-        above = unit[2] > cutoff_sin
-        idx = np.flatnonzero(above)
-        east, north, up = (unit[k].reshape(-1)[idx] for k in range(3))
-        az = np.degrees(np.arctan2(east, north)) % 360.0
-        el = np.degrees(np.arcsin(np.clip(up, -1.0, 1.0)))
-        rows = idx // (e * unit.shape[-1]) + start
-        clear = el > horizon_at_deg(mask, settings.azimuth_step_deg, rows, az)
-        ok = np.zeros(above.shape, dtype=bool)
-        ok.reshape(-1)[idx[clear]] = True
-        use = ok & selected
-        usable[sl] = use.sum(axis=-1)
-        pdop[sl] = dop(unit, use, group)[0]
     fix = fix_mask(usable, pdop, settings.min_satellites, settings.max_pdop)
     return PointForecast(
         availability=fix.mean(axis=1) if e else np.zeros(n),

@@ -1,5 +1,5 @@
-"""Plugins: Python packages that add route importers, DSM sources, element sources, drive decoders
-and exporters.
+"""Plugins: Python packages that add route importers, DSM sources, element sources, drive decoders,
+exporters, commands and drive hints.
 
 A plugin declares entry points in its own ``pyproject.toml``; geoloc_studio lists them from the
 installed packages' metadata (``importlib.metadata``, no plugin code runs) and imports one only
@@ -21,6 +21,12 @@ point's object must be (see docs/plugins.md):
   ``decode(data: bytes)`` returns the message as a dict or object with the fields of the ROS 2 or
   Foxglove schema it stands for.
 - ``geoloc_studio.exporters``: name = export format, value = a callable (see docs/plugins.md).
+- ``geoloc_studio.commands``: name = a `geoloc-studio` command (``"view"``), or a group and its
+  sub-command joined by a dot (``"drive.generate-sample"``); value = a module with
+  ``register(subparsers)`` and ``run(args) -> int``, like those in ``geoloc_studio.cli``. The
+  module must stay light to import: it is loaded to build the parser.
+- ``geoloc_studio.drive_hints``: any name; value = a callable ``(project_root: Path, drive_name: str)
+  -> str | None``, the advice shown when a project drive's file is missing (None: not this plugin's).
 """
 
 from __future__ import annotations
@@ -36,7 +42,10 @@ DSM_SOURCES = PREFIX + "dsm_sources"
 ELEMENT_SOURCES = PREFIX + "element_sources"
 DRIVE_DECODERS = PREFIX + "drive_decoders"
 EXPORTERS = PREFIX + "exporters"
-GROUPS = (ROUTE_IMPORTERS, DSM_SOURCES, ELEMENT_SOURCES, DRIVE_DECODERS, EXPORTERS)
+COMMANDS = PREFIX + "commands"
+DRIVE_HINTS = PREFIX + "drive_hints"
+GROUPS = (ROUTE_IMPORTERS, DSM_SOURCES, ELEMENT_SOURCES, DRIVE_DECODERS, EXPORTERS, COMMANDS, DRIVE_HINTS)
+_MODULE_GROUPS = (COMMANDS,)  # their objects are modules, not callables
 
 
 @dataclass(frozen=True)
@@ -104,7 +113,7 @@ def _load(group: str, ep: EntryPoint) -> Any:
     except Exception as exc:  # a plugin's bug must not stop the command: report it, skip it
         _record(group, ep, f"{type(exc).__name__}: {exc}")
         return None
-    if not callable(obj):
+    if group not in _MODULE_GROUPS and not callable(obj):
         _record(group, ep, f"{ep.value} is a {type(obj).__name__}, not a callable")
         return None
     return obj
@@ -130,3 +139,18 @@ def check(group: str | None = None) -> list[PluginProblem]:
 def route_importer_for(suffix: str) -> Callable | None:
     """The installed route importer for ``suffix`` (``".nmea"`` or ``"nmea"``), if any."""
     return load(ROUTE_IMPORTERS, suffix)
+
+
+def commands(group: str | None = None) -> dict[str, EntryPoint]:
+    """Installed command entry points by name: top-level commands, or the sub-commands of ``group``."""
+    out = {}
+    for name, ep in _group(COMMANDS).items():
+        parent, _, command = name.rpartition(".")
+        if (parent or None) == group:
+            out[command] = ep
+    return out
+
+
+def drive_hints() -> list[Callable]:
+    """The installed missing-drive hints that load, in name order."""
+    return [obj for _name, obj in sorted(load_all(DRIVE_HINTS).items())]

@@ -6,9 +6,10 @@ Every rule a value must satisfy lives here, worded so that the message can follo
 
 from __future__ import annotations
 
+import itertools
 import math
-from datetime import datetime, timedelta, timezone
-from typing import Literal
+from datetime import UTC, datetime, timedelta
+from typing import Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
@@ -68,7 +69,7 @@ class Inputs(_Strict):
 
 
 def _default_start() -> datetime:
-    return datetime(2022, 2, 4, 6, 0, tzinfo=timezone.utc)
+    return datetime(2022, 2, 4, 6, 0, tzinfo=UTC)
 
 
 class ForecastSettings(_Strict):
@@ -132,7 +133,7 @@ class ForecastSettings(_Strict):
     def _aware(cls, v: datetime) -> datetime:
         if v.tzinfo is None:
             raise ValueError("must include a UTC offset, e.g. 2022-02-04T06:00:00Z")
-        return v.astimezone(timezone.utc)
+        return v.astimezone(UTC)
 
     @field_validator("step_s")
     @classmethod
@@ -217,10 +218,16 @@ class Segment(_Strict):
         return self.end_m - self.start_m
 
 
+#: The life of a long job (a map build): queued -> running -> one of the terminal statuses.
+JobStatus = Literal["queued", "running", "done", "failed", "cancelled"]
+JOB_STATUSES: tuple[JobStatus, ...] = get_args(JobStatus)
+TERMINAL_STATUSES: frozenset[JobStatus] = frozenset({"done", "failed", "cancelled"})
+
+
 class MapBuild(_Strict):
     segment_id: str = Field(min_length=1)
     drive: str = Field(min_length=1)
-    status: Literal["queued", "running", "done", "failed", "cancelled"] = "queued"
+    status: JobStatus = "queued"
     map_pack: str | None = None
     stats: dict[str, float | int | str] = Field(default_factory=dict)
 
@@ -283,7 +290,7 @@ class ProjectModel(_Strict):
         if dup:
             raise ValueError(f"segment ids must be unique; repeated: {dup}")
         ordered = sorted(v, key=lambda s: s.start_m)
-        for a, b in zip(ordered, ordered[1:]):
+        for a, b in itertools.pairwise(ordered):
             if b.start_m < a.end_m:
                 raise ValueError(
                     f"segments {a.id} ({a.start_m:g}-{a.end_m:g} m) and {b.id} "

@@ -21,67 +21,33 @@ pitch is positive looking up. Pixel centres are at integer + 0.5 (COLMAP convent
 
 Usage::
 
-    from geoloc_studio.samples.render import (StreetScene, Lighting, Building, pinhole_K,
-                                              cam_from_world, box_street_buildings)
+    from geoloc_samples.city import load_buildings
+    from geoloc_samples.render import StreetScene, Lighting, pinhole_K, cam_from_world, box_street_buildings
 
-    buildings, route_xy = box_street_buildings(seed=1)   # or Building.from_geojson(path)
+    buildings, route_xy = box_street_buildings(seed=1)   # or load_buildings(path)
     scene = StreetScene.from_buildings(buildings, ground=0.0, route_xy=route_xy, seed=1)
     K = pinhole_K()                                       # fx=fy=525, cx=320, cy=240
     T = cam_from_world(position_m=(x, y, 1.6), yaw_deg=0.0)
     rgb = scene.render(T, K, width=640, height=480, lighting=Lighting.morning())  # uint8 HxWx3
 
 ``scene.render(position_m=..., yaw_deg=..., K=K)`` builds ``T`` itself; ``ground`` may also
-be ``(dtm_array, affine_transform)``. ``python -m geoloc_studio.samples.render OUT_DIR``
+be ``(dtm_array, affine_transform)``. ``python -m geoloc_samples.render OUT_DIR``
 renders a few demo frames and prints timings and SIFT counts.
 """
 
 from __future__ import annotations
 
-import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
+from geoloc_samples.city import Building
 from geoloc_studio.errors import InputError
 
 # ----------------------------------------------------------------------------- geometry
-
-
-@dataclass(frozen=True)
-class Building:
-    """One extruded footprint: ``footprint`` a shapely (Multi)Polygon in world metres."""
-
-    footprint: object
-    ground_m: float
-    roof_m: float
-    id: int = 0
-
-    @staticmethod
-    def from_geojson(path: str | Path) -> list["Building"]:
-        """Read footprints with ``ground_m`` and ``roof_m`` (or ``height_m`` above ground)."""
-        import shapely.geometry
-
-        path = Path(path)
-        try:
-            data = json.loads(path.read_text())
-        except (OSError, ValueError) as exc:
-            raise InputError(f"{path}: cannot read buildings GeoJSON: {exc}", path) from exc
-        out = []
-        for i, feat in enumerate(data.get("features", [])):
-            props = feat.get("properties") or {}
-            geom = shapely.geometry.shape(feat["geometry"])
-            ground = float(props.get("ground_m", 0.0))
-            if "roof_m" in props:
-                roof = float(props["roof_m"])
-            elif "height_m" in props:
-                roof = ground + float(props["height_m"])
-            else:
-                raise InputError(f"{path}: feature {i} has neither roof_m nor height_m", path)
-            out.append(Building(geom, ground, roof, i))
-        return out
 
 
 @dataclass(frozen=True)
@@ -239,22 +205,22 @@ class Lighting:
     shadows: bool = True
 
     @staticmethod
-    def morning() -> "Lighting":
+    def morning() -> Lighting:
         return Lighting(105.0, 18.0, 0.80, 0.42, 1.05, (1.06, 0.98, 0.88), (0.35, 0.52, 0.82), (0.92, 0.85, 0.78))
 
     @staticmethod
-    def noon() -> "Lighting":
+    def noon() -> Lighting:
         return Lighting(180.0, 55.0, 0.70, 0.50, 1.0)
 
     @staticmethod
-    def afternoon() -> "Lighting":
+    def afternoon() -> Lighting:
         return Lighting(240.0, 30.0, 0.75, 0.45, 0.95, (1.03, 1.0, 0.95))
 
     @staticmethod
-    def overcast() -> "Lighting":
+    def overcast() -> Lighting:
         return Lighting(180.0, 40.0, 0.10, 0.85, 0.95, (0.97, 0.99, 1.02), (0.62, 0.65, 0.70), (0.80, 0.82, 0.85), False)
 
-    def with_exposure(self, exposure: float) -> "Lighting":
+    def with_exposure(self, exposure: float) -> Lighting:
         from dataclasses import replace
 
         return replace(self, exposure=exposure)
@@ -318,7 +284,7 @@ class StreetScene:
     def from_buildings(cls, buildings: Sequence[Building], ground: float | tuple[np.ndarray, object] = 0.0,
                        route_xy: np.ndarray | None = None, vehicles: Sequence[Vehicle] = (),
                        seed: int = 0, ground_margin_m: float = 300.0, ground_step_m: float = 4.0,
-                       road_half_width_m: float | None = None) -> "StreetScene":
+                       road_half_width_m: float | None = None) -> StreetScene:
         """Build the meshes.
 
         ``ground`` is a flat height (m) or ``(dtm_array, affine_transform)`` of a raster DTM.
@@ -331,7 +297,7 @@ class StreetScene:
 
         if not buildings:
             raise InputError("StreetScene: no buildings given")
-        bounds = np.array([b.footprint.bounds for b in buildings])
+        bounds = np.array([b.polygon.bounds for b in buildings])
         lo, hi = bounds[:, :2].min(0), bounds[:, 2:].max(0)
         origin = np.array([math.floor((lo[0] + hi[0]) / 2000.0) * 1000.0,
                            math.floor((lo[1] + hi[1]) / 2000.0) * 1000.0, 0.0])
@@ -340,7 +306,7 @@ class StreetScene:
         verts, tris, kind, owner, a_xy, dir_xy, elen, eid = [], [], [], [], [], [], [], []
         nv = 0
         for bi, b in enumerate(buildings):
-            polys = list(b.footprint.geoms) if hasattr(b.footprint, "geoms") else [b.footprint]
+            polys = list(b.polygon.geoms) if hasattr(b.polygon, "geoms") else [b.polygon]
             z0, z1 = b.ground_m - 1.0, b.roof_m
             for poly in polys:
                 poly = shapely.geometry.polygon.orient(poly, 1.0)
@@ -357,15 +323,23 @@ class StreetScene:
                         nv += 4
                         e = len(eid)
                         for _ in range(2):
-                            kind.append(_WALL); owner.append(bi); a_xy.append(p); dir_xy.append(d / L)
-                            elen.append(L); eid.append(e)
+                            kind.append(_WALL)
+                            owner.append(bi)
+                            a_xy.append(p)
+                            dir_xy.append(d / L)
+                            elen.append(L)
+                            eid.append(e)
                 for t in shapely.constrained_delaunay_triangles(poly).geoms:
                     c = np.asarray(t.exterior.coords)[:3, :2] - origin[:2]
                     verts += [[c[0, 0], c[0, 1], z1], [c[1, 0], c[1, 1], z1], [c[2, 0], c[2, 1], z1]]
                     tris.append([nv, nv + 1, nv + 2])
                     nv += 3
-                    kind.append(_ROOF); owner.append(bi); a_xy.append((0.0, 0.0)); dir_xy.append((1.0, 0.0))
-                    elen.append(1.0); eid.append(-1)
+                    kind.append(_ROOF)
+                    owner.append(bi)
+                    a_xy.append((0.0, 0.0))
+                    dir_xy.append((1.0, 0.0))
+                    elen.append(1.0)
+                    eid.append(-1)
         rc = o3d.t.geometry.RaycastingScene()
         tables: dict[int, _Tri] = {}
         meshes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -400,7 +374,7 @@ class StreetScene:
             scene._route = scene._prepare_route(np.asarray(route_xy, float), road_half_width_m)
         return scene.with_vehicles(vehicles) if vehicles else scene
 
-    def with_vehicles(self, vehicles: Sequence[Vehicle]) -> "StreetScene":
+    def with_vehicles(self, vehicles: Sequence[Vehicle]) -> StreetScene:
         """The same scene with another set of parked vehicles (other meshes shared, textures unchanged)."""
         import open3d as o3d
 

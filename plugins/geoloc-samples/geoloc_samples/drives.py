@@ -1,6 +1,6 @@
 """Sample drives of ``sample_projects/urban_canyon``: rendered camera, GNSS that follows the forecast, IMU.
 
-Run ``python -m geoloc_studio.samples.drives [PROJECT] [--quick] [--workers 2]`` (or
+Run ``python -m geoloc_samples.drives [PROJECT] [--quick] [--workers 2]`` (or
 ``geoloc-studio drive generate-sample [PROJECT]``). Deterministic (fixed seeds; the output does
 not depend on the number of render processes). Writes into ``PROJECT/drives/`` and registers
 each drive in ``project.toml`` as it is written:
@@ -34,15 +34,17 @@ import functools
 import math
 import sys
 import time
+from collections.abc import Callable, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Callable, Sequence
 
 import numpy as np
 
-from geoloc_studio.samples.render import CAR_COLOURS, Building, Lighting, StreetScene, Vehicle, cam_from_world, pinhole_K
+from geoloc_samples import DRIVE_NAMES
+from geoloc_samples.city import load_buildings
+from geoloc_samples.render import CAR_COLOURS, Lighting, StreetScene, Vehicle, cam_from_world, pinhole_K
 
 GEOID_ODN_TO_WGS84_M = 45.9
 CAMERA_HEIGHT_M = 1.6
@@ -64,7 +66,7 @@ class DriveSpec:
 
 def sun_azel_deg(t_utc: datetime, lon_deg: float, lat_deg: float) -> tuple[float, float]:
     """Approximate solar azimuth (clockwise from true north) and elevation, ~0.1 deg."""
-    d = (t_utc - datetime(2000, 1, 1, 12, tzinfo=timezone.utc)).total_seconds() / 86400.0
+    d = (t_utc - datetime(2000, 1, 1, 12, tzinfo=UTC)).total_seconds() / 86400.0
     g = math.radians(357.529 + 0.98560028 * d)
     q = 280.459 + 0.98564736 * d
     lam = math.radians(q + 1.915 * math.sin(g) + 0.020 * math.sin(2 * g))
@@ -300,7 +302,7 @@ def frame_renderer(make_scene: Callable[[], tuple[StreetScene, np.ndarray]],
 def _encode_jpeg(rgb: np.ndarray, quality: int) -> bytes:
     import cv2
 
-    ok, jpg = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
+    _ok, jpg = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
     return jpg.tobytes()
 
 
@@ -431,22 +433,19 @@ def frame_windows(segments, margin_m: float) -> list[tuple[float, float]]:
     return [(lo, hi) for lo, hi in out]
 
 
-def build_scene(project, vehicles_seed: int = 7) -> tuple[StreetScene, np.ndarray]:
+def build_scene(project) -> tuple[StreetScene, np.ndarray]:
     import rasterio
 
     from geoloc_studio.route import read_route
 
     root = project.root
-    buildings = Building.from_geojson(root / "buildings.geojson")
+    buildings = load_buildings(root / "buildings.geojson")
     with rasterio.open(project.resolve(project.model.inputs.dtm)) as ds:
         dtm = (ds.read(1, masked=True).filled(np.nan), ds.transform)
     route = read_route(project.resolve(project.model.inputs.route.path), project.model.inputs.route.layer,
                        project.model.crs)
     scene = StreetScene.from_buildings(buildings, dtm, route.xy_m, seed=20220204)
     return scene, route.xy_m
-
-
-DRIVE_NAMES = ("mapping", "qa", "clip_foxglove")
 
 
 def generate(project_dir: Path, quick: bool = False, frame_margin_m: float = 60.0,
@@ -485,15 +484,15 @@ def generate(project_dir: Path, quick: bool = False, frame_margin_m: float = 60.
         az, el = sun_azel_deg(t, lon0, lat0)
         return Lighting(az, max(el, 2.0), strength, ambient, 1.0, tint)
 
-    t_map = datetime(2022, 2, 4, 9, 40, tzinfo=timezone.utc)
-    t_qa = datetime(2022, 2, 4, 14, 20, tzinfo=timezone.utc)
+    t_map = datetime(2022, 2, 4, 9, 40, tzinfo=UTC)
+    t_qa = datetime(2022, 2, 4, 14, 20, tzinfo=UTC)
     first = min(s.start_m for s in segments if s.mode == "visual")
     clip_lo = first - 20.0 if clip_start_m is None else clip_start_m
     clip_win = (clip_lo, clip_lo + 60.0)
     specs = [
         (DriveSpec("mapping", t_map, -1.6, light(t_map, 0.85, 0.42, (1.05, 0.99, 0.92)), 101), cars, windows),
         (DriveSpec("qa", t_qa, 0.6, light(t_qa, 0.55, 0.55, (1.02, 1.0, 0.97)), 202), move_some(cars, 12), windows),
-        (DriveSpec("clip_foxglove", datetime(2022, 2, 4, 12, 5, tzinfo=timezone.utc), -1.6,
+        (DriveSpec("clip_foxglove", datetime(2022, 2, 4, 12, 5, tzinfo=UTC), -1.6,
                    Lighting.overcast(), 303, "protobuf", 8.0, clip_win), cars, [clip_win]),
     ]
     specs = [s for s in specs if not only or s[0].name in only]
@@ -550,7 +549,7 @@ def format_summary(s: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m geoloc_studio.samples.drives", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m geoloc_samples.drives", description=__doc__.split("\n")[0])
     ap.add_argument("project", nargs="?", default="sample_projects/urban_canyon")
     ap.add_argument("--quick", action="store_true", help="render only the first tenth of each frame window")
     ap.add_argument("--frame-margin-m", type=float, default=60.0,
@@ -573,6 +572,6 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     # Run through the package module, so that render workers (spawned) find the functions by name.
-    from geoloc_studio.samples.drives import main as _main
+    from geoloc_samples.drives import main as _main  # noqa: PLW0406 -- see above
 
     sys.exit(_main())
