@@ -79,9 +79,9 @@ def main() -> None:
         pts.write_text("id,x,y\n" + "".join(f"p{i},{x:.3f},{y:.3f}\n" for i, (x, y) in
                                             enumerate(zip(samples.x_m[:args.points], samples.y_m[:args.points]))))
         cmd = [str(CLI), "horizon", dsm, str(pts), "-o"]
-        subprocess.run(cmd + [str(Path(tmp) / "warm.csv")], check=True, stdout=subprocess.DEVNULL)  # fills the numba cache
-        par = [timed_process(cmd + [str(Path(tmp) / "par.csv")]) for _ in range(args.repeat)]
-        ser = [timed_process(cmd + [str(Path(tmp) / "ser.csv")], {"NUMBA_NUM_THREADS": "1"}) for _ in range(args.repeat)]
+        subprocess.run([*cmd, str(Path(tmp) / "warm.csv")], check=True, stdout=subprocess.DEVNULL)  # fills the numba cache
+        par = [timed_process([*cmd, str(Path(tmp) / "par.csv")]) for _ in range(args.repeat)]
+        ser = [timed_process([*cmd, str(Path(tmp) / "ser.csv")], {"NUMBA_NUM_THREADS": "1"}) for _ in range(args.repeat)]
         naive = timed_process([sys.executable, __file__, "--as-naive", dsm, str(pts), str(Path(tmp) / "naive.csv")])
         same = (Path(tmp) / "par.csv").read_bytes() == (Path(tmp) / "ser.csv").read_bytes()
     best_par, best_ser = min(par), min(ser)

@@ -54,11 +54,13 @@ def main() -> None:
         scaling = one.seconds / two.seconds
         efficiency = scaling / 2.0
         rate = one.length_m / 1000.0 / (one.worker_cpu_s / 3600)
+        hours_ideal = UK_KM / (rate * UK_WORKERS)
         hours = UK_KM / (rate * UK_WORKERS * min(efficiency, 1.0))
-        print(f"scaling 1 -> 2 workers: {scaling:.2f}x wall (efficiency {100 * efficiency:.0f} %; on 2 cores shared "
-              f"with other jobs this is a floor)")
-        print(f"UK estimate: {UK_KM:,.0f} km / ({rate:.1f} km per worker CPU-hour x {UK_WORKERS} workers x "
-              f"{100 * min(efficiency, 1.0):.0f} % efficiency) = {hours:.2f} h (goal < 1 h)")
+        print(f"scaling 1 -> 2 workers: {scaling:.2f}x wall (efficiency {100 * efficiency:.0f} %, measured on 2 cores "
+              f"shared with other jobs)")
+        print(f"UK estimate: {UK_KM:,.0f} km / ({rate:.1f} km per worker CPU-hour x {UK_WORKERS} workers) = "
+              f"{hours_ideal:.1f} h with dedicated cores and perfect scaling; {hours:.1f} h at the measured "
+              f"{100 * min(efficiency, 1.0):.0f} % efficiency (goal < 1 h)")
 
 
 if __name__ == "__main__":

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 from geoloc_studio.project.model import ForecastSettings
@@ -14,9 +14,9 @@ TLE = [ROOT / "sample_projects" / "urban_canyon" / "tle" / f for f in ("gps-ops_
 
 
 def settings(**changes) -> ForecastSettings:
-    start = datetime(2022, 2, 4, 9, 0, tzinfo=timezone.utc)
-    base = dict(start_utc=start, end_utc=start + timedelta(hours=2), step_s=1200, max_distance_m=150.0,
-                azimuth_step_deg=6.0, constellations=["gps", "galileo"], sample_spacing_m=10.0)
+    start = datetime(2022, 2, 4, 9, 0, tzinfo=UTC)
+    base = {"start_utc": start, "end_utc": start + timedelta(hours=2), "step_s": 1200, "max_distance_m": 150.0,
+            "azimuth_step_deg": 6.0, "constellations": ["gps", "galileo"], "sample_spacing_m": 10.0}
     return ForecastSettings(**{**base, **changes})
 
 

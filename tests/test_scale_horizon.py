@@ -17,7 +17,7 @@ from terrain_fixtures import X0, Y0, block_city, write_tif
 def city():
     dsm, _, _, open_pts = block_city(seed=7, size_m=600, n_buildings=120)
     rng = np.random.default_rng(11)
-    pts = np.vstack([open_pts, rng.uniform(180, 420, (270, 2)) + (X0, Y0)])  # open ground and roofs
+    pts = np.vstack([open_pts, rng.uniform(180, 420, (270, 2)) + np.array([X0, Y0])])  # open ground and roofs
     return dsm, pts
 
 

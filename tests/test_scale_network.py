@@ -12,8 +12,7 @@ import pytest
 
 from geoloc_studio.cli.main import main
 from geoloc_studio.errors import InputError
-from geoloc_studio.forecast.network import edge_rules, forecast_network, read_network
-from geoloc_studio.forecast.network import DRIVABLE
+from geoloc_studio.forecast.network import DRIVABLE, edge_rules, forecast_network, read_network
 from scale_fixtures import TLE, city_dsm, network_geojson, settings
 
 
@@ -81,13 +80,13 @@ def test_network_command_and_errors(tmp_path, capsys):
     args = ["forecast-network", str(roads), "--dsm", str(dsm), "--tle", *map(str, TLE), "--start",
             "2022-02-04T09:00:00Z", "--end", "2022-02-04T10:00:00Z", "--step-s", "1800", "--max-distance-m", "120",
             "--azimuth-step-deg", "10", "--workers", "1", "-o"]
-    assert main(args + [str(tmp_path / "n.gpkg")]) == 0
+    assert main([*args, str(tmp_path / "n.gpkg")]) == 0
     out = capsys.readouterr()
     assert "wrote" in out.out and "6 edges, 0.55 km" in out.out and "predicted map-pack storage" in out.out
     assert "tiles (100 %)" in out.err
-    assert main(args + [str(tmp_path / "n.csv")]) == 1
+    assert main([*args, str(tmp_path / "n.csv")]) == 1
     assert "n.csv: the output must be a .gpkg" in capsys.readouterr().err
+    empty = tmp_path / "empty.geojson"
+    empty.write_text('{"type": "FeatureCollection", "features": []}')
     with pytest.raises(InputError, match="no road lines"):
-        empty = tmp_path / "empty.geojson"
-        empty.write_text('{"type": "FeatureCollection", "features": []}')
         read_network(empty, crs="EPSG:27700")

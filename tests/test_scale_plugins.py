@@ -69,8 +69,8 @@ def test_broken_plugins_are_reported_and_skipped(fake_dist):
 
 
 def test_element_source_plugin_feeds_the_element_parser(fake_dist, tmp_path):
-    from geoloc_studio.satellites import load_elements
     from geoloc_studio.project import Project
+    from geoloc_studio.satellites import load_elements
 
     sample = Project.load("sample_projects/urban_canyon")
     lines = sample.resolve(sample.model.inputs.elements[0]).read_text().splitlines()[:6]
@@ -127,13 +127,13 @@ def test_footprint_dsm_through_the_door(tmp_path):
 def test_footprint_console_script_reprojects_and_reports(tmp_path):
     path = _footprints(tmp_path)
     exe = [sys.executable, "-c", "import sys, geoloc_dsm_footprints as g; sys.exit(g.main())"]
-    out = subprocess.run(exe + [str(path), "-o", str(tmp_path / "utm.tif"), "--crs", "EPSG:32630", "--cell-m", "1",
-                                "--pad-m", "5"], capture_output=True, text=True)
+    out = subprocess.run([*exe, str(path), "-o", str(tmp_path / "utm.tif"), "--crs", "EPSG:32630", "--cell-m", "1",
+                          "--pad-m", "5"], capture_output=True, text=True, check=False)
     assert out.returncode == 0, out.stderr
     assert "3 footprints: 1 with height, 1 from levels, 1 default; skipped 1 without a valid polygon" in out.stdout
     with rasterio.open(tmp_path / "utm.tif") as ds:
         z = ds.read(1)
         assert ds.crs.to_epsg() == 32630 and z.max() == pytest.approx(15.0) and (z == 12.5).sum() > 80
-    bad = subprocess.run(exe + [str(tmp_path / "nope.gpkg"), "-o", str(tmp_path / "x.tif")], capture_output=True,
-                         text=True)
+    bad = subprocess.run([*exe, str(tmp_path / "nope.gpkg"), "-o", str(tmp_path / "x.tif")], capture_output=True,
+                         text=True, check=False)
     assert bad.returncode == 1 and "nope.gpkg: footprint file not found" in bad.stderr

@@ -131,9 +131,9 @@ def test_unreachable_scheduler_is_a_clear_error(monkeypatch):
     import geoloc_studio.scale.cluster as cluster
 
     monkeypatch.setattr(cluster, "CONNECT_TIMEOUT_S", 2.0)
-    with pytest.raises(ClusterError, match=r"cannot reach the dask scheduler at tcp://127.0.0.1:9 within 2 s"):
-        with open_client(scheduler="tcp://127.0.0.1:9"):
-            pass
+    with (pytest.raises(ClusterError, match=r"cannot reach the dask scheduler at tcp://127.0.0.1:9 within 2 s"),
+          open_client(scheduler="tcp://127.0.0.1:9")):
+        pass
 
 
 def test_command(city, tmp_path, capsys):

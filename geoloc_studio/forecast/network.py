@@ -13,6 +13,7 @@ split at vertices they share. Tasks are the edges whose midpoints fall in one sq
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from collections import Counter
@@ -56,7 +57,7 @@ class Network:
 def _split(refs: list, coords: np.ndarray, shared: set) -> list[tuple[int, int]]:
     """(start, end) vertex index ranges of a polyline cut at its interior vertices in ``shared``."""
     cuts = [0] + [i for i in range(1, len(refs) - 1) if refs[i] in shared] + [len(refs) - 1]
-    return [(a, b) for a, b in zip(cuts, cuts[1:]) if b > a]
+    return [(a, b) for a, b in itertools.pairwise(cuts) if b > a]
 
 
 def _read_osm(path: Path, highways: tuple[str, ...] | None) -> tuple[list, list, Counter]:
@@ -141,7 +142,7 @@ def _read_lines(path: Path, layer: str | None):
 
     try:
         meta, _, wkb, columns = pyogrio.raw.read(path, layer=layer)
-    except Exception as exc:  # GDAL's message says what is wrong with the file
+    except Exception as exc:  # noqa: BLE001 - GDAL's message says what is wrong with the file
         raise InputError(f"{path}: cannot read the network ({exc})", path) from None
     if not meta.get("crs"):
         raise InputError(f"{path}: the file has no CRS", path)

@@ -11,7 +11,7 @@ above the cut-off, DOP under the receiver's clock model) and the fix rule
 from __future__ import annotations
 
 from dataclasses import dataclass
-from datetime import timezone
+from datetime import UTC
 
 import numpy as np
 
@@ -39,8 +39,8 @@ class PointForecast:
 
 def epochs(settings) -> np.ndarray:
     """The forecast epochs of ``settings`` (start to end inclusive at ``step_s``), datetime64[s]."""
-    start = np.datetime64(settings.start_utc.astimezone(timezone.utc).replace(tzinfo=None), "s")
-    end = np.datetime64(settings.end_utc.astimezone(timezone.utc).replace(tzinfo=None), "s")
+    start = np.datetime64(settings.start_utc.astimezone(UTC).replace(tzinfo=None), "s")
+    end = np.datetime64(settings.end_utc.astimezone(UTC).replace(tzinfo=None), "s")
     step = np.timedelta64(int(settings.step_s), "s")
     times = np.arange(start, end + step, step)
     return times[times <= end]
@@ -68,7 +68,13 @@ def forecast_points(dsm, x_m, y_m, settings, sky: SkyInputs, ground_m=None, chun
     """
     from pyproj import Transformer
 
-    from geoloc_studio.terrain import grid_convergence_deg, horizon_masks, robust_ground_m, sky_view_factor, unknown_rays
+    from geoloc_studio.terrain import (
+        grid_convergence_deg,
+        horizon_masks,
+        robust_ground_m,
+        sky_view_factor,
+        unknown_rays,
+    )
 
     x = np.asarray(x_m, dtype=np.float64)
     y = np.asarray(y_m, dtype=np.float64)

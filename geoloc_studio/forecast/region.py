@@ -140,7 +140,6 @@ def availability_map(dsm_paths, element_paths, bbox, spacing_m: float, output, s
                      crs=None, tile_cells: int = 32, open_ground_m: float = 1.0, workers: int | None = None,
                      scheduler: str | None = None, progress: Callable | None = None) -> RegionSummary:
     """Compute the availability raster of ``bbox`` (in ``crs``, default the first DSM's) into ``output``."""
-    import rasterio
 
     from geoloc_studio.forecast.points import sky_inputs
     from geoloc_studio.scale.cluster import open_client, run_tasks, worker_usage
@@ -204,8 +203,8 @@ def write_cog(path: Path, bands: np.ndarray, transform, crs, descriptions) -> No
     from geoloc_studio.fsutil import atomic_output
 
     b, rows, cols = bands.shape
-    profile = dict(driver="GTiff", width=cols, height=rows, count=b, dtype="float32", crs=crs, transform=transform,
-                   nodata=np.nan)
+    profile = {"driver": "GTiff", "width": cols, "height": rows, "count": b, "dtype": "float32", "crs": crs,
+               "transform": transform, "nodata": np.nan}
     cog = cog_profiles.get("deflate")
     cog.update(blockxsize=256, blockysize=256, predictor=3)
     with MemoryFile() as mem, atomic_output(path) as tmp:

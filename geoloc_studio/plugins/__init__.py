@@ -31,10 +31,11 @@ point's object must be (see docs/plugins.md):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from importlib.metadata import EntryPoint, entry_points
-from typing import Any, Callable
+from typing import Any
 
 PREFIX = "geoloc_studio."
 ROUTE_IMPORTERS = PREFIX + "route_importers"
@@ -74,7 +75,7 @@ def _full(group: str) -> str:
     return group if group.startswith(PREFIX) else PREFIX + group
 
 
-@lru_cache(maxsize=None)
+@cache
 def _group(group: str) -> dict[str, EntryPoint]:
     return {ep.name.lower(): ep for ep in entry_points(group=group)}
 
@@ -110,7 +111,7 @@ def load_all(group: str) -> dict[str, Callable]:
 def _load(group: str, ep: EntryPoint) -> Any:
     try:
         obj = ep.load()
-    except Exception as exc:  # a plugin's bug must not stop the command: report it, skip it
+    except Exception as exc:  # noqa: BLE001 - a plugin's bug must not stop the command: report it, skip it
         _record(group, ep, f"{type(exc).__name__}: {exc}")
         return None
     if group not in _MODULE_GROUPS and not callable(obj):

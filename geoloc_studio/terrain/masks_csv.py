@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-_JIT = dict(cache=True)
+_JIT = {"cache": True}
 
 
 def _rounded(values: np.ndarray, decimals: int) -> np.ndarray:
@@ -102,8 +102,8 @@ def masks_csv_bytes(ids: list[str], azimuths_deg: np.ndarray, horizon_deg: np.nd
     c_q = _rounded(c, 2)
     id_bytes, id_off = _packed([str(i) for i in ids])
     az_bytes, az_off = _packed([f"{az:g}" for az in azimuths_deg])
-    widest = lambda q: len(str(int(q.max()))) + 2 if q.size else 4  # noqa: E731 - digits, point, sign
-    row_max = int(np.diff(id_off).max() + np.diff(az_off).max() + widest(h_q) + widest(c_q) + 4)
+    widest = [len(str(int(q.max()))) + 2 if q.size else 4 for q in (h_q, c_q)]  # digits, point, sign
+    row_max = int(np.diff(id_off).max() + np.diff(az_off).max() + sum(widest) + 4)
     out = np.empty(n * a * row_max, np.uint8)
     end = _rows(id_bytes, id_off, az_bytes, az_off, a, h_q, np.signbit(h) & ~nan, nan, c_q, out)
     return b"id,azimuth_deg,horizon_deg,covered_m\n" + out[:end].tobytes()

@@ -70,7 +70,7 @@ def _tags(row: dict) -> dict:
     tags = {k: v for k, v in row.items() if v not in (None, "") and k != "other_tags"}
     other = row.get("other_tags")
     if other:
-        tags.update({k: v for k, v in _HSTORE.findall(str(other))})
+        tags.update(dict(_HSTORE.findall(str(other))))
     return tags
 
 
@@ -101,7 +101,7 @@ def read_footprints(path: str | Path, layer: str | None = None, stats: Footprint
         with warnings.catch_warnings():  # unclosed rings of ways cut at an extract's edge: dropped below
             warnings.simplefilter("ignore", RuntimeWarning)
             meta, _, wkb, columns = pyogrio.raw.read(path, layer=layer)
-    except Exception as exc:  # GDAL's message says what is wrong with the file
+    except Exception as exc:  # noqa: BLE001 - GDAL's message says what is wrong with the file
         raise FootprintError(f"{path}: cannot read footprints ({exc})") from None
     geoms = shapely.from_wkb(wkb, on_invalid="ignore")
     names = list(meta["fields"])
@@ -216,9 +216,9 @@ def write_geotiff(path: str | Path, z_m: np.ndarray, transform, crs) -> None:
     umask = os.umask(0)
     os.umask(umask)
     os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a DSM is shared like any other file
-    profile = dict(driver="GTiff", width=z_m.shape[1], height=z_m.shape[0], count=1, dtype="float32", crs=crs,
-                   transform=transform, nodata=np.nan, compress="deflate", predictor=3,
-                   tiled=z_m.shape[0] >= 256 and z_m.shape[1] >= 256)
+    profile = {"driver": "GTiff", "width": z_m.shape[1], "height": z_m.shape[0], "count": 1, "dtype": "float32",
+               "crs": crs, "transform": transform, "nodata": np.nan, "compress": "deflate", "predictor": 3,
+               "tiled": z_m.shape[0] >= 256 and z_m.shape[1] >= 256}
     try:
         with rasterio.open(tmp, "w", **profile) as dst:
             dst.write(z_m.astype(np.float32), 1)

@@ -113,7 +113,7 @@ def read_xodr(path: Path, layer: str | None = None) -> tuple[list[np.ndarray], C
                 raise XodrError(f"no road with id or name {layer!r}; roads: {known}")
         if not roads:
             raise XodrError("no <road> elements")
-        return [reference_line(r) + (dx, dy) for r in roads], crs
+        return [reference_line(r) + np.array([dx, dy]) for r in roads], crs
     except ET.ParseError as exc:
         raise InputError(f"{path}: not valid OpenDRIVE XML ({exc})", path) from None
     except (XodrError, ValueError) as exc:
