@@ -85,3 +85,18 @@ def test_horizon_command_writes_every_row(tmp_path, city):
     rows = (tmp_path / "h.csv").read_text().splitlines()
     assert rows[0] == "id,azimuth_deg,horizon_deg,covered_m" and len(rows) == 1 + 20 * 90
     assert rows[1].startswith("a0,0,") and rows[-1].startswith("a19,356,")
+
+
+def test_dsm_through_a_gdal_virtual_path(tmp_path, city):
+    """Tasks read DSM windows through GDAL: a /vsizip/ path (like /vsicurl/, /vsis3/) is not a local file."""
+    import zipfile
+
+    from geoloc_studio.terrain import open_dsm
+
+    dsm, _ = city
+    tif = write_tif(tmp_path / "dsm.tif", dsm.z_m, dsm.transform)
+    with zipfile.ZipFile(tmp_path / "tiles.zip", "w") as z:
+        z.write(tif, "dsm.tif")
+    box = (X0 + 100, Y0 + 100, X0 + 300, Y0 + 250)
+    with open_dsm(f"/vsizip/{tmp_path}/tiles.zip/dsm.tif") as virtual, open_dsm(tif) as local:
+        assert virtual.read(box).z_m.tobytes() == local.read(box).z_m.tobytes()

@@ -287,7 +287,6 @@ def forecast_network(network_path, dsm_paths, element_paths, output, settings, *
         if not Path(p).is_file():
             raise InputError(f"{p}: file not found", Path(p))
     network = read_network(network_path, crs=crs, layer=layer, highways=highways)
-    sky = sky_inputs([Path(p) for p in element_paths], settings)
     plan = plan_tasks(network, tile_m)
     key = run_key(ALGORITHM_VERSION, settings.model_dump(mode="json"), network.crs.to_string(), tile_m,
                   list(highways or []), layer, *[Path(p) for p in [network_path, *dsm_paths, *element_paths]],
@@ -298,6 +297,7 @@ def forecast_network(network_path, dsm_paths, element_paths, output, settings, *
     n_workers = 0
     with open_client(workers, scheduler) as client:
         n_workers = len(client.scheduler_info()["workers"])
+        sky = sky_inputs([Path(p) for p in element_paths], settings)  # after the cluster answers
         before = worker_usage(client)
         run_tasks(client, edges_task,
                   {k: ([network.edges[i].xy_m for i in idx], dsm_paths, dtm_path, crs_wkt, settings)

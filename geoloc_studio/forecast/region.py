@@ -163,7 +163,6 @@ def availability_map(dsm_paths, element_paths, bbox, spacing_m: float, output, s
                          f"overlap the box {tuple(bbox)} in {work_crs.to_string()}", Path(dsm_paths[0]))
     grid = RegionGrid.over(bbox, spacing_m)
     plan = grid.tiles(tile_cells)
-    sky = sky_inputs([Path(p) for p in element_paths], settings)
     local = [Path(p) for p in [*dsm_paths, *element_paths, *([dtm_path] if dtm_path else [])] if Path(p).is_file()]
     key = run_key(ALGORITHM_VERSION, settings.model_dump(mode="json"), work_crs.to_string(), list(bbox), spacing_m,
                   tile_cells, open_ground_m, dsm_paths, *local)
@@ -172,6 +171,7 @@ def availability_map(dsm_paths, element_paths, bbox, spacing_m: float, output, s
             for k, w in plan.items() if not store.done(k)}
     with open_client(workers, scheduler) as client:
         n_workers = len(client.scheduler_info()["workers"])
+        sky = sky_inputs([Path(p) for p in element_paths], settings)  # after the cluster answers
         before = worker_usage(client)
         run_tasks(client, region_task, todo, on_result=store.save, skipped=len(plan) - len(todo), progress=progress,
                   shared={"sky": sky})

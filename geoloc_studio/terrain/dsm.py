@@ -58,17 +58,21 @@ class DsmMosaic:
     """
 
     def __init__(self, paths, crs=None):
-        paths = [Path(p) for p in ([paths] if isinstance(paths, (str, Path)) else paths)]
-        if not paths:
+        raw = [str(p) for p in ([paths] if isinstance(paths, (str, Path)) else paths)]
+        if not raw:
             raise InputError("no DSM tiles given")
+        # GDAL virtual paths (/vsicurl/https://..., /vsis3/..., /vsizip/...) go to GDAL as given:
+        # they do not exist on the local file system, and Path would fold their "//".
+        paths = [Path(p) for p in raw]
         self.paths = paths
         self._datasets = []
         try:
-            for p in paths:
-                if not p.exists():
+            for r, p in zip(raw, paths):
+                virtual = r.startswith("/vsi")
+                if not virtual and not p.exists():
                     raise InputError(f"{p}: DSM tile not found", p)
                 try:
-                    ds = rasterio.open(p)
+                    ds = rasterio.open(r if virtual else p)
                 except rasterio.errors.RasterioError as exc:
                     raise InputError(f"{p}: not a readable raster ({exc})", p) from None
                 self._datasets.append(ds)
