@@ -1,0 +1,53 @@
+"""Open a project in the viewer: forecast (for the sky), scene, server; and headless screenshots."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from geoloc_studio.errors import GeolocError
+
+
+def warn_stderr(message: str) -> None:
+    print(f"warning: {message}", file=sys.stderr, flush=True)
+
+
+def project_forecast(project, warn=warn_stderr):
+    """The project's forecast (from the cache, else computed and cached); None with a warning when
+    it cannot be made (no DSM, no element sets...): the viewer then shows no sky rays."""
+    from geoloc_studio.forecast.pipeline import run_forecast
+
+    try:
+        return run_forecast(project)
+    except GeolocError as exc:
+        warn(f"no sky rays and no GNSS modes along the route: the forecast failed: {exc}")
+        return None
+
+
+def open_viewer(project, segment_ids=None, host: str = "127.0.0.1", port: int = 8080, warn=warn_stderr,
+                point_budget: int | None = None):
+    """Build the scene of ``project`` and serve it; return the running :class:`Viewer`."""
+    from geoloc_studio.viewer.scene import build_scene
+    from geoloc_studio.viewer.server import ViewState, Viewer
+
+    forecast = project_forecast(project, warn)
+    scene = build_scene(project, segment_ids, forecast=forecast, warn=warn)
+    state = ViewState() if point_budget is None else ViewState(point_budget=point_budget)
+    return Viewer(scene, project=project, forecast=forecast, host=host, port=port, state=state)
+
+
+def screenshot(viewer, out: str | Path, size: tuple[int, int] = (1600, 1000), timeout_s: float = 180.0) -> Path:
+    """Load the viewer in headless Chromium, wait until the scene is drawn, write a PNG to ``out``."""
+    from geoloc_studio.fsutil import atomic_write_bytes
+    from geoloc_studio.viewer.browser import Browser, is_blank
+
+    out = Path(out)
+    with Browser(size) as browser:
+        browser.open(viewer.url, timeout_s=timeout_s)
+        viewer.wait_drawn(timeout_s=timeout_s)
+        browser.page.wait_for_timeout(500)  # the GUI panel's last layout pass
+        png = browser.screenshot()
+    if is_blank(png):
+        raise GeolocError(f"{out}: the page at {viewer.url} drew nothing (blank screenshot); not written")
+    atomic_write_bytes(out, png)
+    return out

@@ -1,0 +1,71 @@
+"""Satellite rays at one route sample and epoch, and the horizon mask as a ring, in scene coordinates.
+
+The forecast (``geoloc_studio.forecast``) already holds, per sample, the horizon mask (true
+azimuths) and every satellite's Earth-fixed position per epoch; ``ForecastResult.sky_tracks``
+turns them into azimuth/elevation and usability. Here those directions become 3-D rays from the
+antenna. The scene's x/y axes are the projected CRS's grid east/north, which differ from true
+east/north by the meridian convergence (up to several degrees away from a zone's centre
+meridian), so true azimuths are turned into grid bearings first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+RAY_LENGTH_M = 80.0
+RING_RADIUS_M = 25.0
+
+
+@dataclass
+class SkyRays:
+    chainage_m: float
+    epoch_utc: np.datetime64
+    antenna: np.ndarray  # (3,) float32, scene-origin relative
+    names: np.ndarray  # (s,) satellites above the cut-off, selected constellations
+    constellations: np.ndarray
+    az_deg: np.ndarray  # true azimuth
+    el_deg: np.ndarray
+    usable: np.ndarray  # (s,) bool: above the horizon mask
+    ends: np.ndarray  # (s, 3) float32 ray ends
+    ring: np.ndarray  # (a + 1, 3) float32: the horizon mask at RING_RADIUS_M, closed
+    ring_unknown: np.ndarray  # (a,) bool: azimuths the DSM did not cover
+    cutoff_deg: float
+
+    @property
+    def blocked(self) -> np.ndarray:
+        return ~self.usable
+
+
+def direction_enu(az_deg: np.ndarray, el_deg: np.ndarray, convergence_deg: float) -> np.ndarray:
+    """Unit vectors (..., 3) in grid east, grid north, up for true azimuths and elevations."""
+    b = np.radians(np.asarray(az_deg, np.float64) - convergence_deg)
+    e = np.radians(np.asarray(el_deg, np.float64))
+    return np.stack([np.cos(e) * np.sin(b), np.cos(e) * np.cos(b), np.sin(e)], -1)
+
+
+def sky_rays(result, chainage_m: float, epoch_index: int, origin_m: np.ndarray) -> SkyRays:
+    """Rays to every satellite of the selected constellations above the cut-off at the sample
+    nearest ``chainage_m`` and epoch ``epoch_index`` of the forecast ``result``."""
+    from geoloc_studio.terrain import grid_convergence_deg
+
+    i = result.sample_at(chainage_m)
+    j = int(np.clip(epoch_index, 0, result.n_epochs - 1))
+    az, el, usable = result.sky_tracks(i)
+    az, el, usable = az[:, j], el[:, j], usable[:, j]
+    cutoff = float(result.settings.get("elevation_cutoff_deg", 0.0))
+    selected = np.isin(result.sat_constellation, list(result.settings.get("constellations", [])))
+    keep = selected & np.isfinite(el) & (el > cutoff)
+    conv = float(np.atleast_1d(grid_convergence_deg(result.crs, result.x_m[i], result.y_m[i]))[0])
+    antenna = np.array([result.x_m[i], result.y_m[i], result.antenna_z_m[i]], np.float64) - origin_m
+    antenna = np.nan_to_num(antenna, nan=0.0)
+    ends = antenna + RAY_LENGTH_M * direction_enu(az[keep], el[keep], conv)
+    mask = result.horizon_deg[i]
+    ring_el = np.clip(np.nan_to_num(mask, nan=0.0), 0.0, 90.0)
+    ring = antenna + RING_RADIUS_M * direction_enu(result.azimuths_deg, ring_el, conv)
+    return SkyRays(
+        chainage_m=float(result.chainage_m[i]), epoch_utc=result.times_utc[j], antenna=antenna.astype(np.float32),
+        names=result.sat_name[keep], constellations=result.sat_constellation[keep], az_deg=az[keep], el_deg=el[keep],
+        usable=usable[keep], ends=ends.astype(np.float32), ring=np.vstack([ring, ring[:1]]).astype(np.float32),
+        ring_unknown=~np.isfinite(mask), cutoff_deg=cutoff)

@@ -1,0 +1,111 @@
+"""The viser server and `geoloc-studio view`: nodes sent, 127.0.0.1 only, busy ports, and one real
+headless-Chromium load of the page (skipped only when /usr/bin/chromium is absent)."""
+
+from __future__ import annotations
+
+import io
+import socket
+import urllib.request
+
+import numpy as np
+import pytest
+
+from geoloc_studio.cli.main import main
+from geoloc_studio.forecast.pipeline import run_forecast
+from geoloc_studio.project import Project
+from geoloc_studio.viewer.browser import chromium_path, is_blank
+from geoloc_studio.viewer.scene import build_scene
+from geoloc_studio.viewer.server import PortBusyError, Viewer, ViewState, free_port
+from viewer_fixtures import write_project
+
+needs_chromium = pytest.mark.skipif(chromium_path() is None,
+                                    reason="/usr/bin/chromium is absent (Debian package 'chromium'; .ci/install adds it as root)")
+
+
+@pytest.fixture(scope="module")
+def project(tmp_path_factory):
+    return Project.load(write_project(tmp_path_factory.mktemp("viewer"), "EPSG:32756"))
+
+
+@pytest.fixture(scope="module")
+def viewer(project):
+    forecast = run_forecast(project)
+    v = Viewer(build_scene(project, forecast=forecast), project=project, forecast=forecast, port=0,
+               state=ViewState(point_budget=5000))
+    yield v
+    v.close()
+
+
+def _listening(port: int) -> list[str]:
+    """Local addresses of the sockets listening on ``port`` (from /proc/net/tcp)."""
+    out = []
+    for line in open("/proc/net/tcp").read().splitlines()[1:]:
+        local, state = line.split()[1], line.split()[3]
+        ip_hex, port_hex = local.split(":")
+        if state == "0A" and int(port_hex, 16) == port:
+            out.append(socket.inet_ntoa(bytes.fromhex(ip_hex)[::-1]))
+    return out
+
+
+def test_page_is_served_on_loopback_only(viewer):
+    assert viewer.url == f"http://127.0.0.1:{viewer.port}/"
+    with urllib.request.urlopen(viewer.url, timeout=10) as r:
+        assert r.status == 200 and b"<html" in r.read().lower()
+    assert _listening(viewer.port) == ["127.0.0.1"]
+
+
+def test_nodes_budget_and_colours(viewer):
+    sc = viewer.scene
+    assert viewer.drawn_points == 5000 and sc.point_count == 20000
+    assert viewer.max_message_bytes == 5000 * 15
+    names = {h.name for h in viewer._point_handles}
+    assert all(n.startswith("/maps/seg-a/") for n in names) and len(names) == len(viewer._point_handles)
+    assert len(viewer._frustum_handles) == 50 and len(viewer._qa_handles) == 3  # ok, failed, error vectors
+    assert {h.name for h in viewer._route_handles} >= {"/route/line", "/route/labels/seg-a", "/route/labels/seg-b"}
+    assert "5,000 of 20,000 points drawn" in viewer.gui_counts.content
+    pts = viewer._point_handles[0].points
+    assert pts.dtype == np.float32 and np.abs(pts).max() < 600
+    # colour by tile: one colour per tile; by height: a ramp
+    viewer.gui_colour.value = "tile"
+    viewer._redraw_points()
+    assert len(np.unique(viewer._point_handles[0].colors.reshape(-1, 3), axis=0)) == 1
+    viewer.gui_colour.value = "height"
+    viewer._redraw_points()
+    assert len(np.unique(viewer._point_handles[0].colors.reshape(-1, 3), axis=0)) > 20
+    viewer.gui_budget.value = 20000
+    viewer._redraw_points()
+    assert viewer.drawn_points == 20000
+    assert "usable" in viewer.gui_sky_text.content and [h.name for h in viewer._sky_handles] == ["/sky/rays", "/sky/mask"]
+    viewer.gui_surface.value = True
+    viewer._draw_surface()
+    assert [h.name for h in viewer._surface_handles] == ["/surface/ground", "/surface/buildings"]
+
+
+def test_busy_port_is_named_and_port_zero_picks_one(project, capsys):
+    with socket.socket() as s:
+        s.bind(("0.0.0.0", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        with pytest.raises(PortBusyError, match=f"port {port} on 127.0.0.1 is already in use"):
+            free_port("127.0.0.1", port)
+        assert main(["view", str(project.root), "--host", "0.0.0.0", "--port", str(port)]) == 1
+    err = capsys.readouterr().err
+    assert "anyone who can reach this machine" in err and f"port {port} on 0.0.0.0 is already in use" in err
+    assert free_port("127.0.0.1", 0) > 0
+
+
+@needs_chromium
+def test_headless_chromium_draws_the_scene(project, tmp_path, capsys):
+    out = tmp_path / "view.png"
+    assert main(["view", str(project.root), "--port", "0", "--screenshot", str(out), "--size", "800x600"]) == 0
+    assert f"screenshot: {out} (800x600)" in capsys.readouterr().out
+    png = out.read_bytes()
+    assert not is_blank(png)
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    assert img.shape == (600, 800, 3)
+    # the route's visual-mode red and GNSS green are on screen
+    red = (np.abs(img - [239, 68, 68]).sum(-1) < 60).sum()
+    green = (np.abs(img - [34, 197, 94]).sum(-1) < 60).sum()
+    assert red > 30 and green > 30
