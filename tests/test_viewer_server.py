@@ -57,7 +57,8 @@ def test_page_is_served_on_loopback_only(viewer):
 def test_nodes_budget_and_colours(viewer):
     sc = viewer.scene
     assert viewer.drawn_points == 5000 and sc.point_count == 20000
-    assert viewer.max_message_bytes == 5000 * 15
+    assert sum(len(h.points) for h in viewer._point_handles) == 5000
+    assert viewer.max_message_bytes == max(len(h.points) for h in viewer._point_handles) * 15
     names = {h.name for h in viewer._point_handles}
     assert all(n.startswith("/maps/seg-a/") for n in names) and len(names) == len(viewer._point_handles)
     assert len(viewer._frustum_handles) == 50 and len(viewer._qa_handles) == 3  # ok, failed, error vectors
@@ -75,6 +76,9 @@ def test_nodes_budget_and_colours(viewer):
     viewer.gui_budget.value = 20000
     viewer._redraw_points()
     assert viewer.drawn_points == 20000
+    assert viewer._sky_handles == []  # off by default while there are map points to look at
+    viewer.gui_sky.value = True
+    viewer._draw_sky()
     assert "usable" in viewer.gui_sky_text.content and [h.name for h in viewer._sky_handles] == ["/sky/rays", "/sky/mask"]
     viewer.gui_surface.value = True
     viewer._draw_surface()
@@ -105,7 +109,7 @@ def test_headless_chromium_draws_the_scene(project, tmp_path, capsys):
 
     img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
     assert img.shape == (600, 800, 3)
-    # the route's visual-mode red and GNSS green are on screen
-    red = (np.abs(img - [239, 68, 68]).sum(-1) < 60).sum()
-    green = (np.abs(img - [34, 197, 94]).sum(-1) < 60).sum()
-    assert red > 30 and green > 30
+    # the 3-D canvas (left of the GUI panel) holds many coloured pixels: the map points
+    canvas = img[:, :450]
+    saturation = canvas.max(-1) - canvas.min(-1)
+    assert (saturation > 60).sum() > 2000

@@ -15,6 +15,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 picks a free one)")
     p.add_argument("--point-budget", type=int, default=None, metavar="N",
                    help="most map points drawn at once (default 2,000,000; nearest tiles densest)")
+    p.add_argument("--colour-by", choices=["rgb", "tile", "observations", "height"], default="rgb",
+                   help="map point colours (default rgb)")
+    p.add_argument("--sky-at", type=float, metavar="CHAINAGE_M",
+                   help="show the satellite rays at this route chainage (default: off while map points are shown)")
+    p.add_argument("--epoch", metavar="UTC", help="forecast epoch of the sky rays, e.g. 2022-02-04T08:00Z (nearest one)")
+    p.add_argument("--surface", action="store_true", help="show the DSM surface around the shown segments")
     p.add_argument("--screenshot", metavar="OUT.png", help="draw the scene in headless Chromium, write a PNG and exit")
     p.add_argument("--size", default="1600x1000", metavar="WxH", help="screenshot size in pixels (default 1600x1000)")
     p.set_defaults(func=run)
@@ -36,6 +42,7 @@ def run(args) -> int:
     from geoloc_studio.cli.main import UsageError
     from geoloc_studio.project import Project
     from geoloc_studio.viewer.launch import open_viewer, screenshot
+    from geoloc_studio.viewer.server import DEFAULT_POINT_BUDGET, ViewState
 
     size = _size(args.size)
     if not 0 <= args.port <= 65535:
@@ -46,7 +53,10 @@ def run(args) -> int:
     if args.host not in ("127.0.0.1", "localhost", "::1"):
         print(f"warning: listening on {args.host}: anyone who can reach this machine on port {args.port} can read "
               f"the map", file=sys.stderr)
-    viewer = open_viewer(project, args.segment, args.host, args.port, point_budget=args.point_budget)
+    state = ViewState(colour_by=args.colour_by, point_budget=args.point_budget or DEFAULT_POINT_BUDGET,
+                      sky=True if (args.sky_at is not None or args.epoch) else None, sky_chainage_m=args.sky_at,
+                      sky_epoch_utc=args.epoch, surface=args.surface)
+    viewer = open_viewer(project, args.segment, args.host, args.port, state=state)
     try:
         sc = viewer.scene
         print(f"{sc.name}: {len(sc.packs)} map pack(s), {viewer.drawn_points:,} of {sc.point_count:,} points drawn, "

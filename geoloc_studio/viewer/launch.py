@@ -24,16 +24,15 @@ def project_forecast(project, warn=warn_stderr):
         return None
 
 
-def open_viewer(project, segment_ids=None, host: str = "127.0.0.1", port: int = 8080, warn=warn_stderr,
-                point_budget: int | None = None):
-    """Build the scene of ``project`` and serve it; return the running :class:`Viewer`."""
+def open_viewer(project, segment_ids=None, host: str = "127.0.0.1", port: int = 8080, warn=warn_stderr, state=None):
+    """Build the scene of ``project`` and serve it with ``state`` (a ViewState: colour, budget, layers);
+    return the running :class:`Viewer`."""
     from geoloc_studio.viewer.scene import build_scene
     from geoloc_studio.viewer.server import ViewState, Viewer
 
     forecast = project_forecast(project, warn)
     scene = build_scene(project, segment_ids, forecast=forecast, warn=warn)
-    state = ViewState() if point_budget is None else ViewState(point_budget=point_budget)
-    return Viewer(scene, project=project, forecast=forecast, host=host, port=port, state=state)
+    return Viewer(scene, project=project, forecast=forecast, host=host, port=port, state=state or ViewState())
 
 
 def screenshot(viewer, out: str | Path, size: tuple[int, int] = (1600, 1000), timeout_s: float = 180.0) -> Path:
@@ -45,6 +44,8 @@ def screenshot(viewer, out: str | Path, size: tuple[int, int] = (1600, 1000), ti
     with Browser(size) as browser:
         browser.open(viewer.url, timeout_s=timeout_s)
         viewer.wait_drawn(timeout_s=timeout_s)
+        # viser's toast about software WebGL is true of every headless machine and says nothing about the map
+        browser.page.add_style_tag(content=".mantine-Notifications-root { display: none !important; }")
         browser.page.wait_for_timeout(500)  # the GUI panel's last layout pass
         png = browser.screenshot()
     if is_blank(png):

@@ -6,7 +6,9 @@ only turns them into viser nodes and GUI controls. viser is imported when a ``Vi
 
 from __future__ import annotations
 
+import contextlib
 import errno
+import io
 import socket
 import threading
 from dataclasses import dataclass
@@ -17,6 +19,7 @@ from geoloc_studio.errors import GeolocError
 from geoloc_studio.viewer import colours
 from geoloc_studio.viewer.lod import allocate, chunks, tile_distances_m
 from geoloc_studio.viewer.scene import Scene
+from geoloc_studio.viewer.sky import epoch_index
 
 DEFAULT_POINT_BUDGET = 2_000_000
 MAX_FRUSTUMS = 300  # more keyframes than this: every n-th is drawn (the rest add clutter, not information)
@@ -49,6 +52,10 @@ class ViewState:
     point_size_m: float = 0.08
     point_budget: int = DEFAULT_POINT_BUDGET
     focus: str | None = None  # segment id the LOD is centred on
+    sky: bool | None = None  # sky rays shown; None: only when there are no map points to look at
+    sky_chainage_m: float | None = None  # None: the middle of the focus segment
+    sky_epoch_utc: str | None = None  # None: the forecast's first epoch
+    surface: bool = False  # the DSM surface (read on first use)
 
 
 class Viewer:
@@ -74,7 +81,9 @@ class Viewer:
         self._sky_handles: list = []
         self.drawn_points = 0
         self.max_message_bytes = 0
-        self.server = viser.ViserServer(host=host, port=self.port, verbose=False)
+        with contextlib.redirect_stdout(io.StringIO()):  # viser prints its own banner; the caller prints the URL
+            self.server = viser.ViserServer(host=host, port=self.port, verbose=False)
+        self.port = int(self.server.get_port())
         self.server.gui.configure_theme(control_width="medium", dark_mode=False, show_logo=False)
         self.server.scene.set_up_direction("+z")
         self._build_gui()
@@ -84,6 +93,7 @@ class Viewer:
             self._draw_qa()
             self._draw_points()
             self._draw_sky()
+        self._draw_surface()
         self._set_initial_camera()
 
     # -------------------------------------------------------------- life cycle
@@ -93,7 +103,8 @@ class Viewer:
         return f"http://{host}:{self.port}/"
 
     def close(self) -> None:
-        self.server.stop()
+        with contextlib.redirect_stdout(io.StringIO()):
+            self.server.stop()
 
     def wait_drawn(self, timeout_s: float = 120.0, size: tuple[int, int] = (400, 300)) -> np.ndarray:
         """Block until a browser is connected and has drawn the scene; return that client's render.
@@ -127,15 +138,19 @@ class Viewer:
             self.gui_frustums = gui.add_checkbox("Keyframes", True)
             self.gui_qa = gui.add_checkbox("QA poses", True)
             self.gui_route = gui.add_checkbox("Route by mode", True)
-            self.gui_surface = gui.add_checkbox("DSM surface", False, disabled=self.project is None)
+            self.gui_surface = gui.add_checkbox("DSM surface", self.state.surface and self.project is not None,
+                                                disabled=self.project is None)
             self.gui_buildings = gui.add_checkbox("Buildings", True, disabled=self.project is None)
-            self.gui_sky = gui.add_checkbox("Sky rays", self.forecast is not None, disabled=self.forecast is None)
+            sky_on = self.state.sky if self.state.sky is not None else sc.point_count == 0
+            self.gui_sky = gui.add_checkbox("Sky rays", bool(sky_on and self.forecast is not None),
+                                            disabled=self.forecast is None)
         with gui.add_folder("Points"):
             self.gui_colour = gui.add_dropdown("Colour by", options=colours.COLOUR_BY, initial_value=self.state.colour_by)
             self.gui_size = gui.add_slider("Point size (m)", min=0.01, max=0.5, step=0.01, initial_value=self.state.point_size_m)
             total = max(sc.point_count, 1)
-            self.gui_budget = gui.add_slider("Point budget", min=min(10_000, total), max=max(total, 10_000), step=10_000,
-                                             initial_value=min(self.state.point_budget, max(total, 10_000)))
+            lo = min(1_000, total)
+            self.gui_budget = gui.add_slider("Point budget", min=lo, max=total, step=1_000 if total > lo else 1,
+                                             initial_value=int(np.clip(self.state.point_budget, lo, total)))
             self.gui_counts = gui.add_markdown("")
         with gui.add_folder("Sky"):
             if self.forecast is not None:
@@ -144,7 +159,9 @@ class Viewer:
                 self.gui_chainage = gui.add_slider("Chainage (m)", min=float(f.chainage_m[0]), max=float(f.chainage_m[-1]),
                                                    step=float(max(np.median(np.diff(f.chainage_m)), 0.1)) if f.n_samples > 1 else 1.0,
                                                    initial_value=start)
-                self.gui_epoch = gui.add_slider("Epoch", min=0, max=max(f.n_epochs - 1, 1), step=1, initial_value=0,
+                self.gui_epoch = gui.add_slider("Epoch", min=0, max=max(f.n_epochs - 1, 1), step=1,
+                                                initial_value=epoch_index(f, self.state.sky_epoch_utc)
+                                                if self.state.sky_epoch_utc else 0,
                                                 disabled=f.n_epochs < 2)
             self.gui_sky_text = gui.add_markdown("" if self.forecast is not None else "no forecast: no sky rays")
         self.gui_pick = gui.add_markdown("")
@@ -168,6 +185,9 @@ class Viewer:
             self.gui_epoch.on_update(lambda _: self._draw_sky())
 
     def _default_chainage(self) -> float:
+        f = self.forecast
+        if self.state.sky_chainage_m is not None:
+            return float(f.chainage_m[f.sample_at(self.state.sky_chainage_m)])
         seg = next((s for s in (self.scene.route.segments if self.scene.route else []) if s["id"] == self.state.focus), None)
         f = self.forecast
         c = (seg["start_m"] + seg["end_m"]) / 2 if seg else float(f.chainage_m[len(f.chainage_m) // 2])
@@ -189,6 +209,9 @@ class Viewer:
 
     def _set_initial_camera(self) -> None:
         position, look_at = self._view_of(self.state.focus)
+        if self.forecast is not None and self.gui_sky.value and (self.state.sky_chainage_m is not None or not self.scene.tiles):
+            look_at = self.sky().antenna.astype(np.float64)
+            position = look_at + np.array([-40.0, -50.0, 45.0])
         cam = self.server.initial_camera
         cam.position, cam.look_at, cam.up = position, look_at, (0.0, 0.0, 1.0)
         cam.far = 5000.0
@@ -197,6 +220,7 @@ class Viewer:
         position, look_at = self._view_of(segment_id)
         with self._lock:
             self.state.focus = segment_id if segment_id in self.scene.focus else self.state.focus
+            self.state.sky_chainage_m = None
         for client in self.server.get_clients().values():
             with client.atomic():
                 client.camera.position = position

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-RAY_LENGTH_M = 80.0
-RING_RADIUS_M = 25.0
+RAY_LENGTH_M = 40.0
+RING_RADIUS_M = 15.0
 
 
 @dataclass
@@ -43,6 +43,17 @@ def direction_enu(az_deg: np.ndarray, el_deg: np.ndarray, convergence_deg: float
     b = np.radians(np.asarray(az_deg, np.float64) - convergence_deg)
     e = np.radians(np.asarray(el_deg, np.float64))
     return np.stack([np.cos(e) * np.sin(b), np.cos(e) * np.cos(b), np.sin(e)], -1)
+
+
+def epoch_index(forecast, when_utc: str) -> int:
+    """Index of the forecast epoch nearest ``when_utc`` (ISO 8601, UTC)."""
+    from geoloc_studio.errors import InputError
+
+    try:
+        t = np.datetime64(when_utc.rstrip("Z"), "s")
+    except ValueError as exc:
+        raise InputError(f"epoch {when_utc!r}: not an ISO 8601 time such as 2022-02-04T08:00Z ({exc})") from None
+    return int(np.argmin(np.abs(forecast.times_utc.astype("datetime64[s]") - t)))
 
 
 def sky_rays(result, chainage_m: float, epoch_index: int, origin_m: np.ndarray) -> SkyRays:
