@@ -6,6 +6,7 @@ at most 500 k points) against a baseline in the same run that sends every point 
   render request queued behind every scene message (so the points are decoded and drawn);
 - the server's peak memory (VmHWM of its process) and its scene-building time;
 - the largest websocket message (viser refuses messages over 50 MB).
+A third run without any map points (route and keyframes only) gives the page's floor.
 
 The baseline sends each tile whole (a 10 M-point cloud as one message would be 150 MB, three
 times over the cap, so "at once" here means every point, at connection, with no budget).
@@ -44,6 +45,8 @@ t0 = time.perf_counter()
 scene = build_scene(Project.load(project_dir))
 t_scene = time.perf_counter() - t0
 mem_scene = hwm_mb()
+if mode == "empty":
+    budget = 0
 if mode == "baseline":
     lod.MAX_POINTS_PER_MESSAGE = 10**12  # one message per tile, whatever its size
     budget = scene.point_count
@@ -123,9 +126,9 @@ def main() -> int:
     t0 = time.perf_counter()
     project = make_pack_set(args.workdir, args.points)
     print(f"pack set: {args.points:,} points in 10 packs at {project} ({time.perf_counter() - t0:.1f} s to make or reuse)")
-    rows = {"lod": [], "baseline": []}
+    rows = {"empty": [], "lod": [], "baseline": []}
     for _ in range(args.runs):
-        for mode in ("lod", "baseline"):
+        for mode in ("empty", "lod", "baseline"):
             rows[mode].append(run_once(project, mode, args.budget, (1280, 800)))
             r = rows[mode][-1]
             print(f"  {mode:8s} drawn {r['drawn']:>11,} of {r['points']:,} points in {r['messages']:>4} messages "
@@ -136,10 +139,12 @@ def main() -> int:
     def best(mode, key):
         return min(r[key] for r in rows[mode])
 
+    floor = best("empty", "first_frame_s")
     ff = best("baseline", "first_frame_s") / best("lod", "first_frame_s")
+    ff_above = (best("baseline", "first_frame_s") - floor) / max(best("lod", "first_frame_s") - floor, 1e-3)
     mem = best("baseline", "hwm_mb") / best("lod", "hwm_mb")
     print(f"first drawn frame: lod {best('lod', 'first_frame_s'):.2f} s vs every point {best('baseline', 'first_frame_s'):.2f} s "
-          f"= {ff:.1f}x faster")
+          f"= {ff:.1f}x faster; above the {floor:.2f} s of the same page without points (route, keyframes): {ff_above:.1f}x")
     print(f"server peak memory: lod {best('lod', 'hwm_mb'):.0f} MB vs every point {best('baseline', 'hwm_mb'):.0f} MB = "
           f"{mem:.1f}x less")
     print(f"largest message: lod {best('lod', 'max_message_mb'):.1f} MB, every point {best('baseline', 'max_message_mb'):.1f} MB "

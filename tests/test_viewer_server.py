@@ -113,3 +113,28 @@ def test_headless_chromium_draws_the_scene(project, tmp_path, capsys):
     canvas = img[:, :450]
     saturation = canvas.max(-1) - canvas.min(-1)
     assert (saturation > 60).sum() > 2000
+
+
+def test_viewer_service_reuses_the_running_server(tmp_path):
+    from geoloc_studio.viewer.launch import ViewerService
+
+    project = Project.load(write_project(tmp_path / "p", with_qa=False, n_points=2000))
+    warned = []
+    service = ViewerService(port=0, warn=warned.append)
+    try:
+        url, reused = service.show(project, "seg-a")
+        first = service.viewer
+        assert url.startswith("http://127.0.0.1:") and not reused
+        url2, reused = service.show(project, "seg-b")
+        assert (url2, reused) == (url, True) and service.viewer is first
+        assert first.gui_segment.value == "seg-b" and first.state.focus == "seg-b"
+        # a rebuilt pack (or an edited project file) makes a fresh viewer
+        import os
+
+        manifest = project.root / "maps" / "seg-a" / "manifest.json"
+        os.utime(manifest, ns=(manifest.stat().st_atime_ns, manifest.stat().st_mtime_ns + 10**9))
+        url3, reused = service.show(project, "seg-a")
+        assert not reused and service.viewer is not first
+    finally:
+        service.close()
+    assert service.viewer is None

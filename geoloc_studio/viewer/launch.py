@@ -52,3 +52,56 @@ def screenshot(viewer, out: str | Path, size: tuple[int, int] = (1600, 1000), ti
         raise GeolocError(f"{out}: the page at {viewer.url} drew nothing (blank screenshot); not written")
     atomic_write_bytes(out, png)
     return out
+
+
+class ViewerService:
+    """At most one running viewer for a shell (the app): a second request reuses it.
+
+    ``show`` starts the viewer of a project on first use (port 8080, or a free one when that is
+    taken) and afterwards only flies the open browser views to the asked segment. A request for
+    another project, or after the project's file or a map pack changed, starts a fresh viewer.
+    Thread-safe: the app calls it from a worker thread.
+    """
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 8080, warn=warn_stderr):
+        import threading
+
+        self.host, self.port, self.warn = host, port, warn
+        self._lock = threading.Lock()
+        self.viewer = None
+        self._key = None
+
+    @staticmethod
+    def _fingerprint(project) -> tuple:
+        """What a viewer was built from: the project file and every pack manifest and saved run, by mtime."""
+        root = project.root
+        files = [project.file, *sorted(root.glob("maps/*/manifest.json")), *sorted(root.glob("qa/relocalise/*.json"))]
+        return (str(root), tuple((str(p), p.stat().st_mtime_ns) for p in files if p.exists()))
+
+    def show(self, project, segment_id: str | None = None) -> tuple[str, bool]:
+        """(URL, reused) of a viewer showing ``project``, its browsers flown to ``segment_id``."""
+        from geoloc_studio.viewer.server import PortBusyError
+
+        with self._lock:
+            key = self._fingerprint(project)
+            reused = self.viewer is not None and key == self._key
+            if not reused:
+                self.close_locked()
+                try:
+                    self.viewer = open_viewer(project, None, self.host, self.port, warn=self.warn)
+                except PortBusyError:
+                    self.viewer = open_viewer(project, None, self.host, 0, warn=self.warn)
+                self._key = key
+            if segment_id is not None and segment_id in self.viewer.scene.focus:
+                self.viewer.fly_to(segment_id)
+            return self.viewer.url, reused
+
+    def close_locked(self) -> None:
+        if self.viewer is not None:
+            self.viewer.close()
+            self.viewer = None
+            self._key = None
+
+    def close(self) -> None:
+        with self._lock:
+            self.close_locked()

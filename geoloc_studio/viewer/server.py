@@ -169,7 +169,7 @@ class Viewer:
             with gui.add_folder("Warnings" if sc.warnings else "Notes"):
                 gui.add_markdown("\n".join(f"- {w}" for w in [*sc.warnings, *sc.notes]))
 
-        self.gui_fly.on_click(lambda _: self._fly_to(self.gui_segment.value))
+        self.gui_fly.on_click(lambda _: self.fly_to(self.gui_segment.value))
         self.gui_points.on_update(lambda _: self._set_visible(self._point_handles, self.gui_points.value))
         self.gui_frustums.on_update(lambda _: self._set_visible(self._frustum_handles, self.gui_frustums.value))
         self.gui_qa.on_update(lambda _: self._set_visible(self._qa_handles, self.gui_qa.value))
@@ -216,7 +216,10 @@ class Viewer:
         cam.position, cam.look_at, cam.up = position, look_at, (0.0, 0.0, 1.0)
         cam.far = 5000.0
 
-    def _fly_to(self, segment_id: str) -> None:
+    def fly_to(self, segment_id: str) -> None:
+        """Move every open browser's camera to ``segment_id`` and centre the level of detail there."""
+        if self.gui_segment.value != segment_id and segment_id in self.scene.segment_ids:
+            self.gui_segment.value = segment_id
         position, look_at = self._view_of(segment_id)
         with self._lock:
             self.state.focus = segment_id if segment_id in self.scene.focus else self.state.focus
