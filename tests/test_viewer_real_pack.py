@@ -47,4 +47,6 @@ def test_scene_of_a_real_pack_and_run(project):
     assert qa.success.sum() == qa.summary["succeeded"] >= 0.9 * len(qa.success)
     ok = qa.success
     err = np.linalg.norm(qa.positions[ok].astype(np.float64) - qa.reference[ok], axis=1)
-    assert np.allclose(err, qa.error_m[ok], atol=2e-3)  # the saved errors are the drawn distances
+    # the saved errors are the drawn distances (NaN both where the reference does not reach a frame)
+    assert np.isfinite(err).sum() >= 10
+    assert np.allclose(err, qa.error_m[ok], atol=2e-3, equal_nan=True)

@@ -61,6 +61,8 @@ def run(args) -> int:
         sc = viewer.scene
         print(f"{sc.name}: {len(sc.packs)} map pack(s), {viewer.drawn_points:,} of {sc.point_count:,} points drawn, "
               f"{len(sc.qa)} QA run(s), {len(sc.warnings)} warning(s)")
+        for note in sc.notes:
+            print(f"  {note}")
         if args.screenshot:
             out = screenshot(viewer, args.screenshot, size)
             print(f"screenshot: {out} ({size[0]}x{size[1]})")

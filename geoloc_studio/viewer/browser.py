@@ -59,8 +59,9 @@ class Browser:
     def open(self, url: str, timeout_s: float = 60.0) -> None:
         self.page.goto(url, timeout=timeout_s * 1000, wait_until="load")
 
-    def screenshot(self) -> bytes:
-        return self.page.screenshot(type="png")
+    def screenshot(self, timeout_s: float = 180.0) -> bytes:
+        # software WebGL on a busy machine can take longer than playwright's 30 s default per frame
+        return self.page.screenshot(type="png", timeout=timeout_s * 1000)
 
 
 def is_blank(png: bytes, min_std: float = 4.0) -> bool:

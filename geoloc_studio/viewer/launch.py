@@ -47,7 +47,7 @@ def screenshot(viewer, out: str | Path, size: tuple[int, int] = (1600, 1000), ti
         # viser's toast about software WebGL is true of every headless machine and says nothing about the map
         browser.page.add_style_tag(content=".mantine-Notifications-root { display: none !important; }")
         browser.page.wait_for_timeout(500)  # the GUI panel's last layout pass
-        png = browser.screenshot()
+        png = browser.screenshot(timeout_s)
     if is_blank(png):
         raise GeolocError(f"{out}: the page at {viewer.url} drew nothing (blank screenshot); not written")
     atomic_write_bytes(out, png)
