@@ -30,8 +30,15 @@ def open_viewer(project, segment_ids=None, host: str = "127.0.0.1", port: int = 
     from geoloc_studio.viewer.scene import build_scene
     from geoloc_studio.viewer.server import ViewState, Viewer
 
-    forecast = project_forecast(project, warn)
+    early: list[str] = []
+
+    def both(message: str) -> None:
+        early.append(message)
+        warn(message)
+
+    forecast = project_forecast(project, both)
     scene = build_scene(project, segment_ids, forecast=forecast, warn=warn)
+    scene.warnings[:0] = early  # the GUI lists them too
     return Viewer(scene, project=project, forecast=forecast, host=host, port=port, state=state or ViewState())
 
 

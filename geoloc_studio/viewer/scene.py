@@ -87,7 +87,7 @@ class RouteLayer:
     chainage_m: np.ndarray
     points: np.ndarray  # (n, 3) float32, scene-origin relative, at ground + a little
     mode: np.ndarray  # (n,) int8, forecast.segments MODE_*
-    segments: list[dict]  # id, start_m, end_m, mode, label_xyz (scene relative)
+    segments: list[dict]  # id, start_m, end_m, mode, label_xyz, centre_xyz (scene relative), direction_xy (unit)
 
 
 @dataclass
@@ -241,9 +241,12 @@ def _route_layer(scene: Scene, model, route, ground, forecast) -> RouteLayer:
         if not inside.any():
             inside[np.argmin(np.abs(route.chainage_m - s.start_m))] = True
         idx = np.flatnonzero(inside)
+        a, b = pts[max(idx[0] - 1, 0), :2], pts[min(idx[-1] + 1, len(pts) - 1), :2]
+        d = (b - a).astype(np.float64)
+        direction = d / np.linalg.norm(d) if np.linalg.norm(d) > 0 else np.array([1.0, 0.0])
         segs.append({"id": s.id, "start_m": s.start_m, "end_m": s.end_m, "mode": s.mode,
                      "label_xyz": pts[idx[0]] + np.array([0, 0, 6.0], np.float32),
-                     "centre_xyz": pts[idx[len(idx) // 2]]})
+                     "centre_xyz": pts[idx[len(idx) // 2]], "direction_xy": direction})
     return RouteLayer(route.chainage_m, pts, mode, segs)
 
 

@@ -49,7 +49,7 @@ def free_port(host: str, port: int) -> int:
 @dataclass
 class ViewState:
     colour_by: str = "rgb"
-    point_size_m: float = 0.08
+    point_size_m: float = 0.15
     point_budget: int = DEFAULT_POINT_BUDGET
     focus: str | None = None  # segment id the LOD is centred on
     sky: bool | None = None  # sky rays shown; None: only when there are no map points to look at
@@ -156,7 +156,8 @@ class Viewer:
             if self.forecast is not None:
                 f = self.forecast
                 start = self._default_chainage()
-                self.gui_chainage = gui.add_slider("Chainage (m)", min=float(f.chainage_m[0]), max=float(f.chainage_m[-1]),
+                self.gui_chainage = gui.add_slider("Chainage (m)", min=round(float(f.chainage_m[0]), 1),
+                                                   max=round(float(f.chainage_m[-1]), 1),
                                                    step=float(max(np.median(np.diff(f.chainage_m)), 0.1)) if f.n_samples > 1 else 1.0,
                                                    initial_value=start)
                 self.gui_epoch = gui.add_slider("Epoch", min=0, max=max(f.n_epochs - 1, 1), step=1,
@@ -205,7 +206,15 @@ class Viewer:
             pts = [t.points[:200] for t in self.scene.tiles] or ([self.scene.route.points] if self.scene.route else [])
             target = np.median(np.concatenate(pts), axis=0) if pts else np.zeros(3, np.float32)
         target = np.asarray(target, np.float64)
-        return target + np.array([-45.0, -55.0, 40.0]), target
+        seg = next((s for s in (self.scene.route.segments if self.scene.route else []) if s["id"] == segment_id), None)
+        if seg is None:
+            return target + np.array([-45.0, -55.0, 40.0]), target
+        # From behind and to the left of the direction of travel, above the roofs, far enough to see
+        # the segment whole (up to 150 m away: a long segment is flown along, not framed).
+        dist = float(np.clip(0.8 * (seg["end_m"] - seg["start_m"]), 30.0, 150.0))
+        fwd = np.array([*seg["direction_xy"], 0.0])
+        left = np.array([-fwd[1], fwd[0], 0.0])
+        return target + dist * (-0.55 * fwd + 0.6 * left + np.array([0, 0, 0.55])), target
 
     def _set_initial_camera(self) -> None:
         position, look_at = self._view_of(self.state.focus)
@@ -360,7 +369,8 @@ class Viewer:
             for name, v, f, rgb in parts:
                 if len(f):
                     self._surface_handles.append(self.server.scene.add_mesh_simple(
-                        f"/surface/{name}", v, f, color=rgb, flat_shading=True, side="double"))
+                        f"/surface/{name}", v, f, color=rgb, flat_shading=True, side="double", cast_shadow=False,
+                        receive_shadow=False))
 
     def _make_surface(self):
         from geoloc_studio.viewer.surface import surface_mesh, window_for
