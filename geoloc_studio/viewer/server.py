@@ -159,7 +159,8 @@ class Viewer:
                 self.gui_chainage = gui.add_slider("Chainage (m)", min=round(float(f.chainage_m[0]), 1),
                                                    max=round(float(f.chainage_m[-1]), 1),
                                                    step=float(max(np.median(np.diff(f.chainage_m)), 0.1)) if f.n_samples > 1 else 1.0,
-                                                   initial_value=start)
+                                                   initial_value=float(np.clip(start, round(float(f.chainage_m[0]), 1),
+                                                                               round(float(f.chainage_m[-1]), 1))))
                 self.gui_epoch = gui.add_slider("Epoch", min=0, max=max(f.n_epochs - 1, 1), step=1,
                                                 initial_value=epoch_index(f, self.state.sky_epoch_utc)
                                                 if self.state.sky_epoch_utc else 0,
