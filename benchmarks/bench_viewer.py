@@ -67,7 +67,7 @@ def make_pack_set(root: Path, points: int, packs: int = 10) -> Path:
     """A project with ``packs`` map packs along a straight 2 km route, ``points`` in all (kept between runs)."""
     import numpy as np
 
-    from viewer_fixtures import write_project, write_pack
+    from viewer_fixtures import write_pack, write_project
 
     done = root / "READY"
     if done.exists() and json.loads(done.read_text()) == {"points": points, "packs": packs}:

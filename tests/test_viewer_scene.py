@@ -9,7 +9,7 @@ import pytest
 
 from geoloc_studio.forecast.segments import MODE_GNSS, MODE_VISUAL
 from geoloc_studio.project import Project
-from geoloc_studio.viewer.lod import MAX_POINTS_PER_MESSAGE, allocate, chunks, lod_order
+from geoloc_studio.viewer.lod import allocate, chunks, lod_order
 from geoloc_studio.viewer.scene import build_scene
 from viewer_fixtures import ORIGINS, SEGMENTS, facade_points, write_project
 

@@ -39,7 +39,9 @@ def viewer(project):
 def _listening(port: int) -> list[str]:
     """Local addresses of the sockets listening on ``port`` (from /proc/net/tcp)."""
     out = []
-    for line in open("/proc/net/tcp").read().splitlines()[1:]:
+    with open("/proc/net/tcp") as f:
+        lines = f.read().splitlines()[1:]
+    for line in lines:
         local, state = line.split()[1], line.split()[3]
         ip_hex, port_hex = local.split(":")
         if state == "0A" and int(port_hex, 16) == port:
@@ -133,7 +135,7 @@ def test_viewer_service_reuses_the_running_server(tmp_path):
 
         manifest = project.root / "maps" / "seg-a" / "manifest.json"
         os.utime(manifest, ns=(manifest.stat().st_atime_ns, manifest.stat().st_mtime_ns + 10**9))
-        url3, reused = service.show(project, "seg-a")
+        _, reused = service.show(project, "seg-a")
         assert not reused and service.viewer is not first
     finally:
         service.close()

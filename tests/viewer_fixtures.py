@@ -91,7 +91,8 @@ def write_pack(dest: Path, crs: str, segment: dict, n_points: int = 20000, seed:
     quat = np.tile(Rotation.from_matrix(rot).as_quat(), (len(chain), 1))
     content = MapContent(
         segment=segment, crs=crs, points_m=pts, colors=rgb, observations=rng.integers(3, 40, n_points),
-        descriptors=rng.integers(0, 255, (n_points, codec.dims)).astype(np.uint8), codec=codec, keyframe_names=[f"kf{i:04d}.jpg" for i in range(len(chain))],
+        descriptors=rng.integers(0, 255, (n_points, codec.dims)).astype(np.uint8), codec=codec,
+        keyframe_names=[f"kf{i:04d}.jpg" for i in range(len(chain))],
         keyframe_stamps_s=1000.0 + chain / 5.0, keyframe_chainage_m=chain, keyframe_centres_m=centres,
         keyframe_quat_xyzw=quat, camera=CAMERA, source_drive={"name": "mapping", "path": "drives/mapping.mcap",
                                                               "sha256": "0" * 64},

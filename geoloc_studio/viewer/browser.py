@@ -32,7 +32,7 @@ class Browser:
     def __init__(self, size: tuple[int, int] = (1600, 1000)):
         self.size = size
 
-    def __enter__(self) -> "Browser":
+    def __enter__(self) -> Browser:
         exe = chromium_path()
         if exe is None:
             raise GeolocError("headless screenshots need Chromium: install the Debian package 'chromium' "

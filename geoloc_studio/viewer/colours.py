@@ -13,8 +13,9 @@ BLOCKED_RGB = (239, 68, 68)
 MASK_RGB = (250, 204, 21)
 FAILED_RGB = (217, 70, 239)
 KEYFRAME_RGB = (56, 189, 248)
-GROUND_RGB = (163, 170, 160)
-BUILDING_RGB = (214, 196, 168)
+# darker than they look: viser's lights wash the mesh out
+GROUND_RGB = (110, 118, 110)
+BUILDING_RGB = (176, 140, 104)
 
 COLOUR_BY = ("rgb", "tile", "observations", "height")
 

@@ -28,7 +28,7 @@ def open_viewer(project, segment_ids=None, host: str = "127.0.0.1", port: int = 
     """Build the scene of ``project`` and serve it with ``state`` (a ViewState: colour, budget, layers);
     return the running :class:`Viewer`."""
     from geoloc_studio.viewer.scene import build_scene
-    from geoloc_studio.viewer.server import ViewState, Viewer
+    from geoloc_studio.viewer.server import Viewer, ViewState
 
     early: list[str] = []
 

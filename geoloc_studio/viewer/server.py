@@ -221,7 +221,8 @@ class Viewer:
         position, look_at = self._view_of(self.state.focus)
         if self.forecast is not None and self.gui_sky.value and (self.state.sky_chainage_m is not None or not self.scene.tiles):
             look_at = self.sky().antenna.astype(np.float64)
-            position = look_at + np.array([-40.0, -50.0, 45.0])
+            # steep enough to see the antenna down a street canyon
+            position = look_at + np.array([-25.0, -30.0, 70.0])
         cam = self.server.initial_camera
         cam.position, cam.look_at, cam.up = position, look_at, (0.0, 0.0, 1.0)
         cam.far = 5000.0
