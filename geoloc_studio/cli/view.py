@@ -27,7 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _size(text: str) -> tuple[int, int]:
-    from geoloc_studio.cli.main import UsageError
+    from geoloc_studio.errors import UsageError
 
     m = re.fullmatch(r"(\d+)x(\d+)", text.strip())
     if not m or not (200 <= int(m.group(1)) <= 8000 and 200 <= int(m.group(2)) <= 8000):
@@ -39,7 +39,7 @@ def run(args) -> int:
     import sys
     import time
 
-    from geoloc_studio.cli.main import UsageError
+    from geoloc_studio.errors import UsageError
     from geoloc_studio.project import Project
     from geoloc_studio.viewer.launch import open_viewer, screenshot
     from geoloc_studio.viewer.server import DEFAULT_POINT_BUDGET, ViewState

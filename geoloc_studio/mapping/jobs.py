@@ -10,13 +10,14 @@ import itertools
 import queue
 import threading
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
-from typing import Callable
 
 from geoloc_studio.errors import CancelledError, GeolocError, InputError
 from geoloc_studio.mapping.build import BuildConfig, BuildInputs, BuildResult, build_map
+from geoloc_studio.project.model import JobStatus
 
 _PROJECT_LOCK = threading.Lock()
 
@@ -76,7 +77,7 @@ def build_inputs(project, segment_id: str, drive: str, geoid_height_m: float | N
     ground, ground_source = None, ""
     load_walls, walls_source = None, ""  # walls need the DTM: the DSM alone cannot say what is ground
     if project.model.inputs.dtm:
-        from geoloc_studio.mapping.stages import sha256_file
+        from geoloc_studio.fsutil import sha256_file
         from geoloc_studio.terrain import open_dsm
 
         dtm_path = project.resolve(project.model.inputs.dtm)
@@ -126,11 +127,11 @@ class MapJob:
     project_root: Path
     segment_id: str
     drive: str
-    config: BuildConfig = BuildConfig()
+    config: BuildConfig = field(default_factory=BuildConfig)
     geoid_height_m: float | None = None  # None: the project's mapping.geoid_height_m
     antenna_above_camera_m: float | None = None  # None: the project's mapping.antenna_above_camera_m
     id: int = 0
-    status: str = "queued"  # queued | running | done | failed | cancelled
+    status: JobStatus = "queued"
     fraction: float = 0.0
     message: str = ""
     error: str | None = None
@@ -155,7 +156,7 @@ def run_job(job: MapJob, on_update: Callable[[MapJob], None] | None = None) -> M
     pack = pack_path_for(project, job.segment_id)
     with open(job.log_path, "a", encoding="utf-8") as log:
         def say(msg: str) -> None:
-            log.write(f"{dt.datetime.now(dt.timezone.utc).isoformat(timespec='seconds')} {msg}\n")
+            log.write(f"{dt.datetime.now(dt.UTC).isoformat(timespec='seconds')} {msg}\n")
             log.flush()
 
         def progress(frac: float, msg: str) -> None:
@@ -177,7 +178,7 @@ def run_job(job: MapJob, on_update: Callable[[MapJob], None] | None = None) -> M
             job.status, job.error = "cancelled", str(exc)
         except GeolocError as exc:
             job.status, job.error = "failed", str(exc)
-        except Exception as exc:  # recorded for the user; the traceback goes to the log
+        except Exception as exc:  # noqa: BLE001 -- recorded for the user; the traceback goes to the log
             job.status, job.error = "failed", f"{type(exc).__name__}: {exc}"
             say(traceback.format_exc())
         else:
@@ -226,10 +227,7 @@ class JobQueue:
 
     def wait(self, timeout_s: float | None = None) -> bool:
         """Block until every submitted job has finished; False on timeout."""
-        for job in list(self.jobs):
-            if not job.finished.wait(timeout_s):
-                return False
-        return True
+        return all(job.finished.wait(timeout_s) for job in list(self.jobs))
 
     def close(self) -> None:
         self._queue.put(None)

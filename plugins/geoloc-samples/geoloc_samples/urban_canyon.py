@@ -1,6 +1,6 @@
 """Generate the bundled ``urban_canyon`` sample project: a synthetic London-like city.
 
-Run ``python -m geoloc_studio.samples.urban_canyon [--out sample_projects/urban_canyon]``.
+Run ``python -m geoloc_samples.urban_canyon [--out sample_projects/urban_canyon]``.
 
 The city is built as vectors first (district street grids at different angles, blocks cut into
 flat-roofed lots, squares, parks, tree clumps, a route whose legs are carved out as streets), then
@@ -17,7 +17,7 @@ import math
 import shutil
 import sys
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +25,8 @@ import rasterio
 import rasterio.features
 from rasterio.transform import from_origin
 
+from geoloc_samples.city import Building
+from geoloc_studio.errors import InputError
 from geoloc_studio.fsutil import atomic_write_bytes, atomic_write_text
 
 SEED = 20220204
@@ -34,7 +36,6 @@ ORIGIN_XY_M = (530500.0, 180000.0)
 SIZE_M = 2200
 CELL_M = 1.0
 NODATA = -9999.0
-TLE_DIR = Path("/work/shared/data/tle")
 TLE_FILES = ("gps-ops_2022-02-04.txt", "galileo_2022-02-04.txt", "glo-ops_2022-02-04.txt", "beidou_2022-02-04.txt")
 
 _ROUTE_Y_AVENUE = 640.0  # local y of the east-west avenue's centreline
@@ -72,19 +73,6 @@ class Leg:
     @property
     def length_m(self) -> float:
         return math.dist(self.start, self.end)
-
-
-@dataclass
-class Building:
-    polygon: object  # shapely Polygon, world coordinates (EPSG:27700)
-    ground_m: float
-    height_m: float
-    district: str
-    canyon: str | None
-
-    @property
-    def roof_m(self) -> float:
-        return round(self.ground_m + self.height_m, 2)
 
 
 @dataclass
@@ -251,9 +239,9 @@ def build_city(seed: int = SEED) -> City:
 
     rng = np.random.default_rng(seed)
     districts, legs, open_spaces, regions = _layout()
-    corridor = unary_union([LineString([l.start, l.end]).buffer(l.half_width_m, cap_style="square") for l in legs])
+    corridor = unary_union([LineString([lg.start, lg.end]).buffer(lg.half_width_m, cap_style="square") for lg in legs])
     blocked = unary_union([corridor, *open_spaces.values()])
-    canyon_lines = {l.name: LineString([l.start, l.end]) for l in legs if l.kind == "canyon"}
+    canyon_lines = {lg.name: LineString([lg.start, lg.end]) for lg in legs if lg.kind == "canyon"}
     canyon_district = {"canyon-1": "city", "canyon-2": "city", "canyon-3": None}
     canyon_height = {"city": (50.0, 80.0), "east": (35.0, 62.0)}
 
@@ -279,7 +267,7 @@ def build_city(seed: int = SEED) -> City:
         height = round(float(rng.uniform(lo, hi)) * 2) / 2
         c = p.representative_point()
         ground = round(float(ground_elevation_m(c.x, c.y)), 2)
-        buildings.append(Building(p, ground, height, d.name, canyon))
+        buildings.append(Building(p, ground, round(ground + height, 2), len(buildings), d.name, canyon))
 
     trees = _place_trees(rng, legs, open_spaces, buildings, corridor)
     x0, y0 = ORIGIN_XY_M
@@ -290,10 +278,10 @@ def build_city(seed: int = SEED) -> City:
     for bld in buildings:
         bld.polygon = to_world(bld.polygon)
     world_legs = [
-        Leg(l.name, l.kind, (l.start[0] + x0, l.start[1] + y0), (l.end[0] + x0, l.end[1] + y0), l.half_width_m)
-        for l in legs
+        Leg(lg.name, lg.kind, (lg.start[0] + x0, lg.start[1] + y0), (lg.end[0] + x0, lg.end[1] + y0), lg.half_width_m)
+        for lg in legs
     ]
-    route = np.array([world_legs[0].start] + [l.end for l in world_legs])
+    route = np.array([world_legs[0].start] + [lg.end for lg in world_legs])
     trees[:, 0] += x0
     trees[:, 1] += y0
     return City(
@@ -333,8 +321,8 @@ def _place_trees(rng, legs, open_spaces, buildings, corridor) -> np.ndarray:
         # Verge trees stand beside the avenue's lanes; elsewhere keep clear of every carved street.
         clear = r + 5.0
         if verge:
-            other = [l for l in legs if l.kind != "avenue"]
-            if any(LineString([l.start, l.end]).distance(Point(x, y)) < l.half_width_m + clear for l in other):
+            other = [lg for lg in legs if lg.kind != "avenue"]
+            if any(LineString([lg.start, lg.end]).distance(Point(x, y)) < lg.half_width_m + clear for lg in other):
                 continue
             if abs(y - _ROUTE_Y_AVENUE) - r < 5.0:
                 continue
@@ -423,22 +411,22 @@ def geotiff_bytes(array: np.ndarray, grid: Grid, crs: str = CRS, nodata: float =
     """A tiled, DEFLATE-compressed float32 GeoTIFF of ``array`` on ``grid``."""
     from rasterio.io import MemoryFile
 
-    profile = dict(
-        driver="GTiff",
-        width=grid.width,
-        height=grid.height,
-        count=1,
-        dtype="float32",
-        crs=crs,
-        transform=grid.transform,
-        nodata=nodata,
-        tiled=True,
-        blockxsize=256,
-        blockysize=256,
-        compress="deflate",
-        predictor=3,
-        zlevel=9,
-    )
+    profile = {
+        "driver": "GTiff",
+        "width": grid.width,
+        "height": grid.height,
+        "count": 1,
+        "dtype": "float32",
+        "crs": crs,
+        "transform": grid.transform,
+        "nodata": nodata,
+        "tiled": True,
+        "blockxsize": 256,
+        "blockysize": 256,
+        "compress": "deflate",
+        "predictor": 3,
+        "zlevel": 9,
+    }
     with MemoryFile() as mem:
         with mem.open(**profile) as dst:
             dst.write(array.astype(np.float32), 1)
@@ -480,7 +468,7 @@ def route_geojson(city: City) -> str:
         "features": [
             {
                 "type": "Feature",
-                "properties": {"name": "urban_canyon sample route", "legs": [l.name for l in city.legs]},
+                "properties": {"name": "urban_canyon sample route", "legs": [lg.name for lg in city.legs]},
                 "geometry": {"type": "LineString", "coordinates": coords},
             }
         ],
@@ -501,7 +489,7 @@ def project_toml(city: City) -> str:
 
     doc = tomlkit.document()
     doc.add(tomlkit.comment("geoloc_studio project: synthetic London-like city with deep street canyons."))
-    doc.add(tomlkit.comment("Generated by `python -m geoloc_studio.samples.urban_canyon`; edit freely."))
+    doc.add(tomlkit.comment("Generated by `python -m geoloc_samples.urban_canyon`; edit freely."))
     doc.add("schema_version", 1)
     doc.add("name", "urban_canyon")
     doc.add(
@@ -527,9 +515,9 @@ def project_toml(city: City) -> str:
     fc.add("max_distance_m", 500.0)
     fc["max_distance_m"].comment("the DSM covers the route buffered by this distance")
     fc.add("elevation_cutoff_deg", 10.0)
-    fc.add("start_utc", datetime(2022, 2, 4, 6, 0, tzinfo=timezone.utc))
+    fc.add("start_utc", datetime(2022, 2, 4, 6, 0, tzinfo=UTC))
     fc["start_utc"].comment("inside the element sets' validity (epochs 2022-01-29..02-04)")
-    fc.add("end_utc", datetime(2022, 2, 5, 6, 0, tzinfo=timezone.utc))
+    fc.add("end_utc", datetime(2022, 2, 5, 6, 0, tzinfo=UTC))
     fc.add("step_s", 300)
     fc.add("constellations", ["gps", "galileo", "glonass", "beidou"])
     fc.add("min_satellites", 4)
@@ -558,12 +546,12 @@ def readme(city: City, sizes: dict[str, int]) -> str:
 
 A synthetic London-like city on British National Grid (EPSG:27700), lower-left corner
 ({ORIGIN_XY_M[0]:.0f}, {ORIGIN_XY_M[1]:.0f}) (Holborn / City of London), {SIZE_M} x {SIZE_M} m at
-{CELL_M:g} m cells, with a {sum(l.length_m for l in city.legs):.0f} m route. Made for testing the
+{CELL_M:g} m cells, with a {sum(lg.length_m for lg in city.legs):.0f} m route. Made for testing the
 GNSS forecast: it has open avenues, squares and parks, and three deep street canyons.
 
 Generated by
 
-    python -m geoloc_studio.samples.urban_canyon --out sample_projects/urban_canyon
+    python -m geoloc_samples.urban_canyon --out sample_projects/urban_canyon
 
 (seed {SEED}; the run is deterministic — regenerate rather than edit the rasters).
 
@@ -593,7 +581,7 @@ Generated by
 {chr(10).join(rows)}
 
 Canyon legs run between buildings 35-80 m tall on both sides; the forecast should find the
-GNSS-denied stretches there. Load footprints with `geoloc_studio.samples.city.load_buildings`.
+GNSS-denied stretches there. Load footprints with `geoloc_samples.city.load_buildings`.
 """
 
 
@@ -614,9 +602,23 @@ def keep_user_entries(new_toml: str, old_path: Path) -> str:
     return tomlkit.dumps(new)
 
 
-def generate(out_dir: str | Path, seed: int = SEED, grid: Grid | None = None, copy_tle: bool = True) -> City:
+def copy_element_sets(tle_dir: Path, dest: Path) -> None:
+    """Copy `TLE_FILES` and ``SOURCES.md`` from ``tle_dir`` into ``dest`` (a no-op onto themselves)."""
+    dest.mkdir(exist_ok=True)
+    for name in (*TLE_FILES, "SOURCES.md"):
+        src = tle_dir / name
+        if not src.is_file():
+            raise InputError(f"{src}: element set not found (--tle-dir must hold {', '.join(TLE_FILES)} and SOURCES.md)",
+                             src)
+        if not (dest / name).exists() or not (dest / name).samefile(src):
+            shutil.copyfile(src, dest / name)
+
+
+def generate(out_dir: str | Path, seed: int = SEED, grid: Grid | None = None,
+             tle_dir: str | Path | None = None) -> City:
     """Write the sample project into ``out_dir``; ``grid`` (default: the full DSM) lets tests
-    rasterise a small window of the same city."""
+    rasterise a small window of the same city. ``tle_dir`` holds `TLE_FILES` and their
+    ``SOURCES.md``, copied into ``out_dir/tle`` (None: ``tle/`` is left as it is)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     city = build_city(seed)
@@ -627,10 +629,8 @@ def generate(out_dir: str | Path, seed: int = SEED, grid: Grid | None = None, co
     atomic_write_text(out / "buildings.geojson", buildings_geojson(city))
     atomic_write_text(out / "route.geojson", route_geojson(city))
     atomic_write_text(out / "project.toml", keep_user_entries(project_toml(city), out / "project.toml"))
-    if copy_tle:
-        (out / "tle").mkdir(exist_ok=True)
-        for name in (*TLE_FILES, "SOURCES.md"):
-            shutil.copyfile(TLE_DIR / name, out / "tle" / name)
+    if tle_dir is not None:
+        copy_element_sets(Path(tle_dir), out / "tle")
     sizes = {p.relative_to(out).as_posix(): p.stat().st_size for p in sorted(out.rglob("*")) if p.is_file() and p.name != "README.md"}
     atomic_write_text(out / "README.md", readme(city, sizes))
     return city
@@ -639,10 +639,12 @@ def generate(out_dir: str | Path, seed: int = SEED, grid: Grid | None = None, co
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="sample_projects/urban_canyon", help="project folder to write")
+    parser.add_argument("--tle-dir", help="folder with the 2022-02-04 element sets and their SOURCES.md "
+                                          "(default: keep the project's tle/ folder)")
     parser.add_argument("--seed", type=int, default=SEED)
     args = parser.parse_args(argv)
-    city = generate(args.out, seed=args.seed)
-    length = sum(l.length_m for l in city.legs)
+    city = generate(args.out, seed=args.seed, tle_dir=args.tle_dir)
+    length = sum(lg.length_m for lg in city.legs)
     print(f"wrote {args.out}: {len(city.buildings)} buildings, {len(city.trees)} trees, route {length:.1f} m")
     for leg, s0, s1 in leg_chainages(city):
         print(f"  {leg.name:12s} {leg.kind:7s} {s0:7.1f}-{s1:7.1f} m  width {2 * leg.half_width_m:.0f} m")
