@@ -42,8 +42,18 @@ def open_viewer(project, segment_ids=None, host: str = "127.0.0.1", port: int = 
     return Viewer(scene, project=project, forecast=forecast, host=host, port=port, state=state or ViewState())
 
 
-def screenshot(viewer, out: str | Path, size: tuple[int, int] = (1600, 1000), timeout_s: float = 180.0) -> Path:
-    """Load the viewer in headless Chromium, wait until the scene is drawn, write a PNG to ``out``."""
+def screenshot(viewer, out: str | Path, size: tuple[int, int] = (1600, 1000), timeout_s: float = 180.0,
+               warn=warn_stderr) -> Path:
+    """Load the viewer in headless Chromium, wait until the scene is drawn, write a PNG to ``out``.
+
+    When software WebGL is too slow to give the page a frame within ``timeout_s`` (a large DSM
+    surface on a busy machine), the browser's own render of the 3-D view (without the GUI panel)
+    is written instead, with a warning.
+    """
+    import io
+
+    from PIL import Image
+
     from geoloc_studio.fsutil import atomic_write_bytes
     from geoloc_studio.viewer.browser import Browser, is_blank
 
@@ -54,12 +64,18 @@ def screenshot(viewer, out: str | Path, size: tuple[int, int] = (1600, 1000), ti
         # viser's toast about software WebGL is true of every headless machine and says nothing about the map
         browser.page.add_style_tag(content=".mantine-Notifications-root { display: none !important; }")
         browser.page.wait_for_timeout(500)  # the GUI panel's last layout pass
-        png = browser.screenshot(timeout_s)
+        try:
+            png = browser.screenshot(timeout_s)
+        except Exception as exc:  # noqa: BLE001 - playwright's TimeoutError; any failure falls back the same way
+            warn(f"the page gave no frame within {timeout_s:.0f} s ({type(exc).__name__}); writing the 3-D view "
+                 f"without the GUI panel")
+            buf = io.BytesIO()
+            Image.fromarray(viewer.wait_drawn(timeout_s=timeout_s, size=size)).save(buf, format="PNG")
+            png = buf.getvalue()
     if is_blank(png):
         raise GeolocError(f"{out}: the page at {viewer.url} drew nothing (blank screenshot); not written")
     atomic_write_bytes(out, png)
     return out
-
 
 class ViewerService:
     """At most one running viewer for a shell (the app): a second request reuses it.
