@@ -51,6 +51,7 @@ class GeolocApp(WorkerOutcomes, App):
         self.autorun_forecast = run_forecast
         self.ready = threading.Event()  # set once the project's screen is fully drawn (benchmarks, tests)
         self._quit_armed = 0.0
+        self.viewer_service = None  # geoloc_studio.viewer.ViewerService, made by the first "inspect in 3D" key
 
     # ------------------------------------------------------------------ the screen and its panes
     @property
@@ -301,3 +302,5 @@ class GeolocApp(WorkerOutcomes, App):
 
     def on_unmount(self) -> None:
         self.main.pane(JobsPane).cancel_all()
+        if self.viewer_service is not None:
+            self.viewer_service.close()

@@ -96,10 +96,12 @@ class ViewerService:
 
     @staticmethod
     def _fingerprint(project) -> tuple:
-        """What a viewer was built from: the project file and every pack manifest and saved run, by mtime."""
+        """What a viewer was built from: the project file, every pack manifest and saved run (by mtime)
+        and the segments as they stand in memory (the app's unsaved edits count)."""
         root = project.root
         files = [project.file, *sorted(root.glob("maps/*/manifest.json")), *sorted(root.glob("qa/relocalise/*.json"))]
-        return (str(root), tuple((str(p), p.stat().st_mtime_ns) for p in files if p.exists()))
+        segments = tuple((s.id, s.start_m, s.end_m, s.mode) for s in project.model.segments)
+        return str(root), tuple((str(p), p.stat().st_mtime_ns) for p in files if p.exists()), segments
 
     def show(self, project, segment_id: str | None = None) -> tuple[str, bool]:
         """(URL, reused) of a viewer showing ``project``, its browsers flown to ``segment_id``."""

@@ -12,17 +12,19 @@ from textual.widget import Widget
 from geoloc_studio.app.actions import Action
 from geoloc_studio.app.messages import JobChosen, JobUpdated
 from geoloc_studio.app.panes.base import Pane
+from geoloc_studio.app.panes.viewer_key import VIEW_ACTION, ViewerKey
 from geoloc_studio.app.session import TERMINAL, Change, JobView
 from geoloc_studio.app.widgets.jobs_panel import JobsPanel
 
 
-class JobsPane(Pane):
+class JobsPane(ViewerKey, Pane):
     TAB, KEY, LABEL, TITLE = "jobs", "6", "Jobs", "Jobs (map builds)"
     ACTIONS = [
         Action("ctrl+x,delete,backspace", "cancel_job", "Cancel the selected map build", "Jobs", False,
                "ctrl+x / delete"),
+        VIEW_ACTION,
     ]
-    WORKER_LABELS = {"submit": "map build"}
+    WORKER_LABELS = {"submit": "map build", **ViewerKey.WORKER_LABELS}
 
     def __init__(self) -> None:
         super().__init__(id="jobs-pane")
@@ -117,6 +119,11 @@ class JobsPane(Pane):
 
     def final_view_done(self, view: JobView) -> None:
         self._take(view)
+
+    def viewer_segment(self) -> str | None:
+        s = self.session
+        view = s.jobs.get(s.job_selected) if s.job_selected is not None else None
+        return view.segment_id if view is not None else None
 
     # ------------------------------------------------------------------ choosing, cancelling
     @on(JobChosen)

@@ -10,6 +10,7 @@ from geoloc_studio.app.actions import Action
 from geoloc_studio.app.messages import BuildRequested
 from geoloc_studio.app.panes.cursor import CursorPane
 from geoloc_studio.app.panes.route import STRIP_LEGEND
+from geoloc_studio.app.panes.viewer_key import VIEW_ACTION, ViewerKey
 from geoloc_studio.app.session import Change
 from geoloc_studio.app.widgets.chainage_strip import ChainageStrip
 from geoloc_studio.app.widgets.segments_table import SegmentsTable
@@ -26,7 +27,7 @@ def _edits():
     return edits
 
 
-class SegmentsPane(CursorPane):
+class SegmentsPane(ViewerKey, CursorPane):
     TAB, KEY, LABEL, TITLE = "segments", "4", "Segments", "Segments table"
     ACTIONS = [
         Action("a", "add_segment", "Add a segment at the cursor", "Segments", True, short="Add seg"),
@@ -42,6 +43,7 @@ class SegmentsPane(CursorPane):
         Action("e", "edit_note", "Edit the selected segment's note", "Segments"),
         Action("b", "build_map", "Build a visual map of the selected segment from a drive", "Drives", True,
                short="Build map"),
+        VIEW_ACTION,
     ]
 
     def __init__(self) -> None:
@@ -146,6 +148,10 @@ class SegmentsPane(CursorPane):
         self.app.push_screen(PromptScreen(f"Note for {seg.id} ({seg.start_m:.0f}-{seg.end_m:.0f} m)", seg.note), done)
 
     # ------------------------------------------------------------------ map builds
+    def viewer_segment(self) -> str | None:
+        seg = self.session.selected_segment() or self.session.segment_at_cursor()
+        return seg.id if seg is not None else None
+
     def action_build_map(self) -> None:
         with reported(self, "build map"):
             self._ask_for_build()
