@@ -4,7 +4,6 @@ second press reuses the running server (flown to the new segment)."""
 from __future__ import annotations
 
 import sys
-
 import urllib.request
 
 from app_fixtures import open_and_wait, wait_until
