@@ -37,6 +37,7 @@ from geoloc_studio.cli import (
     new,
     relocalise,
     satellites,
+    view,
 )
 from geoloc_studio.cli import open as open_command
 from geoloc_studio.cli import plugins as plugins_command
@@ -59,6 +60,7 @@ COMMANDS: dict[str, ModuleType] = {
     "forecast-network": forecast_network,
     "availability-map": availability_map,
     "plugins": plugins_command,
+    "view": view,
 }
 
 
