@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import tempfile
 from pathlib import Path
@@ -42,3 +43,58 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
 
 def atomic_write_text(path: str | Path, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+@contextlib.contextmanager
+def atomic_output(path: str | Path, binary: bool = True):
+    """A file object for a user-named output ``path``, streamed and never half-written.
+
+    ``-`` is stdout. A regular file (or nothing yet) gets a temp file beside it that replaces it
+    only when the ``with`` block succeeds (a symlink is followed: the link stays a link). A
+    character device or FIFO (``/dev/null``, a pipe) is written in place, never replaced. A
+    folder, block device or socket is refused with an ``InputError`` before anything is written.
+    """
+    import stat
+    import sys
+
+    from geoloc_studio.errors import InputError
+
+    if str(path) == "-":
+        out = sys.stdout.buffer if binary else sys.stdout
+        yield out
+        out.flush()
+        return
+    path = Path(path)
+    if path.is_symlink():
+        path = path.resolve()
+    try:
+        st = path.stat()
+    except FileNotFoundError:
+        st = None
+    if st is not None and not stat.S_ISREG(st.st_mode):
+        if stat.S_ISCHR(st.st_mode) or stat.S_ISFIFO(st.st_mode):
+            with open(path, "ab" if binary else "a", **({} if binary else {"encoding": "utf-8"})) as f:
+                yield f
+            return
+        kind = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file"
+        raise InputError(f"{path}: is {kind}; refusing to replace it", path)
+    if not path.parent.is_dir():
+        raise InputError(f"{path}: the folder {path.parent} does not exist", path)
+    mode = st.st_mode & 0o7777 if st is not None else 0o666 & ~current_umask()
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        os.fchmod(fd, mode)
+        with os.fdopen(fd, "wb" if binary else "w", **({} if binary else {"encoding": "utf-8", "newline": ""})) as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def current_umask() -> int:
+    umask = os.umask(0)
+    os.umask(umask)
+    return umask

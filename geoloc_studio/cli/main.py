@@ -23,6 +23,8 @@ COMMAND_MODULES = [
     "geoloc_studio.cli.cmd_drive",
     "geoloc_studio.cli.cmd_mapping",
     "geoloc_studio.cli.cmd_app",
+    "geoloc_studio.cli.export",
+    "geoloc_studio.cli.import_bundle",
 ]
 
 

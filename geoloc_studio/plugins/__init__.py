@@ -31,3 +31,24 @@ def route_importer_for(suffix: str) -> Callable | None:
 def installed() -> dict[str, list[str]]:
     """Every installed plugin entry point, by group."""
     return {ROUTE_IMPORTERS: sorted(_group(ROUTE_IMPORTERS))}
+
+
+EXPORTERS = "geoloc_studio.exporters"
+
+
+def load_group(group: str, only: str | None = None) -> tuple[dict[str, object], dict[str, str]]:
+    """Load the entry points of ``group`` (or just the one named ``only``): ``(objects, problems)``.
+
+    A plugin that fails to import is not fatal: it is left out of ``objects`` and ``problems``
+    says why, by name, so a listing can show it and everything else keeps working.
+    """
+    loaded: dict[str, object] = {}
+    problems: dict[str, str] = {}
+    for name, ep in sorted(_group(group).items()):
+        if only is not None and name != only.lower():
+            continue
+        try:
+            loaded[name] = ep.load()
+        except Exception as exc:  # noqa: BLE001 - any error in a third-party import is the plugin's
+            problems[name] = f"{ep.value}: {type(exc).__name__}: {exc}"
+    return loaded, problems
