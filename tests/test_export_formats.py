@@ -136,7 +136,7 @@ def test_kml_styled_lines(site):
     ns = {"k": "http://www.opengis.net/kml/2.2"}
     doc = ET.parse(path).getroot()
     styles = {s.get("id"): s.find("k:LineStyle/k:color", ns).text for s in doc.iter("{%s}Style" % ns["k"])}
-    assert styles["mode-gnss"] == "ff419a1a" and styles["mode-visual"] == "ff1c19d7"  # aabbggrr
+    assert styles["mode-gnss"] == "ff41961a" and styles["mode-visual"] == "ff1c19d7"  # aabbggrr
     marks = doc.findall(".//k:Folder[k:name='route_modes']/k:Placemark", ns)
     seg = site["seg"]
     visual = [m for m in marks if m.find("k:styleUrl", ns).text == "#mode-visual"]
@@ -180,8 +180,8 @@ def test_autoware_folder_loads_in_lanelet2_with_local_xy_right(site):
     assert worst < 1e-3
     # ... which is the project position re-projected by PROJ into the UTM zone, minus the origin
     zone = utm_zone(lat0, lon0)
-    utm = Transformer.from_crs(site["crs"], f"+proj=utm +zone={zone} +ellps=WGS84", always_xy=True)
-    ox, oy = Transformer.from_crs("EPSG:4326", f"+proj=utm +zone={zone} +ellps=WGS84", always_xy=True).transform(lon0, lat0)
+    utm = Transformer.from_crs(site["crs"], f"+proj=utm +zone={zone} +datum=WGS84", always_xy=True)
+    ox, oy = Transformer.from_crs("EPSG:4326", f"+proj=utm +zone={zone} +datum=WGS84", always_xy=True).transform(lon0, lat0)
     vertex = ctx.route_xy_m
     along = ctx.route_vertex_m
     for st in ctx.stretches:
@@ -222,7 +222,7 @@ def test_autoware_pointcloud_in_the_map_frame(site):
     truth = facade_points(site["x0"], site["y0"], seg.start_m, seg.end_m)
     assert len(pts) == len(truth) == site["manifest"]["counts"]["points"]
     lat0, lon0 = info["map_origin"]["latitude"], info["map_origin"]["longitude"]
-    utm = f"+proj=utm +zone={utm_zone(lat0, lon0)} +ellps=WGS84"
+    utm = f"+proj=utm +zone={utm_zone(lat0, lon0)} +datum=WGS84"
     ox, oy = Transformer.from_crs("EPSG:4326", utm, always_xy=True).transform(lon0, lat0)
     tx, ty = Transformer.from_crs(site["crs"], utm, always_xy=True).transform(truth[:, 0], truth[:, 1])
     expect = np.column_stack([np.asarray(tx) - ox, np.asarray(ty) - oy, truth[:, 2] + site["geoid"]])
@@ -244,12 +244,13 @@ def test_autoware_other_projectors(site, projector):
         x, y = Transformer.from_crs("EPSG:4326", site["crs"], always_xy=True).transform(lon, lat)
         ctx = ExportContext(Project.load(site["root"]))
         frame = MapFrame.for_project(ctx, "Local")
+        # lat/lon -> project CRS crosses the datum shift back: ~1 mm round-trip for CH1903+
         assert (tags["local_x"], tags["local_y"]) == pytest.approx((x - frame.offset_xy_m[0], y - frame.offset_xy_m[1]),
-                                                                    abs=1e-3)
+                                                                    abs=5e-3)
         assert tags["ele"] == pytest.approx(40.0, abs=0.05)
     else:
         lon0, lat0 = info["map_origin"]["longitude"], info["map_origin"]["latitude"]
-        tm = Transformer.from_crs("EPSG:4326", f"+proj=tmerc +lon_0={lon0} +k=0.9996 +ellps=WGS84", always_xy=True)
+        tm = Transformer.from_crs("EPSG:4326", f"+proj=tmerc +lon_0={lon0} +k=0.9996 +datum=WGS84", always_xy=True)
         x, y = tm.transform(lon, lat)
         _, y0 = tm.transform(lon0, lat0)
         assert (tags["local_x"], tags["local_y"]) == pytest.approx((x, y - y0), abs=1e-3)

@@ -75,9 +75,9 @@ class MapFrame:
                               "(|lat| <= 84); use --projector Local")
         if projector == "LocalCartesianUTM":
             zone = utm_zone(lat, lon)
-            crs = f"+proj=utm +zone={zone}{' +south' if lat < 0 else ''} +ellps=WGS84 +units=m +no_defs"
+            crs = f"+proj=utm +zone={zone}{' +south' if lat < 0 else ''} +datum=WGS84 +units=m +no_defs"
         else:
-            crs = f"+proj=tmerc +lat_0=0 +lon_0={lon} +k={TM_SCALE} +x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
+            crs = f"+proj=tmerc +lat_0=0 +lon_0={lon} +k={TM_SCALE} +x_0=0 +y_0=0 +datum=WGS84 +units=m +no_defs"
         from pyproj import Transformer
 
         ox, oy = Transformer.from_crs("EPSG:4326", crs, always_xy=True).transform(lon, lat)
@@ -92,7 +92,12 @@ class MapFrame:
             return xy_m - np.asarray(self.offset_xy_m)
         from pyproj import Transformer
 
-        x, y = Transformer.from_crs(self.project_crs, self.map_crs, always_xy=True).transform(xy_m[:, 0], xy_m[:, 1])
+        from geoloc_studio.export.wgs84 import to_lonlat
+
+        # Through WGS84 longitude/latitude, the same datum transformation as the nodes' lat/lon:
+        # a direct project -> "+ellps=WGS84" pipeline would skip the datum shift (~100 m for OSGB36).
+        lonlat = to_lonlat(self.project_crs, xy_m)
+        x, y = Transformer.from_crs("EPSG:4326", self.map_crs, always_xy=True).transform(lonlat[:, 0], lonlat[:, 1])
         return np.column_stack([x, y]) - np.asarray(self.offset_xy_m)
 
     def yaml(self) -> str:
