@@ -32,7 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args) -> int:
-    from geoloc_studio.export import exporters, export_project
+    from geoloc_studio.export import UnknownFormat, exporters, export_project, get_exporter
     from geoloc_studio.project import Project
 
     if args.list_formats:
@@ -60,6 +60,15 @@ def run(args) -> int:
             print(f"geoloc-studio export: --option {item!r}: expected KEY=VALUE", file=sys.stderr)
             return 2
         options.setdefault(key, value)
+    try:
+        exporter = get_exporter(args.format)
+    except UnknownFormat as exc:
+        print(f"geoloc-studio export: {exc}", file=sys.stderr)
+        return 2
+    if args.output == "-" and not exporter.streamable:
+        print(f"geoloc-studio export: {exporter.name} is {'a folder' if exporter.kind == 'folder' else 'binary'}; "
+              f"it cannot go to stdout: give a path with -o", file=sys.stderr)
+        return 2
     project = Project.load(args.project)
     result = export_project(project, args.format, args.output, options)
     to = sys.stderr if result.dest == "-" else sys.stdout

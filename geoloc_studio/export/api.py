@@ -58,6 +58,11 @@ def preflight(ctx: ExportContext, exporter: Exporter, allow_incomplete: bool) ->
         ctx.stretches  # noqa: B018
     if "packs" in exporter.needs:
         ctx.require_packs(allow_incomplete)
+    elif "forecast" in exporter.needs:
+        for st in ctx.stretches:
+            if st.pack is not None and not st.pack.usable:
+                ctx.warnings.append(f"segment {st.id}: map pack {st.pack.status}: {st.pack.detail} "
+                                    f"(recorded as map_pack_status)")
     if "qa" in exporter.needs and ctx.qa_report is None:
         line = f"no QA report at {ctx.qa_report_path}: run `geoloc-studio qa {ctx.shown}` first"
         if not allow_incomplete:

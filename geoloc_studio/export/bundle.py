@@ -88,12 +88,14 @@ def manifest_for(ctx, files: dict[str, bytes], summary: dict) -> dict:
 def write(ctx, out, options: dict) -> list[str]:
     files, summary = members(ctx, bool(options.get("allow_incomplete")))
     manifest = manifest_for(ctx, files, summary)
+    stamp = dt.datetime.fromisoformat(manifest["created_utc"]).timetuple()[:6]
     with zipfile.ZipFile(out, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=6) as z:
-        z.writestr(MANIFEST, json.dumps(manifest, indent=1) + "\n")
-        for name, data in sorted(files.items()):
+        for name, data in [(MANIFEST, (json.dumps(manifest, indent=1) + "\n").encode()), *sorted(files.items())]:
+            info = zipfile.ZipInfo(name, date_time=stamp)
+            info.external_attr = (stat.S_IFREG | 0o644) << 16
             # .pcd / .npy compress poorly and are the bulk: store them, deflate the text
-            kind = zipfile.ZIP_STORED if name.endswith((".pcd", ".npy", ".npz")) else zipfile.ZIP_DEFLATED
-            z.writestr(name, data, compress_type=kind)
+            info.compress_type = zipfile.ZIP_STORED if name.endswith((".pcd", ".npy", ".npz")) else zipfile.ZIP_DEFLATED
+            z.writestr(info, data)
     total = sum(len(v) for v in files.values())
     qa = summary["qa"]
     return [f"bundle: {len(files) + 1} members ({total / 1e6:.2f} MB before compression), "
@@ -161,12 +163,12 @@ def _read_members(archive: Path):
         z = zipfile.ZipFile(archive)
         out = []
         for info in z.infolist():
-            mode = (info.external_attr >> 16) & 0xFFFF
+            ftype = stat.S_IFMT((info.external_attr >> 16) & 0xFFFF)  # 0: no Unix type recorded
             if info.is_dir():
                 kind = "dir"
-            elif stat.S_ISLNK(mode):
+            elif ftype == stat.S_IFLNK:
                 kind = "symlink"
-            elif mode and not stat.S_ISREG(mode):
+            elif ftype not in (0, stat.S_IFREG):
                 kind = "other"
             else:
                 kind = "file"
