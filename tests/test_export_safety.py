@@ -65,13 +65,13 @@ def test_missing_pack_and_qa(stages, tmp_path, capsys):
     gpkg = tmp_path / "m.gpkg"
     assert main(["export", str(root), "--format", "gpkg", "-o", str(gpkg)]) == 0
     err = capsys.readouterr().err
-    assert f"segment {seg}: map pack missing" in err and "(recorded as map_pack_status)" in err  # not fatal here
+    assert f"segment {seg}: map pack missing" in err and "(recorded in the export)" in err  # not fatal here
     assert "no QA report" in err and "geoloc-studio qa" in err
     modes = pyogrio.read_dataframe(gpkg, layer="route_modes")
     row = modes[modes["id"] == seg].iloc[0]
-    assert row["map_pack_status"].startswith(f"missing: run `geoloc-studio build-map {root}") or \
-        row["map_pack_status"].startswith("missing: run `geoloc-studio build-map")
-    assert f"--segment {seg} --drive survey" in row["map_pack_status"]
+    assert row["map_pack_status"].startswith(f"missing: run `geoloc-studio build-map {root} --segment {seg} --drive <drive>`")
+    # the survey drive has GNSS but no camera frames: no drive can build this segment yet
+    assert "the project's drives, survey, do not cover it; add one with `geoloc-studio drive add" in row["map_pack_status"]
     assert row["qa_verdict"] in ("", None)
 
     aw = tmp_path / "aw"

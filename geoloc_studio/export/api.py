@@ -52,22 +52,24 @@ def export_project(project, fmt: str, dest: str | os.PathLike, options: dict | N
 
 
 def preflight(ctx: ExportContext, exporter: Exporter, allow_incomplete: bool) -> None:
-    """Raise :class:`MissingInput` naming the command to run for anything ``exporter`` needs."""
+    """Raise :class:`MissingInput` listing everything ``exporter`` needs that is missing, each with
+    the command to run; with ``allow_incomplete`` the gaps become warnings."""
     if "forecast" in exporter.needs:
         ctx.forecast  # noqa: B018 - raises MissingInput with the command to run
         ctx.stretches  # noqa: B018
-    if "packs" in exporter.needs:
-        ctx.require_packs(allow_incomplete)
-    elif "forecast" in exporter.needs:
-        for st in ctx.stretches:
-            if st.pack is not None and not st.pack.usable:
-                ctx.warnings.append(f"segment {st.id}: map pack {st.pack.status}: {st.pack.detail} "
-                                    f"(recorded as map_pack_status)")
-    if "qa" in exporter.needs and ctx.qa_report is None:
-        line = f"no QA report at {ctx.qa_report_path}: run `geoloc-studio qa {ctx.shown}` first"
-        if not allow_incomplete:
-            raise MissingInput(line + "\n(or pass --allow-incomplete to export without it)")
-        ctx.warnings.append(line + " (bundled without it: --allow-incomplete)")
+    gaps = ctx.pack_problems() if "forecast" in exporter.needs else []
+    if "packs" not in exporter.needs:
+        ctx.warnings += [f"{g} (recorded in the export)" for g in gaps]
+        gaps = []
+    if ctx.qa_report is None and "qa" in exporter.needs:
+        gaps.append(f"no QA report at {ctx.qa_report_path}: run `geoloc-studio qa {ctx.shown}`")
+    elif ctx.qa_report is None and "forecast" in exporter.needs:
+        ctx.warnings.append(f"no QA report ({ctx.qa_report_path.relative_to(ctx.root)}): the QA verdict fields are "
+                            f"empty; run `geoloc-studio qa {ctx.shown}` first to fill them")
+    if gaps and not allow_incomplete:
+        raise MissingInput("\n".join(gaps) + "\nrun that first (or pass --allow-incomplete to export without "
+                           + ("it)" if len(gaps) == 1 else "them)"))
+    ctx.warnings += [f"{g} (left out: --allow-incomplete)" for g in gaps]
 
 
 def _check_file_target(dest: Path) -> None:

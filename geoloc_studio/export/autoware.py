@@ -43,7 +43,7 @@ def map_points(ctx, frame: MapFrame, stretches) -> tuple[np.ndarray, np.ndarray]
 
     xyz, rgb = [np.zeros((0, 3))], [np.zeros((0, 3), np.uint8)]
     for st in stretches:
-        data = MapPack.open(ctx.root / st.pack.path, verify=False).load()  # verified by require_packs
+        data = MapPack.open(ctx.root / st.pack.path, verify=False).load()  # verified when the export began
         xy = frame.from_project(data.points_m[:, :2])
         xyz.append(np.column_stack([xy, data.points_m[:, 2] + frame.height_offset_m]))
         rgb.append(data.colors)
@@ -52,7 +52,7 @@ def map_points(ctx, frame: MapFrame, stretches) -> tuple[np.ndarray, np.ndarray]
 
 def write(ctx, folder: Path, options: dict) -> list[str]:
     frame = MapFrame.for_project(ctx, options.get("projector") or "LocalCartesianUTM")
-    packs = ctx.require_packs(bool(options.get("allow_incomplete")))
+    packs = ctx.exportable_packs()
     half = float(options.get("area_half_width_m") or DEFAULT_HALF_WIDTH_M)
     osm, n_areas = osm_document(ctx, frame, half, int(options.get("id_start") or 1))
     atomic_write_text(folder / "lanelet2_map.osm", osm)

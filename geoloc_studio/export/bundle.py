@@ -42,7 +42,7 @@ def _sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def members(ctx, allow_incomplete: bool) -> tuple[dict[str, bytes], dict]:
+def members(ctx) -> tuple[dict[str, bytes], dict]:
     """The files to bundle (archive name -> bytes) and the manifest's summary part."""
     root = ctx.root
     files: dict[str, bytes] = {"project.toml": ctx.project.file.read_bytes()}
@@ -53,7 +53,7 @@ def members(ctx, allow_incomplete: bool) -> tuple[dict[str, bytes], dict]:
     else:
         ctx.warnings.append(f"the route {route} lies outside the project folder: not bundled")
     packs = []
-    for st in ctx.require_packs(allow_incomplete):
+    for st in ctx.exportable_packs():
         pack_dir = root / st.pack.path
         names = sorted(st.pack.manifest["files"]) + ["manifest.json"]
         for name in names:
@@ -86,7 +86,7 @@ def manifest_for(ctx, files: dict[str, bytes], summary: dict) -> dict:
 
 
 def write(ctx, out, options: dict) -> list[str]:
-    files, summary = members(ctx, bool(options.get("allow_incomplete")))
+    files, summary = members(ctx)
     manifest = manifest_for(ctx, files, summary)
     stamp = dt.datetime.fromisoformat(manifest["created_utc"]).timetuple()[:6]
     with zipfile.ZipFile(out, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=6) as z:

@@ -211,12 +211,12 @@ class ExportContext:
         rel = self.project.relative(path)
         mfile = path / "manifest.json"
         if not mfile.is_file():
-            return PackState(rel, "missing", f"run `{self.build_command(st.id)}`")
+            return PackState(rel, "missing", self.build_hint(st.id))
         try:
             pack = MapPack.open(path, verify=True)
         except MapPackError as exc:
             return PackState(rel, "corrupt", f"{str(exc).replace(str(self.root) + '/', '')}; rebuild: "
-                                             f"`{self.build_command(st.id)}`")
+                                             f"{self.build_hint(st.id)}")
         m = pack.manifest
         sha = hashlib.sha256(mfile.read_bytes()).hexdigest()
         built = m.get("segment") or {}
@@ -226,30 +226,42 @@ class ExportContext:
             same = False
         if not same:
             return PackState(rel, "stale", f"built for {built.get('start_m')}-{built.get('end_m')} m, the segment is "
-                                           f"now {st.start_m:g}-{st.end_m:g} m; rebuild: `{self.build_command(st.id)}`",
+                                           f"now {st.start_m:g}-{st.end_m:g} m; rebuild: {self.build_hint(st.id)}",
                              m, sha)
         if m.get("crs") != self.crs:
             return PackState(rel, "stale", f"built in {m.get('crs')}, the project is in {self.crs}", m, sha)
         return PackState(rel, "verified", "", m, sha)
 
-    def build_command(self, segment_id: str) -> str:
-        drives = [d.name for d in self.project.model.inputs.drives]
-        drive = drives[0] if len(drives) == 1 else "<drive>"
-        return f"geoloc-studio build-map {self.shown} --segment {segment_id} --drive {drive}"
+    def build_hint(self, segment_id: str) -> str:
+        """What to run to build a segment's pack: build-map with the drive that covers it, if any does."""
+        drive = self.covering_drive.get(segment_id)
+        command = f"geoloc-studio build-map {self.shown} --segment {segment_id} --drive {drive or '<drive>'}"
+        if drive is not None:
+            return f"run `{command}`"
+        names = ", ".join(d.name for d in self.project.model.inputs.drives) or "none"
+        return (f"run `{command}` with a drive over it (the project's drives, {names}, do not cover it; "
+                f"add one with `geoloc-studio drive add {self.shown} FILE.mcap`)")
 
-    def require_packs(self, allow_incomplete: bool) -> list[Stretch]:
-        """The visual stretches with a verified pack; the others raise (or warn when allowed)."""
-        visual = [s for s in self.stretches if s.mode == "visual"]
-        bad = [s for s in visual if not s.pack.usable]
-        for s in bad:
-            line = f"segment {s.id}: map pack {s.pack.status}: {s.pack.detail}"
-            if not allow_incomplete:
-                raise MissingInput(f"{line}\n(or pass --allow-incomplete to export without it)"
-                                   if len(bad) == 1 else "\n".join(
-                                       f"segment {b.id}: map pack {b.pack.status}: {b.pack.detail}" for b in bad)
-                                   + "\n(or pass --allow-incomplete to export without them)")
-            self.warnings.append(line + " (left out: --allow-incomplete)")
-        return [s for s in visual if s.pack.usable]
+    @cached_property
+    def covering_drive(self) -> dict[str, str]:
+        """Segment id -> the first project drive whose frames cover it (``best_drive_for``)."""
+        from geoloc_studio.drives.project_drives import best_drive_for, segment_coverage
+
+        visual = [s for s in self.project.model.segments if s.mode == "visual"]
+        try:
+            rows = segment_coverage(self.drives, visual, self.project.model.forecast.margin_m)
+        except GeolocError:
+            return {}
+        order = [d.name for d in self.project.model.inputs.drives]
+        return {s.id: d for s in visual if (d := best_drive_for(s.id, rows, order)) is not None}
+
+    def pack_problems(self) -> list[str]:
+        """One line per visual segment whose pack cannot be exported, with what to run."""
+        return [f"segment {s.id}: map pack {s.pack.status}: {s.pack.detail}"
+                for s in self.stretches if s.mode == "visual" and not s.pack.usable]
+
+    def exportable_packs(self) -> list[Stretch]:
+        return [s for s in self.stretches if s.mode == "visual" and s.pack.usable]
 
     # -- QA ----------------------------------------------------------------------------------
     @cached_property
@@ -275,8 +287,6 @@ class ExportContext:
     def _attach_qa(self, stretches: list[Stretch]) -> None:
         report = self.qa_report
         if report is None:
-            self.warnings.append(f"no QA report ({QA_REPORT}): the QA verdict fields are empty; "
-                                 f"run `geoloc-studio qa {self.shown}` first to fill them")
             return
         by_id = {str(s.get("id")): s for s in report["segments"] if isinstance(s, dict)}
         for st in stretches:
