@@ -26,7 +26,7 @@ def run(args) -> int:
     print(f"project {m.get('project', {}).get('name')} ({m.get('project', {}).get('crs')}), "
           f"{len(packs)} map pack(s): {', '.join(p['segment'] for p in packs) or 'none'}; "
           f"QA verdict: {qa.get('verdict') if qa else 'no QA report in the bundle'}")
-    for gap in m.get("missing_packs") or []:
-        print(f"note: segment {gap.get('segment')} has no map pack in this bundle ({gap.get('status')})")
+    for note in m.get("notes") or []:
+        print(f"note: {note}")
     print(f"unpacked into {r.folder}")
     return 0

@@ -70,7 +70,9 @@ def members(ctx) -> tuple[dict[str, bytes], dict]:
         qa = {"path": ctx.qa_report_path.relative_to(root).as_posix(), "verdict": ctx.qa_report.get("verdict")}
         for run in sorted((root / "qa" / "relocalise").glob("*.json")):
             files[run.relative_to(root).as_posix()] = run.read_bytes()
-    summary = {"packs": packs, "missing_packs": missing, "qa": qa}
+    notes = [] if qa else ["bundled without a QA report (--allow-incomplete): run `geoloc-studio qa` on the project"]
+    notes += [f"segment {m['segment']}: no map pack in this bundle ({m['status']}, --allow-incomplete)" for m in missing]
+    summary = {"packs": packs, "missing_packs": missing, "qa": qa, "notes": notes}
     return files, summary
 
 
