@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import io
+import itertools
 import json
 import math
 import sqlite3
@@ -98,7 +99,7 @@ def test_gpkg_layers_crs_fields_and_styles(site):
     assert set(drives["status_name"]) == {"GBAS/RTK", "fix"}
     bad = drives[drives["status_name"] == "fix"].geometry.iloc[0]
     xs = np.asarray(bad.coords)[:, 0] - x0
-    assert 120 <= xs.min() and xs.max() <= 220  # the degraded run lies in the canyon
+    assert xs.min() >= 120 and xs.max() <= 220  # the degraded run lies in the canyon
 
     con = sqlite3.connect(path)
     rows = con.execute("SELECT f_table_name, useAsDefault, styleQML FROM layer_styles").fetchall()
@@ -106,7 +107,7 @@ def test_gpkg_layers_crs_fields_and_styles(site):
     con.close()
     assert registered == ("attributes",)
     assert {r[0] for r in rows} == {"route_modes", "samples", "map_coverage", "drives"} and all(r[1] == 1 for r in rows)
-    qml = ET.fromstring(dict((r[0], r[2]) for r in rows)["route_modes"].split("\n", 1)[1])
+    qml = ET.fromstring({r[0]: r[2] for r in rows}["route_modes"].split("\n", 1)[1])
     renderer = qml.find("renderer-v2")
     assert renderer.get("type") == "categorizedSymbol" and renderer.get("attr") == "mode"
     colour = {}
@@ -135,13 +136,13 @@ def test_kml_styled_lines(site):
     path = export(site, "kml", "modes.kml")
     ns = {"k": "http://www.opengis.net/kml/2.2"}
     doc = ET.parse(path).getroot()
-    styles = {s.get("id"): s.find("k:LineStyle/k:color", ns).text for s in doc.iter("{%s}Style" % ns["k"])}
+    styles = {s.get("id"): s.find("k:LineStyle/k:color", ns).text for s in doc.iter(f"{{{ns['k']}}}Style")}
     assert styles["mode-gnss"] == "ff41961a" and styles["mode-visual"] == "ff1c19d7"  # aabbggrr
     marks = doc.findall(".//k:Folder[k:name='route_modes']/k:Placemark", ns)
     seg = site["seg"]
     visual = [m for m in marks if m.find("k:styleUrl", ns).text == "#mode-visual"]
     assert len(visual) == 1 and seg.id in visual[0].find("k:name", ns).text
-    data = {d.get("name"): d.find("k:value", ns).text for d in visual[0].iter("{%s}Data" % ns["k"])}
+    data = {d.get("name"): d.find("k:value", ns).text for d in visual[0].iter(f"{{{ns['k']}}}Data")}
     assert data["qa_verdict"] == "ready" and float(data["start_m"]) == pytest.approx(seg.start_m)
 
 
@@ -149,7 +150,7 @@ def test_csv_rows_cover_the_route(site):
     path = export(site, "csv", "modes.csv")
     rows = list(csv.DictReader(io.StringIO(path.read_text())))
     assert float(rows[0]["start_m"]) == 0 and float(rows[-1]["end_m"]) == pytest.approx(route_length(site), abs=0.01)
-    for a, b in zip(rows, rows[1:]):
+    for a, b in itertools.pairwise(rows):
         assert a["end_m"] == b["start_m"]
     assert [r["mode"] for r in rows].count("visual") == 1
     assert float(rows[0]["start_x_m"]) == pytest.approx(site["x0"])

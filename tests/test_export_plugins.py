@@ -31,10 +31,10 @@ EXPORTER = Exporter(name="plain", description="one line per stretch", write=writ
 
 def test_built_in_formats_use_the_entry_point_group():
     declared = {ep.name: ep.value for ep in entry_points(group=EXPORTERS)}
-    assert BUILT_IN <= set(declared)
+    assert set(declared) >= BUILT_IN
     assert all(declared[n].startswith("geoloc_studio.export.") for n in BUILT_IN)
     found, broken = exporters()
-    assert BUILT_IN <= set(found) and not broken
+    assert set(found) >= BUILT_IN and not broken
     assert all(isinstance(e, Exporter) and e.name == n for n, e in found.items())
 
 

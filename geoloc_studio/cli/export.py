@@ -32,7 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args) -> int:
-    from geoloc_studio.export import UnknownFormat, exporters, export_project, get_exporter
+    from geoloc_studio.export import UnknownFormat, export_project, exporters, get_exporter
     from geoloc_studio.project import Project
 
     if args.list_formats:

@@ -55,7 +55,7 @@ def members(ctx) -> tuple[dict[str, bytes], dict]:
     packs = []
     for st in ctx.exportable_packs():
         pack_dir = root / st.pack.path
-        names = sorted(st.pack.manifest["files"]) + ["manifest.json"]
+        names = [*sorted(st.pack.manifest["files"]), "manifest.json"]
         for name in names:
             files[f"{st.pack.path}/{name}"] = (pack_dir / name).read_bytes()
         m = st.pack.manifest
@@ -79,7 +79,7 @@ def members(ctx) -> tuple[dict[str, bytes], dict]:
 def manifest_for(ctx, files: dict[str, bytes], summary: dict) -> dict:
     return {
         "format": FORMAT, "schema_version": SCHEMA_VERSION,
-        "created_utc": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+        "created_utc": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
         "software": {"name": "geoloc-studio", "version": __version__},
         "project": {"name": ctx.project.model.name, "crs": ctx.crs},
         **summary,
@@ -180,7 +180,7 @@ def _read_members(archive: Path):
             out.append(m)
         return out, (lambda m: z.read(m.handle)), z
     try:
-        t = tarfile.open(archive)
+        t = tarfile.open(archive)  # noqa: SIM115 - closed by the caller, which holds it with the zip handle
     except (tarfile.TarError, OSError) as exc:
         raise BundleError(f"{archive}: not a zip or tar archive ({exc})", archive) from None
     out = []

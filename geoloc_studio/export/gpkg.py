@@ -123,7 +123,7 @@ def styles() -> dict[str, str]:
 
 def _add_styles(path: Path, ctx) -> None:
     """Create QGIS's ``layer_styles`` table (registered as an attributes table) with one default row per layer."""
-    now = dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.000Z")
+    now = dt.datetime.now(dt.UTC).strftime("%Y-%m-%dT%H:%M:%S.000Z")
     con = sqlite3.connect(path)
     try:
         geom_col = dict(con.execute("SELECT table_name, column_name FROM gpkg_geometry_columns").fetchall())

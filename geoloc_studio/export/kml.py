@@ -3,8 +3,9 @@ ExtendedData, and the map coverage as translucent polygons."""
 
 from __future__ import annotations
 
-import numpy as np
 from xml.sax.saxutils import escape
+
+import numpy as np
 
 from geoloc_studio.export import layers
 from geoloc_studio.export.registry import Exporter

@@ -57,7 +57,7 @@ class MapFrame:
     height_offset_m: float  # added to project heights
 
     @classmethod
-    def for_project(cls, ctx, projector: str = "LocalCartesianUTM") -> "MapFrame":
+    def for_project(cls, ctx, projector: str = "LocalCartesianUTM") -> MapFrame:
         """The map frame of the exported project: origin at the centre of the route's extent."""
         from geoloc_studio.export.wgs84 import to_lonlat
 

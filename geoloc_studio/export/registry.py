@@ -11,8 +11,8 @@ where ``EXPORTER`` is an :class:`Exporter`.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from geoloc_studio.errors import GeolocError
 
