@@ -219,6 +219,11 @@ class ExportContext:
                                              f"{self.build_hint(st.id)}")
         m = pack.manifest
         sha = hashlib.sha256(mfile.read_bytes()).hexdigest()
+        try:
+            int(m["counts"]["points"]), int(m["bytes"]["total"])
+        except (KeyError, TypeError, ValueError):
+            return PackState(rel, "corrupt", f"{rel}/manifest.json lacks counts.points or bytes.total; rebuild: "
+                                             f"{self.build_hint(st.id)}")
         built = m.get("segment") or {}
         try:
             same = abs(float(built["start_m"]) - st.start_m) < 0.01 and abs(float(built["end_m"]) - st.end_m) < 0.01

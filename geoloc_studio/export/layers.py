@@ -6,6 +6,7 @@ GeoPackage writes all four; GeoJSON and KML write the mode layer (and the covera
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 
@@ -37,13 +38,10 @@ def samples(ctx: ExportContext) -> tuple[list, list[dict]]:
     stretch_at = np.searchsorted([s.end_m for s in ctx.stretches], f.chainage_m, side="left")
     stretch_at = np.minimum(stretch_at, len(ctx.stretches) - 1)
     pdop = np.where(np.isfinite(f.pdop), f.pdop, np.nan).astype(np.float64)
-    with np.errstate(all="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)  # all-nan rows: no epoch solvable there
-            pdop_median = np.nanmedian(pdop, axis=1)
-            pdop_max = np.nanmax(pdop, axis=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-nan rows: no epoch solvable at that sample
+        pdop_median = np.nanmedian(pdop, axis=1)
+        pdop_max = np.nanmax(pdop, axis=1)
     solvable = np.isfinite(f.pdop).mean(axis=1)
     geoms = list(shapely.points(f.x_m, f.y_m))
     rows = []

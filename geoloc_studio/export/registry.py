@@ -16,10 +16,6 @@ from dataclasses import dataclass
 
 from geoloc_studio.errors import GeolocError
 
-#: What a format can need before it can be written (checked before anything is written).
-NEEDS = ("forecast", "packs", "qa")
-
-
 @dataclass(frozen=True)
 class Exporter:
     """One export format.
