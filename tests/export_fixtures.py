@@ -130,12 +130,17 @@ def write_pack(project: Project, segment_id: str, x0: float, y0: float) -> dict:
     return write_map_pack(content, project.root / "maps" / segment_id)
 
 
-def write_qa_report(project: Project, verdicts: dict[str, str]) -> Path:
-    """PROJECT/qa/report.json in the QA report's contract ({"verdict", "segments": [{id, verdict, reasons}]})."""
+def write_qa_report(project: Project, verdicts: dict[str, str], checked_pack_utc: str | None = None) -> Path:
+    """PROJECT/qa/report.json in the QA report's contract ({"verdict", "segments": [{id, verdict, reasons,
+    map_pack: {created_utc of the pack it checked}}]}); by default it checked the pack now on disk."""
     path = project.root / "qa" / "report.json"
     path.parent.mkdir(parents=True, exist_ok=True)
-    segs = [{"id": k, "verdict": v, "reasons": [] if v == "ready" else ["coverage 80 % < 95 %"]}
-            for k, v in verdicts.items()]
+    segs = []
+    for k, v in verdicts.items():
+        manifest = project.root / "maps" / k / "manifest.json"
+        created = checked_pack_utc or (json.loads(manifest.read_text())["created_utc"] if manifest.exists() else None)
+        segs.append({"id": k, "verdict": v, "reasons": [] if v == "ready" else ["coverage 80 % < 95 %"],
+                     "map_pack": {"present": created is not None, "created_utc": created}})
     overall = "ready" if all(v == "ready" for v in verdicts.values()) else "needs work"
     path.write_text(json.dumps({"verdict": overall, "segments": segs}))
     return path

@@ -181,3 +181,16 @@ def test_folder_export_replaces_only_its_own(stages, tmp_path, capsys):
     assert main(["export", str(stages["done"]), "--format", "autoware", "-o", str(foreign)]) == 1
     assert "was not written by `geoloc-studio export`" in capsys.readouterr().err
     assert os.listdir(foreign) == ["theirs.osm"]
+
+
+def test_qa_verdict_of_a_rebuilt_pack_is_stale(stages, tmp_path):
+    import pyogrio
+
+    from geoloc_studio.project import Project
+
+    root, seg = copy(stages, "done", tmp_path), stages["seg"]
+    write_qa_report(Project.load(root), {seg: "ready"}, checked_pack_utc="2020-01-01T00:00:00+00:00")
+    gpkg = tmp_path / "s.gpkg"
+    assert main(["export", str(root), "--format", "gpkg", "-o", str(gpkg)]) == 0
+    row = pyogrio.read_dataframe(gpkg, layer="route_modes").set_index("id").loc[seg]
+    assert row["qa_verdict"] == "stale" and "after the QA report checked it (2020-01-01" in row["qa_reasons"]

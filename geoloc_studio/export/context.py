@@ -301,7 +301,9 @@ class ExportContext:
             st.qa_verdict = str(entry.get("verdict", ""))
             reasons = entry.get("reasons") or []
             st.qa_reasons = [str(r) for r in reasons] if isinstance(reasons, list) else [str(reasons)]
-            checked = (entry.get("pack") or {}).get("created_utc") if isinstance(entry.get("pack"), dict) else None
+            # `geoloc-studio qa` records the pack it checked under "map_pack" (its manifest's created_utc)
+            recorded = entry.get("map_pack")
+            checked = recorded.get("created_utc") if isinstance(recorded, dict) else None
             current = (st.pack.manifest or {}).get("created_utc") if st.pack else None
             if checked and current and checked != current:
                 st.qa_verdict = "stale"
