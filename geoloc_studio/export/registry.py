@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 from geoloc_studio.errors import GeolocError
 
+
 @dataclass(frozen=True)
 class Exporter:
     """One export format.
