@@ -198,17 +198,16 @@ class ExportContext:
 
     # -- map packs ---------------------------------------------------------------------------
     def pack_dir(self, segment_id: str) -> Path:
-        maps = (self.root / "maps").resolve()
-        path = (maps / segment_id).resolve()
-        if path.parent != maps:  # an id edited into "../x" must not reach outside maps/
+        # an id edited into "../x" or "/x" must not reach outside maps/ (a symlinked pack folder may)
+        if segment_id in (".", "..") or Path(segment_id).name != segment_id or "\\" in segment_id:
             raise InputError(f"{self.project.file}: segment id {segment_id!r} is not a plain name", self.project.file)
-        return path
+        return self.root / "maps" / segment_id
 
     def pack_state(self, st: Stretch) -> PackState:
         from geoloc_studio.mapping.mappack import MapPack, MapPackError
 
         path = self.pack_dir(st.id)
-        rel = self.project.relative(path)
+        rel = f"maps/{st.id}"  # as the bundle and the layers name it, even when maps/<id> is a symlink
         mfile = path / "manifest.json"
         if not mfile.is_file():
             return PackState(rel, "missing", self.build_hint(st.id))
