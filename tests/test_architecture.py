@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -13,9 +14,10 @@ HEAVY = ("open3d", "pycolmap", "geopandas", "cv2", "viser", "textual", "numba", 
 def test_import_linter_contracts_hold():
     lint = Path(sys.executable).with_name("lint-imports")
     result = subprocess.run([str(lint), str(ROOT / "pyproject.toml")], cwd=ROOT,
-                            capture_output=True, text=True)
+                            capture_output=True, text=True, check=False)
     assert result.returncode == 0, result.stdout + result.stderr
-    assert "Contracts: 2 kept, 0 broken" in result.stdout
+    contracts = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]["contracts"]
+    assert f"Contracts: {len(contracts)} kept, 0 broken" in result.stdout
 
 
 def _modules_after(statement: str) -> set[str]:
@@ -43,3 +45,33 @@ def test_no_textual_outside_the_app_package():
         and any(line.lstrip().startswith(("import textual", "from textual")) for line in p.read_text().splitlines())
     ]
     assert offenders == []
+
+
+def test_every_entry_point_docs_architecture_lists_exists():
+    import contextlib
+    import importlib
+    import re
+
+    from geoloc_studio.cli.main import command_table
+
+    rows = [line.split("|")[1:4] for line in (ROOT / "docs" / "architecture.md").read_text().splitlines()
+            if line.startswith("| `")]
+    assert len(rows) >= 10
+    missing = []
+    for package_cell, _domain, names_cell in rows:
+        module = importlib.import_module(f"geoloc_studio.{package_cell.strip().strip('`')}")
+        for name in re.findall(r"`([^`]+)`", names_cell):
+            if name.startswith("geoloc-studio "):
+                if name.split()[1] not in command_table():
+                    missing.append(name)
+                continue
+            obj, path = module, module.__name__
+            for part in name.split("."):
+                path = f"{path}.{part}"
+                if obj is not None and not hasattr(obj, part) and isinstance(obj, type(module)):
+                    with contextlib.suppress(ImportError):
+                        importlib.import_module(path)  # a submodule, e.g. cli.main
+                obj = getattr(obj, part, None)
+            if obj is None:
+                missing.append(f"{module.__name__}.{name}")
+    assert missing == []

@@ -139,8 +139,14 @@ def test_symlink_device_fifo_and_folder_targets(stages, tmp_path, capsys):
     assert main(["export", str(stages["done"]), "--format", "csv", "-o", str(link)]) == 0
     assert link.is_symlink() and real.read_text().startswith("id,kind,mode")
 
-    assert main(["export", str(stages["done"]), "--format", "kml", "-o", os.devnull]) == 0
-    assert stat.S_ISCHR(os.stat(os.devnull).st_mode)  # written into, not replaced
+    device = tmp_path / "null"  # our own null device: the test must not lean on the machine's /dev/null
+    try:
+        os.mknod(device, stat.S_IFCHR | 0o666, os.makedev(1, 3))
+    except PermissionError:
+        device = Path(os.devnull)
+    assert stat.S_ISCHR(device.stat().st_mode)
+    assert main(["export", str(stages["done"]), "--format", "kml", "-o", str(device)]) == 0
+    assert stat.S_ISCHR(device.stat().st_mode)  # written into, not replaced
 
     fifo = tmp_path / "pipe"
     os.mkfifo(fifo)

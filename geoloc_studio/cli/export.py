@@ -32,6 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args) -> int:
+    from geoloc_studio.errors import UsageError
     from geoloc_studio.export import UnknownFormat, export_project, exporters, get_exporter
     from geoloc_studio.project import Project
 
@@ -46,29 +47,23 @@ def run(args) -> int:
     missing = [flag for flag, value in (("PROJECT", args.project), ("--format", args.format), ("-o", args.output))
                if not value]
     if missing:
-        print(f"geoloc-studio export: {', '.join(missing)} required (see --help; --list-formats for the formats)",
-              file=sys.stderr)
-        return 2
+        raise UsageError(f"{', '.join(missing)} required (see --help; --list-formats for the formats)")
     if args.area_half_width_m is not None and not 0 < args.area_half_width_m <= 100:
-        print("geoloc-studio export: --area-half-width-m must be > 0 and <= 100", file=sys.stderr)
-        return 2
+        raise UsageError("--area-half-width-m must be > 0 and <= 100")
     options: dict = {"allow_incomplete": args.allow_incomplete, "projector": args.projector,
                      "area_half_width_m": args.area_half_width_m, "id_start": args.id_start}
     for item in args.option:
         key, sep, value = item.partition("=")
         if not sep or not key:
-            print(f"geoloc-studio export: --option {item!r}: expected KEY=VALUE", file=sys.stderr)
-            return 2
+            raise UsageError(f"--option {item!r}: expected KEY=VALUE")
         options.setdefault(key, value)
     try:
         exporter = get_exporter(args.format)
     except UnknownFormat as exc:
-        print(f"geoloc-studio export: {exc}", file=sys.stderr)
-        return 2
+        raise UsageError(str(exc)) from None
     if args.output == "-" and not exporter.streamable:
-        print(f"geoloc-studio export: {exporter.name} is {'a folder' if exporter.kind == 'folder' else 'binary'}; "
-              f"it cannot go to stdout: give a path with -o", file=sys.stderr)
-        return 2
+        raise UsageError(f"{exporter.name} is {'a folder' if exporter.kind == 'folder' else 'binary'}; "
+                         f"it cannot go to stdout: give a path with -o")
     project = Project.load(args.project)
     result = export_project(project, args.format, args.output, options)
     to = sys.stderr if result.dest == "-" else sys.stdout

@@ -13,7 +13,7 @@ from pathlib import Path
 from geoloc_studio.errors import GeolocError, InputError
 from geoloc_studio.export.context import ExportContext, MissingInput
 from geoloc_studio.export.registry import Exporter, get_exporter
-from geoloc_studio.fsutil import atomic_output, current_umask
+from geoloc_studio.fsutil import atomic_output, current_umask, replace_folder
 
 #: Left in every folder export, so that a later export may replace the folder (and nothing else).
 FOLDER_MARKER = ".geoloc-export.json"
@@ -89,22 +89,14 @@ def _write_folder(ctx: ExportContext, exporter: Exporter, dest: Path, options: d
     if not dest.parent.is_dir():
         raise InputError(f"{dest}: the folder {dest.parent} does not exist", dest)
     tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent))
-    old = None
     try:
         lines = exporter.write(ctx, tmp, options)
         (tmp / FOLDER_MARKER).write_text(json.dumps({"format": exporter.name, "project": str(ctx.root)}) + "\n")
         os.chmod(tmp, 0o777 & ~current_umask())
-        if dest.exists():
-            old = dest.parent / f".{dest.name}.old-{os.getpid()}"
-            os.replace(dest, old)
-        os.replace(tmp, dest)
+        replace_folder(tmp, dest)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
-        if old is not None and not dest.exists():
-            os.replace(old, dest)
         raise
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
     return lines
 
 

@@ -7,7 +7,6 @@ raises :class:`MissingInput` whose message is the command to run first.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 from dataclasses import dataclass, field
@@ -17,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from geoloc_studio.errors import GeolocError, InputError
+from geoloc_studio.fsutil import sha256_file
 
 #: Where `geoloc-studio qa` leaves its JSON (the QA engineer's contract).
 QA_REPORT = Path("qa") / "report.json"
@@ -153,9 +153,9 @@ class ExportContext:
         return np.interp(chainage_m, f.chainage_m, f.ground_m)
 
     def chainage_of(self, xy_m: np.ndarray) -> np.ndarray:
-        from geoloc_studio.drives.coverage import match_to_route
+        from geoloc_studio.route.geometry import project_onto_route
 
-        return match_to_route(xy_m[:, 0], xy_m[:, 1], self.route_xy_m).chainage_m
+        return project_onto_route(xy_m, self.route_xy_m).chainage_m
 
     # -- the mode layer ----------------------------------------------------------------------
     @cached_property
@@ -217,7 +217,7 @@ class ExportContext:
             return PackState(rel, "corrupt", f"{str(exc).replace(str(self.root) + '/', '')}; rebuild: "
                                              f"{self.build_hint(st.id)}")
         m = pack.manifest
-        sha = hashlib.sha256(mfile.read_bytes()).hexdigest()
+        sha = sha256_file(mfile)
         try:
             int(m["counts"]["points"]), int(m["bytes"]["total"])
         except (KeyError, TypeError, ValueError):

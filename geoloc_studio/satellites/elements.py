@@ -6,7 +6,7 @@ import io
 import json
 import re
 from dataclasses import dataclass
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 from sgp4 import omm
@@ -66,7 +66,7 @@ def tle_checksum(line: str) -> int:
 
 def _epoch_utc(satrec: Satrec) -> datetime:
     jd = satrec.jdsatepoch + satrec.jdsatepochF
-    return datetime(2000, 1, 1, 12, tzinfo=timezone.utc) + timedelta(days=jd - 2451545.0)
+    return datetime(2000, 1, 1, 12, tzinfo=UTC) + timedelta(days=jd - 2451545.0)
 
 
 def _check_tle_line(path: Path, lineno: int, line: str, number: str) -> list[str]:
@@ -168,7 +168,7 @@ def _parse_file(path: Path) -> tuple[list[Satellite], list[str]]:
     if head.startswith("<"):
         try:
             records = list(omm.parse_xml(io.StringIO(text)))
-        except Exception as exc:  # xml.etree raises ParseError, a SyntaxError subclass
+        except Exception as exc:  # noqa: BLE001 -- xml.etree raises ParseError, a SyntaxError subclass
             raise InputError(f"{path}: invalid OMM XML ({exc})", path) from None
         return _omm_satellites(path, records, 1)
     if "OBJECT_NAME" in head.splitlines()[0] and "," in head:
