@@ -46,7 +46,8 @@ EXPORTERS = PREFIX + "exporters"
 COMMANDS = PREFIX + "commands"
 DRIVE_HINTS = PREFIX + "drive_hints"
 GROUPS = (ROUTE_IMPORTERS, DSM_SOURCES, ELEMENT_SOURCES, DRIVE_DECODERS, EXPORTERS, COMMANDS, DRIVE_HINTS)
-_MODULE_GROUPS = (COMMANDS,)  # their objects are modules, not callables
+# Groups whose objects are not callables (modules, Exporter records): their consumer checks the type.
+_MODULE_GROUPS = (COMMANDS, EXPORTERS)
 
 
 @dataclass(frozen=True)
@@ -106,6 +107,23 @@ def load_all(group: str) -> dict[str, Callable]:
     group = _full(group)
     loaded = {name: _load(group, ep) for name, ep in _group(group).items()}
     return {name: obj for name, obj in loaded.items() if obj is not None}
+
+
+def load_group(group: str, only: str | None = None) -> tuple[dict[str, Any], dict[str, str]]:
+    """The plugins of ``group`` (or just the one named ``only``) imported now: ``(objects, problems)``,
+    ``problems`` saying by name why a broken one was left out, so a listing can show it."""
+    group = _full(group)
+    loaded: dict[str, Any] = {}
+    failed: dict[str, str] = {}
+    for name, ep in sorted(_group(group).items()):
+        if only is not None and name != only.lower():
+            continue
+        obj = _load(group, ep)
+        if obj is None:
+            failed[name] = f"{ep.value}: {_problems[(group, ep.name)].error}"
+        else:
+            loaded[name] = obj
+    return loaded, failed
 
 
 def _load(group: str, ep: EntryPoint) -> Any:
