@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 
@@ -62,3 +63,17 @@ def test_command_modules_do_not_import_their_domain_code():
             "print(' '.join(sorted(n for n in sys.modules if n.startswith('geoloc_studio.'))))")
     loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert not [n for n in loaded if n.split(".")[1] in ("mapping", "forecast", "drives", "app", "terrain")], loaded
+
+
+def test_a_broken_plugin_command_is_named_and_left_out(tmp_path):
+    # A real (if tiny) installed distribution whose command entry point cannot be imported.
+    info = tmp_path / "broken_plugin-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: broken-plugin\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[geoloc_studio.commands]\nboom = no_such_module_for_geoloc\n")
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    out = subprocess.run([sys.executable, "-m", "geoloc_studio.cli.main", "--help"], capture_output=True, text=True,
+                         env=env, check=False)
+    assert out.returncode == 0
+    assert "plugin command 'boom' (no_such_module_for_geoloc) cannot be loaded: ModuleNotFoundError" in out.stderr
+    assert "relocalise" in out.stdout

@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from geoloc_studio.plugins import commands
+from geoloc_studio.plugins import load_commands
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -36,8 +36,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     c.set_defaults(func=run_coverage)
 
     # Sub-commands that plugins add (e.g. `generate-sample` from geoloc-samples).
-    for ep in commands("drive").values():
-        ep.load().register(dsub)
+    for module in load_commands("drive").values():
+        module.register(dsub)
     p.set_defaults(func=lambda args: _usage(p))
 
 

@@ -58,9 +58,9 @@ COMMANDS: dict[str, ModuleType] = {
 
 def command_table() -> dict[str, ModuleType]:
     """Every command: the built-in ones, then those installed plugins add (a plugin cannot replace one)."""
-    from geoloc_studio.plugins import commands
+    from geoloc_studio.plugins import load_commands
 
-    plugins = {name: ep.load() for name, ep in commands().items() if name not in COMMANDS}
+    plugins = {name: module for name, module in load_commands().items() if name not in COMMANDS}
     return {**COMMANDS, **plugins}
 
 

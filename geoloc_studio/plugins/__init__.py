@@ -46,6 +46,22 @@ def commands(group: str | None = None) -> dict:
     return out
 
 
+def load_commands(group: str | None = None) -> dict:
+    """The command modules of :func:`commands`, loaded. A plugin that fails to import is left out
+    with a warning on stderr naming it, so one broken plugin cannot take the whole CLI down."""
+    import sys
+
+    out = {}
+    for name, ep in commands(group).items():
+        try:
+            out[name] = ep.load()
+        except Exception as exc:  # noqa: BLE001 -- whatever a third-party module raises, the CLI goes on
+            shown = f"{group} {name}" if group else name
+            print(f"geoloc-studio: plugin command {shown!r} ({ep.value}) cannot be loaded: "
+                  f"{type(exc).__name__}: {exc}", file=sys.stderr)
+    return out
+
+
 def drive_hints() -> list[Callable]:
     """The installed missing-drive hints, in name order."""
     return [ep.load() for _name, ep in sorted(_group(DRIVE_HINTS).items())]
