@@ -70,12 +70,10 @@ COMMANDS: dict[str, ModuleType] = {
 
 def command_table() -> dict[str, ModuleType]:
     """Every command: the built-in ones, then those installed plugins add (a plugin cannot replace one)."""
-    from geoloc_studio.plugins import COMMANDS as GROUP
-    from geoloc_studio.plugins import commands, load
+    from geoloc_studio.plugins import load_commands
 
-    # A command plugin that fails to import is skipped (`geoloc-studio plugins --check` says why).
-    plugins = {name: load(GROUP, name) for name in commands() if name not in COMMANDS}
-    return {**COMMANDS, **{name: module for name, module in plugins.items() if module is not None}}
+    plugins = {name: module for name, module in load_commands().items() if name not in COMMANDS}
+    return {**COMMANDS, **plugins}
 
 
 def build_parser(table: dict[str, ModuleType] | None = None) -> argparse.ArgumentParser:

@@ -170,6 +170,23 @@ def commands(group: str | None = None) -> dict[str, EntryPoint]:
     return out
 
 
+def load_commands(group: str | None = None) -> dict:
+    """The command modules of :func:`commands`, loaded. A plugin that fails to import is left out
+    with a warning on stderr naming it, so one broken plugin cannot take the whole CLI down."""
+    import sys
+
+    out = {}
+    for name, ep in commands(group).items():
+        module = _load(COMMANDS, ep)
+        if module is None:
+            shown = f"{group} {name}" if group else name
+            print(f"geoloc-studio: plugin command {shown!r} ({ep.value}) cannot be loaded: "
+                  f"{_problems[(COMMANDS, ep.name)].error}", file=sys.stderr)
+        else:
+            out[name] = module
+    return out
+
+
 def drive_hints() -> list[Callable]:
     """The installed missing-drive hints that load, in name order."""
     return [obj for _name, obj in sorted(load_all(DRIVE_HINTS).items())]
