@@ -6,6 +6,7 @@ from datetime import datetime
 
 from pydantic import ValidationError
 from textual.app import ComposeResult
+from textual.binding import Binding
 from textual.containers import Horizontal, VerticalScroll
 from textual.widgets import Input, Label, Static
 
@@ -52,19 +53,47 @@ def parse_value(field: str, text: str):
     return text
 
 
+# Pydantic's error types, said the way a surveyor typing into the field needs to hear them.
+_ERROR_TEXT = {
+    "float_parsing": "not a number: type digits, e.g. 1.5",
+    "float_type": "not a number: type digits, e.g. 1.5",
+    "int_parsing": "not a whole number: type digits, e.g. 4",
+    "int_from_float": "must be a whole number, e.g. 4",
+    "int_type": "not a whole number: type digits, e.g. 4",
+    "datetime_parsing": "not a time: use ISO 8601 in UTC, e.g. 2022-02-04T06:00:00Z",
+    "datetime_from_date_parsing": "not a time: use ISO 8601 in UTC, e.g. 2022-02-04T06:00:00Z",
+    "datetime_type": "not a time: use ISO 8601 in UTC, e.g. 2022-02-04T06:00:00Z",
+    "missing": "needs a value",
+}
+
+
+def error_text(err: dict) -> str:
+    """One readable sentence for a pydantic error (our validators' own messages are kept)."""
+    if err["type"] in _ERROR_TEXT:
+        return _ERROR_TEXT[err["type"]]
+    msg = str(err["msg"]).removeprefix("Value error, ")
+    if err["type"] in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
+        return msg.replace("Input should be", "must be")
+    return msg
+
+
 def validate_field(settings: ForecastSettings, field: str, text: str) -> tuple[ForecastSettings | None, str]:
     """The settings with ``field`` set from ``text``, or None and the reason it is invalid."""
     data = settings.model_dump()
     data[field] = parse_value(field, text)
+    if not text.strip():
+        return None, "needs a value"
     try:
         return ForecastSettings.model_validate(data), ""
     except ValidationError as exc:
-        err = exc.errors()[0]
-        return None, err["msg"].removeprefix("Value error, ")
+        return None, error_text(exc.errors()[0])
 
 
 class SettingsForm(VerticalScroll):
+    """Escape in a field puts back the value in use and leaves the field (the tab's keys work again)."""
+
     DEFAULT_CSS = css_beside(__file__)
+    BINDINGS = [Binding("escape", "leave_field", "Leave the field", show=False)]
 
     def __init__(self, *, id: str | None = None):
         super().__init__(id=id)
@@ -117,6 +146,16 @@ class SettingsForm(VerticalScroll):
         new, error = validate_field(self.settings, name, inp.value)
         if new is not None and new != self.settings:
             self.post_message(SettingsEdited(new, name))
+
+    def action_leave_field(self) -> None:
+        focused = self.screen.focused
+        if isinstance(focused, Input) and self.settings is not None:
+            name = self._field(focused)
+            with focused.prevent(Input.Changed):
+                focused.value = format_value(getattr(self.settings, name))
+            focused.remove_class("-invalid")
+            self._message(name, "")
+            self.screen.set_focus(None)
 
     def on_input_submitted(self, event: Input.Submitted) -> None:
         event.stop()
