@@ -298,7 +298,12 @@ def short_label(name: str, constellation: str) -> str:
     token = m.group(1).split()[-1] if m else str(name).split()[-1]
     token = token.split("-")[-1]
     prefix = _PREFIX.get(str(constellation).lower(), "")
-    digits = re.sub(r"^[A-Z]", "", token) if token[:1].isalpha() and token[1:].isdigit() else token
+    if token.isdigit() or (token[:1].isalpha() and token[1:].isdigit()):
+        digits = token.lstrip("ABCDEFGHIJKLMNOPQRSTUVWXYZ")  # a PRN such as 13 or E11
+    else:
+        # No PRN in the name (a new Galileo "GSAT0223", a GLONASS vehicle "702K"): its own number.
+        found = re.findall(r"\d+", token)
+        digits = found[-1].lstrip("0")[-3:] if found else token
     return f"{prefix}{digits}"[:4]
 
 
@@ -394,8 +399,18 @@ def draw_donut(canvas: CellCanvas, data: DonutData) -> None:
     for el in (30, 60):
         rr_el = r * (90 - el) / 90
         canvas.text(int((cy - rr_el) // 4), int(cx // 2) + 1, f"{el}°", (150, 160, 175), None)
-    for x, y, text, rgb, ok in labels:
-        row, col = int(y // 4), int(x // 2)
+    cells = [(int(y // 4), int(x // 2)) for x, y, *_ in labels]
+    for (row, col), (_, _, _, rgb, ok) in zip(cells, labels):
         canvas.text(row, col, "●" if ok else "○", rgb if ok else RED, None)
-        if data.labels:
-            canvas.text(row, col + 1, text, rgb if ok else (200, 120, 120), None)
+    if data.labels:
+        # Markers first, then each label where it touches nothing written yet (one free cell
+        # around it, so two names never run together); a label with no free place is left out.
+        taken = {(row, col) for row, col in cells}
+        for (row, col), (_, _, text, rgb, ok) in zip(cells, labels):
+            n = len(text)
+            for r0, c0 in ((row, col + 1), (row, col - n), (row - 1, col - n // 2), (row + 1, col - n // 2)):
+                around = {(r0, c) for c in range(c0 - 1, c0 + n + 1)}
+                if c0 >= 0 and c0 + n <= canvas.width and 0 <= r0 < canvas.height and not around & taken:
+                    canvas.text(r0, c0, text, rgb if ok else (200, 120, 120), None)
+                    taken |= {(r0, c) for c in range(c0, c0 + n)}
+                    break

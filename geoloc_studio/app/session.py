@@ -204,18 +204,19 @@ class Session:
         changed = self.select(seg.id)
         return changed | self.move_cursor(self.first_sample_in(seg))
 
-    def neighbour_segment(self, direction: int):
-        """The next (``direction`` > 0) or previous segment from the cursor, wrapping round."""
+    def neighbour_segment(self, direction: int) -> tuple[object | None, bool]:
+        """The next (``direction`` > 0) or previous segment from the cursor, and whether that
+        wrapped round the route's end (there was none further that way)."""
         segs = self.ordered_segments
         if not segs:
-            return None
+            return None, False
         c = self.cursor_m
         if direction > 0:
             ahead = [x for x in segs if x.start_m > c + 1e-6]
-            return ahead[0] if ahead else segs[0]
+            return (ahead[0], False) if ahead else (segs[0], True)
         cur = self.segment_at_cursor()
         behind = [x for x in segs if x.start_m < (cur.start_m if cur else c) - 1e-6]
-        return behind[-1] if behind else segs[-1]
+        return (behind[-1], False) if behind else (segs[-1], True)
 
     def set_epoch(self, index: int) -> Change:
         f = self.forecast

@@ -32,8 +32,11 @@ class CursorPane(Pane):
 
     def action_jump_segment(self, direction: int) -> None:
         s = self.session
-        target = s.neighbour_segment(direction) if s.samples is not None else None
+        target, wrapped = s.neighbour_segment(direction) if s.samples is not None else (None, False)
         if target is None:
             self.notify("no segments", timeout=3)
             return
+        if wrapped:
+            where = "no segment ahead: back to the first" if direction > 0 else "no segment behind: on to the last"
+            self.notify(f"{where}, {target.id}", timeout=3)
         self.changed(s.goto_segment(target) | Change.SELECTION)

@@ -47,8 +47,9 @@ class OverviewPane(Pane):
         if changes & Change.PROJECT:
             self.inputs.show(s.project, None)
             if s.forecast is not None:
-                self.forecast_panel.status("forecast loaded from the cache (press f to recompute)")
+                self.forecast_panel.progress(1.0, "forecast loaded from the cache (press f to recompute it)")
             else:
+                self.forecast_panel.progress(0.0, "")
                 self.forecast_panel.status("no forecast yet: press f (or the button) to run it")
         if changes & (Change.PROJECT | Change.SEGMENTS):
             self.settings_form.show(s.settings)
@@ -91,7 +92,8 @@ class OverviewPane(Pane):
             self.changed(changes, f"set {message.field} = {getattr(message.settings, message.field)}")
 
     # ------------------------------------------------------------------ the forecast
-    def run_forecast(self) -> None:
+    def run_forecast(self, use_cache: bool = False) -> None:
+        """Recompute the forecast (``use_cache``: take a cached result made from the same inputs)."""
         s = self.session
         if s.project is None:
             self.notify("open a project first", severity="warning")
@@ -106,7 +108,7 @@ class OverviewPane(Pane):
         self._last_progress = ""
         self._elapsed_timer = self.set_interval(0.5, self._tick_elapsed)
         self.report("info", "forecast started")
-        self._forecast_worker = self._forecast(s.project_for_forecast(), self._cancel)
+        self._forecast_worker = self._forecast(s.project_for_forecast(), self._cancel, use_cache)
 
     def cancel_forecast(self) -> None:
         if self._forecast_worker is not None and self._forecast_worker.is_running:
@@ -115,7 +117,7 @@ class OverviewPane(Pane):
             self.forecast_panel.status("cancelling ...")
 
     @work(thread=True, exclusive=True, name="forecast", exit_on_error=False)
-    def _forecast(self, project, cancel: threading.Event):
+    def _forecast(self, project, cancel: threading.Event, use_cache: bool):
         from geoloc_studio.forecast import run_forecast
 
         worker = get_current_worker()
@@ -130,7 +132,7 @@ class OverviewPane(Pane):
                 last[0] = now
                 self.post_message(ForecastProgress(fraction, text))
 
-        result = run_forecast(project, progress=progress, cancel=cancel)
+        result = run_forecast(project, progress=progress, cancel=cancel, use_cache=use_cache)
         return result, time.perf_counter() - t0
 
     def _tick_elapsed(self) -> None:
@@ -151,6 +153,7 @@ class OverviewPane(Pane):
 
     def forecast_failed(self, text: str, cancelled: bool) -> None:
         self._forecast_stopped()
+        self.forecast_panel.bar.update(progress=1.0 if self.session.forecast is not None else 0.0)
         if cancelled:
             self.forecast_panel.status("forecast cancelled; the previous result (if any) is kept", "yellow")
             self.report("warning", "forecast cancelled")

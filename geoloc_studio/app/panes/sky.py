@@ -9,6 +9,7 @@ from textual.widget import Widget
 from textual.widgets import Static
 
 from geoloc_studio.app.actions import Action
+from geoloc_studio.app.drawing import constellation_rgb
 from geoloc_studio.app.panes.cursor import CursorPane
 from geoloc_studio.app.panes.route import dop_text
 from geoloc_studio.app.session import CONSTELLATION_KEYS, TRACK_HALF_SPAN_S, Change, Session
@@ -23,13 +24,25 @@ SKY_LEGEND = (
 )
 
 
+def present_constellations(s: Session) -> list[str]:
+    """The constellations this project has (in the forecast, else in its settings), in key order."""
+    f = s.forecast
+    have = set(np.asarray(f.sat_constellation).astype(str)) if f is not None else set(s.settings.constellations if s.settings else ())
+    return [c for c in CONSTELLATION_KEYS if c in have]
+
+
+def _hex(rgb: tuple[int, int, int]) -> str:
+    return "#{:02x}{:02x}{:02x}".format(*rgb)
+
+
 def toggles_text(s: Session) -> str:
     toggles = "\n".join(
-        f"  [bold]{k}[/] [{'green' if c in s.shown else 'dim'}]{'■ shown ' if c in s.shown else '□ hidden'}[/] {c}"
-        for c, k in CONSTELLATION_KEYS.items()
+        f"  [bold]{CONSTELLATION_KEYS[c]}[/] [{'green' if c in s.shown else 'dim'}]{'■ shown ' if c in s.shown else '□ hidden'}[/] "
+        f"[{_hex(constellation_rgb(c))}]●━[/] {c}"
+        for c in present_constellations(s)
     )
     span = "the whole time window" if s.whole_window else f"±{TRACK_HALF_SPAN_S / 3600:g} h around the marker"
-    return f"\n[bold]constellations[/] (press the letter):\n{toggles}\n\ntracks: {span} [dim](w toggles)[/]"
+    return f"\n[bold]constellations[/] (press the letter; track colour):\n{toggles}\n\ntracks: {span} [dim](w toggles)[/]"
 
 
 def sky_lines(s: Session) -> list[str]:
@@ -48,22 +61,39 @@ def sky_lines(s: Session) -> list[str]:
         "",
         "constellation   usable  blocked",
     ]
-    for c in CONSTELLATION_KEYS:
+    n_shown = 0
+    for c in present_constellations(s):
         sel = const == c
-        if not sel.any():
-            continue
         above = sel & (el[:, e] > cutoff)
         n_use = int((usable[:, e] & sel).sum())
-        lines.append(f"{c:<14} {n_use:>7d}  {int(above.sum()) - n_use:>7d}")
+        if c in s.shown:
+            n_shown += n_use
+            lines.append(f"{c:<14} {n_use:>7d}  {int(above.sum()) - n_use:>7d}")
+        else:
+            lines.append(f"[dim]{c:<14} {'hidden':>7}[/]")
+    n_all = int(f.usable[i, e])
     fix = bool(s.fix(i)[e])
-    return lines + [
-        f"{'all selected':<14} {int(f.usable[i, e]):>7d}",
+    lines += [f"{'shown':<14} {n_shown:>7d}"]
+    if n_shown != n_all:
+        lines.append(f"[dim]{'all (the fix)':<14} {n_all:>7d}[/]")
+    lines += [
         "",
         f"PDOP {dop_text(f.pdop[i, e])}  HDOP {dop_text(f.hdop[i, e])}  VDOP {dop_text(f.vdop[i, e])}",
-        "[bold green]fix: GNSS usable now[/]" if fix else "[bold red]no fix now[/]",
+        "[bold green]fix: GNSS usable now[/]" if fix else f"[bold red]no fix now[/]: {no_fix_reason(s, n_all, float(f.pdop[i, e]))}",
         f"availability over the window {f.availability[i]:.0%}",
         f"sky-view factor {float(f.sky_view_factor[i]):.2f}",
     ]
+    return lines
+
+
+def no_fix_reason(s: Session, usable: int, pdop: float) -> str:
+    """Which rule of a fix fails (the same rule as the forecast's availability)."""
+    need, max_pdop = int(s.settings.min_satellites), float(s.settings.max_pdop)
+    if usable < need:
+        return f"{usable} usable, {need} needed"
+    if not np.isfinite(pdop):
+        return "the geometry gives no PDOP"
+    return f"PDOP {pdop:.1f} above the limit {max_pdop:g}"
 
 
 class SkyPane(CursorPane):
