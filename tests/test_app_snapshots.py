@@ -11,9 +11,9 @@ import re
 
 import numpy as np
 
+from app_fixtures import open_and_wait, wait_until, write_poor_gnss_project
 from geoloc_studio.app.session import Change
 from geoloc_studio.app.studio import GeolocApp
-from app_fixtures import forecast_project, open_and_wait, wait_until, write_poor_gnss_project  # noqa: F401
 from test_app_drives_jobs import _with_drives
 
 SIZE = (160, 50)

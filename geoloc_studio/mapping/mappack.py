@@ -10,13 +10,13 @@ descriptor per point), ``pointcloud_map_metadata.yaml`` (Autoware's tile index),
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import datetime as dt
 import hashlib
 import io
 import json
 import math
-import os
 import re
 import shutil
 import tempfile
@@ -27,7 +27,7 @@ import numpy as np
 
 from geoloc_studio import __version__
 from geoloc_studio.errors import InputError
-from geoloc_studio.fsutil import atomic_write_bytes
+from geoloc_studio.fsutil import atomic_write_bytes, replace_folder
 from geoloc_studio.mapping.frames import Camera
 
 FORMAT = "geoloc-studio-map-pack"
@@ -55,7 +55,7 @@ class DescriptorCodec:
         return int(self.components.shape[0])
 
     @classmethod
-    def fit(cls, descriptors: np.ndarray, dims: int, max_samples: int = 20000, seed: int = 0) -> "DescriptorCodec":
+    def fit(cls, descriptors: np.ndarray, dims: int, max_samples: int = 20000, seed: int = 0) -> DescriptorCodec:
         """Learn the projection from (n,128) SIFT descriptors (uint8 or float in COLMAP scale)."""
         x = np.asarray(descriptors, np.float32) / SIFT_SCALE
         if len(x) > max_samples:
@@ -88,7 +88,7 @@ class DescriptorCodec:
         return buf.getvalue()
 
     @classmethod
-    def from_bytes(cls, data: bytes) -> "DescriptorCodec":
+    def from_bytes(cls, data: bytes) -> DescriptorCodec:
         z = np.load(io.BytesIO(data), allow_pickle=False)
         return cls(z["mean"], z["components"], z["step"])
 
@@ -168,10 +168,8 @@ def _software() -> dict:
 
     out = {"name": "geoloc-studio", "version": __version__}
     for dist in ("pycolmap", "open3d-cpu", "open3d", "numpy"):
-        try:
+        with contextlib.suppress(PackageNotFoundError):
             out[dist] = version(dist)
-        except PackageNotFoundError:
-            pass
     return out
 
 
@@ -222,7 +220,7 @@ def write_map_pack(content: MapContent, dest: str | Path) -> dict:
         "format": FORMAT,
         "schema_version": SCHEMA_VERSION,
         "software": _software(),
-        "created_utc": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+        "created_utc": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
         "segment": content.segment,
         "crs": content.crs,
         "origin_m": origin.tolist(),
@@ -244,13 +242,7 @@ def write_map_pack(content: MapContent, dest: str | Path) -> dict:
     try:
         for rel, data in files.items():
             atomic_write_bytes(tmp / rel, data)
-        old = None
-        if dest.exists():
-            old = dest.parent / f".{dest.name}.old-{os.getpid()}"
-            os.replace(dest, old)
-        os.replace(tmp, dest)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+        replace_folder(tmp, dest)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -277,7 +269,7 @@ class MapPack:
         self._cache: dict[str, TileData] = {}
 
     @classmethod
-    def open(cls, path: str | Path, verify: bool = True) -> "MapPack":
+    def open(cls, path: str | Path, verify: bool = True) -> MapPack:
         """Open the pack at ``path``; raise MapPackError naming the file when anything is off."""
         root = Path(path)
         mpath = root / "manifest.json"
