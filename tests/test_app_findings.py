@@ -2,12 +2,19 @@
 
 from __future__ import annotations
 
+import numpy as np
 from textual.widgets import Input
 
+from app_fixtures import open_and_wait, wait_until
+from geoloc_studio.app.canvas import CellCanvas
+from geoloc_studio.app.drawing import DonutData, draw_donut, short_label
+from geoloc_studio.app.panes.segments import SegmentsPane
+from geoloc_studio.app.panes.sky import SkyPane
+from geoloc_studio.app.session import Change
 from geoloc_studio.app.studio import GeolocApp
 from geoloc_studio.app.widgets.settings_form import validate_field
+from geoloc_studio.forecast.visibility import fix_mask
 from geoloc_studio.project import ForecastSettings
-from app_fixtures import forecast_project, open_and_wait, small_project, wait_until  # noqa: F401
 
 SIZE = (180, 50)
 
@@ -50,3 +57,115 @@ async def test_settings_help_and_errors_wrap_instead_of_being_cut(small_project)
         text = "comma-separated: gps, galileo, glonass, beidou, qzss"
         shown = " ".join(msg.render_line(y).text.strip() for y in range(msg.size.height))
         assert shown.replace("  ", " ") == text
+
+
+async def test_f_recomputes_and_the_bar_tells_the_truth(forecast_project):
+    cache = forecast_project / "cache" / "forecast.npz"
+    before = cache.stat().st_mtime_ns
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=SIZE) as pilot:
+        await open_and_wait(pilot, checks=False)
+        bar = app.overview.forecast_panel.bar
+        assert bar.progress == 1.0  # a cached forecast is a whole one (it showed 0 %)
+        await pilot.press("f")
+        log = app.log_pane.log_panel
+        await wait_until(pilot, lambda: any("forecast finished" in t for _, t in log.entries), 120, "the forecast")
+    assert cache.stat().st_mtime_ns > before  # computed again, not the cache read back
+
+
+def test_galileo_satellites_without_a_prn_keep_their_own_numbers():
+    labels = {short_label(n, "galileo") for n in ("GSAT0223", "GSAT0224", "GSAT0101 (PRN E11)")}
+    assert labels == {"E223", "E224", "E11"}
+    assert short_label("GPS BIIR-2 (PRN 05)", "gps") == "G05" and short_label("BEIDOU 3 (C01)", "beidou") == "C01"
+
+
+def test_donut_labels_never_run_together():
+    # Six satellites a few degrees apart at the marker epoch: their names used to merge ("E3016").
+    names = [f"GSAT01{k:02d} (PRN E{10 + k})" for k in range(6)]
+    az = np.array([[40.0 + 3 * k] for k in range(6)])
+    el = np.array([[35.0 + 2 * (k % 2)] for k in range(6)])
+    data = DonutData(np.arange(0.0, 360.0, 2.0), np.zeros(180), az, el, np.ones((6, 1), bool), names,
+                     ["galileo"] * 6, 0)
+    canvas = CellCanvas(60, 24)
+    draw_donut(canvas, data)
+    rows: dict[int, dict[int, str]] = {}
+    for (row, col), (ch, _, _) in canvas._text.items():
+        rows.setdefault(row, {})[col] = ch
+    words = set()
+    for cols in rows.values():
+        line = "".join(cols.get(c, " ") for c in range(60))
+        words |= set(line.replace("●", " ").replace("○", " ").split())
+    labels = {short_label(n, "galileo") for n in names}
+    assert {w for w in words if w.startswith("E") and w[1:].isdigit()} <= labels
+    assert len(words & labels) >= 3  # most are still named
+
+
+async def test_sky_counts_follow_the_toggles_and_no_fix_says_why(forecast_project):
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=SIZE) as pilot:
+        await open_and_wait(pilot, checks=False)
+        s = app.session
+        f = s.forecast
+        await pilot.press("3")
+        sky = app.main.pane(SkyPane)
+        assert "qzss" not in str(sky.toggles.render())  # the project has none
+        info = str(sky.info.render())
+        shown_all = int(next(line for line in info.splitlines() if line.startswith("shown")).split()[-1])
+        assert shown_all == int(f.usable[s.cursor, s.epoch])
+        await pilot.press("G", "R")
+        info = str(sky.info.render())
+        assert "gps" in info and "hidden" in info
+        _, _, usable = s.sky_tracks()
+        const = np.asarray(f.sat_constellation).astype(str)
+        keep = np.isin(const, ["galileo", "beidou"])
+        shown = int(next(line for line in info.splitlines() if line.startswith("shown")).split()[-1])
+        assert shown == int((usable[:, s.epoch] & keep).sum())
+        # A sample and epoch without a fix: the line says which rule fails.
+        fix = fix_mask(f.usable, f.pdop, s.settings.min_satellites, s.settings.max_pdop)
+        i, e = np.argwhere(~fix)[0]
+        app.move_cursor(int(i))
+        s.set_epoch(int(e))
+        app.refresh_panes(Change.SKY)
+        line = next(x for x in str(sky.info.render()).splitlines() if x.startswith("no fix now"))
+        assert "needed" in line or "PDOP" in line or "geometry" in line
+
+
+async def test_sky_export_is_what_the_sky_tab_shows(forecast_project):
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=SIZE) as pilot:
+        await open_and_wait(pilot, checks=False)
+        await pilot.press("3", "right", "right", "full_stop", "full_stop", "full_stop", "v")
+        s = app.session
+        f = s.forecast
+        first, last = s.track_span()
+        e = s.epoch
+    svg = next((forecast_project / "exports").glob("*.svg"))
+    assert svg.name.endswith(f"epoch{e + 1:03d}.svg")  # the number the screen shows ("epoch 4 of 13")
+    text = svg.read_text()
+    t0 = str(f.times_utc[max(first, 0)].astype("datetime64[m]")).replace("T", " ")
+    t1 = str(f.times_utc[min(last, f.n_epochs) - 1].astype("datetime64[m]")).replace("T", " ")
+    assert f"tracks {t0} to {t1} UTC" in text  # the screen's +-1 h, not the whole window
+
+
+async def test_segments_header_follows_the_cursor_and_n_says_when_it_wraps(forecast_project):
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=SIZE) as pilot:
+        await open_and_wait(pilot, checks=False)
+        await pilot.press("4", "n", "right", "right", "right")
+        header = str(app.main.pane(SegmentsPane).header.render())
+        assert f"cursor at {app.session.cursor_m:.1f} m" in header
+        last = app.session.ordered_segments[-1]
+        app.move_cursor(app.session.first_sample_in(last))
+        await pilot.press("n")
+        assert any("back to the first" in str(n.message) for n in app._notifications)
+
+
+async def test_the_quit_question_is_shown_whole(forecast_project):
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=SIZE) as pilot:
+        await open_and_wait(pilot, checks=False)
+        await pilot.press("q")
+        await pilot.pause()
+        label = app.screen.query_one("#quit-summary")
+        shown = " ".join(label.render_line(y).text.strip() for y in range(label.size.height))
+        assert shown.endswith("(the last one: segments proposed by the cached forecast).")

@@ -14,7 +14,6 @@ from geoloc_studio.app.canvas import CellCanvas, nice_length
 from geoloc_studio.forecast.segments import MODE_GNSS, MODE_UNKNOWN, MODE_VISUAL
 from geoloc_studio.forecast.skyplot import CONSTELLATION_COLOURS, OTHER_COLOUR
 
-
 GREEN = (34, 197, 94)
 RED = (239, 68, 68)
 GREY = (140, 140, 140)
@@ -82,7 +81,7 @@ class MapView:
 def height_colours(height_above_ground_m: np.ndarray) -> np.ndarray:
     """RGB for heights above ground: dark open ground, buildings brighter the taller they are."""
     hag = np.asarray(height_above_ground_m, dtype=np.float32)
-    out = np.empty(hag.shape + (3,), dtype=np.uint8)
+    out = np.empty((*hag.shape, 3), dtype=np.uint8)
     t = np.clip(np.nan_to_num((hag - 2.0) / 38.0, nan=0.0), 0.0, 1.0)[..., None]
     low = np.array([58, 62, 72], dtype=np.float32)
     high = np.array([125, 130, 145], dtype=np.float32)
@@ -408,7 +407,8 @@ def draw_donut(canvas: CellCanvas, data: DonutData) -> None:
         taken = {(row, col) for row, col in cells}
         for (row, col), (_, _, text, rgb, ok) in zip(cells, labels):
             n = len(text)
-            for r0, c0 in ((row, col + 1), (row, col - n), (row - 1, col - n // 2), (row + 1, col - n // 2)):
+            for r0, c0 in ((row, col + 1), (row, col - n), (row - 1, col - n // 2), (row + 1, col - n // 2),
+                           (row - 1, col + 1), (row + 1, col + 1), (row - 1, col - n), (row + 1, col - n)):
                 around = {(r0, c) for c in range(c0 - 1, c0 + n + 1)}
                 if c0 >= 0 and c0 + n <= canvas.width and 0 <= r0 < canvas.height and not around & taken:
                     canvas.text(r0, c0, text, rgb if ok else (200, 120, 120), None)

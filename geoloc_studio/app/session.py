@@ -538,27 +538,35 @@ class Session:
 
     # ------------------------------------------------------------------ exports
     def export_sky(self) -> Path:
-        """Write the sky plot at the cursor as SVG and PNG under PROJECT/exports; returns the SVG path."""
+        """Write the sky plot as the Sky tab shows it (same tracks, span, marker epoch and
+        constellations) as SVG and PNG under PROJECT/exports; returns the SVG path."""
         from geoloc_studio.app.drawing import short_label
         from geoloc_studio.forecast.skyplot import SkyTrack, skyplot_png, skyplot_svg
         from geoloc_studio.fsutil import atomic_write_bytes, atomic_write_text
 
         f = self.forecast
         az, el, usable = self.sky_tracks()
+        el = np.array(el, dtype=np.float64)
+        span = self.track_span()
+        first, last = (0, f.n_epochs) if span is None else (max(span[0], 0), min(span[1], f.n_epochs))
+        el[:, :first] = np.nan
+        el[:, last:] = np.nan
         names = [str(n) for n in f.sat_name]
         consts = [str(c) for c in f.sat_constellation]
         sky = [
             SkyTrack(short_label(names[k], consts[k]), consts[k], az[k], el[k], usable[k])
             for k in range(az.shape[0]) if consts[k] in self.shown
         ]
-        t0, t1, te = (_minute(f.times_utc[i]) for i in (0, -1, self.epoch))
-        title = f"{self.project.model.name}: sample at {self.cursor_m:.0f} m"
-        subtitle = f"tracks {t0} to {t1} UTC, markers at {te} UTC"
-        kwargs = dict(marker_index=self.epoch, cutoff_deg=float(self.settings.elevation_cutoff_deg), title=title)
-        stem = self.project.root / "exports" / f"sky_{self.cursor_m:06.0f}m_epoch{self.epoch:03d}"
+        t0, t1, te = (_minute(f.times_utc[i]) for i in (first, last - 1, self.epoch))
+        title = f"{self.project.model.name}: {self.cursor_m:.0f} m, {te} UTC (epoch {self.epoch + 1} of {f.n_epochs})"
+        subtitle = f"tracks {t0} to {t1} UTC; markers at {te} UTC"
         horizon = f.horizon_deg[self.cursor]
-        atomic_write_text(stem.with_suffix(".svg"), skyplot_svg(f.azimuths_deg, horizon, sky, subtitle=subtitle, **kwargs))
-        atomic_write_bytes(stem.with_suffix(".png"), skyplot_png(f.azimuths_deg, horizon, sky, **kwargs))
+        cutoff = float(self.settings.elevation_cutoff_deg)
+        stem = self.project.root / "exports" / f"sky_{self.cursor_m:06.0f}m_epoch{self.epoch + 1:03d}"
+        atomic_write_text(stem.with_suffix(".svg"), skyplot_svg(
+            f.azimuths_deg, horizon, sky, marker_index=self.epoch, cutoff_deg=cutoff, title=title, subtitle=subtitle))
+        atomic_write_bytes(stem.with_suffix(".png"), skyplot_png(
+            f.azimuths_deg, horizon, sky, marker_index=self.epoch, cutoff_deg=cutoff, title=title))
         return stem.with_suffix(".svg")
 
 

@@ -36,10 +36,11 @@ def cursor_lines(s: Session) -> list[str]:
          f"{seg.start_m:.0f}-{seg.end_m:.0f} m") if seg else "not in a segment",
     ]
     if f is None:
-        return lines + ["[dim]no forecast yet: press f[/]"]
+        return [*lines, "[dim]no forecast yet: press f[/]"]
     t = str(f.times_utc[s.epoch].astype("datetime64[m]")).replace("T", " ")
     incomplete = "   [yellow]DSM incomplete here[/]" if bool(f.unknown[i]) else ""
-    return lines + [
+    return [
+        *lines,
         f"availability {f.availability[i]:.0%}   usable worst {int(f.min_usable[i])} / mean {float(f.mean_usable[i]):.1f}",
         f"sky-view factor {float(f.sky_view_factor[i]):.2f}{incomplete}",
         f"[bold]{t} UTC[/]  usable {int(f.usable[i, s.epoch])}  PDOP {dop_text(f.pdop[i, s.epoch])}",

@@ -50,7 +50,7 @@ def sky_lines(s: Session) -> list[str]:
     f, tracks = s.forecast, s.sky_tracks()
     if f is None or s.samples is None or tracks is None:
         return ["[dim]no forecast yet: press f to run it[/]"]
-    az, el, usable = tracks
+    _, el, usable = tracks
     i, e = s.cursor, s.epoch
     cutoff = float(s.settings.elevation_cutoff_deg)
     const = np.asarray(f.sat_constellation).astype(str)

@@ -10,7 +10,6 @@ from textual.containers import VerticalScroll
 from textual.screen import ModalScreen
 from textual.widgets import Static
 
-
 INTRO = (
     "geoloc-studio shows where GNSS will fail along a route (red: visual localisation needed, "
     "green: GNSS is enough, grey: not forecast or the DSM cannot tell) and lets you edit those "

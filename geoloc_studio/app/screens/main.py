@@ -28,7 +28,7 @@ class MainScreen(Screen):
         return next(p for p in self.panes if isinstance(p, cls))
 
     def pane_for_tab(self, tab: str) -> Pane | None:
-        return next((p for p in self.panes if p.TAB == tab), None)
+        return next((p for p in self.panes if tab == p.TAB), None)
 
     def active_pane(self) -> Pane | None:
         return self.pane_for_tab(self.tabs.active)

@@ -143,7 +143,7 @@ class SettingsForm(VerticalScroll):
         if self.settings is None:
             return
         name = self._field(inp)
-        new, error = validate_field(self.settings, name, inp.value)
+        new, _ = validate_field(self.settings, name, inp.value)
         if new is not None and new != self.settings:
             self.post_message(SettingsEdited(new, name))
 
