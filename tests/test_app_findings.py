@@ -57,6 +57,8 @@ async def test_settings_help_and_errors_wrap_instead_of_being_cut(small_project)
         text = "comma-separated: gps, galileo, glonass, beidou, qzss"
         shown = " ".join(msg.render_line(y).text.strip() for y in range(msg.size.height))
         assert shown.replace("  ", " ") == text
+        # ... and all of it inside the form (a one-row label ran on past its right edge, cut off).
+        assert msg.region.right <= app.main.query_one("#settings").content_region.right
 
 
 async def test_f_recomputes_and_the_bar_tells_the_truth(forecast_project):
@@ -162,10 +164,11 @@ async def test_segments_header_follows_the_cursor_and_n_says_when_it_wraps(forec
 
 async def test_the_quit_question_is_shown_whole(forecast_project):
     app = GeolocApp(forecast_project)
-    async with app.run_test(size=SIZE) as pilot:
+    async with app.run_test(size=(80, 24)) as pilot:
         await open_and_wait(pilot, checks=False)
         await pilot.press("q")
         await pilot.pause()
         label = app.screen.query_one("#quit-summary")
         shown = " ".join(label.render_line(y).text.strip() for y in range(label.size.height))
         assert shown.endswith("(the last one: segments proposed by the cached forecast).")
+        assert label.region.right <= app.screen.query_one("#quit-box").content_region.right
