@@ -60,20 +60,21 @@ def launch_s(code: str, *args: str) -> float:
     raise RuntimeError(f"child did not report READY:\n{out.stdout}\n{out.stderr}")
 
 
-async def cursor_moves(n: int) -> dict[str, list[float]]:
+async def cursor_moves(n: int, project: Path) -> dict[str, list[float]]:
+    from geoloc_studio.app.panes.sky import SkyPane
     from geoloc_studio.app.studio import GeolocApp
 
-    app = GeolocApp(SAMPLE)
+    app = GeolocApp(project)
     times: dict[str, list[float]] = {"press->repaint": [], "move+donut draw": [], "sky_tracks": [], "donut draw": []}
     async with app.run_test(size=(160, 50)) as pilot:
         while not app.ready.is_set():
             await pilot.pause(0.05)
-        if app.data.forecast is None:
-            raise SystemExit("no cached forecast for the sample: run `geoloc-studio forecast sample_projects/urban_canyon` first")
+        if app.session.forecast is None:
+            raise SystemExit(f"no cached forecast in {project}: run `geoloc-studio forecast {project}` first")
         await pilot.press("3")
         await pilot.pause()
-        donut = app.main.query_one("#donut")
-        start = app.cursor
+        donut = app.main.pane(SkyPane).donut
+        start = app.session.cursor
         for _ in range(n):
             t0 = time.perf_counter()
             await pilot.press("right")
@@ -81,10 +82,10 @@ async def cursor_moves(n: int) -> dict[str, list[float]]:
             times["press->repaint"].append(time.perf_counter() - t0)
         for _ in range(n):
             t0 = time.perf_counter()
-            app.action_step(1)
+            app.move_cursor(app.session.cursor + 1)
             donut.render_canvas()
             times["move+donut draw"].append(time.perf_counter() - t0)
-        f = app.data.forecast
+        f = app.session.forecast
         for k in range(n):
             t0 = time.perf_counter()
             f.sky_tracks(start + k)
@@ -132,17 +133,18 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=3, help="launches of each app")
     parser.add_argument("--moves", type=int, default=30, help="cursor moves measured")
+    parser.add_argument("--project", type=Path, default=SAMPLE, help="project to open (with a cached forecast)")
     args = parser.parse_args()
 
-    print(f"sample project: {SAMPLE}")
+    print(f"project: {args.project}")
     bare = [launch_s(CHILD_BARE) for _ in range(args.runs)]
-    studio = [launch_s(CHILD_STUDIO, str(SAMPLE)) for _ in range(args.runs)]
+    studio = [launch_s(CHILD_STUDIO, str(args.project)) for _ in range(args.runs)]
     print("launch -> first full screen (fresh process, headless 160x50)")
     print(f"  bare Textual app (baseline)  {ms(bare)}")
     print(f"  geoloc-studio sample         {ms(studio)}   target < 1500 ms")
     print(f"  ratio studio / bare          {statistics.median(studio) / statistics.median(bare):.2f}x")
 
-    t = asyncio.run(cursor_moves(args.moves))
+    t = asyncio.run(cursor_moves(args.moves, args.project))
     floor = asyncio.run(bare_key_repaint(args.moves))
     w, h = t.pop("donut size")
     print(f"cursor move -> donut redrawn ({args.moves} moves, Sky tab, donut {w}x{h} cells)")
