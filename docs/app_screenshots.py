@@ -23,22 +23,22 @@ OUT = ROOT / "docs" / "img"
 SIZE = (160, 50)
 
 
-async def shoot() -> None:
+async def shoot(project: Path) -> None:
+    from geoloc_studio.app.session import Change
     from geoloc_studio.app.studio import GeolocApp
 
-    app = GeolocApp(SAMPLE)
+    app = GeolocApp(project)
     async with app.run_test(size=SIZE) as pilot:
-        while not app.ready.is_set() or app.findings is None:
+        while not app.ready.is_set() or app.session.findings is None:
             await pilot.pause(0.05)
-        if app.data.forecast is None:
+        if app.session.forecast is None:
             await pilot.press("f")
-            while app.data.forecast is None:
+            while app.session.forecast is None:
                 await pilot.pause(0.2)
-        f = app.data.forecast
+        f = app.session.forecast
         # In the deepest canyon, at 08:00 UTC: the picture the docs explain.
-        app.cursor = int(np.argmin(np.abs(f.chainage_m - 1000.0)))
-        app.epoch = int(np.argmin(np.abs(f.times_utc - np.datetime64("2022-02-04T08:00"))))
-        app._cursor_changed()
+        app.session.set_epoch(int(np.argmin(np.abs(f.times_utc - np.datetime64("2022-02-04T08:00")))))
+        app.move_cursor(int(np.argmin(np.abs(f.chainage_m - 1000.0))))
         for tab, name in (("overview", "app-overview"), ("route", "app-route"), ("sky", "app-sky"), ("segments", "app-segments")):
             app.action_show_tab(tab)
             await pilot.pause(0.3)
@@ -46,7 +46,7 @@ async def shoot() -> None:
             await pilot.pause()
             app.save_screenshot(str(OUT / f"{name}.svg"))
             print(f"wrote {OUT / name}.svg")
-        while app.drives is None:
+        while app.session.drives is None:
             await pilot.pause(0.2)
         app.action_show_tab("drives")
         await pilot.pause(0.3)
@@ -55,13 +55,12 @@ async def shoot() -> None:
         app.save_screenshot(str(OUT / "app-drives.svg"))
         print(f"wrote {OUT / 'app-drives.svg'}")
         # The mapping drive's track where it leaves open sky for the first canyon.
-        app.drive_selected = next((d.name for d in app.drives if d.name == "mapping" and d.info), app.drive_selected)
-        app.cursor = int(np.argmin(np.abs(f.chainage_m - 870.0)))
-        app._cursor_changed()
+        s = app.session
+        s.drive_selected = next((d.name for d in s.drives if d.name == "mapping" and d.info), s.drive_selected)
+        app.move_cursor(int(np.argmin(np.abs(f.chainage_m - 870.0))))
         app.action_show_tab("route")
-        app.refresh_views()
-        app.action_zoom(4.0)
-        app.action_centre_map()
+        app.refresh_panes(Change.DRIVES)
+        await pilot.press("plus", "plus", "c")
         await pilot.pause(0.3)
         app.clear_notifications()
         await pilot.pause()
@@ -80,17 +79,17 @@ async def shoot_jobs(folder: Path) -> None:
     write_project(folder, Street(length_m=60))
     app = GeolocApp(folder, build_config=BuildConfig(keyframes=KeyframeConfig(spacing_m=1.0)))
     async with app.run_test(size=SIZE) as pilot:
-        while not app.ready.is_set() or app.drives is None:
+        while not app.ready.is_set() or app.session.drives is None:
             await pilot.pause(0.05)
         await pilot.press("4", "b", "enter")
-        while not any(j.status == "running" and "sfm" in j.message for j in app.jobs.values()):
+        while not any(j.status == "running" and "sfm" in j.message for j in app.session.jobs.values()):
             await pilot.pause(0.2)
         await pilot.pause(3.0)
         app.clear_notifications()
         await pilot.pause()
         app.save_screenshot(str(OUT / "app-jobs-running.svg"))
         print(f"wrote {OUT / 'app-jobs-running.svg'}")
-        while not any(j.status in ("done", "failed") for j in app.jobs.values()):
+        while not any(j.status in ("done", "failed") for j in app.session.jobs.values()):
             await pilot.pause(0.5)
         await pilot.pause(0.5)
         app.clear_notifications()
@@ -100,6 +99,13 @@ async def shoot_jobs(folder: Path) -> None:
 
 
 if __name__ == "__main__":
-    asyncio.run(shoot())
-    with tempfile.TemporaryDirectory() as tmp:
-        asyncio.run(shoot_jobs(Path(tmp) / "street"))
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--project", type=Path, default=SAMPLE, help="a copy of the sample (with a cached forecast)")
+    parser.add_argument("--no-jobs", action="store_true", help="skip the Jobs pictures (a real map build)")
+    args = parser.parse_args()
+    asyncio.run(shoot(args.project))
+    if not args.no_jobs:
+        with tempfile.TemporaryDirectory() as tmp:
+            asyncio.run(shoot_jobs(Path(tmp) / "street"))

@@ -409,7 +409,7 @@ def draw_donut(canvas: CellCanvas, data: DonutData) -> None:
             n = len(text)
             for r0, c0 in ((row, col + 1), (row, col - n), (row - 1, col - n // 2), (row + 1, col - n // 2),
                            (row - 1, col + 1), (row + 1, col + 1), (row - 1, col - n), (row + 1, col - n)):
-                around = {(r0, c) for c in range(c0 - 1, c0 + n + 1)}
+                around = {(r0, c) for c in range(c0 - 1, c0 + n + 1)} - {(row, col)}  # its own marker may touch
                 if c0 >= 0 and c0 + n <= canvas.width and 0 <= r0 < canvas.height and not around & taken:
                     canvas.text(r0, c0, text, rgb if ok else (200, 120, 120), None)
                     taken |= {(r0, c) for c in range(c0, c0 + n)}
