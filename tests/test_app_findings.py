@@ -172,3 +172,14 @@ async def test_the_quit_question_is_shown_whole(forecast_project):
         shown = " ".join(label.render_line(y).text.strip() for y in range(label.size.height))
         assert shown.endswith("(the last one: segments proposed by the cached forecast).")
         assert label.region.right <= app.screen.query_one("#quit-box").content_region.right
+
+
+async def test_overview_stacks_at_80_columns(forecast_project):
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await open_and_wait(pilot, checks=False)
+        await pilot.pause()
+        ov = app.overview
+        assert ov.inputs.size.width >= 70  # it was 12 columns beside the settings
+        button = ov.forecast_panel.run_button
+        assert button.region.right <= 80 and button.region.width > 0

@@ -33,8 +33,15 @@ class OverviewPane(Pane):
         self._last_progress = ""
         self._elapsed_timer = None
 
+    # Narrower than this, the inputs and the settings stack (at 80 columns, side by side, the
+    # project panel was 12 columns wide and the forecast button off-screen).
+    STACK_BELOW_COLUMNS = 120
+
+    def on_resize(self) -> None:
+        self.set_class(self.size.width < self.STACK_BELOW_COLUMNS, "-narrow")
+
     def compose(self) -> ComposeResult:
-        with Horizontal():
+        with Horizontal(id="overview-row"):
             with VerticalScroll(id="overview-left"):
                 yield self.inputs
                 yield self.forecast_panel
