@@ -22,6 +22,7 @@ COMMAND_MODULES = [
     "geoloc_studio.cli.cmd_forecast",
     "geoloc_studio.cli.cmd_drive",
     "geoloc_studio.cli.cmd_mapping",
+    "geoloc_studio.cli.qa",
     "geoloc_studio.cli.cmd_app",
 ]
 
