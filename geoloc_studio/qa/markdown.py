@@ -29,6 +29,11 @@ def text_strip(start_m: float, end_m: float, chainage_m: np.ndarray, value: np.n
     return "".join(out)
 
 
+def _scale(lo: float, hi: float) -> str:
+    left, right = f"{lo:g}", f"{hi:.0f} m"
+    return " " * 12 + left + " " * (STRIP_CHARS - len(left) - len(right)) + right
+
+
 def render_markdown(report) -> str:
     cfg = report.config
     lines = [f"# QA report: {report.project} — **{report.verdict}**", "",
@@ -78,7 +83,7 @@ def render_markdown(report) -> str:
         else:
             lines += [f"Relocalisation: {r.message}", ""]
         if strips:
-            lines += ["```", f"{'':12}{lo:<10g}{'':{STRIP_CHARS - 20}}{hi:>10g} m"]
+            lines += ["```", _scale(lo, hi)]
             lines += [f"{name:<12}{s}" for name, s in strips] + ["```", ""]
     lines += ["## Forecast against reality", ""]
     if not report.forecast.get("available"):
@@ -96,7 +101,7 @@ def render_markdown(report) -> str:
             lines += _table(STRETCH_HEADER, [stretch_row(x) for x in c.stretches if x["samples"]])
             s = c.strip
             L = report.route_length_m
-            lines += ["```", f"{'':12}{0:<10g}{'':{STRIP_CHARS - 20}}{L:>10.0f} m",
+            lines += ["```", _scale(0, L),
                       f"{'forecast':<12}{text_strip(0, L, s['chainage_m'], s['forecast_denied'], {False: '=', True: '#'})}",
                       f"{'drive':<12}{text_strip(0, L, s['chainage_m'], s['drive_bad'], {False: '=', True: '#'})}",
                       "```", "`#` denied / bad, `=` GNSS / good, blank: not driven", ""]

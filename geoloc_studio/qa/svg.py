@@ -129,23 +129,36 @@ def relocalisation_plot(chainage_m: np.ndarray, success: np.ndarray, error_m: np
     return _svg(ax.width, bottom + 32, "".join(body), title)
 
 
+def _runs_of(chainage_m: np.ndarray, value: np.ndarray, spacing_m: float) -> list[tuple[float, float, bool]]:
+    """(start, end, value) of runs of equal ``value`` over consecutive samples (a hole splits a run)."""
+    c = np.asarray(chainage_m, float)
+    v = np.asarray(value, bool)
+    out: list[tuple[float, float, bool]] = []
+    for k in range(len(c)):
+        lo, hi = c[k] - spacing_m / 2, c[k] + spacing_m / 2
+        if out and out[-1][2] == v[k] and abs(out[-1][1] - lo) < 1e-6:
+            out[-1] = (out[-1][0], hi, bool(v[k]))
+        else:
+            out.append((lo, hi, bool(v[k])))
+    return out
+
+
 def forecast_strip(route_length_m: float, chainage_m: np.ndarray, forecast_denied: np.ndarray, drive_bad: np.ndarray,
                    stretches, spacing_m: float, title: str) -> str:
     """Two rows along the whole route: the forecast at the drive's time and the drive's fixes;
-    grey where the drive did not pass. The visual segments are shaded behind."""
+    grey where the drive did not pass. The visual segments are shaded behind, named above."""
     ax = Axis(0.0, route_length_m)
-    body = [ax.ticks(8, 74)]
+    body = [ax.ticks(16, 82)]
     for st in stretches:
         if st.mode == "visual":
-            body.append(_band(ax, st.start_m, st.end_m, 8, 66, VISUAL)
-                        + _label(float(ax.px((st.start_m + st.end_m) / 2)), 14, st.id, "middle"))
-    body.append(_band(ax, 0, route_length_m, 16, 22, NONE) + _band(ax, 0, route_length_m, 46, 22, NONE))
-    half = spacing_m / 2
-    for c, fd, db in zip(np.asarray(chainage_m, float), forecast_denied, drive_bad):
-        body.append(_band(ax, c - half, c + half, 16, 22, BAD if fd else GOOD))
-        body.append(_band(ax, c - half, c + half, 46, 22, BAD if db else GOOD))
-    body += [_label(ax.left - 6, 31, "forecast"), _label(ax.left - 6, 61, "drive")]
-    return _svg(ax.width, 106, "".join(body), title)
+            body.append(_band(ax, st.start_m, st.end_m, 16, 66, VISUAL)
+                        + _label(float(ax.px((st.start_m + st.end_m) / 2)), 12, st.id, "middle"))
+    for y, values in ((24, forecast_denied), (54, drive_bad)):
+        body.append(_band(ax, 0, route_length_m, y, 22, NONE))
+        for lo, hi, bad in _runs_of(chainage_m, values, spacing_m):
+            body.append(_band(ax, max(lo, 0.0), min(hi, route_length_m), y, 22, BAD if bad else GOOD))
+    body += [_label(ax.left - 6, 39, "forecast"), _label(ax.left - 6, 69, "drive")]
+    return _svg(ax.width, 114, "".join(body), title)
 
 
 def legend(items: list[tuple[str, str]]) -> str:
