@@ -166,3 +166,18 @@ def test_jump_rule_on_its_own():
     y[20:] = 3.0  # a step that stays (multipath bias)
     flagged = np.flatnonzero(jumps(t, x, y, np.ones(30, bool), QaConfig()))
     assert flagged.tolist() == [10, 11, 20]
+
+
+def test_a_hand_edited_run_file_is_reported_not_fatal(canyon, tmp_path):
+    project, _, _ = canyon
+    copy = tmp_path / "edited"
+    shutil.copytree(project.root, copy)
+    runs = copy / "qa" / "relocalise"
+    runs.mkdir(parents=True, exist_ok=True)
+    (runs / "seg-001--morning.json").write_text(json.dumps({"drive": "morning", "frames": [{"x": 1}], "summary": {}}))
+    seg = build_report(copy).segments[0]
+    assert seg.reloc.status == "unreadable" and "qa/relocalise/seg-001--morning.json" in seg.reloc.message
+    (runs / "seg-001--morning.json").write_text("{not json")
+    seg = build_report(copy).segments[0]
+    assert seg.reloc.status == "unreadable" and "relocalisation result unreadable" in seg.reloc.message
+    assert seg.verdict == "needs work"

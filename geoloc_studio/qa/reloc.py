@@ -47,9 +47,10 @@ class RelocEvidence:
 
 
 def _pick(runs: list[dict], drive: str | None, source_drive: str | None) -> tuple[dict | None, list[str], list[str]]:
-    stale = [r["drive"] for r in runs if r.get("stale")]
-    own = [r["drive"] for r in runs if not r.get("stale") and r["drive"] == source_drive]
-    usable = [r for r in runs if not r.get("stale") and r["drive"] != source_drive and (drive is None or r["drive"] == drive)]
+    stale = [str(r.get("drive")) for r in runs if r.get("stale")]
+    own = [str(r.get("drive")) for r in runs if not r.get("stale") and r.get("drive") == source_drive]
+    usable = [r for r in runs if not r.get("stale") and isinstance(r.get("drive"), str) and r["drive"] != source_drive
+              and (drive is None or r["drive"] == drive)]
     return (usable[0] if usable else None), stale, own
 
 
@@ -88,6 +89,19 @@ def relocalisation_evidence(project, segment, source_drive: str | None, drive: s
         else:
             status, msg = "missing", f"no saved relocalisation run: run `{cmd}` with a drive other than the mapping one"
         return RelocEvidence(status, msg, drive, stale_runs=stale, own_drive_runs=own)
+
+    try:
+        return _evidence(project, segment, run, stale, own, route_xy_m, route_chainage_m, fixes_of, config)
+    except (KeyError, TypeError, ValueError) as exc:
+        path = project.relative(run_path(project, segment.id, run["drive"]))
+        return RelocEvidence("unreadable", f"{path}: not a relocalisation result this version reads "
+                                           f"({type(exc).__name__}: {exc}); run `{cmd}` again", run["drive"],
+                             stale_runs=stale, own_drive_runs=own)
+
+
+def _evidence(project, segment, run: dict, stale: list[str], own: list[str], route_xy_m: np.ndarray,
+              route_chainage_m: np.ndarray, fixes_of, config: QaConfig) -> RelocEvidence:
+    from geoloc_studio.mapping.relocalise import run_path
 
     frames = run["frames"]
     ev = RelocEvidence("ok", "", run["drive"], project.relative(run_path(project, segment.id, run["drive"])),

@@ -154,13 +154,19 @@ def build_report(project, drive: str | None = None, config: QaConfig = QaConfig(
         margin = float((pack.built_for or {}).get("margin_m", model.forecast.margin_m) or model.forecast.margin_m)
         cov = dens = None
         if pack.valid:
-            kf = pack.pack.keyframes()
-            cov = keyframe_coverage(kf["centres_m"][:, :2], route_xy, route_ch, seg.start_m, seg.end_m,
-                                    config.coverage_radius_m)
-            say(0.05 + 0.6 * (k + 0.5) / max(len(visual), 1), f"{seg.id}: point density")
-            pts = pack.pack.load().points_m[:, :2]
-            dens = point_density(pts, route_xy, route_ch, seg.start_m, seg.end_m,
-                                 (seg.start_m - margin, seg.end_m + margin), config.density_bin_m)
+            try:
+                kf = pack.pack.keyframes()
+                cov = keyframe_coverage(kf["centres_m"][:, :2], route_xy, route_ch, seg.start_m, seg.end_m,
+                                        config.coverage_radius_m)
+                say(0.05 + 0.6 * (k + 0.5) / max(len(visual), 1), f"{seg.id}: point density")
+                pts = pack.pack.load().points_m[:, :2]
+                dens = point_density(pts, route_xy, route_ch, seg.start_m, seg.end_m,
+                                     (seg.start_m - margin, seg.end_m + margin), config.density_bin_m)
+            except (GeolocError, KeyError, ValueError, IndexError) as exc:
+                # checksums match but the content does not parse: a pack written by something else
+                pack.valid, cov, dens = False, None, None
+                pack.error = f"{pack.path}: contents unreadable ({type(exc).__name__}: {exc})".replace(
+                    f"{project.root}/", "")
         reloc = relocalisation_evidence(project, seg, pack.source_drive, drive, route_xy, route_ch, fixes_of, config)
         sq = SegmentQa(seg.id, float(seg.start_m), float(seg.end_m), margin, pack, cov, dens, reloc)
         sq.verdict, sq.reasons, sq.notes = segment_verdict(sq, config)
@@ -233,5 +239,8 @@ def write_report(report: QaReport, html_path: str | Path | None = None) -> dict[
     paths = {k: _checked_target(p) for k, p in report_paths(report, html_path).items()}
     texts = {"json": report.to_json(), "md": render_markdown(report), "html": render_html(report)}
     for kind in ("json", "md", "html"):
-        atomic_write_text(paths[kind], texts[kind])
+        try:
+            atomic_write_text(paths[kind], texts[kind])
+        except OSError as exc:
+            raise InputError(f"{paths[kind]}: cannot write the report ({exc.strerror or exc})", paths[kind]) from exc
     return paths
