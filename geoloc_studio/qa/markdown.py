@@ -46,7 +46,8 @@ def render_markdown(report) -> str:
         lines += ["No visual segments: nothing needs a visual map.", ""]
     for seg in report.segments:
         lines += [f"## {seg.id} ({seg.start_m:g}–{seg.end_m:g} m): {seg.verdict}", ""]
-        lines += [f"- **{r}**" for r in seg.reasons] + [f"- {n}" for n in seg.notes] + [""]
+        bullets = [f"- **{r}**" for r in seg.reasons] + [f"- {n}" for n in seg.notes]
+        lines += bullets + ([""] if bullets else [])
         p, c, d, r = seg.pack, seg.coverage, seg.density, seg.reloc
         lo, hi = seg.start_m - seg.margin_m, seg.end_m + seg.margin_m
         if p.valid:
@@ -78,13 +79,14 @@ def render_markdown(report) -> str:
             lines += [f"Relocalisation of drive `{r.drive}`: {r.relocalised}/{r.tried} frames ({r.success_rate:.1%}); "
                       f"{err}; longest lost stretch {r.longest_failed_m:.1f} m.", ""]
             f = r.frames
-            strips.append(("lost frames", text_strip(lo, hi, f["chainage_m"], ~np.asarray(f["success"], bool),
+            strips.append(("frames", text_strip(lo, hi, f["chainage_m"], ~np.asarray(f["success"], bool),
                                                      {False: "█", True: "x"})))
         else:
             lines += [f"Relocalisation: {r.message}", ""]
         if strips:
             lines += ["```", _scale(lo, hi)]
-            lines += [f"{name:<12}{s}" for name, s in strips] + ["```", ""]
+            lines += [f"{name:<12}{s}" for name, s in strips] + ["```", "`█` covered / relocalised, `·` gap, "
+                                                                  "`x` lost frame, blank: nothing there", ""]
     lines += ["## Forecast against reality", ""]
     if not report.forecast.get("available"):
         lines += [report.forecast["message"], ""]

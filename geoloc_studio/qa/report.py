@@ -169,7 +169,7 @@ def build_report(project, drive: str | None = None, config: QaConfig = QaConfig(
                     f"{project.root}/", "")
         reloc = relocalisation_evidence(project, seg, pack.source_drive, drive, route_xy, route_ch, fixes_of, config)
         sq = SegmentQa(seg.id, float(seg.start_m), float(seg.end_m), margin, pack, cov, dens, reloc)
-        sq.verdict, sq.reasons, sq.notes = segment_verdict(sq, config)
+        sq.verdict, sq.reasons, sq.notes = segment_verdict(sq, config, str(project.root))
         out.append(sq)
 
     gnss_segments = [{"id": s.id, "start_m": float(s.start_m), "end_m": float(s.end_m)} for s in segments

@@ -12,14 +12,15 @@ READY = "ready"
 NEEDS_WORK = "needs work"
 
 
-def segment_verdict(seg, config: QaConfig) -> tuple[str, list[str], list[str]]:
-    """(verdict, reasons, notes) of a :class:`~geoloc_studio.qa.report.SegmentQa`."""
+def segment_verdict(seg, config: QaConfig, project_path: str = "PROJECT") -> tuple[str, list[str], list[str]]:
+    """(verdict, reasons, notes) of a :class:`~geoloc_studio.qa.report.SegmentQa`; the commands it
+    suggests name ``project_path``."""
     reasons: list[str] = []
     notes: list[str] = []
     p = seg.pack
     if not p.valid:
         reasons.append(f"map pack: {p.error}" + ("" if p.present else
-                       f"; build it: geoloc-studio build-map PROJECT --segment {seg.id} --drive NAME"))
+                       f"; build it: geoloc-studio build-map {project_path} --segment {seg.id} --drive NAME"))
         return NEEDS_WORK, reasons, notes
     if not p.matches_segment:
         b = p.built_for or {}
