@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import shutil
 import sys
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -121,7 +121,7 @@ end_m = {SEGMENT[1]}
 mode = "visual"
 source = "manual"
 """)
-    day = datetime(2022, 2, 4, tzinfo=timezone.utc)
+    day = datetime(2022, 2, 4, tzinfo=UTC)
     local_end = SEGMENT[1] - 30.0 + 12.0
     frames, fixes, truth, _, _ = make_drive(street, 0.0, local_end, 0.5, good_until_m=14.0, good_from_m=local_end - 14.0)
     write_drive(root / "drives" / "mapping.mcap", frames, fixes, truth, day.replace(hour=10, minute=15))

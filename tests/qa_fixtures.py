@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -50,8 +50,6 @@ def register_drive(project, path: Path, name: str) -> None:
     add_drive(project, path, name)
     project.save()
 
-
-UTC = timezone.utc
 
 
 def at(hour: int, minute: int = 0, day: int = 4) -> datetime:

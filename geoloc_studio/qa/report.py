@@ -103,7 +103,7 @@ class QaReport:
         return json.dumps(self.to_dict(), indent=1, allow_nan=False) + "\n"
 
 
-def build_report(project, drive: str | None = None, config: QaConfig = QaConfig(), progress=None) -> QaReport:
+def build_report(project, drive: str | None = None, config: QaConfig | None = None, progress=None) -> QaReport:
     """Check every visual segment of ``project`` (a :class:`~geoloc_studio.project.Project` or its
     folder) and compare the forecast with every drive. ``drive`` names the QA drive whose saved
     relocalisation is the evidence (default: the newest usable run per segment)."""
@@ -116,6 +116,7 @@ def build_report(project, drive: str | None = None, config: QaConfig = QaConfig(
 
     if not isinstance(project, Project):
         project = Project.load(project)
+    config = config or QaConfig()
     say = progress or (lambda f, m: None)
     model = project.model
     if drive is not None and drive not in [d.name for d in model.inputs.drives]:
@@ -201,10 +202,9 @@ def build_report(project, drive: str | None = None, config: QaConfig = QaConfig(
                 warnings.append(f"drive '{c.drive}': GNSS bad over {m['start_m']:.0f}-{m['end_m']:.0f} m "
                                 f"({m['samples']} samples) where the forecast expected a fix and no visual segment "
                                 f"lies")
-    for name, err in drive_errors.items():
-        warnings.append(err)
+    warnings.extend(drive_errors.values())
     say(1.0, "report ready")
-    return QaReport(model.name, project.root, dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"), config,
+    return QaReport(model.name, project.root, dt.datetime.now(dt.UTC).isoformat(timespec="seconds"), config,
                     float(route.length_m), source, out, gnss_segments, fc, drives, stretches, warnings)
 
 
