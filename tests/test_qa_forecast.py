@@ -181,3 +181,15 @@ def test_a_hand_edited_run_file_is_reported_not_fatal(canyon, tmp_path):
     seg = build_report(copy).segments[0]
     assert seg.reloc.status == "unreadable" and "relocalisation result unreadable" in seg.reloc.message
     assert seg.verdict == "needs work"
+
+
+def test_no_segments_without_a_forecast_is_not_ready(canyon, tmp_path, capsys):
+    project, _, _ = canyon
+    copy = tmp_path / "fresh"
+    shutil.copytree(project.root, copy, ignore=shutil.ignore_patterns("cache"))
+    assert main(["qa", str(copy)]) == 1
+    assert "project: no segments and no current forecast" in capsys.readouterr().out
+    (copy / "cache").mkdir()
+    shutil.copy(project.root / "cache" / "forecast.npz", copy / "cache")
+    report = build_report(copy)  # the forecast is back: its proposal is checked
+    assert report.reasons == [] and [s.id for s in report.segments] == ["seg-001"]

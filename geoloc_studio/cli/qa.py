@@ -49,6 +49,8 @@ def run(args) -> int:
         widths = [max(len(r[i]) for r in rows) for i in range(len(SUMMARY_HEADER))]
         for r in rows:
             print("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip())
+        for reason in report.reasons:
+            print(f"project: {reason}")
         for s in report.segments:
             for reason in s.reasons:
                 print(f"{s.id}: {reason}")

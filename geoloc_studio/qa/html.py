@@ -136,7 +136,7 @@ def render_html(report) -> str:
            f"<h1>QA report · {escape(report.project)} {_badge(report.verdict)}</h1>",
            f'<p class="muted">{escape(report.created_utc)} · route {report.route_length_m:.0f} m · '
            f"{len(report.segments)} visual segment(s) from the {escape(report.segments_source)}</p>"]
-    for w in report.warnings:
+    for w in report.reasons + report.warnings:
         out.append(f'<p class="reason">{escape(w)}</p>')
     if report.segments:
         out.append(_table(SUMMARY_HEADER, [summary_row(s) for s in report.segments], {3, 4, 5, 6, 7}))

@@ -39,6 +39,7 @@ def render_markdown(report) -> str:
     lines = [f"# QA report: {report.project} — **{report.verdict}**", "",
              f"{report.created_utc} · route {report.route_length_m:.0f} m · {len(report.segments)} visual segment(s) "
              f"from the {report.segments_source}", ""]
+    lines += [f"- **{r}**" for r in report.reasons] + ([""] if report.reasons else [])
     lines += [f"> {w}" for w in report.warnings] + ([""] if report.warnings else [])
     if report.segments:
         lines += _table(SUMMARY_HEADER, [summary_row(s) for s in report.segments])

@@ -78,10 +78,11 @@ class QaReport:
     drives: list[DriveComparison]
     stretches: list[Stretch]  # the mode layer: segments and the GNSS stretches between them
     warnings: list[str] = field(default_factory=list)
+    reasons: list[str] = field(default_factory=list)  # project-level: why it is not ready beyond its segments
 
     @property
     def verdict(self) -> str:
-        return project_verdict([s.verdict for s in self.segments])
+        return NEEDS_WORK if self.reasons else project_verdict([s.verdict for s in self.segments])
 
     @property
     def exit_code(self) -> int:
@@ -92,7 +93,7 @@ class QaReport:
 
         return json_safe({
             "schema_version": SCHEMA_VERSION, "project": self.project, "created_utc": self.created_utc,
-            "verdict": self.verdict, "route_length_m": self.route_length_m, "segments_source": self.segments_source,
+            "verdict": self.verdict, "reasons": self.reasons, "route_length_m": self.route_length_m, "segments_source": self.segments_source,
             "segments": [s.to_dict() for s in self.segments], "gnss_segments": self.gnss_segments,
             "forecast_vs_drives": {**self.forecast, "rule": self.config.bad_rule(),
                                    "drives": [d.to_dict() for d in self.drives]},
@@ -203,9 +204,14 @@ def build_report(project, drive: str | None = None, config: QaConfig | None = No
                                 f"({m['samples']} samples) where the forecast expected a fix and no visual segment "
                                 f"lies")
     warnings.extend(drive_errors.values())
+    reasons = []
+    if not segments and forecast is None:
+        # no segments may mean "GNSS everywhere" only when a current forecast says so
+        reasons.append(f"no segments and no current forecast: nothing says where GNSS fails; run "
+                       f"`geoloc-studio forecast {project.root}` first")
     say(1.0, "report ready")
     return QaReport(model.name, project.root, dt.datetime.now(dt.UTC).isoformat(timespec="seconds"), config,
-                    float(route.length_m), source, out, gnss_segments, fc, drives, stretches, warnings)
+                    float(route.length_m), source, out, gnss_segments, fc, drives, stretches, warnings, reasons)
 
 
 def _checked_target(path: Path) -> Path:
