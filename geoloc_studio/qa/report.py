@@ -93,7 +93,8 @@ class QaReport:
 
         return json_safe({
             "schema_version": SCHEMA_VERSION, "project": self.project, "created_utc": self.created_utc,
-            "verdict": self.verdict, "reasons": self.reasons, "route_length_m": self.route_length_m, "segments_source": self.segments_source,
+            "verdict": self.verdict, "reasons": self.reasons, "route_length_m": self.route_length_m,
+            "segments_source": self.segments_source,
             "segments": [s.to_dict() for s in self.segments], "gnss_segments": self.gnss_segments,
             "forecast_vs_drives": {**self.forecast, "rule": self.config.bad_rule(),
                                    "drives": [d.to_dict() for d in self.drives]},
