@@ -7,7 +7,7 @@ import pytest
 
 from drives_fixtures import T0_NS, jpeg, write_drive
 from geoloc_studio.drives.info import drive_info, scan_drive
-from geoloc_studio.drives.reader import CameraInfoMsg, DriveReader, GnssFix, ImageMsg, ImuMsg
+from geoloc_studio.drives.reader import CameraInfoMsg, DriveReader, GnssMsg, ImageMsg, ImuMsg
 from geoloc_studio.errors import InputError
 
 
@@ -16,7 +16,7 @@ def test_round_trip(tmp_path, encoding):
     path = write_drive(tmp_path / f"d_{encoding}.mcap", encoding, n=12)
     msgs = list(DriveReader(path).messages())
     imgs = [m for m in msgs if isinstance(m, ImageMsg)]
-    fixes = [m for m in msgs if isinstance(m, GnssFix)]
+    fixes = [m for m in msgs if isinstance(m, GnssMsg)]
     cams = [m for m in msgs if isinstance(m, CameraInfoMsg)]
     assert len(imgs) == len(fixes) == len(cams) == 12
     assert [m.stamp_ns for m in imgs] == [T0_NS + k * 100_000_000 for k in range(12)]
@@ -40,7 +40,7 @@ def test_no_fix_round_trips(tmp_path):
     for enc in ("ros2", "protobuf"):
         path = write_drive(tmp_path / f"s_{enc}.mcap", enc, n=4, status=st,
                            latlon=[(51.5, -0.1), (float("nan"), float("nan")), (51.5, -0.1), (51.5, -0.1)])
-        fixes = [m for m in DriveReader(path).messages(("gnss",))]
+        fixes = list(DriveReader(path).messages(("gnss",)))
         got = [f.status for f in fixes]
         assert got == (st if enc == "ros2" else [0, -1, 0, 0])
         assert not fixes[1].valid and fixes[0].valid
@@ -69,10 +69,10 @@ def test_auto_topics_and_override(tmp_path):
             w.compressed_image(t, jpeg(k + 100), topic="/rear/image/compressed")
             w.navsat_fix(t, 51.5, -0.1, 40.0, 2, [1e-4] * 9)
     auto = DriveReader(path)
-    imgs = [m for m in auto.messages(("image",))]
+    imgs = list(auto.messages(("image",)))
     assert {m.topic for m in imgs} == {"/front/image/compressed"}  # first channel of the schema
     over = DriveReader(path, {"image": "/rear/image/compressed"})
-    imgs = [m for m in over.messages(("image",))]
+    imgs = list(over.messages(("image",)))
     assert {m.topic for m in imgs} == {"/rear/image/compressed"} and imgs[0].data == jpeg(100)
     info = drive_info(path, {"gnss": "/gps/does_not_exist"})
     assert info.topics["gnss"] is None

@@ -24,7 +24,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from geoloc_studio.cli.main import UsageError
+    from geoloc_studio.errors import UsageError
     from geoloc_studio.project import Project
     from geoloc_studio.qa import build_report, write_report
     from geoloc_studio.qa.text import SUMMARY_HEADER, summary_row
