@@ -78,13 +78,13 @@ def keyframe_coverage(keyframe_xy_m: np.ndarray, route_xy_m: np.ndarray, route_c
     (horizontal distance), and the uncovered stretches."""
     from scipy.spatial import cKDTree
 
-    from geoloc_studio.drives.coverage import match_to_route
+    from geoloc_studio.route.geometry import project_onto_route
 
     s, xy = route_grid(route_xy_m, route_chainage_m, start_m, end_m)
     kf = np.asarray(keyframe_xy_m, float).reshape(-1, 2)
     if len(kf):
         d, _ = cKDTree(kf).query(xy)
-        kf_ch = match_to_route(kf[:, 0], kf[:, 1], route_xy_m).chainage_m + route_chainage_m[0]
+        kf_ch = project_onto_route(kf, route_xy_m, route_chainage_m).chainage_m
     else:
         d, kf_ch = np.full(len(s), np.inf), np.zeros(0)
     covered = d <= radius_m
@@ -126,7 +126,7 @@ def point_density(points_xy_m: np.ndarray, route_xy_m: np.ndarray, route_chainag
                   end_m: float, window_m: tuple[float, float], bin_m: float) -> Density:
     """Map points per ``bin_m`` of chainage over ``window_m`` (bins on multiples of ``bin_m``),
     each point counted at its projection onto the route."""
-    from geoloc_studio.drives.coverage import match_to_route
+    from geoloc_studio.route.geometry import project_onto_route
 
     lo = np.floor(window_m[0] / bin_m) * bin_m
     hi = np.ceil(window_m[1] / bin_m) * bin_m
@@ -134,7 +134,7 @@ def point_density(points_xy_m: np.ndarray, route_xy_m: np.ndarray, route_chainag
     if len(edges) < 2:
         edges = np.array([lo, lo + bin_m])
     p = np.asarray(points_xy_m, float).reshape(-1, 2)
-    ch = match_to_route(p[:, 0], p[:, 1], route_xy_m).chainage_m + route_chainage_m[0] if len(p) else np.zeros(0)
+    ch = project_onto_route(p, route_xy_m, route_chainage_m).chainage_m if len(p) else np.zeros(0)
     counts, _ = np.histogram(ch, edges)
     in_seg = (edges[1:] > start_m) & (edges[:-1] < end_m)
     return Density(bin_m, edges, counts, in_seg, int(len(p)))

@@ -189,12 +189,12 @@ def _frame_chainage(stamps: np.ndarray, ok: np.ndarray, pose_xy: np.ndarray, fix
                     route_xy_m: np.ndarray, route_chainage_m: np.ndarray) -> np.ndarray:
     """A relocalised frame at its pose's projection on the route; a lost one where the drive's fixes
     put it in time, or else between the relocalised frames either side of it."""
-    from geoloc_studio.drives.coverage import match_to_route
+    from geoloc_studio.route.geometry import project_onto_route
 
     chain = np.full(len(stamps), np.nan)
     good = ok & np.all(np.isfinite(pose_xy), axis=1)
     if good.any():
-        chain[good] = match_to_route(pose_xy[good, 0], pose_xy[good, 1], route_xy_m).chainage_m + route_chainage_m[0]
+        chain[good] = project_onto_route(pose_xy[good], route_xy_m, route_chainage_m).chainage_m
     lost = ~good
     if lost.any() and fixes is not None:
         have = np.isfinite(fixes.chainage_m)
