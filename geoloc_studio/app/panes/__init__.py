@@ -34,11 +34,12 @@ from geoloc_studio.app.panes.drives import DrivesPane
 from geoloc_studio.app.panes.jobs import JobsPane
 from geoloc_studio.app.panes.log import LogPane
 from geoloc_studio.app.panes.overview import OverviewPane
+from geoloc_studio.app.panes.qa import QaPane
 from geoloc_studio.app.panes.route import RoutePane
 from geoloc_studio.app.panes.segments import SegmentsPane
 from geoloc_studio.app.panes.sky import SkyPane
 
-PANES: list[type[Pane]] = [OverviewPane, RoutePane, SkyPane, SegmentsPane, DrivesPane, JobsPane, LogPane]
+PANES: list[type[Pane]] = [OverviewPane, RoutePane, SkyPane, SegmentsPane, DrivesPane, JobsPane, LogPane, QaPane]
 
 
 def view_actions() -> list[Action]:
