@@ -19,8 +19,10 @@ VERDICT_STYLE = {"ready": "bold green", "needs work": "bold red"}
 class QaPane(Pane):
     TAB, KEY, LABEL, TITLE = "qa", "8", "QA", "QA (report and verdicts)"
     ACTIONS = [
-        Action("r", "run_qa", "Run the QA checks (map packs, relocalisation, forecast vs drives)", "QA"),
-        Action("o", "open_report", "Write the HTML report and open it in the browser", "QA"),
+        Action("r", "run_qa", "Run the QA checks (map packs, relocalisation, forecast vs drives)", "QA", True,
+               short="Run QA"),
+        Action("o", "open_report", "Write the HTML report and open it in the browser", "QA", True,
+               short="Open report"),
     ]
     WORKER_LABELS = {"qa_run": "QA run failed"}
 
