@@ -22,3 +22,12 @@ class InputError(GeolocError):
 
 class CancelledError(GeolocError):
     """A long job was cancelled by the user."""
+
+
+_CONTROL = {c: None for c in range(32) if chr(c) not in "\n\t"} | {127: None} | {c: None for c in range(0x80, 0xA0)}
+
+
+def printable(text: object) -> str:
+    """``text`` without control characters (escape sequences, bells, carriage returns) that
+    would let a file's content drive the user's terminal; newlines and tabs stay."""
+    return str(text).translate(_CONTROL)

@@ -1,28 +1,96 @@
-"""Atomic file writes: a reader (or a crash) never sees a half-written file."""
+"""Safe file writes: atomic for regular files, in place for devices and FIFOs, never outside
+the place the tool was told to write.
+
+* :func:`atomic_write_bytes` / :func:`atomic_write_text`: a reader (or a crash) never sees a
+  half-written file; a symlink is followed to its target (the link stays a link); a path that
+  is not a regular file (a folder, a device, a socket) is refused, never replaced.
+* :func:`write_output`: the file a user named on the command line: ``-`` is stdout, a
+  character device or FIFO is written in place, a folder is a clear error.
+* :func:`inside`: a path built from names read from files (segment ids, drive names), resolved
+  and proved to lie inside a root before anything is written, moved or deleted there.
+* :func:`file_lock`: an inter-process lock (``fcntl.flock``) for read-modify-write saves.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import fcntl
 import os
+import stat
+import sys
 import tempfile
 from pathlib import Path
 
+from geoloc_studio.errors import InputError
 
-def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+
+def _os_problem(path: Path, exc: OSError, doing: str) -> InputError:
+    reason = exc.strerror or str(exc)
+    return InputError(f"{path}: cannot {doing} ({reason})", path)
+
+
+def resolve_path(path: str | os.PathLike) -> Path:
+    """``path`` made absolute with symlinks followed; a symlink loop is an :class:`InputError`."""
+    path = Path(path)
+    try:
+        return path.resolve(strict=False)
+    except (RuntimeError, OSError) as exc:  # RuntimeError: symlink loop (Python < 3.13)
+        raise InputError(f"{path}: cannot be resolved (symlink loop or unreadable folder: {exc})", path) from None
+
+
+def inside(root: str | os.PathLike, *parts: str) -> Path:
+    """``root/parts...`` resolved, refused unless it lies inside ``root`` (also resolved).
+
+    The parts come from files a user (or an attacker) can edit: a ``../`` or an absolute part,
+    or a symlink leading out of ``root``, must never make the tool write elsewhere.
+    """
+    base = resolve_path(root)
+    target = resolve_path(base.joinpath(*parts))
+    if target != base and base not in target.parents:
+        shown = "/".join(parts)
+        raise InputError(f"{shown!r} leads outside {base} (to {target}): refused", base.joinpath(*parts))
+    return target
+
+
+def _target(path: Path) -> Path:
+    """Where a write to ``path`` lands: a symlink's target (so the link stays a link)."""
+    if path.is_symlink():
+        return resolve_path(path)
+    return path
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     """Write ``data`` to ``path`` via a temp file in the same folder, fsync, then rename.
 
     The rename is atomic on POSIX within one file system, so ``path`` holds either the old
-    content or the new, never a mix.
+    content or the new, never a mix. Only a regular file (or nothing) is ever replaced.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    # mkstemp creates 0600 files; a saved file keeps its old mode, a new one follows the umask.
+    path = _target(Path(path))
     try:
-        mode = path.stat().st_mode & 0o7777
+        st = path.stat()
     except FileNotFoundError:
+        st = None
+    except OSError as exc:
+        raise _os_problem(path, exc, "write") from None
+    if st is not None and not stat.S_ISREG(st.st_mode):
+        kind = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file"
+        raise InputError(f"{path}: is {kind}; refusing to replace it", path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise _os_problem(path.parent, exc, "create the folder") from None
+    # mkstemp creates 0600 files; a saved file keeps its old mode, a new one follows the umask.
+    if st is not None:
+        mode = st.st_mode & 0o7777
+    else:
         umask = os.umask(0)
         os.umask(umask)
         mode = 0o666 & ~umask
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise _os_problem(path, exc, "write in its folder") from None
     try:
         os.fchmod(fd, mode)
         with os.fdopen(fd, "wb") as f:
@@ -40,5 +108,71 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
         os.close(dir_fd)
 
 
-def atomic_write_text(path: str | Path, text: str) -> None:
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def write_output(path: str | os.PathLike, data: str | bytes) -> None:
+    """Write a user-named output: ``-`` = stdout, regular files atomically, devices/FIFOs in place.
+
+    A folder, a block device or a socket is refused with an :class:`InputError`.
+    """
+    raw = data.encode("utf-8") if isinstance(data, str) else data
+    if str(path) == "-":
+        sys.stdout.flush()
+        if hasattr(sys.stdout, "buffer"):
+            sys.stdout.buffer.write(raw)
+        else:  # a captured or wrapped stdout
+            sys.stdout.write(raw.decode("utf-8"))
+        sys.stdout.flush()
+        return
+    path = _target(Path(path))
+    try:
+        st = path.stat()
+    except FileNotFoundError:
+        st = None
+    except OSError as exc:
+        raise _os_problem(path, exc, "write") from None
+    if st is None or stat.S_ISREG(st.st_mode):
+        atomic_write_bytes(path, raw)
+        return
+    if stat.S_ISDIR(st.st_mode):
+        raise InputError(f"{path}: is a folder; give a file name inside it", path)
+    if stat.S_ISCHR(st.st_mode) or stat.S_ISFIFO(st.st_mode):
+        try:
+            with open(path, "ab") as f:  # "a": a device or FIFO is never truncated nor replaced
+                f.write(raw)
+        except OSError as exc:
+            raise _os_problem(path, exc, "write") from None
+        return
+    raise InputError(f"{path}: is not a regular file, a character device or a FIFO; refusing to write to it", path)
+
+
+def describe_output(path: str | os.PathLike) -> str:
+    """How to name an output in a message ("stdout" for ``-``)."""
+    return "stdout" if str(path) == "-" else str(path)
+
+
+@contextlib.contextmanager
+def file_lock(path: str | os.PathLike):
+    """Hold an exclusive inter-process lock on the file ``path`` (created when missing).
+
+    ``flock`` locks belong to the open file, so two threads of one process exclude each other
+    too. The lock file is a separate file: the locked data file itself is replaced atomically
+    (a new inode) on every save and could not carry the lock.
+    """
+    path = Path(path)
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError as exc:
+        if exc.errno in (errno.EROFS, errno.EACCES, errno.EPERM):
+            raise InputError(f"{path.parent}: the folder is read-only; cannot save here "
+                             f"({exc.strerror})", path.parent) from None
+        raise _os_problem(path, exc, "create the lock file") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            fcntl.flock(fd, fcntl.LOCK_UN)
+        os.close(fd)

@@ -49,7 +49,8 @@ def test_new_then_check_ok(tmp_path, inputs, capsys):
     assert new(tmp_path, inputs) == 0
     text = (tmp_path / "proj" / "project.toml").read_text()
     assert 'crs = "EPSG:27700"' in text  # taken from the DSM
-    assert 'dsm = ["../data/dsm.tif"]' in text  # relative to the project folder
+    # outside the project folder: stored absolute, so a moved project keeps its inputs (issue 12)
+    assert f'dsm = ["{(inputs / "dsm.tif").resolve().as_posix()}"]' in text
     assert "start_utc = 2022-02-04T" in text  # from the element sets' epochs
     capsys.readouterr()
     assert main(["check", str(tmp_path / "proj")]) == 0
@@ -78,7 +79,8 @@ def test_check_reports_each_problem_with_its_fix(tmp_path, inputs, capsys):
     assert main(["check", str(tmp_path / "proj")]) == 1
     out = capsys.readouterr().out
     assert "WARN coverage" in out and "samples whose rays leave the DSM early are reported as unknown" in out
-    assert "fix: add DSM tiles around the route, or lower forecast.max_distance_m" in out
+    # the fix names the extent to request (DSM 530500..530900 x 180500..180900, route buffered by 500 m)
+    assert "fix: request DSM tiles for the bbox 530100,180100,531300,181300 (working CRS)" in out
     assert f"FAIL elements  {tle}:2: bad TLE checksum" in out
     assert "1 problem(s)" in out
 

@@ -60,7 +60,8 @@ def test_load_good_project(tmp_path):
     assert p.model.segments[0].note == "checked on site"
     assert p.resolve("dsm.tif") == (tmp_path / "dsm.tif").resolve()
     assert p.relative(tmp_path / "sub" / "x.tif") == "sub/x.tif"
-    assert p.relative(tmp_path.parent / "y.tif") == "../y.tif"
+    # outside the folder: absolute, so that moving the project keeps the path valid (issue 12)
+    assert p.relative(tmp_path.parent / "y.tif") == (tmp_path.parent / "y.tif").resolve().as_posix()
 
 
 @pytest.mark.parametrize(

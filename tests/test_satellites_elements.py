@@ -6,7 +6,7 @@ import pytest
 from sgp4 import exporter
 
 from geoloc_studio.errors import InputError
-from geoloc_studio.satellites import constellation_of, load_elements, stale_warnings, tle_checksum
+from geoloc_studio.satellites import constellation_of, epoch_problems, load_elements, stale_warnings, tle_checksum
 
 TLE_DIR = Path(__file__).resolve().parents[1] / "sample_projects" / "urban_canyon" / "tle"
 SETS = sorted(TLE_DIR.glob("*.txt"))
@@ -102,8 +102,11 @@ def test_bad_omm_names_the_file(tmp_path):
 
 def test_stale_element_sets_warn_per_file():
     sats, _ = load_elements(SETS)
-    start = datetime(2022, 2, 20, tzinfo=timezone.utc)
-    warnings = stale_warnings(sats, start, datetime(2022, 2, 21, tzinfo=timezone.utc))
+    start = datetime(2022, 2, 12, tzinfo=timezone.utc)
+    warnings = stale_warnings(sats, start, datetime(2022, 2, 13, tzinfo=timezone.utc))
     assert len(warnings) == 4 and all("days from the time window" in w for w in warnings)
+    # beyond MAX_EPOCH_GAP_DAYS the sets are refused (problems), no longer merely warned about
+    far = (datetime(2022, 2, 20, tzinfo=timezone.utc), datetime(2022, 2, 21, tzinfo=timezone.utc))
+    assert stale_warnings(sats, *far) == [] and len(epoch_problems(sats, *far)) == 4
     near = stale_warnings(sats, datetime(2022, 2, 4, tzinfo=timezone.utc), datetime(2022, 2, 5, tzinfo=timezone.utc))
     assert len(near) < 4

@@ -8,7 +8,7 @@ from terrain_fixtures import X0, Y0, write_tif
 
 
 def test_two_tiles_read_as_one_window(tmp_path):
-    z = np.arange(200 * 300, dtype=np.float32).reshape(200, 300)
+    z = (np.arange(200 * 300, dtype=np.float32) / 10).reshape(200, 300)  # every cell distinct, all plausible heights
     west = write_tif(tmp_path / "w.tif", z[:, :150], from_origin(X0, Y0 + 200, 1, 1))
     east = write_tif(tmp_path / "e.tif", z[:, 150:], from_origin(X0 + 150, Y0 + 200, 1, 1))
     with open_dsm([west, east]) as m:

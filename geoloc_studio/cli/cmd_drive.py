@@ -6,6 +6,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from geoloc_studio.cli import argtypes
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("drive", help="inspect MCAP drives, add them to a project, show segment coverage")
@@ -27,7 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     c = dsub.add_parser("coverage", help="for every segment: which drives cover it (with margin) and with how many frames")
     c.add_argument("project", help="project folder or project.toml")
-    c.add_argument("--margin-m", type=float, help="margin on both ends (default: forecast.margin_m)")
+    c.add_argument("--margin-m", type=argtypes.float_range(0, 10000), help="margin on both ends (default: forecast.margin_m)")
     c.add_argument("--json", action="store_true")
     c.set_defaults(func=run_coverage)
 
@@ -37,8 +39,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                                     "takes a while (~0.8 s a frame on 2 cores).")
     g.add_argument("project", nargs="?", default="sample_projects/urban_canyon", help="default: sample_projects/urban_canyon")
     g.add_argument("--only", nargs="+", choices=("mapping", "qa", "clip_foxglove"), help="drives to (re)generate")
-    g.add_argument("--frame-margin-m", type=float, default=60.0, help="frames this far beyond each visual segment (default 60)")
-    g.add_argument("--workers", type=int, default=2, help="render processes (default 2)")
+    g.add_argument("--frame-margin-m", type=argtypes.float_range(0, 10000), default=60.0, help="frames this far beyond each visual segment (default 60)")
+    g.add_argument("--workers", type=argtypes.positive_int, default=2, help="render processes (default 2)")
     g.add_argument("--quick", action="store_true", help="only the first tenth of each frame window")
     g.set_defaults(func=run_generate_sample)
     p.set_defaults(func=lambda args: _usage(p))

@@ -9,7 +9,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("forecast", help="forecast GNSS along the route, update the auto segments, print a summary")
     p.add_argument("project", help="project folder or project.toml")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
-    p.add_argument("--samples-csv", metavar="FILE", help="write one row per sample and epoch")
+    p.add_argument("--samples-csv", metavar="FILE", help="write one row per sample and epoch ('-': stdout)")
     p.add_argument("--no-cache", action="store_true", help="recompute even if the cached result is current")
     p.set_defaults(func=run)
 
@@ -19,32 +19,40 @@ def segment_rows(result, segments) -> list[dict]:
     import numpy as np
 
     rows = []
+    unknown = result.unknown & ~result.denied
+    lengths = result.sample_length_m
     for s in segments:
         inside = (result.chainage_m >= s.start_m) & (result.chainage_m <= s.end_m)
         if not inside.any():
             inside = np.arange(result.n_samples) == result.sample_at((s.start_m + s.end_m) / 2)
         rows.append({"id": s.id, "start_m": round(s.start_m, 2), "end_m": round(s.end_m, 2), "mode": s.mode,
                      "source": s.source, "availability": round(float(result.availability[inside].min()), 4),
-                     "min_usable": int(result.min_usable[inside].min())})
+                     "min_usable": int(result.min_usable[inside].min()),
+                     "unknown_samples": int(unknown[inside].sum()),
+                     "unknown_length_m": round(float(lengths[inside & unknown].sum()), 2)})
     return rows
 
 
 def write_samples_csv(result, path) -> None:
-    """One row per sample and epoch: chainage_m,x,y,time_utc,usable,usable_<constellation>...,blocked,pdop,hdop."""
+    """One row per sample and epoch: chainage_m,x,y,time_utc,usable,usable_<constellation>...,blocked,pdop,hdop,state
+    (state: gnss, denied or unknown: the DSM does not reach far enough to rule out an obstruction)."""
     import io
 
     import numpy as np
 
-    from geoloc_studio.fsutil import atomic_write_text
+    from geoloc_studio.budget import require_memory
+    from geoloc_studio.fsutil import write_output
 
     names = ["gps", "galileo", "glonass", "beidou"]
     n, e = result.usable.shape
+    require_memory(n * e * 13 * 60, f"{path}: {n * e:,} rows of samples x epochs",
+                   "use a larger step_s or sample_spacing_m for the CSV")
     zeros = np.zeros((n, e), np.int16)
     cols = [np.repeat(result.chainage_m, e), np.repeat(result.x_m, e), np.repeat(result.y_m, e)]
     ints = [result.usable.ravel()] + [result.usable_by_constellation.get(c, zeros).ravel() for c in names]
     ints.append(result.blocked.ravel())
     stamps = np.tile(np.array([str(t) + "Z" for t in result.times_utc], dtype=object), n)
-    table = np.empty((n * e, 12), dtype=object)
+    table = np.empty((n * e, 13), dtype=object)
     table[:, 0] = np.char.mod("%.2f", cols[0])
     table[:, 1] = np.char.mod("%.2f", cols[1])
     table[:, 2] = np.char.mod("%.2f", cols[2])
@@ -53,11 +61,13 @@ def write_samples_csv(result, path) -> None:
         table[:, 4 + k] = col.astype(str)
     table[:, 10] = np.char.mod("%.3f", result.pdop.ravel().astype(np.float64))
     table[:, 11] = np.char.mod("%.3f", result.hdop.ravel().astype(np.float64))
+    table[:, 12] = np.repeat(result.state(), e)
     out = io.StringIO()
-    out.write("chainage_m,x,y,time_utc,usable,usable_gps,usable_galileo,usable_glonass,usable_beidou,blocked,pdop,hdop\n")
+    out.write("chainage_m,x,y,time_utc,usable,usable_gps,usable_galileo,usable_glonass,usable_beidou,blocked,pdop,hdop,"
+              "state\n")
     out.write("\n".join(",".join(row) for row in table))
     out.write("\n")
-    atomic_write_text(path, out.getvalue())
+    write_output(path, out.getvalue())
 
 
 def run(args) -> int:
@@ -102,6 +112,8 @@ def run(args) -> int:
         print(json.dumps({
             "route_length_m": round(result.route_length_m, 2), "samples": result.n_samples, "epochs": result.n_epochs,
             "denied_length_m": round(denied_m, 2), "segments": rows,
+            "unknown_samples": int((result.unknown & ~result.denied).sum()),
+            "unknown_length_m": round(result.unknown_length_m, 2),
             "predicted_storage_bytes": round(storage), "predicted_pack_bytes": round(compact),
             "disagreements": [d.message for d in disagreements],
             "warnings": result.warnings,
@@ -113,13 +125,14 @@ def run(args) -> int:
           f"{f.step_s} s), {result.sat_name.size} satellites, {'+'.join(f.constellations)}")
     print(f"fix = >= {f.min_satellites} usable above {f.elevation_cutoff_deg:g} deg and the mask, PDOP <= {f.max_pdop:g}; "
           f"denied when availability < {f.availability_threshold:g}")
-    print(f"{'id':8} {'start_m':>8} {'end_m':>8} {'length':>7} {'mode':6} {'source':6} {'avail':>6} {'min_use':>7}")
+    print(f"{'id':8} {'start_m':>8} {'end_m':>8} {'length':>7} {'mode':6} {'source':6} {'avail':>6} {'min_use':>7} {'unknown':>8}")
     for r, s in zip(rows, segments):
         print(f"{r['id']:8} {r['start_m']:8.1f} {r['end_m']:8.1f} {s.length_m:7.1f} {r['mode']:6} {r['source']:6} "
-              f"{r['availability']:6.3f} {r['min_usable']:7d}")
+              f"{r['availability']:6.3f} {r['min_usable']:7d} {r['unknown_length_m']:7.0f}m")
     share = denied_m / result.route_length_m if result.route_length_m else 0.0
     print(f"denied (visual) length {denied_m:.0f} m of {result.route_length_m:.0f} m ({share:.0%}); "
-          f"unknown samples {int(result.unknown.sum())}")
+          f"unknown (DSM too small to tell) {int((result.unknown & ~result.denied).sum())} samples, "
+          f"{result.unknown_length_m:.0f} m")
     print(f"predicted map storage: {storage / 1e6:.0f} MB at paper 1's {PAPER_BYTES_PER_M * 100 / 1e6:.0f} MB/100 m "
           f"(as map packs: {compact / 1e6:.1f} MB at {pack_rate * 100 / 1e6:.2f} MB/100 m, {pack_source}); "
           f"whole route at paper rate {predicted_storage_bytes(result.route_length_m) / 1e6:.0f} MB")
@@ -127,6 +140,6 @@ def run(args) -> int:
         print(f"disagreement: {d.message}")
     for w in result.warnings:
         print(f"warning: {w}", file=sys.stderr)
-    if args.samples_csv:
+    if args.samples_csv and args.samples_csv != "-":
         print(f"wrote {args.samples_csv}: {result.n_samples * result.n_epochs} rows")
     return 0

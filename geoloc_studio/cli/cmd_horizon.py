@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from geoloc_studio.cli import argtypes
 from geoloc_studio.cli.main import UsageError
 
 
@@ -11,11 +12,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("horizon", help="horizon elevation per azimuth at points, from DSM tiles")
     p.add_argument("inputs", nargs="+", metavar="DSM [DSM ...] POINTS.csv",
                    help="DSM GeoTIFF tiles, then a CSV with id,x,y (DSM CRS) and optional z (absolute antenna height)")
-    p.add_argument("-o", "--output", required=True, metavar="OUT.csv", help="rows id,azimuth_deg,horizon_deg,covered_m")
-    p.add_argument("--azimuth-step-deg", type=float, default=2.0)
-    p.add_argument("--max-distance-m", type=float, default=500.0)
-    p.add_argument("--antenna-height-m", type=float, default=1.5, help="above the ground found in the DSM (when no z)")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.csv",
+                   help="rows id,azimuth_deg,horizon_deg,covered_m ('-': stdout)")
+    p.add_argument("--azimuth-step-deg", type=argtypes.azimuth_step_deg, default=2.0)
+    p.add_argument("--max-distance-m", type=argtypes.float_range(0, 20000, lo_open=True), default=500.0)
+    p.add_argument("--antenna-height-m", type=argtypes.float_range(0, 20), default=1.5,
+                   help="above the ground found in the DSM (when no z)")
     p.set_defaults(func=run)
+
+
+SHOWN_POINTS = 20  # one summary line each; the rest are in the CSV
 
 
 def _read_points(path):
@@ -23,7 +29,7 @@ def _read_points(path):
 
     import numpy as np
 
-    from geoloc_studio.errors import InputError
+    from geoloc_studio.errors import InputError, printable
 
     try:
         with open(path, newline="", encoding="utf-8-sig") as f:
@@ -38,14 +44,18 @@ def _read_points(path):
                 try:
                     x, y = float(row["x"]), float(row["y"])
                     z = float(row["z"]) if row.get("z") else np.nan
-                except ValueError:
+                except (TypeError, ValueError):
                     raise InputError(f"{path}:{lineno}: x, y and z must be numbers", path) from None
-                ids.append(row["id"])
+                if not (np.isfinite(x) and np.isfinite(y)) or np.isinf(z):
+                    raise InputError(f"{path}:{lineno}: x, y (and z) must be finite numbers", path)
+                ids.append(printable(row["id"] or "")[:64] or f"line{lineno}")
                 xs.append(x)
                 ys.append(y)
                 zs.append(z)
     except FileNotFoundError:
         raise InputError(f"{path}: points file not found", path) from None
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise InputError(f"{path}: cannot read the points CSV ({printable(exc)[:160]})", path) from None
     if not ids:
         raise InputError(f"{path}: no points", path)
     return ids, np.array(xs), np.array(ys), np.array(zs)
@@ -57,15 +67,17 @@ def run(args) -> int:
 
     import numpy as np
 
-    from geoloc_studio.fsutil import atomic_write_text
+    from geoloc_studio.budget import require_memory
+    from geoloc_studio.fsutil import describe_output, write_output
     from geoloc_studio.terrain import horizon_masks, open_dsm, robust_ground_m
 
     if len(args.inputs) < 2:
         raise UsageError("give at least one DSM tile and then the POINTS.csv file")
-    if not 0 < args.azimuth_step_deg <= 90 or args.max_distance_m <= 0:
-        raise UsageError("--azimuth-step-deg must be in (0, 90] and --max-distance-m > 0")
     *dsm_paths, points_path = args.inputs
     ids, x, y, z = _read_points(points_path)
+    n_az = round(360.0 / args.azimuth_step_deg)
+    require_memory(len(ids) * n_az * (8 * 9 + 40), f"{points_path}: {len(ids)} points x {n_az} azimuths",
+                   "use fewer points or a larger --azimuth-step-deg", points_path)
     pad = args.max_distance_m + 10.0
     with open_dsm(dsm_paths) as mosaic:
         dsm = mosaic.read((x.min() - pad, y.min() - pad, x.max() + pad, y.max() + pad))
@@ -77,15 +89,19 @@ def run(args) -> int:
     for i, pid in enumerate(ids):
         for az, h, cov in zip(masks.azimuths_deg, masks.horizon_deg[i], masks.covered_m[i]):
             out.write(f"{pid},{az:g},{'' if np.isnan(h) else f'{h:.3f}'},{cov:.2f}\n")
-    atomic_write_text(args.output, out.getvalue())
+    write_output(args.output, out.getvalue())
     short = (masks.covered_m < args.max_distance_m).any(axis=1)
     outside = np.isnan(z0)
-    print(f"wrote {args.output}: {len(ids)} points x {masks.azimuths_deg.size} azimuths "
-          f"(step {args.azimuth_step_deg:g} deg, max {args.max_distance_m:g} m)")
-    for i, pid in enumerate(ids):
+    report = sys.stderr if args.output == "-" else sys.stdout  # stdout carries the CSV then
+    print(f"wrote {describe_output(args.output)}: {len(ids)} points x {masks.azimuths_deg.size} azimuths "
+          f"(step {args.azimuth_step_deg:g} deg, max {args.max_distance_m:g} m)", file=report)
+    for i, pid in enumerate(ids[:SHOWN_POINTS]):
         print(f"  {pid}: antenna {z0[i]:.2f} m, max horizon {np.nanmax(masks.horizon_deg[i]) if not outside[i] else np.nan:.1f} deg, "
               f"sky-view factor {np.mean(np.cos(np.radians(np.clip(np.nan_to_num(masks.horizon_deg[i]), 0, 90))) ** 2):.3f}"
-              + (", rays leave the DSM early" if short[i] else ""))
+              + (", rays leave the DSM early" if short[i] else ""), file=report)
+    if len(ids) > SHOWN_POINTS:
+        print(f"  ... and {len(ids) - SHOWN_POINTS} more points (all in {describe_output(args.output)}); "
+              f"{int(short.sum())} of {len(ids)} have rays leaving the DSM early", file=report)
     if outside.any():
         print(f"{int(outside.sum())} point(s) have no DSM data under them: "
               + ", ".join(np.array(ids)[outside][:10]), file=sys.stderr)

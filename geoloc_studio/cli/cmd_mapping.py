@@ -7,6 +7,8 @@ import argparse
 import json
 import sys
 
+from geoloc_studio.cli import argtypes
+
 
 def register(subparsers) -> None:
     b = subparsers.add_parser("build-map", help="build the visual map pack of a segment from a drive",
@@ -18,10 +20,10 @@ def register(subparsers) -> None:
     which.add_argument("--all", action="store_true", help="every segment with mode 'visual'")
     b.add_argument("--drive", metavar="NAME", required=True, help="the project drive to build from")
     _common(b)
-    b.add_argument("--spacing-m", type=float, default=0.75, help="keyframe spacing (default 0.75)")
-    b.add_argument("--descriptor-dims", type=int, default=32, help="PCA dimensions kept per descriptor (default 32)")
-    b.add_argument("--max-points-per-100m", type=int, default=9000, help="point budget (default 9000)")
-    b.add_argument("--antenna-above-camera-m", type=float, default=None, metavar="M",
+    b.add_argument("--spacing-m", type=argtypes.float_range(0.05, 50), default=0.75, help="keyframe spacing (default 0.75)")
+    b.add_argument("--descriptor-dims", type=argtypes.int_range(4, 128), default=32, help="PCA dimensions kept per descriptor (default 32)")
+    b.add_argument("--max-points-per-100m", type=argtypes.int_range(100, 10_000_000), default=9000, help="point budget (default 9000)")
+    b.add_argument("--antenna-above-camera-m", type=argtypes.float_range(-5, 5), default=None, metavar="M",
                    help="GNSS antenna height above the camera centre (lever arm; default: the project's "
                         "mapping.antenna_above_camera_m)")
     b.add_argument("--no-walls", action="store_true",
@@ -40,13 +42,13 @@ def register(subparsers) -> None:
     r.add_argument("--drive", metavar="NAME", required=True)
     _common(r)
     r.add_argument("--reference", metavar="CSV", help="reference poses (t_s,x_m,y_m,z_m,...)")
-    r.add_argument("--every", type=int, default=1, metavar="N", help="use every N-th frame (default 1)")
+    r.add_argument("--every", type=argtypes.positive_int, default=1, metavar="N", help="use every N-th frame (default 1)")
     r.add_argument("--json", action="store_true", help="print the per-frame results and summary as JSON")
     r.set_defaults(func=run_relocalise)
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--geoid-height-m", type=float, default=None, metavar="M",
+    p.add_argument("--geoid-height-m", type=argtypes.float_range(-110, 90), default=None, metavar="M",
                    help="geoid height above the WGS84 ellipsoid, subtracted from GNSS altitudes "
                         "(default: the project's mapping.geoid_height_m; London ~45.9)")
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from datetime import datetime, timezone
 
+from geoloc_studio.cli import argtypes
 from geoloc_studio.cli.main import UsageError
 
 
@@ -19,14 +20,15 @@ def _iso(text: str) -> datetime:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("satellites", help="azimuth/elevation of every satellite above the horizon at one place")
     p.add_argument("elements", nargs="+", metavar="TLE", help="TLE/3LE or OMM (JSON, CSV, XML) files")
-    p.add_argument("--lat", type=float, required=True, help="WGS84 latitude, degrees")
-    p.add_argument("--lon", type=float, required=True, help="WGS84 longitude, degrees")
-    p.add_argument("--height-m", type=float, default=0.0, help="height above the WGS84 ellipsoid")
+    p.add_argument("--lat", type=argtypes.latitude_deg, required=True, help="WGS84 latitude, degrees")
+    p.add_argument("--lon", type=argtypes.longitude_deg, required=True, help="WGS84 longitude, degrees")
+    p.add_argument("--height-m", type=argtypes.float_range(-1000, 100000), default=0.0,
+                   help="height above the WGS84 ellipsoid")
     p.add_argument("--start", type=_iso, required=True, help="ISO 8601; UTC when no offset is given")
     p.add_argument("--end", type=_iso, required=True)
-    p.add_argument("--step-s", type=int, default=300)
+    p.add_argument("--step-s", type=argtypes.int_range(1, 31 * 86400), default=300)
     p.add_argument("-o", "--output", required=True, metavar="OUT.csv",
-                   help="rows time_utc,norad_id,name,constellation,azimuth_deg,elevation_deg")
+                   help="rows time_utc,norad_id,name,constellation,azimuth_deg,elevation_deg ('-': stdout)")
     p.set_defaults(func=run)
 
 
@@ -36,19 +38,30 @@ def run(args) -> int:
 
     import numpy as np
 
-    from geoloc_studio.fsutil import atomic_write_text
-    from geoloc_studio.satellites import azel_deg, load_elements, satellite_ecef_m, stale_warnings
+    from geoloc_studio.budget import require_memory
+    from geoloc_studio.fsutil import describe_output, write_output
+    from geoloc_studio.satellites import azel_deg, epoch_problems, load_elements, satellite_ecef_m, stale_warnings
 
     if not -90 <= args.lat <= 90 or not -180 <= args.lon <= 360:
         raise UsageError("--lat must be in [-90, 90] and --lon in [-180, 360]")
     if args.end < args.start or args.step_s <= 0:
         raise UsageError("--end must not be before --start, and --step-s must be > 0")
+    # Count the epochs before making them: 2000-2100 at 1 s would be 3.2e9 of them (25 GB).
+    n_epochs = int((args.end - args.start).total_seconds() // args.step_s) + 1
+    if n_epochs > 100000:
+        raise UsageError(f"--start..--end at --step-s {args.step_s} is {n_epochs:,} epochs (at most 100,000): "
+                         "use a larger --step-s or a shorter window")
     start = np.datetime64(args.start.replace(tzinfo=None), "s")
     end = np.datetime64(args.end.replace(tzinfo=None), "s")
     times = np.arange(start, end + np.timedelta64(1, "s"), np.timedelta64(args.step_s, "s"))
-    if times.size > 100000:
-        raise UsageError(f"{times.size} epochs: use a larger --step-s")
     sats, _ = load_elements(args.elements, strict=True)
+    far = epoch_problems(sats, args.start, args.end)
+    if far:
+        from geoloc_studio.errors import InputError
+
+        raise InputError("\n".join(far))
+    require_memory(times.size * len(sats) * 8 * 12, f"{len(sats)} satellites over {times.size} epochs",
+                   "use a larger --step-s or fewer element sets")
     for w in stale_warnings(sats, args.start, args.end):
         print(f"warning: {w}", file=sys.stderr)
     az, el = azel_deg([args.lon], [args.lat], [args.height_m], satellite_ecef_m(sats, times))
@@ -63,10 +76,11 @@ def run(args) -> int:
             name = s.name.replace('"', "'")
             out.write(f'{stamps[k]},{s.norad_id},"{name}",{s.constellation},{az[i, k]:.4f},{el[i, k]:.4f}\n')
             rows += 1
-    atomic_write_text(args.output, out.getvalue())
+    write_output(args.output, out.getvalue())
     counts = {c: sum(s.constellation == c for s in sats) for c in dict.fromkeys(s.constellation for s in sats)}
     visible = (el > 0).sum(axis=0)
-    print(f"{len(sats)} satellites ({', '.join(f'{v} {k}' for k, v in counts.items())}), {times.size} epochs")
-    print(f"above 0 deg: min {visible.min()}, mean {visible.mean():.1f}, max {visible.max()} per epoch")
-    print(f"wrote {args.output}: {rows} rows")
+    report = sys.stderr if args.output == "-" else sys.stdout  # stdout carries the CSV then
+    print(f"{len(sats)} satellites ({', '.join(f'{v} {k}' for k, v in counts.items())}), {times.size} epochs", file=report)
+    print(f"above 0 deg: min {visible.min()}, mean {visible.mean():.1f}, max {visible.max()} per epoch", file=report)
+    print(f"wrote {describe_output(args.output)}: {rows} rows", file=report)
     return 0

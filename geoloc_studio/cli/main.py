@@ -12,7 +12,7 @@ import importlib
 import sys
 
 from geoloc_studio import __version__
-from geoloc_studio.errors import GeolocError
+from geoloc_studio.errors import GeolocError, printable
 
 # Order is the order shown in --help.
 COMMAND_MODULES = [
@@ -59,17 +59,61 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    try:
-        return int(args.func(args) or 0)
-    except UsageError as exc:
-        print(f"geoloc-studio {args.command}: {exc}", file=sys.stderr)
-        return 2
-    except GeolocError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+    with _terminal_safe(args.command not in ("open", "demo")):
+        try:
+            return int(args.func(args) or 0)
+        except UsageError as exc:
+            print(f"geoloc-studio {args.command}: {printable(exc)}", file=sys.stderr)
+            return 2
+        except GeolocError as exc:
+            print(f"error: {printable(exc)}", file=sys.stderr)
+            return 1
+        except MemoryError:
+            print(f"error: geoloc-studio {args.command} ran out of memory; use coarser settings", file=sys.stderr)
+            return 1
+        except OSError as exc:  # the environment (permissions, a full disk, a vanished file), not a bug
+            where = f"{exc.filename}: " if exc.filename else ""
+            print(f"error: {printable(where)}{printable(exc.strerror or exc)}", file=sys.stderr)
+            return 1
+        except KeyboardInterrupt:
+            print("interrupted", file=sys.stderr)
+            return 130
+
+
+class _PrintableStream:
+    """A text stream that drops control characters before they reach a terminal."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        self._stream.write(printable(text))
+        return len(text)
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+class _terminal_safe:
+    """While active, stdout/stderr that are terminals get text from inputs without control characters
+    (a project name or a topic name cannot set the title or clear the screen); pipes stay byte-exact."""
+
+    def __init__(self, active: bool):
+        self.active = active
+        self.saved = None
+
+    def __enter__(self):
+        if self.active:
+            self.saved = sys.stdout, sys.stderr
+            if sys.stdout.isatty():
+                sys.stdout = _PrintableStream(sys.stdout)
+            if sys.stderr.isatty():
+                sys.stderr = _PrintableStream(sys.stderr)
+        return self
+
+    def __exit__(self, *exc):
+        if self.saved is not None:
+            sys.stdout, sys.stderr = self.saved
 
 
 if __name__ == "__main__":

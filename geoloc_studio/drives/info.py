@@ -107,6 +107,9 @@ def scan_drive(path: str | Path, topics: dict[str, str] | None = None,
     for st in rep.channels.values():
         if st.undecodable:
             warnings.append(f"{rd.path}: topic {st.topic}: {st.undecodable} of {st.count} messages do not decode")
+        if st.implausible:
+            warnings.append(f"{rd.path}: topic {st.topic}: {st.implausible} of {st.count} messages hold impossible "
+                            f"values, ignored (first: {st.implausible_reason})")
         if st.non_monotonic:
             warnings.append(f"{rd.path}: topic {st.topic}: {st.non_monotonic} stamps go backwards")
         if st.log_time_stamps:

@@ -235,7 +235,11 @@ def add_drive(project, file: str | Path, name: str | None = None,
     info = drive_info(path, topics or None)
     if info.topics.get("image") is None and info.topics.get("gnss") is None:
         raise InputError(f"{path}: no image and no GNSS topic: not a drive recording", path)
-    name = name or path.stem
+    if not name:
+        import re
+
+        # a file name is not a drive name: keep what the name pattern allows
+        name = re.sub(r"-{2,}", "-", re.sub(r"[^A-Za-z0-9_-]+", "-", path.stem)).strip("-_")[:64] or "drive"
     try:
         entry = DriveInput(name=name, path=project.relative(path),
                            topics={r: t for r, t in info.topics.items() if t} | dict(topics or {}))

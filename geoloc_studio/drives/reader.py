@@ -148,6 +148,8 @@ class ChannelStats:
     undecodable: int = 0
     log_time_stamps: int = 0
     non_monotonic: int = 0
+    implausible: int = 0
+    implausible_reason: str = ""  # the first one, for the message
     _prev: int | None = None
 
     @property
@@ -310,6 +312,10 @@ class DriveReader:
             try:
                 obj = self._decoder(schema, ch)(msg.data)
                 out = _convert(role, st.schema, ch.topic, obj, msg.log_time)
+            except Implausible as exc:  # decoded, but the values cannot be true: counted apart, never used
+                st.implausible += 1
+                st.implausible_reason = st.implausible_reason or str(exc)
+                continue
             except Exception:  # a message the schema cannot parse is counted, not fatal
                 st.undecodable += 1
                 continue
@@ -351,6 +357,37 @@ def _bytes(v) -> bytes:
     return bytes(v)
 
 
+class Implausible(ValueError):
+    """A message that decodes but holds values no sensor produces (latitude 95, a zero camera matrix)."""
+
+
+def _check_intrinsics(K: np.ndarray, width: int, height: int) -> None:
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    if not np.isfinite(K).all():
+        raise Implausible("camera matrix K holds non-finite values")
+    if not (fx > 0 and fy > 0):
+        raise Implausible(f"camera matrix K has focal lengths fx = {fx:g}, fy = {fy:g} px (must be > 0)")
+    if not (0.1 < fx / fy < 10):
+        raise Implausible(f"camera matrix K has fx = {fx:g} and fy = {fy:g} px: not a camera's aspect")
+    if abs(K[2, 0]) > 1e-9 or abs(K[2, 1]) > 1e-9 or abs(K[2, 2] - 1) > 1e-6 or abs(K[1, 0]) > 1e-9:
+        raise Implausible(f"camera matrix K's last row is {K[2].tolist()}, not [0, 0, 1]")
+    if width <= 0 or height <= 0:
+        raise Implausible(f"camera info gives an image of {width} x {height} px")
+    if not (0 < cx < width and 0 < cy < height):
+        raise Implausible(f"camera matrix K's principal point ({cx:g}, {cy:g}) lies outside the {width} x {height} image")
+
+
+def _check_fix(lat: float, lon: float, alt: float) -> None:
+    if not (np.isfinite(lat) and np.isfinite(lon)):
+        if np.isnan(lat) and np.isnan(lon):
+            return  # NavSatFix's documented "no position": the fix is simply not valid
+        raise Implausible(f"GNSS fix at latitude {lat!r}, longitude {lon!r}")
+    if not (-90 <= lat <= 90 and -180 <= lon <= 360):
+        raise Implausible(f"GNSS fix at latitude {lat:g}, longitude {lon:g} (latitude -90..90, longitude -180..360)")
+    if np.isfinite(alt) and not (-1000 <= alt <= 20000):
+        raise Implausible(f"GNSS fix at altitude {alt:g} m (a vehicle is between -1000 and 20000 m)")
+
+
 def _convert(role: str, schema: str, topic: str, m, log_ns: int):
     ros = schema.startswith("sensor_msgs/")
     stamp = _stamp_ros(m.header) if ros else _stamp_fox(_get(m, "timestamp", {}) or {})
@@ -363,7 +400,9 @@ def _convert(role: str, schema: str, topic: str, m, log_ns: int):
         K = np.asarray(list(_get(m, "k" if ros else "K", [])), float)
         if K.size != 9:
             raise ValueError("camera matrix must have 9 values")
-        return CameraInfoMsg(topic, stamp, int(_get(m, "width", 0)), int(_get(m, "height", 0)), K.reshape(3, 3),
+        width, height = int(_get(m, "width", 0)), int(_get(m, "height", 0))
+        _check_intrinsics(K.reshape(3, 3), width, height)
+        return CameraInfoMsg(topic, stamp, width, height, K.reshape(3, 3),
                              np.asarray(list(_get(m, "d" if ros else "D", [])), float),
                              str(_get(m, "distortion_model", "")))
     if role == "gnss":
@@ -373,8 +412,9 @@ def _convert(role: str, schema: str, topic: str, m, log_ns: int):
             status = int(m.status.status)
         else:  # LocationFix has no status: an unknown covariance marks a position without a fix
             status = 0 if ctype > 0 else -1
-        return GnssFix(topic, stamp, log_ns, float(_get(m, "latitude")), float(_get(m, "longitude")),
-                       float(_get(m, "altitude", 0.0)), status, cov, ctype)
+        lat, lon, alt = float(_get(m, "latitude")), float(_get(m, "longitude")), float(_get(m, "altitude", 0.0))
+        _check_fix(lat, lon, alt)
+        return GnssFix(topic, stamp, log_ns, lat, lon, alt, status, cov, ctype)
     q, g, a = m.orientation, m.angular_velocity, m.linear_acceleration
     return ImuMsg(topic, stamp, np.array([q.x, q.y, q.z, q.w]), np.array([g.x, g.y, g.z]), np.array([a.x, a.y, a.z]))
 

@@ -16,13 +16,13 @@ from pathlib import Path
 import numpy as np
 
 from geoloc_studio.errors import CancelledError, InputError
-from geoloc_studio.forecast.result import ForecastResult, SegmentStats
+from geoloc_studio.forecast.result import ForecastResult, SegmentStats, sample_lengths_m
 from geoloc_studio.forecast.segments import assign_ids, denied_intervals, samples_inside
 from geoloc_studio.forecast.visibility import dop, fix_mask, horizon_at_deg
 
 CACHE_FILE = "forecast.npz"
 #: Bumped whenever the computation changes in a way that makes old caches wrong.
-ALGORITHM_VERSION = "forecast-2"
+ALGORITHM_VERSION = "forecast-3"
 
 Progress = Callable[[float, str], None] | None
 
@@ -74,6 +74,15 @@ def _epochs(settings) -> np.ndarray:
     return times[times <= end]
 
 
+def forecast_bytes(n_samples: float, n_azimuths: float, n_epochs: float, n_satellites: float) -> float:
+    """Peak memory of a forecast, from the arrays it allocates (see :func:`run_forecast`)."""
+    rays = n_samples * n_azimuths * 8 * 9  # ray origins, directions, results, bearings (float64)
+    grid = n_samples * n_epochs * 34  # usable, blocked, per constellation (int16); 3 DOPs (float32); fix
+    sky = n_epochs * n_satellites * (24 + 16)  # ITRS positions (float64) + augmented (float32)
+    chunk = 16 * n_epochs * n_satellites * 12 * 8  # one chunk's topocentric vectors and temporaries
+    return rays + grid + sky + chunk
+
+
 def _check(cancel):
     if cancel is not None and cancel.is_set():
         raise CancelledError("forecast cancelled")
@@ -94,8 +103,8 @@ def run_forecast(project, progress: Progress = None, cancel: threading.Event | N
     the project's existing ones; the project itself is not modified (see
     :func:`geoloc_studio.forecast.segments.update_auto_segments`).
     """
-    from geoloc_studio.route import load_project_route
-    from geoloc_studio.satellites import load_elements, satellite_ecef_m, stale_warnings
+    from geoloc_studio.budget import require_memory
+    from geoloc_studio.satellites import epoch_problems, load_elements, satellite_ecef_m, stale_warnings
     from geoloc_studio.terrain import (
         grid_convergence_deg,
         horizon_masks,
@@ -117,8 +126,30 @@ def run_forecast(project, progress: Progress = None, cancel: threading.Event | N
     warnings: list[str] = []
     say = progress or (lambda f, m: None)
 
-    say(0.0, "reading route")
-    route = load_project_route(project)
+    say(0.0, "reading route and element sets")
+    from geoloc_studio.route import read_route, resample
+
+    line = read_route(project.resolve(project.model.inputs.route.path), project.model.inputs.route.layer,
+                      project.model.crs)
+    # Element sets first: a damaged or far-off set is refused before anything is computed.
+    element_paths = [project.resolve(p) for p in project.model.inputs.elements]
+    sats, _ = load_elements(element_paths, strict=True)
+    sat_const = np.array([s.constellation for s in sats])
+    if not np.isin(sat_const, settings.constellations).any():
+        raise InputError(f"{element_paths[0]}: no satellites of the selected constellations "
+                         f"{settings.constellations} in the element sets", element_paths[0])
+    far = epoch_problems([s for s in sats if s.constellation in settings.constellations],
+                         settings.start_utc, settings.end_utc)
+    if far:
+        raise InputError("\n".join(far), element_paths[0])
+    times = _epochs(settings)
+    require_memory(forecast_bytes(line.length_m / settings.sample_spacing_m + 2, 360.0 / settings.azimuth_step_deg,
+                                  times.size, len(sats)),
+                   f"{project.file}: the forecast of {line.length_m:,.0f} m every {settings.sample_spacing_m:g} m "
+                   f"over {times.size} epochs and {len(sats)} satellites",
+                   "use a larger forecast.sample_spacing_m, step_s or azimuth_step_deg, or a shorter window",
+                   project.file)
+    route = resample(line, settings.sample_spacing_m)
     n = len(route)
     buffer_m = settings.max_distance_m + 10.0
     bounds = (route.x_m.min() - buffer_m, route.y_m.min() - buffer_m, route.x_m.max() + buffer_m, route.y_m.max() + buffer_m)
@@ -135,7 +166,7 @@ def run_forecast(project, progress: Progress = None, cancel: threading.Event | N
         dsm = mosaic.read(bounds)
     if project.model.inputs.dtm:
         dtm_path = project.resolve(project.model.inputs.dtm)
-        with open_dsm([dtm_path], crs=project.model.crs) as dtm_mosaic:
+        with open_dsm([dtm_path], crs=project.model.crs, kind="DTM") as dtm_mosaic:
             ground = dtm_mosaic.read(bounds).sample(route.x_m, route.y_m)
         ground_method = "dtm"
     else:
@@ -156,22 +187,15 @@ def run_forecast(project, progress: Progress = None, cancel: threading.Event | N
     unknown = ray_unknown.any(axis=1) | np.isnan(antenna_z)
     if unknown.any():
         warnings.append(f"{int(unknown.sum())} of {n} samples have rays leaving the DSM where a hidden obstruction "
-                        f"could matter: flagged unknown and treated as denied")
+                        f"could matter: flagged unknown unless what the DSM shows already denies them")
     svf = sky_view_factor(masks.horizon_deg)
     _check(cancel)
 
     say(0.45, "satellites")
-    element_paths = [project.resolve(p) for p in project.model.inputs.elements]
-    sats, _ = load_elements(element_paths, strict=True)
     root = f"{project.root}/"
     warnings.extend(w.replace(root, "") for w in stale_warnings(sats, settings.start_utc, settings.end_utc))
-    times = _epochs(settings)
     sat_ecef = satellite_ecef_m(sats, times)
-    sat_const = np.array([s.constellation for s in sats])
     selected = np.isin(sat_const, settings.constellations)
-    if not selected.any():
-        raise InputError(f"{element_paths[0]}: no satellites of the selected constellations "
-                         f"{settings.constellations} in the element sets", element_paths[0])
     present = [c for c in ("gps", "galileo", "glonass", "beidou", "qzss", "other") if (sat_const == c).any()]
     clock_group = np.array([present.index(c) for c in sat_const])
 
@@ -221,14 +245,20 @@ def run_forecast(project, progress: Progress = None, cancel: threading.Event | N
     mean_usable = usable.mean(axis=1).astype(np.float32)
 
     say(0.96, "segments")
-    denied = (availability < settings.availability_threshold) | unknown
+    # Three states: what the DSM shows already denies a sample (hidden obstructions can only make
+    # it worse), or it shows a fix but rays leave the DSM where something could hide (unknown),
+    # or it shows a fix and nothing can hide (GNSS). Unknown is never counted as denied.
+    denied = availability < settings.availability_threshold
+    unknown = unknown & ~denied
     intervals = denied_intervals(route.chainage_m, denied, route.length_m, settings.min_segment_length_m,
                                  settings.merge_gap_m, settings.margin_m)
     ids = assign_ids(intervals, project.model.segments)
+    lengths = sample_lengths_m(route.chainage_m, route.length_m)
     segments = []
     for seg_id, (s, t) in zip(ids, intervals):
         inside = samples_inside(route.chainage_m, s, t)
-        note = "DSM coverage incomplete" if unknown[inside].any() else ""
+        unknown_m = float(lengths[inside][unknown[inside]].sum())
+        note = f"{unknown_m:.0f} m unknown (DSM coverage incomplete)" if unknown_m > 0 else ""
         segments.append(SegmentStats(seg_id, s, t, "visual", "auto", note, float(availability[inside].min()),
                                      int(min_usable[inside].min())))
     result = ForecastResult(

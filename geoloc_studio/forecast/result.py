@@ -40,8 +40,9 @@ class ForecastResult:
 
     Horizon angles are degrees above the local horizontal (Earth curvature included) for
     azimuths clockwise from true north. ``horizon_deg`` is nan where the DSM did not cover
-    the ray at all; ``unknown`` flags samples whose uncovered ray ends could hide an
-    obstruction above the cut-off. DOP values are ``inf`` when the usable satellites cannot
+    the ray at all; ``unknown`` flags samples that what the DSM shows does not deny but whose
+    uncovered ray ends could hide an obstruction above the cut-off: each sample is in one of
+    three states, GNSS, denied or unknown (:meth:`state`). DOP values are ``inf`` when the usable satellites cannot
     solve position + one clock per constellation.
     """
 
@@ -86,6 +87,27 @@ class ForecastResult:
     @property
     def n_epochs(self) -> int:
         return int(self.times_utc.shape[0])
+
+    @property
+    def denied(self) -> np.ndarray:
+        """(n,) bool: availability below the threshold on what the DSM shows."""
+        return self.availability < float(self.settings.get("availability_threshold", 0.95))
+
+    def state(self) -> np.ndarray:
+        """(n,) str: ``"gnss"``, ``"denied"`` or ``"unknown"`` per sample."""
+        out = np.full(self.n_samples, "gnss", dtype="<U7")
+        out[self.denied] = "denied"
+        out[self.unknown & ~self.denied] = "unknown"
+        return out
+
+    @property
+    def sample_length_m(self) -> np.ndarray:
+        """(n,) route length each sample stands for (half the way to each neighbour)."""
+        return sample_lengths_m(self.chainage_m, self.route_length_m)
+
+    @property
+    def unknown_length_m(self) -> float:
+        return float(self.sample_length_m[self.unknown & ~self.denied].sum())
 
     def sample_at(self, chainage_m: float) -> int:
         """Index of the sample nearest to ``chainage_m``."""
@@ -162,6 +184,16 @@ class ForecastResult:
             return None  # a damaged cache is simply recomputed
         kwargs["times_utc"] = kwargs["times_utc"].astype("datetime64[s]")
         return cls(**kwargs)
+
+
+def sample_lengths_m(chainage_m: np.ndarray, route_length_m: float) -> np.ndarray:
+    """Length of route each sample stands for: from half-way to its previous neighbour to half-way
+    to its next (the ends to the route's ends); they add up to the route length."""
+    ch = np.asarray(chainage_m, dtype=np.float64)
+    if ch.size == 0:
+        return ch
+    edges = np.concatenate([[0.0], (ch[1:] + ch[:-1]) / 2, [max(float(route_length_m), float(ch[-1]))]])
+    return np.diff(edges)
 
 
 def _enu_basis(lon_deg: float, lat_deg: float) -> np.ndarray:

@@ -28,11 +28,31 @@ def project_file_lock() -> threading.Lock:
 
 
 def workspace_for(project, segment_id: str, drive: str) -> Path:
-    return project.cache_dir / "mapping" / f"{segment_id}--{drive}"
+    """The build's work folder, proved inside the project's cache (names come from a user's file)."""
+    from geoloc_studio.fsutil import inside
+    from geoloc_studio.project.model import check_name
+
+    _names(segment_id, drive, check_name)
+    return inside(project.cache_dir, "mapping", f"{segment_id}--{drive}")
 
 
 def pack_path_for(project, segment_id: str) -> Path:
-    return project.root / "maps" / segment_id
+    """``PROJECT/maps/<segment>``, proved inside the project."""
+    from geoloc_studio.fsutil import inside
+    from geoloc_studio.project.model import check_name
+
+    _names(segment_id, None, check_name)
+    return inside(project.root, "maps", segment_id)
+
+
+def _names(segment_id: str, drive: str | None, check) -> None:
+    for what, value in (("segment id", segment_id), ("drive name", drive)):
+        if value is None:
+            continue
+        try:
+            check(value)
+        except ValueError as exc:
+            raise InputError(f"{what} {value!r}: {exc}") from None
 
 
 def record_build(project_root: Path, segment_id: str, drive: str, status: str, map_pack: str | None = None,
@@ -81,7 +101,7 @@ def build_inputs(project, segment_id: str, drive: str, geoid_height_m: float | N
 
         dtm_path = project.resolve(project.model.inputs.dtm)
         lo, hi = np.min([route.x_m, route.y_m], axis=1), np.max([route.x_m, route.y_m], axis=1)
-        window = open_dsm([dtm_path], crs).read((lo[0] - 100, lo[1] - 100, hi[0] + 100, hi[1] + 100))
+        window = open_dsm([dtm_path], crs, kind="DTM").read((lo[0] - 100, lo[1] - 100, hi[0] + 100, hi[1] + 100))
         ground, ground_source = window.sample, f"dtm {sha256_file(dtm_path)}"
         dsm_paths = [project.resolve(p) for p in project.model.inputs.dsm]
         load_walls = partial(segment_walls, dsm_paths, dtm_path, crs, route, seg.start_m, seg.end_m,
@@ -110,7 +130,7 @@ def segment_walls(dsm_paths, dtm_path, crs, route, start_m: float, end_m: float,
     x = np.concatenate([np.asarray(route.x_m)[sel], np.interp([lo_m, hi_m], ch, route.x_m)])
     y = np.concatenate([np.asarray(route.y_m)[sel], np.interp([lo_m, hi_m], ch, route.y_m)])
     bounds = (x.min() - reach_m, y.min() - reach_m, x.max() + reach_m, y.max() + reach_m)
-    with open_dsm(dsm_paths, crs) as dsm, open_dsm([dtm_path], crs) as dtm:
+    with open_dsm(dsm_paths, crs) as dsm, open_dsm([dtm_path], crs, kind="DTM") as dtm:
         surface, ground = dsm.read(bounds), dtm.read(bounds)
     # the DTM may lie on another grid: take its height at every DSM cell centre
     rows, cols = surface.z_m.shape

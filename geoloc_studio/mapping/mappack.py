@@ -239,6 +239,7 @@ def write_map_pack(content: MapContent, dest: str | Path) -> dict:
         "files": {k: {"sha256": _sha256(v), "bytes": len(v)} for k, v in sorted(files.items())},
     }
     files["manifest.json"] = json.dumps(manifest, indent=1).encode()
+    _replaceable_pack(dest)
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent))
     try:
@@ -255,6 +256,79 @@ def write_map_pack(content: MapContent, dest: str | Path) -> dict:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return manifest
+
+
+def _member(root: Path, rel: str) -> Path:
+    """A file the manifest names, proved inside the pack: a manifest is input like any other, and
+    ``../../etc/hostname`` or an absolute name must never be read."""
+    from geoloc_studio.fsutil import inside
+
+    if not isinstance(rel, str) or not rel or rel.startswith("/") or "\\" in rel or ".." in Path(rel).parts:
+        raise MapPackError(f"{root / 'manifest.json'}: file name {str(rel)[:80]!r} leaves the map pack folder", root)
+    try:
+        return inside(root, rel)
+    except InputError:
+        raise MapPackError(f"{root / 'manifest.json'}: file {rel!r} leads outside the map pack (a symlink)", root) from None
+
+
+def _finite(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _check_manifest(root: Path, mpath: Path, m: dict) -> None:
+    """Types and ranges of every manifest field the tool reads, each problem naming the key."""
+    def bad(key: str, rule: str):
+        raise MapPackError(f"{mpath}: manifest key '{key}' {rule}", mpath)
+
+    files = m["files"]
+    if not isinstance(files, dict) or not files:
+        bad("files", "must be an object of file name -> {sha256, bytes}")
+    for rel, info in files.items():
+        _member(root, rel)
+        if not (isinstance(info, dict) and isinstance(info.get("sha256"), str) and len(info["sha256"]) == 64
+                and isinstance(info.get("bytes"), int) and not isinstance(info["bytes"], bool) and info["bytes"] >= 0):
+            bad(f"files.{rel}", "must be {\"sha256\": 64 hex digits, \"bytes\": a whole number >= 0}")
+    origin = m["origin_m"]
+    if not (isinstance(origin, list) and len(origin) == 3 and all(_finite(v) for v in origin)):
+        bad("origin_m", "must be a list of three finite numbers (metres)")
+    if not isinstance(m["crs"], str):
+        bad("crs", "must be a string such as 'EPSG:27700'")
+    desc = m["descriptor"]
+    if not (isinstance(desc, dict) and isinstance(desc.get("dims"), int) and 1 <= desc["dims"] <= 128
+            and isinstance(desc.get("codec"), str)):
+        bad("descriptor", "must be {\"dims\": 1..128, \"codec\": a file name}")
+    if desc["codec"] not in files:
+        bad("descriptor.codec", f"names {desc['codec']!r}, which 'files' does not list")
+    cam = m["camera"]
+    names = ("width_px", "height_px", "fx_px", "fy_px", "cx_px", "cy_px")
+    if not (isinstance(cam, dict) and all(_finite(cam.get(k)) and cam[k] > 0 for k in names)):
+        bad("camera", f"must hold positive numbers {', '.join(names)}")
+    tiles = m["tiles"]
+    if not (isinstance(tiles, dict) and _finite(tiles.get("resolution_m")) and tiles["resolution_m"] > 0
+            and isinstance(tiles.get("index"), list)):
+        bad("tiles", "must be {\"resolution_m\": > 0, \"index\": a list of tiles}")
+    for i, t in enumerate(tiles["index"]):
+        if not (isinstance(t, dict) and isinstance(t.get("name"), str) and _finite(t.get("x_min_m"))
+                and _finite(t.get("y_min_m")) and all(isinstance(t.get(k), str) and t[k] in files
+                                                          for k in ("pcd", "descriptors"))):
+            bad(f"tiles.index[{i}]", "must name a tile, its x_min_m/y_min_m and its pcd/descriptors files listed in 'files'")
+
+
+def _replaceable_pack(dest: Path) -> None:
+    """Refuse to move aside anything at ``dest`` that is not an earlier map pack: a user's folder
+    of the same name, a file, or a symlink to somewhere else is never ours to delete."""
+    if not (dest.exists() or dest.is_symlink()):
+        return
+    if dest.is_symlink() or not dest.is_dir():
+        raise MapPackError(f"{dest}: exists and is not a map pack folder (a file or a symlink); move it away first", dest)
+    try:
+        manifest = json.loads((dest / "manifest.json").read_text())
+        ours = isinstance(manifest, dict) and manifest.get("format") == FORMAT
+    except (OSError, ValueError):
+        ours = False
+    if not ours:
+        raise MapPackError(f"{dest}: exists and is not a geoloc-studio map pack (no valid manifest.json); "
+                           "refusing to replace it: move it away first", dest)
 
 
 @dataclass
@@ -296,6 +370,7 @@ class MapPack:
         for key in ("files", "tiles", "origin_m", "crs", "descriptor", "camera", "segment"):
             if key not in manifest:
                 raise MapPackError(f"{mpath}: manifest lacks '{key}'", mpath)
+        _check_manifest(root, mpath, manifest)
         if verify:
             cls._verify(root, manifest)
         codec = DescriptorCodec.from_bytes(cls._read(root, manifest, manifest["descriptor"]["codec"], verify=False))
@@ -304,7 +379,7 @@ class MapPack:
     @staticmethod
     def _verify(root: Path, manifest: dict) -> None:
         for rel, info in manifest["files"].items():
-            path = root / rel
+            path = _member(root, rel)
             try:
                 data = path.read_bytes()
             except OSError as exc:
@@ -315,7 +390,7 @@ class MapPack:
 
     @staticmethod
     def _read(root: Path, manifest: dict, rel: str, verify: bool = True) -> bytes:
-        path = root / rel
+        path = _member(root, rel)
         info = manifest["files"].get(rel)
         if info is None:
             raise MapPackError(f"{path}: not listed in the manifest", path)

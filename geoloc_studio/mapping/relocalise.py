@@ -299,7 +299,12 @@ RUNS_DIR = Path("qa") / "relocalise"
 def run_path(project, segment_id: str, drive: str) -> Path:
     """Where the last relocalisation of ``drive`` against ``segment_id``'s pack is kept: the
     viewer and the QA report read it instead of relocalising again (minutes of SIFT)."""
-    return project.root / RUNS_DIR / f"{segment_id}--{drive}.json"
+    from geoloc_studio.fsutil import inside
+    from geoloc_studio.mapping.jobs import _names
+    from geoloc_studio.project.model import check_name
+
+    _names(segment_id, drive, check_name)
+    return inside(project.root, *RUNS_DIR.parts, f"{segment_id}--{drive}.json")
 
 
 def save_run(project, run: dict) -> Path:
@@ -324,7 +329,9 @@ def load_run(project, segment_id: str, drive: str) -> dict | None:
         raise InputError(f"{path}: relocalisation result unreadable ({exc})", path) from exc
     if not isinstance(run, dict) or not isinstance(run.get("frames"), list) or not isinstance(run.get("summary"), dict):
         raise InputError(f"{path}: not a relocalisation result (no 'frames' list or 'summary')", path)
-    manifest = project.root / "maps" / segment_id / "manifest.json"
+    from geoloc_studio.mapping.jobs import pack_path_for
+
+    manifest = pack_path_for(project, segment_id) / "manifest.json"
     try:
         current = hashlib.sha256(manifest.read_bytes()).hexdigest()
     except OSError:

@@ -39,7 +39,43 @@ def check_project(project) -> list[Finding]:
         _check_coverage(route_xy, dsm_footprints, model.forecast.max_distance_m, findings)
     _check_elements(project, findings)
     _check_drives(project, findings)
+    if route_xy is not None:
+        _check_segments(project, route_xy, findings)
+    _check_outside(project, findings)
     return findings
+
+
+def _check_segments(project, route_xy, findings: list[Finding]) -> None:
+    import numpy as np
+
+    length_m = float(np.hypot(*np.diff(route_xy, axis=0).T).sum())
+    for i, s in enumerate(project.model.segments):
+        if s.end_m > length_m + 0.5:
+            findings.append(Finding("error", "segments",
+                                    f"segments[{i}] {s.id}: end_m = {s.end_m:g} lies beyond the route's end "
+                                    f"({length_m:.1f} m)",
+                                    f"set end_m <= {length_m:.1f} or re-run the forecast"))
+
+
+def _check_outside(project, findings: list[Finding]) -> None:
+    inp = project.model.inputs
+    stored = [("route", inp.route.path), *(("dsm", p) for p in inp.dsm), *(("dtm", p) for p in [inp.dtm] if p),
+              *(("elements", p) for p in inp.elements), *(("drives", d.path) for d in inp.drives)]
+    for topic, rel in stored:
+        try:
+            outside = project.outside(rel)
+        except GeolocError as exc:
+            findings.append(Finding("error", topic, str(exc), "fix the path"))
+            continue
+        if not outside:
+            continue
+        if Path(rel).is_absolute():
+            findings.append(Finding("ok", topic, f"{rel}: outside the project folder (stored absolute: moving "
+                                                 "the project keeps it, copying the project elsewhere does not)"))
+        else:
+            findings.append(Finding("warning", topic, f"{rel}: outside the project folder, stored relative: "
+                                                      "moving the project folder breaks it",
+                                    f"store it as the absolute path {project.resolve(rel)}, or copy it into the project"))
 
 
 def _check_route(project, findings: list[Finding]):
@@ -54,39 +90,50 @@ def _check_route(project, findings: list[Finding]):
     findings.append(
         Finding("ok", "route", f"{route.path}: {line.length_m:.0f} m, {len(line.xy_m)} vertices, in {project.model.crs}")
     )
+    spacing = project.model.forecast.sample_spacing_m
+    from geoloc_studio.budget import available_bytes
+
+    if line.length_m / spacing * 8 * 24 > 0.6 * available_bytes():
+        findings.append(Finding("error", "route", f"{route.path}: {line.length_m:,.0f} m every {spacing:g} m is "
+                                f"{line.length_m / spacing:,.0f} samples: more than this machine's memory holds",
+                                "use a larger forecast.sample_spacing_m"))
     return line.xy_m
 
 
 def _check_rasters(project, rel_paths: list[str], topic: str, findings: list[Finding]):
-    import rasterio
-    from pyproj import CRS
-    from rasterio.errors import RasterioIOError
+    from pyproj import CRS, Transformer
     from shapely.geometry import box
     from shapely.ops import transform as shp_transform
 
-    from pyproj import Transformer
+    from geoloc_studio.terrain.dsm import open_raster, raster_grid_problem
 
+    kind = topic.upper()
     work = CRS.from_user_input(project.model.crs)
     footprints = []
     for rel in rel_paths:
         path = project.resolve(rel)
-        if not path.exists():
-            findings.append(Finding("error", topic, f"{rel}: file not found ({path})", f"fix inputs.{topic} or copy the file there"))
-            continue
         try:
-            with rasterio.open(path) as ds:
-                crs, bounds, res, shape, nodata = ds.crs, ds.bounds, ds.res, ds.shape, ds.nodata
-                ds.read(1, window=((0, min(1, ds.height)), (0, min(1, ds.width))))
-        except RasterioIOError as exc:
-            findings.append(Finding("error", topic, f"{rel}: cannot be read as a raster: {exc}", "re-export it as GeoTIFF"))
+            ds = open_raster(path, kind)
+        except GeolocError as exc:
+            findings.append(Finding("error", topic, f"{rel}: {_after_path(exc, path)}",
+                                    f"fix inputs.{topic}, or re-export it as GeoTIFF"))
             continue
-        if crs is None:
-            findings.append(Finding("error", topic, f"{rel}: has no CRS", "assign one, e.g. gdal_edit.py -a_srs EPSG:27700"))
-            continue
-        src = CRS.from_user_input(crs)
-        if not src.is_projected:
-            findings.append(Finding("error", topic, f"{rel}: CRS {src.to_string()} is geographic; heights need metric cells",
-                                    "reproject with gdalwarp -t_srs to a projected CRS"))
+        with ds:
+            problem = raster_grid_problem(ds, path, kind)
+            if problem:
+                findings.append(Finding("error", topic, f"{rel}: {problem.split(': ', 1)[1]}",
+                                        "re-export it north-up in a projected CRS (gdalwarp -t_srs EPSG:...)"))
+                continue
+            crs, bounds, res, shape, nodata = ds.crs, ds.bounds, ds.res, ds.shape, ds.nodata
+            try:
+                stats = raster_stats(ds)
+            except Exception as exc:  # noqa: BLE001 - GDAL raises many kinds on damaged blocks
+                findings.append(Finding("error", topic, f"{rel}: cannot be read ({str(exc)[:200]})", "re-export it"))
+                continue
+        src = CRS.from_wkt(crs.to_wkt())
+        bad = _height_findings(rel, kind, stats)
+        findings += [Finding(level, topic, msg, fix) for level, msg, fix in bad]
+        if any(level == "error" for level, _, _ in bad):
             continue
         fp = box(*bounds)
         if src != work:
@@ -94,10 +141,66 @@ def _check_rasters(project, rel_paths: list[str], topic: str, findings: list[Fin
             fp = shp_transform(tr.transform, fp.segmentize(max(res) * 50))
         footprints.append(fp)
         findings.append(
-            Finding("ok", topic, f"{rel}: {shape[1]} x {shape[0]} cells of {res[0]:g} m, {src.to_string()}"
+            Finding("ok", topic, f"{rel}: {shape[1]} x {shape[0]} cells of {res[0]:g} m, {src.to_string()}, "
+                    f"heights {stats['min_m']:.1f}..{stats['max_m']:.1f} m"
                     f"{'' if nodata is not None else ', no nodata value'}")
         )
     return footprints
+
+
+def _after_path(exc: Exception, path: Path) -> str:
+    text = str(exc)
+    return text.split(": ", 1)[1] if text.startswith(str(path)) and ": " in text else text
+
+
+def raster_stats(ds, max_rows_per_read: int = 512) -> dict:
+    """Counts of a raster's cells read block by block (memory stays small for any size):
+    nodata (incl. NaN), infinite, outside the plausible range, and the range of the rest."""
+    import numpy as np
+
+    from geoloc_studio.terrain.dsm import MAX_HEIGHT_M, MIN_HEIGHT_M
+
+    total = nodata = inf = implausible = 0
+    lo, hi = np.inf, -np.inf
+    rows = max(1, min(max_rows_per_read, int(4_000_000 // max(1, ds.width))))
+    from rasterio.windows import Window
+
+    for r0 in range(0, ds.height, rows):
+        block = ds.read(1, window=Window(0, r0, ds.width, min(rows, ds.height - r0)), masked=True)
+        data = np.ma.getdata(block).astype(np.float64)
+        mask = np.ma.getmaskarray(block) | np.isnan(data)
+        total += data.size
+        nodata += int(mask.sum())
+        valid = data[~mask]
+        is_inf = np.isinf(valid)
+        inf += int(is_inf.sum())
+        finite = valid[~is_inf]
+        out = (finite < MIN_HEIGHT_M) | (finite > MAX_HEIGHT_M)
+        implausible += int(out.sum())
+        good = finite[~out]
+        if good.size:
+            lo, hi = min(lo, float(good.min())), max(hi, float(good.max()))
+    return {"cells": total, "nodata": nodata, "inf": inf, "implausible": implausible, "min_m": lo, "max_m": hi}
+
+
+def _height_findings(rel: str, kind: str, st: dict) -> list[tuple[str, str, str]]:
+    from geoloc_studio.terrain.dsm import MAX_HEIGHT_M, MIN_HEIGHT_M
+
+    out = []
+    share = st["nodata"] / st["cells"] if st["cells"] else 1.0
+    if share >= 1.0:
+        out.append(("error", f"{rel}: every cell is nodata (or NaN): the {kind} holds no heights",
+                    "re-export the tile; check its nodata value"))
+    elif share > 0.5:
+        out.append(("warning", f"{rel}: {share:.0%} of the cells are nodata",
+                    "the forecast treats them as unknown; fill the gaps or add tiles"))
+    if st["inf"]:
+        out.append(("error", f"{rel}: {st['inf']} cell(s) hold infinite heights: a damaged tile", "re-export it"))
+    if st["implausible"]:
+        out.append(("error", f"{rel}: {st['implausible']} cell(s) hold heights outside {MIN_HEIGHT_M:g}..{MAX_HEIGHT_M:g} m: "
+                             "a damaged tile, heights not in metres, or an unset nodata value",
+                    "re-export it; set its nodata value (gdal_edit.py -a_nodata)"))
+    return out
 
 
 def _check_coverage(route_xy, footprints, max_distance_m: float, findings: list[Finding]) -> None:
@@ -111,20 +214,24 @@ def _check_coverage(route_xy, footprints, max_distance_m: float, findings: list[
                                 "add DSM tiles covering the whole route"))
         return
     zone = line.buffer(max_distance_m)
-    missing = zone.difference(covered).area / zone.area
+    gap = zone.difference(covered)
+    missing = gap.area / zone.area
     if missing > 0.001:
+        x0, y0, x1, y1 = gap.bounds
         findings.append(Finding(
             "warning", "coverage",
             f"the DSM covers {100 * (1 - missing):.1f}% of the route buffered by max_distance_m = {max_distance_m:g} m; "
-            "samples whose rays leave the DSM early are reported as unknown, not as open sky",
-            "add DSM tiles around the route, or lower forecast.max_distance_m",
+            f"missing: {gap.area / 1e6:.3f} km2 within ({x0:.0f}, {y0:.0f})-({x1:.0f}, {y1:.0f}); samples whose rays "
+            "leave the DSM early are reported as unknown, not as open sky nor as denied",
+            f"request DSM tiles for the bbox {x0:.0f},{y0:.0f},{x1:.0f},{y1:.0f} (working CRS), "
+            "or lower forecast.max_distance_m",
         ))
     else:
         findings.append(Finding("ok", "coverage", f"the DSM covers the route plus {max_distance_m:g} m"))
 
 
 def _check_elements(project, findings: list[Finding]) -> None:
-    from geoloc_studio.satellites.elements import load_elements, stale_warnings
+    from geoloc_studio.satellites.elements import epoch_problems, load_elements, stale_warnings
 
     settings = project.model.forecast
     paths = []
@@ -134,9 +241,17 @@ def _check_elements(project, findings: list[Finding]) -> None:
             paths.append(path)
         else:
             findings.append(Finding("error", "elements", f"{rel}: file not found ({path})", "fix inputs.elements"))
-    if not paths:
+    readable = []
+    for path in paths:
+        try:
+            load_elements([path], strict=False)
+        except GeolocError as exc:
+            findings.append(Finding("error", "elements", str(exc), "re-download the element set or fix inputs.elements"))
+        else:
+            readable.append(path)
+    if not readable:
         return
-    satellites, problems = load_elements(paths, strict=False)
+    satellites, problems = load_elements(readable, strict=False)
     for problem in problems:
         findings.append(Finding("error", "elements", problem, "re-download the element set or delete the bad record"))
     wanted = [s for s in satellites if s.constellation in settings.constellations]
@@ -148,6 +263,9 @@ def _check_elements(project, findings: list[Finding]) -> None:
     if wanted:
         summary = ", ".join(f"{c} {n}" for c, n in counts.items() if n)
         findings.append(Finding("ok", "elements", f"{len(wanted)} satellites ({summary})"))
+    for problem in epoch_problems(wanted, settings.start_utc, settings.end_utc):
+        findings.append(Finding("error", "elements", problem,
+                                "download element sets for the time window, or move forecast.start_utc/end_utc"))
     for warning in stale_warnings(wanted, settings.start_utc, settings.end_utc):
         findings.append(Finding("warning", "elements", warning,
                                 "use element sets from within a few days of the time window"))

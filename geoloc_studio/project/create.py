@@ -7,19 +7,21 @@ from datetime import datetime, timedelta, timezone
 from pathlib import Path
 
 import tomlkit
+from pydantic import ValidationError
 
 from geoloc_studio.errors import InputError
 from geoloc_studio.fsutil import atomic_write_text
 from geoloc_studio.project.model import SCHEMA_VERSION, ForecastSettings
-from geoloc_studio.project.project import PROJECT_FILE, Project, validate
+from geoloc_studio.project.project import PROJECT_FILE, Project, stored_path, validate
 
 
 def default_crs(dsm_paths: list[Path], route_path: Path, route_layer: str | None) -> str:
     """The DSM's projected CRS, else the UTM zone of the route."""
-    import rasterio
     from pyproj import CRS
 
-    with rasterio.open(dsm_paths[0]) as ds:
+    from geoloc_studio.terrain.dsm import open_raster
+
+    with open_raster(dsm_paths[0]) as ds:
         if ds.crs is not None and CRS.from_user_input(ds.crs).is_projected:
             epsg = ds.crs.to_epsg()
             return f"EPSG:{epsg}" if epsg else ds.crs.to_wkt()
@@ -30,15 +32,23 @@ def default_crs(dsm_paths: list[Path], route_path: Path, route_layer: str | None
 
 def default_window(element_paths: list[Path]) -> tuple[datetime, datetime]:
     """24 hours from the whole hour before the element sets' median epoch."""
+    start = _median_epoch(_satellites(element_paths)).replace(minute=0, second=0, microsecond=0)
+    return start, start + timedelta(days=1)
+
+
+def _satellites(element_paths: list[Path]):
     from geoloc_studio.satellites.elements import load_elements
 
-    satellites, _ = load_elements(element_paths, strict=False)
+    satellites, problems = load_elements(element_paths, strict=False)
     if not satellites:
-        raise InputError(f"{element_paths[0]}: no element sets found to derive a time window; give --start/--end",
-                         element_paths[0])
+        first = f" ({problems[0]})" if problems else ""
+        raise InputError(f"{element_paths[0]}: no usable element sets found{first}", element_paths[0])
+    return satellites
+
+
+def _median_epoch(satellites) -> datetime:
     epochs = sorted(s.epoch_utc for s in satellites)
-    start = epochs[len(epochs) // 2].replace(minute=0, second=0, microsecond=0)
-    return start, start + timedelta(days=1)
+    return epochs[len(epochs) // 2]
 
 
 def _array(items: list[str]):
@@ -75,13 +85,20 @@ def create_project(
             raise InputError(f"{path}: file not found", path)
     dsm_paths = [Path(p) for p in dsm]
     crs = crs or default_crs(dsm_paths, Path(route), route_layer)
+    satellites = _satellites([Path(p) for p in elements])
     if start_utc is None or end_utc is None:
-        start_default, end_default = default_window([Path(p) for p in elements])
+        start_default = _median_epoch(satellites).replace(minute=0, second=0, microsecond=0)
         start_utc = start_utc or start_default
-        end_utc = end_utc or (start_utc + (end_default - start_default))
+        end_utc = end_utc or (start_utc + timedelta(days=1))
+    if end_utc <= start_utc:
+        raise InputError(f"--end {end_utc.isoformat()} must be after --start {start_utc.isoformat()}")
+    # only the constellations the element sets hold: a forecast of the others could not run
+    present = [c for c in ("gps", "galileo", "glonass", "beidou") if any(s.constellation == c for s in satellites)]
+    if not present:
+        present = sorted({s.constellation for s in satellites})
 
     def rel(p) -> str:
-        return Path(os.path.relpath(Path(p).resolve(), root)).as_posix()
+        return stored_path(p, root)
 
     doc = tomlkit.document()
     doc.add(tomlkit.comment("geoloc-studio project: inputs, forecast settings, segments and map builds."))
@@ -101,7 +118,11 @@ def create_project(
         route_t["layer"] = route_layer
     inputs_t["route"] = route_t
     doc["inputs"] = inputs_t
-    forecast = ForecastSettings(start_utc=start_utc.astimezone(timezone.utc), end_utc=end_utc.astimezone(timezone.utc))
+    try:
+        forecast = ForecastSettings(start_utc=start_utc.astimezone(timezone.utc), end_utc=end_utc.astimezone(timezone.utc),
+                                    constellations=present)
+    except ValidationError as exc:
+        raise InputError(f"{file}: {exc.errors()[0]['msg'].removeprefix('Value error, ')}", file) from None
     doc["forecast"] = forecast.model_dump(mode="python")
     model = validate(doc.unwrap(), file)
     root.mkdir(parents=True, exist_ok=True)

@@ -7,6 +7,7 @@ Every rule a value must satisfy lives here, worded so that the message can follo
 from __future__ import annotations
 
 import math
+import re
 from datetime import datetime, timedelta, timezone
 from typing import Literal
 
@@ -18,6 +19,26 @@ CONSTELLATIONS = ("gps", "galileo", "glonass", "beidou", "qzss", "other")
 DRIVE_TOPIC_ROLES = ("image", "camera_info", "gnss", "imu")
 
 
+#: Segment ids, drive names and job names become file and folder names (maps/<id>,
+#: cache/mapping/<segment>--<drive>): letters, digits, '-' and '_' only, starting with a letter
+#: or digit, so no name can be '..', absolute, hidden or carry a separator.
+NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
+NAME_RULE = "must be 1-64 letters, digits, '-' or '_', starting with a letter or digit (it becomes a folder name)"
+
+
+def check_name(value: str) -> str:
+    if not isinstance(value, str) or not NAME_PATTERN.fullmatch(value) or "--" in value:
+        raise ValueError(NAME_RULE + ("; '--' is reserved as the segment--drive separator" if "--" in str(value) else ""))
+    return value
+
+
+def _no_control(value: str) -> str:
+    bad = sorted({f"U+{ord(c):04X}" for c in value if (ord(c) < 32 and c not in "\t") or 127 <= ord(c) < 160})
+    if bad:
+        raise ValueError(f"must not contain control characters (found {', '.join(bad)})")
+    return value
+
+
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", validate_assignment=True)
 
@@ -25,6 +46,11 @@ class _Strict(BaseModel):
 class RouteInput(_Strict):
     path: str = Field(min_length=1)
     layer: str | None = None
+
+    @field_validator("path", "layer")
+    @classmethod
+    def _printable(cls, v: str | None) -> str | None:
+        return v if v is None else _no_control(v)
 
 
 class DriveInput(_Strict):
@@ -35,9 +61,12 @@ class DriveInput(_Strict):
     @field_validator("name")
     @classmethod
     def _name_is_a_word(cls, v: str) -> str:
-        if not v.replace("-", "").replace("_", "").isalnum():
-            raise ValueError("must contain only letters, digits, '-' and '_'")
-        return v
+        return check_name(v)
+
+    @field_validator("path")
+    @classmethod
+    def _printable(cls, v: str) -> str:
+        return _no_control(v)
 
     @field_validator("topics")
     @classmethod
@@ -55,6 +84,20 @@ class Inputs(_Strict):
     elements: list[str] = Field(min_length=1)
     drives: list[DriveInput] = Field(default_factory=list)
 
+    @field_validator("dsm", "elements")
+    @classmethod
+    def _printable_paths(cls, v: list[str]) -> list[str]:
+        for p in v:
+            if not p:
+                raise ValueError("must not hold an empty path")
+            _no_control(p)
+        return v
+
+    @field_validator("dtm")
+    @classmethod
+    def _printable_dtm(cls, v: str | None) -> str | None:
+        return v if v is None else _no_control(v)
+
     @field_validator("drives")
     @classmethod
     def _unique_drive_names(cls, v: list[DriveInput]) -> list[DriveInput]:
@@ -63,6 +106,9 @@ class Inputs(_Strict):
         if dup:
             raise ValueError(f"drive names must be unique; repeated: {dup}")
         return v
+
+
+MAX_STEP_S = 31 * 86400
 
 
 def _default_start() -> datetime:
@@ -132,8 +178,8 @@ class ForecastSettings(_Strict):
     @field_validator("step_s")
     @classmethod
     def _step(cls, v: int) -> int:
-        if v <= 0:
-            raise ValueError("must be > 0 (seconds between epochs)")
+        if not 0 < v <= MAX_STEP_S:
+            raise ValueError(f"must be > 0 and <= {MAX_STEP_S} (seconds between epochs; {MAX_STEP_S} s is 31 days)")
         return v
 
     @field_validator("constellations")
@@ -194,11 +240,28 @@ class Segment(_Strict):
     source: Literal["auto", "manual"] = "auto"
     note: str = ""
 
+    @field_validator("id")
+    @classmethod
+    def _id_is_a_name(cls, v: str) -> str:
+        return check_name(v)
+
+    @field_validator("note")
+    @classmethod
+    def _printable(cls, v: str) -> str:
+        return _no_control(v)
+
     @field_validator("start_m")
     @classmethod
     def _start(cls, v: float) -> float:
         if not (v >= 0 and math.isfinite(v)):
             raise ValueError("must be >= 0 (chainage in metres from the route start)")
+        return v
+
+    @field_validator("end_m")
+    @classmethod
+    def _end(cls, v: float) -> float:
+        if not math.isfinite(v):
+            raise ValueError("must be a finite chainage in metres")
         return v
 
     @model_validator(mode="after")
@@ -218,6 +281,18 @@ class MapBuild(_Strict):
     status: Literal["queued", "running", "done", "failed", "cancelled"] = "queued"
     map_pack: str | None = None
     stats: dict[str, float | int | str] = Field(default_factory=dict)
+
+    @field_validator("segment_id", "drive")
+    @classmethod
+    def _names(cls, v: str) -> str:
+        return check_name(v)
+
+    @field_validator("map_pack")
+    @classmethod
+    def _pack_under_maps(cls, v: str | None) -> str | None:
+        if v is not None and not (v.startswith("maps/") and NAME_PATTERN.fullmatch(v[len("maps/"):])):
+            raise ValueError("must be maps/<segment id> (map packs live in the project's maps/ folder)")
+        return v
 
 
 class MappingSettings(_Strict):
@@ -252,6 +327,11 @@ class ProjectModel(_Strict):
     mapping: MappingSettings = Field(default_factory=MappingSettings)
     segments: list[Segment] = Field(default_factory=list)
     map_builds: list[MapBuild] = Field(default_factory=list)
+
+    @field_validator("name", "description")
+    @classmethod
+    def _printable(cls, v: str) -> str:
+        return _no_control(v)
 
     @field_validator("crs")
     @classmethod

@@ -14,10 +14,12 @@ from tomlkit.exceptions import ParseError
 from tomlkit.items import AoT, Table
 
 from geoloc_studio.errors import GeolocError
-from geoloc_studio.fsutil import atomic_write_bytes, atomic_write_text
+from geoloc_studio.fsutil import atomic_write_bytes, atomic_write_text, file_lock, inside, resolve_path
+from geoloc_studio.project.merge import merge3
 from geoloc_studio.project.model import SCHEMA_VERSION, ProjectModel
 
 PROJECT_FILE = "project.toml"
+LOCK_FILE = ".project.toml.lock"
 CACHE_DIR = "cache"
 
 
@@ -242,10 +244,15 @@ class Project:
     2.0
     """
 
-    def __init__(self, root: Path, model: ProjectModel, document: tomlkit.TOMLDocument | None = None):
-        self.root = Path(root).resolve()
+    def __init__(self, root: Path, model: ProjectModel, document: tomlkit.TOMLDocument | None = None,
+                 text: str | None = None):
+        self.root = resolve_path(root)
         self.model = model
         self._document = document if document is not None else tomlkit.document()
+        # What the file held when this handle read or last wrote it: the base of the three-way
+        # merge that keeps another process's save (see :meth:`save`).
+        self._base = _dump(model)
+        self._base_text = text
 
     @property
     def file(self) -> Path:
@@ -253,37 +260,40 @@ class Project:
 
     @property
     def cache_dir(self) -> Path:
-        path = self.root / CACHE_DIR
-        path.mkdir(parents=True, exist_ok=True)
+        path = inside(self.root, CACHE_DIR)
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise GeolocError(f"{path}: cannot create the cache folder ({exc.strerror or exc})", path) from None
         return path
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Project:
         path = Path(path)
         file = path if path.suffix == ".toml" else path / PROJECT_FILE
+        resolve_path(file)  # a symlink loop is reported, not a traceback
         if not file.exists():
             hint = "" if path.suffix == ".toml" else f"; create one with `geoloc-studio new {path}`"
             raise ProjectError(file, [f"no project file at {file}{hint}"])
-        try:
-            text = file.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ProjectError(file, [f"cannot read: {exc}"]) from None
-        try:
-            document = tomlkit.parse(text)
-        except ParseError as exc:
-            raise ProjectError(file, [f"not valid TOML: {exc}"]) from None
-        plain = document.unwrap()
-        plain = migrate(plain, file)
-        model = validate(plain, file)
-        return cls(file.parent, model, document)
+        if file.is_dir():
+            raise ProjectError(file, [f"{file} is a folder, not a project file"])
+        text = _read_text(file)
+        document, model = _parse(text, file)
+        return cls(file.parent, model, document, text)
 
     def resolve(self, rel_path: str | os.PathLike) -> Path:
         """The absolute path of a path stored in the project file."""
-        return (self.root / rel_path).resolve()
+        return resolve_path(self.root / rel_path)
 
     def relative(self, path: str | os.PathLike) -> str:
-        """How the project file stores ``path``: relative to the project folder, POSIX slashes."""
-        return Path(os.path.relpath(Path(path).resolve(), self.root)).as_posix()
+        """How the project file stores ``path``: relative to the project folder (POSIX slashes) when it
+        lies inside it, else absolute, so that moving the project folder keeps it valid."""
+        return stored_path(path, self.root)
+
+    def outside(self, rel_path: str) -> bool:
+        """Whether a stored input path lies outside the project folder."""
+        target = self.resolve(rel_path)
+        return target != self.root and self.root not in target.parents
 
     def to_toml(self) -> str:
         # Re-validate so that nothing invalid (set through a mutable list) is ever written.
@@ -291,12 +301,84 @@ class Project:
         _sync(self._document, _dump(model))
         return tomlkit.dumps(self._document)
 
-    def save(self) -> None:
-        """Write ``project.toml`` atomically; the previous version is kept as ``project.toml.bak``."""
-        text = self.to_toml()
-        if self.file.exists():
-            previous = self.file.read_bytes()
-            if previous == text.encode("utf-8"):
-                return
-            atomic_write_bytes(self.file.with_name(PROJECT_FILE + ".bak"), previous)
-        atomic_write_text(self.file, text)
+    def changed_on_disk(self) -> bool:
+        """Whether another process (or an editor) saved the project file since this handle read it."""
+        try:
+            return _read_text(self.file) != self._base_text
+        except ProjectError:
+            return True
+
+    def merge_from_disk(self) -> list[str]:
+        """Take in what was saved on disk since this handle read it, keeping this handle's own
+        changes; return the keys that came from disk. Raises :class:`ProjectError` naming each key
+        changed on both sides differently (nothing is changed then)."""
+        text = _read_text(self.file)
+        if text == self._base_text:
+            return []
+        document, disk_model = _parse(text, self.file)
+        theirs = _dump(disk_model)
+        ours = _dump(self.model)
+        merged, conflicts, taken = merge3(self._base, ours, theirs)
+        if conflicts:
+            raise ProjectError(self.file, [
+                f"{key}: changed here and, meanwhile, on disk by another program; nothing saved. "
+                "Reload the project (your change is lost) or redo the other change" for key in conflicts])
+        model = validate(merged, self.file)
+        self._document, self.model = document, model
+        self._base, self._base_text = theirs, text
+        return taken
+
+    def reload(self) -> None:
+        """Drop this handle's unsaved changes and read the file again."""
+        text = _read_text(self.file)
+        self._document, self.model = _parse(text, self.file)
+        self._base, self._base_text = _dump(self.model), text
+
+    def save(self) -> list[str]:
+        """Write ``project.toml`` atomically; the previous version is kept as ``project.toml.bak``.
+
+        Read-modify-write under an inter-process lock: whatever another process saved since this
+        handle read the file is merged in first (returned: the keys taken from disk); a value
+        changed on both sides is refused with a :class:`ProjectError`, nothing written. A
+        symlinked project file is written through to its target.
+        """
+        self.to_toml()  # an invalid model is refused before the lock is taken
+        with file_lock(self.root / LOCK_FILE):
+            taken = self.merge_from_disk() if self.file.exists() and self._base_text is not None else []
+            text = self.to_toml()
+            if self.file.exists():
+                previous = self.file.read_bytes()
+                if previous == text.encode("utf-8"):
+                    self._base, self._base_text = _dump(self.model), text
+                    return taken
+                atomic_write_bytes(self.file.with_name(PROJECT_FILE + ".bak"), previous)
+            atomic_write_text(self.file, text)
+            self._base, self._base_text = _dump(self.model), text
+        return taken
+
+
+def stored_path(path: str | os.PathLike, root: Path) -> str:
+    """``path`` as a project file stores it: relative inside ``root``, absolute outside."""
+    target = resolve_path(path)
+    root = resolve_path(root)
+    if target == root or root in target.parents:
+        return Path(os.path.relpath(target, root)).as_posix()
+    return target.as_posix()
+
+
+def _read_text(file: Path) -> str:
+    try:
+        return file.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise ProjectError(file, [f"cannot read: {reason}"]) from None
+
+
+def _parse(text: str, file: Path) -> tuple[tomlkit.TOMLDocument, ProjectModel]:
+    try:
+        document = tomlkit.parse(text)
+        plain = document.unwrap()
+    except (ParseError, ValueError, OverflowError) as exc:  # tomlkit raises ValueError on some bad dates
+        raise ProjectError(file, [f"not valid TOML: {exc}"]) from None
+    plain = migrate(plain, file)
+    return document, validate(plain, file)

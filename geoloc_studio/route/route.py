@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 from pyproj import CRS, Geod, Transformer
 
-from geoloc_studio.errors import InputError
+from geoloc_studio.errors import InputError, printable
 
 WGS84 = CRS.from_epsg(4326)
 _GEOD = Geod(ellps="WGS84")
@@ -78,6 +78,8 @@ def read_route(path: str | Path, layer: str | None = None, crs: CRS | str | None
     path = Path(path)
     if not path.exists():
         raise InputError(f"{path}: route file not found", path)
+    if path.is_dir() and path.suffix.lower() not in (".gdb", ".shp"):
+        raise InputError(f"{path}: is a folder, not a route file", path)
     from geoloc_studio.plugins import route_importer_for
 
     plugin = route_importer_for(path.suffix.lower())
@@ -88,6 +90,19 @@ def read_route(path: str | Path, layer: str | None = None, crs: CRS | str | None
     else:
         parts, src_crs = _read_ogr(path, layer)
     xy = _join(parts, path)
+    bad = np.flatnonzero(~np.isfinite(xy).all(axis=1))
+    if bad.size:
+        raise InputError(f"{path}: vertex {bad[0] + 1} (of {len(xy)}) has a non-finite coordinate "
+                         f"({xy[bad[0], 0]!r}, {xy[bad[0], 1]!r}); {bad.size} such vertex(es) in all", path)
+    if src_crs.is_geographic:
+        lon_max, lat_max = float(np.abs(xy[:, 0]).max()), float(np.abs(xy[:, 1]).max())
+        if lon_max > 360 or lat_max > 90:
+            implicit = path.suffix.lower() in (".geojson", ".json")
+            head = (f"{path}: a GeoJSON without 'crs' is WGS84 lon/lat (RFC 7946), but these look like projected "
+                    "coordinates" if implicit else f"{path}: the coordinates are read as {src_crs.name} lon/lat, but "
+                    "they look like projected ones")
+            raise InputError(f"{head} (|x| up to {lon_max:,.0f}, |y| up to {lat_max:,.0f}); reproject the file to "
+                             "lon/lat or save it with its CRS", path)
     target = CRS.from_user_input(crs) if crs is not None else None
     if target is None:
         target = src_crs if src_crs.is_projected else utm_crs_for(xy, src_crs)
@@ -114,11 +129,16 @@ def utm_crs_for(xy: np.ndarray, crs: CRS) -> CRS:
 
 def resample(line: RouteLine, spacing_m: float) -> RouteSamples:
     """Samples every ``spacing_m`` along ``line``, with the route's end as the last sample."""
-    if spacing_m <= 0:
+    if not spacing_m > 0:
         raise ValueError("spacing_m must be > 0")
     seg = np.hypot(*np.diff(line.xy_m, axis=0).T)
     vertex_m = np.concatenate([[0.0], np.cumsum(seg)])
     length_m = vertex_m[-1]
+    from geoloc_studio.budget import require_memory
+
+    n = length_m / spacing_m + 2
+    require_memory(n * 8 * 24, f"{line.source}: {length_m:,.0f} m of route every {spacing_m:g} m ({n:,.0f} samples)",
+                   "use a larger sample spacing", line.source)
     chainage = np.arange(0.0, length_m, spacing_m)
     if length_m - chainage[-1] > 1e-9:
         chainage = np.append(chainage, length_m)
@@ -159,7 +179,7 @@ def _read_csv(path: Path, crs: CRS | str | None) -> tuple[list[np.ndarray], CRS]
             header = {h.strip().lower(): h for h in (reader.fieldnames or [])}
             rows = list(reader)
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise InputError(f"{path}: cannot read CSV: {exc}", path) from None
+        raise InputError(f"{path}: cannot read CSV: {printable(exc)[:200]}", path) from None
     for (cx, cy), col_crs in _CSV_COLUMNS:
         if cx in header and cy in header:
             break
@@ -177,9 +197,13 @@ def _read_csv(path: Path, crs: CRS | str | None) -> tuple[list[np.ndarray], CRS]
         try:
             xy[i] = float(row[header[cx]]), float(row[header[cy]])
         except (TypeError, ValueError):
-            raise InputError(
-                f"{path}:{i + 2}: '{row.get(header[cx])}', '{row.get(header[cy])}' is not a pair of numbers", path
-            ) from None
+            shown = f"{printable(row.get(header[cx]))[:30]!r}, {printable(row.get(header[cy]))[:30]!r}"
+            raise InputError(f"{path}:{i + 2}: {shown} is not a pair of numbers", path) from None
+        if not np.isfinite(xy[i]).all():
+            raise InputError(f"{path}:{i + 2}: {cx},{cy} = {xy[i, 0]!r}, {xy[i, 1]!r} is not a finite position", path)
+        if col_crs is not None and col_crs.is_geographic and not (-180 <= xy[i, 0] <= 360 and -90 <= xy[i, 1] <= 90):
+            raise InputError(f"{path}:{i + 2}: {cx},{cy} = {xy[i, 0]:g}, {xy[i, 1]:g} is not a longitude/latitude "
+                             "(lon -180..360, lat -90..90)", path)
     part = header.get("part")
     if part is None:
         return [xy], col_crs

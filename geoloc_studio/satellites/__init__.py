@@ -5,12 +5,13 @@ from geoloc_studio.satellites.elements import (
     CONSTELLATIONS,
     Satellite,
     constellation_of,
+    epoch_problems,
     load_elements,
     stale_warnings,
     tle_checksum,
 )
 
 __all__ = [
-    "CONSTELLATIONS", "Satellite", "azel_deg", "constellation_of", "geodetic_to_ecef_m", "load_elements",
+    "CONSTELLATIONS", "Satellite", "azel_deg", "constellation_of", "geodetic_to_ecef_m", "load_elements", "epoch_problems",
     "satellite_ecef_m", "skyfield_times", "stale_warnings", "tle_checksum",
 ]

@@ -57,31 +57,24 @@ class DsmMosaic:
     (bilinear). Nothing is read until :meth:`read` asks for a window.
     """
 
-    def __init__(self, paths, crs=None):
+    def __init__(self, paths, crs=None, kind: str = "DSM"):
         paths = [Path(p) for p in ([paths] if isinstance(paths, (str, Path)) else paths)]
         if not paths:
-            raise InputError("no DSM tiles given")
+            raise InputError(f"no {kind} tiles given")
         self.paths = paths
+        self.kind = kind
         self._datasets = []
         try:
             for p in paths:
-                if not p.exists():
-                    raise InputError(f"{p}: DSM tile not found", p)
-                try:
-                    ds = rasterio.open(p)
-                except rasterio.errors.RasterioError as exc:
-                    raise InputError(f"{p}: not a readable raster ({exc})", p) from None
+                ds = open_raster(p, kind)
                 self._datasets.append(ds)
-                if ds.crs is None:
-                    raise InputError(f"{p}: DSM has no CRS", p)
+                raster_grid_problem(ds, p, kind, raise_it=True)
             target = CRS.from_user_input(crs) if crs is not None else CRS.from_wkt(self._datasets[0].crs.to_wkt())
             if not target.is_projected:
-                raise InputError(f"{paths[0]}: DSM CRS {target.to_string()} is not projected (metres needed)", paths[0])
+                raise InputError(f"{paths[0]}: {kind} CRS {target.to_string()} is not projected (metres needed)", paths[0])
             self.crs = target
             self._sources = []
             for p, ds in zip(paths, self._datasets):
-                if ds.transform.b != 0 or ds.transform.d != 0:
-                    raise InputError(f"{p}: rotated rasters are not supported", p)
                 if CRS.from_wkt(ds.crs.to_wkt()) == target:
                     self._sources.append(ds)
                 else:
@@ -116,6 +109,12 @@ class DsmMosaic:
         """
         left, bottom, right, top = bounds
         res = self.cell_m
+        from geoloc_studio.budget import require_memory
+
+        cells = max(0.0, (right - left) / res + 2) * max(0.0, (top - bottom) / res + 2)
+        # float32 heights, the merge's masked copy and the horizon's block maxima (float64)
+        require_memory(cells * 4 * 5, f"{self.paths[0]}: a {self.kind} window of {cells:,.0f} cells of {res:g} m",
+                       "use a coarser DSM (gdalwarp -tr) or a smaller max_distance_m", self.paths[0])
         # Snap to the first tile's grid so cells are not resampled when tiles share a grid.
         t0 = self._sources[0].transform
         left = t0.c + np.floor((left - t0.c) / res) * res
@@ -128,12 +127,76 @@ class DsmMosaic:
         except (rasterio.errors.RasterioError, ValueError) as exc:
             raise InputError(f"{self.paths[0]}: cannot read the DSM window ({exc})", self.paths[0]) from None
         band = np.ma.filled(z[0].astype(np.float32), np.nan)
+        problem = height_problem(band, f"{self.paths[0] if len(self.paths) == 1 else ', '.join(map(str, self.paths))}",
+                                 self.kind)
+        if problem:
+            raise InputError(problem, self.paths[0])
         return DsmWindow(band, transform, self.crs)
 
 
-def open_dsm(paths, crs=None) -> DsmMosaic:
-    """Open DSM tiles (paths or one path) as a :class:`DsmMosaic` in ``crs``."""
-    return DsmMosaic(paths, crs=crs)
+#: Surface heights a DSM or DTM on Earth can hold (the Dead Sea shore, -430 m, to above Everest).
+MIN_HEIGHT_M, MAX_HEIGHT_M = -500.0, 9000.0
+
+
+def open_raster(path: Path, kind: str = "DSM"):
+    """``rasterio.open`` with every failure (missing, a folder, not a raster, a symlink loop) worded."""
+    path = Path(path)
+    try:
+        exists = path.exists()
+    except OSError as exc:
+        raise InputError(f"{path}: {kind} tile cannot be reached ({exc.strerror or exc})", path) from None
+    if not exists:
+        raise InputError(f"{path}: {kind} tile not found", path)
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder, not a {kind} GeoTIFF", path)
+    try:
+        return rasterio.open(path)
+    except (rasterio.errors.RasterioError, OSError, RuntimeError) as exc:
+        raise InputError(f"{path}: not a readable raster ({str(exc)[:200]})", path) from None
+
+
+def raster_grid_problem(ds, path: Path, kind: str = "DSM", raise_it: bool = False) -> str | None:
+    """Why a raster cannot be a height grid (no CRS, geographic, rotated, not one band of numbers)."""
+    problem = None
+    if ds.crs is None:
+        problem = f"{path}: {kind} has no CRS (assign one, e.g. gdal_edit.py -a_srs EPSG:27700)"
+    elif not CRS.from_wkt(ds.crs.to_wkt()).is_projected:
+        problem = (f"{path}: {kind} CRS {CRS.from_wkt(ds.crs.to_wkt()).to_string()} is not projected (geographic); heights need a "
+                   "grid in metres (reproject with gdalwarp -t_srs to a projected CRS)")
+    elif ds.transform.b != 0 or ds.transform.d != 0:
+        problem = f"{path}: the {kind} grid is rotated; rotated rasters are not supported (gdalwarp it north-up)"
+    elif ds.transform.a <= 0 or ds.transform.e >= 0:
+        problem = f"{path}: the {kind} grid is not north-up (pixel size {ds.transform.a:g}, {ds.transform.e:g})"
+    elif ds.width < 1 or ds.height < 1 or ds.count < 1:
+        problem = f"{path}: the {kind} has no cells"
+    elif np.dtype(ds.dtypes[0]).kind not in "iuf":
+        problem = f"{path}: the {kind} band holds {ds.dtypes[0]} values, not heights"
+    if problem and raise_it:
+        raise InputError(problem, path)
+    return problem
+
+
+def height_problem(z_m: np.ndarray, where: str, kind: str = "DSM") -> str | None:
+    """Why these heights cannot be a surface on Earth: infinities or values outside -500..9000 m
+    (damaged tiles, wrong units, an unset nodata value); None when they can."""
+    finite = np.isfinite(z_m)
+    n_inf = int(np.isinf(z_m).sum())
+    if n_inf:
+        return f"{where}: {n_inf} {kind} cell(s) hold infinite heights: a damaged tile"
+    if not finite.any():
+        return None
+    vals = z_m[finite]
+    lo, hi = float(vals.min()), float(vals.max())
+    if lo < MIN_HEIGHT_M or hi > MAX_HEIGHT_M:
+        bad = int(((vals < MIN_HEIGHT_M) | (vals > MAX_HEIGHT_M)).sum())
+        return (f"{where}: {bad} {kind} cell(s) hold heights outside {MIN_HEIGHT_M:g}..{MAX_HEIGHT_M:g} m "
+                f"(from {lo:.4g} to {hi:.4g} m): a damaged tile, heights not in metres, or an unset nodata value")
+    return None
+
+
+def open_dsm(paths, crs=None, kind: str = "DSM") -> DsmMosaic:
+    """Open DSM (or DTM) tiles (paths or one path) as a :class:`DsmMosaic` in ``crs``."""
+    return DsmMosaic(paths, crs=crs, kind=kind)
 
 
 def robust_ground_m(dsm: DsmWindow, x_m, y_m, radius_m: float = 4.0, percentile: float = 10.0) -> np.ndarray:
