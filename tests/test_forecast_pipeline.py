@@ -148,13 +148,15 @@ def test_cli_forecast_updates_auto_segments_and_keeps_manual(mini, tmp_path, cap
     out = json.loads(capsys.readouterr().out)
     assert {"route_length_m", "samples", "epochs", "denied_length_m", "segments"} <= set(out)
     assert [(s["id"], s["source"]) for s in out["segments"]] == [("seg-007", "manual"), ("seg-008", "auto")]
-    assert set(out["segments"][1]) == {"id", "start_m", "end_m", "mode", "source", "availability", "min_usable"}
+    assert set(out["segments"][1]) == {"id", "start_m", "end_m", "mode", "source", "availability", "min_usable",
+                                       "unknown_samples", "unknown_length_m"}
+    assert out["unknown_samples"] == 0 and out["unknown_length_m"] == 0
     assert out["disagreements"] and "seg-007" in out["disagreements"][0]
     saved = Project.load(copy).model.segments
     assert [(s.id, s.source) for s in saved] == [("seg-007", "manual"), ("seg-008", "auto")]
     lines = csv_path.read_text().splitlines()
     assert lines[0] == ("chainage_m,x,y,time_utc,usable,usable_gps,usable_galileo,usable_glonass,usable_beidou,"
-                        "blocked,pdop,hdop")
+                        "blocked,pdop,hdop,state")
     assert len(lines) == 1 + out["samples"] * out["epochs"]
     # a re-run keeps the ids
     assert main(["forecast", str(copy)]) == 0
