@@ -42,6 +42,8 @@ def _file_digest(path: Path) -> str:
                 h.update(block)
     except FileNotFoundError:
         return "missing"
+    except OSError:  # a folder, a symlink loop: reported by the reader that opens it
+        return "unreadable"
     return h.hexdigest()
 
 
@@ -175,7 +177,8 @@ def run_forecast(project, progress: Progress = None, cancel: threading.Event | N
     snap["ground_method"] = ground_method
     antenna_z = ground + settings.antenna_height_m
     if np.isnan(antenna_z).all():
-        raise InputError(f"{dsm_paths[0]}: the DSM has no data under any route sample", dsm_paths[0])
+        raise InputError(f"{dsm_paths[0]}: the {'DTM' if project.model.inputs.dtm else 'DSM'} has no heights under any "
+                         "route sample (every cell there is nodata)", dsm_paths[0])
     _check(cancel)
 
     say(0.05, "horizon masks")

@@ -213,7 +213,7 @@ def load_elements(paths, strict: bool = True) -> tuple[list[Satellite], list[str
         sats, errors = _parse_file(path)
         sats, implausible = _plausible(sats)
         problems.extend(errors + implausible)
-        if not sats and not errors:
+        if not sats and not errors and not implausible:
             problems.append(f"{path}: no element sets found")
         for sat in sats:
             old = by_norad.get(sat.norad_id)
@@ -263,12 +263,12 @@ def _plausible(sats: list[Satellite]) -> tuple[list[Satellite], list[str]]:
         perigee_km = a_km * (1 - e) - EARTH_RADIUS_KM
         where = f"{sat.source}: {sat.name} (NORAD {sat.norad_id})"
         if not 0 <= e < 1:
-            problems.append(f"{where}: eccentricity {e:g} is not a closed orbit (must be in [0, 1))")
+            problems.append(f"{where}: eccentricity {e:.7g} is not a closed orbit (must be in [0, 1))")
         elif perigee_km < 100.0:
-            problems.append(f"{where}: eccentricity {e:g} and mean motion {rev_day:.4f} rev/day put the perigee at "
+            problems.append(f"{where}: eccentricity {e:.7g} and mean motion {rev_day:.4f} rev/day put the perigee at "
                             f"{perigee_km:,.0f} km, inside the Earth or its atmosphere: a damaged element set")
         elif sat.constellation in ALTITUDE_KM and e > MAX_GNSS_ECCENTRICITY:
-            problems.append(f"{where}: eccentricity {e:g} is impossible for a {sat.constellation} satellite "
+            problems.append(f"{where}: eccentricity {e:.7g} is impossible for a {sat.constellation} satellite "
                             f"(navigation orbits are near-circular, e <= {MAX_GNSS_ECCENTRICITY:g})")
         elif sat.constellation in ALTITUDE_KM and not any(lo <= alt_km <= hi for lo, hi in ALTITUDE_KM[sat.constellation]):
             ranges = " or ".join(f"{lo:,.0f}-{hi:,.0f}" for lo, hi in ALTITUDE_KM[sat.constellation])
