@@ -60,12 +60,16 @@ latitude_deg = float_range(-90, 90)
 longitude_deg = float_range(-180, 360)
 
 
+#: 36 000 rays per point: finer than any DSM cell seen from 500 m
+MIN_AZIMUTH_STEP_DEG = 0.01
+
+
 def azimuth_step_deg(text: str) -> float:
     """A step in degrees that divides 360 (the project file's rule for forecast.azimuth_step_deg)."""
     value = _number(text, float)
     n = 360.0 / value if value > 0 else 0.0
-    if not (0 < value <= 90 and abs(n - round(n)) < 1e-9):
-        raise argparse.ArgumentTypeError(f"{text} must be > 0, <= 90 and divide 360 (e.g. 1, 2, 5)")
+    if not (MIN_AZIMUTH_STEP_DEG <= value <= 90 and abs(n - round(n)) < 1e-9):
+        raise argparse.ArgumentTypeError(f"{text} must be >= {MIN_AZIMUTH_STEP_DEG:g}, <= 90 and divide 360 (e.g. 1, 2, 5)")
     return value
 
 

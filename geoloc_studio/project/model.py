@@ -150,8 +150,8 @@ class ForecastSettings(_Strict):
     @classmethod
     def _azimuth_step(cls, v: float) -> float:
         n = 360.0 / v if v > 0 else 0.0
-        if not (v > 0 and abs(n - round(n)) < 1e-9):
-            raise ValueError("must be > 0 and divide 360")
+        if not (0.01 <= v <= 90 and abs(n - round(n)) < 1e-9):
+            raise ValueError("must be > 0 and divide 360 (from 0.01 to 90 degrees)")
         return v
 
     @field_validator("max_distance_m")
