@@ -205,7 +205,7 @@ class DriveReader:
                     rec = next(records)
                 except StopIteration:
                     break
-                except (McapError, struct.error, ValueError, EOFError, OSError, MemoryError) as exc:
+                except (McapError, struct.error, ValueError, EOFError, OSError, MemoryError, OverflowError) as exc:
                     what = "truncated" if f.tell() >= size or "EndOfFile" in type(exc).__name__ else "damaged"
                     rep.warnings.append(f"{self.path}: file {what} at byte offset {offset} of {size} "
                                         f"({type(exc).__name__}: {exc}); read the messages before it")

@@ -62,7 +62,10 @@ def merge3(base: Any, ours: Any, theirs: Any, path: str = "") -> tuple[Any, list
             if value is not _MISSING:
                 merged[key] = value
         return merged, conflicts, taken
-    kb, ko, kt = _keyed(base if base is not _MISSING else []), _keyed(ours), _keyed(theirs)
+    # an absent list is an empty one (the file leaves empty lists out)
+    if any(isinstance(v, list) for v in (ours, theirs)):
+        base, ours, theirs = ([] if v is _MISSING else v for v in (base, ours, theirs))
+    kb, ko, kt = _keyed(base), _keyed(ours), _keyed(theirs)
     if ko is not None and kt is not None and kb is not None:
         merged_rows, conflicts, taken = [], [], []
         for key in list(dict.fromkeys([*kt, *ko])):

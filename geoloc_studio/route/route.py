@@ -232,7 +232,10 @@ def _read_ogr(path: Path, layer: str | None) -> tuple[list[np.ndarray], CRS]:
     src = meta.get("crs")
     if src is None:
         raise InputError(f"{path}: layer {layer!r} has no CRS; add one (e.g. ogr2ogr -a_srs)", path)
-    geoms = shapely.from_wkb(geometry)
+    try:
+        geoms = shapely.from_wkb(geometry)
+    except shapely.errors.GEOSException as exc:  # e.g. a LineString of one point
+        raise InputError(f"{path}: layer {layer!r} holds an invalid geometry ({printable(exc)[:160]})", path) from None
     parts: list[np.ndarray] = []
     points: list[np.ndarray] = []
     for g in geoms:
