@@ -206,7 +206,9 @@ class DriveReader:
                 except StopIteration:
                     break
                 except (McapError, struct.error, ValueError, EOFError, OSError, MemoryError, OverflowError) as exc:
-                    what = "truncated" if f.tell() >= size or "EndOfFile" in type(exc).__name__ else "damaged"
+                    # a record longer than the rest of the file: the file was cut short
+                    cut = f.tell() >= size or any(k in type(exc).__name__ for k in ("EndOfFile", "RecordLengthLimit"))
+                    what = "truncated" if cut else "damaged"
                     rep.warnings.append(f"{self.path}: file {what} at byte offset {offset} of {size} "
                                         f"({type(exc).__name__}: {exc}); read the messages before it")
                     break

@@ -38,6 +38,12 @@ def read_drive(path: str | Path, crs: str, topics: dict[str, str] | None = None,
             info = info or msg
         elif isinstance(msg, RawFix):
             raw_fixes.append(msg)
+    damage = [w for w in reader.report.warnings if "truncated" in w or "damaged" in w]
+    if damage:
+        # Say it here: a map built from the part before the damage fails later in ways (too few
+        # frames to georeference) that do not point at the file.
+        raise InputError(f"{damage[0]}; {len(frames)} frames and {len(raw_fixes)} GNSS fixes were read before it. "
+                         "Copy the recording again (a map is not built from a damaged drive)", path)
     if info is None:
         raise InputError(f"{path}: no CameraInfo/CameraCalibration message; the mapping needs the intrinsics", path)
     if np.any(np.abs(np.asarray(info.D, float)) > 1e-9) and info.distortion_model not in ("", "none"):

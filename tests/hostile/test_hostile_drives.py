@@ -96,3 +96,15 @@ def test_drive_outside_the_project_is_stored_absolute(tmp_path, capsys, world):
     assert f'path = "{drive.resolve().as_posix()}"' in (world.project / "project.toml").read_text()
     assert_refused(run(capsys, "check", world.project), 0, "elsewhere.mcap: outside the project folder (stored absolute")
     world.assert_untouched(project_file_too=False)
+
+
+@case("drives")
+def test_truncated_mapping_drive_is_named_as_truncated(tmp_path):
+    from geoloc_studio.errors import InputError
+    from geoloc_studio.mapping.source import read_drive
+
+    drive = write_drive(tmp_path / "m.mcap", n=30)
+    data = drive.read_bytes()
+    drive.write_bytes(data[: len(data) // 2])
+    with pytest.raises(InputError, match=r"m\.mcap: file truncated at byte offset .* frames and .* GNSS fixes were read"):
+        read_drive(drive, "EPSG:27700")
