@@ -150,3 +150,38 @@ def test_input_path_is_a_symlink_loop(tmp_path, capsys):
     assert_refused(run(capsys, "check", w.project), 1, "loop.tif")
     assert_refused(run(capsys, "forecast", w.project), 1, "loop.tif")
     w.assert_untouched()
+
+
+@needs_tle
+@pytest.mark.parametrize("old,new", cases("project file", [
+    ("sample_spacing_m = 10.0\nazimuth_step_deg = 10.0", "sample_spacing_m = 0.001\nazimuth_step_deg = 0.1"),
+    ("step_s = 600", "step_s = 1\n"),
+]))
+def test_settings_that_would_exhaust_memory_are_refused_with_numbers(tmp_path, capsys, old, new):
+    toml = with_toml(old, new)
+    if "step_s = 1\n" in new:  # 100000 one-second epochs x 30 satellites x 21 samples is fine; make it 20000 samples
+        toml = toml.replace("end_utc = 2022-02-04T06:20:00Z", "end_utc = 2022-02-05T09:00:00Z").replace(
+            "sample_spacing_m = 10.0", "sample_spacing_m = 0.01")
+    w = make_world(tmp_path, toml)
+    text = assert_refused(run(capsys, "forecast", w.project), 1, "project.toml", "needed", "free")
+    assert "GB needed" in text or "MB needed" in text
+    w.assert_untouched()
+    assert not (w.project / "cache" / "forecast.npz").exists()
+
+
+@needs_tle
+@pytest.mark.parametrize("extra,words", cases("project file", [
+    (["--end", "2022-02-04T05:00:00Z", "--start", "2022-02-04T06:00:00Z"], "must be after"),
+    (["--dsm-is-text"], "not a readable raster"),
+]))
+def test_new_with_bad_inputs(tmp_path, capsys, extra, words):
+    w = make_world(tmp_path)
+    dsm = w.project / "dsm.tif"
+    if extra == ["--dsm-is-text"]:
+        dsm = w.victim / "important.txt"
+        extra = []
+    w.freeze()
+    assert_refused(run(capsys, "new", tmp_path / "fresh", "--route", w.project / "route.csv", "--dsm", dsm,
+                       "--tle", w.project / "tle" / "gps.txt", *extra), 1, words)
+    assert not (tmp_path / "fresh" / "project.toml").exists()
+    w.assert_untouched()
