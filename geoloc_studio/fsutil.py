@@ -9,6 +9,7 @@ the place the tool was told to write.
 * :func:`inside`: a path built from names read from files (segment ids, drive names), resolved
   and proved to lie inside a root before anything is written, moved or deleted there.
 * :func:`file_lock`: an inter-process lock (``fcntl.flock``) for read-modify-write saves.
+* :func:`replace_folder`: a finished folder swapped in atomically; :func:`sha256_file`.
 """
 
 from __future__ import annotations
@@ -16,7 +17,9 @@ from __future__ import annotations
 import contextlib
 import errno
 import fcntl
+import hashlib
 import os
+import shutil
 import stat
 import sys
 import tempfile
@@ -176,3 +179,36 @@ def file_lock(path: str | os.PathLike):
         with contextlib.suppress(OSError):
             fcntl.flock(fd, fcntl.LOCK_UN)
         os.close(fd)
+
+
+def sha256_file(path: str | Path, chunk_bytes: int = 1 << 20) -> str:
+    """Hex sha256 of a file's content, read in chunks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while block := f.read(chunk_bytes):
+            h.update(block)
+    return h.hexdigest()
+
+
+def replace_folder(new: str | Path, dest: str | Path) -> None:
+    """Put the finished folder ``new`` at ``dest`` (same parent folder), replacing an older one.
+
+    The old folder is renamed aside first and removed only after ``new`` is in place, so
+    ``dest`` is at every moment either the old folder or the new one. Refuses to replace
+    anything at ``dest`` that is not a real folder (a file, a symlink): that is not ours.
+    """
+    new, dest = Path(new), Path(dest)
+    old = None
+    if dest.is_symlink() or (dest.exists() and not dest.is_dir()):
+        raise InputError(f"{dest}: exists and is not a folder; not replacing it", dest)
+    if dest.exists():
+        old = dest.parent / f".{dest.name}.old-{os.getpid()}"
+        os.replace(dest, old)
+    try:
+        os.replace(new, dest)
+    except BaseException:
+        if old is not None:
+            os.replace(old, dest)
+        raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)

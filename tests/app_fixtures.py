@@ -1,4 +1,5 @@
-"""Fixtures for the app tests: a small copy of the urban_canyon sample and Pilot helpers."""
+"""Helpers for the app tests: a small copy of the urban_canyon sample and Pilot helpers (the
+fixtures built on them are in conftest.py)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,6 @@ import shutil
 import time
 from pathlib import Path
 
-import pytest
 import tomlkit
 
 SAMPLE = Path(__file__).resolve().parent.parent / "sample_projects" / "urban_canyon"
@@ -35,29 +35,6 @@ def make_small_project(folder: Path) -> Path:
     return folder
 
 
-@pytest.fixture
-def small_project(tmp_path) -> Path:
-    return make_small_project(tmp_path / "canyon")
-
-
-_FORECAST_CACHE: dict[str, Path] = {}
-
-
-@pytest.fixture
-def forecast_project(tmp_path_factory, tmp_path) -> Path:
-    """A small project whose forecast is already in its cache (computed once per session)."""
-    if "dir" not in _FORECAST_CACHE:
-        from geoloc_studio.forecast import run_forecast
-        from geoloc_studio.project import Project
-
-        base = make_small_project(tmp_path_factory.mktemp("forecast") / "canyon")
-        run_forecast(Project.load(base))
-        _FORECAST_CACHE["dir"] = base
-    dst = tmp_path / "canyon"
-    shutil.copytree(_FORECAST_CACHE["dir"], dst)
-    return dst
-
-
 async def wait_until(pilot, predicate, timeout_s: float = 60.0, what: str = "condition") -> None:
     """Let the app run until ``predicate()`` holds (workers finish in their own threads)."""
     deadline = time.monotonic() + timeout_s
@@ -72,7 +49,7 @@ async def open_and_wait(pilot, checks: bool = True) -> None:
     app = pilot.app
     await wait_until(pilot, app.ready.is_set, what="the project to load")
     if checks:
-        await wait_until(pilot, lambda: app.findings is not None, what="the input checks")
+        await wait_until(pilot, lambda: app.session.findings is not None, what="the input checks")
     await pilot.pause()
 
 
@@ -130,7 +107,7 @@ mode = "visual"
         w.camera_info(1_000_000_000_000, k, 64, 48)
         for i, along in enumerate(np.arange(50.0, 150.0, 2.0)):
             t_ns = 1_000_000_000_000 + i * 200_000_000
-            ok, jpg = cv2.imencode(".jpg", rng.integers(0, 255, (48, 64, 3), dtype=np.uint8))
+            _ok, jpg = cv2.imencode(".jpg", rng.integers(0, 255, (48, 64, 3), dtype=np.uint8))
             w.compressed_image(t_ns, jpg.tobytes())
             lon, lat = to_wgs.transform(x0 + along + rng.normal(0, 3), y0 + rng.normal(0, 3))
             w.navsat_fix(t_ns, lat, lon, 55.0, 0, [16.0, 0, 0, 0, 16.0, 0, 0, 0, 64.0])

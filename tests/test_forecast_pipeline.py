@@ -77,7 +77,7 @@ def mini(tmp_path_factory):
 
 
 def test_canyon_is_denied_and_open_street_is_not(mini):
-    project, r, seen = mini
+    _project, r, seen = mini
     assert r.n_samples == 81 and r.n_epochs == 25 and r.route_length_m == pytest.approx(400.0)
     assert r.horizon_deg.shape == (81, 90) and r.usable.shape == (81, 25)
     assert len(r.segments) == 1
@@ -110,7 +110,7 @@ def test_sky_tracks_agree_with_the_stored_counts(mini):
         assert az.shape == el.shape == usable.shape == (r.sat_name.size, r.n_epochs)
         diff = np.abs(usable.sum(axis=0) - r.usable[i])
         assert diff.max() <= 1 and (diff > 0).mean() < 0.05  # float32 vs float64 at the mask edge only
-    az2, _, _ = sky_tracks(project, 0)  # through the project's cache
+    az2, _, _ = sky_tracks(load_cached(project), 0)  # the project's cached result
     np.testing.assert_allclose(az2, sky_tracks(r, 0)[0])
 
 

@@ -1,6 +1,7 @@
 """argparse ``type=`` functions shared by every command: a number on the command line is
 checked where it is parsed, so that ``--spacing-m 0``, ``--margin-m nan`` or ``--every -3``
 get a usage error naming the option instead of a silently wrong result or a traceback.
+(Times are parsed by :mod:`geoloc_studio.cli.options`.)
 
     >>> p.add_argument("--step-s", type=argtypes.int_range(1, 86400), default=300)
 """
@@ -9,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import math
-from datetime import datetime, timezone
 
 
 def _number(text: str, kind=float):
@@ -70,24 +70,4 @@ def azimuth_step_deg(text: str) -> float:
     n = 360.0 / value if value > 0 else 0.0
     if not (MIN_AZIMUTH_STEP_DEG <= value <= 90 and abs(n - round(n)) < 1e-9):
         raise argparse.ArgumentTypeError(f"{text} must be >= {MIN_AZIMUTH_STEP_DEG:g}, <= 90 and divide 360 (e.g. 1, 2, 5)")
-    return value
-
-
-def iso_utc(text: str) -> datetime:
-    """ISO 8601 time; UTC when no offset is given."""
-    try:
-        value = datetime.fromisoformat(text.replace("Z", "+00:00"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not ISO 8601 (e.g. 2022-02-04T06:00:00Z)") from None
-    return (value if value.tzinfo else value.replace(tzinfo=timezone.utc)).astimezone(timezone.utc)
-
-
-def iso_with_offset(text: str) -> datetime:
-    """ISO 8601 time that must carry its UTC offset."""
-    try:
-        value = datetime.fromisoformat(text.replace("Z", "+00:00"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not ISO 8601 (e.g. 2022-02-04T06:00:00Z)") from None
-    if value.tzinfo is None:
-        raise argparse.ArgumentTypeError(f"{text!r} needs a UTC offset, e.g. 2022-02-04T06:00:00Z")
     return value

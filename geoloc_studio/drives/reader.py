@@ -17,9 +17,9 @@ from __future__ import annotations
 import base64
 import json
 import struct
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 
@@ -101,7 +101,10 @@ class CameraInfoMsg:
 
 
 @dataclass
-class GnssFix:
+class GnssMsg:
+    """A decoded NavSatFix / LocationFix message: WGS84, as recorded (see mapping.frames.GnssFix for
+    the fix in the working CRS)."""
+
     topic: str
     stamp_ns: int
     log_ns: int
@@ -217,7 +220,7 @@ class DriveReader:
                 if isinstance(rec, Chunk):
                     try:
                         inner = breakup_chunk(rec, validate_crc=True)
-                    except Exception as exc:  # zstd/lz4/CRC errors have no common base class
+                    except Exception as exc:  # noqa: BLE001 -- zstd/lz4/CRC errors have no common base class
                         rep.warnings.append(f"{self.path}: damaged chunk at byte offset {offset} "
                                             f"({type(exc).__name__}: {exc}); skipped its messages")
                         continue
@@ -261,7 +264,7 @@ class DriveReader:
         try:
             with open(self.path, "rb") as f:
                 summ = make_reader(f).get_summary()
-        except Exception:  # no footer, no summary or a damaged one: the linear pass must do
+        except Exception:  # noqa: BLE001 -- no footer, no summary or a damaged one: the linear pass must do
             return {}, {}
         if summ is None:
             return {}, {}
@@ -291,14 +294,14 @@ class DriveReader:
 
                 dec = DecoderFactory().decoder_for(enc, schema)
             elif enc == "json":
-                dec = lambda data: json.loads(data)  # noqa: E731
+                dec = json.loads
             if dec is None:
                 raise ValueError(f"no decoder for message encoding {enc!r}")
             self._decoders[channel.id] = dec
         return dec
 
     def messages(self, roles: tuple[str, ...] = ("image", "camera_info", "gnss", "imu")) -> Iterator[object]:
-        """Decoded messages of the chosen topics, in file order (ImageMsg, CameraInfoMsg, GnssFix, ImuMsg).
+        """Decoded messages of the chosen topics, in file order (ImageMsg, CameraInfoMsg, GnssMsg, ImuMsg).
 
         Per-topic counts (messages, undecodable, log-time stamps, non-monotonic stamps) and the
         damage found accumulate in :attr:`report` as the iteration goes.
@@ -318,7 +321,7 @@ class DriveReader:
                 st.implausible += 1
                 st.implausible_reason = st.implausible_reason or str(exc)
                 continue
-            except Exception:  # a message the schema cannot parse is counted, not fatal
+            except Exception:  # noqa: BLE001 -- a message the schema cannot parse is counted, not fatal
                 st.undecodable += 1
                 continue
             if out.stamp_ns == 0:
@@ -416,7 +419,7 @@ def _convert(role: str, schema: str, topic: str, m, log_ns: int):
             status = 0 if ctype > 0 else -1
         lat, lon, alt = float(_get(m, "latitude")), float(_get(m, "longitude")), float(_get(m, "altitude", 0.0))
         _check_fix(lat, lon, alt)
-        return GnssFix(topic, stamp, log_ns, lat, lon, alt, status, cov, ctype)
+        return GnssMsg(topic, stamp, log_ns, lat, lon, alt, status, cov, ctype)
     q, g, a = m.orientation, m.angular_velocity, m.linear_acceleration
     return ImuMsg(topic, stamp, np.array([q.x, q.y, q.z, q.w]), np.array([g.x, g.y, g.z]), np.array([a.x, a.y, a.z]))
 
@@ -426,5 +429,13 @@ def open_drive(path: str | Path, topics: dict[str, str] | None = None) -> DriveR
     return DriveReader(path, topics)
 
 
-__all__ = ["DriveReader", "open_drive", "ImageMsg", "CameraInfoMsg", "GnssFix", "ImuMsg", "ROLE_SCHEMAS",
-           "role_of"]
+__all__ = [
+    "ROLE_SCHEMAS",
+    "CameraInfoMsg",
+    "DriveReader",
+    "GnssMsg",
+    "ImageMsg",
+    "ImuMsg",
+    "open_drive",
+    "role_of",
+]

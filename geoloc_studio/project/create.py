@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import tomlkit
@@ -119,7 +119,7 @@ def create_project(
     inputs_t["route"] = route_t
     doc["inputs"] = inputs_t
     try:
-        forecast = ForecastSettings(start_utc=start_utc.astimezone(timezone.utc), end_utc=end_utc.astimezone(timezone.utc),
+        forecast = ForecastSettings(start_utc=start_utc.astimezone(UTC), end_utc=end_utc.astimezone(UTC),
                                     constellations=present)
     except ValidationError as exc:
         raise InputError(f"{file}: {exc.errors()[0]['msg'].removeprefix('Value error, ')}", file) from None
