@@ -27,6 +27,7 @@ APP_ACTIONS: list[Action] = [
     # project
     Action("ctrl+s", "save", "Save project", "Project", True, short="Save"),
     Action("ctrl+o", "open_project", "Open another project", "Project"),
+    Action("ctrl+r", "reload_project", "Reload project.toml from disk (drops unsaved edits)", "Project"),
     Action("ctrl+n", "new_project", "New project from a route, DSM and element sets", "Project"),
     Action("q,ctrl+q", "quit", "Quit (asks when there are unsaved changes)", "Project", True, "q / ctrl+q", "Quit"),
     Action("question_mark,f1", "help", "Help: every key", "Project", True, "? / F1", "Help"),

@@ -394,6 +394,35 @@ class Session:
         return Project(self.project.root, model, self.project._document)
 
     # ------------------------------------------------------------------ the project file
+    def disk_changes(self) -> list[str]:
+        """Keys another program (the CLI, an editor, a map build) saved since the project was read."""
+        return self.project.disk_changes() if self.project is not None else []
+
+    def take_disk_changes(self) -> Change:
+        """Take in what was saved on disk meanwhile. Without unsaved edits the segments and settings
+        follow the file; with them, only the model underneath does (a save then merges the edits into
+        the file, or refuses when both sides changed the same value)."""
+        self.project.merge_from_disk()
+        if self.dirty or self.history is None:
+            return Change.NONE
+        model = self.project.model
+        if (tuple(model.segments), model.forecast) != (self.history.current.segments, self.history.current.settings):
+            self.history = History(Snapshot(tuple(model.segments), model.forecast, "reloaded from disk"))
+            if self.selected_id not in {s.id for s in model.segments}:
+                self.selected_id = model.segments[0].id if model.segments else None
+        self.drives = None
+        return Change.SEGMENTS | Change.DRIVES | Change.JOBS | Change.SAVED
+
+    def reload_from_disk(self) -> Change:
+        """Read the project file again, dropping unsaved edits."""
+        self.project.reload()
+        model = self.project.model
+        self.history = History(Snapshot(tuple(model.segments), model.forecast, "reloaded from disk"))
+        if self.selected_id not in {s.id for s in model.segments}:
+            self.selected_id = model.segments[0].id if model.segments else None
+        self.drives = None
+        return Change.SEGMENTS | Change.SELECTION | Change.DRIVES | Change.JOBS | Change.SAVED
+
     def save(self) -> None:
         """Write the edited segments and settings to project.toml (atomically, keeping comments)."""
         segments, settings = list(self.segments), self.settings

@@ -31,6 +31,10 @@ from geoloc_studio.app.session import Change, Session
 from geoloc_studio.app.workers import WorkerOutcomes, reported
 
 
+#: How often the app looks whether another program saved the project file (a read and a compare).
+DISK_POLL_S = 2.0
+
+
 class GeolocApp(WorkerOutcomes, App):
     """``GeolocApp(path)`` opens the project folder (or ``project.toml``) at ``path``."""
 
@@ -68,6 +72,9 @@ class GeolocApp(WorkerOutcomes, App):
     async def on_mount(self) -> None:
         self._main = MainScreen()
         await self.push_screen(self._main)
+        # Another program (the CLI, an editor, a second app) may save the project meanwhile.
+        self._disk_noticed: tuple = ()
+        self.set_interval(DISK_POLL_S, self.watch_project_file)
         if self.project_path is not None:
             self.open_project(self.project_path)
         else:
@@ -222,6 +229,47 @@ class GeolocApp(WorkerOutcomes, App):
             return
         self.report("info", f"{'redid' if forward else 'undid'}: {done.label}")
         self.refresh_panes(Change.SEGMENTS | Change.SELECTION)
+
+    def watch_project_file(self) -> None:
+        """Notice a project file saved by another program: follow it when nothing is unsaved here,
+        else say so once and offer the choices (ctrl+s merges, ctrl+r reloads)."""
+        s = self.session
+        if s.project is None or s.history is None:
+            return
+        keys = s.disk_changes()
+        if not keys:
+            self._disk_noticed = ()
+            return
+        if tuple(keys) == self._disk_noticed:
+            return
+        self._disk_noticed = tuple(keys)
+        where = ", ".join(keys)
+        if "(unreadable)" in keys:
+            self.report("warning", f"{s.project.file} was changed on disk and cannot be read now; saving here "
+                                   "would replace it (ctrl+r reloads once it is fixed)")
+            return
+        if s.dirty and any(not k.startswith("map_builds") for k in keys):
+            self.report("warning", f"{s.project.file.name} changed on disk ({where}): ctrl+s merges your unsaved "
+                                   "edits into it (refused if the same value changed on both sides); ctrl+r reloads "
+                                   "and drops your edits")
+            return
+        with reported(self, "reload"):
+            changes = s.take_disk_changes()
+            self._disk_noticed = ()
+            if any(not k.startswith("map_builds") for k in keys):
+                self.report("info", f"{s.project.file.name} changed on disk ({where}): taken in")
+            self.refresh_panes(changes)
+
+    def action_reload_project(self) -> None:
+        s = self.session
+        if s.project is None:
+            return
+        with reported(self, "reload"):
+            dropped = s.dirty
+            changes = s.reload_from_disk()
+            self._disk_noticed = ()
+            self.report("done", f"reloaded {s.project.file}" + (" (unsaved edits dropped)" if dropped else ""))
+            self.refresh_panes(changes)
 
     def action_save(self) -> bool:
         s = self.session

@@ -309,6 +309,19 @@ class Project:
         except ProjectError:
             return True
 
+    def disk_changes(self) -> list[str]:
+        """The keys another program changed in the project file since this handle read it (empty
+        when nothing did); ``["(unreadable)"]`` when the file cannot be read or validated now."""
+        try:
+            text = _read_text(self.file)
+            if text == self._base_text:
+                return []
+            _, disk_model = _parse(text, self.file)
+        except ProjectError:
+            return ["(unreadable)"]
+        _, _, taken = merge3(self._base, self._base, _dump(disk_model))
+        return taken
+
     def merge_from_disk(self) -> list[str]:
         """Take in what was saved on disk since this handle read it, keeping this handle's own
         changes; return the keys that came from disk. Raises :class:`ProjectError` naming each key
