@@ -28,7 +28,7 @@ class CancelledError(GeolocError):
     """A long job was cancelled by the user."""
 
 
-_CONTROL = {c: None for c in range(32) if chr(c) not in "\n\t"} | {127: None} | {c: None for c in range(0x80, 0xA0)}
+_CONTROL = {c: None for c in range(32) if chr(c) not in "\n\t"} | {127: None} | dict.fromkeys(range(128, 160))
 
 
 def printable(text: object) -> str:

@@ -30,7 +30,6 @@ from geoloc_studio.app.screens.main import MainScreen
 from geoloc_studio.app.session import Change, Session
 from geoloc_studio.app.workers import WorkerOutcomes, reported
 
-
 #: How often the app looks whether another program saved the project file (a read and a compare).
 DISK_POLL_S = 2.0
 

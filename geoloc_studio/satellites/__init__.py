@@ -20,7 +20,18 @@ from geoloc_studio.satellites.elements import (
 )
 
 __all__ = [
-    "CONSTELLATIONS", "Satellite", "azel_deg", "azel_from_enu", "constellation_of", "enu_rotation",
-    "geodetic_to_ecef_m", "load_elements", "epoch_problems", "satellite_ecef_m", "skyfield_times", "stale_warnings", "tle_checksum",
+    "CONSTELLATIONS",
+    "Satellite",
+    "azel_deg",
+    "azel_from_enu",
+    "constellation_of",
+    "enu_rotation",
+    "epoch_problems",
+    "geodetic_to_ecef_m",
+    "load_elements",
+    "satellite_ecef_m",
+    "skyfield_times",
+    "stale_warnings",
+    "tle_checksum",
     "topocentric_enu_m",
 ]

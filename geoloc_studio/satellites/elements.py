@@ -192,7 +192,7 @@ def _parse_file(path: Path) -> tuple[list[Satellite], list[str]]:
     if "OBJECT_NAME" in head.splitlines()[0] and "," in head:
         try:
             records = list(omm.parse_csv(io.StringIO(text)))
-        except Exception as exc:  # csv.Error and friends
+        except Exception as exc:  # noqa: BLE001 -- sgp4's CSV reader raises csv.Error, KeyError, ValueError...
             raise InputError(f"{path}: invalid OMM CSV ({printable(exc)[:120]})", path) from None
         return _omm_satellites(path, records, 2)  # CSV record k is on line k + 2 (header first)
     return _parse_tle_text(path, text)

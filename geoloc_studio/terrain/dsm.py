@@ -74,7 +74,7 @@ class DsmMosaic:
                 raise InputError(f"{paths[0]}: {kind} CRS {target.to_string()} is not projected (metres needed)", paths[0])
             self.crs = target
             self._sources = []
-            for p, ds in zip(paths, self._datasets):
+            for ds in self._datasets:
                 if CRS.from_wkt(ds.crs.to_wkt()) == target:
                     self._sources.append(ds)
                 else:

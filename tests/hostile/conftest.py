@@ -1,5 +1,4 @@
 import pytest
-
 from hostile_kit import make_world
 
 

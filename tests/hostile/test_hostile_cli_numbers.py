@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import pytest
-
 from hostile_kit import GPS_TLE, assert_refused, cases, needs_tle, run
 
 pytestmark = needs_tle
@@ -41,7 +40,7 @@ BAD = [
 ]
 
 
-@pytest.mark.parametrize("argv,option", cases("CLI numbers", BAD))
+@pytest.mark.parametrize(("argv", "option"), cases("CLI numbers", BAD))
 def test_bad_number_is_a_usage_error(capsys, world, argv, option):
     out = world.base / "out.csv"
     argv = [a.replace("{project}", str(world.project)).replace("{out}", str(out)) for a in argv]

@@ -5,7 +5,6 @@ from __future__ import annotations
 import multiprocessing as mp
 
 import pytest
-
 from hostile_kit import assert_refused, case, needs_tle, run
 
 pytestmark = needs_tle
@@ -118,7 +117,7 @@ def test_cli_conflict_message_names_the_key(capsys, world):
 
     stale = Project.load(world.project)
     stale.model.forecast.margin_m = 12.0
-    rc, out, err = run(capsys, "forecast", world.project)  # writes segments
+    rc, _out, err = run(capsys, "forecast", world.project)  # writes segments
     assert rc == 0, err
     edited = Project.load(world.project)
     edited.model.forecast.margin_m = 15.0

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from hostile_kit import assert_refused, case, cases, make_world, needs_tle, run
+from hostile_kit import PINHOLE_K, assert_refused, case, cases, needs_tle, run
 
 pytestmark = needs_tle
 T0_NS = 1_643_965_200_000_000_000  # 2022-02-04T09:00:00Z
@@ -15,9 +14,8 @@ def write_drive(path, n=12, latlon=None, K=None):
     import cv2
 
     from geoloc_studio.drives.write import DriveWriter
-    from geoloc_studio.samples.render import pinhole_K
 
-    K = pinhole_K() if K is None else K
+    K = PINHOLE_K if K is None else K
     img = np.random.default_rng(0).integers(0, 255, (48, 64, 3), dtype=np.uint8)
     jpg = cv2.imencode(".jpg", img)[1].tobytes()
     with DriveWriter(path, "ros2") as w:
@@ -43,7 +41,7 @@ def test_fix_at_latitude_95_is_ignored_and_later_commands_work(tmp_path, capsys,
     world.assert_untouched(project_file_too=False)
 
 
-@pytest.mark.parametrize("K,words", cases("drives", [
+@pytest.mark.parametrize(("K", "words"), cases("drives", [
     (np.zeros((3, 3)), "focal lengths fx = 0"),
     (np.array([[500.0, 0, 2000], [0, 500, 240], [0, 0, 1]]), "principal point"),
     (np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 0]]), "last row"),
@@ -54,7 +52,7 @@ def test_impossible_camera_intrinsics(tmp_path, capsys, K, words):
     assert_refused(run(capsys, "drive", "info", drive), 1, "cam.mcap", "/camera/camera_info", words)
 
 
-@pytest.mark.parametrize("content,words", cases("drives", [
+@pytest.mark.parametrize(("content", "words"), cases("drives", [
     (b"", "not an MCAP file"),
     (b"PK\x03\x04zipfile", "not an MCAP file"),
     (b"\x89MCAP0\r\n" + b"\x00" * 7, "truncated"),

@@ -6,9 +6,20 @@ import json
 
 import numpy as np
 import pytest
+from hostile_kit import (
+    X0,
+    Y0,
+    assert_refused,
+    canyon_heights,
+    case,
+    cases,
+    make_world,
+    needs_tle,
+    run,
+    with_toml,
+    write_tif,
+)
 from rasterio.transform import Affine, from_origin
-
-from hostile_kit import X0, Y0, assert_refused, canyon_heights, case, cases, make_world, needs_tle, run, with_toml, write_tif
 
 pytestmark = needs_tle
 ORIGIN = from_origin(X0 - 100, Y0 + 400, 1, 1)
@@ -44,7 +55,7 @@ def writers():
     ]
 
 
-@pytest.mark.parametrize("label,write,words", cases("DSM/DTM", [w for w in writers() if w[2]]))
+@pytest.mark.parametrize(("label", "write", "words"), cases("DSM/DTM", [w for w in writers() if w[2]]))
 def test_bad_dsm_is_refused_by_check_and_forecast(tmp_path, capsys, label, write, words):
     w = make_world(tmp_path)
     write(w.project / "dsm.tif")
@@ -54,7 +65,7 @@ def test_bad_dsm_is_refused_by_check_and_forecast(tmp_path, capsys, label, write
     w.assert_untouched()
 
 
-@pytest.mark.parametrize("label,write,words", cases("DSM/DTM", [w for w in writers() if w[0] in
+@pytest.mark.parametrize(("label", "write", "words"), cases("DSM/DTM", [w for w in writers() if w[0] in
                                                                 ("inf", "rotated", "geographic", "all-nan")]))
 def test_bad_dtm_is_refused(tmp_path, capsys, label, write, words):
     w = make_world(tmp_path, with_toml('dsm = ["dsm.tif"]', 'dsm = ["dsm.tif"]\ndtm = "dtm.tif"'))

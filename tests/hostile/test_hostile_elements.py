@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import pytest
-
 from hostile_kit import GPS_TLE, assert_refused, case, cases, make_world, needs_tle, run, with_toml
 
 pytestmark = needs_tle
@@ -41,7 +40,7 @@ def project_with_elements(tmp_path, text: str | bytes):
     return w
 
 
-@pytest.mark.parametrize("label,text,words", cases("element sets", [
+@pytest.mark.parametrize(("label", "text", "words"), cases("element sets", [
     ("eccentricity", with_line2(slice(26, 33), "9999999"), "eccentricity 0.9999999"),
     ("leo-as-gps", with_line2(slice(52, 63), "15.50000000"), "gps satellites fly at"),
     ("hyperbolic-motion", with_line2(slice(52, 63), "00.00010000"), "mean altitude"),
@@ -91,7 +90,7 @@ def test_new_with_an_empty_element_file(tmp_path, capsys):
 @case("element sets")
 def test_new_writes_only_the_constellations_it_has(tmp_path, capsys):
     w = make_world(tmp_path)
-    rc, out, err = run(capsys, "new", tmp_path / "fresh", "--route", w.project / "route.csv", "--dsm",
+    rc, _out, err = run(capsys, "new", tmp_path / "fresh", "--route", w.project / "route.csv", "--dsm",
                        w.project / "dsm.tif", "--tle", w.project / "tle" / "gps.txt")
     assert rc == 0, err
     assert 'constellations = ["gps"]' in (tmp_path / "fresh" / "project.toml").read_text()

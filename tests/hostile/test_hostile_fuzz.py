@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import tempfile
 from pathlib import Path
 
+from hostile_kit import GPS_TLE, PINHOLE_K, PROJECT_TOML, case, needs_tle
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from geoloc_studio.errors import GeolocError
-from hostile_kit import GPS_TLE, PROJECT_TOML, case, needs_tle
 
 FUZZ = settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.too_slow,
                                                                         HealthCheck.function_scoped_fixture])
@@ -51,10 +52,8 @@ def test_project_file(data):
 
     (TMP / "proj").mkdir(exist_ok=True)
     _file("proj/project.toml", data)
-    try:
+    with contextlib.suppress(GeolocError):
         Project.load(TMP / "proj")
-    except GeolocError:
-        pass
 
 
 @needs_tle
@@ -64,10 +63,8 @@ def test_project_file(data):
 def test_tle_text(data):
     from geoloc_studio.satellites import load_elements
 
-    try:
+    with contextlib.suppress(GeolocError):
         load_elements(_file("sets.txt", data), strict=False)
-    except GeolocError:
-        pass
 
 
 JSON = st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=20),
@@ -84,10 +81,8 @@ OMM_KEYS = ["OBJECT_NAME", "OBJECT_ID", "EPOCH", "MEAN_MOTION", "ECCENTRICITY", 
 def test_omm_json(records):
     from geoloc_studio.satellites import load_elements
 
-    try:
+    with contextlib.suppress(GeolocError):
         load_elements(_file("omm.json", json.dumps(records)), strict=False)
-    except GeolocError:
-        pass
 
 
 @case("fuzzing")
@@ -96,10 +91,8 @@ def test_omm_json(records):
 def test_route_csv(text):
     from geoloc_studio.route import read_route
 
-    try:
+    with contextlib.suppress(GeolocError):
         read_route(_file("route.csv", "x,y\n" + text), crs="EPSG:27700")
-    except GeolocError:
-        pass
 
 
 @case("fuzzing")
@@ -113,24 +106,21 @@ def test_route_geojson(coords, with_crs):
         {"type": "Feature", "properties": {}, "geometry": {"type": "LineString", "coordinates": coords}}]}
     if with_crs:
         doc["crs"] = {"type": "name", "properties": {"name": "EPSG:27700"}}
-    try:
+    with contextlib.suppress(GeolocError):
         read_route(_file("route.geojson", json.dumps(doc)))
-    except GeolocError:
-        pass
 
 
 def _small_mcap() -> bytes:
     import numpy as np
 
     from geoloc_studio.drives.write import DriveWriter
-    from geoloc_studio.samples.render import pinhole_K
 
     path = TMP / "seed.mcap"
     with DriveWriter(path, "ros2", chunk_size=512) as w:
         for k in range(4):
             t = 1_643_965_200_000_000_000 + k * 100_000_000
             w.compressed_image(t, bytes(np.arange(64, dtype=np.uint8)))
-            w.camera_info(t, pinhole_K(), 640, 480)
+            w.camera_info(t, PINHOLE_K, 640, 480)
             w.navsat_fix(t, 51.51, -0.13, 40.0, 2, [4e-4, 0, 0, 0, 4e-4, 0, 0, 0, 1e-3])
     return path.read_bytes()
 
@@ -141,10 +131,8 @@ def _small_mcap() -> bytes:
 def test_mcap(data):
     from geoloc_studio.drives.info import drive_info
 
-    try:
+    with contextlib.suppress(GeolocError):
         drive_info(_file("drive.mcap", data))
-    except GeolocError:
-        pass
 
 
 @case("fuzzing")
@@ -159,7 +147,5 @@ def test_map_pack_manifest(doc, our_format):
     if our_format:
         doc = {**doc, "format": "geoloc-studio-map-pack", "schema_version": 1}
     _file("pack/manifest.json", json.dumps(doc))
-    try:
+    with contextlib.suppress(GeolocError):
         MapPack.open(pack)
-    except GeolocError:
-        pass

@@ -7,7 +7,6 @@ import hashlib
 import json
 
 import pytest
-
 from hostile_kit import case, cases
 
 CODEC = b"codec bytes"
@@ -69,7 +68,7 @@ MUTATIONS = [
 ]
 
 
-@pytest.mark.parametrize("key,value,words", cases("map packs", MUTATIONS))
+@pytest.mark.parametrize(("key", "value", "words"), cases("map packs", MUTATIONS))
 def test_bad_manifest_is_refused_before_anything_is_read(tmp_path, key, value, words):
     from geoloc_studio.mapping.mappack import MapPack, MapPackError
 
@@ -90,7 +89,7 @@ def test_manifest_that_is_not_a_json_object(tmp_path, text):
     pack = tmp_path / "p"
     pack.mkdir()
     (pack / "manifest.json").write_text(text)
-    with pytest.raises(MapPackError, match="manifest.json"):
+    with pytest.raises(MapPackError, match=r"manifest\.json"):
         MapPack.open(pack)
 
 
@@ -105,5 +104,5 @@ def test_member_symlinked_out_of_the_pack_is_not_read(tmp_path):
     for name in ("t0.pcd", "t0.desc.npy"):
         (pack / name).write_bytes(CODEC)
     (pack / "manifest.json").write_text(json.dumps(good_manifest()))
-    with pytest.raises(MapPackError, match="leads outside the map pack"):
+    with pytest.raises(MapPackError, match=r"leads outside the map pack"):
         MapPack.open(pack)

@@ -7,7 +7,6 @@ import stat
 import threading
 
 import pytest
-
 from hostile_kit import GPS_TLE, X0, Y0, assert_refused, case, cases, needs_tle, run
 
 pytestmark = needs_tle
@@ -56,10 +55,15 @@ def test_fifo_is_written_in_place(capsys, world, name):
     fifo = world.base / "pipe"
     os.mkfifo(fifo)
     got = []
-    reader = threading.Thread(target=lambda: got.append(open(fifo, "rb").read()))
+
+    def read_fifo() -> None:
+        with open(fifo, "rb") as f:
+            got.append(f.read())
+
+    reader = threading.Thread(target=read_fifo)
     reader.start()
     world.freeze(fifo)
-    rc, out, err = run(capsys, *command(name, world, fifo))
+    rc, _out, err = run(capsys, *command(name, world, fifo))
     reader.join(30)
     assert rc == 0, err
     assert stat.S_ISFIFO(os.lstat(fifo).st_mode) and got and got[0].count(b"\n") >= 2
@@ -71,7 +75,7 @@ def test_character_device_stays_a_device(capsys, world):
     # /dev/null is the one device every machine has and nobody minds being written to; as root the
     # old code replaced it with a regular file for the whole machine.
     assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
-    rc, out, err = run(capsys, *command("satellites", world, "/dev/null"))
+    rc, _out, err = run(capsys, *command("satellites", world, "/dev/null"))
     assert rc == 0, err
     assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
 
@@ -158,9 +162,8 @@ def test_save_into_an_unwritable_place_is_a_clear_error(capsys, world):
     blocker.write_text("")
     with pytest.raises(GeolocError, match="blocker"):
         atomic_write_text(blocker / "x.toml", "x")
-    with pytest.raises(GeolocError, match="blocker"):
-        with file_lock(blocker / ".lock"):
-            pass
+    with pytest.raises(GeolocError, match="blocker"), file_lock(blocker / ".lock"):
+        pass
 
 
 @case("output paths")

@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 
 import pytest
-
 from hostile_kit import PROJECT_TOML, assert_refused, case, cases, make_world, needs_tle, run, with_toml
 
 SEGMENT = '\n[[segments]]\nid = "{id}"\nstart_m = 80.0\nend_m = 140.0\n'
@@ -38,7 +37,7 @@ def test_drive_name_that_is_not_a_name(tmp_path, capsys, bad):
 
 
 @needs_tle
-@pytest.mark.parametrize("field,seg,drive", cases("project file", [("segment_id", "../../victim", "mapping"),
+@pytest.mark.parametrize(("field", "seg", "drive"), cases("project file", [("segment_id", "../../victim", "mapping"),
                                                                     ("drive", "seg-001", "../../victim")]))
 def test_map_build_job_names(tmp_path, capsys, field, seg, drive):
     w = make_world(tmp_path, PROJECT_TOML + BUILD.format(id=seg, drive=drive))
@@ -47,7 +46,7 @@ def test_map_build_job_names(tmp_path, capsys, field, seg, drive):
 
 
 @needs_tle
-@pytest.mark.parametrize("key,value,words", cases("project file", [
+@pytest.mark.parametrize(("key", "value", "words"), cases("project file", [
     ("name", '"\\u001b]0;pwned\\u0007\\u001b[2J"', "control characters"),
     ("description", '"line\\rover"', "control characters"),
 ]))
@@ -61,7 +60,7 @@ def test_control_characters_in_project_strings(tmp_path, capsys, key, value, wor
 
 
 @needs_tle
-@pytest.mark.parametrize("old,new,needle", cases("project file", [
+@pytest.mark.parametrize(("old", "new", "needle"), cases("project file", [
     ("step_s = 600", "step_s = 9223372036854775807", "forecast.step_s"),
     ("step_s = 600", "step_s = 0", "forecast.step_s"),
     ("step_s = 600", "step_s = 1\nend_utc_x = 1", "end_utc_x"),
@@ -84,7 +83,7 @@ def test_impossible_settings(tmp_path, capsys, old, new, needle):
 
 
 @needs_tle
-@pytest.mark.parametrize("start,end,needle", cases("project file", [
+@pytest.mark.parametrize(("start", "end", "needle"), cases("project file", [
     ("80.0", "inf", "segments[0].end_m"),
     ("80.0", "nan", "segments[0].end_m"),
     ("140.0", "80.0", "must be greater than start_m"),
@@ -153,7 +152,7 @@ def test_input_path_is_a_symlink_loop(tmp_path, capsys):
 
 
 @needs_tle
-@pytest.mark.parametrize("old,new", cases("project file", [
+@pytest.mark.parametrize(("old", "new"), cases("project file", [
     ("sample_spacing_m = 10.0\nazimuth_step_deg = 10.0", "sample_spacing_m = 0.001\nazimuth_step_deg = 0.1"),
     ("step_s = 600", "step_s = 1\n"),
 ]))
@@ -170,7 +169,7 @@ def test_settings_that_would_exhaust_memory_are_refused_with_numbers(tmp_path, c
 
 
 @needs_tle
-@pytest.mark.parametrize("extra,words", cases("project file", [
+@pytest.mark.parametrize(("extra", "words"), cases("project file", [
     (["--end", "2022-02-04T05:00:00Z", "--start", "2022-02-04T06:00:00Z"], "must be after"),
     (["--dsm-is-text"], "not a readable raster"),
 ]))

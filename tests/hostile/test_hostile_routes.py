@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 
 import pytest
-
 from hostile_kit import X0, Y0, assert_refused, cases, make_world, needs_tle, run, with_toml
 
 pytestmark = needs_tle
@@ -37,7 +36,7 @@ ROUTES = [
 ]
 
 
-@pytest.mark.parametrize("name,text,where,words", cases("routes", ROUTES))
+@pytest.mark.parametrize(("name", "text", "where", "words"), cases("routes", ROUTES))
 def test_bad_route_is_reported_with_file_and_line(tmp_path, capsys, name, text, where, words):
     suffix = name.rsplit(".", 1)[1]
     w = make_world(tmp_path, with_toml('path = "route.csv"', f'path = "route.{suffix}"'))
