@@ -151,6 +151,29 @@ def write_output(path: str | os.PathLike, data: str | bytes) -> None:
     raise InputError(f"{path}: is not a regular file, a character device or a FIFO; refusing to write to it", path)
 
 
+def check_output(path: str | os.PathLike) -> None:
+    """Refuse, before any work, an output path :func:`write_output` would refuse after it."""
+    if str(path) == "-":
+        return
+    target = _target(Path(path))
+    try:
+        st = target.stat()
+    except FileNotFoundError:
+        parent = target.parent
+        while not parent.exists() and parent != parent.parent:
+            parent = parent.parent
+        if not parent.is_dir():
+            raise InputError(f"{path}: cannot be created: {parent} is not a folder", Path(path)) from None
+        return
+    except OSError as exc:
+        raise _os_problem(target, exc, "write") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise InputError(f"{target}: is a folder; give a file name inside it", target)
+    if not (stat.S_ISREG(st.st_mode) or stat.S_ISCHR(st.st_mode) or stat.S_ISFIFO(st.st_mode)):
+        raise InputError(f"{target}: is not a regular file, a character device or a FIFO; refusing to write to it",
+                         target)
+
+
 def describe_output(path: str | os.PathLike) -> str:
     """How to name an output in a message ("stdout" for ``-``)."""
     return "stdout" if str(path) == "-" else str(path)

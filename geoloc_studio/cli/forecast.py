@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -74,11 +75,17 @@ def run(args) -> int:
     import json
     import sys
 
+    from geoloc_studio.errors import UsageError
     from geoloc_studio.forecast import run_forecast
-    from geoloc_studio.forecast.segments import PAPER_BYTES_PER_M, predicted_storage_bytes, update_auto_segments
+    from geoloc_studio.forecast.segments import update_auto_segments
     from geoloc_studio.forecast.summary import predict_storage, visual_length_m
+    from geoloc_studio.fsutil import check_output
     from geoloc_studio.project import Project
 
+    if args.samples_csv == "-" and args.json:
+        raise UsageError("--samples-csv - and --json would both write to stdout: give the CSV a file name")
+    if args.samples_csv:
+        check_output(args.samples_csv)  # before minutes of computing, not after
     project = Project.load(args.project)
     show = sys.stderr.isatty() and not args.json
     last = [-1]
@@ -99,19 +106,34 @@ def run(args) -> int:
     if args.samples_csv:
         write_samples_csv(result, args.samples_csv)
     predicted = predict_storage(denied_m, project.model.map_builds)
-    storage, compact = predicted.paper_bytes, predicted.pack_bytes
-    pack_rate, pack_source = predicted.pack_bytes_per_m, predicted.pack_rate_source
     if args.json:
         print(json.dumps({
             "route_length_m": round(result.route_length_m, 2), "samples": result.n_samples, "epochs": result.n_epochs,
             "denied_length_m": round(denied_m, 2), "segments": rows,
             "unknown_samples": int((result.unknown & ~result.denied).sum()),
             "unknown_length_m": round(result.unknown_length_m, 2),
-            "predicted_storage_bytes": round(storage), "predicted_pack_bytes": round(compact),
+            "predicted_storage_bytes": round(predicted.paper_bytes), "predicted_pack_bytes": round(predicted.pack_bytes),
             "disagreements": [d.message for d in disagreements],
             "warnings": result.warnings,
         }, indent=2))
         return 0
+    if args.samples_csv == "-":  # stdout carries the CSV: the summary goes to stderr
+        with contextlib.redirect_stdout(sys.stderr):
+            _print_summary(project, result, rows, segments, disagreements, denied_m, predicted)
+    else:
+        _print_summary(project, result, rows, segments, disagreements, denied_m, predicted)
+    if args.samples_csv and args.samples_csv != "-":
+        print(f"wrote {args.samples_csv}: {result.n_samples * result.n_epochs} rows")
+    return 0
+
+
+def _print_summary(project, result, rows, segments, disagreements, denied_m, predicted) -> None:
+    import sys
+
+    from geoloc_studio.forecast.segments import PAPER_BYTES_PER_M, predicted_storage_bytes
+
+    storage, compact = predicted.paper_bytes, predicted.pack_bytes
+    pack_rate, pack_source = predicted.pack_bytes_per_m, predicted.pack_rate_source
     f = project.model.forecast
     print(f"forecast {project.model.name}: {result.route_length_m:.0f} m route, {result.n_samples} samples every "
           f"{f.sample_spacing_m:g} m, {result.n_epochs} epochs ({f.start_utc:%Y-%m-%d %H:%M}..{f.end_utc:%Y-%m-%d %H:%M} UTC, "
@@ -133,6 +155,3 @@ def run(args) -> int:
         print(f"disagreement: {d.message}")
     for w in result.warnings:
         print(f"warning: {w}", file=sys.stderr)
-    if args.samples_csv and args.samples_csv != "-":
-        print(f"wrote {args.samples_csv}: {result.n_samples * result.n_epochs} rows")
-    return 0

@@ -68,12 +68,13 @@ def run(args) -> int:
     import numpy as np
 
     from geoloc_studio.budget import require_memory
-    from geoloc_studio.fsutil import describe_output, write_output
+    from geoloc_studio.fsutil import check_output, describe_output, write_output
     from geoloc_studio.terrain import horizon_masks, open_dsm, robust_ground_m
 
     if len(args.inputs) < 2:
         raise UsageError("give at least one DSM tile and then the POINTS.csv file")
     *dsm_paths, points_path = args.inputs
+    check_output(args.output)  # a bad output path is refused before the work, not after
     ids, x, y, z = _read_points(points_path)
     n_az = round(360.0 / args.azimuth_step_deg)
     require_memory(len(ids) * n_az * (8 * 9 + 40), f"{points_path}: {len(ids)} points x {n_az} azimuths",

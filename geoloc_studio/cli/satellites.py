@@ -31,13 +31,14 @@ def run(args) -> int:
     import numpy as np
 
     from geoloc_studio.budget import require_memory
-    from geoloc_studio.fsutil import describe_output, write_output
+    from geoloc_studio.fsutil import check_output, describe_output, write_output
     from geoloc_studio.satellites import azel_deg, epoch_problems, load_elements, satellite_ecef_m, stale_warnings
 
     if not -90 <= args.lat <= 90 or not -180 <= args.lon <= 360:
         raise UsageError("--lat must be in [-90, 90] and --lon in [-180, 360]")
     if args.end < args.start or args.step_s <= 0:
         raise UsageError("--end must not be before --start, and --step-s must be > 0")
+    check_output(args.output)  # a bad output path is refused before the work, not after
     # Count the epochs before making them: 2000-2100 at 1 s would be 3.2e9 of them (25 GB).
     n_epochs = int((args.end - args.start).total_seconds() // args.step_s) + 1
     if n_epochs > 100000:

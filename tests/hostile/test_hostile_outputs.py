@@ -60,7 +60,7 @@ def test_fifo_is_written_in_place(capsys, world, name):
         with open(fifo, "rb") as f:
             got.append(f.read())
 
-    reader = threading.Thread(target=read_fifo)
+    reader = threading.Thread(target=read_fifo, daemon=True)  # never keeps pytest alive if the write fails
     reader.start()
     world.freeze(fifo)
     rc, _out, err = run(capsys, *command(name, world, fifo))
