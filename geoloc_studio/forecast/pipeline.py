@@ -134,6 +134,10 @@ def run_forecast(project, progress: Progress | None = None, cancel: threading.Ev
                    f"over {times.size} epochs and {len(sats)} satellites",
                    "use a larger forecast.sample_spacing_m, step_s or azimuth_step_deg, or a shorter window",
                    project.file)
+    for i, seg in enumerate(project.model.segments):
+        if seg.end_m > line.length_m + 0.5:
+            raise InputError(f"{project.file}: segments[{i}] {seg.id}: end_m = {seg.end_m:g} lies beyond the route's end "
+                             f"({line.length_m:.1f} m); fix it or delete the segment", project.file)
     route = resample(line, settings.sample_spacing_m)
     n = len(route)
     buffer_m = settings.max_distance_m + 10.0

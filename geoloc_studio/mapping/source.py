@@ -24,7 +24,7 @@ def read_drive(path: str | Path, crs: str, topics: dict[str, str] | None = None,
     from pyproj import Transformer
 
     from geoloc_studio.drives.reader import CameraInfoMsg, ImageMsg, open_drive
-    from geoloc_studio.drives.reader import GnssFix as RawFix
+    from geoloc_studio.drives.reader import GnssMsg as RawFix
 
     path = Path(path)
     reader = open_drive(path, topics)

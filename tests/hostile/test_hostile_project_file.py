@@ -103,6 +103,7 @@ def test_segment_beyond_the_route_end(tmp_path, capsys):
     w = make_world(tmp_path, PROJECT_TOML + seg)
     assert_refused(run(capsys, "check", w.project), 1, "segments[0] seg-001", "end_m = 4830", "beyond the route's end",
                    "200.0 m")
+    assert_refused(run(capsys, "forecast", w.project), 1, "project.toml", "segments[0] seg-001", "beyond the route's end")
     w.assert_untouched()
 
 
