@@ -338,6 +338,10 @@ class Session:
         ]
         if f is not None:
             rows.append(("forecast", f"{f.n_samples} samples x {f.n_epochs} epochs, {len(f.sat_name)} satellites"))
+            n_unknown = int((f.unknown & ~f.denied).sum())
+            if n_unknown:
+                rows.append(("unknown (DSM too small)", f"{f.unknown_length_m:,.0f} m, {n_unknown} samples: neither "
+                                                        "denied nor open; add DSM tiles (see the checks)"))
             if self.forecast_outdated():
                 rows.append(("out of date", "the settings changed since this forecast: press f to re-run it"))
             for w in f.warnings:
