@@ -184,10 +184,10 @@ def _read_csv(path: Path, crs: CRS | str | None) -> tuple[list[np.ndarray], CRS]
         if cx in header and cy in header:
             break
     else:
-        raise InputError(
-            f"{path}: CSV needs 'x,y' (in the working CRS) or 'lon,lat' columns; found {list(header) or 'no header'}",
-            path,
-        )
+        names = [h for h in header if h.replace("_", "").isalnum() and len(h) <= 24]
+        # Name the columns only when they look like column names: never echo a foreign file's line.
+        found = names if names and len(names) == len(header) and len(names) <= 12 else "no usable header line"
+        raise InputError(f"{path}: CSV needs 'x,y' (in the working CRS) or 'lon,lat' columns; found {found}", path)
     if col_crs is None:
         if crs is None:
             raise InputError(f"{path}: CSV 'x,y' columns need the working CRS to be known (give crs=...)", path)

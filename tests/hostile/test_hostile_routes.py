@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from hostile_kit import X0, Y0, assert_refused, cases, make_world, needs_tle, run, with_toml
+from hostile_kit import X0, Y0, assert_refused, case, cases, make_world, needs_tle, run, with_toml
 
 pytestmark = needs_tle
 
@@ -55,4 +55,14 @@ def test_route_that_is_a_folder_or_missing(tmp_path, capsys, name):
     w.freeze()
     assert_refused(run(capsys, "check", w.project), 1, name)
     assert_refused(run(capsys, "forecast", w.project), 1, name)
+    w.assert_untouched()
+
+
+@case("routes")
+def test_foreign_file_as_route_is_not_echoed(tmp_path, capsys):
+    w = make_world(tmp_path, with_toml('path = "route.csv"', f'path = "{tmp_path}/victim/passwd.csv"'))
+    (w.victim / "passwd.csv").write_text("root:x:0:0:root:/root:/bin/bash\ndaemon:x:1:1::/usr/sbin:/bin/false\n")
+    w.freeze()
+    text = assert_refused(run(capsys, "check", w.project), 1, "passwd.csv", "no usable header line")
+    assert "root:x" not in text and "daemon" not in text
     w.assert_untouched()
