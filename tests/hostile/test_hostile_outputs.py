@@ -47,7 +47,7 @@ def test_folder_as_output_is_a_clear_error(capsys, world, name):
     out.mkdir()
     world.freeze()
     assert_refused(run(capsys, *command(name, world, out)), 1, "outdir", "is a folder")
-    world.assert_untouched(project_file_too=False)
+    world.assert_untouched()  # refused before the work: the forecast did not save its segments either
 
 
 @pytest.mark.parametrize("name", cases("output paths", COMMANDS))
@@ -68,6 +68,12 @@ def test_fifo_is_written_in_place(capsys, world, name):
     assert rc == 0, err
     assert stat.S_ISFIFO(os.lstat(fifo).st_mode) and got and got[0].count(b"\n") >= 2
     world.assert_untouched(project_file_too=False)
+
+
+@case("output paths")
+def test_two_outputs_on_stdout_are_refused(capsys, world):
+    assert_refused(run(capsys, "forecast", world.project, "--json", "--samples-csv", "-"), 2, "both write to stdout")
+    world.assert_untouched()
 
 
 @case("output paths")
