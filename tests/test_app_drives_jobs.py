@@ -128,7 +128,8 @@ async def test_drive_add_from_the_app_saves_only_the_drive(forecast_project, tmp
         await pilot.press("enter")
         await wait_until(pilot, lambda: app.session.drives and app.session.drives[0].name == "morning", what="the new drive")
         saved = Project.load(forecast_project).model
-        assert [(d.name, d.path) for d in saved.inputs.drives] == [("morning", "../recordings/clip.mcap")]
+        # outside the project folder: stored absolute, so a moved project keeps it (issue 12)
+        assert [(d.name, d.path) for d in saved.inputs.drives] == [("morning", outside.resolve().as_posix())]
         assert saved.inputs.drives[0].topics["image"] == drive_info(outside).topics["image"]
         # The drive add saved the drive, not the unsaved segment edits.
         assert saved.segments == [] and app.session.history.dirty

@@ -340,7 +340,8 @@ async def test_new_project_from_inside_the_app(tmp_path, small_project):
         await wait_until(pilot, app.ready.is_set, what="the new project to open")
         assert app.session.project.root == (tmp_path / "fresh").resolve()
         assert (tmp_path / "fresh" / "project.toml").exists()
-        assert app.session.project.model.inputs.dsm == ["../canyon/dsm.tif"]
+        # outside the new folder: stored absolute, so the project can be moved (issue 12)
+        assert app.session.project.model.inputs.dsm == [(small_project / "dsm.tif").resolve().as_posix()]
 
 
 async def test_demo_mode_runs_the_forecast_when_none_is_cached(small_project):
