@@ -116,7 +116,8 @@ async def test_drive_add_from_the_app_saves_only_the_drive(forecast_project, tmp
         app.main.query_one("#drive-add").press()
         await wait_until(pilot, lambda: any("drive add" in t for _, t in app.main.query_one("#log-panel").entries),
                          what="the error")
-        assert "no such file" in app.main.query_one("#log-panel").entries[-1][1]
+        # (the input checks log their findings meanwhile: look at the drive-add line, not the last one)
+        assert any("drive add" in t and "no such file" in t for _, t in app.main.query_one("#log-panel").entries)
         assert Project.load(forecast_project).model.inputs.drives == []
 
         outside = tmp_path / "recordings" / "clip.mcap"
