@@ -586,7 +586,7 @@ class Session:
         t0, t1, te = (_minute(f.times_utc[i]) for i in (0, -1, self.epoch))
         title = f"{self.project.model.name}: sample at {self.cursor_m:.0f} m"
         subtitle = f"tracks {t0} to {t1} UTC, markers at {te} UTC"
-        kwargs = dict(marker_index=self.epoch, cutoff_deg=float(self.settings.elevation_cutoff_deg), title=title)
+        kwargs = {"marker_index": self.epoch, "cutoff_deg": float(self.settings.elevation_cutoff_deg), "title": title}
         stem = self.project.root / "exports" / f"sky_{self.cursor_m:06.0f}m_epoch{self.epoch:03d}"
         horizon = f.horizon_deg[self.cursor]
         atomic_write_text(stem.with_suffix(".svg"), skyplot_svg(f.azimuths_deg, horizon, sky, subtitle=subtitle, **kwargs))
