@@ -96,7 +96,10 @@ def main(argv: list[str] | None = None) -> int:
         argv = ["open", *argv]
     try:
         args = parser.parse_args(argv)
-    except SystemExit as exc:  # argparse has printed the usage error (or --help): its exit code, no exit here
+    except SystemExit as exc:
+        if exc.code in (0, None):  # --help, --version: argparse's own exit
+            raise
+        # a usage error (argparse has printed it, e.g. from a cli.argtypes check): its exit code
         return exc.code if isinstance(exc.code, int) else 2
     if not getattr(args, "func", None):
         parser.print_help()
