@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from geoloc_studio.cli import argtypes
 from geoloc_studio.cli.options import add_geoid_option, percent_printer
 
 
@@ -18,10 +19,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     which.add_argument("--all", action="store_true", help="every segment with mode 'visual'")
     b.add_argument("--drive", metavar="NAME", required=True, help="the project drive to build from")
     add_geoid_option(b)
-    b.add_argument("--spacing-m", type=float, default=0.75, help="keyframe spacing (default 0.75)")
-    b.add_argument("--descriptor-dims", type=int, default=32, help="PCA dimensions kept per descriptor (default 32)")
-    b.add_argument("--max-points-per-100m", type=int, default=9000, help="point budget (default 9000)")
-    b.add_argument("--antenna-above-camera-m", type=float, default=None, metavar="M",
+    b.add_argument("--spacing-m", type=argtypes.float_range(0.05, 50), default=0.75, help="keyframe spacing (default 0.75)")
+    b.add_argument("--descriptor-dims", type=argtypes.int_range(4, 128), default=32, help="PCA dimensions kept per descriptor (default 32)")
+    b.add_argument("--max-points-per-100m", type=argtypes.int_range(100, 10_000_000), default=9000, help="point budget (default 9000)")
+    b.add_argument("--antenna-above-camera-m", type=argtypes.float_range(-5, 5), default=None, metavar="M",
                    help="GNSS antenna height above the camera centre (lever arm; default: the project's "
                         "mapping.antenna_above_camera_m)")
     b.add_argument("--no-walls", action="store_true",

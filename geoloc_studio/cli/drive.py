@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 
+from geoloc_studio.cli import argtypes
 from geoloc_studio.plugins import load_commands
 
 
@@ -31,7 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     c = dsub.add_parser("coverage", help="for every segment: which drives cover it (with margin) and with how many frames")
     c.add_argument("project", help="project folder or project.toml")
-    c.add_argument("--margin-m", type=float, help="margin on both ends (default: forecast.margin_m)")
+    c.add_argument("--margin-m", type=argtypes.float_range(0, 10000), help="margin on both ends (default: forecast.margin_m)")
     c.add_argument("--json", action="store_true")
     c.set_defaults(func=run_coverage)
 

@@ -26,7 +26,9 @@ def iso_utc(text: str) -> datetime:
 
 
 def add_geoid_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--geoid-height-m", type=float, default=None, metavar="M",
+    from geoloc_studio.cli.argtypes import float_range
+
+    p.add_argument("--geoid-height-m", type=float_range(-110, 90), default=None, metavar="M",
                    help="geoid height above the WGS84 ellipsoid, subtracted from GNSS altitudes "
                         "(default: the project's mapping.geoid_height_m; London ~45.9)")
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
+from geoloc_studio.cli import argtypes
 from geoloc_studio.cli.options import add_geoid_option, percent_printer
 
 
@@ -18,7 +19,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     r.add_argument("--drive", metavar="NAME", required=True)
     add_geoid_option(r)
     r.add_argument("--reference", metavar="CSV", help="reference poses (t_s,x_m,y_m,z_m,...)")
-    r.add_argument("--every", type=int, default=1, metavar="N", help="use every N-th frame (default 1)")
+    r.add_argument("--every", type=argtypes.positive_int, default=1, metavar="N", help="use every N-th frame (default 1)")
     r.add_argument("--json", action="store_true", help="print the per-frame results and summary as JSON")
     r.set_defaults(func=run)
 

@@ -200,14 +200,14 @@ def write_cog(path: Path, bands: np.ndarray, transform, crs, descriptions) -> No
     from rio_cogeo.cogeo import cog_translate
     from rio_cogeo.profiles import cog_profiles
 
-    from geoloc_studio.fsutil import atomic_output
+    from geoloc_studio.fsutil import atomic_path
 
     b, rows, cols = bands.shape
     profile = {"driver": "GTiff", "width": cols, "height": rows, "count": b, "dtype": "float32", "crs": crs,
                "transform": transform, "nodata": np.nan}
     cog = cog_profiles.get("deflate")
     cog.update(blockxsize=256, blockysize=256, predictor=3)
-    with MemoryFile() as mem, atomic_output(path) as tmp:
+    with MemoryFile() as mem, atomic_path(path) as tmp:
         with mem.open(**profile) as src:
             src.write(bands)
             for i, d in enumerate(descriptions, start=1):

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import re
 from datetime import UTC, datetime, timedelta
 from typing import Literal, get_args
 
@@ -21,6 +22,26 @@ CLOCK_MODELS = ("per_constellation", "single")
 DRIVE_TOPIC_ROLES = ("image", "camera_info", "gnss", "imu")
 
 
+#: Segment ids, drive names and job names become file and folder names (maps/<id>,
+#: cache/mapping/<segment>--<drive>): letters, digits, '-' and '_' only, starting with a letter
+#: or digit, so no name can be '..', absolute, hidden or carry a separator.
+NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
+NAME_RULE = "must be 1-64 letters, digits, '-' or '_', starting with a letter or digit (it becomes a folder name)"
+
+
+def check_name(value: str) -> str:
+    if not isinstance(value, str) or not NAME_PATTERN.fullmatch(value) or "--" in value:
+        raise ValueError(NAME_RULE + ("; '--' is reserved as the segment--drive separator" if "--" in str(value) else ""))
+    return value
+
+
+def _no_control(value: str) -> str:
+    bad = sorted({f"U+{ord(c):04X}" for c in value if (ord(c) < 32 and c not in "\t") or 127 <= ord(c) < 160})
+    if bad:
+        raise ValueError(f"must not contain control characters (found {', '.join(bad)})")
+    return value
+
+
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", validate_assignment=True)
 
@@ -28,6 +49,11 @@ class _Strict(BaseModel):
 class RouteInput(_Strict):
     path: str = Field(min_length=1)
     layer: str | None = None
+
+    @field_validator("path", "layer")
+    @classmethod
+    def _printable(cls, v: str | None) -> str | None:
+        return v if v is None else _no_control(v)
 
 
 class DriveInput(_Strict):
@@ -38,9 +64,12 @@ class DriveInput(_Strict):
     @field_validator("name")
     @classmethod
     def _name_is_a_word(cls, v: str) -> str:
-        if not v.replace("-", "").replace("_", "").isalnum():
-            raise ValueError("must contain only letters, digits, '-' and '_'")
-        return v
+        return check_name(v)
+
+    @field_validator("path")
+    @classmethod
+    def _printable(cls, v: str) -> str:
+        return _no_control(v)
 
     @field_validator("topics")
     @classmethod
@@ -58,6 +87,20 @@ class Inputs(_Strict):
     elements: list[str] = Field(min_length=1)
     drives: list[DriveInput] = Field(default_factory=list)
 
+    @field_validator("dsm", "elements")
+    @classmethod
+    def _printable_paths(cls, v: list[str]) -> list[str]:
+        for p in v:
+            if not p:
+                raise ValueError("must not hold an empty path")
+            _no_control(p)
+        return v
+
+    @field_validator("dtm")
+    @classmethod
+    def _printable_dtm(cls, v: str | None) -> str | None:
+        return v if v is None else _no_control(v)
+
     @field_validator("drives")
     @classmethod
     def _unique_drive_names(cls, v: list[DriveInput]) -> list[DriveInput]:
@@ -66,6 +109,9 @@ class Inputs(_Strict):
         if dup:
             raise ValueError(f"drive names must be unique; repeated: {dup}")
         return v
+
+
+MAX_STEP_S = 31 * 86400
 
 
 def _default_start() -> datetime:
@@ -110,8 +156,8 @@ class ForecastSettings(_Strict):
     @classmethod
     def _azimuth_step(cls, v: float) -> float:
         n = 360.0 / v if v > 0 else 0.0
-        if not (v > 0 and abs(n - round(n)) < 1e-9):
-            raise ValueError("must be > 0 and divide 360")
+        if not (0.01 <= v <= 90 and abs(n - round(n)) < 1e-9):
+            raise ValueError("must be > 0 and divide 360 (from 0.01 to 90 degrees)")
         return v
 
     @field_validator("max_distance_m")
@@ -138,8 +184,8 @@ class ForecastSettings(_Strict):
     @field_validator("step_s")
     @classmethod
     def _step(cls, v: int) -> int:
-        if v <= 0:
-            raise ValueError("must be > 0 (seconds between epochs)")
+        if not 0 < v <= MAX_STEP_S:
+            raise ValueError(f"must be > 0 and <= {MAX_STEP_S} (seconds between epochs; {MAX_STEP_S} s is 31 days)")
         return v
 
     @field_validator("constellations")
@@ -200,11 +246,28 @@ class Segment(_Strict):
     source: Literal["auto", "manual"] = "auto"
     note: str = ""
 
+    @field_validator("id")
+    @classmethod
+    def _id_is_a_name(cls, v: str) -> str:
+        return check_name(v)
+
+    @field_validator("note")
+    @classmethod
+    def _printable(cls, v: str) -> str:
+        return _no_control(v)
+
     @field_validator("start_m")
     @classmethod
     def _start(cls, v: float) -> float:
         if not (v >= 0 and math.isfinite(v)):
             raise ValueError("must be >= 0 (chainage in metres from the route start)")
+        return v
+
+    @field_validator("end_m")
+    @classmethod
+    def _end(cls, v: float) -> float:
+        if not math.isfinite(v):
+            raise ValueError("must be a finite chainage in metres")
         return v
 
     @model_validator(mode="after")
@@ -230,6 +293,18 @@ class MapBuild(_Strict):
     status: JobStatus = "queued"
     map_pack: str | None = None
     stats: dict[str, float | int | str] = Field(default_factory=dict)
+
+    @field_validator("segment_id", "drive")
+    @classmethod
+    def _names(cls, v: str) -> str:
+        return check_name(v)
+
+    @field_validator("map_pack")
+    @classmethod
+    def _pack_under_maps(cls, v: str | None) -> str | None:
+        if v is not None and not (v.startswith("maps/") and NAME_PATTERN.fullmatch(v[len("maps/"):])):
+            raise ValueError("must be maps/<segment id> (map packs live in the project's maps/ folder)")
+        return v
 
 
 class MappingSettings(_Strict):
@@ -264,6 +339,11 @@ class ProjectModel(_Strict):
     mapping: MappingSettings = Field(default_factory=MappingSettings)
     segments: list[Segment] = Field(default_factory=list)
     map_builds: list[MapBuild] = Field(default_factory=list)
+
+    @field_validator("name", "description")
+    @classmethod
+    def _printable(cls, v: str) -> str:
+        return _no_control(v)
 
     @field_validator("crs")
     @classmethod

@@ -13,13 +13,25 @@ from geoloc_studio.satellites.elements import (
     CONSTELLATIONS,
     Satellite,
     constellation_of,
+    epoch_problems,
     load_elements,
     stale_warnings,
     tle_checksum,
 )
 
 __all__ = [
-    "CONSTELLATIONS", "Satellite", "azel_deg", "azel_from_enu", "constellation_of", "enu_rotation",
-    "geodetic_to_ecef_m", "load_elements", "satellite_ecef_m", "skyfield_times", "stale_warnings", "tle_checksum",
+    "CONSTELLATIONS",
+    "Satellite",
+    "azel_deg",
+    "azel_from_enu",
+    "constellation_of",
+    "enu_rotation",
+    "epoch_problems",
+    "geodetic_to_ecef_m",
+    "load_elements",
+    "satellite_ecef_m",
+    "skyfield_times",
+    "stale_warnings",
+    "tle_checksum",
     "topocentric_enu_m",
 ]

@@ -68,9 +68,9 @@ def write_gpkg(path: str | Path, layers: list[GpkgLayer], crs) -> None:
     """Write every layer (and its QML as the default style) into one new GeoPackage, atomically."""
     import pyogrio.raw
 
-    from geoloc_studio.fsutil import atomic_output
+    from geoloc_studio.fsutil import atomic_path
 
-    with atomic_output(path) as tmp:
+    with atomic_path(path) as tmp:
         for k, layer in enumerate(layers):
             pyogrio.raw.write(tmp, np.array(layer.wkb, dtype=object), _columns(layer.rows, layer.fields),
                               layer.fields, layer=layer.name, driver="GPKG", geometry_type=layer.geometry_type,

@@ -38,10 +38,10 @@ def write_dsm_tif(path: str | Path, dsm: DsmWindow, description: str = "surface 
     """Write ``dsm`` as a tiled, compressed float32 GeoTIFF (nodata nan), atomically."""
     import rasterio
 
-    from geoloc_studio.fsutil import atomic_output
+    from geoloc_studio.fsutil import atomic_path
 
     rows, cols = dsm.z_m.shape
-    with atomic_output(path) as tmp, rasterio.open(
+    with atomic_path(path) as tmp, rasterio.open(
             tmp, "w", driver="GTiff", width=cols, height=rows, count=1, dtype="float32", crs=dsm.crs,
             transform=dsm.transform, nodata=np.nan, compress="deflate", predictor=3,
             tiled=rows >= 256 and cols >= 256) as dst:
