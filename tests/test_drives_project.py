@@ -50,9 +50,9 @@ def test_inspect_caches_scans_and_reports_missing_files(tmp_path):
     assert again.cached and again.info == first.info
     np.testing.assert_array_equal(again.fix_status, first.fix_status)
     rows = segment_coverage([again], project.model.segments, 10.0)
-    # Coverage places frames with fixes up to 5 m sigma (the build's keyframes want RTK-grade ones):
-    # a frame every 2 m from 50 to 148 m, 31 of them in 70-130 m (give or take the 3 m noise).
-    assert rows[0].segment_id == "seg-001" and 25 <= rows[0].frames <= 35
+    # Coverage counts only the frames a build can place: with 3 m fixes and no RTK-grade one, none
+    # (the build of this drive fails with "only 0 frames ... fall in chainage", test_app_drives_jobs).
+    assert rows[0].segment_id == "seg-001" and rows[0].frames == 0 and not rows[0].covered
 
     (root / "drives" / "poor.mcap").unlink()
     gone = inspect_project_drives(project)[0]

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from geoloc_studio.mapping.gnss_time import place_frames
 from geoloc_studio.mapping.keyframes import (
     KeyframeConfig,
     extend_window,
-    frame_chainage,
     project_to_route,
     select_keyframes,
 )
@@ -59,9 +59,12 @@ def test_blurred_and_stationary_frames_are_skipped():
 def test_frame_chainage_interpolates_between_good_fixes():
     fix_t = np.array([0.0, 0.1, 0.2, 5.0, 5.1])
     fix_c = np.array([100.0, 101.0, 102.0, 150.0, 151.0])
-    chain, backed = frame_chainage(np.array([0.05, 2.5, 5.05]), fix_t, fix_c, max_fix_gap_s=1.0)
-    np.testing.assert_allclose(chain, [100.5, 125.0, 150.5])
-    assert backed.tolist() == [True, False, True]
+    chain, backed = place_frames(np.array([0.05, 2.5, 5.05, -0.5, 6.0]), fix_t, fix_c, max_fix_gap_s=1.0)
+    np.testing.assert_allclose(chain[:3], [100.5, 125.0, 150.5])
+    assert backed.tolist() == [True, False, True, False, False]
+    # before the first or after the last good fix a build cannot place a frame (it used to get
+    # the chainage of the nearest end and fall inside a window it was never in)
+    assert np.isnan(chain[3:]).all()
 
 
 def test_project_to_route_on_a_polyline():

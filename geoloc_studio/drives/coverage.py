@@ -2,8 +2,8 @@
 
 Matching projects every fix onto the nearest point of the route polyline (exact
 point-to-segment projection among the nearest segments), so it works on curves and corners.
-Frames are placed on the route by interpolating the chainage of the good fixes in time, which
-bridges the GNSS-denied stretches where the drive is needed most.
+Frames are placed on the route as a map build places them: the chainage of the good (RTK-grade)
+fixes interpolated in time, which bridges the GNSS-denied stretches where the drive is needed most.
 """
 
 from __future__ import annotations
@@ -71,23 +71,30 @@ class SegmentCoverage:
     covered: bool  # covered_share >= 0.95
 
 
-def track_chainage(track: DriveTrack, route_xy_m: np.ndarray, crs: str, max_sigma_m: float = 5.0,
-                   max_lateral_m: float = 15.0) -> tuple[np.ndarray, RouteMatch, np.ndarray]:
-    """Chainage of every frame (nan outside the good fixes' time span), the fixes' match, good mask."""
+def track_chainage(track: DriveTrack, route_xy_m: np.ndarray, crs: str,
+                   offset_s: float = 0.0) -> tuple[np.ndarray, RouteMatch, np.ndarray]:
+    """Chainage of every frame (NaN where a map build cannot place it), the fixes' match, good mask.
+
+    Frames are placed exactly as the build's keyframes place them
+    (:func:`geoloc_studio.mapping.gnss_time.place_frames` from the fixes that
+    :func:`~geoloc_studio.mapping.gnss_time.good_fix_mask` keeps), so the coverage a user sees
+    is what a build of the segment can then use. ``offset_s``: the receiver's time offset
+    (``[mapping] gnss_time_offset_s``).
+    """
     from pyproj import Transformer
+
+    from geoloc_studio.mapping.gnss_time import GOOD_SIGMA_H_M, MAX_LATERAL_M, good_fix_mask, place_frames
+    from geoloc_studio.mapping.keyframes import KeyframeConfig
 
     tr = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
     ok = (track.status >= 0) & np.isfinite(track.lat_deg) & np.isfinite(track.lon_deg)
     x, y = tr.transform(np.where(ok, track.lon_deg, 0.0), np.where(ok, track.lat_deg, 0.0))
     m = match_to_route(np.asarray(x), np.asarray(y), route_xy_m)
-    sig = np.where(np.isfinite(track.sigma_h_m), track.sigma_h_m, 0.0)
-    good = ok & (sig <= max_sigma_m) & (m.distance_m <= max_lateral_m)
+    good = ok & good_fix_mask(track.status, track.sigma_h_m, m.distance_m, GOOD_SIGMA_H_M, MAX_LATERAL_M)
     if good.sum() < 2 or len(track.frame_stamp_ns) == 0:
         return np.full(len(track.frame_stamp_ns), np.nan), m, good
-    t = track.fix_stamp_ns[good].astype(np.float64)
-    order = np.argsort(t)
-    fs = track.frame_stamp_ns.astype(np.float64)
-    ch = np.interp(fs, t[order], m.chainage_m[good][order], left=np.nan, right=np.nan)
+    ch, _ = place_frames(track.frame_stamp_ns.astype(np.float64) * 1e-9, track.fix_stamp_ns[good].astype(np.float64) * 1e-9,
+                         m.chainage_m[good], KeyframeConfig().max_fix_gap_s, offset_s)
     return ch, m, good
 
 
@@ -148,8 +155,9 @@ def drive_frame_chainage(project, drive, route_xy_m: np.ndarray) -> np.ndarray:
     """Route chainage of each decodable frame of a project drive (cached)."""
     path = project.resolve(drive.path)
     st = path.stat()
+    offset_s = project.model.mapping.gnss_time_offset_s
     key = {"size": st.st_size, "mtime_ns": st.st_mtime_ns, "topics": drive.topics,
-           "route": float(np.round(np.sum(route_xy_m), 3))}
+           "route": float(np.round(np.sum(route_xy_m), 3)), "placement": 2, "gnss_time_offset_s": offset_s}
     cache = drive_cache_path(project, drive.name)
     if cache.exists():
         try:
@@ -159,7 +167,7 @@ def drive_frame_chainage(project, drive, route_xy_m: np.ndarray) -> np.ndarray:
         except (OSError, ValueError, KeyError):
             pass
     _, track = scan_drive(path, drive.topics or None, check_images=False)
-    ch, m, good = track_chainage(track, route_xy_m, project.model.crs)
+    ch, m, good = track_chainage(track, route_xy_m, project.model.crs, offset_s)
     doc = {"key": key, "frame_chainage_m": [None if not np.isfinite(v) else round(float(v), 2) for v in ch],
            "fix_chainage_m": [round(float(v), 2) for v in m.chainage_m],
            "fix_lateral_m": [round(float(v), 2) for v in m.lateral_m], "fix_good": good.astype(int).tolist()}

@@ -169,7 +169,8 @@ def inspect_project_drives(project, route_xy_m: np.ndarray | None = None,
                                                     route_xy_m)
         entry.fix_status = np.asarray(track.status, np.int8)
         if route_xy_m is not None and len(track.lat_deg):
-            entry.frame_chainage_m, _, _ = track_chainage(track, route_xy_m, project.model.crs)
+            entry.frame_chainage_m, _, _ = track_chainage(track, route_xy_m, project.model.crs,
+                                                          project.model.mapping.gnss_time_offset_s)
         else:
             entry.frame_chainage_m = np.full(len(track.frame_stamp_ns), np.nan)
         out.append(entry)

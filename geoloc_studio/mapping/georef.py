@@ -61,6 +61,7 @@ class GeorefConfig:
     straight_ratio: float = 0.05  # lateral/along spread below this: roll from the level prior
     seed: int = 0
     antenna_above_camera_m: float = 0.0  # GNSS antenna height above the camera centre (lever arm)
+    gnss_time_offset_s: float = 0.0  # the one the keyframes' fixes were read with (reported against the estimate)
     # refine_along_route (0 disables a term; both 0: the similarity alone)
     route_lateral_sigma_m: float = 0.3
     ground_sigma_m: float = 0.15
@@ -79,6 +80,11 @@ class GeorefConfig:
     wall_max_range_m: float = 30.0  # from the keyframe the point follows (far points are noisy)
     wall_points_per_keyframe: int = 400
     wall_iterations: int = 10
+    # uncertainty: fixes at or below this sigma fix the along-track position; keyframes farther
+    # than along_reach_m of travel from one (or from a wall window that decided the along shift)
+    # rest on SfM alone along the route
+    along_fix_sigma_m: float = 0.3
+    along_reach_m: float = 10.0
 
 
 @dataclass
@@ -366,12 +372,13 @@ def refine_along_route(
     if use_walls:
         iterations = max(iterations, config.wall_iterations)
     wall_stats: dict = {}
+    wall_along = np.zeros(k, bool)
     for it in range(iterations):
         p = w + delta
         rows, rhs = [], []
         if use_walls:
             reach = max(config.wall_min_capture_m, config.wall_capture_m * 0.75 ** it)
-            A, b, wall_stats = _wall_shift_rows(walls, w, p, B, arc, nk, n_unk, reach, config)
+            A, b, wall_stats, wall_along = _wall_shift_rows(walls, w, p, B, arc, nk, n_unk, reach, config)
             rows.append(A)
             rhs.append(b)
         for axis in range(3):  # GNSS
@@ -412,7 +419,8 @@ def refine_along_route(
         P[0, 3 * nk] = P[1, 3 * nk + 1] = 1e-3
         rows.append(P)
         rhs.append(np.zeros(2))
-        x, *_ = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)
+        A_all, b_all = np.vstack(rows), np.concatenate(rhs)
+        x, *_ = np.linalg.lstsq(A_all, b_all, rcond=None)
         delta = np.stack([B @ x[a * nk:(a + 1) * nk] for a in range(3)], 1)
         lane, height = float(x[3 * nk]), float(x[3 * nk + 1])
         if use_route and straight.any():
@@ -436,7 +444,27 @@ def refine_along_route(
         ok = np.isfinite(gz)
         info["camera_height_m"] = height
         info["height_rmse_m"] = float(np.sqrt(np.mean((p[ok, 2] - gz[ok] - height) ** 2)))
+    cov, info["variance_factor"] = _solve_covariance(A_all, b_all, x, B, nk)
+    # what fixes the position along the route: good fixes (RTK-grade sigma) and decided wall windows
+    sig_h = np.where(has_fix, fix_sigma_m[:, 0], np.inf)
+    along_obs = (sig_h <= config.along_fix_sigma_m) | wall_along
+    info["keyframe_cov_m2"] = cov
+    info["along_observed"] = along_obs
     return delta, info
+
+
+def _solve_covariance(A: np.ndarray, b: np.ndarray, x: np.ndarray, B: np.ndarray, nk: int) -> tuple[np.ndarray, float]:
+    """Per-keyframe 3x3 covariance (m^2) of the correction from the normal equations of the
+    (whitened) solve, scaled by the a posteriori variance factor when the residuals exceed the
+    stated sigmas (never below: the sigmas are what the inputs claim)."""
+    C = np.linalg.pinv(A.T @ A)
+    r = A @ x - b
+    factor = max(1.0, float(r @ r) / max(len(b) - len(x), 1))
+    cov = np.zeros((len(B), 3, 3))
+    for a in range(3):
+        for c in range(3):
+            cov[:, a, c] = np.einsum("kj,jl,kl->k", B, C[a * nk:(a + 1) * nk, c * nk:(c + 1) * nk], B) * factor
+    return cov, factor
 
 
 @dataclass
@@ -506,6 +534,7 @@ def _wall_shift_rows(walls: WallTerm, w: np.ndarray, p: np.ndarray, B: np.ndarra
     tangent /= np.maximum(np.linalg.norm(tangent, axis=1), 1e-12)[:, None]
     rows, rhs = [], []
     found = {"along": [], "across": []}
+    along_kf = np.zeros(len(w), bool)
     for centre in np.arange(0.0, arc[-1] + 1e-9, half):
         ks = np.flatnonzero(np.abs(arc - centre) <= half)
         sel = np.flatnonzero((walls.near >= ks[0]) & (walls.near <= ks[-1])) if len(ks) >= 3 else []
@@ -520,6 +549,8 @@ def _wall_shift_rows(walls: WallTerm, w: np.ndarray, p: np.ndarray, B: np.ndarra
                 continue
             offset = offset + s_m * u
             found[name].append(s_m)
+            if name == "along":
+                along_kf[ks] = True
             # the window's keyframes move by s_m along u, shared out so that one window weighs sigma
             wt = 1.0 / (config.wall_shift_sigma_m * math.sqrt(len(ks)))
             A = np.zeros((len(ks), n_unk))
@@ -532,8 +563,8 @@ def _wall_shift_rows(walls: WallTerm, w: np.ndarray, p: np.ndarray, B: np.ndarra
         stats[f"wall_windows_{name}"] = len(v)
         stats[f"wall_last_shift_{name}_rms_m"] = float(np.sqrt(np.mean(np.square(v)))) if v else 0.0
     if not rows:
-        return np.zeros((0, n_unk)), np.zeros(0), stats
-    return np.vstack(rows), np.concatenate(rhs), stats
+        return np.zeros((0, n_unk)), np.zeros(0), stats, along_kf
+    return np.vstack(rows), np.concatenate(rhs), stats, along_kf
 
 def _facade_points(field: WallField, ground_m, points_m: np.ndarray, near: np.ndarray, dist_m: np.ndarray,
                    config: GeorefConfig) -> WallTerm:
@@ -573,6 +604,98 @@ def _yaw_rotations(before: np.ndarray, after: np.ndarray) -> np.ndarray:
     return R
 
 
+def _tangents(centres_m: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """Unit horizontal direction of travel at each keyframe (rows in ``centres_m`` order)."""
+    t = np.zeros((len(centres_m), 2))
+    if len(order) > 1:
+        g = np.gradient(centres_m[order, :2], axis=0)
+        t[order] = g / np.maximum(np.linalg.norm(g, axis=1), 1e-12)[:, None]
+    return t
+
+
+def _along_across(cov_m2: np.ndarray, centres_m: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """(k, 3) 1-sigma along the direction of travel, across it and up, from (k, 3, 3) covariances."""
+    t = _tangents(centres_m, order)
+    n = np.stack([t[:, 1], -t[:, 0]], 1)
+    cxy = cov_m2[:, :2, :2]
+    along = np.einsum("ki,kij,kj->k", t, cxy, t)
+    across = np.einsum("ki,kij,kj->k", n, cxy, n)
+    return np.sqrt(np.maximum(np.stack([along, across, cov_m2[:, 2, 2]], 1), 0.0))
+
+
+def similarity_uncertainty(centres_m: np.ndarray, targets_m: np.ndarray, sigma_h_m: np.ndarray, sigma_v_m: np.ndarray,
+                           inlier: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """(k, 3) 1-sigma along / across / up of keyframes georeferenced by the similarity alone.
+
+    Along the drive the similarity's freedom is a shift and a stretch (scale), across it a shift
+    and a turn (yaw), up a shift and a tilt: per direction, the error is a + b d at distance d
+    along the drive from the fixes' centroid; (a, b) has the covariance of the weighted line
+    fit to the fixes' residuals, scaled by their scatter when it exceeds the stated sigmas.
+    """
+    t = _tangents(centres_m, order)
+    n = np.stack([t[:, 1], -t[:, 0]], 1)
+    out = np.full((len(centres_m), 3), np.nan)
+    sel = np.flatnonzero(inlier & np.isfinite(sigma_h_m) & np.all(np.isfinite(targets_m), 1))
+    if len(sel) < 3:
+        return out
+    axis = np.mean(t[sel], axis=0)
+    axis /= max(np.linalg.norm(axis), 1e-12)
+    sv = np.where(np.isfinite(sigma_v_m), sigma_v_m, 2.0 * sigma_h_m)
+    r = centres_m - targets_m
+    for j, (res, sig) in enumerate(((np.einsum("ki,ki->k", r[:, :2], t), sigma_h_m),
+                                    (np.einsum("ki,ki->k", r[:, :2], n), sigma_h_m), (r[:, 2], sv))):
+        w = 1.0 / np.maximum(sig[sel], 0.02) ** 2
+        d_all = (centres_m[:, :2] - np.average(centres_m[sel, :2], axis=0, weights=w)) @ axis
+        X = np.stack([np.ones(len(sel)), d_all[sel]], 1)
+        N = X.T @ (X * w[:, None])
+        C = np.linalg.pinv(N)
+        coef = C @ (X.T @ (w * res[sel]))
+        chi2 = float(w @ (res[sel] - X @ coef) ** 2)
+        C = C * max(1.0, chi2 / max(len(sel) - 2, 1))
+        Xa = np.stack([np.ones(len(d_all)), d_all], 1)
+        out[:, j] = np.sqrt(np.maximum(np.einsum("ki,ij,kj->k", Xa, C, Xa), 0.0))
+    return out
+
+
+def _beyond_reach(centres_m: np.ndarray, order: np.ndarray, observed: np.ndarray, reach_m: float) -> np.ndarray:
+    """Keyframes farther than ``reach_m`` of travel from every ``observed`` one (all if none is)."""
+    out = np.ones(len(centres_m), bool)
+    if not observed.any():
+        return out
+    arc = np.zeros(len(centres_m))
+    if len(order) > 1:
+        arc[order] = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(centres_m[order, :2], axis=0), axis=1))])
+    obs = np.sort(arc[observed])
+    i = np.clip(np.searchsorted(obs, arc), 1, len(obs) - 1) if len(obs) > 1 else np.zeros(len(arc), int)
+    near = np.minimum(np.abs(arc - obs[i - 1 if len(obs) > 1 else i]), np.abs(arc - obs[i]))
+    return near > reach_m
+
+
+def uncertainty_summary(sig: np.ndarray, sfm_only: np.ndarray, chainage_m: np.ndarray, order: np.ndarray,
+                        method: str) -> dict:
+    """The manifest's ``georef.uncertainty``: 1-sigma statistics and the stretches (chainage) whose
+    along-track position rests on SfM alone."""
+    stretches = []
+    start = None
+    for i in order:
+        if sfm_only[i] and start is None:
+            start = last = float(chainage_m[i])
+        elif sfm_only[i]:
+            last = float(chainage_m[i])
+        elif start is not None:
+            stretches.append([round(min(start, last), 1), round(max(start, last), 1)])
+            start = None
+    if start is not None:
+        stretches.append([round(min(start, last), 1), round(max(start, last), 1)])
+
+    def stats(v):
+        v = v[np.isfinite(v)]
+        return {"median": float(np.median(v)), "p95": float(np.percentile(v, 95)), "max": float(v.max())} if len(v) else None
+    return {"method": method, "sigma_along_m": stats(sig[:, 0]), "sigma_across_m": stats(sig[:, 1]),
+            "sigma_up_m": stats(sig[:, 2]), "along_sfm_only_m": stretches,
+            "along_sfm_only_keyframes": int(sfm_only.sum())}
+
+
 def run_georef(workspace: Path, key: str, config: GeorefConfig = GeorefConfig(), what: str = "georeferencing",
                route_xy_m: np.ndarray | None = None, route_chainage_m: np.ndarray | None = None,
                ground_m=None, walls: WallField | None = None) -> dict:
@@ -604,12 +727,22 @@ def run_georef(workspace: Path, key: str, config: GeorefConfig = GeorefConfig(),
             status[i] = fx["status"]
             sigma[i] = fx["sigma_h_m"] if fx["sigma_h_m"] is not None else np.nan
     sigma_v = np.full(len(names), np.nan)
+    velocity = np.full((len(names), 3), np.nan)
     for i, n in enumerate(names):
         fx = kf[n]["fix"]
         if fx is not None and fx.get("sigma_v_m") is not None:
             sigma_v[i] = fx["sigma_v_m"]
+        if fx is not None and fx.get("velocity_m_s") is not None:
+            velocity[i] = fx["velocity_m_s"]
     result = estimate_georef(centres, rot_wc, fixes, status, sigma, chain, config, what)
     sim = result.sim
+    from geoloc_studio.mapping.gnss_time import estimate_time_offset
+
+    lever = np.array([0.0, 0.0, config.antenna_above_camera_m])
+    inl = result.inlier & np.isfinite(sigma)
+    offset = estimate_time_offset(np.where(inl[:, None], centres, np.nan), fixes - lever, velocity,
+                                  np.maximum(np.where(inl, sigma, np.nan), config.sigma_floor_m),
+                                  configured_s=config.gnss_time_offset_s)
     centres_w = sim.apply(centres)
     world_rot = np.einsum("ij,kjl->kil", sim.rotation, rot_wc)
     points_w = sim.apply(sfm["points"])
@@ -621,7 +754,6 @@ def run_georef(workspace: Path, key: str, config: GeorefConfig = GeorefConfig(),
     priors = ((route_xy_m is not None and config.route_lateral_sigma_m > 0)
               or (ground_m is not None and config.ground_sigma_m > 0))
     if length >= config.min_refine_length_m and priors:
-        lever = np.array([0.0, 0.0, config.antenna_above_camera_m])
         tgt = np.where(result.inlier[:, None], fixes - lever, np.nan)
         sig_h = np.maximum(np.nan_to_num(sigma, nan=1.0), config.sigma_floor_m)
         sig_z = np.maximum(np.where(np.isfinite(sigma_v), sigma_v, 2.0 * sig_h), config.sigma_floor_m)
@@ -645,10 +777,24 @@ def run_georef(workspace: Path, key: str, config: GeorefConfig = GeorefConfig(),
         inl = result.inlier & np.isfinite(res)
         refined["gnss_rmse_m"] = float(np.sqrt(np.mean(res[inl] ** 2))) if inl.any() else math.nan
         refined["gnss_rmse_h_m"] = float(np.sqrt(np.mean((d[inl, :2] ** 2).sum(1)))) if inl.any() else math.nan
+        cov = refined.pop("keyframe_cov_m2")
+        along_obs = np.zeros(len(names), bool)
+        along_obs[order] = refined.pop("along_observed")
+        cov_all = np.zeros((len(names), 3, 3))
+        cov_all[order] = cov
+        sig = _along_across(cov_all, centres_w, order)
+        method = "refined solve (GNSS, lane, ground, walls, smoothness)"
         summary["similarity_rmse_m"] = summary["rmse_m"]
         summary["rmse_m"], summary["rmse_h_m"] = refined["gnss_rmse_m"], refined["gnss_rmse_h_m"]
         result.residual_m = np.where(np.isfinite(result.residual_m), res, np.nan)
+    if refined is None:
+        along_obs = result.inlier & (np.nan_to_num(sigma, nan=np.inf) <= config.along_fix_sigma_m)
+        sig = similarity_uncertainty(centres_w, fixes - lever, sigma, sigma_v, result.inlier, order)
+        method = "similarity fit to the GNSS fixes"
+    sfm_only = _beyond_reach(centres_w, order, along_obs, config.along_reach_m)
     summary["refined"] = refined
+    summary["gnss_time_offset"] = offset.to_dict()
+    summary["uncertainty"] = uncertainty_summary(sig, sfm_only, chain, order, method)
     out = workspace / "georef"
     out.mkdir(exist_ok=True)
     import io
@@ -666,6 +812,10 @@ def run_georef(workspace: Path, key: str, config: GeorefConfig = GeorefConfig(),
         track_len=sfm["track_len"],
         descriptors=sfm["descriptors"],
         reproj_err_px=sfm["reproj_err_px"],
+        sigma_along_m=sig[:, 0],
+        sigma_across_m=sig[:, 1],
+        sigma_up_m=sig[:, 2],
+        along_sfm_only=sfm_only,
     )
     atomic_write_bytes(out / "model.npz", buf.getvalue())
     doc = {

@@ -170,8 +170,11 @@ def run_job(job: MapJob, on_update: Callable[[MapJob], None] | None = None) -> M
             inputs = build_inputs(project, job.segment_id, job.drive, job.geoid_height_m)
             lever = job.antenna_above_camera_m
             lever = project.model.mapping.antenna_above_camera_m if lever is None else lever
-            config = dataclasses.replace(job.config, georef=dataclasses.replace(job.config.georef,
-                                                                                antenna_above_camera_m=lever))
+            offset_s = project.model.mapping.gnss_time_offset_s
+            config = dataclasses.replace(
+                job.config, georef=dataclasses.replace(job.config.georef, antenna_above_camera_m=lever,
+                                                       gnss_time_offset_s=offset_s),
+                keyframes=dataclasses.replace(job.config.keyframes, gnss_time_offset_s=offset_s))
             job.result = build_map(inputs, ws, pack, config, progress, job.cancel_event, say)
         except CancelledError as exc:
             job.status, job.error = "cancelled", str(exc)

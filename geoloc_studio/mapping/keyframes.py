@@ -22,6 +22,7 @@ import numpy as np
 from geoloc_studio.errors import InputError
 from geoloc_studio.fsutil import atomic_write_bytes, atomic_write_text
 from geoloc_studio.mapping.frames import Camera, Frame, GnssFix
+from geoloc_studio.mapping.gnss_time import GOOD_SIGMA_H_M, MAX_LATERAL_M, fixes_at, good_fix_mask, place_frames
 from geoloc_studio.mapping.stages import Progress, check_cancel, mark_done, report
 
 STAGE = "keyframes"
@@ -30,7 +31,8 @@ STAGE = "keyframes"
 @dataclass(frozen=True)
 class KeyframeConfig:
     spacing_m: float = 0.75
-    good_sigma_h_m: float = 0.3  # fixes at or below this (and status >= 0) give chainage
+    good_sigma_h_m: float = GOOD_SIGMA_H_M  # fixes at or below this (and status >= 0) give chainage
+    max_lateral_m: float = MAX_LATERAL_M  # ... when this close to the route
     max_fix_gap_s: float = 1.0  # longer gaps between good fixes: chainage from image motion
     flow_px_per_keyframe: float | None = None  # None: spacing_m x calibrated px per metre
     fallback_flow_px: float = 12.0  # when no good stretch exists to calibrate on
@@ -39,16 +41,15 @@ class KeyframeConfig:
     blur_window: int = 31  # frames in that running median (texture changes along a drive, blur does not last)
     flow_band: tuple[float, float, float, float] = (0.2, 0.8, 0.62, 0.97)  # x0, x1, y0, y1 (image fractions): the road ahead
     analysis_width_px: int = 320
-    max_fix_dt_s: float = 0.3  # GNSS attached to a keyframe only if this close in time
+    # a keyframe's GNSS position is the fix sequence interpolated at its stamp (+ the receiver's
+    # time offset); a gap to a neighbouring fix longer than this is flagged
+    fix_max_gap_s: float = 0.5
+    gnss_time_offset_s: float = 0.0  # the receiver stamps this late ([mapping] gnss_time_offset_s)
     jpeg_quality: int = 95
     # Georeferencing needs good fixes at both ends; after a canyon RTK takes a while to fix
     # again, so each end of the window moves outwards (at most this far) until it holds them.
     min_good_stretch_m: float = 15.0
     max_extend_m: float = 60.0
-
-
-def is_good_fix(fix: GnssFix, good_sigma_h_m: float) -> bool:
-    return fix.status >= 0 and math.isfinite(fix.sigma_h_m) and fix.sigma_h_m <= good_sigma_h_m
 
 
 def project_to_route(xy_m: np.ndarray, route_xy_m: np.ndarray, route_chainage_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -96,31 +97,23 @@ def extend_window(
     return out[0], out[1]
 
 
-def frame_chainage(
-    frame_stamps_s: np.ndarray,
-    fix_stamps_s: np.ndarray,
-    fix_chainage_m: np.ndarray,
-    max_fix_gap_s: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Per-frame chainage interpolated in time between good fixes, and whether it is GNSS-backed.
-
-    A frame is GNSS-backed when good fixes lie within ``max_fix_gap_s`` on both sides of it.
-    Outside those stretches the time interpolation only places the frame (segment membership);
-    spacing there comes from image motion.
-    """
-    t = np.asarray(frame_stamps_s, float)
-    if len(fix_stamps_s) == 0:
-        return np.full(len(t), np.nan), np.zeros(len(t), bool)
-    order = np.argsort(fix_stamps_s)
-    ft, fc = np.asarray(fix_stamps_s, float)[order], np.asarray(fix_chainage_m, float)[order]
-    chain = np.interp(t, ft, fc)
-    hi = np.clip(np.searchsorted(ft, t), 0, len(ft) - 1)
-    lo = np.clip(hi - 1, 0, len(ft) - 1)
-    gap_before = np.where(ft[lo] <= t, t - ft[lo], np.inf)
-    gap_before = np.minimum(gap_before, np.where(ft[hi] <= t, t - ft[hi], np.inf))
-    gap_after = np.where(ft[hi] >= t, ft[hi] - t, np.inf)
-    backed = (gap_before <= max_fix_gap_s) & (gap_after <= max_fix_gap_s)
-    return chain, backed
+def place_drive_frames(stamps_s: np.ndarray, fixes: Sequence[GnssFix], route_xy_m: np.ndarray,
+                       route_chainage_m: np.ndarray, config: KeyframeConfig = KeyframeConfig()
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(chainage of each stamp (NaN: cannot be placed), GNSS-backed flag, chainage of the good
+    fixes) by :func:`~geoloc_studio.mapping.gnss_time.place_frames` from the good fixes."""
+    if not len(fixes):
+        return np.full(len(stamps_s), np.nan), np.zeros(len(stamps_s), bool), np.zeros(0)
+    xy = np.array([[f.x_m, f.y_m] for f in fixes], float)
+    finite = np.all(np.isfinite(xy), axis=1)
+    chain_all, dist = np.full(len(fixes), np.nan), np.full(len(fixes), np.inf)
+    if finite.any():
+        chain_all[finite], dist[finite] = project_to_route(xy[finite], route_xy_m, route_chainage_m)
+    good = good_fix_mask(np.array([f.status for f in fixes]), np.array([f.sigma_h_m for f in fixes], float), dist,
+                         config.good_sigma_h_m, config.max_lateral_m) & finite
+    fix_t = np.array([f.stamp_s for f in fixes], float)
+    chain, backed = place_frames(stamps_s, fix_t[good], chain_all[good], config.max_fix_gap_s, config.gnss_time_offset_s)
+    return chain, backed, chain_all[good]
 
 
 def running_median(x: np.ndarray, window: int) -> np.ndarray:
@@ -225,19 +218,6 @@ def image_measures(images: Sequence[np.ndarray], analysis_width_px: int,
     return sharp, flow
 
 
-def attach_fix(stamp_s: float, fixes: Sequence[GnssFix], fix_stamps_s: np.ndarray, max_dt_s: float) -> dict | None:
-    """The fix nearest in time to ``stamp_s`` (within ``max_dt_s``) as a JSON-able dict."""
-    if len(fixes) == 0:
-        return None
-    j = int(np.argmin(np.abs(fix_stamps_s - stamp_s)))
-    dt = float(fix_stamps_s[j] - stamp_s)
-    if abs(dt) > max_dt_s:
-        return None
-    f = fixes[j]
-    return {"x_m": f.x_m, "y_m": f.y_m, "z_m": f.z_m, "status": f.status,
-            "sigma_h_m": f.sigma_h_m, "sigma_v_m": f.sigma_v_m, "dt_s": dt}
-
-
 def run_keyframes(
     frames: Sequence[Frame],
     fixes: Sequence[GnssFix],
@@ -258,7 +238,8 @@ def run_keyframes(
     needed to take in good GNSS fixes (:func:`extend_window`).
 
     Writes ``keyframes/NNNNN.jpg`` and ``keyframes.json`` (camera, and per keyframe its image
-    name, stamp, chainage, GNSS-backed flag and the nearest fix) under ``workspace``, then the
+    name, stamp, chainage, GNSS-backed flag and the fix sequence read at its stamp, see
+    :func:`~geoloc_studio.mapping.gnss_time.fixes_at`) under ``workspace``, then the
     stage marker. Returns the selection statistics.
     """
     import cv2
@@ -266,20 +247,13 @@ def run_keyframes(
     workspace = Path(workspace)
     if len(frames) == 0:
         raise InputError("keyframes: the drive has no image frames")
-    fix_stamps = np.array([f.stamp_s for f in fixes], float)
-    good = np.array([is_good_fix(f, config.good_sigma_h_m) for f in fixes], bool)
-    if good.any():
-        good_xy = np.array([[f.x_m, f.y_m] for f, g in zip(fixes, good) if g])
-        fix_chain, _ = project_to_route(good_xy, route_xy_m, route_chainage_m)
-    else:
-        fix_chain = np.zeros(0)
     stamps = np.array([f.stamp_s for f in frames], float)
     order = np.argsort(stamps, kind="stable")
-    chain, backed = frame_chainage(stamps[order], fix_stamps[good], fix_chain, config.max_fix_gap_s)
+    chain, backed, fix_chain = place_drive_frames(stamps[order], fixes, route_xy_m, route_chainage_m, config)
     requested = tuple(window_m)
     if segment_m is not None:
         window_m = extend_window(window_m, segment_m, fix_chain, config.min_good_stretch_m, config.max_extend_m)
-    inside = (chain >= window_m[0]) & (chain <= window_m[1])
+    inside = (chain >= window_m[0]) & (chain <= window_m[1])  # NaN (unplaceable) is outside
     cand = order[inside]
     if len(cand) < 2:
         raise InputError(
@@ -291,9 +265,14 @@ def run_keyframes(
         check_cancel(cancel, "keyframes")
         images.append(frames[i].rgb())
         if k % 50 == 0:
-            report(progress, 0.5 * k / len(cand), f"decoding frame {k}/{len(cand)}")
+            report(progress, 0.4 * k / len(cand), f"decoding frame {k}/{len(cand)}")
+    report(progress, 0.4, f"sharpness and optical flow of {len(cand)} frames")
     sharp, flow = image_measures(images, config.analysis_width_px, config.flow_band)
     sel, stats = select_keyframes(chain[inside], backed[inside], flow, sharp, config)
+    at = fixes_at(stamps[cand[sel]], fixes, config.fix_max_gap_s, config.gnss_time_offset_s)
+    stats["fix_gaps_flagged"] = int((at.flagged & at.valid).sum())
+    stats["fix_max_gap_s"] = float(np.max(at.gap_s[at.valid])) if at.valid.any() else None
+    stats["gnss_time_offset_s"] = config.gnss_time_offset_s
     out_dir = workspace / "keyframes"
     out_dir.mkdir(parents=True, exist_ok=True)
     for old in out_dir.glob("*.jpg"):
@@ -313,7 +292,7 @@ def run_keyframes(
             "stamp_s": float(frames[i].stamp_s),
             "chainage_m": float(chain[inside][s]),
             "gnss_backed": bool(backed[inside][s]),
-            "fix": attach_fix(frames[i].stamp_s, fixes, fix_stamps, config.max_fix_dt_s),
+            "fix": at.record(k),
         })
         report(progress, 0.5 + 0.5 * k / max(len(sel), 1), f"writing keyframe {k}/{len(sel)}")
     h, w = images[0].shape[:2]

@@ -114,6 +114,8 @@ class MapContent:
     build_settings: dict = field(default_factory=dict)
     georef: dict = field(default_factory=dict)
     tile_size_m: float = 20.0
+    keyframe_sigma_m: np.ndarray | None = None  # (k, 3) 1-sigma along the route, across it, up
+    keyframe_sfm_only: np.ndarray | None = None  # (k,) along-track position from SfM alone
 
 
 def _sha256(data: bytes) -> str:
@@ -163,6 +165,19 @@ def _npy_bytes(a: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
+def _umask() -> int:
+    """The process umask, read without changing it (Linux) or by setting and restoring it."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except OSError:
+        pass
+    old = os.umask(0o022)
+    os.umask(old)
+    return old
+
+
 def _software() -> dict:
     from importlib.metadata import PackageNotFoundError, version
 
@@ -173,6 +188,30 @@ def _software() -> dict:
         except PackageNotFoundError:
             pass
     return out
+
+
+def _tile_uncertainty(content: MapContent, origin: np.ndarray, x_min: float, y_min: float, tile: float,
+                      reach_m: float = 10.0) -> dict:
+    """The largest 1-sigma along / across of the keyframes within ``reach_m`` of a tile's square
+    (its points follow those keyframes), else of the nearest keyframe; and whether any of them
+    rests on SfM alone along the route."""
+    if content.keyframe_sigma_m is None or not len(content.keyframe_names):
+        return {}
+    c = content.keyframe_centres_m[:, :2] - origin[:2]
+    dx = np.maximum.reduce([x_min - c[:, 0], np.zeros(len(c)), c[:, 0] - x_min - tile])
+    dy = np.maximum.reduce([y_min - c[:, 1], np.zeros(len(c)), c[:, 1] - y_min - tile])
+    d = np.hypot(dx, dy)
+    sel = d <= reach_m
+    if not sel.any():
+        sel = d == d.min()
+    sig = content.keyframe_sigma_m[sel]
+    sfm = content.keyframe_sfm_only[sel] if content.keyframe_sfm_only is not None else np.zeros(int(sel.sum()), bool)
+
+    def mx(v):
+        v = v[np.isfinite(v)]
+        return round(float(v.max()), 3) if len(v) else None
+    return {"sigma_along_m": mx(sig[:, 0]), "sigma_across_m": mx(sig[:, 1]), "sigma_up_m": mx(sig[:, 2]),
+            "along_sfm_only": bool(sfm.any())}
 
 
 def write_map_pack(content: MapContent, dest: str | Path) -> dict:
@@ -197,18 +236,25 @@ def write_map_pack(content: MapContent, dest: str | Path) -> dict:
         files[pcd_rel] = pcd_bytes(local[sel], content.colors[sel], content.observations[sel])
         files[desc_rel] = _npy_bytes(np.ascontiguousarray(content.descriptors[sel], np.uint8))
         x_min, y_min = float(ix * tile), float(iy * tile)
-        index.append({"name": name, "pcd": pcd_rel, "descriptors": desc_rel, "x_min_m": x_min, "y_min_m": y_min,
-                      "points": int(len(sel))})
+        entry = {"name": name, "pcd": pcd_rel, "descriptors": desc_rel, "x_min_m": x_min, "y_min_m": y_min,
+                 "points": int(len(sel))}
+        entry.update(_tile_uncertainty(content, origin, x_min, y_min, tile))
+        index.append(entry)
         meta_lines.append(f"{name}.pcd: [{x_min:.1f}, {y_min:.1f}]")
     files["pointcloud_map_metadata.yaml"] = ("\n".join(meta_lines) + "\n").encode()
     files["descriptor_codec.npz"] = content.codec.to_bytes()
     kbuf = io.StringIO()
     w = csv.writer(kbuf, lineterminator="\n")
-    w.writerow(["name", "stamp_s", "chainage_m", "x_m", "y_m", "z_m", "qx", "qy", "qz", "qw"])
+    k = len(content.keyframe_names)
+    sig = content.keyframe_sigma_m if content.keyframe_sigma_m is not None else np.full((k, 3), np.nan)
+    sfm_only = content.keyframe_sfm_only if content.keyframe_sfm_only is not None else np.zeros(k, bool)
+    w.writerow(["name", "stamp_s", "chainage_m", "x_m", "y_m", "z_m", "qx", "qy", "qz", "qw",
+                "sigma_along_m", "sigma_across_m", "sigma_up_m", "along_sfm_only"])
     for i, n in enumerate(content.keyframe_names):
         c, q = content.keyframe_centres_m[i], content.keyframe_quat_xyzw[i]
         w.writerow([n, f"{content.keyframe_stamps_s[i]:.6f}", f"{content.keyframe_chainage_m[i]:.3f}",
-                    *(f"{v:.4f}" for v in c), *(f"{v:.8f}" for v in q)])
+                    *(f"{v:.4f}" for v in c), *(f"{v:.8f}" for v in q), *(f"{v:.3f}" for v in sig[i]),
+                    int(bool(sfm_only[i]))])
     files["keyframes.csv"] = kbuf.getvalue().encode()
     span_m = float(np.ptp(content.keyframe_chainage_m)) if len(content.keyframe_chainage_m) > 1 else 0.0
     by_kind = {
@@ -242,6 +288,7 @@ def write_map_pack(content: MapContent, dest: str | Path) -> dict:
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent))
     try:
+        os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700; a pack folder is an ordinary folder
         for rel, data in files.items():
             atomic_write_bytes(tmp / rel, data)
         old = None
@@ -381,7 +428,18 @@ class MapPack:
             "chainage_m": np.array([float(r["chainage_m"]) for r in rows]),
             "centres_m": np.array([[float(r["x_m"]), float(r["y_m"]), float(r["z_m"])] for r in rows]).reshape(-1, 3),
             "quat_xyzw": np.array([[float(r[k]) for k in ("qx", "qy", "qz", "qw")] for r in rows]).reshape(-1, 4),
+            # packs written before the uncertainty columns: NaN / False
+            "sigma_m": np.array([[_num(r.get(k)) for k in ("sigma_along_m", "sigma_across_m", "sigma_up_m")]
+                                 for r in rows]).reshape(-1, 3),
+            "along_sfm_only": np.array([r.get("along_sfm_only") == "1" for r in rows], bool),
         }
+
+
+def _num(v: str | None) -> float:
+    try:
+        return float(v) if v not in (None, "") else math.nan
+    except ValueError:
+        return math.nan
 
 
 def read_tile_metadata(path: str | Path) -> tuple[float, float, dict[str, tuple[float, float]]]:
@@ -442,6 +500,9 @@ def run_mappack(workspace: Path, key: str, dest: Path, segment: dict, crs: str, 
         build_settings=build_settings,
         georef=georef,
         tile_size_m=config.tile_size_m,
+        keyframe_sigma_m=(np.stack([m["sigma_along_m"], m["sigma_across_m"], m["sigma_up_m"]], 1)
+                          if "sigma_along_m" in m else None),
+        keyframe_sfm_only=m.get("along_sfm_only"),
     )
     manifest = write_map_pack(content, dest)
     mark_done(workspace, "mappack", key, [Path(dest) / "manifest.json"],

@@ -240,16 +240,15 @@ def summarise(results: list[FrameResult], ref: np.ndarray) -> RelocSummary:
 
 def drive_frames_in_window(frames: Sequence[Frame], fixes: Sequence[GnssFix], route_xy_m: np.ndarray,
                            route_chainage_m: np.ndarray, window_m: tuple[float, float],
-                           good_sigma_h_m: float = 0.3, max_fix_gap_s: float = 1.0) -> list[Frame]:
-    """The frames whose chainage (from good fixes, interpolated in time) lies in ``window_m``."""
-    from geoloc_studio.mapping.keyframes import frame_chainage, is_good_fix, project_to_route
+                           config=None) -> list[Frame]:
+    """The frames the build's placement (:func:`~geoloc_studio.mapping.keyframes.place_drive_frames`,
+    ``config`` a KeyframeConfig) puts in ``window_m``, in time order."""
+    from geoloc_studio.mapping.keyframes import KeyframeConfig, place_drive_frames
 
-    good = [f for f in fixes if is_good_fix(f, good_sigma_h_m)]
-    if not good or not frames:
+    if not frames:
         return []
-    chain_fix, _ = project_to_route(np.array([[f.x_m, f.y_m] for f in good]), route_xy_m, route_chainage_m)
     stamps = np.array([f.stamp_s for f in frames])
-    chain, _ = frame_chainage(stamps, np.array([f.stamp_s for f in good]), chain_fix, max_fix_gap_s)
+    chain, _, _ = place_drive_frames(stamps, fixes, route_xy_m, route_chainage_m, config or KeyframeConfig())
     order = np.argsort(stamps, kind="stable")
     return [frames[i] for i in order if window_m[0] <= chain[i] <= window_m[1]]
 
@@ -273,7 +272,11 @@ def relocalise_project(project, segment_id: str, drive: str, reference_csv: str 
         raise InputError(f"{project.resolve(project.model.drive(drive).path)}: camera {camera} differs from the map "
                          f"pack's {pack.camera}")
     window = inputs.window_m
-    chosen = drive_frames_in_window(frames, fixes, inputs.route_xy_m, inputs.route_chainage_m, window)[::max(every, 1)]
+    from geoloc_studio.mapping.keyframes import KeyframeConfig
+
+    placement = KeyframeConfig(gnss_time_offset_s=project.model.mapping.gnss_time_offset_s)
+    chosen = drive_frames_in_window(frames, fixes, inputs.route_xy_m, inputs.route_chainage_m, window,
+                                    placement)[::max(every, 1)]
     if not chosen:
         raise InputError(f"drive '{drive}' has no frames in chainage {window[0]:.0f}-{window[1]:.0f} m of {segment_id}")
     drive_path = project.resolve(project.model.drive(drive).path)

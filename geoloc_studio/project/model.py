@@ -226,6 +226,15 @@ class MappingSettings(_Strict):
     geoid_height_m: float = 0.0
     # lever arm: how far the GNSS antenna's phase centre stands above the camera centre
     antenna_above_camera_m: float = 0.0
+    # the GNSS receiver stamps its fixes this late (s): a fix stamped T is the position at T - offset
+    gnss_time_offset_s: float = 0.0
+
+    @field_validator("gnss_time_offset_s")
+    @classmethod
+    def _offset(cls, v: float) -> float:
+        if not (-2 <= v <= 2):
+            raise ValueError("must be between -2 and 2 s (a receiver's latency, not a clock error)")
+        return v
 
     @field_validator("antenna_above_camera_m")
     @classmethod
