@@ -122,3 +122,47 @@ def test_corrupted_real_pack_is_rejected(built, tmp_path):
     desc.write_bytes(bytes(data))
     with pytest.raises(MapPackError, match="checksum mismatch"):
         MapPack.open(pack_dir)
+
+
+def test_the_same_inputs_give_the_same_pack(built):
+    """A second build from scratch (its own workspace: every stage reruns) writes a pack whose
+    every file is byte-identical to the first (seeded RANSAC, single-threaded BA)."""
+    root = built["root"]
+    again = build_map(built["inputs"], root / "ws-again", root / "pack-again", BuildConfig(keyframes=KeyframeConfig(spacing_m=1.0)))
+    assert again.skipped == []
+    first, second = MapPack.open(root / "pack").manifest, MapPack.open(root / "pack-again").manifest
+    assert first["files"] == second["files"]
+    assert first["georef"] == second["georef"]
+
+
+def test_uncertainty_per_keyframe_and_tile_says_what_rests_on_sfm(built):
+    pack = MapPack.open(built["root"] / "pack")
+    kf = pack.keyframes()
+    sig = kf["sigma_m"]
+    assert np.isfinite(sig).all() and (sig > 0).all()
+    u = pack.manifest["georef"]["uncertainty"]
+    assert u["method"] == "similarity fit to the GNSS fixes"  # 42 m: too short for the refinement
+    # the keyframes' true error lies within 3 sigma along and across the drive for nearly all
+    ref = reference_positions(kf["stamps_s"], built["truth"])
+    err = kf["centres_m"] - ref
+    along = np.abs(err[:, 0])  # the street runs along x
+    across = np.abs(err[:, 1])
+    assert np.mean(along <= 3 * sig[:, 0]) >= 0.9 and np.mean(across <= 3 * sig[:, 1]) >= 0.9
+    # RTK before 8 m and after 34 m of the street: the keyframes between rest on SfM along the street
+    inside = (kf["chainage_m"] > 30 + 8 + 10.5) & (kf["chainage_m"] < 30 + 34 - 10.5)
+    assert kf["along_sfm_only"][inside].all() and not kf["along_sfm_only"][kf["chainage_m"] < 30 + 8].any()
+    assert u["along_sfm_only_m"] and all(a < b for a, b in u["along_sfm_only_m"])
+    # sigma grows away from the fixes: largest in the middle
+    assert sig[inside, 0].max() > sig[kf["chainage_m"] < 30 + 8, 0].max()
+    for t in pack.tiles:
+        assert t["sigma_along_m"] > 0 and t["sigma_across_m"] > 0 and isinstance(t["along_sfm_only"], bool)
+
+
+def test_pack_folders_follow_the_umask(built):
+    import os
+    import stat
+
+    mode = stat.S_IMODE(os.stat(built["root"] / "pack").st_mode)
+    umask = os.umask(0o022)
+    os.umask(umask)
+    assert mode == 0o777 & ~umask  # was 0700 (mkdtemp)

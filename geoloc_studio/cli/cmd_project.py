@@ -18,6 +18,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--crs", help="working CRS (default: the DSM's projected CRS, else the route's UTM zone)")
     p.add_argument("--start", type=_iso, help="time window start, ISO 8601 with offset (default: from the element sets)")
     p.add_argument("--end", type=_iso, help="time window end, ISO 8601 with offset")
+    p.add_argument("--antenna-height-m", type=float, default=None, metavar="M",
+                   help="GNSS antenna height above the road (default 1.5): the sky-view forecast and the check of "
+                        "drive heights against the DTM use it")
     p.set_defaults(func=run_new)
 
     c = sub.add_parser("check", help="validate a project's inputs for real; exit 1 when problems are found")
@@ -39,7 +42,7 @@ def run_new(args) -> int:
     project = create_project(
         args.folder, args.route, args.dsm, args.tle,
         route_layer=args.route_layer, dtm=args.dtm, name=args.name, crs=args.crs,
-        start_utc=args.start, end_utc=args.end,
+        start_utc=args.start, end_utc=args.end, antenna_height_m=args.antenna_height_m,
     )
     f = project.model.forecast
     print(f"created {project.file}")

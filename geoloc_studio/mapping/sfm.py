@@ -38,7 +38,10 @@ class SfmConfig:
     init_min_tri_angle_deg: float = 4.0
     init_max_forward_motion: float = 1.0
     min_registered_share: float = 0.6  # fewer keyframes in the largest model: the build fails
-    seed: int = 0
+    seed: int = 0  # every RANSAC (two-view verification, registration) and the mapper draw from it
+    # Ceres sums residuals in thread order: bundle adjustment on one thread gives the same model
+    # for the same inputs (extraction and matching stay parallel; they are per image / per pair)
+    deterministic_ba: bool = True
 
 
 def _watch(cancel: threading.Event | None, token, done: threading.Event) -> threading.Thread | None:
@@ -121,9 +124,12 @@ def run_sfm(
         report(progress, 0.35, "matching sequential pairs")
         matching = pycolmap.FeatureMatchingOptions(num_threads=config.num_threads, use_gpu=False)
         pairing = pycolmap.SequentialPairingOptions(overlap=config.overlap, quadratic_overlap=config.quadratic_overlap)
+        verification = pycolmap.TwoViewGeometryOptions()
+        verification.ransac.random_seed = config.seed  # per pair, so the same whichever thread takes it
         # Pairs matched before an interruption are skipped by COLMAP: matching resumes.
         _run_cancellable(pycolmap.match_sequential, cancel, "feature matching", database_path=db_path,
-                         matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu)
+                         matching_options=matching, pairing_options=pairing, verification_options=verification,
+                         device=pycolmap.Device.cpu)
         mark_done(workspace, "sfm_match", k_match, [])
 
     k_map = key + ":map"
@@ -136,6 +142,9 @@ def run_sfm(
         opts.num_threads = config.num_threads
         pycolmap.logging.minloglevel = 1  # warnings and errors only: keep job logs readable
         opts.random_seed = config.seed
+        opts.mapper.random_seed = config.seed
+        if config.deterministic_ba:
+            opts.ba_min_num_residuals_for_cpu_multi_threading = 2**31 - 1
         opts.mapper.init_min_tri_angle = config.init_min_tri_angle_deg
         opts.mapper.init_max_forward_motion = config.init_max_forward_motion
         opts.ba_refine_focal_length = False

@@ -18,7 +18,7 @@ Level = Literal["ok", "warning", "error"]
 @dataclass(frozen=True)
 class Finding:
     level: Level
-    topic: str  # route | dsm | dtm | coverage | elements | drives
+    topic: str  # route | dsm | dtm | coverage | elements | drives | mapping
     message: str
     fix: str = ""
 
@@ -39,6 +39,7 @@ def check_project(project) -> list[Finding]:
         _check_coverage(route_xy, dsm_footprints, model.forecast.max_distance_m, findings)
     _check_elements(project, findings)
     _check_drives(project, findings)
+    _check_mapping(project, findings)
     return findings
 
 
@@ -161,3 +162,30 @@ def _check_drives(project, findings: list[Finding]) -> None:
                                     "fix inputs.drives.path or remove the drive"))
         else:
             findings.append(Finding("ok", "drives", f"{drive.name}: {drive.path} ({path.stat().st_size / 1e6:.1f} MB)"))
+
+
+def _check_mapping(project, findings: list[Finding]) -> None:
+    """What the visual maps will rest on: a DTM (ground and wall terms) and the drives' heights."""
+    model = project.model
+    if not model.inputs.drives and not any(s.mode == "visual" for s in model.segments):
+        return
+    if not model.inputs.dtm:
+        findings.append(Finding(
+            "warning", "mapping", "no DTM: map builds get no ground or DSM-wall terms, so visual maps of long "
+            "canyons drift along the street (docs/mapping.md)", "add a bare-ground DTM as inputs.dtm"))
+        return
+    from geoloc_studio.mapping.geoid import project_geoid_estimates
+
+    try:
+        estimates = project_geoid_estimates(project)
+    except GeolocError as exc:
+        findings.append(Finding("warning", "mapping", f"drive heights not compared with the DTM: {exc}"))
+        return
+    for est in estimates:
+        if est is None:
+            continue
+        if est.agrees:
+            findings.append(Finding("ok", "mapping", est.message()))
+        else:
+            findings.append(Finding("warning", "mapping", est.message(),
+                                    f"set [mapping] geoid_height_m = {est.geoid_height_m:.1f} in project.toml"))

@@ -48,6 +48,29 @@ def _array(items: list[str]):
     return arr.multiline(len(items) > 1)
 
 
+_MAPPING_COMMENTS = {
+    "geoid_height_m": "geoid above the WGS84 ellipsoid (m), taken off the drives' GNSS altitudes so map heights "
+                      "match the DSM; `geoloc-studio check` measures it per drive against the DTM (0 when a "
+                      "receiver reports orthometric heights)",
+    "antenna_above_camera_m": "lever arm: GNSS antenna phase centre above the camera centre (m)",
+    "gnss_time_offset_s": "the receiver stamps its fixes this late (s); `build-map` estimates it where speed or "
+                          "heading vary (georef.gnss_time_offset in the pack manifest)",
+}
+
+
+def _mapping_table():
+    """The ``[mapping]`` section with every setting at its default, each with its comment."""
+    from geoloc_studio.project.model import MappingSettings
+
+    table = tomlkit.table()
+    table.add(tomlkit.comment("visual map builds (geoloc-studio build-map / relocalise)"))
+    for key, value in MappingSettings().model_dump(mode="python").items():
+        table.add(key, value)
+        if key in _MAPPING_COMMENTS:
+            table[key].comment(_MAPPING_COMMENTS[key])
+    return table
+
+
 def create_project(
     folder: str | os.PathLike,
     route: str | os.PathLike,
@@ -60,6 +83,7 @@ def create_project(
     crs: str | None = None,
     start_utc: datetime | None = None,
     end_utc: datetime | None = None,
+    antenna_height_m: float | None = None,
 ) -> Project:
     """Write ``folder/project.toml`` for these inputs and return the loaded project.
 
@@ -101,8 +125,10 @@ def create_project(
         route_t["layer"] = route_layer
     inputs_t["route"] = route_t
     doc["inputs"] = inputs_t
-    forecast = ForecastSettings(start_utc=start_utc.astimezone(timezone.utc), end_utc=end_utc.astimezone(timezone.utc))
+    forecast = ForecastSettings(start_utc=start_utc.astimezone(timezone.utc), end_utc=end_utc.astimezone(timezone.utc),
+                                **({} if antenna_height_m is None else {"antenna_height_m": antenna_height_m}))
     doc["forecast"] = forecast.model_dump(mode="python")
+    doc["mapping"] = _mapping_table()
     model = validate(doc.unwrap(), file)
     root.mkdir(parents=True, exist_ok=True)
     atomic_write_text(file, tomlkit.dumps(doc))
