@@ -23,7 +23,7 @@ from geoloc_studio.mapping.stages import Progress, check_cancel, config_dict, is
 STAGES = ("keyframes", "sfm", "georef", "cleanup", "mappack")
 # Bumped when a stage's algorithm changes its output for the same settings, so that a
 # workspace made by older code is rebuilt from that stage on instead of being reused.
-STAGE_VERSIONS = {"keyframes": 2, "sfm": 1, "georef": 5, "cleanup": 1, "mappack": 1}
+STAGE_VERSIONS = {"keyframes": 3, "sfm": 2, "georef": 6, "cleanup": 1, "mappack": 2}
 # Rough share of build time per stage, for one overall progress fraction.
 _WEIGHTS = {"keyframes": 0.15, "sfm": 0.7, "georef": 0.02, "cleanup": 0.05, "mappack": 0.08}
 

@@ -35,7 +35,9 @@ class CleanupConfig:
     outlier_neighbours: int = 20
     outlier_std_ratio: float = 2.0
     voxel_m: float = 0.10
-    max_points_per_100m: int | None = 9000
+    # the second paper's 0.15 MB per 100 m of segment: 1200 points (32-byte descriptors) per
+    # 100 m of route, longest tracks first (docs/mapping.md: the size/quality curve)
+    max_points_per_100m: int | None = 1200
     budget_bin_m: float = 10.0
 
 

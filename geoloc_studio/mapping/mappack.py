@@ -264,6 +264,7 @@ def write_map_pack(content: MapContent, dest: str | Path) -> dict:
         "index_and_codec": len(files["pointcloud_map_metadata.yaml"]) + len(files["descriptor_codec.npz"]),
     }
     total = sum(by_kind.values())
+    seg_len_m = float(content.segment.get("end_m", 0.0)) - float(content.segment.get("start_m", 0.0))
     manifest = {
         "format": FORMAT,
         "schema_version": SCHEMA_VERSION,
@@ -281,7 +282,8 @@ def write_map_pack(content: MapContent, dest: str | Path) -> dict:
         "counts": {"points": int(len(pts)), "keyframes": len(content.keyframe_names), "tiles": len(index)},
         "mapped_length_m": span_m,
         "bytes": {**by_kind, "total": total},
-        "bytes_per_100m": total / span_m * 100.0 if span_m > 0 else None,
+        "bytes_per_100m": total / span_m * 100.0 if span_m > 0 else None,  # of mapped length
+        "bytes_per_100m_segment": total / seg_len_m * 100.0 if seg_len_m > 0 else None,
         "files": {k: {"sha256": _sha256(v), "bytes": len(v)} for k, v in sorted(files.items())},
     }
     files["manifest.json"] = json.dumps(manifest, indent=1).encode()

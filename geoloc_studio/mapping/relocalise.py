@@ -287,6 +287,9 @@ def relocalise_project(project, segment_id: str, drive: str, reference_csv: str 
         "segment": segment_id, "drive": drive, "map_pack": project.relative(pack_dir),
         "map_pack_manifest_sha256": hashlib.sha256((pack_dir / "manifest.json").read_bytes()).hexdigest(),
         "reference": project.relative(ref_path) if reference is not None else None,
+        "compared_against": compared_against(project.relative(ref_path) if reference is not None else None,
+                                             bool(reference_csv)),
+        "map_uncertainty": map_uncertainty_at(pack, results),
         "created_utc": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "every": max(every, 1),
         "window_m": list(window), "summary": summary.to_dict(), "frames": [asdict(r) for r in results],
@@ -294,6 +297,31 @@ def relocalise_project(project, segment_id: str, drive: str, reference_csv: str 
     if save:
         save_run(project, run)
     return json_safe(run)
+
+
+def compared_against(reference: str | None, given: bool) -> str:
+    """What the errors of a run measure, in words for the user."""
+    if reference is None:
+        return ("accuracy unknown: no reference trajectory (a <drive>.gt.csv beside the drive or --reference); "
+                "the success rate says only that frames matched the map")
+    kind = "the reference trajectory given" if given else "the drive's ground truth"
+    return (f"camera centres from {reference} ({kind}); the error includes the map's own error "
+            "(its georeferencing uncertainty below), not only the relocalisation's")
+
+
+def map_uncertainty_at(pack: MapPack, results: Sequence[FrameResult]) -> dict | None:
+    """The map's 1-sigma along / across (median over the relocalised frames, from the keyframe
+    nearest each pose) and the share of those frames where the map's along-track position rests
+    on SfM alone: the bound on what relocalising against this map can be worth."""
+    kf = pack.keyframes()
+    sig, sfm = kf["sigma_m"], kf["along_sfm_only"]
+    pos = np.array([[r.x_m, r.y_m] for r in results if r.success]).reshape(-1, 2)
+    if not len(pos) or not len(kf["names"]) or not np.isfinite(sig).any():
+        return None
+    near = np.argmin(np.linalg.norm(pos[:, None, :] - kf["centres_m"][None, :, :2], axis=2), axis=1)
+    return {"sigma_along_m_median": float(np.nanmedian(sig[near, 0])),
+            "sigma_across_m_median": float(np.nanmedian(sig[near, 1])),
+            "along_sfm_only_share": float(np.mean(sfm[near]))}
 
 
 RUNS_DIR = Path("qa") / "relocalise"

@@ -12,6 +12,7 @@ from __future__ import annotations
 import io
 import shutil
 import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,7 +21,7 @@ import numpy as np
 from geoloc_studio.errors import CancelledError, GeolocError
 from geoloc_studio.fsutil import atomic_write_bytes
 from geoloc_studio.mapping.frames import Camera
-from geoloc_studio.mapping.stages import Progress, check_cancel, is_done, mark_done, report
+from geoloc_studio.mapping.stages import Progress, check_cancel, is_done, mark_done, read_marker, report
 
 STAGE = "sfm"
 
@@ -44,28 +45,60 @@ class SfmConfig:
     deterministic_ba: bool = True
 
 
-def _watch(cancel: threading.Event | None, token, done: threading.Event) -> threading.Thread | None:
-    """Forward a threading.Event to a pycolmap CancellationToken while a step runs."""
-    if cancel is None:
+def _watch(cancel: threading.Event | None, token, done: threading.Event, poll=None,
+           poll_s: float = 3.0) -> threading.Thread | None:
+    """Forward a threading.Event to a pycolmap CancellationToken while a step runs, and call
+    ``poll()`` every ``poll_s`` (progress from what the step has written so far)."""
+    if cancel is None and poll is None:
         return None
 
     def loop():
+        last = time.monotonic()
         while not done.wait(0.2):
-            if cancel.is_set():
+            if cancel is not None and cancel.is_set():
                 token.cancel()
                 return
+            if poll is not None and time.monotonic() - last >= poll_s:
+                last = time.monotonic()
+                poll()
 
     th = threading.Thread(target=loop, daemon=True)
     th.start()
     return th
 
 
-def _run_cancellable(fn, cancel: threading.Event | None, what: str, **kwargs):
+def _db_rows(db_path: Path, table: str) -> int | None:
+    """Rows of a table of the COLMAP database while COLMAP writes it (None when busy)."""
+    import sqlite3
+
+    try:
+        con = sqlite3.connect(f"file:{db_path}?mode=ro", uri=True, timeout=0.1)
+        try:
+            return int(con.execute(f"SELECT COUNT(*) FROM {table}").fetchone()[0])
+        finally:
+            con.close()
+    except sqlite3.Error:
+        return None
+
+
+def _db_poller(db_path: Path, table: str, total: int, progress: Progress | None, lo: float, hi: float, label: str):
+    """A poll for :func:`_watch`: the step's share done, from the rows it has written."""
+    t0 = time.monotonic()
+
+    def poll():
+        n = _db_rows(db_path, table)
+        if n is not None and progress is not None:
+            report(progress, lo + (hi - lo) * min(n / max(total, 1), 1.0),
+                   f"{label} {n}/{total} ({time.monotonic() - t0:.0f} s)")
+    return poll
+
+
+def _run_cancellable(fn, cancel: threading.Event | None, what: str, poll=None, **kwargs):
     import pycolmap
 
     token = pycolmap.CancellationToken()
     done = threading.Event()
-    th = _watch(cancel, token, done)
+    th = _watch(cancel, token, done, poll)
     try:
         result = fn(cancellation_token=token, **kwargs)
     except InterruptedError as exc:  # pycolmap's answer to a cancelled token
@@ -102,7 +135,10 @@ def run_sfm(
     if len(names) < 3:
         raise SfmError(f"{images}: {len(names)} keyframes; structure from motion needs at least 3")
 
-    k_extract = key + ":extract"
+    # Each step's key holds only what changes its output, so a rerun with other mapping settings
+    # keeps the SIFT and the matches (minutes), and other matching settings keep the SIFT.
+    images_key = (read_marker(workspace, "keyframes") or {}).get("key", key)
+    k_extract = _step_key({"max_num_features": config.max_num_features}, [images_key, "extract v1"])
     if not is_done(workspace, "sfm_extract", k_extract) or not db_path.exists():
         for stale in ("sfm_match", "sfm_map"):
             (workspace / f"{stale}.done.json").unlink(missing_ok=True)
@@ -113,12 +149,14 @@ def run_sfm(
         extraction.sift.max_num_features = config.max_num_features
         reader = pycolmap.ImageReaderOptions(camera_model="PINHOLE",
                                              camera_params=",".join(f"{v:.6f}" for v in camera.params))
-        _run_cancellable(pycolmap.extract_features, cancel, "feature extraction", database_path=db_path,
+        poll = _db_poller(db_path, "descriptors", len(names), progress, 0.0, 0.35, "SIFT of keyframe")
+        _run_cancellable(pycolmap.extract_features, cancel, "feature extraction", poll, database_path=db_path,
                          image_path=images, image_names=names, camera_mode=pycolmap.CameraMode.SINGLE,
                          reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
         mark_done(workspace, "sfm_extract", k_extract, [], {"images": len(names)})
 
-    k_match = key + ":match"
+    k_match = _step_key({"overlap": config.overlap, "quadratic_overlap": config.quadratic_overlap, "seed": config.seed},
+                        [k_extract, "match v2"])
     if not is_done(workspace, "sfm_match", k_match):
         (workspace / "sfm_map.done.json").unlink(missing_ok=True)
         report(progress, 0.35, "matching sequential pairs")
@@ -127,12 +165,15 @@ def run_sfm(
         verification = pycolmap.TwoViewGeometryOptions()
         verification.ransac.random_seed = config.seed  # per pair, so the same whichever thread takes it
         # Pairs matched before an interruption are skipped by COLMAP: matching resumes.
-        _run_cancellable(pycolmap.match_sequential, cancel, "feature matching", database_path=db_path,
+        pairs = _sequential_pairs(len(names), config.overlap, config.quadratic_overlap)
+        poll = _db_poller(db_path, "two_view_geometries", pairs, progress, 0.35, 0.55, "matched pair")
+        _run_cancellable(pycolmap.match_sequential, cancel, "feature matching", poll, database_path=db_path,
                          matching_options=matching, pairing_options=pairing, verification_options=verification,
                          device=pycolmap.Device.cpu)
         mark_done(workspace, "sfm_match", k_match, [])
 
-    k_map = key + ":map"
+    k_map = _step_key({f: getattr(config, f) for f in ("init_min_tri_angle_deg", "init_max_forward_motion", "seed",
+                                                       "deterministic_ba", "min_registered_share")}, [k_match, "map v2"])
     model_dir = out / "model"
     if not is_done(workspace, "sfm_map", k_map):
         report(progress, 0.55, "incremental mapping")
@@ -152,7 +193,12 @@ def run_sfm(
         opts.ba_refine_extra_params = False
         opts.mapper.abs_pose_refine_focal_length = False
         opts.mapper.abs_pose_refine_extra_params = False
-        recs = _run_cancellable(pycolmap.incremental_mapping, cancel, "incremental mapping", database_path=db_path,
+        t0 = time.monotonic()
+
+        def mapping_poll():
+            report(progress, 0.55, f"incremental mapping ({time.monotonic() - t0:.0f} s)")
+        recs = _run_cancellable(pycolmap.incremental_mapping, cancel, "incremental mapping", mapping_poll,
+                                database_path=db_path,
                                 image_path=images, output_path=out / "models", options=opts)
         if not recs:
             raise SfmError(f"{workspace}: incremental mapping found no initial pair among {len(names)} keyframes")
@@ -179,6 +225,28 @@ def run_sfm(
     mark_done(workspace, STAGE, key, [out / "export.npz"], info)
     report(progress, 1.0, f"registered {info['registered']}/{len(names)} keyframes, {info['points']} points")
     return info
+
+
+def _step_key(settings: dict, upstream: list[str]) -> str:
+    import hashlib
+    import json
+
+    return hashlib.sha256(json.dumps({"settings": settings, "upstream": upstream}, sort_keys=True).encode()).hexdigest()
+
+
+def _sequential_pairs(n: int, overlap: int, quadratic: bool) -> int:
+    """How many image pairs COLMAP's sequential matching forms among ``n`` images (each image
+    with its next ``overlap``, and with quadratic overlap also those 2^k further)."""
+    pairs = set()
+    for i in range(n):
+        for j in range(i + 1, min(i + 1 + overlap, n)):
+            pairs.add((i, j))
+        if quadratic:
+            for k in range(overlap):
+                j = i + 2 ** k
+                if j < n:
+                    pairs.add((i, j))
+    return max(len(pairs), 1)
 
 
 def export_model(rec, db_path: Path, dest: Path) -> dict:
