@@ -70,6 +70,9 @@ class GeorefConfig:
     straight_window_m: float = 15.0  # route straight within +- this (heading change below ...)
     straight_max_turn_deg: float = 3.0
     min_refine_length_m: float = 80.0  # shorter maps keep the similarity alone
+    # the refinement also keeps to the fixes the similarity did not use (float, multipath), each
+    # weighted by its reported sigma: measured in docs/mapping.md (a long canyon)
+    refine_with_float_fixes: bool = False
     # facade points against the DSM's walls (wall_shift_sigma_m = 0 disables): see _wall_shift_rows
     wall_shift_sigma_m: float = 0.15  # one window's shift observation
     wall_window_m: float = 20.0
@@ -754,7 +757,10 @@ def run_georef(workspace: Path, key: str, config: GeorefConfig = GeorefConfig(),
     priors = ((route_xy_m is not None and config.route_lateral_sigma_m > 0)
               or (ground_m is not None and config.ground_sigma_m > 0))
     if length >= config.min_refine_length_m and priors:
-        tgt = np.where(result.inlier[:, None], fixes - lever, np.nan)
+        keep = result.inlier.copy()
+        if config.refine_with_float_fixes:  # every fix with a position, weighted by its own sigma
+            keep |= (status >= 0) & np.isfinite(sigma) & np.all(np.isfinite(fixes), axis=1)
+        tgt = np.where(keep[:, None], fixes - lever, np.nan)
         sig_h = np.maximum(np.nan_to_num(sigma, nan=1.0), config.sigma_floor_m)
         sig_z = np.maximum(np.where(np.isfinite(sigma_v), sigma_v, 2.0 * sig_h), config.sigma_floor_m)
         fsig = np.stack([sig_h, sig_h, sig_z], 1)

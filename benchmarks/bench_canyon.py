@@ -1,0 +1,130 @@
+"""Along-track accuracy in a long uniform canyon with GNSS only at the ends: the georeferencing
+levers measured one against another on the same SfM model, then the QA drive relocalised.
+
+    .venv/bin/python benchmarks/bench_canyon.py [--project DIR] [--length-m 160] [--every 2]
+
+Without ``--project`` it renders ``tests/mapping_fixtures.Canyon`` (continuous facades both
+sides, RTK only in the open squares at the ends, 4 m-sigma float fixes with a wandering
+multipath bias inside, the QA drive in the other lane) into ``--workdir``; an existing project
+folder made so is reused, as is its build workspace (stages already done are skipped).
+Prints per lever: keyframe RMSE vs ground truth, along-track RMSE / max, across RMSE, the
+claimed 1-sigma along (median / max) and how many keyframes lie within 2 sigma; then the
+default pack's size per 100 m of segment and of mapped length, and the QA relocalisation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+from geoloc_studio.mapping.build import BuildConfig, build_map  # noqa: E402
+from geoloc_studio.mapping.georef import GeorefConfig, run_georef  # noqa: E402
+from geoloc_studio.mapping.relocalise import reference_positions  # noqa: E402
+
+LEVERS = {
+    "similarity alone": dict(route_lateral_sigma_m=0.0, ground_sigma_m=0.0, wall_shift_sigma_m=0.0),
+    "+ lane and ground": dict(wall_shift_sigma_m=0.0),
+    "+ DSM walls (default)": dict(),
+    "+ float fixes by covariance": dict(refine_with_float_fixes=True),
+    "lane/ground + float fixes": dict(wall_shift_sigma_m=0.0, refine_with_float_fixes=True),
+}
+
+
+def errors_along_across(stamps_s, centres_m, truth):
+    """Per keyframe: error along the direction of travel, across it, 3-D norm."""
+    ref = reference_positions(stamps_s, truth)
+    order = np.argsort(stamps_s)
+    t = np.gradient(ref[order, :2], axis=0)
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    d = (centres_m - ref)[order]
+    along = (d[:, :2] * t).sum(1)
+    across = d[:, 0] * t[:, 1] - d[:, 1] * t[:, 0]
+    return along, across, np.linalg.norm(d, axis=1), order
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--project", help="a canyon project made by tests/mapping_fixtures.write_canyon_project")
+    ap.add_argument("--workdir", default="/tmp/bench-canyon")
+    ap.add_argument("--length-m", type=float, default=160.0)
+    ap.add_argument("--every", type=int, default=2, help="QA frames: every N-th (default 2)")
+    args = ap.parse_args()
+
+    from geoloc_studio.mapping.jobs import build_inputs, pack_path_for, workspace_for
+    from geoloc_studio.mapping.mappack import MapPack
+    from geoloc_studio.mapping.relocalise import relocalise_project
+    from geoloc_studio.mapping.source import read_reference
+    from geoloc_studio.project import Project
+
+    root = Path(args.project) if args.project else Path(args.workdir) / "canyon"
+    if not (root / "project.toml").exists():
+        from mapping_fixtures import Canyon, write_canyon_project
+
+        t0 = time.perf_counter()
+        write_canyon_project(root, Canyon(length_m=args.length_m))
+        print(f"rendered the canyon project in {time.perf_counter() - t0:.0f} s: {root}")
+    project = Project.load(root)
+    seg = project.model.segments[0]
+    truth = read_reference(root / "drives" / "mapping.gt.csv")
+    inputs = build_inputs(project, seg.id, "mapping")
+    ws, pack = workspace_for(project, seg.id, "mapping"), pack_path_for(project, seg.id)
+    t0 = time.perf_counter()
+    result = build_map(inputs, ws, pack, BuildConfig(), progress=None)
+    build_s = time.perf_counter() - t0
+    seg_len = seg.end_m - seg.start_m
+    print(f"segment {seg.id} {seg.start_m:.0f}-{seg.end_m:.0f} m ({seg_len:.0f} m), {result.keyframes} keyframes; "
+          f"build {build_s:.1f} s this run (reused: {result.skipped or 'none'})")
+    for stage, s in result.made_s.items():
+        print(f"  {stage:<10} {s:8.1f} s  ({s / seg_len * 100:.1f} s per 100 m of segment)")
+    print(f"  total      {sum(result.made_s.values()):8.1f} s  "
+          f"({sum(result.made_s.values()) / seg_len * 100:.1f} s per 100 m of segment)")
+
+    print("\ngeoreferencing levers (same SfM model; keyframe centres vs ground truth):")
+    print(f"  {'lever':<30} {'rmse_m':>7} {'along_rms':>9} {'along_max':>9} {'across_rms':>10} "
+          f"{'sig_along_med':>13} {'sig_along_max':>13} {'within_2sig':>11}")
+    walls = inputs.load_walls() if inputs.load_walls else None
+    scratch = ws.parent / f"{ws.name}.levers"
+    for name, over in LEVERS.items():
+        shutil.rmtree(scratch, ignore_errors=True)
+        (scratch / "sfm").mkdir(parents=True)
+        shutil.copy(ws / "keyframes.json", scratch / "keyframes.json")
+        shutil.copy(ws / "sfm" / "export.npz", scratch / "sfm" / "export.npz")
+        cfg = dataclasses.replace(GeorefConfig(), **over)
+        run_georef(scratch, "lever", cfg, name, inputs.route_xy_m, inputs.route_chainage_m, inputs.ground_m,
+                   walls if cfg.wall_shift_sigma_m > 0 else None)
+        with np.load(scratch / "georef" / "model.npz") as z:
+            along, across, err, order = errors_along_across(z["stamps_s"], z["centres_m"], truth)
+            sig = z["sigma_along_m"][order]
+        within = np.mean(np.abs(along) <= 2 * sig)
+        print(f"  {name:<30} {np.sqrt(np.mean(err ** 2)):7.3f} {np.sqrt(np.mean(along ** 2)):9.3f} "
+              f"{np.abs(along).max():9.3f} {np.sqrt(np.mean(across ** 2)):10.3f} {np.median(sig):13.3f} "
+              f"{sig.max():13.3f} {within:11.0%}")
+    shutil.rmtree(scratch, ignore_errors=True)
+
+    m = MapPack.open(pack).manifest
+    print(f"\npack: {m['counts']['points']} points, {m['bytes']['total'] / 1e6:.3f} MB = "
+          f"{m['bytes_per_100m_segment'] / 1e6:.3f} MB per 100 m of segment, "
+          f"{m['bytes_per_100m'] / 1e6:.3f} MB per 100 m of mapped length ({m['mapped_length_m']:.0f} m)")
+    u = m["georef"]["uncertainty"]
+    print(f"uncertainty: {u['method']}; along median {u['sigma_along_m']['median']:.3f} m, max "
+          f"{u['sigma_along_m']['max']:.3f} m; along-track from SfM alone: {u['along_sfm_only_m'] or 'nowhere'}")
+    print(f"gnss time offset: {m['georef']['gnss_time_offset']}")
+    t0 = time.perf_counter()
+    run = relocalise_project(project, seg.id, "qa", every=args.every, save=False)
+    s = run["summary"]
+    print(f"relocalisation (QA drive, other lane, every {args.every}): {s['succeeded']}/{s['frames']} = "
+          f"{s['success_rate']:.1%}, median {s['median_error_m']:.3f} m, p95 {s['p95_error_m']:.3f} m, "
+          f"{s['mean_ms']:.0f} ms per frame ({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
