@@ -35,7 +35,9 @@ class SfmConfig:
     max_num_features: int = 4000
     num_threads: int = 2
     overlap: int = 10
-    quadratic_overlap: bool = True
+    # pairs 2^k keyframes apart (up to 380 m on a straight drive) match nothing there: 27 % of the
+    # pairs of a 370-keyframe segment (5029 -> 3665) for no registered keyframe
+    quadratic_overlap: bool = False
     init_min_tri_angle_deg: float = 4.0
     init_max_forward_motion: float = 1.0
     min_registered_share: float = 0.6  # fewer keyframes in the largest model: the build fails
