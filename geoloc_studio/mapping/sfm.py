@@ -42,9 +42,11 @@ class SfmConfig:
     init_max_forward_motion: float = 1.0
     min_registered_share: float = 0.6  # fewer keyframes in the largest model: the build fails
     seed: int = 0  # every RANSAC (two-view verification, registration) and the mapper draw from it
-    # Ceres sums residuals in thread order: bundle adjustment on one thread gives the same model
-    # for the same inputs (extraction and matching stay parallel; they are per image / per pair)
-    deterministic_ba: bool = True
+    # The same inputs give the same model: SIFT on one thread (COLMAP numbers the images in the
+    # order their extraction finishes, and pairs, matches and the mapper follow those numbers) and
+    # bundle adjustment on one thread (Ceres sums residuals in thread order); matching stays
+    # parallel (each pair is verified with its own seeded RANSAC)
+    deterministic: bool = True
 
 
 def _watch(cancel: threading.Event | None, token, done: threading.Event, poll=None,
@@ -140,14 +142,16 @@ def run_sfm(
     # Each step's key holds only what changes its output, so a rerun with other mapping settings
     # keeps the SIFT and the matches (minutes), and other matching settings keep the SIFT.
     images_key = (read_marker(workspace, "keyframes") or {}).get("key", key)
-    k_extract = _step_key({"max_num_features": config.max_num_features}, [images_key, "extract v1"])
+    k_extract = _step_key({"max_num_features": config.max_num_features, "deterministic": config.deterministic},
+                          [images_key, "extract v2"])
     if not is_done(workspace, "sfm_extract", k_extract) or not db_path.exists():
         for stale in ("sfm_match", "sfm_map"):
             (workspace / f"{stale}.done.json").unlink(missing_ok=True)
         db_path.unlink(missing_ok=True)
         pycolmap.logging.minloglevel = 1  # warnings and errors only: keep job logs readable
         report(progress, 0.0, f"extracting SIFT from {len(names)} keyframes")
-        extraction = pycolmap.FeatureExtractionOptions(num_threads=config.num_threads, use_gpu=False)
+        extraction = pycolmap.FeatureExtractionOptions(num_threads=1 if config.deterministic else config.num_threads,
+                                                       use_gpu=False)
         extraction.sift.max_num_features = config.max_num_features
         reader = pycolmap.ImageReaderOptions(camera_model="PINHOLE",
                                              camera_params=",".join(f"{v:.6f}" for v in camera.params))
@@ -175,7 +179,7 @@ def run_sfm(
         mark_done(workspace, "sfm_match", k_match, [])
 
     k_map = _step_key({f: getattr(config, f) for f in ("init_min_tri_angle_deg", "init_max_forward_motion", "seed",
-                                                       "deterministic_ba", "min_registered_share")}, [k_match, "map v2"])
+                                                       "deterministic", "min_registered_share")}, [k_match, "map v2"])
     model_dir = out / "model"
     if not is_done(workspace, "sfm_map", k_map):
         report(progress, 0.55, "incremental mapping")
@@ -186,7 +190,7 @@ def run_sfm(
         pycolmap.logging.minloglevel = 1  # warnings and errors only: keep job logs readable
         opts.random_seed = config.seed
         opts.mapper.random_seed = config.seed
-        if config.deterministic_ba:
+        if config.deterministic:
             opts.ba_min_num_residuals_for_cpu_multi_threading = 2**31 - 1
         opts.mapper.init_min_tri_angle = config.init_min_tri_angle_deg
         opts.mapper.init_max_forward_motion = config.init_max_forward_motion
