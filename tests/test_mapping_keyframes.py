@@ -9,9 +9,9 @@ from geoloc_studio.mapping.gnss_time import place_frames
 from geoloc_studio.mapping.keyframes import (
     KeyframeConfig,
     extend_window,
-    project_to_route,
     select_keyframes,
 )
+from geoloc_studio.route.geometry import place_in_time, project_onto_route
 
 
 def test_spacing_follows_gnss_chainage_where_backed():
@@ -69,7 +69,8 @@ def test_frame_chainage_interpolates_between_good_fixes():
 
 def test_project_to_route_on_a_polyline():
     route = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
-    chain, off = project_to_route(np.array([[5.0, 1.0], [11.0, 4.0]]), route, np.array([0.0, 10.0, 20.0]))
+    on_route = project_onto_route(np.array([[5.0, 1.0], [11.0, 4.0]]), route, np.array([0.0, 10.0, 20.0]))
+    chain, off = on_route.chainage_m, on_route.distance_m
     np.testing.assert_allclose(chain, [5.0, 14.0])
     np.testing.assert_allclose(off, [1.0, 1.0])
 

@@ -16,48 +16,7 @@ import numpy as np
 
 from geoloc_studio.drives.info import DriveTrack, scan_drive
 from geoloc_studio.fsutil import atomic_write_text
-
-
-@dataclass
-class RouteMatch:
-    chainage_m: np.ndarray  # (n,) along the route
-    lateral_m: np.ndarray  # (n,) + to the right of the direction of travel
-    distance_m: np.ndarray  # (n,) |lateral| or the distance to an end point beyond the route
-
-
-def match_to_route(x_m: np.ndarray, y_m: np.ndarray, route_xy_m: np.ndarray, candidates: int = 8) -> RouteMatch:
-    """Project points onto the route polyline (working CRS metres)."""
-    from scipy.spatial import cKDTree
-
-    route = np.asarray(route_xy_m, float)
-    a, b = route[:-1], route[1:]
-    d = b - a
-    L = np.hypot(d[:, 0], d[:, 1])
-    keep = L > 1e-9
-    a, d, L = a[keep], d[keep], L[keep]
-    cum = np.concatenate([[0.0], np.cumsum(L)])[:-1]
-    # long segments are split for the candidate search only (their midpoints may be far away)
-    pieces = np.maximum(1, np.ceil(L / 5.0)).astype(int)
-    seg_of = np.repeat(np.arange(len(L)), pieces)
-    frac = (np.concatenate([np.arange(k) for k in pieces]) + 0.5) / np.repeat(pieces, pieces)
-    tree = cKDTree(a[seg_of] + d[seg_of] * frac[:, None])
-    p = np.stack([np.asarray(x_m, float), np.asarray(y_m, float)], 1)
-    k = min(candidates, len(seg_of))
-    _, idx = tree.query(p, k=k)
-    idx = np.asarray(idx).reshape(len(p), k)
-    segs = seg_of[idx]  # (n, k)
-    ap = p[:, None, :] - a[segs]
-    t = np.clip(np.einsum("nkj,nkj->nk", ap, d[segs]) / (L[segs] ** 2), 0.0, 1.0)
-    foot = a[segs] + d[segs] * t[..., None]
-    dist = np.hypot(*(p[:, None, :] - foot).transpose(2, 0, 1))
-    j = np.argmin(dist, axis=1)
-    r = np.arange(len(p))
-    s = segs[r, j]
-    tt = t[r, j]
-    rel = p - foot[r, j]
-    u = d[s] / L[s, None]
-    lateral = rel[:, 0] * u[:, 1] - rel[:, 1] * u[:, 0]
-    return RouteMatch(cum[s] + tt * L[s], lateral, dist[r, j])
+from geoloc_studio.route.geometry import RouteProjection, project_onto_route
 
 
 @dataclass
@@ -72,7 +31,7 @@ class SegmentCoverage:
 
 
 def track_chainage(track: DriveTrack, route_xy_m: np.ndarray, crs: str,
-                   offset_s: float = 0.0) -> tuple[np.ndarray, RouteMatch, np.ndarray]:
+                   offset_s: float = 0.0) -> tuple[np.ndarray, RouteProjection, np.ndarray]:
     """Chainage of every frame (NaN where a map build cannot place it), the fixes' match, good mask.
 
     Frames are placed exactly as the build's keyframes place them
@@ -89,7 +48,7 @@ def track_chainage(track: DriveTrack, route_xy_m: np.ndarray, crs: str,
     tr = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
     ok = (track.status >= 0) & np.isfinite(track.lat_deg) & np.isfinite(track.lon_deg)
     x, y = tr.transform(np.where(ok, track.lon_deg, 0.0), np.where(ok, track.lat_deg, 0.0))
-    m = match_to_route(np.asarray(x), np.asarray(y), route_xy_m)
+    m = project_onto_route(np.column_stack([x, y]), route_xy_m)
     good = ok & good_fix_mask(track.status, track.sigma_h_m, m.distance_m, GOOD_SIGMA_H_M, MAX_LATERAL_M)
     if good.sum() < 2 or len(track.frame_stamp_ns) == 0:
         return np.full(len(track.frame_stamp_ns), np.nan), m, good

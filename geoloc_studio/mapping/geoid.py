@@ -44,12 +44,12 @@ def estimate_geoid_height(drive_path: str | Path, dtm_sample, crs: str, antenna_
     ``dtm_sample(x, y)`` gives the ground height (NaN off the DTM). None with too few fixes."""
     from pyproj import Transformer
 
-    from geoloc_studio.drives.reader import GnssFix as RawFix, open_drive
+    from geoloc_studio.drives.reader import GnssMsg, open_drive
     from geoloc_studio.mapping.frames import sigma_from_covariance
 
     lon, lat, alt = [], [], []
     for msg in open_drive(Path(drive_path), topics).messages(("gnss",)):
-        if not isinstance(msg, RawFix) or msg.status < 2 or not msg.covariance_type:
+        if not isinstance(msg, GnssMsg) or msg.status < 2 or not msg.covariance_type:
             continue
         sh, _ = sigma_from_covariance(msg.covariance_m2)
         if math.isfinite(sh) and sh <= max_sigma_h_m and math.isfinite(msg.alt_m):

@@ -108,35 +108,29 @@ def fixes_at(stamps_s: np.ndarray, fixes: Sequence[GnssFix], max_gap_s: float = 
 def place_frames(frame_stamps_s: np.ndarray, fix_stamps_s: np.ndarray, fix_chainage_m: np.ndarray,
                  max_fix_gap_s: float, offset_s: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Route chainage of each frame, interpolated in time between good fixes (given as stamps and
-    their chainage), and whether it is GNSS-backed (good fixes within ``max_fix_gap_s`` on both
-    sides). Frames before the first or after the last good fix cannot be placed: NaN.
+    their chainage; :func:`geoloc_studio.route.geometry.place_in_time` at stamp + ``offset_s``),
+    and whether it is GNSS-backed (good fixes within ``max_fix_gap_s`` on both sides). Frames
+    before the first or after the last good fix cannot be placed: NaN.
 
     The one placement the build's keyframes, the relocalisation window and ``drive coverage`` use,
     so what coverage counts is what a build can place.
     """
-    t = np.asarray(frame_stamps_s, float) + offset_s
-    if len(fix_stamps_s) == 0:
-        return np.full(len(t), np.nan), np.zeros(len(t), bool)
-    order = np.argsort(fix_stamps_s, kind="stable")
-    ft, fc = np.asarray(fix_stamps_s, float)[order], np.asarray(fix_chainage_m, float)[order]
-    chain = np.interp(t, ft, fc, left=np.nan, right=np.nan)
-    hi = np.clip(np.searchsorted(ft, t), 0, len(ft) - 1)
-    lo = np.clip(hi - 1, 0, len(ft) - 1)
-    gap_before = np.where(ft[lo] <= t, t - ft[lo], np.inf)
-    gap_before = np.minimum(gap_before, np.where(ft[hi] <= t, t - ft[hi], np.inf))
-    gap_after = np.where(ft[hi] >= t, ft[hi] - t, np.inf)
-    backed = (gap_before <= max_fix_gap_s) & (gap_after <= max_fix_gap_s) & np.isfinite(chain)
-    return chain, backed
+    from geoloc_studio.route.geometry import place_in_time
+
+    chain, inside, backed = place_in_time(np.asarray(frame_stamps_s, float) + offset_s, fix_stamps_s, fix_chainage_m,
+                                          max_fix_gap_s)
+    return np.where(inside, chain, np.nan), backed & inside
 
 
 def good_fix_mask(status: np.ndarray, sigma_h_m: np.ndarray, distance_to_route_m: np.ndarray,
                   good_sigma_h_m: float, max_lateral_m: float) -> np.ndarray:
-    """Fixes that place a frame on the route: a fix (status >= 0), a reported sigma at or below
-    ``good_sigma_h_m`` (unknown sigma: not good) and within ``max_lateral_m`` of the route (farther
-    is another street, whose projection onto the route would be wrong)."""
-    s = np.asarray(sigma_h_m, float)
-    return ((np.asarray(status) >= 0) & np.isfinite(s) & (s <= good_sigma_h_m)
-            & (np.asarray(distance_to_route_m, float) <= max_lateral_m))
+    """Fixes that place a frame on the route: :func:`geoloc_studio.route.geometry.good_fixes`
+    (a fix, a reported sigma at or below ``good_sigma_h_m``; unknown sigma: not good) within
+    ``max_lateral_m`` of the route (farther is another street, whose projection onto the route
+    would be wrong)."""
+    from geoloc_studio.route.geometry import good_fixes
+
+    return good_fixes(status, sigma_h_m, good_sigma_h_m) & (np.asarray(distance_to_route_m, float) <= max_lateral_m)
 
 
 @dataclass

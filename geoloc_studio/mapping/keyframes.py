@@ -13,9 +13,9 @@ from __future__ import annotations
 import json
 import math
 import threading
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -23,7 +23,9 @@ from geoloc_studio.errors import InputError
 from geoloc_studio.fsutil import atomic_write_bytes, atomic_write_text
 from geoloc_studio.mapping.frames import Camera, Frame, GnssFix
 from geoloc_studio.mapping.gnss_time import GOOD_SIGMA_H_M, MAX_LATERAL_M, fixes_at, good_fix_mask, place_frames
-from geoloc_studio.mapping.stages import Progress, check_cancel, mark_done, report
+from geoloc_studio.mapping.stages import mark_done
+from geoloc_studio.progress import Progress, check_cancel, report
+from geoloc_studio.route.geometry import project_onto_route
 
 STAGE = "keyframes"
 
@@ -52,21 +54,6 @@ class KeyframeConfig:
     max_extend_m: float = 60.0
 
 
-def project_to_route(xy_m: np.ndarray, route_xy_m: np.ndarray, route_chainage_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Chainage (m) of points projected onto the route polyline, and their offset (m) from it."""
-    xy = np.atleast_2d(np.asarray(xy_m, float))
-    a = route_xy_m[:-1]
-    d = route_xy_m[1:] - a
-    len2 = np.maximum((d**2).sum(1), 1e-12)
-    t = np.clip((((xy[:, None, :] - a[None]) * d[None]).sum(2)) / len2[None], 0.0, 1.0)
-    proj = a[None] + t[..., None] * d[None]
-    dist = np.linalg.norm(xy[:, None, :] - proj, axis=2)
-    seg = dist.argmin(1)
-    rows = np.arange(len(xy))
-    chain = route_chainage_m[seg] + t[rows, seg] * (route_chainage_m[seg + 1] - route_chainage_m[seg])
-    return chain, dist[rows, seg]
-
-
 def extend_window(
     window_m: tuple[float, float],
     segment_m: tuple[float, float],
@@ -86,7 +73,7 @@ def extend_window(
     for end, inner, sign in ((lo, segment_m[0], -1.0), (hi, segment_m[1], 1.0)):
         side = c[(sign * (c - inner) >= 0) & (sign * (c - end) <= max_extend_m)]  # between segment and max reach
         within = side[sign * (side - end) <= 0]
-        if len(within) and np.ptp(within) >= min_stretch_m or len(side) == 0:
+        if (len(within) and np.ptp(within) >= min_stretch_m) or len(side) == 0:
             out.append(end)
             continue
         near = side[np.argmin(sign * (side - inner))]  # the good fix nearest the segment
@@ -108,7 +95,8 @@ def place_drive_frames(stamps_s: np.ndarray, fixes: Sequence[GnssFix], route_xy_
     finite = np.all(np.isfinite(xy), axis=1)
     chain_all, dist = np.full(len(fixes), np.nan), np.full(len(fixes), np.inf)
     if finite.any():
-        chain_all[finite], dist[finite] = project_to_route(xy[finite], route_xy_m, route_chainage_m)
+        proj = project_onto_route(xy[finite], route_xy_m, route_chainage_m)
+        chain_all[finite], dist[finite] = proj.chainage_m, proj.distance_m
     good = good_fix_mask(np.array([f.status for f in fixes]), np.array([f.sigma_h_m for f in fixes], float), dist,
                          config.good_sigma_h_m, config.max_lateral_m) & finite
     fix_t = np.array([f.stamp_s for f in fixes], float)
@@ -283,7 +271,7 @@ def run_keyframes(
         check_cancel(cancel, "keyframes")
         i = cand[s]
         name = f"{k:05d}.jpg"
-        ok, buf = cv2.imencode(".jpg", images[s][:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, config.jpeg_quality])
+        _ok, buf = cv2.imencode(".jpg", images[s][:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, config.jpeg_quality])
         atomic_write_bytes(out_dir / name, buf.tobytes())
         outputs.append(out_dir / name)
         records.append({

@@ -5,21 +5,21 @@ project CRS, with its error against a reference trajectory where one exists.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import threading
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
+from geoloc_studio.fsutil import sha256_file
 from geoloc_studio.mapping.frames import Frame, GnssFix
 from geoloc_studio.mapping.mappack import MapPack
-from geoloc_studio.mapping.stages import Progress, check_cancel, report
+from geoloc_studio.progress import Progress, check_cancel, report
 
 
 @dataclass(frozen=True)
@@ -285,12 +285,12 @@ def relocalise_project(project, segment_id: str, drive: str, reference_csv: str 
     results, summary = relocalise_frames(pack, chosen, fixes, reference, config, progress, cancel)
     run = {
         "segment": segment_id, "drive": drive, "map_pack": project.relative(pack_dir),
-        "map_pack_manifest_sha256": hashlib.sha256((pack_dir / "manifest.json").read_bytes()).hexdigest(),
+        "map_pack_manifest_sha256": sha256_file(pack_dir / "manifest.json"),
         "reference": project.relative(ref_path) if reference is not None else None,
         "compared_against": compared_against(project.relative(ref_path) if reference is not None else None,
                                              bool(reference_csv)),
         "map_uncertainty": map_uncertainty_at(pack, results),
-        "created_utc": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "created_utc": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "every": max(every, 1),
         "window_m": list(window), "summary": summary.to_dict(), "frames": [asdict(r) for r in results],
     }
@@ -357,7 +357,7 @@ def load_run(project, segment_id: str, drive: str) -> dict | None:
         raise InputError(f"{path}: not a relocalisation result (no 'frames' list or 'summary')", path)
     manifest = project.root / "maps" / segment_id / "manifest.json"
     try:
-        current = hashlib.sha256(manifest.read_bytes()).hexdigest()
+        current = sha256_file(manifest)
     except OSError:
         current = None
     run["stale"] = current != run.get("map_pack_manifest_sha256")

@@ -19,9 +19,10 @@ from pathlib import Path
 import numpy as np
 
 from geoloc_studio.errors import CancelledError, GeolocError
-from geoloc_studio.fsutil import atomic_write_bytes
+from geoloc_studio.fsutil import atomic_write_bytes, replace_folder
 from geoloc_studio.mapping.frames import Camera
-from geoloc_studio.mapping.stages import Progress, check_cancel, is_done, mark_done, read_marker, report
+from geoloc_studio.mapping.stages import is_done, mark_done, read_marker
+from geoloc_studio.progress import Progress, check_cancel, report
 
 STAGE = "sfm"
 
@@ -71,29 +72,14 @@ def _watch(cancel: threading.Event | None, token, done: threading.Event, poll=No
     return th
 
 
-def _db_rows(db_path: Path, table: str) -> int | None:
-    """Rows of a table of the COLMAP database while COLMAP writes it (None when busy)."""
-    import sqlite3
-
-    try:
-        con = sqlite3.connect(f"file:{db_path}?mode=ro", uri=True, timeout=0.1)
-        try:
-            return int(con.execute(f"SELECT COUNT(*) FROM {table}").fetchone()[0])
-        finally:
-            con.close()
-    except sqlite3.Error:
-        return None
-
-
-def _db_poller(db_path: Path, table: str, total: int, progress: Progress | None, lo: float, hi: float, label: str):
-    """A poll for :func:`_watch`: the step's share done, from the rows it has written."""
+def _heartbeat(progress: Progress | None, at: float, label: str):
+    """A poll for :func:`_watch`: says the step is alive and for how long it has run. (Counting the
+    rows COLMAP has written would give a share, but reading its database while it writes made
+    it lose a pair's matches under load: never touch the database during a step.)"""
     t0 = time.monotonic()
 
     def poll():
-        n = _db_rows(db_path, table)
-        if n is not None and progress is not None:
-            report(progress, lo + (hi - lo) * min(n / max(total, 1), 1.0),
-                   f"{label} {n}/{total} ({time.monotonic() - t0:.0f} s)")
+        report(progress, at, f"{label} ({time.monotonic() - t0:.0f} s)")
     return poll
 
 
@@ -155,7 +141,7 @@ def run_sfm(
         extraction.sift.max_num_features = config.max_num_features
         reader = pycolmap.ImageReaderOptions(camera_model="PINHOLE",
                                              camera_params=",".join(f"{v:.6f}" for v in camera.params))
-        poll = _db_poller(db_path, "descriptors", len(names), progress, 0.0, 0.35, "SIFT of keyframe")
+        poll = _heartbeat(progress, 0.0, f"extracting SIFT from {len(names)} keyframes")
         _run_cancellable(pycolmap.extract_features, cancel, "feature extraction", poll, database_path=db_path,
                          image_path=images, image_names=names, camera_mode=pycolmap.CameraMode.SINGLE,
                          reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
@@ -172,7 +158,7 @@ def run_sfm(
         verification.ransac.random_seed = config.seed  # per pair, so the same whichever thread takes it
         # Pairs matched before an interruption are skipped by COLMAP: matching resumes.
         pairs = _sequential_pairs(len(names), config.overlap, config.quadratic_overlap)
-        poll = _db_poller(db_path, "two_view_geometries", pairs, progress, 0.35, 0.55, "matched pair")
+        poll = _heartbeat(progress, 0.35, f"matching {pairs} sequential pairs")
         _run_cancellable(pycolmap.match_sequential, cancel, "feature matching", poll, database_path=db_path,
                          matching_options=matching, pairing_options=pairing, verification_options=verification,
                          device=pycolmap.Device.cpu)
@@ -199,11 +185,8 @@ def run_sfm(
         opts.ba_refine_extra_params = False
         opts.mapper.abs_pose_refine_focal_length = False
         opts.mapper.abs_pose_refine_extra_params = False
-        t0 = time.monotonic()
-
-        def mapping_poll():
-            report(progress, 0.55, f"incremental mapping ({time.monotonic() - t0:.0f} s)")
-        recs = _run_cancellable(pycolmap.incremental_mapping, cancel, "incremental mapping", mapping_poll,
+        recs = _run_cancellable(pycolmap.incremental_mapping, cancel, "incremental mapping",
+                                _heartbeat(progress, 0.55, f"incremental mapping of {len(names)} keyframes"),
                                 database_path=db_path,
                                 image_path=images, output_path=out / "models", options=opts)
         if not recs:
@@ -218,8 +201,7 @@ def run_sfm(
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir()
         rec.write_binary(str(tmp))
-        shutil.rmtree(model_dir, ignore_errors=True)
-        tmp.rename(model_dir)
+        replace_folder(tmp, model_dir)
         shutil.rmtree(out / "models", ignore_errors=True)
         mark_done(workspace, "sfm_map", k_map, sorted(model_dir.iterdir()),
                   {"registered": rec.num_reg_images(), "points": rec.num_points3D(), "models": len(recs)})
