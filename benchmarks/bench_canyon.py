@@ -25,16 +25,16 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from geoloc_studio.mapping.build import BuildConfig, build_map  # noqa: E402
-from geoloc_studio.mapping.georef import GeorefConfig, run_georef  # noqa: E402
-from geoloc_studio.mapping.relocalise import reference_positions  # noqa: E402
+from geoloc_studio.mapping.build import BuildConfig, build_map
+from geoloc_studio.mapping.georef import GeorefConfig, run_georef
+from geoloc_studio.mapping.relocalise import reference_positions
 
 LEVERS = {
-    "similarity alone": dict(route_lateral_sigma_m=0.0, ground_sigma_m=0.0, wall_shift_sigma_m=0.0),
-    "+ lane and ground": dict(wall_shift_sigma_m=0.0),
-    "+ DSM walls (default)": dict(),
-    "+ float fixes by covariance": dict(refine_with_float_fixes=True),
-    "lane/ground + float fixes": dict(wall_shift_sigma_m=0.0, refine_with_float_fixes=True),
+    "similarity alone": {"route_lateral_sigma_m": 0.0, "ground_sigma_m": 0.0, "wall_shift_sigma_m": 0.0},
+    "+ lane and ground": {"wall_shift_sigma_m": 0.0},
+    "+ DSM walls (default)": {},
+    "+ float fixes by covariance": {"refine_with_float_fixes": True},
+    "lane/ground + float fixes": {"wall_shift_sigma_m": 0.0, "refine_with_float_fixes": True},
 }
 
 

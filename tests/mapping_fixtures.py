@@ -374,7 +374,7 @@ mode = "visual"
             for _, kind, item in sorted(events, key=lambda e: (e[0], e[1])):
                 t_ns = int(round(item.stamp_s * 1e9))
                 if kind == 0:
-                    ok, buf = cv2.imencode(".jpg", item.data[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 92])
+                    _, buf = cv2.imencode(".jpg", item.data[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 92])
                     w.compressed_image(t_ns, buf.tobytes())
                 else:
                     lon, lat = to_wgs.transform(item.x_m, item.y_m)

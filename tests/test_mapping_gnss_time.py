@@ -101,7 +101,7 @@ def test_only_frames_between_good_fixes_near_the_route_are_placed():
     fixes[:20] = _fixes(fix_t[:20], sigma=1.5, status=0)  # float at the start: no chainage from them
     fixes[-10:] = [GnssFix(f.stamp_s, f.x_m, f.y_m + 40.0, f.z_m, 2, 0.02, 0.04) for f in fixes[-10:]]  # another street
     stamps = np.arange(0.05, 10.0, 0.1)
-    ch, backed, _ = place_drive_frames(stamps, fixes, route, chain, KeyframeConfig())
+    ch, _, _ = place_drive_frames(stamps, fixes, route, chain, KeyframeConfig())
     placed = np.isfinite(ch)
     assert not placed[stamps < 2.0].any() and not placed[stamps > 8.95].any()
     assert placed[(stamps > 2.0) & (stamps < 8.9)].all()
@@ -123,7 +123,7 @@ def test_keyframes_carry_the_fix_read_at_their_stamp(tmp_path):
         frames.append(Frame(float(t), street.render(np.array([x, -1.8, 1.6]), level_rotation(0.0), camera)))
     fix_t = 1000.0 + np.arange(-0.5, 5.0, 0.1)
     lag = 0.05
-    fixes = [GnssFix(float(t), *(ORIGIN_M + [speed * (t - lag - 1000.0), -1.8, 1.6]), 2, 0.02, 0.04) for t in fix_t]
+    fixes = [GnssFix(float(t), *(ORIGIN_M + np.array([speed * (t - lag - 1000.0), -1.8, 1.6])), 2, 0.02, 0.04) for t in fix_t]
     route = ORIGIN_M[:2] + np.array([[-30.0, 0.0], [200.0, 0.0]])
     cfg = KeyframeConfig(spacing_m=1.0, gnss_time_offset_s=lag)
     run_keyframes(frames, fixes, camera, route, np.array([0.0, 230.0]), (30.0, 54.0), tmp_path, "k", cfg)

@@ -11,7 +11,7 @@ from geoloc_studio.mapping.keyframes import (
     extend_window,
     select_keyframes,
 )
-from geoloc_studio.route.geometry import place_in_time, project_onto_route
+from geoloc_studio.route.geometry import project_onto_route
 
 
 def test_spacing_follows_gnss_chainage_where_backed():

@@ -20,7 +20,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_geoid_option(b)
     b.add_argument("--spacing-m", type=float, default=0.75, help="keyframe spacing (default 0.75)")
     b.add_argument("--descriptor-dims", type=int, default=32, help="PCA dimensions kept per descriptor (default 32)")
-    b.add_argument("--max-points-per-100m", type=int, default=9000, help="point budget (default 9000)")
+    b.add_argument("--max-points-per-100m", type=int, default=None,
+                   help="point budget per 100 m of route (default 1200: the pack's ~0.1 MB per 100 m)")
     b.add_argument("--antenna-above-camera-m", type=float, default=None, metavar="M",
                    help="GNSS antenna height above the camera centre (lever arm; default: the project's "
                         "mapping.antenna_above_camera_m)")
@@ -56,7 +57,8 @@ def run(args) -> int:
         off.update(route_lateral_sigma_m=0.0, ground_sigma_m=0.0)
     georef = GeorefConfig(**off)
     config = BuildConfig(keyframes=KeyframeConfig(spacing_m=args.spacing_m), georef=georef,
-                         cleanup=CleanupConfig(max_points_per_100m=args.max_points_per_100m),
+                         cleanup=CleanupConfig() if args.max_points_per_100m is None
+                         else CleanupConfig(max_points_per_100m=args.max_points_per_100m),
                          pack=PackConfig(descriptor_dims=args.descriptor_dims))
     show = percent_printer(args.quiet)
     jobs_q = JobQueue(on_update=lambda j: show(j.fraction, f"{j.segment_id}: {j.message}"))
@@ -75,14 +77,14 @@ def run(args) -> int:
     failed = 0
     for j in jobs:
         if j.status == "done":
-            m = j.result.manifest
+            pack = j.result.pack
             t = ", ".join(f"{k} {v:.1f} s" if k not in j.result.skipped else f"{k} {j.result.made_s[k]:.1f} s (earlier run)"
                           for k, v in j.result.stage_s.items())
             skipped = f" (skipped: {', '.join(j.result.skipped)})" if j.result.skipped else ""
             print(f"{j.segment_id}: map pack {project.relative(project.root / 'maps' / j.segment_id)}: "
-                  f"{m['counts']['points']} points, {m['counts']['keyframes']} keyframes, {m['counts']['tiles']} tiles, "
-                  f"{m['bytes']['total'] / 1e6:.2f} MB ({(m['bytes_per_100m'] or 0) / 1e6:.2f} MB/100 m), "
-                  f"residual to GNSS {m['georef']['rmse_m']:.3f} m RMSE over {m['georef']['inliers']} fixes{skipped}")
+                  f"{pack.describe()}{skipped}")
+            for line in pack.describe_uncertainty():
+                print(f"  {line}")
             print(f"  stages: {t}; log {project.relative(j.log_path)}")
         else:
             failed += 1

@@ -31,14 +31,18 @@ def add_geoid_option(p: argparse.ArgumentParser) -> None:
                         "(default: the project's mapping.geoid_height_m; London ~45.9)")
 
 
-def percent_printer(quiet: bool) -> Callable[[float, str], None]:
-    """A progress callback that prints a line to stderr each time the whole percentage changes."""
-    last = -1
+def percent_printer(quiet: bool, every_s: float = 10.0) -> Callable[[float, str], None]:
+    """A progress callback that prints a line to stderr each time the whole percentage changes,
+    and at least every ``every_s`` while a long step reports it is still working."""
+    import time
+
+    last, last_t = -1, 0.0
 
     def show(fraction: float, message: str) -> None:
-        nonlocal last
+        nonlocal last, last_t
         pct = int(fraction * 100)
-        if not quiet and pct != last:
-            last = pct
+        now = time.monotonic()
+        if not quiet and (pct != last or now - last_t >= every_s):
+            last, last_t = pct, now
             print(f"[{pct:3d}%] {message}", file=sys.stderr, flush=True)
     return show

@@ -19,7 +19,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_geoid_option(r)
     r.add_argument("--reference", metavar="CSV", help="reference poses (t_s,x_m,y_m,z_m,...)")
     r.add_argument("--every", type=int, default=1, metavar="N", help="use every N-th frame (default 1)")
-    r.add_argument("--json", action="store_true", help="print the per-frame results and summary as JSON")
+    r.add_argument("--json", action="store_true",
+                   help="print the per-frame results and summary as JSON on stdout (progress stays on stderr)")
+    r.add_argument("--quiet", action="store_true", help="no progress lines")
     r.set_defaults(func=run)
 
 
@@ -28,7 +30,7 @@ def run(args) -> int:
     from geoloc_studio.project import Project
 
     project = Project.load(args.project)
-    show = percent_printer(args.json)
+    show = percent_printer(args.quiet)
     out = relocalise_project(project, args.segment, args.drive, args.reference, args.every, args.geoid_height_m,
                              progress=show)
     s = out["summary"]
@@ -42,7 +44,11 @@ def run(args) -> int:
                   f"{s['p95_error_m']:.3f} m (horizontal median {s['median_error_h_m']:.3f} m)")
         elif out["reference"]:
             print(f"  error vs {out['reference']}: no relocalised frame has a reference pose")
-        else:
-            print("  no reference trajectory: errors not computed")
+        print(f"  compared against: {out['compared_against']}")
+        u = out.get("map_uncertainty")
+        if u:
+            print(f"  the map itself at these frames (1 sigma): along {u['sigma_along_m_median']:.3f} m, across "
+                  f"{u['sigma_across_m_median']:.3f} m (median); along-track on SfM alone at "
+                  f"{u['along_sfm_only_share']:.0%} of them")
         print(f"  saved {project.relative(run_path(project, args.segment, args.drive))}")
     return 0 if s["success_rate"] > 0 else 1

@@ -16,12 +16,11 @@ from geoloc_studio.mapping.cleanup import CleanupConfig, run_cleanup
 from geoloc_studio.mapping.frames import Camera, Frame, GnssFix
 from geoloc_studio.mapping.georef import GeorefConfig, run_georef
 from geoloc_studio.mapping.keyframes import KeyframeConfig, load_keyframes, run_keyframes
-from geoloc_studio.mapping.mappack import PackConfig, run_mappack
+from geoloc_studio.mapping.mappack import MapPack, PackConfig, PackManifest, run_mappack
 from geoloc_studio.mapping.sfm import SfmConfig, run_sfm
 from geoloc_studio.mapping.stages import config_dict, is_done, note_elapsed, read_marker, stage_key
 from geoloc_studio.progress import Progress, check_cancel
 
-STAGES = ("keyframes", "sfm", "georef", "cleanup", "mappack")
 # Bumped when a stage's algorithm changes its output for the same settings, so that a
 # workspace made by older code is rebuilt from that stage on instead of being reused.
 STAGE_VERSIONS = {"keyframes": 3, "sfm": 2, "georef": 6, "cleanup": 1, "mappack": 2}
@@ -69,6 +68,7 @@ class BuildResult:
     skipped: list[str] = field(default_factory=list)
     info: dict[str, dict] = field(default_factory=dict)
     keyframes: int = 0
+    pack: PackManifest | None = None  # the typed view of ``manifest``
 
 
 def stage_keys(inputs: BuildInputs, config: BuildConfig) -> dict[str, str]:
@@ -84,6 +84,71 @@ def stage_keys(inputs: BuildInputs, config: BuildConfig) -> dict[str, str]:
         keys[name] = stage_key(cfg, [*upstream, f"{name} v{STAGE_VERSIONS[name]}", *extra])
         upstream = [keys[name]]
     return keys
+
+
+@dataclass
+class StageRun:
+    """What every stage of one build reads: the inputs, the settings, the workspace (files in,
+    files out), the pack folder, each stage's key, cancel and the log."""
+
+    inputs: BuildInputs
+    config: BuildConfig
+    workspace: Path
+    pack_dir: Path
+    keys: dict[str, str]
+    cancel: threading.Event | None
+    say: Callable[[str], None]
+    what: str
+
+    def camera(self) -> Camera:
+        return Camera.from_dict(load_keyframes(self.workspace)["camera"])
+
+
+def _keyframes(run: StageRun, progress: Progress) -> dict:
+    i = run.inputs
+    frames, fixes, camera = i.load_drive()
+    return run_keyframes(frames, fixes, camera, i.route_xy_m, i.route_chainage_m, i.window_m, run.workspace,
+                         run.keys["keyframes"], run.config.keyframes, progress, run.cancel, segment_m=(i.start_m, i.end_m))
+
+
+def _sfm(run: StageRun, progress: Progress) -> dict:
+    return run_sfm(run.workspace, run.camera(), run.keys["sfm"], run.config.sfm, progress, run.cancel)
+
+
+def _georef(run: StageRun, progress: Progress) -> dict:
+    i, walls = run.inputs, None
+    if run.config.georef.wall_shift_sigma_m > 0:
+        if i.load_walls is not None:
+            run.say("georef: building the DSM's wall field")
+            progress(0.0, "building the DSM's wall field")
+            walls = i.load_walls()
+        else:
+            run.say("georef: no DTM in the project, so no wall term (the DSM alone cannot say what is ground)")
+    progress(0.2, "similarity, refinement along the route, uncertainty")
+    return run_georef(run.workspace, run.keys["georef"], run.config.georef, f"georeferencing {run.what}",
+                      i.route_xy_m, i.route_chainage_m, i.ground_m, walls)
+
+
+def _cleanup(run: StageRun, progress: Progress) -> dict:
+    i = run.inputs
+    return run_cleanup(run.workspace, run.keys["cleanup"], i.route_xy_m, i.route_chainage_m, i.window_m,
+                       run.config.cleanup)
+
+
+def _mappack(run: StageRun, progress: Progress) -> dict:
+    i, config = run.inputs, run.config
+    segment = {"id": i.segment_id, "start_m": i.start_m, "end_m": i.end_m, "margin_m": i.margin_m}
+    settings = {f.name: config_dict(getattr(config, f.name)) for f in dataclasses.fields(config)}
+    manifest = run_mappack(run.workspace, run.keys["mappack"], run.pack_dir, segment, i.crs, run.camera(),
+                           i.source_drive, settings, config.pack)
+    return {"points": manifest["counts"]["points"], "bytes": manifest["bytes"]["total"],
+            "bytes_per_100m": manifest["bytes_per_100m"], "bytes_per_100m_segment": manifest["bytes_per_100m_segment"]}
+
+
+# Each stage: a function of the run (files in the workspace -> files in the workspace) and its progress.
+STAGE_TABLE: dict[str, Callable[[StageRun, Progress], dict]] = {
+    "keyframes": _keyframes, "sfm": _sfm, "georef": _georef, "cleanup": _cleanup, "mappack": _mappack}
+STAGES = tuple(STAGE_TABLE)
 
 
 def build_map(
@@ -112,6 +177,7 @@ def build_map(
                 progress(base + _WEIGHTS[stage] * frac, f"{stage}: {msg}")
         return p
 
+    run = StageRun(inputs, config, workspace, Path(pack_dir), keys, cancel, say, what)
     for stage in STAGES:
         check_cancel(cancel, f"build of {what}")
         t0 = time.perf_counter()
@@ -124,36 +190,7 @@ def build_map(
             say(f"{stage}: already done, skipped")
         else:
             say(f"{stage}: running")
-            if stage == "keyframes":
-                frames, fixes, camera = inputs.load_drive()
-                info = run_keyframes(frames, fixes, camera, inputs.route_xy_m, inputs.route_chainage_m, inputs.window_m,
-                                     workspace, keys[stage], config.keyframes, sub(stage), cancel,
-                                     segment_m=(inputs.start_m, inputs.end_m))
-            elif stage == "sfm":
-                cam = Camera.from_dict(load_keyframes(workspace)["camera"])
-                info = run_sfm(workspace, cam, keys[stage], config.sfm, sub(stage), cancel)
-            elif stage == "georef":
-                walls = None
-                if config.georef.wall_shift_sigma_m > 0:
-                    if inputs.load_walls is not None:
-                        say("georef: building the DSM's wall field")
-                        walls = inputs.load_walls()
-                    else:
-                        say("georef: no DTM in the project, so no wall term (the DSM alone cannot say what is ground)")
-                info = run_georef(workspace, keys[stage], config.georef, f"georeferencing {what}", inputs.route_xy_m,
-                                  inputs.route_chainage_m, inputs.ground_m, walls)
-            elif stage == "cleanup":
-                info = run_cleanup(workspace, keys[stage], inputs.route_xy_m, inputs.route_chainage_m, inputs.window_m,
-                                   config.cleanup)
-            else:
-                cam = Camera.from_dict(load_keyframes(workspace)["camera"])
-                segment = {"id": inputs.segment_id, "start_m": inputs.start_m, "end_m": inputs.end_m,
-                           "margin_m": inputs.margin_m}
-                settings = {f.name: config_dict(getattr(config, f.name)) for f in dataclasses.fields(config)}
-                info = run_mappack(workspace, keys[stage], pack_dir, segment, inputs.crs, cam, inputs.source_drive,
-                                   settings, config.pack)
-                info = {"points": info["counts"]["points"], "bytes": info["bytes"]["total"],
-                        "bytes_per_100m": info["bytes_per_100m"]}
+            info = STAGE_TABLE[stage](run, sub(stage))
             result.info[stage] = info
             say(f"{stage}: done {info}")
         result.stage_s[stage] = time.perf_counter() - t0
@@ -165,8 +202,7 @@ def build_map(
         done_share += _WEIGHTS[stage]
         if progress is not None:
             progress(done_share, f"{stage}: done")
-    from geoloc_studio.mapping.mappack import MapPack
-
-    result.manifest = MapPack.open(pack_dir).manifest
+    pack = MapPack.open(pack_dir)
+    result.manifest, result.pack = pack.manifest, pack.info
     result.keyframes = len(load_keyframes(workspace)["keyframes"])
     return result

@@ -11,8 +11,8 @@ it had at T - offset_s, so the position at frame time t is the sequence read at 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 

@@ -187,10 +187,7 @@ def run_job(job: MapJob, on_update: Callable[[MapJob], None] | None = None) -> M
         else:
             job.status = "done"
         if job.status == "done":
-            m = job.result.manifest
-            stats = {"points": m["counts"]["points"], "keyframes": m["counts"]["keyframes"], "bytes": m["bytes"]["total"],
-                     "bytes_per_100m": round(m["bytes_per_100m"] or 0.0, 1),
-                     "georef_rmse_m": round(m["georef"].get("rmse_m", float("nan")), 4)}
+            stats = job.result.pack.stats()
             record_build(project.root, job.segment_id, job.drive, "done", project.relative(pack), stats)
             say(f"done: {stats}")
         else:

@@ -17,6 +17,7 @@ import hashlib
 import io
 import json
 import math
+import os
 import re
 import shutil
 import tempfile
@@ -298,6 +299,80 @@ def write_map_pack(content: MapContent, dest: str | Path) -> dict:
     return manifest
 
 
+@dataclass(frozen=True)
+class PackManifest:
+    """The numbers of a pack's ``manifest.json`` that build output, job records and the app read,
+    typed (the whole manifest stays in ``raw``)."""
+
+    segment_id: str
+    points: int
+    keyframes: int
+    tiles: int
+    bytes_total: int
+    bytes_per_100m_mapped: float | None  # per 100 m of mapped length (the keyframes' span)
+    bytes_per_100m_segment: float | None  # per 100 m of the segment itself
+    mapped_length_m: float
+    georef_rmse_m: float
+    georef_inliers: int
+    uncertainty: dict | None  # georef.uncertainty: sigma statistics, stretches along on SfM alone
+    gnss_time_offset: dict | None
+    raw: dict = field(repr=False, compare=False)
+
+    @classmethod
+    def from_dict(cls, m: dict) -> PackManifest:
+        g = m.get("georef") or {}
+        return cls(
+            segment_id=str(m["segment"]["id"]), points=int(m["counts"]["points"]),
+            keyframes=int(m["counts"]["keyframes"]), tiles=int(m["counts"]["tiles"]),
+            bytes_total=int(m["bytes"]["total"]), bytes_per_100m_mapped=m.get("bytes_per_100m"),
+            bytes_per_100m_segment=m.get("bytes_per_100m_segment"),
+            mapped_length_m=float(m.get("mapped_length_m") or 0.0),
+            georef_rmse_m=float(g.get("rmse_m", math.nan)), georef_inliers=int(g.get("inliers", 0)),
+            uncertainty=g.get("uncertainty"), gnss_time_offset=g.get("gnss_time_offset"), raw=m)
+
+    def stats(self) -> dict:
+        """The numbers a project's ``map_builds`` row keeps."""
+        out = {"points": self.points, "keyframes": self.keyframes, "bytes": self.bytes_total,
+               "bytes_per_100m": round(self.bytes_per_100m_mapped or 0.0, 1),
+               "georef_rmse_m": round(self.georef_rmse_m, 4)}
+        if self.bytes_per_100m_segment is not None:
+            out["bytes_per_100m_segment"] = round(self.bytes_per_100m_segment, 1)
+        if self.uncertainty and self.uncertainty.get("sigma_along_m"):
+            out["sigma_along_max_m"] = round(self.uncertainty["sigma_along_m"]["max"], 3)
+            out["sigma_across_max_m"] = round(self.uncertainty["sigma_across_m"]["max"], 3)
+        return out
+
+    def describe(self) -> str:
+        """One line for the user: size (per 100 m of segment and of mapped length) and fit."""
+        seg = f"{self.bytes_per_100m_segment / 1e6:.3f} MB/100 m of segment, " if self.bytes_per_100m_segment else ""
+        return (f"{self.points} points, {self.keyframes} keyframes, {self.tiles} tiles, {self.bytes_total / 1e6:.2f} MB "
+                f"({seg}{(self.bytes_per_100m_mapped or 0) / 1e6:.3f} MB/100 m of mapped length "
+                f"{self.mapped_length_m:.0f} m), residual to GNSS {self.georef_rmse_m:.3f} m RMSE over "
+                f"{self.georef_inliers} fixes")
+
+    def describe_uncertainty(self) -> list[str]:
+        """Lines on the map's own accuracy: 1-sigma along / across, where along rests on SfM alone,
+        and the receiver's time offset."""
+        lines = []
+        u = self.uncertainty
+        if u and u.get("sigma_along_m"):
+            a, c = u["sigma_along_m"], u["sigma_across_m"]
+            lines.append(f"uncertainty (1 sigma, {u['method']}): along the route median {a['median']:.3f} m, "
+                         f"max {a['max']:.3f} m; across median {c['median']:.3f} m, max {c['max']:.3f} m")
+            stretches = u.get("along_sfm_only_m") or []
+            if stretches:
+                lines.append("along-track position rests on SfM alone (no RTK-grade fix or DSM wall within 10 m) at "
+                             + ", ".join(f"{a:.0f}-{b:.0f} m" for a, b in stretches))
+        o = self.gnss_time_offset
+        if o and o.get("fixes"):
+            if o.get("identifiable"):
+                lines.append(f"GNSS time offset: best fit {o['offset_s']:+.3f} s (+-{o['sigma_s']:.3f}); residual "
+                             f"{o['rmse_at_best_m']:.3f} m there vs {o['rmse_at_configured_m']:.3f} m as configured")
+            else:
+                lines.append("GNSS time offset: not identifiable from this drive (speed and heading too even)")
+        return lines
+
+
 @dataclass
 class TileData:
     points_m: np.ndarray  # absolute, float64
@@ -367,6 +442,10 @@ class MapPack:
         if verify and _sha256(data) != info["sha256"]:
             raise MapPackError(f"{path}: checksum mismatch (map pack corrupt)", path)
         return data
+
+    @property
+    def info(self) -> PackManifest:
+        return PackManifest.from_dict(self.manifest)
 
     @property
     def camera(self) -> Camera:

@@ -23,21 +23,20 @@ def read_drive(path: str | Path, crs: str, topics: dict[str, str] | None = None,
     """
     from pyproj import Transformer
 
-    from geoloc_studio.drives.reader import CameraInfoMsg, ImageMsg, open_drive
-    from geoloc_studio.drives.reader import GnssFix as RawFix
+    from geoloc_studio.drives.reader import CameraInfoMsg, GnssMsg, ImageMsg, open_drive
 
     path = Path(path)
     reader = open_drive(path, topics)
     to_crs = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
     frames: list[Frame] = []
-    raw_fixes: list[RawFix] = []
+    raw_fixes: list[GnssMsg] = []
     info: CameraInfoMsg | None = None
     for msg in reader.messages(("image", "camera_info", "gnss")):
         if isinstance(msg, ImageMsg):
             frames.append(Frame(msg.stamp_ns * 1e-9, msg.data if msg.compressed else msg.decode()))
         elif isinstance(msg, CameraInfoMsg):
             info = info or msg
-        elif isinstance(msg, RawFix):
+        elif isinstance(msg, GnssMsg):
             raw_fixes.append(msg)
     if info is None:
         raise InputError(f"{path}: no CameraInfo/CameraCalibration message; the mapping needs the intrinsics", path)
