@@ -45,8 +45,8 @@ class SfmConfig:
     seed: int = 0  # every RANSAC (two-view verification, registration) and the mapper draw from it
     # The same inputs give the same model: SIFT on one thread (COLMAP numbers the images in the
     # order their extraction finishes, and pairs, matches and the mapper follow those numbers) and
-    # bundle adjustment on one thread (Ceres sums residuals in thread order); matching stays
-    # parallel (each pair is verified with its own seeded RANSAC)
+    # the mapper on one thread (with 2, bundle adjustment and registration differ run to run even
+    # with every seed fixed); matching stays parallel (each pair has its own seeded RANSAC)
     deterministic: bool = True
 
 
@@ -172,12 +172,10 @@ def run_sfm(
         shutil.rmtree(out / "models", ignore_errors=True)
         (out / "models").mkdir()
         opts = pycolmap.IncrementalPipelineOptions()
-        opts.num_threads = config.num_threads
+        opts.num_threads = 1 if config.deterministic else config.num_threads
         pycolmap.logging.minloglevel = 1  # warnings and errors only: keep job logs readable
         opts.random_seed = config.seed
         opts.mapper.random_seed = config.seed
-        if config.deterministic:
-            opts.ba_min_num_residuals_for_cpu_multi_threading = 2**31 - 1
         opts.mapper.init_min_tri_angle = config.init_min_tri_angle_deg
         opts.mapper.init_max_forward_motion = config.init_max_forward_motion
         opts.ba_refine_focal_length = False
