@@ -76,7 +76,9 @@ async def test_drives_panel_table_missing_file_coverage_and_track(forecast_proje
         cov = app.main.query_one("#coverage-table")
         assert [str(c.label) for c in cov.columns.values()] == ["segment", "start m", "end m", "mode", "clip_foxglove", "map build"]
         got = {r[0]: r[4] for r in _cells(cov)}
-        assert any(e.frames > 0 for e in expected)
+        # The clip's fixes are single-point (0.67 m sigma): no build can place its frames on the
+        # route (that needs RTK-grade fixes), so coverage shows none, as the build would find.
+        assert expected and all(e.frames == 0 for e in expected)
         for e in expected:
             assert got[e.segment_id] == (f"{e.frames} ({e.covered_share:.0%})" if e.frames else "0")
 
