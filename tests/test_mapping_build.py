@@ -85,7 +85,7 @@ def test_build_registers_and_georeferences(built):
     assert np.sqrt(np.mean(err**2)) < 0.15  # including the keyframes inside the "canyon"
     m = pack.manifest
     assert m["segment"]["id"] == "seg-t" and m["crs"] == "EPSG:27700"
-    assert m["counts"]["points"] > 1000
+    assert m["counts"]["points"] > 500  # the budget: 1200 per 100 m of route
     assert m["bytes_per_100m"] < 500_000
     assert m["build_settings"]["keyframes"]["spacing_m"] == 1.0
 

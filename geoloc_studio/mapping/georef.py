@@ -607,17 +607,22 @@ def _along_across(cov_m2: np.ndarray, centres_m: np.ndarray, order: np.ndarray) 
 
 
 def similarity_uncertainty(centres_m: np.ndarray, targets_m: np.ndarray, sigma_h_m: np.ndarray, sigma_v_m: np.ndarray,
-                           inlier: np.ndarray, order: np.ndarray) -> np.ndarray:
+                           inlier: np.ndarray, order: np.ndarray, travel_m: np.ndarray | None = None,
+                           drift_per_m: float = 0.01) -> np.ndarray:
     """(k, 3) 1-sigma along / across / up of keyframes georeferenced by the similarity alone.
 
     Along the drive the similarity's freedom is a shift and a stretch (scale), across it a shift
     and a turn (yaw), up a shift and a tilt: per direction, the error is a + b d at distance d
     along the drive from the fixes' centroid; (a, b) has the covariance of the weighted line
-    fit to the fixes' residuals, scaled by their scatter when it exceeds the stated sigmas.
+    fit to the fixes' residuals, scaled by their scatter when it exceeds the stated sigmas. To
+    that each keyframe adds the residuals' scatter and ``drift_per_m`` (monocular SfM's scale and
+    heading drift: ~0.6 % measured on the sample's seg-001) times its ``travel_m`` from the
+    nearest fix that fixes it.
     """
     t = _tangents(centres_m, order)
     n = np.stack([t[:, 1], -t[:, 0]], 1)
     out = np.full((len(centres_m), 3), np.nan)
+    travel_m = np.zeros(len(centres_m)) if travel_m is None else travel_m
     sel = np.flatnonzero(inlier & np.isfinite(sigma_h_m) & np.all(np.isfinite(targets_m), 1))
     if len(sel) < 3:
         return out
@@ -636,22 +641,29 @@ def similarity_uncertainty(centres_m: np.ndarray, targets_m: np.ndarray, sigma_h
         chi2 = float(w @ (res[sel] - X @ coef) ** 2)
         C = C * max(1.0, chi2 / max(len(sel) - 2, 1))
         Xa = np.stack([np.ones(len(d_all)), d_all], 1)
-        out[:, j] = np.sqrt(np.maximum(np.einsum("ki,ij,kj->k", Xa, C, Xa), 0.0))
+        # a keyframe's own error beyond the fit: the scatter of the fixes' residuals about it, and
+        # the SfM's drift with the travel from the nearest fix that fixes it
+        scatter2 = float(np.mean((res[sel] - X @ coef) ** 2))
+        out[:, j] = np.sqrt(np.maximum(np.einsum("ki,ij,kj->k", Xa, C, Xa), 0.0) + scatter2
+                            + (drift_per_m * np.minimum(travel_m, 1e6)) ** 2)
     return out
 
 
 def _beyond_reach(centres_m: np.ndarray, order: np.ndarray, observed: np.ndarray, reach_m: float) -> np.ndarray:
     """Keyframes farther than ``reach_m`` of travel from every ``observed`` one (all if none is)."""
-    out = np.ones(len(centres_m), bool)
+    return _travel_to_observed(centres_m, order, observed) > reach_m
+
+
+def _travel_to_observed(centres_m: np.ndarray, order: np.ndarray, observed: np.ndarray) -> np.ndarray:
+    """Distance of travel (m) from each keyframe to the nearest ``observed`` one (inf if none is)."""
     if not observed.any():
-        return out
+        return np.full(len(centres_m), np.inf)
     arc = np.zeros(len(centres_m))
     if len(order) > 1:
         arc[order] = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(centres_m[order, :2], axis=0), axis=1))])
     obs = np.sort(arc[observed])
     i = np.clip(np.searchsorted(obs, arc), 1, len(obs) - 1) if len(obs) > 1 else np.zeros(len(arc), int)
-    near = np.minimum(np.abs(arc - obs[i - 1 if len(obs) > 1 else i]), np.abs(arc - obs[i]))
-    return near > reach_m
+    return np.minimum(np.abs(arc - obs[i - 1 if len(obs) > 1 else i]), np.abs(arc - obs[i]))
 
 
 def uncertainty_summary(sig: np.ndarray, sfm_only: np.ndarray, chainage_m: np.ndarray, order: np.ndarray,
@@ -775,7 +787,8 @@ def run_georef(workspace: Path, key: str, config: GeorefConfig = GeorefConfig(),
         result.residual_m = np.where(np.isfinite(result.residual_m), res, np.nan)
     if refined is None:
         along_obs = result.inlier & (np.nan_to_num(sigma, nan=np.inf) <= config.along_fix_sigma_m)
-        sig = similarity_uncertainty(centres_w, fixes - lever, sigma, sigma_v, result.inlier, order)
+        sig = similarity_uncertainty(centres_w, fixes - lever, sigma, sigma_v, result.inlier, order,
+                                     _travel_to_observed(centres_w, order, along_obs))
         method = "similarity fit to the GNSS fixes"
     sfm_only = _beyond_reach(centres_w, order, along_obs, config.along_reach_m)
     summary["refined"] = refined
