@@ -34,27 +34,33 @@ def track_chainage(track: DriveTrack, route_xy_m: np.ndarray, crs: str,
                    offset_s: float = 0.0) -> tuple[np.ndarray, RouteProjection, np.ndarray]:
     """Chainage of every frame (NaN where a map build cannot place it), the fixes' match, good mask.
 
-    Frames are placed exactly as the build's keyframes place them
-    (:func:`geoloc_studio.mapping.gnss_time.place_frames` from the fixes that
-    :func:`~geoloc_studio.mapping.gnss_time.good_fix_mask` keeps), so the coverage a user sees
+    Frames are placed exactly as the build's keyframes place them (route.geometry's
+    ``place_in_time`` from the fixes ``good_fixes`` keeps at ``PLACE_MAX_SIGMA_H_M`` within
+    ``PLACE_MAX_LATERAL_M``, as ``mapping.gnss_time.place_frames`` does), so the coverage a user sees
     is what a build of the segment can then use. ``offset_s``: the receiver's time offset
     (``[mapping] gnss_time_offset_s``).
     """
     from pyproj import Transformer
 
-    from geoloc_studio.mapping.gnss_time import GOOD_SIGMA_H_M, MAX_LATERAL_M, good_fix_mask, place_frames
-    from geoloc_studio.mapping.keyframes import KeyframeConfig
+    from geoloc_studio.route.geometry import (
+        PLACE_MAX_FIX_GAP_S,
+        PLACE_MAX_LATERAL_M,
+        PLACE_MAX_SIGMA_H_M,
+        good_fixes,
+        place_in_time,
+    )
 
     tr = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
     ok = (track.status >= 0) & np.isfinite(track.lat_deg) & np.isfinite(track.lon_deg)
     x, y = tr.transform(np.where(ok, track.lon_deg, 0.0), np.where(ok, track.lat_deg, 0.0))
     m = project_onto_route(np.column_stack([x, y]), route_xy_m)
-    good = ok & good_fix_mask(track.status, track.sigma_h_m, m.distance_m, GOOD_SIGMA_H_M, MAX_LATERAL_M)
+    good = ok & good_fixes(track.status, track.sigma_h_m, PLACE_MAX_SIGMA_H_M) & (m.distance_m <= PLACE_MAX_LATERAL_M)
     if good.sum() < 2 or len(track.frame_stamp_ns) == 0:
         return np.full(len(track.frame_stamp_ns), np.nan), m, good
-    ch, _ = place_frames(track.frame_stamp_ns.astype(np.float64) * 1e-9, track.fix_stamp_ns[good].astype(np.float64) * 1e-9,
-                         m.chainage_m[good], KeyframeConfig().max_fix_gap_s, offset_s)
-    return ch, m, good
+    ch, inside, _ = place_in_time(track.frame_stamp_ns.astype(np.float64) * 1e-9 + offset_s,
+                                  track.fix_stamp_ns[good].astype(np.float64) * 1e-9, m.chainage_m[good],
+                                  PLACE_MAX_FIX_GAP_S)
+    return np.where(inside, ch, np.nan), m, good
 
 
 def coverage_for(frame_chainage_m: np.ndarray, segments, drive: str, margin_m: float) -> list[SegmentCoverage]:

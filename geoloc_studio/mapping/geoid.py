@@ -89,3 +89,27 @@ def project_geoid_estimates(project, pad_m: float = 200.0) -> list[GeoidEstimate
             out.append(estimate_geoid_height(path, window.sample, model.crs, model.forecast.antenna_height_m,
                                              model.mapping.geoid_height_m, d.name, d.topics or None))
     return out
+
+
+def geoid_findings(project) -> list:
+    """`check`'s findings on the drives' heights (``project.checks.Finding``; none without a DTM,
+    which ``check_project`` already warns about)."""
+    from geoloc_studio.errors import GeolocError
+    from geoloc_studio.project.checks import Finding
+
+    if not project.model.inputs.dtm:
+        return []
+    try:
+        estimates = project_geoid_estimates(project)
+    except GeolocError as exc:
+        return [Finding("warning", "mapping", f"drive heights not compared with the DTM: {exc}")]
+    out = []
+    for est in estimates:
+        if est is None:
+            continue
+        if est.agrees:
+            out.append(Finding("ok", "mapping", est.message()))
+        else:
+            out.append(Finding("warning", "mapping", est.message(),
+                               f"set [mapping] geoid_height_m = {est.geoid_height_m:.1f} in project.toml"))
+    return out

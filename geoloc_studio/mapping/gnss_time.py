@@ -17,9 +17,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from geoloc_studio.mapping.frames import GnssFix
+from geoloc_studio.route.geometry import PLACE_MAX_LATERAL_M, PLACE_MAX_SIGMA_H_M
 
-GOOD_SIGMA_H_M = 0.3  # fixes at or below this (and a fix) place frames on the route
-MAX_LATERAL_M = 15.0  # ... when this close to it
+GOOD_SIGMA_H_M = PLACE_MAX_SIGMA_H_M  # fixes at or below this (and a fix) place frames on the route
+MAX_LATERAL_M = PLACE_MAX_LATERAL_M  # ... when this close to it
+
 # A vehicle's acceleration bound for the interpolation error of a gap g: |a| g^2 / 8 at mid-gap.
 MAX_ACCEL_M_S2 = 3.0
 

@@ -168,18 +168,3 @@ def _check_mapping(project, findings: list[Finding]) -> None:
             "warning", "mapping", "no DTM: map builds get no ground or DSM-wall terms, so visual maps of long "
             "canyons drift along the street (docs/mapping.md)", "add a bare-ground DTM as inputs.dtm"))
         return
-    from geoloc_studio.mapping.geoid import project_geoid_estimates
-
-    try:
-        estimates = project_geoid_estimates(project)
-    except GeolocError as exc:
-        findings.append(Finding("warning", "mapping", f"drive heights not compared with the DTM: {exc}"))
-        return
-    for est in estimates:
-        if est is None:
-            continue
-        if est.agrees:
-            findings.append(Finding("ok", "mapping", est.message()))
-        else:
-            findings.append(Finding("warning", "mapping", est.message(),
-                                    f"set [mapping] geoid_height_m = {est.geoid_height_m:.1f} in project.toml"))

@@ -15,6 +15,11 @@ import numpy as np
 # Long route segments are cut into pieces of at most this length for the nearest-segment search;
 # a piece's points then lie within half of it from its midpoint, which bounds the search error.
 _PIECE_M = 5.0
+# What places a frame on the route for a map build (and so for coverage): fixes at or below this
+# sigma, this close to the route, and "backed" where such fixes lie this close in time.
+PLACE_MAX_SIGMA_H_M = 0.3
+PLACE_MAX_LATERAL_M = 15.0
+PLACE_MAX_FIX_GAP_S = 1.0
 
 
 @dataclass
