@@ -2,8 +2,8 @@
 
 Matching projects every fix onto the nearest point of the route polyline (exact
 point-to-segment projection among the nearest segments), so it works on curves and corners.
-Frames are placed on the route by interpolating the chainage of the good fixes in time, which
-bridges the GNSS-denied stretches where the drive is needed most.
+Frames are placed on the route as a map build places them: the chainage of the good (RTK-grade)
+fixes interpolated in time, which bridges the GNSS-denied stretches where the drive is needed most.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import numpy as np
 
 from geoloc_studio.drives.info import DriveTrack, scan_drive
 from geoloc_studio.fsutil import atomic_write_text
-from geoloc_studio.route.geometry import RouteProjection, good_fixes, place_in_time, project_onto_route
+from geoloc_studio.route.geometry import RouteProjection, project_onto_route
 
 
 @dataclass
@@ -30,22 +30,36 @@ class SegmentCoverage:
     covered: bool  # covered_share >= 0.95
 
 
-def track_chainage(track: DriveTrack, route_xy_m: np.ndarray, crs: str, max_sigma_m: float = 5.0,
-                   max_lateral_m: float = 15.0) -> tuple[np.ndarray, RouteProjection, np.ndarray]:
-    """Chainage of every frame (nan outside the good fixes' time span), the fixes' projection, good mask."""
+def track_chainage(track: DriveTrack, route_xy_m: np.ndarray, crs: str,
+                   offset_s: float = 0.0) -> tuple[np.ndarray, RouteProjection, np.ndarray]:
+    """Chainage of every frame (NaN where a map build cannot place it), the fixes' match, good mask.
+
+    Frames are placed exactly as the build's keyframes place them (route.geometry's
+    ``place_in_time`` from the fixes ``good_fixes`` keeps at ``PLACE_MAX_SIGMA_H_M`` within
+    ``PLACE_MAX_LATERAL_M``, as ``mapping.gnss_time.place_frames`` does), so the coverage a user sees
+    is what a build of the segment can then use. ``offset_s``: the receiver's time offset
+    (``[mapping] gnss_time_offset_s``).
+    """
     from pyproj import Transformer
+
+    from geoloc_studio.route.geometry import (
+        PLACE_MAX_FIX_GAP_S,
+        PLACE_MAX_LATERAL_M,
+        PLACE_MAX_SIGMA_H_M,
+        good_fixes,
+        place_in_time,
+    )
 
     tr = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
     ok = (track.status >= 0) & np.isfinite(track.lat_deg) & np.isfinite(track.lon_deg)
     x, y = tr.transform(np.where(ok, track.lon_deg, 0.0), np.where(ok, track.lat_deg, 0.0))
     m = project_onto_route(np.column_stack([x, y]), route_xy_m)
-    # Coverage asks only where the drive went: a fix that reports no accuracy still places it.
-    good = ok & good_fixes(track.status, track.sigma_h_m, max_sigma_m, unknown_sigma_ok=True)
-    good &= m.distance_m <= max_lateral_m
+    good = ok & good_fixes(track.status, track.sigma_h_m, PLACE_MAX_SIGMA_H_M) & (m.distance_m <= PLACE_MAX_LATERAL_M)
     if good.sum() < 2 or len(track.frame_stamp_ns) == 0:
         return np.full(len(track.frame_stamp_ns), np.nan), m, good
-    ch, inside, _ = place_in_time(track.frame_stamp_ns.astype(np.float64), track.fix_stamp_ns[good].astype(np.float64),
-                                  m.chainage_m[good])
+    ch, inside, _ = place_in_time(track.frame_stamp_ns.astype(np.float64) * 1e-9 + offset_s,
+                                  track.fix_stamp_ns[good].astype(np.float64) * 1e-9, m.chainage_m[good],
+                                  PLACE_MAX_FIX_GAP_S)
     return np.where(inside, ch, np.nan), m, good
 
 
@@ -106,8 +120,9 @@ def drive_frame_chainage(project, drive, route_xy_m: np.ndarray) -> np.ndarray:
     """Route chainage of each decodable frame of a project drive (cached)."""
     path = project.resolve(drive.path)
     st = path.stat()
+    offset_s = project.model.mapping.gnss_time_offset_s
     key = {"size": st.st_size, "mtime_ns": st.st_mtime_ns, "topics": drive.topics,
-           "route": float(np.round(np.sum(route_xy_m), 3))}
+           "route": float(np.round(np.sum(route_xy_m), 3)), "placement": 2, "gnss_time_offset_s": offset_s}
     cache = drive_cache_path(project, drive.name)
     if cache.exists():
         try:
@@ -117,7 +132,7 @@ def drive_frame_chainage(project, drive, route_xy_m: np.ndarray) -> np.ndarray:
         except (OSError, ValueError, KeyError):
             pass
     _, track = scan_drive(path, drive.topics or None, check_images=False)
-    ch, m, good = track_chainage(track, route_xy_m, project.model.crs)
+    ch, m, good = track_chainage(track, route_xy_m, project.model.crs, offset_s)
     doc = {"key": key, "frame_chainage_m": [None if not np.isfinite(v) else round(float(v), 2) for v in ch],
            "fix_chainage_m": [round(float(v), 2) for v in m.chainage_m],
            "fix_lateral_m": [round(float(v), 2) for v in m.lateral_m], "fix_good": good.astype(int).tolist()}

@@ -191,8 +191,11 @@ def run_job(job: MapJob, on_update: Callable[[MapJob], None] | None = None) -> M
             inputs = build_inputs(project, job.segment_id, job.drive, job.geoid_height_m)
             lever = job.antenna_above_camera_m
             lever = project.model.mapping.antenna_above_camera_m if lever is None else lever
-            config = dataclasses.replace(job.config, georef=dataclasses.replace(job.config.georef,
-                                                                                antenna_above_camera_m=lever))
+            offset_s = project.model.mapping.gnss_time_offset_s
+            config = dataclasses.replace(
+                job.config, georef=dataclasses.replace(job.config.georef, antenna_above_camera_m=lever,
+                                                       gnss_time_offset_s=offset_s),
+                keyframes=dataclasses.replace(job.config.keyframes, gnss_time_offset_s=offset_s))
             job.result = build_map(inputs, ws, pack, config, progress, job.cancel_event, say)
         except CancelledError as exc:
             job.status, job.error = "cancelled", str(exc)
@@ -204,10 +207,7 @@ def run_job(job: MapJob, on_update: Callable[[MapJob], None] | None = None) -> M
         else:
             job.status = "done"
         if job.status == "done":
-            m = job.result.manifest
-            stats = {"points": m["counts"]["points"], "keyframes": m["counts"]["keyframes"], "bytes": m["bytes"]["total"],
-                     "bytes_per_100m": round(m["bytes_per_100m"] or 0.0, 1),
-                     "georef_rmse_m": round(m["georef"].get("rmse_m", float("nan")), 4)}
+            stats = job.result.pack.stats()
             record_build(project.root, job.segment_id, job.drive, "done", project.relative(pack), stats)
             say(f"done: {stats}")
         else:

@@ -17,6 +17,7 @@ import hashlib
 import io
 import json
 import math
+import os
 import re
 import shutil
 import tempfile
@@ -114,6 +115,8 @@ class MapContent:
     build_settings: dict = field(default_factory=dict)
     georef: dict = field(default_factory=dict)
     tile_size_m: float = 20.0
+    keyframe_sigma_m: np.ndarray | None = None  # (k, 3) 1-sigma along the route, across it, up
+    keyframe_sfm_only: np.ndarray | None = None  # (k,) along-track position from SfM alone
 
 
 def _sha256(data: bytes) -> str:
@@ -163,6 +166,19 @@ def _npy_bytes(a: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
+def _umask() -> int:
+    """The process umask, read without changing it (Linux) or by setting and restoring it."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except OSError:
+        pass
+    old = os.umask(0o022)
+    os.umask(old)
+    return old
+
+
 def _software() -> dict:
     from importlib.metadata import PackageNotFoundError, version
 
@@ -171,6 +187,30 @@ def _software() -> dict:
         with contextlib.suppress(PackageNotFoundError):
             out[dist] = version(dist)
     return out
+
+
+def _tile_uncertainty(content: MapContent, origin: np.ndarray, x_min: float, y_min: float, tile: float,
+                      reach_m: float = 10.0) -> dict:
+    """The largest 1-sigma along / across of the keyframes within ``reach_m`` of a tile's square
+    (its points follow those keyframes), else of the nearest keyframe; and whether any of them
+    rests on SfM alone along the route."""
+    if content.keyframe_sigma_m is None or not len(content.keyframe_names):
+        return {}
+    c = content.keyframe_centres_m[:, :2] - origin[:2]
+    dx = np.maximum.reduce([x_min - c[:, 0], np.zeros(len(c)), c[:, 0] - x_min - tile])
+    dy = np.maximum.reduce([y_min - c[:, 1], np.zeros(len(c)), c[:, 1] - y_min - tile])
+    d = np.hypot(dx, dy)
+    sel = d <= reach_m
+    if not sel.any():
+        sel = d == d.min()
+    sig = content.keyframe_sigma_m[sel]
+    sfm = content.keyframe_sfm_only[sel] if content.keyframe_sfm_only is not None else np.zeros(int(sel.sum()), bool)
+
+    def mx(v):
+        v = v[np.isfinite(v)]
+        return round(float(v.max()), 3) if len(v) else None
+    return {"sigma_along_m": mx(sig[:, 0]), "sigma_across_m": mx(sig[:, 1]), "sigma_up_m": mx(sig[:, 2]),
+            "along_sfm_only": bool(sfm.any())}
 
 
 def write_map_pack(content: MapContent, dest: str | Path) -> dict:
@@ -195,18 +235,25 @@ def write_map_pack(content: MapContent, dest: str | Path) -> dict:
         files[pcd_rel] = pcd_bytes(local[sel], content.colors[sel], content.observations[sel])
         files[desc_rel] = _npy_bytes(np.ascontiguousarray(content.descriptors[sel], np.uint8))
         x_min, y_min = float(ix * tile), float(iy * tile)
-        index.append({"name": name, "pcd": pcd_rel, "descriptors": desc_rel, "x_min_m": x_min, "y_min_m": y_min,
-                      "points": int(len(sel))})
+        entry = {"name": name, "pcd": pcd_rel, "descriptors": desc_rel, "x_min_m": x_min, "y_min_m": y_min,
+                 "points": int(len(sel))}
+        entry.update(_tile_uncertainty(content, origin, x_min, y_min, tile))
+        index.append(entry)
         meta_lines.append(f"{name}.pcd: [{x_min:.1f}, {y_min:.1f}]")
     files["pointcloud_map_metadata.yaml"] = ("\n".join(meta_lines) + "\n").encode()
     files["descriptor_codec.npz"] = content.codec.to_bytes()
     kbuf = io.StringIO()
     w = csv.writer(kbuf, lineterminator="\n")
-    w.writerow(["name", "stamp_s", "chainage_m", "x_m", "y_m", "z_m", "qx", "qy", "qz", "qw"])
+    k = len(content.keyframe_names)
+    sig = content.keyframe_sigma_m if content.keyframe_sigma_m is not None else np.full((k, 3), np.nan)
+    sfm_only = content.keyframe_sfm_only if content.keyframe_sfm_only is not None else np.zeros(k, bool)
+    w.writerow(["name", "stamp_s", "chainage_m", "x_m", "y_m", "z_m", "qx", "qy", "qz", "qw",
+                "sigma_along_m", "sigma_across_m", "sigma_up_m", "along_sfm_only"])
     for i, n in enumerate(content.keyframe_names):
         c, q = content.keyframe_centres_m[i], content.keyframe_quat_xyzw[i]
         w.writerow([n, f"{content.keyframe_stamps_s[i]:.6f}", f"{content.keyframe_chainage_m[i]:.3f}",
-                    *(f"{v:.4f}" for v in c), *(f"{v:.8f}" for v in q)])
+                    *(f"{v:.4f}" for v in c), *(f"{v:.8f}" for v in q), *(f"{v:.3f}" for v in sig[i]),
+                    int(bool(sfm_only[i]))])
     files["keyframes.csv"] = kbuf.getvalue().encode()
     span_m = float(np.ptp(content.keyframe_chainage_m)) if len(content.keyframe_chainage_m) > 1 else 0.0
     by_kind = {
@@ -216,6 +263,7 @@ def write_map_pack(content: MapContent, dest: str | Path) -> dict:
         "index_and_codec": len(files["pointcloud_map_metadata.yaml"]) + len(files["descriptor_codec.npz"]),
     }
     total = sum(by_kind.values())
+    seg_len_m = float(content.segment.get("end_m", 0.0)) - float(content.segment.get("start_m", 0.0))
     manifest = {
         "format": FORMAT,
         "schema_version": SCHEMA_VERSION,
@@ -233,7 +281,8 @@ def write_map_pack(content: MapContent, dest: str | Path) -> dict:
         "counts": {"points": int(len(pts)), "keyframes": len(content.keyframe_names), "tiles": len(index)},
         "mapped_length_m": span_m,
         "bytes": {**by_kind, "total": total},
-        "bytes_per_100m": total / span_m * 100.0 if span_m > 0 else None,
+        "bytes_per_100m": total / span_m * 100.0 if span_m > 0 else None,  # of mapped length
+        "bytes_per_100m_segment": total / seg_len_m * 100.0 if seg_len_m > 0 else None,
         "files": {k: {"sha256": _sha256(v), "bytes": len(v)} for k, v in sorted(files.items())},
     }
     files["manifest.json"] = json.dumps(manifest, indent=1).encode()
@@ -241,6 +290,7 @@ def write_map_pack(content: MapContent, dest: str | Path) -> dict:
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent))
     try:
+        os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700; a pack folder is an ordinary folder
         for rel, data in files.items():
             atomic_write_bytes(tmp / rel, data)
         replace_folder(tmp, dest)
@@ -321,6 +371,78 @@ def _replaceable_pack(dest: Path) -> None:
     if not ours:
         raise MapPackError(f"{dest}: exists and is not a geoloc-studio map pack (no valid manifest.json); "
                            "refusing to replace it: move it away first", dest)
+@dataclass(frozen=True)
+class PackManifest:
+    """The numbers of a pack's ``manifest.json`` that build output, job records and the app read,
+    typed (the whole manifest stays in ``raw``)."""
+
+    segment_id: str
+    points: int
+    keyframes: int
+    tiles: int
+    bytes_total: int
+    bytes_per_100m_mapped: float | None  # per 100 m of mapped length (the keyframes' span)
+    bytes_per_100m_segment: float | None  # per 100 m of the segment itself
+    mapped_length_m: float
+    georef_rmse_m: float
+    georef_inliers: int
+    uncertainty: dict | None  # georef.uncertainty: sigma statistics, stretches along on SfM alone
+    gnss_time_offset: dict | None
+    raw: dict = field(repr=False, compare=False)
+
+    @classmethod
+    def from_dict(cls, m: dict) -> PackManifest:
+        g = m.get("georef") or {}
+        return cls(
+            segment_id=str(m["segment"]["id"]), points=int(m["counts"]["points"]),
+            keyframes=int(m["counts"]["keyframes"]), tiles=int(m["counts"]["tiles"]),
+            bytes_total=int(m["bytes"]["total"]), bytes_per_100m_mapped=m.get("bytes_per_100m"),
+            bytes_per_100m_segment=m.get("bytes_per_100m_segment"),
+            mapped_length_m=float(m.get("mapped_length_m") or 0.0),
+            georef_rmse_m=float(g.get("rmse_m", math.nan)), georef_inliers=int(g.get("inliers", 0)),
+            uncertainty=g.get("uncertainty"), gnss_time_offset=g.get("gnss_time_offset"), raw=m)
+
+    def stats(self) -> dict:
+        """The numbers a project's ``map_builds`` row keeps."""
+        out = {"points": self.points, "keyframes": self.keyframes, "bytes": self.bytes_total,
+               "bytes_per_100m": round(self.bytes_per_100m_mapped or 0.0, 1),
+               "georef_rmse_m": round(self.georef_rmse_m, 4)}
+        if self.bytes_per_100m_segment is not None:
+            out["bytes_per_100m_segment"] = round(self.bytes_per_100m_segment, 1)
+        if self.uncertainty and self.uncertainty.get("sigma_along_m"):
+            out["sigma_along_max_m"] = round(self.uncertainty["sigma_along_m"]["max"], 3)
+            out["sigma_across_max_m"] = round(self.uncertainty["sigma_across_m"]["max"], 3)
+        return out
+
+    def describe(self) -> str:
+        """One line for the user: size (per 100 m of segment and of mapped length) and fit."""
+        seg = f"{self.bytes_per_100m_segment / 1e6:.3f} MB/100 m of segment, " if self.bytes_per_100m_segment else ""
+        return (f"{self.points} points, {self.keyframes} keyframes, {self.tiles} tiles, {self.bytes_total / 1e6:.2f} MB "
+                f"({seg}{(self.bytes_per_100m_mapped or 0) / 1e6:.3f} MB/100 m of mapped length "
+                f"{self.mapped_length_m:.0f} m), residual to GNSS {self.georef_rmse_m:.3f} m RMSE over "
+                f"{self.georef_inliers} fixes")
+
+    def describe_uncertainty(self) -> list[str]:
+        """Lines on the map's own accuracy: 1-sigma along / across, where along rests on SfM alone,
+        and the receiver's time offset."""
+        lines = []
+        u = self.uncertainty
+        if u and u.get("sigma_along_m"):
+            a, c = u["sigma_along_m"], u["sigma_across_m"]
+            lines.append(f"uncertainty (1 sigma, {u['method']}): along the route median {a['median']:.3f} m, "
+                         f"max {a['max']:.3f} m; across median {c['median']:.3f} m, max {c['max']:.3f} m")
+            stretches = u.get("along_sfm_only_m") or []
+            if stretches:
+                lines.append("along-track position rests on SfM alone (no RTK-grade fix or DSM wall within 10 m) at "
+                             + ", ".join(f"{a:.0f}-{b:.0f} m" for a, b in stretches))
+        o = self.gnss_time_offset
+        if o and o.get("fixes"):
+            if o.get("identifiable"):
+                lines.append(f"GNSS time offset: best fit {o['offset_s']:+.3f} s (+-{o['sigma_s']:.3f}); residual "
+                             f"{o['rmse_at_best_m']:.3f} m there vs {o['rmse_at_configured_m']:.3f} m as configured")
+            else:
+                lines.append("GNSS time offset: not identifiable from this drive (speed and heading too even)")
+        return lines
 
 
 @dataclass
@@ -395,6 +517,10 @@ class MapPack:
         return data
 
     @property
+    def info(self) -> PackManifest:
+        return PackManifest.from_dict(self.manifest)
+
+    @property
     def camera(self) -> Camera:
         return Camera.from_dict(self.manifest["camera"])
 
@@ -448,7 +574,18 @@ class MapPack:
             "chainage_m": np.array([float(r["chainage_m"]) for r in rows]),
             "centres_m": np.array([[float(r["x_m"]), float(r["y_m"]), float(r["z_m"])] for r in rows]).reshape(-1, 3),
             "quat_xyzw": np.array([[float(r[k]) for k in ("qx", "qy", "qz", "qw")] for r in rows]).reshape(-1, 4),
+            # packs written before the uncertainty columns: NaN / False
+            "sigma_m": np.array([[_num(r.get(k)) for k in ("sigma_along_m", "sigma_across_m", "sigma_up_m")]
+                                 for r in rows]).reshape(-1, 3),
+            "along_sfm_only": np.array([r.get("along_sfm_only") == "1" for r in rows], bool),
         }
+
+
+def _num(v: str | None) -> float:
+    try:
+        return float(v) if v not in (None, "") else math.nan
+    except ValueError:
+        return math.nan
 
 
 def read_tile_metadata(path: str | Path) -> tuple[float, float, dict[str, tuple[float, float]]]:
@@ -509,6 +646,9 @@ def run_mappack(workspace: Path, key: str, dest: Path, segment: dict, crs: str, 
         build_settings=build_settings,
         georef=georef,
         tile_size_m=config.tile_size_m,
+        keyframe_sigma_m=(np.stack([m["sigma_along_m"], m["sigma_across_m"], m["sigma_up_m"]], 1)
+                          if "sigma_along_m" in m else None),
+        keyframe_sfm_only=m.get("along_sfm_only"),
     )
     manifest = write_map_pack(content, dest)
     mark_done(workspace, "mappack", key, [Path(dest) / "manifest.json"],

@@ -240,19 +240,15 @@ def summarise(results: list[FrameResult], ref: np.ndarray) -> RelocSummary:
 
 def drive_frames_in_window(frames: Sequence[Frame], fixes: Sequence[GnssFix], route_xy_m: np.ndarray,
                            route_chainage_m: np.ndarray, window_m: tuple[float, float],
-                           good_sigma_h_m: float = 0.3, max_fix_gap_s: float = 1.0) -> list[Frame]:
-    """The frames whose chainage (from good fixes, interpolated in time) lies in ``window_m``."""
-    from geoloc_studio.route.geometry import good_fixes, place_in_time, project_onto_route
+                           config=None) -> list[Frame]:
+    """The frames the build's placement (:func:`~geoloc_studio.mapping.keyframes.place_drive_frames`,
+    ``config`` a KeyframeConfig) puts in ``window_m``, in time order."""
+    from geoloc_studio.mapping.keyframes import KeyframeConfig, place_drive_frames
 
-    if not fixes or not frames:
+    if not frames:
         return []
-    ok = good_fixes(np.array([f.status for f in fixes]), np.array([f.sigma_h_m for f in fixes]), good_sigma_h_m)
-    good = [f for f, g in zip(fixes, ok) if g]
-    if not good:
-        return []
-    chain_fix = project_onto_route(np.array([[f.x_m, f.y_m] for f in good]), route_xy_m, route_chainage_m).chainage_m
     stamps = np.array([f.stamp_s for f in frames])
-    chain, _, _ = place_in_time(stamps, np.array([f.stamp_s for f in good]), chain_fix, max_fix_gap_s)
+    chain, _, _ = place_drive_frames(stamps, fixes, route_xy_m, route_chainage_m, config or KeyframeConfig())
     order = np.argsort(stamps, kind="stable")
     return [frames[i] for i in order if window_m[0] <= chain[i] <= window_m[1]]
 
@@ -276,7 +272,11 @@ def relocalise_project(project, segment_id: str, drive: str, reference_csv: str 
         raise InputError(f"{project.resolve(project.model.drive(drive).path)}: camera {camera} differs from the map "
                          f"pack's {pack.camera}")
     window = inputs.window_m
-    chosen = drive_frames_in_window(frames, fixes, inputs.route_xy_m, inputs.route_chainage_m, window)[::max(every, 1)]
+    from geoloc_studio.mapping.keyframes import KeyframeConfig
+
+    placement = KeyframeConfig(gnss_time_offset_s=project.model.mapping.gnss_time_offset_s)
+    chosen = drive_frames_in_window(frames, fixes, inputs.route_xy_m, inputs.route_chainage_m, window,
+                                    placement)[::max(every, 1)]
     if not chosen:
         raise InputError(f"drive '{drive}' has no frames in chainage {window[0]:.0f}-{window[1]:.0f} m of {segment_id}")
     drive_path = project.resolve(project.model.drive(drive).path)
@@ -287,6 +287,9 @@ def relocalise_project(project, segment_id: str, drive: str, reference_csv: str 
         "segment": segment_id, "drive": drive, "map_pack": project.relative(pack_dir),
         "map_pack_manifest_sha256": sha256_file(pack_dir / "manifest.json"),
         "reference": project.relative(ref_path) if reference is not None else None,
+        "compared_against": compared_against(project.relative(ref_path) if reference is not None else None,
+                                             bool(reference_csv)),
+        "map_uncertainty": map_uncertainty_at(pack, results),
         "created_utc": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "every": max(every, 1),
         "window_m": list(window), "summary": summary.to_dict(), "frames": [asdict(r) for r in results],
@@ -294,6 +297,31 @@ def relocalise_project(project, segment_id: str, drive: str, reference_csv: str 
     if save:
         save_run(project, run)
     return json_safe(run)
+
+
+def compared_against(reference: str | None, given: bool) -> str:
+    """What the errors of a run measure, in words for the user."""
+    if reference is None:
+        return ("accuracy unknown: no reference trajectory (a <drive>.gt.csv beside the drive or --reference); "
+                "the success rate says only that frames matched the map")
+    kind = "the reference trajectory given" if given else "the drive's ground truth"
+    return (f"camera centres from {reference} ({kind}); the error includes the map's own error "
+            "(its georeferencing uncertainty below), not only the relocalisation's")
+
+
+def map_uncertainty_at(pack: MapPack, results: Sequence[FrameResult]) -> dict | None:
+    """The map's 1-sigma along / across (median over the relocalised frames, from the keyframe
+    nearest each pose) and the share of those frames where the map's along-track position rests
+    on SfM alone: the bound on what relocalising against this map can be worth."""
+    kf = pack.keyframes()
+    sig, sfm = kf["sigma_m"], kf["along_sfm_only"]
+    pos = np.array([[r.x_m, r.y_m] for r in results if r.success]).reshape(-1, 2)
+    if not len(pos) or not len(kf["names"]) or not np.isfinite(sig).any():
+        return None
+    near = np.argmin(np.linalg.norm(pos[:, None, :] - kf["centres_m"][None, :, :2], axis=2), axis=1)
+    return {"sigma_along_m_median": float(np.nanmedian(sig[near, 0])),
+            "sigma_across_m_median": float(np.nanmedian(sig[near, 1])),
+            "along_sfm_only_share": float(np.mean(sfm[near]))}
 
 
 RUNS_DIR = Path("qa") / "relocalise"

@@ -12,6 +12,7 @@ from __future__ import annotations
 import io
 import shutil
 import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,7 +21,7 @@ import numpy as np
 from geoloc_studio.errors import CancelledError, GeolocError
 from geoloc_studio.fsutil import atomic_write_bytes, replace_folder
 from geoloc_studio.mapping.frames import Camera
-from geoloc_studio.mapping.stages import is_done, mark_done
+from geoloc_studio.mapping.stages import is_done, mark_done, read_marker
 from geoloc_studio.progress import Progress, check_cancel, report
 
 STAGE = "sfm"
@@ -35,35 +36,59 @@ class SfmConfig:
     max_num_features: int = 4000
     num_threads: int = 2
     overlap: int = 10
-    quadratic_overlap: bool = True
+    # pairs 2^k keyframes apart (up to 380 m on a straight drive) match nothing there: 27 % of the
+    # pairs of a 370-keyframe segment (5029 -> 3665) for no registered keyframe
+    quadratic_overlap: bool = False
     init_min_tri_angle_deg: float = 4.0
     init_max_forward_motion: float = 1.0
     min_registered_share: float = 0.6  # fewer keyframes in the largest model: the build fails
-    seed: int = 0
+    seed: int = 0  # every RANSAC (two-view verification, registration) and the mapper draw from it
+    # The same inputs give the same model: SIFT on one thread (COLMAP numbers the images in the
+    # order their extraction finishes, and pairs, matches and the mapper follow those numbers) and
+    # the mapper on one thread (with 2, bundle adjustment and registration differ run to run even
+    # with every seed fixed); matching stays parallel (each pair has its own seeded RANSAC)
+    deterministic: bool = True
 
 
-def _watch(cancel: threading.Event | None, token, done: threading.Event) -> threading.Thread | None:
-    """Forward a threading.Event to a pycolmap CancellationToken while a step runs."""
-    if cancel is None:
+def _watch(cancel: threading.Event | None, token, done: threading.Event, poll=None,
+           poll_s: float = 3.0) -> threading.Thread | None:
+    """Forward a threading.Event to a pycolmap CancellationToken while a step runs, and call
+    ``poll()`` every ``poll_s`` (progress from what the step has written so far)."""
+    if cancel is None and poll is None:
         return None
 
     def loop():
+        last = time.monotonic()
         while not done.wait(0.2):
-            if cancel.is_set():
+            if cancel is not None and cancel.is_set():
                 token.cancel()
                 return
+            if poll is not None and time.monotonic() - last >= poll_s:
+                last = time.monotonic()
+                poll()
 
     th = threading.Thread(target=loop, daemon=True)
     th.start()
     return th
 
 
-def _run_cancellable(fn, cancel: threading.Event | None, what: str, **kwargs):
+def _heartbeat(progress: Progress | None, at: float, label: str):
+    """A poll for :func:`_watch`: says the step is alive and for how long it has run. (Counting the
+    rows COLMAP has written would give a share, but reading its database while it writes made
+    it lose a pair's matches under load: never touch the database during a step.)"""
+    t0 = time.monotonic()
+
+    def poll():
+        report(progress, at, f"{label} ({time.monotonic() - t0:.0f} s)")
+    return poll
+
+
+def _run_cancellable(fn, cancel: threading.Event | None, what: str, poll=None, **kwargs):
     import pycolmap
 
     token = pycolmap.CancellationToken()
     done = threading.Event()
-    th = _watch(cancel, token, done)
+    th = _watch(cancel, token, done, poll)
     try:
         result = fn(cancellation_token=token, **kwargs)
     except InterruptedError as exc:  # pycolmap's answer to a cancelled token
@@ -100,43 +125,57 @@ def run_sfm(
     if len(names) < 3:
         raise SfmError(f"{images}: {len(names)} keyframes; structure from motion needs at least 3")
 
-    k_extract = key + ":extract"
+    # Each step's key holds only what changes its output, so a rerun with other mapping settings
+    # keeps the SIFT and the matches (minutes), and other matching settings keep the SIFT.
+    images_key = (read_marker(workspace, "keyframes") or {}).get("key", key)
+    k_extract = _step_key({"max_num_features": config.max_num_features, "deterministic": config.deterministic},
+                          [images_key, "extract v2"])
     if not is_done(workspace, "sfm_extract", k_extract) or not db_path.exists():
         for stale in ("sfm_match", "sfm_map"):
             (workspace / f"{stale}.done.json").unlink(missing_ok=True)
         db_path.unlink(missing_ok=True)
         pycolmap.logging.minloglevel = 1  # warnings and errors only: keep job logs readable
         report(progress, 0.0, f"extracting SIFT from {len(names)} keyframes")
-        extraction = pycolmap.FeatureExtractionOptions(num_threads=config.num_threads, use_gpu=False)
+        extraction = pycolmap.FeatureExtractionOptions(num_threads=1 if config.deterministic else config.num_threads,
+                                                       use_gpu=False)
         extraction.sift.max_num_features = config.max_num_features
         reader = pycolmap.ImageReaderOptions(camera_model="PINHOLE",
                                              camera_params=",".join(f"{v:.6f}" for v in camera.params))
-        _run_cancellable(pycolmap.extract_features, cancel, "feature extraction", database_path=db_path,
+        poll = _heartbeat(progress, 0.0, f"extracting SIFT from {len(names)} keyframes")
+        _run_cancellable(pycolmap.extract_features, cancel, "feature extraction", poll, database_path=db_path,
                          image_path=images, image_names=names, camera_mode=pycolmap.CameraMode.SINGLE,
                          reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
         mark_done(workspace, "sfm_extract", k_extract, [], {"images": len(names)})
 
-    k_match = key + ":match"
+    k_match = _step_key({"overlap": config.overlap, "quadratic_overlap": config.quadratic_overlap, "seed": config.seed},
+                        [k_extract, "match v2"])
     if not is_done(workspace, "sfm_match", k_match):
         (workspace / "sfm_map.done.json").unlink(missing_ok=True)
         report(progress, 0.35, "matching sequential pairs")
         matching = pycolmap.FeatureMatchingOptions(num_threads=config.num_threads, use_gpu=False)
         pairing = pycolmap.SequentialPairingOptions(overlap=config.overlap, quadratic_overlap=config.quadratic_overlap)
+        verification = pycolmap.TwoViewGeometryOptions()
+        verification.ransac.random_seed = config.seed  # per pair, so the same whichever thread takes it
         # Pairs matched before an interruption are skipped by COLMAP: matching resumes.
-        _run_cancellable(pycolmap.match_sequential, cancel, "feature matching", database_path=db_path,
-                         matching_options=matching, pairing_options=pairing, device=pycolmap.Device.cpu)
+        pairs = _sequential_pairs(len(names), config.overlap, config.quadratic_overlap)
+        poll = _heartbeat(progress, 0.35, f"matching {pairs} sequential pairs")
+        _run_cancellable(pycolmap.match_sequential, cancel, "feature matching", poll, database_path=db_path,
+                         matching_options=matching, pairing_options=pairing, verification_options=verification,
+                         device=pycolmap.Device.cpu)
         mark_done(workspace, "sfm_match", k_match, [])
 
-    k_map = key + ":map"
+    k_map = _step_key({f: getattr(config, f) for f in ("init_min_tri_angle_deg", "init_max_forward_motion", "seed",
+                                                       "deterministic", "min_registered_share")}, [k_match, "map v2"])
     model_dir = out / "model"
     if not is_done(workspace, "sfm_map", k_map):
         report(progress, 0.55, "incremental mapping")
         shutil.rmtree(out / "models", ignore_errors=True)
         (out / "models").mkdir()
         opts = pycolmap.IncrementalPipelineOptions()
-        opts.num_threads = config.num_threads
+        opts.num_threads = 1 if config.deterministic else config.num_threads
         pycolmap.logging.minloglevel = 1  # warnings and errors only: keep job logs readable
         opts.random_seed = config.seed
+        opts.mapper.random_seed = config.seed
         opts.mapper.init_min_tri_angle = config.init_min_tri_angle_deg
         opts.mapper.init_max_forward_motion = config.init_max_forward_motion
         opts.ba_refine_focal_length = False
@@ -144,7 +183,9 @@ def run_sfm(
         opts.ba_refine_extra_params = False
         opts.mapper.abs_pose_refine_focal_length = False
         opts.mapper.abs_pose_refine_extra_params = False
-        recs = _run_cancellable(pycolmap.incremental_mapping, cancel, "incremental mapping", database_path=db_path,
+        recs = _run_cancellable(pycolmap.incremental_mapping, cancel, "incremental mapping",
+                                _heartbeat(progress, 0.55, f"incremental mapping of {len(names)} keyframes"),
+                                database_path=db_path,
                                 image_path=images, output_path=out / "models", options=opts)
         if not recs:
             raise SfmError(f"{workspace}: incremental mapping found no initial pair among {len(names)} keyframes")
@@ -170,6 +211,28 @@ def run_sfm(
     mark_done(workspace, STAGE, key, [out / "export.npz"], info)
     report(progress, 1.0, f"registered {info['registered']}/{len(names)} keyframes, {info['points']} points")
     return info
+
+
+def _step_key(settings: dict, upstream: list[str]) -> str:
+    import hashlib
+    import json
+
+    return hashlib.sha256(json.dumps({"settings": settings, "upstream": upstream}, sort_keys=True).encode()).hexdigest()
+
+
+def _sequential_pairs(n: int, overlap: int, quadratic: bool) -> int:
+    """How many image pairs COLMAP's sequential matching forms among ``n`` images (each image
+    with its next ``overlap``, and with quadratic overlap also those 2^k further)."""
+    pairs = set()
+    for i in range(n):
+        for j in range(i + 1, min(i + 1 + overlap, n)):
+            pairs.add((i, j))
+        if quadratic:
+            for k in range(overlap):
+                j = i + 2 ** k
+                if j < n:
+                    pairs.add((i, j))
+    return max(len(pairs), 1)
 
 
 def export_model(rec, db_path: Path, dest: Path) -> dict:

@@ -18,7 +18,7 @@ Level = Literal["ok", "warning", "error"]
 @dataclass(frozen=True)
 class Finding:
     level: Level
-    topic: str  # route | dsm | dtm | coverage | elements | drives
+    topic: str  # route | dsm | dtm | coverage | elements | drives | mapping
     message: str
     fix: str = ""
 
@@ -38,6 +38,7 @@ def check_project(project) -> list[Finding]:
     if route_xy is not None:
         _check_segments(project, route_xy, findings)
     _check_outside(project, findings)
+    _check_mapping(project, findings)
     return findings
 
 
@@ -275,3 +276,15 @@ def _check_drives(project, findings: list[Finding]) -> None:
                                     "fix inputs.drives.path or remove the drive"))
         else:
             findings.append(Finding("ok", "drives", f"{drive.name}: {drive.path} ({path.stat().st_size / 1e6:.1f} MB)"))
+
+
+def _check_mapping(project, findings: list[Finding]) -> None:
+    """What the visual maps will rest on: a DTM (ground and wall terms) and the drives' heights."""
+    model = project.model
+    if not model.inputs.drives and not any(s.mode == "visual" for s in model.segments):
+        return
+    if not model.inputs.dtm:
+        findings.append(Finding(
+            "warning", "mapping", "no DTM: map builds get no ground or DSM-wall terms, so visual maps of long "
+            "canyons drift along the street (docs/mapping.md)", "add a bare-ground DTM as inputs.dtm"))
+        return

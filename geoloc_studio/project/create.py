@@ -58,6 +58,29 @@ def _array(items: list[str]):
     return arr.multiline(len(items) > 1)
 
 
+_MAPPING_COMMENTS = {
+    "geoid_height_m": "geoid above the WGS84 ellipsoid (m), taken off the drives' GNSS altitudes so map heights "
+                      "match the DSM; `geoloc-studio check` measures it per drive against the DTM (0 when a "
+                      "receiver reports orthometric heights)",
+    "antenna_above_camera_m": "lever arm: GNSS antenna phase centre above the camera centre (m)",
+    "gnss_time_offset_s": "the receiver stamps its fixes this late (s); `build-map` estimates it where speed or "
+                          "heading vary (georef.gnss_time_offset in the pack manifest)",
+}
+
+
+def _mapping_table():
+    """The ``[mapping]`` section with every setting at its default, each with its comment."""
+    from geoloc_studio.project.model import MappingSettings
+
+    table = tomlkit.table()
+    table.add(tomlkit.comment("visual map builds (geoloc-studio build-map / relocalise)"))
+    for key, value in MappingSettings().model_dump(mode="python").items():
+        table.add(key, value)
+        if key in _MAPPING_COMMENTS:
+            table[key].comment(_MAPPING_COMMENTS[key])
+    return table
+
+
 def create_project(
     folder: str | os.PathLike,
     route: str | os.PathLike,
@@ -70,6 +93,7 @@ def create_project(
     crs: str | None = None,
     start_utc: datetime | None = None,
     end_utc: datetime | None = None,
+    antenna_height_m: float | None = None,
 ) -> Project:
     """Write ``folder/project.toml`` for these inputs and return the loaded project.
 
@@ -120,10 +144,12 @@ def create_project(
     doc["inputs"] = inputs_t
     try:
         forecast = ForecastSettings(start_utc=start_utc.astimezone(UTC), end_utc=end_utc.astimezone(UTC),
-                                    constellations=present)
+                                    constellations=present,
+                                    **({} if antenna_height_m is None else {"antenna_height_m": antenna_height_m}))
     except ValidationError as exc:
         raise InputError(f"{file}: {exc.errors()[0]['msg'].removeprefix('Value error, ')}", file) from None
     doc["forecast"] = forecast.model_dump(mode="python")
+    doc["mapping"] = _mapping_table()
     model = validate(doc.unwrap(), file)
     root.mkdir(parents=True, exist_ok=True)
     atomic_write_text(file, tomlkit.dumps(doc))
