@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import difflib
+import os
 import sys
 from pathlib import Path
 from types import ModuleType
@@ -130,6 +131,11 @@ def main(argv: list[str] | None = None) -> int:
         except MemoryError:
             print(f"error: geoloc-studio {args.command} ran out of memory; use coarser settings", file=sys.stderr)
             return 1
+        except BrokenPipeError:
+            # The reader of `-o -` left (`| head`): stop quietly, as cat does. Point stdout at
+            # /dev/null so the interpreter's own flush at exit does not raise again.
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return 141
         except OSError as exc:  # the environment (permissions, a full disk, a vanished file), not a bug
             where = f"{exc.filename}: " if exc.filename else ""
             print(f"error: {printable(where)}{printable(exc.strerror or exc)}", file=sys.stderr)
