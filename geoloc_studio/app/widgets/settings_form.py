@@ -73,7 +73,7 @@ def error_text(err: dict) -> str:
     if err["type"] in _ERROR_TEXT:
         return _ERROR_TEXT[err["type"]]
     msg = str(err["msg"]).removeprefix("Value error, ")
-    if err["type"] in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
+    if err["type"] in ("greater_than", "greater_than_equal", "less_than", "less_than_equal", "literal_error", "enum"):
         return msg.replace("Input should be", "must be")
     return msg
 
