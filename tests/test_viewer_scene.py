@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -124,6 +125,8 @@ def test_corrupt_and_foreign_packs_are_skipped_with_named_warnings(tmp_path):
 
     from viewer_fixtures import SEGMENTS, write_pack
 
+    # The pack writer never replaces a folder that is not a valid pack (issue 12): clear it first.
+    shutil.rmtree(root / "maps" / "seg-a")
     write_pack(root / "maps" / "seg-a", "EPSG:32756", SEGMENTS[0], 500)
     scene = build_scene(Project.load(root))
     assert scene.packs == [] and "is in EPSG:32756, the project in EPSG:27700" in scene.warnings[0]

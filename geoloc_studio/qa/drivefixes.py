@@ -85,7 +85,7 @@ def load_drive_fixes(project, drive, route_xy_m: np.ndarray, config: QaConfig) -
     sigma = np.asarray(track.sigma_h_m, float)[order]
     # place every fix on the route the way the frames are placed: in time, between good fixes
     by_fix = DriveTrack(stamp_ns, lat, lon, status, sigma, stamp_ns)
-    chainage, match, _ = track_chainage(by_fix, route_xy_m, project.model.crs, max_lateral_m=config.max_off_route_m)
+    chainage, match, _ = track_chainage(by_fix, route_xy_m, project.model.crs)
     ok = (status >= 0) & np.isfinite(lat) & np.isfinite(lon)
     to_crs = Transformer.from_crs("EPSG:4326", project.model.crs, always_xy=True)
     x, y = to_crs.transform(np.where(ok, lon, 0.0), np.where(ok, lat, 0.0))
