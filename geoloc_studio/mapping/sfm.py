@@ -46,7 +46,9 @@ class SfmConfig:
     # The same inputs give the same model: SIFT on one thread (COLMAP numbers the images in the
     # order their extraction finishes, and pairs, matches and the mapper follow those numbers) and
     # the mapper on one thread (with 2, bundle adjustment and registration differ run to run even
-    # with every seed fixed); matching stays parallel (each pair has its own seeded RANSAC)
+    # with every seed fixed), and matching on one thread too: with two, a CI run got another pack
+    # from byte-identical inputs (which thread verifies which pair is not fixed, and the RANSAC
+    # generator is not reseeded per pair)
     deterministic: bool = True
 
 
@@ -147,15 +149,17 @@ def run_sfm(
                          reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
         mark_done(workspace, "sfm_extract", k_extract, [], {"images": len(names)})
 
-    k_match = _step_key({"overlap": config.overlap, "quadratic_overlap": config.quadratic_overlap, "seed": config.seed},
+    k_match = _step_key({"overlap": config.overlap, "quadratic_overlap": config.quadratic_overlap, "seed": config.seed,
+                         "deterministic": config.deterministic},
                         [k_extract, "match v2"])
     if not is_done(workspace, "sfm_match", k_match):
         (workspace / "sfm_map.done.json").unlink(missing_ok=True)
         report(progress, 0.35, "matching sequential pairs")
-        matching = pycolmap.FeatureMatchingOptions(num_threads=config.num_threads, use_gpu=False)
+        matching = pycolmap.FeatureMatchingOptions(num_threads=1 if config.deterministic else config.num_threads,
+                                                   use_gpu=False)
         pairing = pycolmap.SequentialPairingOptions(overlap=config.overlap, quadratic_overlap=config.quadratic_overlap)
         verification = pycolmap.TwoViewGeometryOptions()
-        verification.ransac.random_seed = config.seed  # per pair, so the same whichever thread takes it
+        verification.ransac.random_seed = config.seed
         # Pairs matched before an interruption are skipped by COLMAP: matching resumes.
         pairs = _sequential_pairs(len(names), config.overlap, config.quadratic_overlap)
         poll = _heartbeat(progress, 0.35, f"matching {pairs} sequential pairs")
