@@ -2,14 +2,15 @@
 levers measured one against another on the same SfM model, then the QA drive relocalised.
 
     .venv/bin/python benchmarks/bench_canyon.py [--project DIR] [--length-m 160] [--every 2]
+        [--pose-priors on|off|robust]
 
 Without ``--project`` it renders ``tests/mapping_fixtures.Canyon`` (continuous facades both
 sides, RTK only in the open squares at the ends, 4 m-sigma float fixes with a wandering
 multipath bias inside, the QA drive in the other lane) into ``--workdir``; an existing project
 folder made so is reused, as is its build workspace (stages already done are skipped).
 Prints per lever: keyframe RMSE vs ground truth, along-track RMSE / max, across RMSE, the
-claimed 1-sigma along (median / max) and how many keyframes lie within 2 sigma; then the
-default pack's size per 100 m of segment and of mapped length, and the QA relocalisation.
+claimed 1-sigma along (median / max) and how many keyframes lie within 2 sigma, and the
+along-track error per 20 m of chainage; then the default pack's size per 100 m of segment and of mapped length, and the QA relocalisation.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from geoloc_studio.mapping.build import BuildConfig, build_map
 from geoloc_studio.mapping.georef import GeorefConfig, run_georef
 from geoloc_studio.mapping.relocalise import reference_positions
+from geoloc_studio.mapping.sfm import SfmConfig
 
 LEVERS = {
     "similarity alone": {"route_lateral_sigma_m": 0.0, "ground_sigma_m": 0.0, "wall_shift_sigma_m": 0.0},
@@ -56,6 +58,8 @@ def main() -> int:
     ap.add_argument("--workdir", default="/tmp/bench-canyon")
     ap.add_argument("--length-m", type=float, default=160.0)
     ap.add_argument("--every", type=int, default=2, help="QA frames: every N-th (default 2)")
+    ap.add_argument("--pose-priors", choices=("on", "off", "robust"), default="on",
+                    help="SfM's last bundle adjustment with the GNSS fixes as position priors (default on)")
     args = ap.parse_args()
 
     from geoloc_studio.mapping.jobs import build_inputs, pack_path_for, workspace_for
@@ -77,7 +81,8 @@ def main() -> int:
     inputs = build_inputs(project, seg.id, "mapping")
     ws, pack = workspace_for(project, seg.id, "mapping"), pack_path_for(project, seg.id)
     t0 = time.perf_counter()
-    result = build_map(inputs, ws, pack, BuildConfig(), progress=None)
+    sfm = SfmConfig(pose_priors=args.pose_priors != "off", prior_robust_loss=args.pose_priors == "robust")
+    result = build_map(inputs, ws, pack, BuildConfig(sfm=sfm), progress=None)
     build_s = time.perf_counter() - t0
     seg_len = seg.end_m - seg.start_m
     print(f"segment {seg.id} {seg.start_m:.0f}-{seg.end_m:.0f} m ({seg_len:.0f} m), {result.keyframes} keyframes; "
@@ -87,6 +92,7 @@ def main() -> int:
     print(f"  total      {sum(result.made_s.values()):8.1f} s  "
           f"({sum(result.made_s.values()) / seg_len * 100:.1f} s per 100 m of segment)")
 
+    print(f"SfM GNSS position priors: {args.pose_priors} {result.info.get('sfm', {}).get('pose_priors', '')}")
     print("\ngeoreferencing levers (same SfM model; keyframe centres vs ground truth):")
     print(f"  {'lever':<30} {'rmse_m':>7} {'along_rms':>9} {'along_max':>9} {'across_rms':>10} "
           f"{'sig_along_med':>13} {'sig_along_max':>13} {'within_2sig':>11}")
@@ -103,10 +109,13 @@ def main() -> int:
         with np.load(scratch / "georef" / "model.npz") as z:
             along, across, err, order = errors_along_across(z["stamps_s"], z["centres_m"], truth)
             sig = z["sigma_along_m"][order]
+            chain = z["chainage_m"][order]
         within = np.mean(np.abs(along) <= 2 * sig)
         print(f"  {name:<30} {np.sqrt(np.mean(err ** 2)):7.3f} {np.sqrt(np.mean(along ** 2)):9.3f} "
               f"{np.abs(along).max():9.3f} {np.sqrt(np.mean(across ** 2)):10.3f} {np.median(sig):13.3f} "
               f"{sig.max():13.3f} {within:11.0%}")
+        bins = np.floor(chain / 20.0) * 20.0
+        print("      along per 20 m: " + " ".join(f"{b:.0f}:{np.mean(along[bins == b]):+.2f}" for b in np.unique(bins)))
     shutil.rmtree(scratch, ignore_errors=True)
 
     m = MapPack.open(pack).manifest

@@ -23,7 +23,7 @@ from geoloc_studio.progress import Progress, check_cancel
 
 # Bumped when a stage's algorithm changes its output for the same settings, so that a
 # workspace made by older code is rebuilt from that stage on instead of being reused.
-STAGE_VERSIONS = {"keyframes": 3, "sfm": 2, "georef": 6, "cleanup": 1, "mappack": 2}
+STAGE_VERSIONS = {"keyframes": 3, "sfm": 3, "georef": 6, "cleanup": 1, "mappack": 2}
 # Rough share of build time per stage, for one overall progress fraction.
 _WEIGHTS = {"keyframes": 0.15, "sfm": 0.7, "georef": 0.02, "cleanup": 0.05, "mappack": 0.08}
 
@@ -81,6 +81,8 @@ def stage_keys(inputs: BuildInputs, config: BuildConfig) -> dict[str, str]:
     for name in STAGES:
         cfg = getattr(config, name if name != "mappack" else "pack")
         extra = [inputs.ground_source, inputs.walls_source] if name == "georef" else []
+        if name == "sfm" and config.sfm.pose_priors:  # the priors are the camera centres: fix minus lever arm
+            extra = [repr(config.georef.antenna_above_camera_m)]
         keys[name] = stage_key(cfg, [*upstream, f"{name} v{STAGE_VERSIONS[name]}", *extra])
         upstream = [keys[name]]
     return keys
@@ -112,7 +114,8 @@ def _keyframes(run: StageRun, progress: Progress) -> dict:
 
 
 def _sfm(run: StageRun, progress: Progress) -> dict:
-    return run_sfm(run.workspace, run.camera(), run.keys["sfm"], run.config.sfm, progress, run.cancel)
+    return run_sfm(run.workspace, run.camera(), run.keys["sfm"], run.config.sfm, progress, run.cancel,
+                   run.config.georef.antenna_above_camera_m)
 
 
 def _georef(run: StageRun, progress: Progress) -> dict:

@@ -36,6 +36,9 @@ class RelocConfig:
     # the street opens onto a square, what the camera sees stands across it
     wide_search_radius_m: float = 120.0
     num_threads: int = 2
+    # COLMAP's RANSAC default (-1) seeds itself from std::random_device on every estimate: the
+    # same frame against the same pack could take another inlier set from one run to the next
+    seed: int = 0
 
 
 @dataclass
@@ -82,6 +85,7 @@ class Relocaliser:
         self._camera = pycolmap.Camera(model="PINHOLE", width=cam.width_px, height=cam.height_px, params=cam.params)
         self._est = pycolmap.AbsolutePoseEstimationOptions()
         self._est.ransac.max_error = config.ransac_max_error_px
+        self._est.ransac.random_seed = config.seed
         self._ref = pycolmap.AbsolutePoseRefinementOptions()
         self._tiles: dict[tuple[str, ...], tuple] = {}  # the last two tile sets (near and wide)
 

@@ -50,6 +50,15 @@ class SfmConfig:
     # from byte-identical inputs (which thread verifies which pair is not fixed, and the RANSAC
     # generator is not reseeded per pair)
     deterministic: bool = True
+    # A last bundle adjustment with every keyframe's GNSS position (read at its stamp) as a prior,
+    # weighted by the fix's own reported covariance: RTK ends pull hard, 4 m float fixes barely.
+    # Measured against the similarity + refinement alone in docs/mapping.md (a long canyon).
+    pose_priors: bool = True
+    prior_sigma_floor_m: float = 0.02  # keeps one over-confident fix from dominating
+    # Cauchy loss on the prior residuals (COLMAP's chi2 95 % scale): a multipath fix whose error
+    # exceeds its reported sigma stops pulling
+    prior_robust_loss: bool = False
+    prior_max_iterations: int = 100
 
 
 def _watch(cancel: threading.Event | None, token, done: threading.Event, poll=None,
@@ -110,6 +119,7 @@ def run_sfm(
     config: SfmConfig = SfmConfig(),
     progress: Progress | None = None,
     cancel: threading.Event | None = None,
+    antenna_above_camera_m: float = 0.0,
 ) -> dict:
     """Build the SfM model of ``workspace/keyframes/*.jpg``; write ``sfm/export.npz``.
 
@@ -133,7 +143,7 @@ def run_sfm(
     k_extract = _step_key({"max_num_features": config.max_num_features, "deterministic": config.deterministic},
                           [images_key, "extract v2"])
     if not is_done(workspace, "sfm_extract", k_extract) or not db_path.exists():
-        for stale in ("sfm_match", "sfm_map"):
+        for stale in ("sfm_match", "sfm_map", "sfm_priors"):
             (workspace / f"{stale}.done.json").unlink(missing_ok=True)
         db_path.unlink(missing_ok=True)
         pycolmap.logging.minloglevel = 1  # warnings and errors only: keep job logs readable
@@ -208,13 +218,108 @@ def run_sfm(
         mark_done(workspace, "sfm_map", k_map, sorted(model_dir.iterdir()),
                   {"registered": rec.num_reg_images(), "points": rec.num_points3D(), "models": len(recs)})
 
+    final_dir = model_dir
+    if config.pose_priors:
+        final_dir = out / "model_priors"
+        k_priors = _step_key({f: getattr(config, f) for f in ("pose_priors", "prior_sigma_floor_m", "prior_robust_loss",
+                                                           "prior_max_iterations", "seed")},
+                             [k_map, repr(antenna_above_camera_m), "priors v1"])
+        if not is_done(workspace, "sfm_priors", k_priors):
+            report(progress, 0.85, "bundle adjustment with the GNSS position priors")
+            info_p = adjust_with_gnss_priors(workspace, model_dir, final_dir, config, antenna_above_camera_m)
+            mark_done(workspace, "sfm_priors", k_priors, sorted(final_dir.iterdir()), info_p)
+
     report(progress, 0.9, "exporting the model")
-    rec = pycolmap.Reconstruction(str(model_dir))
+    rec = pycolmap.Reconstruction(str(final_dir))
     info = export_model(rec, db_path, out / "export.npz")
     info["keyframes"] = len(names)
+    if config.pose_priors:
+        info["pose_priors"] = (read_marker(workspace, "sfm_priors") or {}).get("info", {})
     mark_done(workspace, STAGE, key, [out / "export.npz"], info)
     report(progress, 1.0, f"registered {info['registered']}/{len(names)} keyframes, {info['points']} points")
     return info
+
+
+def keyframe_priors(workspace: Path, antenna_above_camera_m: float, sigma_floor_m: float
+                    ) -> tuple[dict[str, tuple[np.ndarray, np.ndarray]], np.ndarray]:
+    """Per keyframe name with a GNSS position: (camera centre prior in a local metric frame,
+    its 3x3 covariance from the fix's reported sigmas), and that frame's origin in the project CRS.
+
+    The origin (the mean fix, whole metres) keeps the coordinates small for the solver; the
+    prior is the fix read at the keyframe's stamp, lowered by the antenna's lever arm."""
+    from geoloc_studio.mapping.keyframes import load_keyframes
+
+    records = [k for k in load_keyframes(workspace)["keyframes"] if k.get("fix")]
+    if not records:
+        return {}, np.zeros(3)
+    xyz = np.array([[k["fix"]["x_m"], k["fix"]["y_m"], k["fix"]["z_m"] - antenna_above_camera_m] for k in records])
+    origin = np.round(xyz.mean(axis=0))
+    out = {}
+    for k, p in zip(records, xyz, strict=True):
+        sh, sv = k["fix"].get("sigma_h_m"), k["fix"].get("sigma_v_m")
+        if sh is None or not np.isfinite(sh):
+            continue  # a position without a reported sigma has no honest weight
+        sv = sv if sv is not None and np.isfinite(sv) else 2.0 * sh
+        sig = np.maximum([sh, sh, sv], sigma_floor_m)
+        out[k["name"]] = (p - origin, np.diag(sig ** 2))
+    return out, origin
+
+
+def adjust_with_gnss_priors(workspace: Path, model_dir: Path, dest: Path, config: SfmConfig,
+                            antenna_above_camera_m: float = 0.0) -> dict:
+    """Bundle-adjust the model in ``model_dir`` with the keyframes' GNSS positions as pose priors
+    (COLMAP's PosePriorBundleAdjuster: it first aligns the model to the priors by a seeded RANSAC,
+    then adds each prior as a Mahalanobis residual on the camera centre); write it to ``dest``
+    in the local metric frame of :func:`keyframe_priors`."""
+    import pycolmap
+
+    priors_by_name, origin = keyframe_priors(workspace, antenna_above_camera_m, config.prior_sigma_floor_m)
+    rec = pycolmap.Reconstruction(str(model_dir))
+    image_ids = sorted(rec.reg_image_ids())
+    priors = []
+    for iid in image_ids:
+        img = rec.image(iid)
+        if img.name in priors_by_name:
+            pos, cov = priors_by_name[img.name]
+            pp = pycolmap.PosePrior()
+            pp.position, pp.position_covariance = pos, cov
+            pp.coordinate_system = pycolmap.PosePriorCoordinateSystem.CARTESIAN
+            pp.corr_data_id = img.data_id
+            priors.append(pp)
+    if len(priors) < 3:
+        raise SfmError(f"{workspace}: only {len(priors)} keyframes have a GNSS position with a reported sigma; "
+                       f"the GNSS prior adjustment needs 3 (set pose_priors = false)")
+    sigmas = np.sqrt(np.array([np.diag(p.position_covariance) for p in priors]))
+    ba = pycolmap.BundleAdjustmentOptions()
+    ba.refine_focal_length = ba.refine_principal_point = ba.refine_extra_params = False
+    ba.print_summary = False
+    ba.ceres.solver_options.max_num_iterations = config.prior_max_iterations
+    ba.ceres.solver_options.num_threads = 1 if config.deterministic else config.num_threads
+    bac = pycolmap.BundleAdjustmentConfig()
+    for iid in image_ids:
+        bac.add_image(iid)
+    for cid in rec.cameras:
+        bac.set_constant_cam_intrinsics(cid)
+    popts = pycolmap.PosePriorBundleAdjustmentOptions()
+    # COLMAP's default alignment RANSAC is unseeded (random_seed -1): seed it, one thread
+    popts.alignment_ransac.random_seed = config.seed
+    popts.alignment_ransac.num_threads = 1
+    if config.prior_robust_loss:
+        popts.ceres.prior_position_loss_function_type = pycolmap.LossFunctionType.CAUCHY
+    summary = pycolmap.create_pose_prior_bundle_adjuster(ba, popts, bac, priors, rec).solve()
+    if not summary.is_solution_usable():
+        raise SfmError(f"{workspace}: the bundle adjustment with GNSS priors found no usable solution "
+                       f"({summary.termination_type})")
+    tmp = dest.with_name(dest.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    rec.write_binary(str(tmp))
+    replace_folder(tmp, dest)
+    resid = np.array([np.linalg.norm(rec.image(i).projection_center() - priors_by_name[rec.image(i).name][0])
+                      for i in image_ids if rec.image(i).name in priors_by_name])
+    return {"priors": len(priors), "priors_sigma_h_le_0.1m": int((sigmas[:, 0] <= 0.1).sum()),
+            "origin_m": origin.tolist(), "prior_residual_median_m": float(np.median(resid)),
+            "robust_loss": config.prior_robust_loss}
 
 
 def _step_key(settings: dict, upstream: list[str]) -> str:
