@@ -35,6 +35,7 @@ from geoloc_studio.mapping.georef import GeorefConfig
 from geoloc_studio.mapping.keyframes import load_keyframes
 from geoloc_studio.mapping.mappack import MapPack, PackConfig
 from geoloc_studio.mapping.relocalise import drive_frames_in_window, reference_positions, relocalise_frames
+from geoloc_studio.mapping.sfm import SfmConfig
 from geoloc_studio.project import Project
 
 
@@ -175,6 +176,7 @@ def main() -> int:
     ap.add_argument("--curve-every", type=int, default=2, help="QA frames used per curve point: every N-th (default 2)")
     ap.add_argument("--every", type=int, default=1)
     ap.add_argument("--keep", help="keep the workspace here")
+    ap.add_argument("--no-pose-priors", action="store_true", help="no GNSS position priors in SfM's last bundle adjustment")
     ap.add_argument("--along-svg", metavar="PATH", help="write the keyframes' along-track error curves (SVG)")
     args = ap.parse_args()
     tmp = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="bench_mapping_"))
@@ -188,7 +190,8 @@ def main() -> int:
     lever = args.antenna_above_camera_m
     if lever is None:
         lever = Project.load(args.project).model.mapping.antenna_above_camera_m if args.project else 0.0
-    config = BuildConfig(georef=GeorefConfig(antenna_above_camera_m=lever))
+    config = BuildConfig(georef=GeorefConfig(antenna_above_camera_m=lever),
+                         sfm=SfmConfig(pose_priors=not args.no_pose_priors))
     res = build_map(inputs, ws, pack_dir, config)
     build_s = sum(res.made_s.values())
     print(f"\nbuild: {build_s:.1f} s, {n_window / build_s:.2f} input frames/s, {res.keyframes} keyframes "

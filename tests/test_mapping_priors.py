@@ -44,7 +44,7 @@ def canyon_builds(tmp_path_factory):
     inputs = BuildInputs("seg-c", 50.0 + canyon.open_m, 50.0 + canyon.length_m - canyon.open_m, 5.0, "EPSG:27700",
                          route_xy, route_chain, {"name": "mapping", "path": "drives/mapping.mcap", "sha256": "1" * 64},
                          lambda: (frames, fixes, CAMERA))
-    few = dict(max_num_features=1500)
+    few = {"max_num_features": 1500}
     kcfg = KeyframeConfig(spacing_m=1.2)
     without = build_map(inputs, root / "ws", root / "pack-without",
                         BuildConfig(keyframes=kcfg, sfm=SfmConfig(pose_priors=False, **few)))

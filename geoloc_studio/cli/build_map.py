@@ -31,6 +31,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="do not register facade points to the DSM's walls (e.g. when the DSM predates the drive)")
     b.add_argument("--no-route-prior", action="store_true",
                    help="georeference with the similarity alone (no lane-keeping, ground or wall priors)")
+    b.add_argument("--no-pose-priors", action="store_true",
+                   help="no GNSS position priors in SfM's last bundle adjustment (the similarity and the "
+                        "refinement along the route alone)")
     b.add_argument("--quiet", action="store_true", help="no progress lines")
     b.set_defaults(func=run)
 
@@ -43,6 +46,7 @@ def run(args) -> int:
     from geoloc_studio.mapping.jobs import JobQueue, MapJob
     from geoloc_studio.mapping.keyframes import KeyframeConfig
     from geoloc_studio.mapping.mappack import PackConfig
+    from geoloc_studio.mapping.sfm import SfmConfig
     from geoloc_studio.project import Project
 
     project = Project.load(args.project)
@@ -59,6 +63,7 @@ def run(args) -> int:
         off.update(route_lateral_sigma_m=0.0, ground_sigma_m=0.0)
     georef = GeorefConfig(**off)
     config = BuildConfig(keyframes=KeyframeConfig(spacing_m=args.spacing_m), georef=georef,
+                         sfm=SfmConfig(pose_priors=not args.no_pose_priors),
                          cleanup=CleanupConfig() if args.max_points_per_100m is None
                          else CleanupConfig(max_points_per_100m=args.max_points_per_100m),
                          pack=PackConfig(descriptor_dims=args.descriptor_dims))
