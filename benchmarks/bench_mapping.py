@@ -177,6 +177,7 @@ def main() -> int:
     ap.add_argument("--every", type=int, default=1)
     ap.add_argument("--keep", help="keep the workspace here")
     ap.add_argument("--no-pose-priors", action="store_true", help="no GNSS position priors in SfM's last bundle adjustment")
+    ap.add_argument("--no-curve", action="store_true", help="skip the size/quality curve")
     ap.add_argument("--along-svg", metavar="PATH", help="write the keyframes' along-track error curves (SVG)")
     args = ap.parse_args()
     tmp = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="bench_mapping_"))
@@ -214,6 +215,12 @@ def main() -> int:
           f"({geo['roll_correction_deg']:.2f} deg)")
 
     rmse = np.sqrt(np.mean(err[ok] ** 2))
+    along = along_track_error_m(kf["stamps_s"], kf["centres_m"], truth)
+    chain = np.asarray(kf["chainage_m"])[np.argsort(kf["stamps_s"])]
+    bins = np.floor(chain / 20.0) * 20.0
+    print(f"  along-track RMS {np.sqrt(np.nanmean(along ** 2)):.3f} m; per 20 m: "
+          + " ".join(f"{b:.0f}:{np.nanmean(along[bins == b]):+.3f}" for b in np.unique(bins)))
+    print(f"  SfM GNSS position priors: {'off' if args.no_pose_priors else res.info.get('sfm', {}).get('pose_priors', 'on')}")
     sim_only = similarity_only_centres(ws, config.georef)
     ref_err = rmse_vs_truth(*sim_only, truth)
     print(f"  baseline, the similarity alone: RMSE vs ground truth {ref_err:.3f} m "
@@ -244,6 +251,10 @@ def main() -> int:
     print(f"pack: {m['counts']['points']} points, {m['counts']['tiles']} tiles, {m['bytes']['total'] / 1e6:.3f} MB over "
           f"{m['mapped_length_m']:.0f} m = {m['bytes_per_100m'] / 1e6:.3f} MB/100 m (target <= 0.5)")
 
+    if args.no_curve:
+        if not args.keep:
+            shutil.rmtree(tmp, ignore_errors=True)
+        return 0
     curve_ws = ws
     if args.project:  # keep the project's workspace as build-map left it
         curve_ws = scratch / "ws"
