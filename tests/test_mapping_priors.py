@@ -77,3 +77,23 @@ def test_turning_the_priors_on_reruns_sfm_from_its_model_only(canyon_builds):
     assert info["priors"] == res.info["sfm"]["registered"]  # every keyframe has a fix with a sigma
     assert 0 < info["priors_sigma_h_le_0.1m"] < info["priors"]  # RTK at the ends only
     assert MapPack.open(canyon_builds["root"] / "pack-with").manifest["build_settings"]["sfm"]["pose_priors"] is True
+
+
+def test_priors_carry_each_fix_covariance_and_skip_fixes_without_one(tmp_path):
+    import json
+
+    from geoloc_studio.mapping.sfm import keyframe_priors
+
+    def fix(x, sh, sv):
+        return {"x_m": x, "y_m": 2.0, "z_m": 11.5, "status": 2 if sh and sh < 0.1 else 0, "sigma_h_m": sh,
+                "sigma_v_m": sv, "gap_s": 0.05, "gap_flagged": False, "velocity_m_s": [8.0, 0, 0], "interpolated": True}
+
+    kfs = [{"name": "00000.jpg", "fix": fix(530000.0, 0.01, 0.04)}, {"name": "00001.jpg", "fix": fix(530001.0, 4.0, None)},
+           {"name": "00002.jpg", "fix": fix(530002.0, None, None)}, {"name": "00003.jpg", "fix": None}]
+    (tmp_path / "keyframes.json").write_text(json.dumps({"camera": {}, "keyframes": kfs}))
+    priors, origin = keyframe_priors(tmp_path, antenna_above_camera_m=-0.1, sigma_floor_m=0.02)
+    assert sorted(priors) == ["00000.jpg", "00001.jpg"]  # no sigma, no honest weight: no prior
+    assert origin.tolist() == [530001.0, 2.0, 12.0]  # the mean fix (lever arm taken off), whole metres
+    pos, cov = priors["00000.jpg"]
+    assert np.allclose(pos, [-1.0, 0.0, -0.4]) and np.allclose(np.diag(cov), [0.02 ** 2, 0.02 ** 2, 0.04 ** 2])
+    assert np.allclose(np.diag(priors["00001.jpg"][1]), [16.0, 16.0, 64.0])  # float: its 4 m, vertical 2x

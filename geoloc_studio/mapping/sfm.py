@@ -226,8 +226,11 @@ def run_sfm(
                              [k_map, repr(antenna_above_camera_m), "priors v1"])
         if not is_done(workspace, "sfm_priors", k_priors):
             report(progress, 0.85, "bundle adjustment with the GNSS position priors")
+            shutil.rmtree(final_dir, ignore_errors=True)
             info_p = adjust_with_gnss_priors(workspace, model_dir, final_dir, config, antenna_above_camera_m)
-            mark_done(workspace, "sfm_priors", k_priors, sorted(final_dir.iterdir()), info_p)
+            mark_done(workspace, "sfm_priors", k_priors, sorted(final_dir.iterdir()) if info_p["applied"] else [], info_p)
+        if not final_dir.is_dir():  # the priors were not applied: the model as mapped
+            final_dir = model_dir
 
     report(progress, 0.9, "exporting the model")
     rec = pycolmap.Reconstruction(str(final_dir))
@@ -270,7 +273,8 @@ def adjust_with_gnss_priors(workspace: Path, model_dir: Path, dest: Path, config
     """Bundle-adjust the model in ``model_dir`` with the keyframes' GNSS positions as pose priors
     (COLMAP's PosePriorBundleAdjuster: it first aligns the model to the priors by a seeded RANSAC,
     then adds each prior as a Mahalanobis residual on the camera centre); write it to ``dest``
-    in the local metric frame of :func:`keyframe_priors`."""
+    in the local metric frame of :func:`keyframe_priors`. With fewer than 3 priors (fixes
+    without a reported sigma get none) nothing is written and the info says so."""
     import pycolmap
 
     priors_by_name, origin = keyframe_priors(workspace, antenna_above_camera_m, config.prior_sigma_floor_m)
@@ -286,9 +290,9 @@ def adjust_with_gnss_priors(workspace: Path, model_dir: Path, dest: Path, config
             pp.coordinate_system = pycolmap.PosePriorCoordinateSystem.CARTESIAN
             pp.corr_data_id = img.data_id
             priors.append(pp)
-    if len(priors) < 3:
-        raise SfmError(f"{workspace}: only {len(priors)} keyframes have a GNSS position with a reported sigma; "
-                       f"the GNSS prior adjustment needs 3 (set pose_priors = false)")
+    if len(priors) < 3:  # nothing to weigh honestly (e.g. a receiver that reports no covariance)
+        return {"priors": len(priors), "applied": False,
+                "why": "fewer than 3 keyframes have a GNSS position with a reported sigma"}
     sigmas = np.sqrt(np.array([np.diag(p.position_covariance) for p in priors]))
     ba = pycolmap.BundleAdjustmentOptions()
     ba.refine_focal_length = ba.refine_principal_point = ba.refine_extra_params = False
@@ -317,7 +321,7 @@ def adjust_with_gnss_priors(workspace: Path, model_dir: Path, dest: Path, config
     replace_folder(tmp, dest)
     resid = np.array([np.linalg.norm(rec.image(i).projection_center() - priors_by_name[rec.image(i).name][0])
                       for i in image_ids if rec.image(i).name in priors_by_name])
-    return {"priors": len(priors), "priors_sigma_h_le_0.1m": int((sigmas[:, 0] <= 0.1).sum()),
+    return {"priors": len(priors), "applied": True, "priors_sigma_h_le_0.1m": int((sigmas[:, 0] <= 0.1).sum()),
             "origin_m": origin.tolist(), "prior_residual_median_m": float(np.median(resid)),
             "robust_loss": config.prior_robust_loss}
 
