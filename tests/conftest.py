@@ -10,6 +10,14 @@ import pytest
 from app_fixtures import make_small_project
 
 
+@pytest.fixture(autouse=True)
+def user_config_home(tmp_path_factory, monkeypatch) -> Path:
+    """The app's user config (recent projects, theme) goes to a folder of the test's, never ~/.config."""
+    home = tmp_path_factory.mktemp("xdg_config")
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(home))
+    return home
+
+
 @pytest.fixture
 def small_project(tmp_path) -> Path:
     return make_small_project(tmp_path / "canyon")

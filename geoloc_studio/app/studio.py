@@ -28,6 +28,7 @@ from geoloc_studio.app.panes.log import LogPane
 from geoloc_studio.app.panes.overview import OverviewPane
 from geoloc_studio.app.screens.main import MainScreen
 from geoloc_studio.app.session import Change, Session
+from geoloc_studio.app.user_config import UserConfig
 from geoloc_studio.app.workers import WorkerOutcomes, reported
 
 #: How often the app looks whether another program saved the project file (a read and a compare).
@@ -55,6 +56,7 @@ class GeolocApp(WorkerOutcomes, App):
         self.ready = threading.Event()  # set once the project's screen is fully drawn (benchmarks, tests)
         self._quit_armed = 0.0
         self.viewer_service = None  # geoloc_studio.viewer.ViewerService, made by the first "inspect in 3D" key
+        self.user_config, self._config_note = UserConfig.load()
 
     # ------------------------------------------------------------------ the screen and its panes
     @property
@@ -71,20 +73,23 @@ class GeolocApp(WorkerOutcomes, App):
 
     async def on_mount(self) -> None:
         self._main = MainScreen()
+        # The project is read in a thread while the screen mounts (its result is handled after).
+        if self.project_path is not None:
+            self.open_project(self.project_path)
         await self.push_screen(self._main)
         # Another program (the CLI, an editor, a second app) may save the project meanwhile.
         self._disk_noticed: tuple = ()
         self.set_interval(DISK_POLL_S, self.watch_project_file)
-        if self.project_path is not None:
-            self.open_project(self.project_path)
-        else:
+        if self._config_note:
+            self.report("warning", self._config_note, notify=False)
+        if self.project_path is None:
             self.report("info", "no project: open one with ctrl+o or create one with ctrl+n")
 
     def refresh_panes(self, changes: Change) -> None:
         """Hand ``changes`` to every pane, then redraw the status line and the title."""
         if changes:
             for pane in self.main.panes:
-                pane.show_changes(changes)
+                pane.take_changes(changes)
         self._refresh_status()
 
     def report(self, level: str, text: str, *, detail: str = "", notify: bool = True) -> None:
@@ -100,7 +105,7 @@ class GeolocApp(WorkerOutcomes, App):
         if s.project is None:
             self.main.status.update("no project open")
             return
-        self.sub_title = f"{s.project.model.name}{'  ● unsaved' if s.dirty else ''}"
+        self.sub_title = f"{s.project.model.name} ({_home_short(s.project.root)}){'  ● unsaved' if s.dirty else ''}"
         mark = Text("● unsaved changes (ctrl+s saves)", style="bold yellow") if s.dirty else Text("saved", style="green")
         sel = s.selected_segment()
         self.main.status.update(Text.assemble(
@@ -132,6 +137,9 @@ class GeolocApp(WorkerOutcomes, App):
             self.report("error", err)
         self.refresh_panes(Change.everything())
         self.report("info", f"opened {project.file}")
+        self.user_config.add_recent(project.root)
+        with reported(self, "saving the recent projects"):
+            self.user_config.save()
         self.call_after_refresh(self._first_paint_done)
 
     def _first_paint_done(self) -> None:
@@ -183,8 +191,10 @@ class GeolocApp(WorkerOutcomes, App):
         self.main.tabs.active = tab
 
     @on(TabbedContent.TabActivated)
-    def _tab_activated(self, event: TabbedContent.TabActivated) -> None:
+    async def _tab_activated(self, event: TabbedContent.TabActivated) -> None:
         pane = self.main.pane_for_tab(event.pane.id or "")
+        if pane is not None:
+            await pane.reveal()
         target = pane.focus_target() if pane is not None else None
         if target is not None:
             target.focus()
@@ -310,35 +320,46 @@ class GeolocApp(WorkerOutcomes, App):
         self.push_screen(QuitScreen(f"{where} has unsaved edits (the last one: {s.history.current.label})."), chosen)
 
     def action_open_project(self) -> None:
-        from geoloc_studio.app.screens.prompt import PromptScreen
+        from geoloc_studio.app.screens.open_project import OpenProjectScreen
 
         s = self.session
         if s.active_jobs():
             self.notify("map builds are running for this project: wait for them or cancel them (ctrl+x)", severity="warning")
             return
-        if s.dirty:
-            self.notify("save (ctrl+s) or undo your changes before opening another project", severity="warning")
-            return
 
-        def done(path: str | None) -> None:
+        def done(path: Path | None) -> None:
             if path:
-                self.open_project(Path(path).expanduser())
+                self.open_project(path)
 
-        self.push_screen(PromptScreen("Open project: folder or project.toml", str(s.project.root) if s.project else ""), done)
+        start = s.project.root.parent if s.project else Path.cwd()
+        recent = [p for p in self.user_config.existing_recent() if s.project is None or p != s.project.root.resolve()]
+        self._unsaved_then("open", lambda: self.push_screen(OpenProjectScreen(start, recent), done))
 
     def action_new_project(self) -> None:
         from geoloc_studio.app.screens.new_project import NewProjectScreen
-
-        if self.session.dirty:
-            self.notify("save (ctrl+s) or undo your changes before creating another project", severity="warning")
-            return
 
         def done(values: dict | None) -> None:
             if values:
                 with reported(self, "new project"):
                     self._create_project(values)
 
-        self.push_screen(NewProjectScreen(), done)
+        self._unsaved_then("create", lambda: self.push_screen(NewProjectScreen(), done))
+
+    def _unsaved_then(self, verb: str, then) -> None:
+        """Run ``then`` now, or after asking what becomes of the unsaved edits (save, discard, stay)."""
+        from geoloc_studio.app.screens.confirm import QuitScreen
+
+        s = self.session
+        if not s.dirty:
+            then()
+            return
+
+        def chosen(choice: str) -> None:
+            if choice == "discard" or (choice == "save" and self.action_save()):
+                then()
+
+        where = f"{s.project.root.name}/{s.project.file.name}"
+        self.push_screen(QuitScreen(f"{where} has unsaved edits (the last one: {s.history.current.label}).", verb), chosen)
 
     def _create_project(self, values: dict) -> None:
         from geoloc_studio.project.create import create_project
@@ -351,3 +372,11 @@ class GeolocApp(WorkerOutcomes, App):
         self.main.pane(JobsPane).cancel_all()
         if self.viewer_service is not None:
             self.viewer_service.close()
+
+
+def _home_short(path: Path) -> str:
+    """``path`` with the home folder written ``~`` (the title has little room)."""
+    try:
+        return "~/" + str(Path(path).resolve().relative_to(Path.home()))
+    except ValueError:
+        return str(path)

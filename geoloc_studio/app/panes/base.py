@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from typing import TYPE_CHECKING, ClassVar
 
 from textual.containers import Vertical
@@ -33,6 +34,16 @@ class Pane(WorkerOutcomes, Vertical):
 
     def __init_subclass__(cls, **kwargs) -> None:
         cls.BINDINGS = bindings(cls.__dict__.get("ACTIONS", []))
+        own_compose = cls.__dict__.get("compose")
+        if own_compose is not None:
+            # A hidden tab's widgets are mounted when it is first shown: mounting and styling all
+            # eight tabs before the first frame was most of the start-up time.
+            @functools.wraps(own_compose)
+            def compose(self, _own=own_compose):
+                if self._built:
+                    yield from _own(self)
+
+            cls.compose = compose
         if "DEFAULT_CSS" not in cls.__dict__:
             module = __import__(cls.__module__, fromlist=["__file__"])
             cls.DEFAULT_CSS = css_beside(module.__file__)
@@ -66,6 +77,33 @@ class Pane(WorkerOutcomes, Vertical):
         """Tell the app (and so every pane) that this pane changed the session."""
         if changes or label:
             self.post_message(Changed(changes, label))
+
+    _built = False  # its widgets are mounted (it has been shown once)
+    _pending: Change = Change.NONE  # what changed while it was hidden
+
+    def take_changes(self, changes: Change) -> None:
+        """Redraw for ``changes`` now if the pane is shown, else when it is next shown (a hidden
+        pane redrawing on every cursor move cost the shown one its speed)."""
+        if self._built and self.display_shown:
+            self.show_changes(changes | self._pending)
+            self._pending = Change.NONE
+        else:
+            self._pending |= changes
+
+    @property
+    def display_shown(self) -> bool:
+        """The pane's tab is the active one."""
+        parent = self.parent  # the TabPane, which the tabs show and hide
+        return parent is not None and parent.display
+
+    async def reveal(self) -> None:
+        """The pane's tab was shown: mount its widgets the first time, then redraw what changed."""
+        if not self._built:
+            self._built = True
+            await self.recompose()
+        changes, self._pending = self._pending, Change.NONE
+        if changes:
+            self.show_changes(changes)
 
     def focus_target(self) -> Widget | None:
         """The widget that takes the keys when the tab is shown (None: no focus)."""

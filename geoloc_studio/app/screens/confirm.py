@@ -1,4 +1,4 @@
-"""Quit with unsaved changes: save and quit, quit without saving, or stay."""
+"""Unsaved changes before quitting (or opening another project): save first, discard them, or stay."""
 
 from __future__ import annotations
 
@@ -19,17 +19,20 @@ class QuitScreen(ModalScreen[str]):
         Binding("d", "choose('discard')", "Quit without saving"),
     ]
 
-    def __init__(self, summary: str):
+    def __init__(self, summary: str, verb: str = "quit"):
+        """``verb``: what the buttons do after saving or discarding ("quit", "open", "create")."""
         super().__init__()
         self._summary = summary
+        self._verb = verb
 
     def compose(self) -> ComposeResult:
         with Vertical(id="quit-box"):
             yield Label("There are unsaved changes", id="quit-title")
             yield Label(self._summary, id="quit-summary")
             with Horizontal(id="quit-buttons"):
-                yield Button("Save and quit (s)", id="save", variant="primary")
-                yield Button("Quit without saving (d)", id="discard", variant="error")
+                yield Button(f"Save and {self._verb} (s)", id="save", variant="primary")
+                discard = "Quit without saving" if self._verb == "quit" else f"Discard and {self._verb}"
+                yield Button(f"{discard} (d)", id="discard", variant="error")
                 yield Button("Stay (esc)", id="cancel")
 
     def on_button_pressed(self, event: Button.Pressed) -> None:

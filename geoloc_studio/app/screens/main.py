@@ -20,6 +20,7 @@ class MainScreen(Screen):
     def __init__(self) -> None:
         super().__init__()
         self.panes: list[Pane] = [cls() for cls in PANES]
+        self.panes[0]._built = True  # the first tab's widgets are mounted with the screen; the others when shown
         self.tabs = TabbedContent(id="tabs", initial=PANES[0].TAB)
         self.status = Static("", id="status")
 

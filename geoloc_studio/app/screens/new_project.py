@@ -8,6 +8,8 @@ from textual.containers import Horizontal, Vertical
 from textual.screen import ModalScreen
 from textual.widgets import Button, Input, Label
 
+from geoloc_studio.app.screens.open_project import PathSuggester
+
 FIELDS = (
     ("folder", "project folder to create", "my_project"),
     ("route", "route file (GeoJSON, GPX, KML, GeoPackage, Shapefile, CSV)", "route.geojson"),
@@ -27,7 +29,8 @@ class NewProjectScreen(ModalScreen[dict | None]):
             yield Label("New project (same as `geoloc-studio new`)", id="new-title")
             for name, label, placeholder in FIELDS:
                 yield Label(label, classes="new-label")
-                yield Input(placeholder=placeholder, id=f"new-{name}")
+                # Completion (→) of folders for the project, of files for the inputs.
+                yield Input(placeholder=placeholder, id=f"new-{name}", suggester=PathSuggester(files=name != "folder"))
             yield Label("", id="new-error")
             with Horizontal(id="new-buttons"):
                 yield Button("Create and open", id="create", variant="primary")
