@@ -26,6 +26,7 @@ async def test_open_sample_shows_inputs_checks_and_route(small_project):
         assert app.session.data.forecast is None  # nothing cached in a fresh copy
         assert {f.topic for f in app.session.findings} >= {"route", "dsm", "elements"}
         assert not [f for f in app.session.findings if f.level == "error"]
+        await pilot.press("2")  # a tab's widgets are mounted when it is first shown
         route_map = app.main.query_one("#map")
         assert route_map.route is not None and route_map.raster is not None
         # The map actually drew the route: route inks appear in the painted canvas.
@@ -58,7 +59,7 @@ async def test_run_forecast_then_move_cursor_and_scrub_time(small_project):
         assert app.session.cursor == 23
         await pilot.press("left")
         assert app.session.cursor == 22
-        donut = app.main.query_one("#donut").data
+        donut = app.main.query_one("#mini-donut").data  # the Route tab's (the Sky tab redraws when shown)
         np.testing.assert_array_equal(donut.horizon_deg, f.horizon_deg[22])
         _az, _el, usable = f.sky_tracks(22)
         np.testing.assert_array_equal(donut.usable, usable)

@@ -11,31 +11,33 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from geoloc_studio.app.canvas import CellCanvas, nice_length
+from geoloc_studio.app.palette import DARK, Palette, hex_rgb  # noqa: F401 - hex_rgb is re-exported
 from geoloc_studio.forecast.segments import MODE_GNSS, MODE_UNKNOWN, MODE_VISUAL
-from geoloc_studio.forecast.skyplot import CONSTELLATION_COLOURS, OTHER_COLOUR
+from geoloc_studio.forecast.skyplot import CONSTELLATION_COLOURS
 
-GREEN = (34, 197, 94)
-RED = (239, 68, 68)
-GREY = (140, 140, 140)
-YELLOW = (250, 204, 21)
-WHITE = (235, 235, 235)
-CYAN = (56, 189, 248)
-ORANGE = (251, 146, 60)
-BACKGROUND = (12, 14, 18)
-NO_DATA = (0, 0, 0)
-SKY = (22, 40, 70)
-MASK = (110, 88, 70)
-UNKNOWN_SKY = (70, 70, 70)
-MODE_COLOURS = {MODE_UNKNOWN: GREY, MODE_GNSS: GREEN, MODE_VISUAL: RED}
-
-
-def hex_rgb(col: str) -> tuple[int, int, int]:
-    col = col.lstrip("#")
-    return int(col[0:2], 16), int(col[2:4], 16), int(col[4:6], 16)
+# The dark palette's colours by their old names (the pictures take a Palette: see app/palette.py).
+GREEN = DARK.gnss
+RED = DARK.visual
+GREY = DARK.muted
+YELLOW = DARK.cursor
+WHITE = DARK.text
+CYAN = DARK.mean
+BACKGROUND = DARK.background
+NO_DATA = DARK.no_data
+SKY = DARK.sky
+MASK = DARK.mask
+UNKNOWN_SKY = DARK.no_dsm
 
 
-def constellation_rgb(name: str) -> tuple[int, int, int]:
-    return hex_rgb(CONSTELLATION_COLOURS.get(str(name).lower(), OTHER_COLOUR))
+def mode_colours(p: Palette) -> dict[int, tuple[int, int, int]]:
+    return {MODE_UNKNOWN: p.unknown, MODE_GNSS: p.gnss, MODE_VISUAL: p.visual}
+
+
+MODE_COLOURS = mode_colours(DARK)
+
+
+def constellation_rgb(name: str, p: Palette = DARK) -> tuple[int, int, int]:
+    return p.constellation(name)
 
 
 # ------------------------------------------------------------------------------------ map
@@ -78,16 +80,16 @@ class MapView:
         return dx, dy
 
 
-def height_colours(height_above_ground_m: np.ndarray) -> np.ndarray:
-    """RGB for heights above ground: dark open ground, buildings brighter the taller they are."""
+def height_colours(height_above_ground_m: np.ndarray, p: Palette = DARK) -> np.ndarray:
+    """RGB for heights above ground: plain open ground, buildings further from it the taller they are."""
     hag = np.asarray(height_above_ground_m, dtype=np.float32)
     out = np.empty((*hag.shape, 3), dtype=np.uint8)
     t = np.clip(np.nan_to_num((hag - 2.0) / 38.0, nan=0.0), 0.0, 1.0)[..., None]
-    low = np.array([58, 62, 72], dtype=np.float32)
-    high = np.array([125, 130, 145], dtype=np.float32)
+    low = np.array(p.low, dtype=np.float32)
+    high = np.array(p.high, dtype=np.float32)
     out[:] = (low + (high - low) * t).astype(np.uint8)
-    out[hag < 2.0] = (22, 27, 26)
-    out[~np.isfinite(hag)] = NO_DATA
+    out[hag < 2.0] = p.ground
+    out[~np.isfinite(hag)] = p.no_data
     return out
 
 
@@ -102,8 +104,8 @@ class RouteLayer:
 
 
 # Drive track dots by GNSS fix status (-1 none, 0 single, 1 SBAS/float, 2 RTK); the Drives panel uses the same.
-# No fix is white: red and green already mean the route's modes.
-TRACK_COLOURS = {-1: (250, 250, 250), 0: (251, 146, 60), 1: (192, 132, 252), 2: (34, 211, 238)}
+# No fix is white (black on light themes): red and green already mean the route's modes.
+TRACK_COLOURS = DARK.track
 
 
 @dataclass
@@ -116,7 +118,7 @@ class TrackLayer:
 
 
 def draw_map(canvas: CellCanvas, view: MapView, raster: Raster | None, route: RouteLayer | None,
-             track: TrackLayer | None = None) -> None:
+             track: TrackLayer | None = None, p: Palette = DARK) -> None:
     """The route over the shaded DSM, north up, with a scale bar, north arrow and chainage ticks.
 
     ``track`` is drawn as dots coloured by fix status over the route line (the cursor stays on top).
@@ -132,11 +134,12 @@ def draw_map(canvas: CellCanvas, view: MapView, raster: Raster | None, route: Ro
         cols_ok = (col >= 0) & (col < raster.values.shape[1])
         vals = np.full((2 * h, w), np.nan, dtype=np.float32)
         vals[np.ix_(rows_ok, cols_ok)] = raster.values[np.ix_(row[rows_ok], col[cols_ok])]
-        canvas.fill[:] = height_colours(vals - raster.ground_m)
+        canvas.fill[:] = height_colours(vals - raster.ground_m, p)
     else:
-        canvas.fill[:] = NO_DATA
+        canvas.fill[:] = p.no_data
+    modes = mode_colours(p)
     if route is not None and len(route.x_m):
-        inks = {m: canvas.ink(c) for m, c in MODE_COLOURS.items()}
+        inks = {m: canvas.ink(c) for m, c in modes.items()}
         dx, dy = view.to_dots(route.x_m, route.y_m, w, h)
         lut = np.zeros(3, dtype=np.uint8)
         for m, ink in inks.items():
@@ -146,32 +149,32 @@ def draw_map(canvas: CellCanvas, view: MapView, raster: Raster | None, route: Ro
         for ox, oy in ((0.0, 0.0), (1.0, 0.0), (0.0, 1.0)):
             canvas.polyline(dx + ox, dy + oy, route_inks)
     if track is not None and len(track.x_m):
-        _track_dots(canvas, view, track)
+        _track_dots(canvas, view, track, p)
     if route is not None and len(route.x_m):
-        cursor_ink = canvas.ink(YELLOW)
+        cursor_ink = canvas.ink(p.cursor)
         i = int(np.clip(route.cursor, 0, len(route.x_m) - 1))
         canvas.circle(dx[i], dy[i], 3.0, cursor_ink)
         canvas.points(np.array([dx[i]]), np.array([dy[i]]), cursor_ink)
-        _chainage_ticks(canvas, dx, dy, route.chainage_m)
+        _chainage_ticks(canvas, dx, dy, route.chainage_m, p)
         for chainage_m, text, mode in route.labels:
             i = int(np.argmin(np.abs(route.chainage_m - chainage_m)))
-            canvas.text(int(dy[i] // 4) - 1, int(dx[i] // 2) - len(text) // 2, text, (255, 255, 255), MODE_COLOURS[mode])
-    _scale_bar(canvas, view)
-    canvas.text(0, w - 3, "▲N", WHITE, BACKGROUND)
+            canvas.text(int(dy[i] // 4) - 1, int(dx[i] // 2) - len(text) // 2, text, (255, 255, 255), modes[mode])
+    _scale_bar(canvas, view, p)
+    canvas.text(0, w - 3, "▲N", p.text, p.background)
 
 
-def _track_dots(canvas: CellCanvas, view: MapView, track: TrackLayer) -> None:
+def _track_dots(canvas: CellCanvas, view: MapView, track: TrackLayer, p: Palette) -> None:
     dx, dy = view.to_dots(track.x_m, track.y_m, canvas.width, canvas.height)
     ok = np.isfinite(dx) & np.isfinite(dy)
     # Dots stay apart (every few metres at 10 Hz) so the route shows through; the worse status wins a dot.
     lut = np.zeros(4, dtype=np.uint8)
     for status in (2, 1, 0, -1):
-        lut[status + 1] = canvas.ink(TRACK_COLOURS[status])
+        lut[status + 1] = canvas.ink(p.track[status])
     status = np.clip(np.asarray(track.status, dtype=np.int64), -1, 2)
     canvas.points(dx[ok], dy[ok], lut[status[ok] + 1])
 
 
-def _chainage_ticks(canvas: CellCanvas, dx: np.ndarray, dy: np.ndarray, chainage_m: np.ndarray) -> None:
+def _chainage_ticks(canvas: CellCanvas, dx: np.ndarray, dy: np.ndarray, chainage_m: np.ndarray, p: Palette) -> None:
     if chainage_m.size < 2:
         return
     # Aim for roughly one label per 12 cells of route drawn on screen.
@@ -180,18 +183,18 @@ def _chainage_ticks(canvas: CellCanvas, dx: np.ndarray, dy: np.ndarray, chainage
     for c in np.arange(0.0, float(chainage_m[-1]) + 1e-6, step):
         i = int(np.argmin(np.abs(chainage_m - c)))
         col, row = int(dx[i] // 2) + 1, int(dy[i] // 4)
-        canvas.text(row, col, f"{c:.0f}", WHITE, None)
+        canvas.text(row, col, f"{c:.0f}", p.text, None)
 
 
-def _scale_bar(canvas: CellCanvas, view: MapView) -> None:
+def _scale_bar(canvas: CellCanvas, view: MapView, p: Palette) -> None:
     w, h = canvas.width, canvas.height
     target_m = view.m_per_dot * 2 * max(w // 5, 4)
     length_m = nice_length(target_m)
     cells = max(int(round(length_m / (view.m_per_dot * 2))), 1)
     label = f"{length_m:g} m" if length_m < 1000 else f"{length_m / 1000:g} km"
     row = h - 1
-    canvas.text(row, 1, "├" + "─" * max(cells - 2, 0) + "┤", WHITE, BACKGROUND)
-    canvas.text(row, 1 + cells + 1, label, WHITE, BACKGROUND)
+    canvas.text(row, 1, "├" + "─" * max(cells - 2, 0) + "┤", p.text, p.background)
+    canvas.text(row, 1 + cells + 1, label, p.text, p.background)
 
 
 # ---------------------------------------------------------------------------------- strip
@@ -209,17 +212,18 @@ class StripData:
 STRIP_LABEL_COLS = 4
 
 
-def draw_strip(canvas: CellCanvas, data: StripData) -> None:
-    """Usable satellites along the route: worst epoch (orange, red below the minimum) and mean (cyan).
+def draw_strip(canvas: CellCanvas, data: StripData, p: Palette = DARK) -> None:
+    """Usable satellites along the route: worst epoch (``p.worst``, the visual colour below the
+    minimum) and mean (``p.mean``).
 
-    Visual segments are shaded red, GNSS-mode segments green; the dashed yellow line is the
-    minimum for a fix; the white line is the cursor.
+    Visual segments are shaded red, GNSS-mode segments green; the dashed ``p.threshold`` line is
+    the minimum for a fix; the ``p.cursor`` line is the cursor.
     """
     w, h = canvas.width, canvas.height
     left = STRIP_LABEL_COLS
     plot_w = max(w - left, 2)
     plot_h_dots = (h - 1) * 4  # bottom row holds the chainage labels
-    canvas.fill[:] = BACKGROUND
+    canvas.fill[:] = p.background
     length = float(data.chainage_m[-1]) if data.chainage_m.size else 1.0
     length = max(length, 1e-6)
     ymax = max(float(np.nanmax(data.mean_usable)) if data.mean_usable.size else 0.0, data.min_satellites + 2.0)
@@ -235,19 +239,19 @@ def draw_strip(canvas: CellCanvas, data: StripData) -> None:
         c0 = int(np.floor(xdot(start_m) / 2))
         c1 = int(np.ceil(xdot(end_m) / 2))
         if k == data.selected:
-            colour = (150, 40, 40) if mode == "visual" else (30, 120, 60)
+            colour = p.visual_shade_sel if mode == "visual" else p.gnss_shade_sel
         else:
-            colour = (90, 24, 24) if mode == "visual" else (20, 70, 35)
+            colour = p.visual_shade if mode == "visual" else p.gnss_shade
         canvas.fill[: 2 * (h - 1), max(c0, left) : max(c1, c0 + 1)] = colour
-    grid = canvas.ink((70, 70, 70))
+    grid = canvas.ink(p.grid)
     for start_m, end_m, _ in data.segments:
         for c_m in (start_m, end_m):
             canvas.vline(float(xdot(c_m)), 0, plot_h_dots - 1, grid, dash=1)
-    min_ink = canvas.ink(YELLOW)
-    mean_ink = canvas.ink(CYAN)
-    worst_ok = canvas.ink(ORANGE)
-    worst_bad = canvas.ink(RED)
-    cursor_ink = canvas.ink(WHITE)
+    min_ink = canvas.ink(p.threshold)
+    mean_ink = canvas.ink(p.mean)
+    worst_ok = canvas.ink(p.worst)
+    worst_bad = canvas.ink(p.visual)
+    cursor_ink = canvas.ink(p.cursor)
     canvas.hline(ydot(0), left * 2, w * 2 - 1, grid)
     canvas.hline(ydot(data.min_satellites), left * 2, w * 2 - 1, min_ink, dash=2)
     if data.chainage_m.size:
@@ -258,16 +262,16 @@ def draw_strip(canvas: CellCanvas, data: StripData) -> None:
     canvas.vline(float(xdot(data.cursor_m)), 0, plot_h_dots - 1, cursor_ink)
     for v in (0, data.min_satellites, int(ymax)):
         row = int(ydot(v) // 4)
-        canvas.text(row, 0, f"{v:>3d}"[:3], YELLOW if v == data.min_satellites else WHITE, BACKGROUND)
+        canvas.text(row, 0, f"{v:>3d}"[:3], p.threshold if v == data.min_satellites else p.text, p.background)
     step = nice_length(length / max(plot_w / 10, 1))
     free_from = 0
     for c in np.arange(0.0, length + 1e-6, step):
         label = f"{c:.0f}"
         col = min(int(xdot(c) // 2), w - len(label))
         if col >= free_from:  # never let labels run into each other
-            canvas.text(h - 1, col, label, GREY, BACKGROUND)
+            canvas.text(h - 1, col, label, p.muted, p.background)
             free_from = col + len(label) + 1
-    canvas.text(h - 1, 0, "m ", GREY, BACKGROUND)
+    canvas.text(h - 1, 0, "m ", p.muted, p.background)
 
 
 # ---------------------------------------------------------------------------------- donut
@@ -312,7 +316,7 @@ def donut_geometry(width: int, height: int) -> tuple[float, float, float]:
     return width, height * 2, max(r, 4.0)
 
 
-def draw_donut(canvas: CellCanvas, data: DonutData) -> None:
+def draw_donut(canvas: CellCanvas, data: DonutData, p: Palette = DARK) -> None:
     """Polar sky plot: rim 0 deg, centre 90 deg, north up, east right; horizon mask filled.
 
     Usable track parts are solid in the constellation colour, blocked ones dashed grey; the
@@ -320,7 +324,7 @@ def draw_donut(canvas: CellCanvas, data: DonutData) -> None:
     """
     w, h = canvas.width, canvas.height
     cx, cy, r = donut_geometry(w, h)
-    canvas.fill[:] = BACKGROUND
+    canvas.fill[:] = p.background
     # Fill pixels are 2 x 2 dots: classify each pixel centre by the sky direction it shows.
     px = (np.arange(w) + 0.5) * 2 - cx
     py = (np.arange(2 * h) + 0.5) * 2 - cy
@@ -340,12 +344,12 @@ def draw_donut(canvas: CellCanvas, data: DonutData) -> None:
     else:
         h_pix = np.zeros_like(az_pix)
     fill = canvas.fill
-    fill[inside] = SKY
-    fill[inside & (el_pix < np.nan_to_num(h_pix, nan=-1.0))] = MASK
-    fill[inside & ~np.isfinite(h_pix)] = UNKNOWN_SKY
-    grid = canvas.ink((95, 105, 120))
-    rim = canvas.ink((200, 200, 200))
-    blocked = canvas.ink((120, 120, 120))
+    fill[inside] = p.sky
+    fill[inside & (el_pix < np.nan_to_num(h_pix, nan=-1.0))] = p.mask
+    fill[inside & ~np.isfinite(h_pix)] = p.no_dsm
+    grid = canvas.ink(p.grid)
+    rim = canvas.ink(p.text)
+    blocked = canvas.ink(p.unknown)
     for el in (30.0, 60.0):
         canvas.circle(cx, cy, r * (90 - el) / 90, grid, dash=2)
     canvas.hline(cy, cx - r, cx + r, grid, dash=1)
@@ -354,7 +358,7 @@ def draw_donut(canvas: CellCanvas, data: DonutData) -> None:
     labels: list[tuple[float, float, str, tuple, bool]] = []
     if data.az_deg is not None and data.el_deg is not None and data.usable is not None and data.az_deg.size:
         names = sorted(set(data.constellations))
-        const_inks = {name: canvas.ink(constellation_rgb(name)) for name in names}
+        const_inks = {name: canvas.ink(p.constellation(name)) for name in names}
         consts = np.asarray(data.constellations)
         shown = np.isin(consts, list(data.shown))
         a = np.radians(np.asarray(data.az_deg, dtype=np.float64))
@@ -388,19 +392,19 @@ def draw_donut(canvas: CellCanvas, data: DonutData) -> None:
             rr_t = r * (90.0 - min(el_t[k], 90.0)) / 90.0
             labels.append((
                 cx + rr_t * np.sin(a[k, t]), cy - rr_t * np.cos(a[k, t]),
-                short_label(data.names[k], consts[k]), constellation_rgb(consts[k]), bool(ok[k, t]),
+                short_label(data.names[k], consts[k]), p.constellation(consts[k]), bool(ok[k, t]),
             ))
     for label, az_deg in (("N", 0.0), ("E", 90.0), ("S", 180.0), ("W", 270.0)):
         a = np.radians(az_deg)
         lx = cx + (r + 3) * np.sin(a)
         ly = cy - (r + 4) * np.cos(a)
-        canvas.text(int(ly // 4), int(lx // 2), label, WHITE, BACKGROUND)
+        canvas.text(int(ly // 4), int(lx // 2), label, p.text, p.background)
     for el in (30, 60):
         rr_el = r * (90 - el) / 90
-        canvas.text(int((cy - rr_el) // 4), int(cx // 2) + 1, f"{el}°", (150, 160, 175), None)
+        canvas.text(int((cy - rr_el) // 4), int(cx // 2) + 1, f"{el}°", p.grid, None)
     cells = [(int(y // 4), int(x // 2)) for x, y, *_ in labels]
     for (row, col), (_, _, _, rgb, ok) in zip(cells, labels):
-        canvas.text(row, col, "●" if ok else "○", rgb if ok else RED, None)
+        canvas.text(row, col, "●" if ok else "○", rgb if ok else p.visual, None)
     if data.labels:
         # Markers first, then each label where it touches nothing written yet (one free cell
         # around it, so two names never run together); a label with no free place is left out.
@@ -411,6 +415,6 @@ def draw_donut(canvas: CellCanvas, data: DonutData) -> None:
                            (row - 1, col + 1), (row + 1, col + 1), (row - 1, col - n), (row + 1, col - n)):
                 around = {(r0, c) for c in range(c0 - 1, c0 + n + 1)} - {(row, col)}  # its own marker may touch
                 if c0 >= 0 and c0 + n <= canvas.width and 0 <= r0 < canvas.height and not around & taken:
-                    canvas.text(r0, c0, text, rgb if ok else (200, 120, 120), None)
+                    canvas.text(r0, c0, text, rgb if ok else p.unknown, None)
                     taken |= {(r0, c) for c in range(c0, c0 + n)}
                     break

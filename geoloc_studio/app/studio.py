@@ -12,9 +12,9 @@ import threading
 import time
 from pathlib import Path
 
-from rich.text import Text
 from textual import on, work
 from textual.app import App, SystemCommand
+from textual.content import Content
 from textual.screen import Screen
 from textual.widgets import TabbedContent
 
@@ -80,10 +80,26 @@ class GeolocApp(WorkerOutcomes, App):
         # Another program (the CLI, an editor, a second app) may save the project meanwhile.
         self._disk_noticed: tuple = ()
         self.set_interval(DISK_POLL_S, self.watch_project_file)
+        if self.user_config.theme in self.available_themes:
+            self.theme = self.user_config.theme
+        self._theme_loaded = True
         if self._config_note:
             self.report("warning", self._config_note, notify=False)
         if self.project_path is None:
             self.report("info", "no project: open one with ctrl+o or create one with ctrl+n")
+
+    _theme_loaded = False
+
+    def watch_theme(self, theme: str) -> None:
+        """Keep the chosen theme for the next start; the panes' text colours follow it."""
+        if not self._theme_loaded:
+            return
+        if theme != self.user_config.theme:
+            self.user_config.theme = theme
+            with reported(self, "saving the theme"):
+                self.user_config.save()
+        if self.session.project is not None:
+            self.refresh_panes(Change.SKY | Change.CURSOR)
 
     def refresh_panes(self, changes: Change) -> None:
         """Hand ``changes`` to every pane, then redraw the status line and the title."""
@@ -106,11 +122,12 @@ class GeolocApp(WorkerOutcomes, App):
             self.main.status.update("no project open")
             return
         self.sub_title = f"{s.project.model.name} ({_home_short(s.project.root)}){'  ● unsaved' if s.dirty else ''}"
-        mark = Text("● unsaved changes (ctrl+s saves)", style="bold yellow") if s.dirty else Text("saved", style="green")
+        # Theme variables made for text on the status bar's background (yellow on a light bar was unreadable).
+        mark = "[b $text-warning]● unsaved changes (ctrl+s saves)[/]" if s.dirty else "[$text-success]saved[/]"
         sel = s.selected_segment()
-        self.main.status.update(Text.assemble(
-            (s.project.model.name, "bold"), "  ", mark, f"   cursor {s.cursor_m:.1f} m",
-            f"   selected {sel.id}" if sel else "",
+        self.main.status.update(Content.from_markup(
+            "[b]$name[/b]  " + mark + "   cursor $cursor m" + ("   selected $sel" if sel else ""),
+            name=s.project.model.name, cursor=f"{s.cursor_m:.1f}", sel=sel.id if sel else "",
         ))
 
     # ------------------------------------------------------------------ opening a project

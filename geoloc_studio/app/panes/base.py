@@ -31,6 +31,7 @@ class Pane(WorkerOutcomes, Vertical):
     LABEL: ClassVar[str] = ""  # the tab's label (the key is added)
     TITLE: ClassVar[str] = ""  # "Show <TITLE>" in the help and the palette
     ACTIONS: ClassVar[list[Action]] = []
+    LAZY: ClassVar[bool] = True  # its widgets are mounted when the tab is first shown (False: at start)
 
     def __init_subclass__(cls, **kwargs) -> None:
         cls.BINDINGS = bindings(cls.__dict__.get("ACTIONS", []))
@@ -40,7 +41,7 @@ class Pane(WorkerOutcomes, Vertical):
             # eight tabs before the first frame was most of the start-up time.
             @functools.wraps(own_compose)
             def compose(self, _own=own_compose):
-                if self._built:
+                if self._built or not self.LAZY:
                     yield from _own(self)
 
             cls.compose = compose
@@ -84,7 +85,7 @@ class Pane(WorkerOutcomes, Vertical):
     def take_changes(self, changes: Change) -> None:
         """Redraw for ``changes`` now if the pane is shown, else when it is next shown (a hidden
         pane redrawing on every cursor move cost the shown one its speed)."""
-        if self._built and self.display_shown:
+        if (self._built or not self.LAZY) and self.display_shown:
             self.show_changes(changes | self._pending)
             self._pending = Change.NONE
         else:
@@ -100,7 +101,8 @@ class Pane(WorkerOutcomes, Vertical):
         """The pane's tab was shown: mount its widgets the first time, then redraw what changed."""
         if not self._built:
             self._built = True
-            await self.recompose()
+            if self.LAZY:
+                await self.recompose()
         changes, self._pending = self._pending, Change.NONE
         if changes:
             self.show_changes(changes)

@@ -11,6 +11,7 @@ from geoloc_studio.app.widgets.log_panel import LogPanel
 
 class LogPane(Pane):
     TAB, KEY, LABEL, TITLE = "log", "7", "Log", "Log"
+    LAZY = False  # written to from the start
 
     def __init__(self) -> None:
         super().__init__(id="log-pane")

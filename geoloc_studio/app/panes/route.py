@@ -8,21 +8,32 @@ from textual.widget import Widget
 from textual.widgets import Static
 
 from geoloc_studio.app.actions import Action
+from geoloc_studio.app.palette import TRACK_NAMES, Palette, rgb_hex
 from geoloc_studio.app.panes.cursor import CursorPane
 from geoloc_studio.app.session import Change, Session
 from geoloc_studio.app.widgets.chainage_strip import ChainageStrip
+from geoloc_studio.app.widgets.legend import Legend
 from geoloc_studio.app.widgets.route_map import RouteMap
 from geoloc_studio.app.widgets.sky_donut import SkyDonut
 
-MAP_LEGEND = (
-    "[bold green]━[/] GNSS  [bold red]━[/] visual  [grey62]━[/] not forecast / unknown  "
-    "[bold yellow]◯[/] cursor   buildings: brighter = taller   drive track: [#22d3ee]●[/] RTK [#c084fc]●[/] float "
-    "[#fb923c]●[/] single [#fafafa]●[/] none   [dim]←/→ cursor  n/p segment  +/- zoom  h j k l pan  0 fit  d track[/]"
-)
-STRIP_LEGEND = (
-    "usable satellites along the route: [#fb923c]━[/] worst epoch ([red]red[/] below the minimum)  "
-    "[#38bdf8]━[/] mean  [yellow]┄[/] minimum for a fix  [on #5a1818] visual segment [/]  [white]│[/] cursor"
-)
+
+def map_legend(p: Palette) -> str:
+    c = {k: rgb_hex(v) for k, v in p.meanings().items()}
+    return (
+        f"[bold {c['gnss']}]━[/] GNSS  [bold {c['visual']}]━[/] visual  [{c['unknown']}]━[/] not forecast / unknown  "
+        f"[bold {c['cursor']}]◯[/] cursor   buildings: {'brighter' if p.dark else 'darker'} = taller   drive track: "
+        + " ".join(f"[{c[f'track {k}']}]●[/] {TRACK_NAMES[k]}" for k in (2, 1, 0, -1))
+        + "   [dim]←/→ cursor  n/p segment  +/- zoom  h j k l pan  0 fit  d track[/]"
+    )
+
+
+def strip_legend(p: Palette) -> str:
+    c = {k: rgb_hex(v) for k, v in p.meanings().items()}
+    return (
+        f"usable satellites along the route: [{c['worst']}]━[/] worst epoch ([{c['visual']}]red[/] below the minimum)  "
+        f"[{c['mean']}]━[/] mean  [{c['threshold']}]┄[/] minimum for a fix  "
+        f"[on {rgb_hex(p.visual_shade)}] visual segment [/]  [{c['cursor']}]│[/] cursor"
+    )
 
 
 def cursor_lines(s: Session) -> list[str]:
@@ -77,11 +88,11 @@ class RoutePane(CursorPane):
         with Horizontal(id="route-top"):
             with Vertical(id="route-map-box"):
                 yield self.route_map
-                yield Static(MAP_LEGEND, id="map-legend", classes="legend")
+                yield Legend(map_legend, id="map-legend")
             with Vertical(id="route-side"):
                 yield self.mini_donut
                 yield self.info
-        yield Static(STRIP_LEGEND, classes="legend")
+        yield Legend(strip_legend)
         yield self.strip
 
     def focus_target(self) -> Widget:

@@ -9,10 +9,11 @@ from textual.widgets import Static
 from geoloc_studio.app.actions import Action
 from geoloc_studio.app.messages import BuildRequested
 from geoloc_studio.app.panes.cursor import CursorPane
-from geoloc_studio.app.panes.route import STRIP_LEGEND
+from geoloc_studio.app.panes.route import strip_legend
 from geoloc_studio.app.panes.viewer_key import VIEW_ACTION, ViewerKey
 from geoloc_studio.app.session import Change
 from geoloc_studio.app.widgets.chainage_strip import ChainageStrip
+from geoloc_studio.app.widgets.legend import Legend
 from geoloc_studio.app.widgets.segments_table import SegmentsTable
 from geoloc_studio.app.workers import reported
 
@@ -55,7 +56,7 @@ class SegmentsPane(ViewerKey, CursorPane):
     def compose(self) -> ComposeResult:
         yield self.header
         yield self.table
-        yield Static(STRIP_LEGEND, classes="legend")
+        yield Legend(strip_legend)
         yield self.strip
 
     def focus_target(self) -> Widget:

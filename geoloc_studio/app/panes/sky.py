@@ -9,19 +9,23 @@ from textual.widget import Widget
 from textual.widgets import Static
 
 from geoloc_studio.app.actions import Action
-from geoloc_studio.app.drawing import constellation_rgb
+from geoloc_studio.app.palette import Palette, rgb_hex
 from geoloc_studio.app.panes.cursor import CursorPane
 from geoloc_studio.app.panes.route import dop_text
 from geoloc_studio.app.session import CONSTELLATION_KEYS, TRACK_HALF_SPAN_S, Change, Session
+from geoloc_studio.app.widgets.legend import Legend
 from geoloc_studio.app.widgets.sky_donut import SkyDonut
 from geoloc_studio.app.widgets.time_scrubber import TimeScrubber
 from geoloc_studio.app.workers import reported
 
-SKY_LEGEND = (
-    "rim 0°, centre 90°, N up, E right   [on #6e5846] horizon mask [/]  [on #464646] no DSM [/]  "
-    "solid: usable  [grey50]dotted[/]: blocked / below cut-off   ● usable now  [red]○[/] blocked now   "
-    "time bar: [on #16823c] fix [/] [on #961e1e] no fix [/]   [dim], . time  G E R C J constellations  v export[/]"
-)
+
+def sky_legend(p: Palette) -> str:
+    return (
+        f"rim 0°, centre 90°, N up, E right   [on {rgb_hex(p.mask)}] horizon mask [/]  [on {rgb_hex(p.no_dsm)}] no DSM [/]  "
+        f"solid: usable  [{rgb_hex(p.unknown)}]dotted[/]: blocked / below cut-off   ● usable now  "
+        f"[{rgb_hex(p.visual)}]○[/] blocked now   time bar: [on {rgb_hex(p.gnss_shade_sel)}] fix [/] "
+        f"[on {rgb_hex(p.visual_shade_sel)}] no fix [/]   [dim], . time  G E R C J constellations  v export[/]"
+    )
 
 
 def present_constellations(s: Session) -> list[str]:
@@ -31,14 +35,10 @@ def present_constellations(s: Session) -> list[str]:
     return [c for c in CONSTELLATION_KEYS if c in have]
 
 
-def _hex(rgb: tuple[int, int, int]) -> str:
-    return "#{:02x}{:02x}{:02x}".format(*rgb)
-
-
-def toggles_text(s: Session) -> str:
+def toggles_text(s: Session, p: Palette) -> str:
     toggles = "\n".join(
         f"  [bold]{CONSTELLATION_KEYS[c]}[/] [{'green' if c in s.shown else 'dim'}]{'■ shown ' if c in s.shown else '□ hidden'}[/] "
-        f"[{_hex(constellation_rgb(c))}]●━[/] {c}"
+        f"[{rgb_hex(p.constellation(c))}]●━[/] {c}"
         for c in present_constellations(s)
     )
     span = "the whole time window" if s.whole_window else f"±{TRACK_HALF_SPAN_S / 3600:g} h around the marker"
@@ -125,7 +125,7 @@ class SkyPane(CursorPane):
             with Vertical(id="sky-side"):
                 yield self.info
                 yield self.toggles
-        yield Static(SKY_LEGEND, classes="legend")
+        yield Legend(sky_legend)
         yield self.scrubber
 
     def focus_target(self) -> Widget:
@@ -141,7 +141,7 @@ class SkyPane(CursorPane):
             self.scrubber.set_data(None, None, 0)
         else:
             self.scrubber.set_data(s.forecast.times_utc, s.fix(s.cursor), s.epoch)
-        self.toggles.update(toggles_text(s))
+        self.toggles.update(toggles_text(s, self.donut.palette))
         self.info.update("\n".join(sky_lines(s)))
 
     def action_epoch(self, n: int) -> None:

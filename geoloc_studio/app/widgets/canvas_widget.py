@@ -6,6 +6,7 @@ from textual.strip import Strip
 from textual.widget import Widget
 
 from geoloc_studio.app.canvas import CellCanvas
+from geoloc_studio.app.palette import DARK, Palette, palette_for
 
 
 class CanvasWidget(Widget):
@@ -21,6 +22,18 @@ class CanvasWidget(Widget):
         self._strips: list[Strip] = []
         self._drawn_size: tuple[int, int] | None = None
 
+    def on_mount(self) -> None:
+        self.app.theme_changed_signal.subscribe(self, lambda _theme: self.redraw())
+
+    @property
+    def palette(self) -> Palette:
+        """The colours of the app's theme (the dark palette outside an app)."""
+        try:
+            app = self.app
+        except Exception:  # noqa: BLE001 - no active app (a widget drawn on its own)
+            return DARK
+        return palette_for(app.current_theme.dark, app.theme_variables)
+
     def draw(self, canvas: CellCanvas) -> None:
         raise NotImplementedError
 
@@ -35,7 +48,7 @@ class CanvasWidget(Widget):
             if w <= 0 or h <= 0:
                 self._strips = []
             else:
-                canvas = CellCanvas(w, h)
+                canvas = CellCanvas(w, h, self.palette.background)
                 self.draw(canvas)
                 self._strips = [Strip(segments, w) for segments in canvas.lines()]
             self._drawn_size = (w, h)

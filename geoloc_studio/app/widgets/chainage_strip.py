@@ -6,7 +6,7 @@ import numpy as np
 from textual import events
 
 from geoloc_studio.app.canvas import CellCanvas
-from geoloc_studio.app.drawing import GREY, STRIP_LABEL_COLS, StripData, draw_strip
+from geoloc_studio.app.drawing import STRIP_LABEL_COLS, StripData, draw_strip
 from geoloc_studio.app.messages import CursorMoved
 from geoloc_studio.app.widgets import css_beside
 from geoloc_studio.app.widgets.canvas_widget import CanvasWidget
@@ -31,9 +31,9 @@ class ChainageStrip(CanvasWidget):
 
     def draw(self, canvas: CellCanvas) -> None:
         if self.data is None:
-            canvas.text(canvas.height // 2, 2, self.message, GREY)
+            canvas.text(canvas.height // 2, 2, self.message, self.palette.muted)
             return
-        draw_strip(canvas, self.data)
+        draw_strip(canvas, self.data, self.palette)
 
     def on_click(self, event: events.Click) -> None:
         if self.data is None or not self.data.chainage_m.size:

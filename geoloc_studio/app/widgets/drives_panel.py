@@ -9,13 +9,13 @@ from textual.message import Message
 from textual.widgets import Button, DataTable, Input, Label, ProgressBar, Static
 
 from geoloc_studio.app.messages import DriveChosen
+from geoloc_studio.app.palette import DARK, Palette, palette_for, rgb_hex
 from geoloc_studio.app.widgets import css_beside
 from geoloc_studio.app.widgets.keyed_table import KeyedTable
 
 DRIVE_COLUMNS = ("drive", "file", "size", "time span (UTC)", "frames", "GNSS fixes")
-# How the fix statuses read in the table, with the colour the map draws them in.
-STATUS_LABELS = {"GBAS/RTK": ("RTK", "#22d3ee"), "SBAS/float": ("float", "#c084fc"),
-                 "fix": ("single", "#fb923c"), "no fix": ("none", "#fafafa")}
+# How the fix statuses read in the table, with the status whose colour the map draws them in.
+STATUS_LABELS = {"GBAS/RTK": ("RTK", 2), "SBAS/float": ("float", 1), "fix": ("single", 0), "no fix": ("none", -1)}
 
 
 def _size(n: int) -> str:
@@ -29,13 +29,13 @@ def _span(info) -> str:
     return f"{start} +{info.duration_s:.0f} s"
 
 
-def fix_summary(shares: dict[str, float]) -> Text:
+def fix_summary(shares: dict[str, float], p: Palette = DARK) -> Text:
     out = Text()
     for name, share in shares.items():
-        label, colour = STATUS_LABELS.get(name, (name, "white"))
+        label, status = STATUS_LABELS.get(name, (name, None))
         if out:
             out.append("  ")
-        out.append("■ ", style=colour)
+        out.append("■ ", style=rgb_hex(p.track[status]) if status is not None else "")
         out.append(f"{label} {share:.0%}")
     return out if out else Text("no GNSS", style="yellow")
 
@@ -51,6 +51,7 @@ class DrivesTable(KeyedTable):
 
     def show(self, drives, selected: str | None) -> None:
         self.start_rows()
+        p = palette_for(self.app.current_theme.dark, self.app.theme_variables)
         for d in drives:
             name = Text(d.name, style="bold")
             if not d.exists:
@@ -58,7 +59,7 @@ class DrivesTable(KeyedTable):
             elif d.info is None:
                 row = (name, d.path, _size(d.bytes), Text("unreadable", style="bold red"), "-", "-")
             else:
-                row = (name, d.path, _size(d.bytes), _span(d.info), str(d.frames), fix_summary(d.status_shares()))
+                row = (name, d.path, _size(d.bytes), _span(d.info), str(d.frames), fix_summary(d.status_shares(), p))
             self.add_keyed_row(d.name, *row)
         self.select(selected)
 
@@ -134,11 +135,12 @@ class DrivesPanel(Vertical):
         """``problems``: (drive name, what is wrong and what to do) for missing or unreadable files."""
         self.table.show(drives, selected)
         if drives:
+            p = palette_for(self.app.current_theme.dark, self.app.theme_variables)
             track = "shown" if track_shown else "hidden"
             self.help_line.update(
                 f"[bold]{len(drives)} drive(s)[/]   ↑ ↓ pick the drive whose GNSS track the Route map draws "
                 f"(track {track}: [bold]d[/] toggles)   track dots: "
-                + "  ".join(f"[{c}]■[/] {label}" for label, c in STATUS_LABELS.values())
+                + "  ".join(f"[{rgb_hex(p.track[k])}]■[/] {label}" for label, k in STATUS_LABELS.values())
             )
         else:
             self.help_line.update(

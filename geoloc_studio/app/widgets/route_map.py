@@ -6,7 +6,7 @@ import numpy as np
 from textual import events
 
 from geoloc_studio.app.canvas import CellCanvas
-from geoloc_studio.app.drawing import GREY, MapView, Raster, RouteLayer, TrackLayer, draw_map
+from geoloc_studio.app.drawing import MapView, Raster, RouteLayer, TrackLayer, draw_map
 from geoloc_studio.app.messages import CursorMoved
 from geoloc_studio.app.widgets import css_beside
 from geoloc_studio.app.widgets.canvas_widget import CanvasWidget
@@ -74,7 +74,7 @@ class RouteMap(CanvasWidget):
 
     def draw(self, canvas: CellCanvas) -> None:
         if self.route is None:
-            canvas.text(canvas.height // 2, 2, self.message, GREY)
+            canvas.text(canvas.height // 2, 2, self.message, self.palette.muted)
             return
         if not self._fitted:
             if self.raster is not None and len(self.route.x_m) == 0:
@@ -83,7 +83,7 @@ class RouteMap(CanvasWidget):
                 box = (self.route.x_m.min(), self.route.y_m.min(), self.route.x_m.max(), self.route.y_m.max())
             self.view.fit(*box, canvas.width, canvas.height)
             self._fitted = True
-        draw_map(canvas, self.view, self.raster, self.route, self.track)
+        draw_map(canvas, self.view, self.raster, self.route, self.track, self.palette)
 
     def on_mouse_scroll_up(self, event: events.MouseScrollUp) -> None:
         event.stop()

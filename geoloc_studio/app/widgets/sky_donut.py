@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from geoloc_studio.app.canvas import CellCanvas
-from geoloc_studio.app.drawing import GREY, DonutData, draw_donut
+from geoloc_studio.app.drawing import DonutData, draw_donut
 from geoloc_studio.app.widgets import css_beside
 from geoloc_studio.app.widgets.canvas_widget import CanvasWidget
 
@@ -22,6 +22,6 @@ class SkyDonut(CanvasWidget):
 
     def draw(self, canvas: CellCanvas) -> None:
         if self.data is None:
-            canvas.text(canvas.height // 2, 2, self.message, GREY)
+            canvas.text(canvas.height // 2, 2, self.message, self.palette.muted)
             return
-        draw_donut(canvas, self.data)
+        draw_donut(canvas, self.data, self.palette)

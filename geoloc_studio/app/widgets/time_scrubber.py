@@ -6,13 +6,9 @@ import numpy as np
 from textual import events
 
 from geoloc_studio.app.canvas import CellCanvas
-from geoloc_studio.app.drawing import BACKGROUND, GREY, WHITE, YELLOW
 from geoloc_studio.app.messages import EpochChosen
 from geoloc_studio.app.widgets import css_beside
 from geoloc_studio.app.widgets.canvas_widget import CanvasWidget
-
-_OK = (22, 130, 60)
-_BAD = (150, 30, 30)
 
 
 class TimeScrubber(CanvasWidget):
@@ -35,9 +31,10 @@ class TimeScrubber(CanvasWidget):
         return int(round(epoch / max(n - 1, 1) * (width - 1)))
 
     def draw(self, canvas: CellCanvas) -> None:
-        canvas.fill[:] = BACKGROUND
+        p = self.palette
+        canvas.fill[:] = p.background
         if self.times_utc is None or self.fix is None or len(self.times_utc) == 0:
-            canvas.text(0, 1, "no forecast yet", GREY)
+            canvas.text(0, 1, "no forecast yet", p.muted)
             return
         w = canvas.width
         n = len(self.times_utc)
@@ -45,17 +42,17 @@ class TimeScrubber(CanvasWidget):
         for c in range(w):
             a, b = edges[c], max(edges[c + 1], edges[c] + 1)
             ok = self.fix[a:min(b, n)].all() if a < n else self.fix[-1]
-            canvas.fill[2:4, c] = _OK if ok else _BAD
+            canvas.fill[2:4, c] = p.gnss_shade_sel if ok else p.visual_shade_sel
         col = self._column_of(self.epoch, w)
-        canvas.text(0, col, "▼", YELLOW)
-        canvas.text(1, col, "┃", YELLOW, None)
+        canvas.text(0, col, "▼", p.cursor)
+        canvas.text(1, col, "┃", p.cursor, None)
         if canvas.height > 2:
             for frac in (0.0, 0.25, 0.5, 0.75, 1.0):
                 i = int(round(frac * (n - 1)))
                 label = str(self.times_utc[i].astype("datetime64[m]")).replace("T", " ")[5:]
                 c = int(round(frac * (w - 1)))
                 c = min(max(c - len(label) // 2, 0), w - len(label))
-                canvas.text(2, c, label, WHITE)
+                canvas.text(2, c, label, p.text)
 
     def on_click(self, event: events.Click) -> None:
         if self.times_utc is None or len(self.times_utc) == 0:
