@@ -48,6 +48,14 @@ def _cells(table) -> list[list[str]]:
     return [[str(c) for c in table.get_row_at(r)] for r in range(table.row_count)]
 
 
+async def _map_track(pilot):
+    """The track the Route map draws (its tab shown, as hidden tabs redraw when shown), back on Drives."""
+    await pilot.press("2")
+    track = pilot.app.main.query_one("#map").track
+    await pilot.press("5")
+    return track
+
+
 async def test_drives_panel_table_missing_file_coverage_and_track(forecast_project, monkeypatch):
     _with_drives(forecast_project)
     monkeypatch.chdir(forecast_project.parent)  # the hint names the project as the user would type it
@@ -83,17 +91,17 @@ async def test_drives_panel_table_missing_file_coverage_and_track(forecast_proje
             assert got[e.segment_id] == (f"{e.frames} ({e.covered_share:.0%})" if e.frames else "0")
 
         # The selected drive's track is on the route map; d hides and shows it.
-        track = app.main.query_one("#map").track
+        track = await _map_track(pilot)
         assert app.session.drive_selected == "clip_foxglove" and len(track.x_m) == info.gnss["count"]
         np.testing.assert_array_equal(track.status, d.fix_status)
         assert np.isfinite(track.x_m).sum() > 0
         await pilot.press("d")
-        assert app.main.query_one("#map").track is None
+        assert await _map_track(pilot) is None
         await pilot.press("d")
-        assert app.main.query_one("#map").track is not None
+        assert await _map_track(pilot) is not None
         # Picking the missing drive draws no track and says why.
         await pilot.press("down")
-        assert app.session.drive_selected == "mapping" and app.main.query_one("#map").track is None
+        assert app.session.drive_selected == "mapping" and await _map_track(pilot) is None
         assert any("mapping" in str(n.message) for n in app._notifications)
 
     # Reopening reads no MCAP: the scan comes from the cache (keyed by the file's size and time).
@@ -136,7 +144,7 @@ async def test_drive_add_from_the_app_saves_only_the_drive(forecast_project, tmp
         assert saved.inputs.drives[0].topics["image"] == drive_info(outside).topics["image"]
         # The drive add saved the drive, not the unsaved segment edits.
         assert saved.segments == [] and app.session.history.dirty
-        assert app.session.drive_selected == "morning" and app.main.query_one("#map").track is not None
+        assert app.session.drive_selected == "morning" and await _map_track(pilot) is not None
         assert app.main.query_one("#drive-add-path").value == ""
         assert app.focused is app.main.query_one("#drives-table")
 
@@ -181,6 +189,7 @@ async def test_build_job_fails_fast_with_a_clear_error_and_keeps_unsaved_edits(t
         assert [s.id for s in disk.segments] == ["seg-001"]
         assert app.session.project.model.map_builds == disk.map_builds
         assert app.session.history.dirty and added in [s.id for s in app.session.segments]
+        await pilot.press("5")  # a hidden tab redraws when shown
         assert "failed ← poor" in _cells(app.main.query_one("#coverage-table"))[-1][-1]
 
         # Saving writes the edits and keeps the job's record.

@@ -351,5 +351,6 @@ async def test_demo_mode_runs_the_forecast_when_none_is_cached(small_project):
         await open_and_wait(pilot, checks=False)
         await wait_until(pilot, lambda: app.session.data.forecast is not None, 120, "the automatic forecast")
         assert app.session.segments
+        await pilot.press("2")
         route_map = app.main.query_one("#map")
         assert {label for _, label, _ in route_map.route.labels} == {s.id for s in app.session.segments}

@@ -87,6 +87,7 @@ class GeolocApp(WorkerOutcomes, App):
             self.report("warning", self._config_note, notify=False)
         if self.project_path is None:
             self.report("info", "no project: open one with ctrl+o or create one with ctrl+n")
+            self.call_after_refresh(self._main.build_hidden_panes)
 
     _theme_loaded = False
 
@@ -145,6 +146,7 @@ class GeolocApp(WorkerOutcomes, App):
 
     def open_failed(self, text: str, cancelled: bool) -> None:
         self.sub_title = "no project"
+        self.call_after_refresh(self.main.build_hidden_panes)
 
     def open_done(self, outcome) -> None:
         project, data = outcome
@@ -161,6 +163,7 @@ class GeolocApp(WorkerOutcomes, App):
 
     def _first_paint_done(self) -> None:
         self.ready.set()
+        self.call_after_refresh(self.main.build_hidden_panes)
         # The checks re-read every input: start them once the screen is up, not before.
         self.overview.start_checks()
         self.main.pane(DrivesPane).read_drives()

@@ -97,12 +97,16 @@ class Pane(WorkerOutcomes, Vertical):
         parent = self.parent  # the TabPane, which the tabs show and hide
         return parent is not None and parent.display
 
-    async def reveal(self) -> None:
-        """The pane's tab was shown: mount its widgets the first time, then redraw what changed."""
+    async def build(self) -> None:
+        """Mount the pane's widgets (once)."""
         if not self._built:
             self._built = True
             if self.LAZY:
                 await self.recompose()
+
+    async def reveal(self) -> None:
+        """The pane's tab was shown: mount its widgets the first time, then redraw what changed."""
+        await self.build()
         changes, self._pending = self._pending, Change.NONE
         if changes:
             self.show_changes(changes)

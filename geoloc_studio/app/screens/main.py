@@ -34,6 +34,14 @@ class MainScreen(Screen):
     def active_pane(self) -> Pane | None:
         return self.pane_for_tab(self.tabs.active)
 
+    async def build_hidden_panes(self) -> None:
+        """Mount the hidden tabs' widgets, one tab per frame, after the first screen is up."""
+        for pane in self.panes:
+            if not pane._built:
+                await pane.build()
+                self.call_after_refresh(self.build_hidden_panes)
+                return
+
     def watch_focused(self, focused) -> None:
         # Keys belong to the focused widget's pane: with nothing focused (a field was left, a
         # blank spot clicked) the tab's keys would be dead, so its key widget takes the focus back.
