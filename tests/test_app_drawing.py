@@ -194,7 +194,7 @@ def test_skyplot_png_decodes():
     az = np.arange(0.0, 360.0, 2.0)
     png = skyplot_png(az, np.full(az.shape, 20.0), _tracks(), marker_index=0, title="x", size_px=300)
     with Image.open(io.BytesIO(png)) as im:
-        assert im.format == "PNG" and im.size == (300, 330)
+        assert im.format == "PNG" and im.size == (300, 30 + 300 + 44)  # title, plot, legend
         # The centre is open sky, the rim inside is the mask colour.
         rgb = im.convert("RGB")
         assert rgb.getpixel((150, 180)) != rgb.getpixel((150, 30 + 40))

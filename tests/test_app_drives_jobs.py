@@ -169,7 +169,11 @@ async def test_build_job_fails_fast_with_a_clear_error_and_keeps_unsaved_edits(t
         app.session.selected_id = "seg-001"
         await pilot.press("b")
         assert isinstance(app.screen, BuildScreen)
-        await pilot.press("enter")  # the default: the one drive
+        # The dialog counts the frames the build can place (the drive's fixes are too poor): it
+        # promised "50 frames ... default" and the build then found none (issue 15).
+        offered = [str(o.prompt) for o in app.screen.query_one("#build-drives").options]
+        assert offered == ["poor: no frames in seg-001 ± margin (the build will fail)"]
+        await pilot.press("enter")  # the one drive
         await wait_until(pilot, lambda: any(j.status == "failed" for j in app.session.jobs.values()), 60, "the job to fail")
         await pilot.pause(0.2)
         assert app.main.query_one("#tabs").active == "jobs"

@@ -267,11 +267,23 @@ async def test_export_sky_writes_svg_and_png(forecast_project):
     async with app.run_test(size=SIZE) as pilot:
         await open_and_wait(pilot, checks=False)
         await pilot.press("3", "right", "right", "full_stop", "v")
+        shown = str(app.main.query_one("#sky-info").render())
+        consts = sorted({str(c) for c in app.session.forecast.sat_constellation})
     out = sorted((forecast_project / "exports").iterdir())
     assert [p.suffix for p in out] == [".png", ".svg"]
     assert out[1].read_text().lstrip().startswith("<svg")
+    # The file is named by the epoch the screen shows ("epoch 2 of 13": epoch002, not epoch001).
+    epoch = int(shown.split("(epoch ")[1].split(" of")[0])
+    assert out[0].stem.endswith(f"epoch{epoch:03d}")
     with Image.open(out[0]) as im:
-        assert im.size[0] == 480
+        # Title, subtitle (the tracks' time span), plot and a legend (it had none).
+        assert im.size == (480, 30 + 16 + 480 + 44)
+        legend = {px for _, px in im.convert("RGB").crop((0, 30 + 16 + 480, 480, im.size[1])).getcolors(1 << 16)}
+    from geoloc_studio.app.palette import hex_rgb
+    from geoloc_studio.forecast.skyplot import CONSTELLATION_COLOURS, MASK_COLOUR
+
+    for colour in [MASK_COLOUR, *(CONSTELLATION_COLOURS[c] for c in consts)]:
+        assert hex_rgb(colour) in legend
 
 
 async def test_cancel_forecast(small_project):

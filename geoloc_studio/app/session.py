@@ -599,7 +599,7 @@ class Session:
         atomic_write_text(stem.with_suffix(".svg"), skyplot_svg(
             f.azimuths_deg, horizon, sky, marker_index=self.epoch, cutoff_deg=cutoff, title=title, subtitle=subtitle))
         atomic_write_bytes(stem.with_suffix(".png"), skyplot_png(
-            f.azimuths_deg, horizon, sky, marker_index=self.epoch, cutoff_deg=cutoff, title=title))
+            f.azimuths_deg, horizon, sky, marker_index=self.epoch, cutoff_deg=cutoff, title=title, subtitle=subtitle))
         return stem.with_suffix(".svg")
 
 

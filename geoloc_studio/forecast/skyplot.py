@@ -218,26 +218,31 @@ def skyplot_png(
     marker_index: int | None = None,
     cutoff_deg: float | None = None,
     title: str = "",
+    subtitle: str = "",
     size_px: int = 480,
 ) -> bytes:
-    """The sky plot as PNG bytes (drawn at 2x and downsampled for smooth edges)."""
+    """The sky plot as PNG bytes (drawn at 2x and downsampled for smooth edges), with the SVG's
+    title, subtitle (the tracks' time span) and legend (line kinds, mask, constellations)."""
     import io
 
     from PIL import Image, ImageDraw, ImageFont
 
     k = 2
     tracks = list(tracks)
-    head = 30 if title else 0
+    head = (30 if title else 0) + (16 if subtitle else 0)
+    legend_h = 44
     s = size_px * k
     pad = 34 * k
     r = s / 2 - pad
     cx, cy = s / 2, head * k + s / 2
-    img = Image.new("RGB", (s, s + head * k), "white")
+    img = Image.new("RGB", (s, s + (head + legend_h) * k), "white")
     d = ImageDraw.Draw(img)
     font = ImageFont.load_default(size=12 * k)
     bold = ImageFont.load_default(size=14 * k)
     if title:
         d.text((s / 2, 8 * k), title, fill="black", font=bold, anchor="mt")
+    if subtitle:
+        d.text((s / 2, (30 if title else 4) * k), subtitle, fill=(55, 65, 81), font=font, anchor="mt")
     d.ellipse([cx - r, cy - r, cx + r, cy + r], fill=_hex(MASK_COLOUR))
     hx, hy = _horizon_polygon(np.asarray(horizon_az_deg), np.asarray(horizon_deg, dtype=np.float64), r)
     d.polygon([(cx + x, cy + y) for x, y in zip(hx, hy)], fill=_hex(SKY_COLOUR))
@@ -286,7 +291,29 @@ def skyplot_png(
                 width=k,
             )
             d.text((px + 7 * k, py), tr.name, fill="black", font=font, anchor="lm")
-    img = img.resize((size_px, size_px + head), Image.LANCZOS)
+    _png_legend(d, font, k, (head + size_px + 6) * k, sorted({t.constellation.lower() for t in tracks}))
+    img = img.resize((size_px, size_px + head + legend_h), Image.LANCZOS)
     buf = io.BytesIO()
     img.save(buf, format="PNG", optimize=True)
     return buf.getvalue()
+
+
+def _png_legend(d, font, k: int, y: float, constellations: list[str]) -> None:
+    """The SVG's legend rows on the PNG: line kinds and the mask, then a swatch per constellation."""
+    x = 12.0 * k
+    d.line([x, y + 6 * k, x + 22 * k, y + 6 * k], fill=(17, 24, 39), width=2 * k)
+    d.text((x + 27 * k, y + 6 * k), "usable", fill="black", font=font, anchor="lm")
+    x += 90 * k
+    for i in range(0, 22, 6):
+        d.line([x + i * k, y + 6 * k, x + (i + 3) * k, y + 6 * k], fill=_hex(BLOCKED_COLOUR), width=2 * k)
+    d.text((x + 27 * k, y + 6 * k), "blocked / below cut-off", fill="black", font=font, anchor="lm")
+    x += 190 * k
+    for colour, label in ((MASK_COLOUR, "horizon mask"), (UNKNOWN_COLOUR, "no DSM")):
+        d.rectangle([x, y, x + 12 * k, y + 12 * k], fill=_hex(colour))
+        d.text((x + 16 * k, y + 6 * k), label, fill="black", font=font, anchor="lm")
+        x += (30 + 6.5 * len(label)) * k
+    x, y = 12.0 * k, y + 18 * k
+    for name in constellations:
+        d.rectangle([x, y, x + 12 * k, y + 12 * k], fill=_hex(_colour(name)))
+        d.text((x + 16 * k, y + 6 * k), name, fill="black", font=font, anchor="lm")
+        x += (30 + 6.5 * len(name)) * k
