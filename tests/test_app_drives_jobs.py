@@ -68,12 +68,12 @@ async def test_drives_panel_table_missing_file_coverage_and_track(forecast_proje
         assert [r[0] for r in rows] == ["clip_foxglove", "mapping"]
         info = drive_info(CLIP)
         clip = rows[0]
-        assert clip[1] == "drives/clip_foxglove.mcap" and clip[2] == f"{CLIP.stat().st_size / 1e6:.1f} MB"
-        assert clip[3].startswith(info.start_utc.replace("T", " ")[:19]) and clip[4] == str(info.image["decodable"])
+        assert clip[5] == "drives/clip_foxglove.mcap" and clip[4] == f"{CLIP.stat().st_size / 1e6:.1f} MB"
+        assert clip[3].startswith(info.start_utc.replace("T", " ")[:19]) and clip[1] == str(info.image["decodable"])
         shares = {k: v / info.gnss["count"] for k, v in info.gnss["status"].items()}
-        assert f"none {shares['no fix']:.0%}" in clip[5] and f"single {shares['fix']:.0%}" in clip[5]
+        assert f"none {shares['no fix']:.0%}" in clip[2] and f"single {shares['fix']:.0%}" in clip[2]
         # The missing sample drive: marked in the table, and the panel says how to generate it.
-        assert rows[1][1:3] == ["drives/mapping.mcap", "missing"]
+        assert [rows[1][1], rows[1][5]] == ["missing", "drives/mapping.mcap"]
         problems = _shown(app.main.query_one("#drives-problems"))
         assert "generate it: geoloc-studio drive generate-sample canyon --only mapping" in problems
 
@@ -246,3 +246,18 @@ async def test_real_build_shows_progress_and_the_pack_numbers(tmp_path):
         build = app.session.project.model.map_builds[0]
         assert (build.status, build.map_pack) == ("done", "maps/seg-t")
         assert build.stats["points"] == manifest["counts"]["points"]
+
+
+async def test_drives_columns_that_tell_drives_apart_fit_80_columns(forecast_project):
+    _with_drives(forecast_project)
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await open_and_wait(pilot, checks=False)
+        await wait_until(pilot, lambda: app.session.drives is not None, what="the drives")
+        await pilot.press("5")
+        await pilot.pause()
+        table = app.main.query_one("#drives-table")
+        header = table.render_line(0).text
+        # frames and fix shares fell off the right edge behind the file path (issue 15)
+        assert "frames" in header and "GNSS fixes" in header
+        assert "missing" in table.render_line(2).text

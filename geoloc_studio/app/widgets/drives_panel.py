@@ -13,7 +13,9 @@ from geoloc_studio.app.palette import DARK, Palette, palette_for, rgb_hex
 from geoloc_studio.app.widgets import css_beside
 from geoloc_studio.app.widgets.keyed_table import KeyedTable
 
-DRIVE_COLUMNS = ("drive", "file", "size", "time span (UTC)", "frames", "GNSS fixes")
+# What tells drives apart comes first: at 80 columns the last columns are off-screen (they fell off
+# when the file path came second).
+DRIVE_COLUMNS = ("drive", "frames", "GNSS fixes", "time span (UTC)", "size", "file")
 # How the fix statuses read in the table, with the status whose colour the map draws them in.
 STATUS_LABELS = {"GBAS/RTK": ("RTK", 2), "SBAS/float": ("float", 1), "fix": ("single", 0), "no fix": ("none", -1)}
 
@@ -55,11 +57,11 @@ class DrivesTable(KeyedTable):
         for d in drives:
             name = Text(d.name, style="bold")
             if not d.exists:
-                row = (name, Text(d.path, style="bold red"), Text("missing", style="bold red"), "-", "-", "-")
+                row = (name, Text("missing", style="bold red"), "-", "-", "-", Text(d.path, style="bold red"))
             elif d.info is None:
-                row = (name, d.path, _size(d.bytes), Text("unreadable", style="bold red"), "-", "-")
+                row = (name, Text("unreadable", style="bold red"), "-", "-", _size(d.bytes), d.path)
             else:
-                row = (name, d.path, _size(d.bytes), _span(d.info), str(d.frames), fix_summary(d.status_shares(), p))
+                row = (name, str(d.frames), fix_summary(d.status_shares(), p), _span(d.info), _size(d.bytes), d.path)
             self.add_keyed_row(d.name, *row)
         self.select(selected)
 
