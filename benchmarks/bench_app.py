@@ -5,7 +5,9 @@ Baselines measured in the same run:
 - cursor move: a bare Textual app whose key handler updates one Static (the floor of any
   key -> repaint round trip), plus the parts of ours (sky tracks, donut drawing) on their own.
 
-Targets (issue 4): first full screen < 1.5 s, cursor move -> donut redrawn < 50 ms.
+Targets (issue 15): first full screen <= 2x the bare app (1.0 s on the sample), key -> donut
+<= 50 ms of our own work. Each launch also reports the child's CPU time (all threads) at that
+moment: on a machine shared with other jobs the CPU-time ratio is the steadier of the two.
 
     /work/venv/bin/python benchmarks/bench_app.py [--runs 3]
 """
@@ -29,7 +31,7 @@ from geoloc_studio.app.studio import GeolocApp
 app = GeolocApp(sys.argv[1])
 def watch():
     app.ready.wait()
-    print(f"READY {time.time():.6f}", flush=True)
+    print(f"READY {time.time():.6f} {time.process_time():.6f}", flush=True)
     app.call_from_thread(app.exit)
 threading.Thread(target=watch, daemon=True).start()
 app.run(headless=True, size=(160, 50))
@@ -45,18 +47,20 @@ class Bare(App):
     def on_mount(self):
         self.call_after_refresh(self.done)
     def done(self):
-        print(f"READY {time.time():.6f}", flush=True)
+        print(f"READY {time.time():.6f} {time.process_time():.6f}", flush=True)
         self.exit()
 Bare().run(headless=True, size=(160, 50))
 """
 
 
-def launch_s(code: str, *args: str) -> float:
+def launch_s(code: str, *args: str) -> tuple[float, float]:
+    """(wall seconds, child CPU seconds) from the start of a fresh process to its READY line."""
     t0 = time.time()
-    out = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=120, cwd=ROOT, check=False)
+    out = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=300, cwd=ROOT, check=False)
     for line in out.stdout.splitlines():
         if line.startswith("READY"):
-            return float(line.split()[1]) - t0
+            _, wall, cpu = line.split()
+            return float(wall) - t0, float(cpu)
     raise RuntimeError(f"child did not report READY:\n{out.stdout}\n{out.stderr}")
 
 
@@ -65,7 +69,8 @@ async def cursor_moves(n: int, project: Path) -> dict[str, list[float]]:
     from geoloc_studio.app.studio import GeolocApp
 
     app = GeolocApp(project)
-    times: dict[str, list[float]] = {"press->repaint": [], "move+donut draw": [], "sky_tracks": [], "donut draw": []}
+    times: dict[str, list[float]] = {"press->repaint": [], "move+donut draw": [], "move+donut CPU": [],
+                                     "sky_tracks": [], "donut draw": []}
     async with app.run_test(size=(160, 50)) as pilot:
         while not app.ready.is_set():
             await pilot.pause(0.05)
@@ -80,11 +85,15 @@ async def cursor_moves(n: int, project: Path) -> dict[str, list[float]]:
             await pilot.press("right")
             await pilot.pause()
             times["press->repaint"].append(time.perf_counter() - t0)
+        pane = app.main.pane(SkyPane)
         for _ in range(n):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
+            # Our whole share of a key on the Sky tab: every pane's redraw, the donut and the time bar.
             app.move_cursor(app.session.cursor + 1)
             donut.render_canvas()
+            pane.scrubber.render_canvas()
             times["move+donut draw"].append(time.perf_counter() - t0)
+            times["move+donut CPU"].append(time.thread_time() - c0)
         f = app.session.forecast
         for k in range(n):
             t0 = time.perf_counter()
@@ -137,12 +146,18 @@ def main() -> None:
     args = parser.parse_args()
 
     print(f"project: {args.project}")
-    bare = [launch_s(CHILD_BARE) for _ in range(args.runs)]
-    studio = [launch_s(CHILD_STUDIO, str(args.project)) for _ in range(args.runs)]
+    # Interleaved, so that a change in the machine's load hits both alike.
+    bare, studio = [], []
+    for _ in range(args.runs):
+        bare.append(launch_s(CHILD_BARE))
+        studio.append(launch_s(CHILD_STUDIO, str(args.project)))
+    bare_wall, bare_cpu = [b[0] for b in bare], [b[1] for b in bare]
+    wall, cpu = [s[0] for s in studio], [s[1] for s in studio]
     print("launch -> first full screen (fresh process, headless 160x50)")
-    print(f"  bare Textual app (baseline)  {ms(bare)}")
-    print(f"  geoloc-studio sample         {ms(studio)}   target < 1500 ms")
-    print(f"  ratio studio / bare          {statistics.median(studio) / statistics.median(bare):.2f}x")
+    print(f"  bare Textual app (baseline)  wall {ms(bare_wall)}   CPU {ms(bare_cpu)}")
+    print(f"  geoloc-studio sample         wall {ms(wall)}   CPU {ms(cpu)}")
+    print(f"  ratio studio / bare          wall {statistics.median(wall) / statistics.median(bare_wall):.2f}x   "
+          f"CPU {statistics.median(cpu) / statistics.median(bare_cpu):.2f}x   target <= 2x")
 
     t = asyncio.run(cursor_moves(args.moves, args.project))
     floor = asyncio.run(bare_key_repaint(args.moves))
@@ -151,6 +166,7 @@ def main() -> None:
     print(f"  bare Textual key -> repaint (baseline)  {ms(floor)}")
     print(f"  studio key -> repaint (all widgets)     {ms(t['press->repaint'])}   target < 50 ms")
     print(f"  studio cursor move + donut draw         {ms(t['move+donut draw'])}")
+    print(f"    the same in CPU time (our own work)   {ms(t['move+donut CPU'])}   target <= 50 ms")
     print(f"    of which sky_tracks (one sample)      {ms(t['sky_tracks'])}")
     print(f"    of which donut canvas draw            {ms(t['donut draw'])}")
     print(f"  ratio studio / bare key->repaint        {statistics.median(t['press->repaint']) / statistics.median(floor):.2f}x")
