@@ -16,13 +16,17 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import os
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+# The app keeps recent projects in the user's config dir: the benchmark's launches use a scratch one.
+BENCH_ENV = {**os.environ, "XDG_CONFIG_HOME": tempfile.mkdtemp(prefix="bench_app_config_")}
 SAMPLE = ROOT / "sample_projects" / "urban_canyon"
 
 CHILD_STUDIO = r"""
@@ -56,7 +60,8 @@ Bare().run(headless=True, size=(160, 50))
 def launch_s(code: str, *args: str) -> tuple[float, float]:
     """(wall seconds, child CPU seconds) from the start of a fresh process to its READY line."""
     t0 = time.time()
-    out = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=300, cwd=ROOT, check=False)
+    out = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=300, cwd=ROOT,
+                         check=False, env=BENCH_ENV)
     for line in out.stdout.splitlines():
         if line.startswith("READY"):
             _, wall, cpu = line.split()
@@ -144,6 +149,7 @@ def main() -> None:
     parser.add_argument("--moves", type=int, default=30, help="cursor moves measured")
     parser.add_argument("--project", type=Path, default=SAMPLE, help="project to open (with a cached forecast)")
     args = parser.parse_args()
+    os.environ["XDG_CONFIG_HOME"] = BENCH_ENV["XDG_CONFIG_HOME"]  # the in-process app of the key benchmark too
 
     print(f"project: {args.project}")
     # Interleaved, so that a change in the machine's load hits both alike.

@@ -10,6 +10,7 @@ import dataclasses
 import re
 
 import numpy as np
+import pytest
 
 from app_fixtures import open_and_wait, wait_until, write_poor_gnss_project
 from geoloc_studio.app.session import Change
@@ -17,6 +18,12 @@ from geoloc_studio.app.studio import GeolocApp
 from test_app_drives_jobs import _with_drives
 
 SIZE = (160, 50)
+
+
+@pytest.fixture(autouse=True)
+def _home_is_tmp(tmp_path, monkeypatch):
+    """The title shows the project folder from ``~``: the same in every run (``~/canyon``)."""
+    monkeypatch.setenv("HOME", str(tmp_path))
 
 
 def _at(app, chainage_m: float) -> None:
