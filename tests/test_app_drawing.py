@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from geoloc_studio.app.canvas import CellCanvas, nice_length
+from geoloc_studio.app.palette import DARK
 from geoloc_studio.app.drawing import (
     MASK,
     MODE_GNSS,
@@ -139,7 +140,7 @@ def test_map_draws_route_by_mode_over_the_dsm_with_scale_bar():
     assert ry[0] > by[0]
     lines = c.lines()
     colours = {seg.style.color.triplet for row in lines for seg in row if seg.style and seg.style.color and seg.text.strip("▀ ")}
-    assert (34, 197, 94) in colours and (239, 68, 68) in colours and (140, 140, 140) in colours
+    assert DARK.gnss in colours and DARK.visual in colours and DARK.unknown in colours
     assert "m" in c.plain().splitlines()[-1] and "├" in c.plain().splitlines()[-1]
     assert "▲N" in c.plain().splitlines()[0]
 
@@ -154,8 +155,8 @@ def test_strip_marks_min_line_segments_and_cursor():
     assert text[-1].lstrip().startswith("m") and "100" in text[-1]
     # The visual segment is shaded in the plot rows.
     col = 4 + int(250 / 495 * 56)
-    assert tuple(c.fill[2, col]) == (90, 24, 24)
-    assert tuple(c.fill[2, 4 + 2]) != (90, 24, 24)
+    assert tuple(c.fill[2, col]) == DARK.visual_shade
+    assert tuple(c.fill[2, 4 + 2]) != DARK.visual_shade
 
 
 def _tracks():

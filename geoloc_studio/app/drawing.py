@@ -5,6 +5,7 @@ Plain functions of numpy arrays so that they can be benchmarked and tested witho
 
 from __future__ import annotations
 
+import functools
 import re
 from dataclasses import dataclass, field
 
@@ -316,6 +317,25 @@ def donut_geometry(width: int, height: int) -> tuple[float, float, float]:
     return width, height * 2, max(r, 4.0)
 
 
+@functools.lru_cache(maxsize=8)
+def _donut_pixels(w: int, h: int, n_az: int, az0_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per fill pixel (2 x 2 dots) of a w x h donut: inside the rim, its elevation and its azimuth
+    bin (the same for every cursor move: kept, not recomputed per key)."""
+    cx, cy, r = donut_geometry(w, h)
+    px = (np.arange(w) + 0.5) * 2 - cx
+    py = (np.arange(2 * h) + 0.5) * 2 - cy
+    gx, gy = np.meshgrid(px, py)
+    rr = np.hypot(gx, gy)
+    el_pix = 90.0 * (1.0 - np.clip(rr / r, 0.0, 1.0))
+    az_pix = np.mod(np.degrees(np.arctan2(gx, -gy)), 360.0)
+    bins = np.mod(np.round((az_pix - az0_deg) / (360.0 / max(n_az, 1))).astype(np.int64), max(n_az, 1))
+    for a in (rr, el_pix, bins):
+        a.setflags(write=False)
+    inside = rr <= r
+    inside.setflags(write=False)
+    return inside, el_pix, bins
+
+
 def draw_donut(canvas: CellCanvas, data: DonutData, p: Palette = DARK) -> None:
     """Polar sky plot: rim 0 deg, centre 90 deg, north up, east right; horizon mask filled.
 
@@ -325,24 +345,14 @@ def draw_donut(canvas: CellCanvas, data: DonutData, p: Palette = DARK) -> None:
     w, h = canvas.width, canvas.height
     cx, cy, r = donut_geometry(w, h)
     canvas.fill[:] = p.background
-    # Fill pixels are 2 x 2 dots: classify each pixel centre by the sky direction it shows.
-    px = (np.arange(w) + 0.5) * 2 - cx
-    py = (np.arange(2 * h) + 0.5) * 2 - cy
-    gx, gy = np.meshgrid(px, py)
-    rr = np.hypot(gx, gy)
-    inside = rr <= r
-    el_pix = 90.0 * (1.0 - np.clip(rr / r, 0.0, 1.0))
-    az_pix = np.mod(np.degrees(np.arctan2(gx, -gy)), 360.0)
     az = np.asarray(data.azimuths_deg, dtype=np.float64)
     hz = np.asarray(data.horizon_deg, dtype=np.float64)
+    inside, el_pix, bins = _donut_pixels(w, h, az.size, float(az[0]) if az.size else 0.0)
     if az.size:
-        step = 360.0 / az.size
-        bins = np.mod(np.round((az_pix - az[0]) / step).astype(np.int64), az.size)
         order = np.argsort(np.mod(az - az[0], 360.0))
-        hz_sorted = hz[order]
-        h_pix = hz_sorted[bins]
+        h_pix = hz[order][bins]
     else:
-        h_pix = np.zeros_like(az_pix)
+        h_pix = np.zeros_like(el_pix)
     fill = canvas.fill
     fill[inside] = p.sky
     fill[inside & (el_pix < np.nan_to_num(h_pix, nan=-1.0))] = p.mask
