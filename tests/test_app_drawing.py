@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from geoloc_studio.app.canvas import CellCanvas, nice_length
-from geoloc_studio.app.palette import DARK
 from geoloc_studio.app.drawing import (
     MASK,
     MODE_GNSS,
@@ -28,6 +27,7 @@ from geoloc_studio.app.drawing import (
     draw_strip,
     short_label,
 )
+from geoloc_studio.app.palette import DARK
 from geoloc_studio.forecast.skyplot import SkyTrack, polar_xy, skyplot_png, skyplot_svg
 
 
