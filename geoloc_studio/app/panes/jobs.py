@@ -111,7 +111,7 @@ class JobsPane(ViewerKey, Pane):
         if not s.active_jobs() and self._timer is not None:
             self._timer.stop()
             self._timer = None
-        self.show_changes(Change.JOBS)
+        self.take_changes(Change.JOBS)  # the elapsed column ticks while the tab is shown
 
     @work(thread=True, name="final_view", exit_on_error=False)
     def _final_view(self, job) -> JobView:
@@ -130,7 +130,7 @@ class JobsPane(ViewerKey, Pane):
     def _job_chosen(self, message: JobChosen) -> None:
         if message.job_id != self.session.job_selected:
             self.session.job_selected = message.job_id
-            self.show_changes(Change.JOBS)
+            self.take_changes(Change.JOBS)
 
     def action_cancel_job(self) -> None:
         s = self.session
