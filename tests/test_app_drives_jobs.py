@@ -101,8 +101,9 @@ async def test_drives_panel_table_missing_file_coverage_and_track(forecast_proje
         assert await _map_track(pilot) is not None
         # Picking the missing drive draws no track and says why.
         await pilot.press("down")
-        assert app.session.drive_selected == "mapping" and await _map_track(pilot) is None
+        assert app.session.drive_selected == "mapping"
         assert any("mapping" in str(n.message) for n in app._notifications)
+        assert await _map_track(pilot) is None
 
     # Reopening reads no MCAP: the scan comes from the cache (keyed by the file's size and time).
     app = GeolocApp(forecast_project)
