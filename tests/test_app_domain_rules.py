@@ -43,6 +43,7 @@ async def test_sky_time_bar_shows_the_domain_fix_mask(forecast_project):
         mixed = np.flatnonzero((f.availability > 0) & (f.availability < 1))
         i = int(mixed[0]) if mixed.size else int(np.argmin(f.availability))  # epochs with and without a fix
         app.move_cursor(i)
+        await pilot.press("3")  # the Sky tab redraws when shown
         scrubber = app.main.query_one("#scrubber")
         expected = fix_mask(f.usable[i], f.pdop[i], app.session.settings.min_satellites, app.session.settings.max_pdop)
         np.testing.assert_array_equal(scrubber.fix, expected)
