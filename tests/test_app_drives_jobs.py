@@ -48,6 +48,14 @@ def _cells(table) -> list[list[str]]:
     return [[str(c) for c in table.get_row_at(r)] for r in range(table.row_count)]
 
 
+async def _map_track(pilot):
+    """The track the Route map draws (its tab shown, as hidden tabs redraw when shown), back on Drives."""
+    await pilot.press("2")
+    track = pilot.app.main.query_one("#map").track
+    await pilot.press("5")
+    return track
+
+
 async def test_drives_panel_table_missing_file_coverage_and_track(forecast_project, monkeypatch):
     _with_drives(forecast_project)
     monkeypatch.chdir(forecast_project.parent)  # the hint names the project as the user would type it
@@ -60,12 +68,12 @@ async def test_drives_panel_table_missing_file_coverage_and_track(forecast_proje
         assert [r[0] for r in rows] == ["clip_foxglove", "mapping"]
         info = drive_info(CLIP)
         clip = rows[0]
-        assert clip[1] == "drives/clip_foxglove.mcap" and clip[2] == f"{CLIP.stat().st_size / 1e6:.1f} MB"
-        assert clip[3].startswith(info.start_utc.replace("T", " ")[:19]) and clip[4] == str(info.image["decodable"])
+        assert clip[5] == "drives/clip_foxglove.mcap" and clip[4] == f"{CLIP.stat().st_size / 1e6:.1f} MB"
+        assert clip[3].startswith(info.start_utc.replace("T", " ")[:19]) and clip[1] == str(info.image["decodable"])
         shares = {k: v / info.gnss["count"] for k, v in info.gnss["status"].items()}
-        assert f"none {shares['no fix']:.0%}" in clip[5] and f"single {shares['fix']:.0%}" in clip[5]
+        assert f"none {shares['no fix']:.0%}" in clip[2] and f"single {shares['fix']:.0%}" in clip[2]
         # The missing sample drive: marked in the table, and the panel says how to generate it.
-        assert rows[1][1:3] == ["drives/mapping.mcap", "missing"]
+        assert [rows[1][1], rows[1][5]] == ["missing", "drives/mapping.mcap"]
         problems = _shown(app.main.query_one("#drives-problems"))
         assert "generate it: geoloc-studio drive generate-sample canyon --only mapping" in problems
 
@@ -83,18 +91,19 @@ async def test_drives_panel_table_missing_file_coverage_and_track(forecast_proje
             assert got[e.segment_id] == (f"{e.frames} ({e.covered_share:.0%})" if e.frames else "0")
 
         # The selected drive's track is on the route map; d hides and shows it.
-        track = app.main.query_one("#map").track
+        track = await _map_track(pilot)
         assert app.session.drive_selected == "clip_foxglove" and len(track.x_m) == info.gnss["count"]
         np.testing.assert_array_equal(track.status, d.fix_status)
         assert np.isfinite(track.x_m).sum() > 0
         await pilot.press("d")
-        assert app.main.query_one("#map").track is None
+        assert await _map_track(pilot) is None
         await pilot.press("d")
-        assert app.main.query_one("#map").track is not None
+        assert await _map_track(pilot) is not None
         # Picking the missing drive draws no track and says why.
         await pilot.press("down")
-        assert app.session.drive_selected == "mapping" and app.main.query_one("#map").track is None
+        assert app.session.drive_selected == "mapping"
         assert any("mapping" in str(n.message) for n in app._notifications)
+        assert await _map_track(pilot) is None
 
     # Reopening reads no MCAP: the scan comes from the cache (keyed by the file's size and time).
     app = GeolocApp(forecast_project)
@@ -136,7 +145,7 @@ async def test_drive_add_from_the_app_saves_only_the_drive(forecast_project, tmp
         assert saved.inputs.drives[0].topics["image"] == drive_info(outside).topics["image"]
         # The drive add saved the drive, not the unsaved segment edits.
         assert saved.segments == [] and app.session.history.dirty
-        assert app.session.drive_selected == "morning" and app.main.query_one("#map").track is not None
+        assert app.session.drive_selected == "morning" and await _map_track(pilot) is not None
         assert app.main.query_one("#drive-add-path").value == ""
         assert app.focused is app.main.query_one("#drives-table")
 
@@ -161,7 +170,11 @@ async def test_build_job_fails_fast_with_a_clear_error_and_keeps_unsaved_edits(t
         app.session.selected_id = "seg-001"
         await pilot.press("b")
         assert isinstance(app.screen, BuildScreen)
-        await pilot.press("enter")  # the default: the one drive
+        # The dialog counts the frames the build can place (the drive's fixes are too poor): it
+        # promised "50 frames ... default" and the build then found none (issue 15).
+        offered = [str(o.prompt) for o in app.screen.query_one("#build-drives").options]
+        assert offered == ["poor: no frames in seg-001 ± margin (the build will fail)"]
+        await pilot.press("enter")  # the one drive
         await wait_until(pilot, lambda: any(j.status == "failed" for j in app.session.jobs.values()), 60, "the job to fail")
         await pilot.pause(0.2)
         assert app.main.query_one("#tabs").active == "jobs"
@@ -181,6 +194,7 @@ async def test_build_job_fails_fast_with_a_clear_error_and_keeps_unsaved_edits(t
         assert [s.id for s in disk.segments] == ["seg-001"]
         assert app.session.project.model.map_builds == disk.map_builds
         assert app.session.history.dirty and added in [s.id for s in app.session.segments]
+        await pilot.press("5")  # a hidden tab redraws when shown
         assert "failed ← poor" in _cells(app.main.query_one("#coverage-table"))[-1][-1]
 
         # Saving writes the edits and keeps the job's record.
@@ -233,3 +247,18 @@ async def test_real_build_shows_progress_and_the_pack_numbers(tmp_path):
         build = app.session.project.model.map_builds[0]
         assert (build.status, build.map_pack) == ("done", "maps/seg-t")
         assert build.stats["points"] == manifest["counts"]["points"]
+
+
+async def test_drives_columns_that_tell_drives_apart_fit_80_columns(forecast_project):
+    _with_drives(forecast_project)
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await open_and_wait(pilot, checks=False)
+        await wait_until(pilot, lambda: app.session.drives is not None, what="the drives")
+        await pilot.press("5")
+        await pilot.pause()
+        table = app.main.query_one("#drives-table")
+        header = table.render_line(0).text
+        # frames and fix shares fell off the right edge behind the file path (issue 15)
+        assert "frames" in header and "GNSS fixes" in header
+        assert "missing" in table.render_line(2).text

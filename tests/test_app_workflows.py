@@ -26,6 +26,7 @@ async def test_open_sample_shows_inputs_checks_and_route(small_project):
         assert app.session.data.forecast is None  # nothing cached in a fresh copy
         assert {f.topic for f in app.session.findings} >= {"route", "dsm", "elements"}
         assert not [f for f in app.session.findings if f.level == "error"]
+        await pilot.press("2")  # a tab's widgets are mounted when it is first shown
         route_map = app.main.query_one("#map")
         assert route_map.route is not None and route_map.raster is not None
         # The map actually drew the route: route inks appear in the painted canvas.
@@ -58,7 +59,7 @@ async def test_run_forecast_then_move_cursor_and_scrub_time(small_project):
         assert app.session.cursor == 23
         await pilot.press("left")
         assert app.session.cursor == 22
-        donut = app.main.query_one("#donut").data
+        donut = app.main.query_one("#mini-donut").data  # the Route tab's (the Sky tab redraws when shown)
         np.testing.assert_array_equal(donut.horizon_deg, f.horizon_deg[22])
         _az, _el, usable = f.sky_tracks(22)
         np.testing.assert_array_equal(donut.usable, usable)
@@ -266,11 +267,23 @@ async def test_export_sky_writes_svg_and_png(forecast_project):
     async with app.run_test(size=SIZE) as pilot:
         await open_and_wait(pilot, checks=False)
         await pilot.press("3", "right", "right", "full_stop", "v")
+        shown = str(app.main.query_one("#sky-info").render())
+        consts = sorted({str(c) for c in app.session.forecast.sat_constellation})
     out = sorted((forecast_project / "exports").iterdir())
     assert [p.suffix for p in out] == [".png", ".svg"]
     assert out[1].read_text().lstrip().startswith("<svg")
+    # The file is named by the epoch the screen shows ("epoch 2 of 13": epoch002, not epoch001).
+    epoch = int(shown.split("(epoch ")[1].split(" of")[0])
+    assert out[0].stem.endswith(f"epoch{epoch:03d}")
     with Image.open(out[0]) as im:
-        assert im.size[0] == 480
+        # Title, subtitle (the tracks' time span), plot and a legend (it had none).
+        assert im.size == (480, 30 + 16 + 480 + 44)
+        legend = {px for _, px in im.convert("RGB").crop((0, 30 + 16 + 480, 480, im.size[1])).getcolors(1 << 16)}
+    from geoloc_studio.app.palette import hex_rgb
+    from geoloc_studio.forecast.skyplot import CONSTELLATION_COLOURS, MASK_COLOUR
+
+    for colour in [MASK_COLOUR, *(CONSTELLATION_COLOURS[c] for c in consts)]:
+        assert hex_rgb(colour) in legend
 
 
 async def test_cancel_forecast(small_project):
@@ -350,5 +363,6 @@ async def test_demo_mode_runs_the_forecast_when_none_is_cached(small_project):
         await open_and_wait(pilot, checks=False)
         await wait_until(pilot, lambda: app.session.data.forecast is not None, 120, "the automatic forecast")
         assert app.session.segments
+        await pilot.press("2")
         route_map = app.main.query_one("#map")
         assert {label for _, label, _ in route_map.route.labels} == {s.id for s in app.session.segments}

@@ -20,6 +20,7 @@ class MainScreen(Screen):
     def __init__(self) -> None:
         super().__init__()
         self.panes: list[Pane] = [cls() for cls in PANES]
+        self.panes[0]._built = True  # the first tab's widgets are mounted with the screen; the others when shown
         self.tabs = TabbedContent(id="tabs", initial=PANES[0].TAB)
         self.status = Static("", id="status")
 
@@ -32,6 +33,14 @@ class MainScreen(Screen):
 
     def active_pane(self) -> Pane | None:
         return self.pane_for_tab(self.tabs.active)
+
+    async def build_hidden_panes(self) -> None:
+        """Mount the hidden tabs' widgets, one tab per frame, after the first screen is up."""
+        for pane in self.panes:
+            if not pane._built:
+                await pane.build()
+                self.call_after_refresh(self.build_hidden_panes)
+                return
 
     def watch_focused(self, focused) -> None:
         # Keys belong to the focused widget's pane: with nothing focused (a field was left, a
