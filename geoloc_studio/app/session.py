@@ -97,6 +97,8 @@ class Session:
         self.whole_window = False
         self.selected_id: str | None = None
         self._sky_cache: tuple[int, tuple] | None = None
+        self._time_of_day: tuple[tuple, object] | None = None  # (forecast id, fix rule) -> forecast.timeofday.TimeOfDay
+        self._segment_series: tuple[tuple, object] | None = None
         self.drives: list | None = None  # ProjectDrive per project drive, once read
         self.drive_selected: str | None = None
         self.show_track = True
@@ -349,6 +351,35 @@ class Session:
                 rows.append(("warning", w))
         return rows
 
+    # ------------------------------------------------------------------ time of day
+    def time_of_day(self):
+        """The forecast's per-epoch series under the current fix rule (computed once per forecast
+        and rule, so that a cursor move only indexes into it); None before a forecast."""
+        from geoloc_studio.forecast.timeofday import time_of_day
+
+        f = self.forecast
+        if f is None or self.settings is None:
+            return None
+        key = (id(f), int(self.settings.min_satellites), float(self.settings.max_pdop))
+        if self._time_of_day is None or self._time_of_day[0] != key:
+            self._time_of_day = (key, time_of_day(f, key[1], key[2]))
+        return self._time_of_day[1]
+
+    def sample_series(self):
+        """The cursor sample over the forecast window (``forecast.timeofday.SampleSeries``)."""
+        tod = self.time_of_day()
+        return None if tod is None else tod.at_sample(self.cursor)
+
+    def segment_series(self, seg):
+        """``seg`` over the forecast window (``forecast.timeofday.SegmentSeries``), kept until it or the forecast changes."""
+        tod = self.time_of_day()
+        if tod is None or seg is None:
+            return None
+        key = (id(tod), seg.start_m, seg.end_m)
+        if self._segment_series is None or self._segment_series[0] != key:
+            self._segment_series = (key, tod.over_segment(seg.start_m, seg.end_m))
+        return self._segment_series[1]
+
     # ------------------------------------------------------------------ edits
     def edit(self, label: str, new_segments: list, select: str | None = None) -> Change:
         """Record a segment edit (undoable); ``select`` becomes the selected segment."""
@@ -600,6 +631,24 @@ class Session:
             f.azimuths_deg, horizon, sky, marker_index=self.epoch, cutoff_deg=cutoff, title=title, subtitle=subtitle))
         atomic_write_bytes(stem.with_suffix(".png"), skyplot_png(
             f.azimuths_deg, horizon, sky, marker_index=self.epoch, cutoff_deg=cutoff, title=title))
+        return stem.with_suffix(".svg")
+
+    def export_time_of_day(self) -> Path:
+        """Write the Time tab's charts (the cursor sample, the selected segment, the time marker)
+        as SVG and PNG under PROJECT/exports; returns the SVG path."""
+        from geoloc_studio.forecast.timeplot import timeplot_png, timeplot_svg
+        from geoloc_studio.fsutil import atomic_write_bytes, atomic_write_text
+
+        sample = self.sample_series()
+        seg = self.selected_segment()
+        segment = self.segment_series(seg)
+        label = f"{seg.id} ({seg.start_m:.0f}-{seg.end_m:.0f} m, {seg.mode})" if seg is not None else ""
+        where = f"{self.cursor_m:.0f} m" + (f", segment {seg.id}" if seg is not None else "")
+        kwargs = {"title": f"{self.project.model.name}: time of day at {where}", "segment_label": label,
+                  "marker_index": self.epoch}
+        stem = self.project.root / "exports" / (f"time_{self.cursor_m:06.0f}m" + (f"_{seg.id}" if seg is not None else ""))
+        atomic_write_text(stem.with_suffix(".svg"), timeplot_svg(sample, segment, **kwargs))
+        atomic_write_bytes(stem.with_suffix(".png"), timeplot_png(sample, segment, **kwargs))
         return stem.with_suffix(".svg")
 
 

@@ -38,8 +38,9 @@ from geoloc_studio.app.panes.qa import QaPane
 from geoloc_studio.app.panes.route import RoutePane
 from geoloc_studio.app.panes.segments import SegmentsPane
 from geoloc_studio.app.panes.sky import SkyPane
+from geoloc_studio.app.panes.time import TimePane
 
-PANES: list[type[Pane]] = [OverviewPane, RoutePane, SkyPane, SegmentsPane, DrivesPane, JobsPane, LogPane, QaPane]
+PANES: list[type[Pane]] = [OverviewPane, RoutePane, SkyPane, SegmentsPane, DrivesPane, JobsPane, LogPane, QaPane, TimePane]
 
 
 def view_actions() -> list[Action]:

@@ -1,0 +1,139 @@
+"""The Time tab: the cursor sample over the whole forecast window (usable satellites stacked by
+constellation, PDOP, fix or not) and the selected segment's share with a fix (when to drive it).
+
+The series come from ``forecast.timeofday`` through the session, computed once per forecast; a
+cursor move only indexes into them and redraws the charts of the visible tab.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from textual.app import ComposeResult
+from textual.widget import Widget
+from textual.widgets import Static
+
+from geoloc_studio.app.actions import Action
+from geoloc_studio.app.drawing import constellation_rgb
+from geoloc_studio.app.panes.cursor import CursorPane
+from geoloc_studio.app.panes.route import dop_text
+from geoloc_studio.app.panes.sky import no_fix_reason
+from geoloc_studio.app.session import Change, Session
+from geoloc_studio.app.time_drawing import SampleChart, SegmentChart
+from geoloc_studio.app.widgets.time_chart import TimeChart
+from geoloc_studio.app.workers import reported
+
+NAMES = {"gps": "GPS", "galileo": "Galileo", "glonass": "GLONASS", "beidou": "BeiDou", "qzss": "QZSS"}
+
+
+def _hex(rgb: tuple[int, int, int]) -> str:
+    return "#{:02x}{:02x}{:02x}".format(*rgb)
+
+
+def _hm(t: np.datetime64) -> str:
+    return str(t.astype("datetime64[m]"))[11:16]
+
+
+def sample_title(s: Session) -> str:
+    x = s.sample_series()
+    f = s.forecast
+    e = int(np.clip(s.epoch, 0, f.n_epochs - 1))
+    fix = bool(x.fix[e])
+    now = "[bold green]fix[/]" if fix else f"[bold red]no fix[/] ({no_fix_reason(s, int(x.total[e]), float(x.pdop[e]))})"
+    return (f"[bold]cursor {x.chainage_m:.0f} m[/]: usable satellites (stacked) and PDOP over the window; "
+            f"a fix at {x.fix_share:.0%} of the epochs.  [bold]{_hm(f.times_utc[e])} UTC[/] ▼ "
+            f"{int(x.total[e])} usable, PDOP {dop_text(float(x.pdop[e]))}: {now}")
+
+
+def legend(s: Session) -> str:
+    x = s.sample_series()
+    bands = " ".join(f"[{_hex(constellation_rgb(c))}]■[/] {NAMES.get(c, c)}" for c in x.constellations)
+    return (f"{bands}   [bold white]━[/] PDOP (right axis)  [yellow]┄[/] min {x.min_satellites} satellites  "
+            f"[white]┄[/] max PDOP {x.max_pdop:g}   [on #0e341c] fix [/] [on #421212] no fix [/]   "
+            "[dim], . < > or a click move the ▼ time  v export[/]")
+
+
+def segment_title(s: Session) -> str:
+    seg = s.selected_segment()
+    if seg is None:
+        return "[dim]no segment selected: n / p go to one, g jumps to an id (e.g. seg-001)[/]"
+    from geoloc_studio.forecast.timeofday import window_text
+
+    x = s.segment_series(seg)
+    f = s.forecast
+    first, stop = x.best_window()
+    share = float(x.share_fix[first]) if stop > first else 0.0
+    open_epochs = int(x.all_fix.sum())
+    step_s = float(s.settings.step_s)
+    if share >= 1.0 - 1e-9:
+        best = f"drive it [bold]{window_text(f.times_utc, first, stop)}[/]: GNSS over all of it"
+    elif share > 0:
+        best = (f"[bold red]never[/] GNSS over all of it: at best {share:.0%} of it, "
+                f"{window_text(f.times_utc, first, stop)}")
+    else:
+        best = "no fix anywhere in it at any time: it needs a visual map"
+    hours = open_epochs * step_s / 3600.0
+    return (f"[bold]{seg.id}[/] {seg.start_m:.0f}-{seg.end_m:.0f} m ({seg.mode}): share of its length with a fix. "
+            f"{best}; fully open {hours:.1f} h of the window")
+
+
+class TimePane(CursorPane):
+    TAB, KEY, LABEL, TITLE = "time", "9", "Time", "Time of day"
+    ACTIONS = [
+        Action("full_stop", "epoch(1)", "Time marker forward one epoch", "Time", False, "."),
+        Action("comma", "epoch(-1)", "Time marker back one epoch", "Time", False, ","),
+        Action("greater_than_sign", "epoch(12)", "Time marker forward 12 epochs", "Time", False, ">"),
+        Action("less_than_sign", "epoch(-12)", "Time marker back 12 epochs", "Time", False, "<"),
+        Action("v", "export_time", "Export the time-of-day charts (SVG + PNG)", "Time", True, short="Export"),
+    ]
+
+    def __init__(self) -> None:
+        super().__init__(id="time-pane")
+        self.sample_head = Static("", id="time-sample-head", classes="info")
+        self.sample_chart = TimeChart(id="time-sample")
+        self.legend = Static("", id="time-legend", classes="legend")
+        self.segment_head = Static("", id="time-segment-head", classes="info")
+        self.segment_chart = TimeChart(id="time-segment")
+
+    def compose(self) -> ComposeResult:
+        yield self.sample_head
+        yield self.sample_chart
+        yield self.legend
+        yield self.segment_head
+        yield self.segment_chart
+
+    def focus_target(self) -> Widget:
+        return self.sample_chart
+
+    def show_changes(self, changes: Change) -> None:
+        if not changes & (Change.PROJECT | Change.SEGMENTS | Change.FORECAST | Change.CURSOR | Change.SELECTION
+                          | Change.SKY):
+            return
+        s = self.session
+        if s.sample_series() is None:
+            for w in (self.sample_head, self.legend, self.segment_head):
+                w.update("")
+            self.sample_chart.set_chart(None)
+            self.segment_chart.set_chart(None, "no forecast yet: press f to run it")
+            return
+        self.sample_head.update(sample_title(s))
+        self.sample_chart.set_chart(SampleChart(s.sample_series(), s.epoch))
+        if changes & (Change.PROJECT | Change.FORECAST):
+            self.legend.update(legend(s))
+        seg = s.selected_segment()
+        self.segment_head.update(segment_title(s))
+        if seg is None:
+            self.segment_chart.set_chart(None, "no segment selected")
+        else:
+            self.segment_chart.set_chart(SegmentChart(s.segment_series(seg), s.epoch, seg.id))
+
+    def action_epoch(self, n: int) -> None:
+        self.changed(self.session.set_epoch(self.session.epoch + n))
+
+    def action_export_time(self) -> None:
+        s = self.session
+        if s.forecast is None or s.project is None:
+            self.notify("run the forecast first (f)", severity="warning")
+            return
+        with reported(self, "time-of-day export"):
+            svg = s.export_time_of_day()
+            self.report("done", f"exported {s.project.relative(svg)} and .png")

@@ -1,0 +1,190 @@
+"""The Time tab's charts on a :class:`CellCanvas`: one sample over the forecast window (usable
+satellites stacked by constellation, PDOP, fix shading) and one segment (share of it with a fix).
+
+Both share one time axis: plot column ``c`` shows epochs ``edges[c]:edges[c+1]`` at their worst
+(the fewest satellites, the smallest share, no fix if any epoch has none), so a short outage is
+never averaged away at a narrow terminal.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from geoloc_studio.app.canvas import CellCanvas
+from geoloc_studio.app.drawing import BACKGROUND, GREY, WHITE, YELLOW, constellation_rgb
+
+if TYPE_CHECKING:  # the forecast package loads with the first forecast, not at start-up
+    from geoloc_studio.forecast.timeofday import SampleSeries, SegmentSeries
+
+LEFT_COLS = 5  # left axis labels
+RIGHT_COLS = 5  # PDOP axis labels (the segment chart keeps the same width so the time axes line up)
+FIX_TINT = (14, 52, 28)  # sky behind the stack where the sample has a fix
+NO_FIX_TINT = (66, 18, 18)
+FIX_BAR = (22, 130, 60)  # the same green / red as the Sky tab's time bar
+PDOP_RGB = WHITE
+MARKER_RGB = YELLOW
+_STEPS_MIN = (15, 30, 60, 120, 180, 360, 720, 1440)
+
+
+@dataclass
+class SampleChart:
+    series: SampleSeries
+    epoch: int  # the time marker (the Sky tab's epoch)
+
+
+@dataclass
+class SegmentChart:
+    series: SegmentSeries
+    epoch: int
+    label: str  # the segment's id
+
+
+def plot_width(width: int) -> int:
+    return max(width - LEFT_COLS - RIGHT_COLS, 2)
+
+
+def column_edges(n_epochs: int, plot_w: int) -> np.ndarray:
+    """(plot_w + 1,) epoch edges of the plot columns (each column holds at least one epoch)."""
+    return np.linspace(0, n_epochs, plot_w + 1).astype(np.int64)
+
+
+def epoch_at(x_cell: int, width: int, n_epochs: int) -> int:
+    """The epoch under cell column ``x_cell`` (a click), clamped to the window."""
+    frac = (x_cell - LEFT_COLS + 0.5) / plot_width(width)
+    return int(np.clip(np.floor(frac * n_epochs), 0, n_epochs - 1))
+
+
+def _column_of(epoch: float, n_epochs: int, plot_w: int) -> int:
+    return LEFT_COLS + int(np.clip(np.floor((epoch + 0.5) / max(n_epochs, 1) * plot_w), 0, plot_w - 1))
+
+
+def _worst_per_column(values: np.ndarray, edges: np.ndarray, worst=np.minimum) -> np.ndarray:
+    n = values.shape[-1]
+    starts = np.minimum(edges[:-1], n - 1)
+    return worst.reduceat(values, starts, axis=-1)
+
+
+def _time_axis(canvas: CellCanvas, row: int, times_utc: np.ndarray) -> None:
+    """``HH:MM`` labels at round times (the date at midnight), as many as fit apart."""
+    n = times_utc.size
+    plot_w = plot_width(canvas.width)
+    if n < 2:
+        return
+    step_s = float((times_utc[1] - times_utc[0]) / np.timedelta64(1, "s")) or 1.0
+    cols_per_min = plot_w / (n * step_s / 60.0)
+    step_min = next((s for s in _STEPS_MIN if s * cols_per_min >= 9), _STEPS_MIN[-1])
+    t0 = times_utc[0].astype("datetime64[m]")
+    first = (t0 + np.timedelta64(-int(t0.astype(np.int64)) % step_min, "m"))
+    free_from = 0
+    t = first
+    while t <= times_utc[-1]:
+        frac_epoch = float((t - times_utc[0]) / np.timedelta64(1, "s")) / step_s
+        col = _column_of(frac_epoch - 0.5, n, plot_w)
+        text = str(t)[11:16]
+        if text == "00:00":
+            text = str(t)[5:10]
+        c = min(max(col - 2, 4), canvas.width - len(text))
+        if c >= free_from:
+            canvas.text(row, c, text, WHITE, BACKGROUND)
+            free_from = c + len(text) + 1
+        t = t + np.timedelta64(step_min, "m")
+    canvas.text(row, 0, "UTC", GREY, BACKGROUND)
+
+
+def _marker(canvas: CellCanvas, epoch: int, n_epochs: int, rows: int) -> None:
+    col = _column_of(epoch, n_epochs, plot_width(canvas.width))
+    ink = canvas.ink(MARKER_RGB)
+    canvas.vline(col * 2 + 1, 4, rows * 4 - 1, ink, dash=1)
+    canvas.text(0, col, "▼", MARKER_RGB, None)
+
+
+def draw_sample_chart(canvas: CellCanvas, chart: SampleChart) -> None:
+    """Usable satellites at one sample, stacked by constellation, with PDOP on the right axis.
+
+    The sky behind the stack is tinted green where the sample has a fix and red where it has
+    none; the dashed yellow line is ``min_satellites``, the dashed white one ``max_pdop``.
+    """
+    s = chart.series
+    w, h = canvas.width, canvas.height
+    canvas.fill[:] = BACKGROUND
+    n = s.times_utc.size
+    if n == 0:
+        return
+    rows = max(h - 1, 1)  # the bottom row is the time axis
+    px_h, plot_w = 2 * rows, plot_width(w)
+    edges = column_edges(n, plot_w)
+    total = s.total.astype(np.int64)
+    ymax = float(max(int(total.max()) if total.size else 0, s.min_satellites + 2))
+    ymax = float(np.ceil(ymax / 5.0) * 5.0)
+    # Each column shows its worst epoch (fewest usable); no fix if any epoch of it has none.
+    starts = np.minimum(edges[:-1], n - 1)
+    worst = np.array([a + int(np.argmin(total[a:max(b, a + 1)])) for a, b in zip(starts, edges[1:])])
+    col_fix = _worst_per_column(s.fix.astype(np.int8), edges).astype(bool)
+    cum = np.cumsum(s.usable[:, worst].astype(np.int64), axis=0)  # (c, plot_w)
+    tops = px_h - np.round(cum / ymax * px_h).astype(np.int64)
+    for c in range(plot_w):
+        x = LEFT_COLS + c
+        canvas.fill[:px_h, x] = FIX_TINT if col_fix[c] else NO_FIX_TINT
+        below = px_h
+        for k, name in enumerate(s.constellations):
+            top = int(np.clip(tops[k, c], 0, px_h))
+            if top < below:
+                canvas.fill[top:below, x] = constellation_rgb(name)
+            below = min(below, top)
+    dots_h = rows * 4
+
+    def ydot(v, vmax):
+        return dots_h - 1 - np.asarray(v, dtype=np.float64) / vmax * (dots_h - 1)
+
+    x0, x1 = LEFT_COLS * 2, (LEFT_COLS + plot_w) * 2 - 1
+    canvas.hline(float(ydot(s.min_satellites, ymax)), x0, x1, canvas.ink(YELLOW), dash=2)
+    pmax = max(2.0 * s.max_pdop, 4.0)
+    pdop_ink = canvas.ink(PDOP_RGB)
+    canvas.hline(float(ydot(s.max_pdop, pmax)), x0, x1, pdop_ink, dash=1)
+    p = np.where(np.isfinite(s.pdop), np.minimum(s.pdop, pmax), np.nan)
+    xs = LEFT_COLS * 2 + (np.arange(n) + 0.5) / n * (plot_w * 2)
+    canvas.polyline(xs, ydot(p, pmax), pdop_ink)
+    _marker(canvas, chart.epoch, n, rows)
+    for v in sorted({0, s.min_satellites, int(ymax)}):
+        canvas.text(int(ydot(v, ymax) // 4), 0, f"{v:>3d}", YELLOW if v == s.min_satellites else WHITE, BACKGROUND)
+    right = LEFT_COLS + plot_w + 1
+    for v in sorted({0.0, s.max_pdop, pmax}):
+        canvas.text(int(ydot(v, pmax) // 4), right, f"{v:g}"[:4], WHITE, BACKGROUND)
+    _time_axis(canvas, h - 1, s.times_utc)
+
+
+def draw_segment_chart(canvas: CellCanvas, chart: SegmentChart) -> None:
+    """The share of the segment with a fix per column (green, the rest red) and its best window."""
+    s = chart.series
+    w, h = canvas.width, canvas.height
+    canvas.fill[:] = BACKGROUND
+    n = s.times_utc.size
+    if n == 0:
+        return
+    rows = max(h - 1, 1)
+    px_h, plot_w = 2 * rows, plot_width(w)
+    edges = column_edges(n, plot_w)
+    share = _worst_per_column(s.share_fix, edges)
+    tops = px_h - np.round(share * px_h).astype(np.int64)
+    for c in range(plot_w):
+        x = LEFT_COLS + c
+        canvas.fill[:px_h, x] = NO_FIX_TINT
+        canvas.fill[int(np.clip(tops[c], 0, px_h)):px_h, x] = FIX_BAR
+    first, stop = s.best_window()
+    if stop > first:
+        c0, c1 = _column_of(first, n, plot_w), _column_of(stop - 1, n, plot_w)
+        bar = "├" + "─" * max(c1 - c0 - 1, 0) + "┤" if c1 > c0 else "┃"
+        canvas.text(0, c0, bar, YELLOW, None)
+        label = " best "
+        at = c0 + (c1 - c0 + 1 - len(label)) // 2 if c1 - c0 + 1 >= len(label) + 2 else c1 + 1
+        if at + len(label) > LEFT_COLS + plot_w:
+            at = c0 - len(label)
+        canvas.text(0, at, label, YELLOW, BACKGROUND)
+    _marker(canvas, chart.epoch, n, rows)
+    dots_h = rows * 4
+    for v, text in ((0.0, "  0%"), (0.5, " 50%"), (1.0, "100%")):
+        canvas.text(int((dots_h - 1 - v * (dots_h - 1)) // 4), 0, text, WHITE, BACKGROUND)
+    _time_axis(canvas, h - 1, s.times_utc)
