@@ -95,6 +95,7 @@ class Session:
         self.epoch = 0
         self.shown = set(CONSTELLATION_KEYS)
         self.whole_window = False
+        self.last_search = ""  # the last note search (``/`` offers it again)
         self.selected_id: str | None = None
         self._sky_cache: tuple[int, tuple] | None = None
         self._time_of_day: tuple[tuple, object] | None = None  # (forecast id, fix rule) -> forecast.timeofday.TimeOfDay
@@ -206,6 +207,44 @@ class Session:
     def goto_segment(self, seg) -> Change:
         changed = self.select(seg.id)
         return changed | self.move_cursor(self.first_sample_in(seg))
+
+    def go_to(self, text: str) -> tuple[Change, str]:
+        """Move the cursor to what ``text`` names: a segment id (its start) or a chainage
+        (``1250``, ``1.25km``). Returns the changes and where it went; raises GeolocError saying
+        why ``text`` names nowhere."""
+        from geoloc_studio.forecast.segments import find_segment
+        from geoloc_studio.route.chainage import parse_chainage_m
+
+        if self.samples is None or not self.n_samples:
+            raise GeolocError("no route loaded yet")
+        seg = find_segment(self.segments, text)
+        if seg is not None:
+            return self.goto_segment(seg), f"{seg.id} ({seg.start_m:.0f}-{seg.end_m:.0f} m, {seg.mode})"
+        if text.strip().lower().startswith("seg"):
+            ids = ", ".join(x.id for x in self.ordered_segments) or "none yet"
+            raise GeolocError(f"no segment {text.strip()!r}: the segments are {ids}")
+        ch = self.samples.chainage_m
+        target_m = parse_chainage_m(text, float(ch[-1]))
+        i = int(np.argmin(np.abs(ch - target_m)))
+        return self.move_cursor(i), f"{target_m:,.0f} m (the sample at {ch[i]:,.1f} m)"
+
+    def search_notes(self, query: str) -> tuple[Change, str]:
+        """Go to the next segment after the cursor whose note (or id) contains ``query`` (round
+        to the first one after the last). Returns the changes and what was found; raises GeolocError
+        when nothing matches."""
+        from geoloc_studio.forecast.segments import search_notes
+
+        self.last_search = query
+        hits = search_notes(self.segments, query)
+        if not hits:
+            raise GeolocError(f"no segment note (or id) contains {query.strip()!r}")
+        c = self.cursor_m
+        ahead = [h for h in hits if h.start_m > c + 1e-6]
+        target = ahead[0] if ahead else hits[0]
+        where = f"{target.id} ({target.start_m:.0f}-{target.end_m:.0f} m): match {hits.index(target) + 1} of {len(hits)}"
+        if not ahead and len(hits) > 1:
+            where += " (none further on: back to the first)"
+        return self.goto_segment(target), f"{where}, note: {target.note or '(none)'}"
 
     def neighbour_segment(self, direction: int) -> tuple[object | None, bool]:
         """The next (``direction`` > 0) or previous segment from the cursor, and whether that

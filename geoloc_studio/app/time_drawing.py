@@ -54,10 +54,10 @@ def column_edges(n_epochs: int, plot_w: int) -> np.ndarray:
 def epoch_at(x_cell: int, width: int, n_epochs: int) -> int:
     """The epoch under cell column ``x_cell`` (a click), clamped to the window."""
     frac = (x_cell - LEFT_COLS + 0.5) / plot_width(width)
-    return int(np.clip(np.floor(frac * n_epochs), 0, n_epochs - 1))
+    return int(np.clip(np.round(frac * n_epochs - 0.5), 0, n_epochs - 1))
 
 
-def _column_of(epoch: float, n_epochs: int, plot_w: int) -> int:
+def column_of(epoch: float, n_epochs: int, plot_w: int) -> int:
     return LEFT_COLS + int(np.clip(np.floor((epoch + 0.5) / max(n_epochs, 1) * plot_w), 0, plot_w - 1))
 
 
@@ -82,7 +82,7 @@ def _time_axis(canvas: CellCanvas, row: int, times_utc: np.ndarray) -> None:
     t = first
     while t <= times_utc[-1]:
         frac_epoch = float((t - times_utc[0]) / np.timedelta64(1, "s")) / step_s
-        col = _column_of(frac_epoch - 0.5, n, plot_w)
+        col = column_of(frac_epoch - 0.5, n, plot_w)
         text = str(t)[11:16]
         if text == "00:00":
             text = str(t)[5:10]
@@ -95,7 +95,7 @@ def _time_axis(canvas: CellCanvas, row: int, times_utc: np.ndarray) -> None:
 
 
 def _marker(canvas: CellCanvas, epoch: int, n_epochs: int, rows: int) -> None:
-    col = _column_of(epoch, n_epochs, plot_width(canvas.width))
+    col = column_of(epoch, n_epochs, plot_width(canvas.width))
     ink = canvas.ink(MARKER_RGB)
     canvas.vline(col * 2 + 1, 4, rows * 4 - 1, ink, dash=1)
     canvas.text(0, col, "▼", MARKER_RGB, None)
@@ -175,7 +175,7 @@ def draw_segment_chart(canvas: CellCanvas, chart: SegmentChart) -> None:
         canvas.fill[int(np.clip(tops[c], 0, px_h)):px_h, x] = FIX_BAR
     first, stop = s.best_window()
     if stop > first:
-        c0, c1 = _column_of(first, n, plot_w), _column_of(stop - 1, n, plot_w)
+        c0, c1 = column_of(first, n, plot_w), column_of(stop - 1, n, plot_w)
         bar = "├" + "─" * max(c1 - c0 - 1, 0) + "┤" if c1 > c0 else "┃"
         canvas.text(0, c0, bar, YELLOW, None)
         label = " best "

@@ -307,3 +307,23 @@ def measured_pack_bytes_per_m(map_builds) -> float | None:
 def predicted_storage_bytes(denied_length_m: float, bytes_per_m: float = PAPER_BYTES_PER_M) -> float:
     """Visual-map storage for ``denied_length_m`` of route (paper 1's ~30 MB per 100 m by default)."""
     return float(denied_length_m) * float(bytes_per_m)
+
+
+def find_segment(segments, text: str) -> Segment | None:
+    """The segment ``text`` names: its id in any case, or ``seg-7`` / ``seg7`` for ``seg-007``; None if none."""
+    key = str(text).strip().lower()
+    by_id = {s.id.lower(): s for s in segments}
+    if key in by_id:
+        return by_id[key]
+    m = re.fullmatch(r"seg-?0*(\d+)", key)
+    if m is None:
+        return None
+    return next((s for s in segments if (n := _ID.match(s.id)) and int(n.group(1)) == int(m.group(1))), None)
+
+
+def search_notes(segments, query: str) -> list[Segment]:
+    """The segments whose note (or id) contains ``query``, any case, in chainage order."""
+    q = str(query).strip().casefold()
+    if not q:
+        return []
+    return sorted((s for s in segments if q in s.note.casefold() or q in s.id.casefold()), key=lambda s: s.start_m)

@@ -20,6 +20,9 @@ class CursorPane(Pane):
         Action("end", "step_to('end')", "Cursor to the route end", "Route cursor"),
         Action("n", "jump_segment(1)", "Cursor to the next segment", "Route cursor", True, short="Next seg"),
         Action("p", "jump_segment(-1)", "Cursor to the previous segment", "Route cursor"),
+        Action("g", "go_to", "Go to a chainage (1250, 1.25km) or a segment id (seg-002)", "Route cursor"),
+        Action("slash", "search_notes", "Search the segment notes (the next match after the cursor)", "Route cursor",
+               False, "/"),
     ]
 
     def action_step(self, n: int) -> None:
@@ -29,6 +32,39 @@ class CursorPane(Pane):
     def action_step_to(self, where: str) -> None:
         if self.session.n_samples:
             self.post_message(CursorMoved(0 if where == "start" else self.session.n_samples - 1))
+
+    def action_go_to(self) -> None:
+        from geoloc_studio.app.screens.prompt import PromptScreen
+
+        def done(text: str | None) -> None:
+            if text and text.strip():
+                self._went(lambda: self.session.go_to(text))
+
+        self.app.push_screen(PromptScreen("Go to: a chainage (1250, 1250 m, 1.25km) or a segment id (seg-002)",
+                                          placeholder="1250"), done)
+
+    def action_search_notes(self) -> None:
+        from geoloc_studio.app.screens.prompt import PromptScreen
+
+        def done(text: str | None) -> None:
+            if text and text.strip():
+                self._went(lambda: self.session.search_notes(text))
+
+        # The last query is offered again: Enter goes on to its next match.
+        self.app.push_screen(PromptScreen("Search the segment notes (the next match after the cursor)",
+                                          self.session.last_search, placeholder="e.g. tunnel"), done)
+
+    def _went(self, go) -> None:
+        from geoloc_studio.errors import GeolocError
+
+        try:
+            changes, where = go()
+        except GeolocError as exc:
+            self.notify(str(exc), severity="warning", timeout=6)
+            return
+        self.notify(f"at {where}", timeout=4)
+        if changes:
+            self.changed(changes | Change.SELECTION)
 
     def action_jump_segment(self, direction: int) -> None:
         s = self.session

@@ -37,19 +37,17 @@ def sample_title(s: Session) -> str:
     x = s.sample_series()
     f = s.forecast
     e = int(np.clip(s.epoch, 0, f.n_epochs - 1))
-    fix = bool(x.fix[e])
-    now = "[bold green]fix[/]" if fix else f"[bold red]no fix[/] ({no_fix_reason(s, int(x.total[e]), float(x.pdop[e]))})"
-    return (f"[bold]cursor {x.chainage_m:.0f} m[/]: usable satellites (stacked) and PDOP over the window; "
-            f"a fix at {x.fix_share:.0%} of the epochs.  [bold]{_hm(f.times_utc[e])} UTC[/] ▼ "
-            f"{int(x.total[e])} usable, PDOP {dop_text(float(x.pdop[e]))}: {now}")
+    now = ("[bold green]fix[/]" if x.fix[e]
+           else f"[bold red]no fix[/] ({no_fix_reason(s, int(x.total[e]), float(x.pdop[e]))})")
+    return (f"[bold]cursor {x.chainage_m:.0f} m[/] over the window: a fix {x.fix_share:.0%} of the time.  "
+            f"[bold]▼ {_hm(f.times_utc[e])} UTC[/] {int(x.total[e])} usable, PDOP {dop_text(float(x.pdop[e]))}: {now}")
 
 
 def legend(s: Session) -> str:
     x = s.sample_series()
-    bands = " ".join(f"[{_hex(constellation_rgb(c))}]■[/] {NAMES.get(c, c)}" for c in x.constellations)
-    return (f"{bands}   [bold white]━[/] PDOP (right axis)  [yellow]┄[/] min {x.min_satellites} satellites  "
-            f"[white]┄[/] max PDOP {x.max_pdop:g}   [on #0e341c] fix [/] [on #421212] no fix [/]   "
-            "[dim], . < > or a click move the ▼ time  v export[/]")
+    bands = " ".join(f"[{_hex(constellation_rgb(c))}]■[/]{NAMES.get(c, c)}" for c in x.constellations)
+    return (f"usable: {bands}  [bold white]━[/]PDOP (right)  [yellow]┄[/]min {x.min_satellites} sats  "
+            f"[white]┄[/]max PDOP {x.max_pdop:g}  [on #0e341c]fix[/] [on #421212]no fix[/]  [dim], . ▼ time  v export[/]")
 
 
 def segment_title(s: Session) -> str:
@@ -62,18 +60,14 @@ def segment_title(s: Session) -> str:
     f = s.forecast
     first, stop = x.best_window()
     share = float(x.share_fix[first]) if stop > first else 0.0
-    open_epochs = int(x.all_fix.sum())
-    step_s = float(s.settings.step_s)
+    open_h = float(x.all_fix.sum()) * float(s.settings.step_s) / 3600.0
     if share >= 1.0 - 1e-9:
-        best = f"drive it [bold]{window_text(f.times_utc, first, stop)}[/]: GNSS over all of it"
+        best = f"best [bold green]{window_text(f.times_utc, first, stop)}[/], GNSS over all of it ({open_h:.1f} h in all)"
     elif share > 0:
-        best = (f"[bold red]never[/] GNSS over all of it: at best {share:.0%} of it, "
-                f"{window_text(f.times_utc, first, stop)}")
+        best = f"[bold red]never GNSS over all of it[/]; at best {share:.0%} of it {window_text(f.times_utc, first, stop)}"
     else:
-        best = "no fix anywhere in it at any time: it needs a visual map"
-    hours = open_epochs * step_s / 3600.0
-    return (f"[bold]{seg.id}[/] {seg.start_m:.0f}-{seg.end_m:.0f} m ({seg.mode}): share of its length with a fix. "
-            f"{best}; fully open {hours:.1f} h of the window")
+        best = "[bold red]no fix in it at any time[/]"
+    return f"[bold]{seg.id}[/] {seg.start_m:.0f}-{seg.end_m:.0f} m ({seg.mode}), share with a fix: {best}"
 
 
 class TimePane(CursorPane):
