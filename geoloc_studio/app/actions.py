@@ -38,7 +38,7 @@ APP_ACTIONS: list[Action] = [
     Action("ctrl+y", "redo", "Redo", "Edit", True, short="Redo"),
 ]
 # The help screen's order of the groups.
-GROUPS = ("Project", "Views", "Forecast", "Route cursor", "Map", "Sky", "Time", "Segments", "Drives", "Jobs", "QA", "Edit")
+GROUPS = ("Project", "Views", "Forecast", "Route cursor", "Map", "Sky", "Time", "Segments", "Drives", "Jobs", "QA", "Log", "Edit")
 
 
 # Keys that act even while a text field has focus (the rest are left to the field).

@@ -13,7 +13,8 @@ from geoloc_studio.app.widgets.canvas_widget import CanvasWidget
 
 
 class RouteMap(CanvasWidget):
-    """Zoom with :meth:`zoom` (or the mouse wheel), pan with :meth:`pan`; a click moves the cursor."""
+    """Zoom with :meth:`zoom` (or the mouse wheel), pan with :meth:`pan` (or by dragging with the
+    left button); a click that did not drag moves the cursor."""
 
     DEFAULT_CSS = css_beside(__file__)
 
@@ -25,6 +26,8 @@ class RouteMap(CanvasWidget):
         self.view = MapView()
         self.message = "loading the route and the DSM..."
         self._fitted = False
+        self._drag: tuple[int, int, float, float] | None = None  # pointer cell and view centre at the press
+        self._dragged = False
 
     def set_layers(self, raster: Raster | None, route: RouteLayer | None) -> None:
         self.raster = raster
@@ -93,7 +96,35 @@ class RouteMap(CanvasWidget):
         event.stop()
         self.zoom(0.8)
 
+    def on_mouse_down(self, event: events.MouseDown) -> None:
+        if event.button != 1:
+            return
+        self._drag = (event.screen_x, event.screen_y, self.view.centre_x_m, self.view.centre_y_m)
+        self._dragged = False
+        self.capture_mouse()
+
+    def on_mouse_move(self, event: events.MouseMove) -> None:
+        if self._drag is None:
+            return
+        x0, y0, cx_m, cy_m = self._drag
+        dx, dy = event.screen_x - x0, event.screen_y - y0
+        if not (dx or dy) and not self._dragged:
+            return
+        self._dragged = True
+        # The ground under the pointer follows it: a cell is 2 dots wide and 4 tall, y runs down.
+        self.view.centre_x_m = cx_m - dx * 2 * self.view.m_per_dot
+        self.view.centre_y_m = cy_m + dy * 4 * self.view.m_per_dot
+        self.redraw()
+
+    def on_mouse_up(self, event: events.MouseUp) -> None:
+        if self._drag is not None:
+            self._drag = None
+            self.release_mouse()
+
     def on_click(self, event: events.Click) -> None:
+        if self._dragged:  # the end of a drag, not a click
+            self._dragged = False
+            return
         if self.route is None or not len(self.route.x_m):
             return
         w, h = self.size.width, self.size.height
