@@ -102,3 +102,34 @@ def test_snapshot_jobs_after_a_failed_build(snap_compare, tmp_path):
 
     root = write_poor_gnss_project(tmp_path / "poor")
     assert snap_compare(GeolocApp(root), terminal_size=SIZE, run_before=run_before)
+
+
+def test_snapshot_time_of_day(snap_compare, forecast_project):
+    # The first segment selected, the time marker at 08:00 (epoch 4 of the 30 min window).
+    assert snap_compare(GeolocApp(forecast_project), terminal_size=SIZE, run_before=_before("9", "n", epoch=4))
+
+
+def test_snapshot_time_of_day_at_80x24(snap_compare, forecast_project):
+    assert snap_compare(GeolocApp(forecast_project), terminal_size=(80, 24), run_before=_before("9", "n", epoch=4))
+
+
+def test_snapshot_log_searched(snap_compare, forecast_project):
+    from datetime import datetime
+
+    async def run_before(pilot) -> None:
+        app = pilot.app
+        await open_and_wait(pilot)
+        await wait_until(pilot, lambda: app.session.drives is not None, what="the drives")  # they log too
+        app.report("warning", "the DSM tile dsm.tif ends 200 m short of the route: add a tile", notify=False)
+        await pilot.press("7")
+        panel = app.log_pane.log_panel
+        # The clock and the temporary folder are the only things that differ between runs.
+        panel.entries = [(level, text.replace(str(forecast_project), "PROJECT")) for level, text in panel.entries]
+        panel.times = [datetime(2026, 1, 5, 9, 30, k) for k in range(len(panel.times))]
+        panel.rewrite()
+        await pilot.press("slash", *"dsm")
+        await pilot.pause()
+        app.clear_notifications()
+        await pilot.pause()
+
+    assert snap_compare(GeolocApp(forecast_project), terminal_size=SIZE, run_before=run_before)
