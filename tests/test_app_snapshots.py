@@ -127,7 +127,7 @@ def test_snapshot_log_searched(snap_compare, forecast_project):
         panel.entries = [(level, text.replace(str(forecast_project), "PROJECT")) for level, text in panel.entries]
         panel.times = [datetime(2026, 1, 5, 9, 30, k) for k in range(len(panel.times))]
         panel.rewrite()
-        await pilot.press("slash", *"dsm")
+        await pilot.press("slash", *"dsm", "enter")  # Enter: back to the log (no blinking cursor to snap)
         await pilot.pause()
         app.clear_notifications()
         await pilot.pause()
