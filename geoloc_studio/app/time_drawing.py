@@ -61,12 +61,6 @@ def column_of(epoch: float, n_epochs: int, plot_w: int) -> int:
     return LEFT_COLS + int(np.clip(np.floor((epoch + 0.5) / max(n_epochs, 1) * plot_w), 0, plot_w - 1))
 
 
-def _worst_per_column(values: np.ndarray, edges: np.ndarray, worst=np.minimum) -> np.ndarray:
-    n = values.shape[-1]
-    starts = np.minimum(edges[:-1], n - 1)
-    return worst.reduceat(values, starts, axis=-1)
-
-
 def _time_axis(canvas: CellCanvas, row: int, times_utc: np.ndarray) -> None:
     """``HH:MM`` labels at round times (the date at midnight), as many as fit apart."""
     n = times_utc.size
@@ -119,21 +113,18 @@ def draw_sample_chart(canvas: CellCanvas, chart: SampleChart) -> None:
     total = s.total.astype(np.int64)
     ymax = float(max(int(total.max()) if total.size else 0, s.min_satellites + 2))
     ymax = float(np.ceil(ymax / 5.0) * 5.0)
-    # Each column shows its worst epoch (fewest usable); no fix if any epoch of it has none.
+    # Each column shows its worst epoch (the first with the fewest usable); no fix if any epoch of it has none.
     starts = np.minimum(edges[:-1], n - 1)
-    worst = np.array([a + int(np.argmin(total[a:max(b, a + 1)])) for a, b in zip(starts, edges[1:])])
-    col_fix = _worst_per_column(s.fix.astype(np.int8), edges).astype(bool)
+    worst = np.minimum.reduceat(total * n + np.arange(n), starts) % n
+    col_fix = np.minimum.reduceat(s.fix.astype(np.int8), starts).astype(bool)
     cum = np.cumsum(s.usable[:, worst].astype(np.int64), axis=0)  # (c, plot_w)
-    tops = px_h - np.round(cum / ymax * px_h).astype(np.int64)
-    for c in range(plot_w):
-        x = LEFT_COLS + c
-        canvas.fill[:px_h, x] = FIX_TINT if col_fix[c] else NO_FIX_TINT
-        below = px_h
-        for k, name in enumerate(s.constellations):
-            top = int(np.clip(tops[k, c], 0, px_h))
-            if top < below:
-                canvas.fill[top:below, x] = constellation_rgb(name)
-            below = min(below, top)
+    tops = np.clip(px_h - np.round(cum / ymax * px_h).astype(np.int64), 0, px_h)
+    # Pixel row y of a column is in the first band whose top is at or above it, else it is sky.
+    inside = np.arange(px_h)[None, :, None] >= tops[:, None, :]  # (c, px_h, plot_w)
+    band = np.argmax(inside, axis=0)
+    palette = np.array([constellation_rgb(c) for c in s.constellations] or [FIX_TINT], dtype=np.uint8)
+    sky = np.where(col_fix[None, :, None], np.array(FIX_TINT, np.uint8), np.array(NO_FIX_TINT, np.uint8))
+    canvas.fill[:px_h, LEFT_COLS:LEFT_COLS + plot_w] = np.where(inside.any(axis=0)[..., None], palette[band], sky)
     dots_h = rows * 4
 
     def ydot(v, vmax):
@@ -167,12 +158,11 @@ def draw_segment_chart(canvas: CellCanvas, chart: SegmentChart) -> None:
     rows = max(h - 1, 1)
     px_h, plot_w = 2 * rows, plot_width(w)
     edges = column_edges(n, plot_w)
-    share = _worst_per_column(s.share_fix, edges)
-    tops = px_h - np.round(share * px_h).astype(np.int64)
-    for c in range(plot_w):
-        x = LEFT_COLS + c
-        canvas.fill[:px_h, x] = NO_FIX_TINT
-        canvas.fill[int(np.clip(tops[c], 0, px_h)):px_h, x] = FIX_BAR
+    share = np.minimum.reduceat(s.share_fix, np.minimum(edges[:-1], n - 1))
+    tops = np.clip(px_h - np.round(share * px_h).astype(np.int64), 0, px_h)
+    filled = np.arange(px_h)[:, None] >= tops[None, :]  # (px_h, plot_w)
+    canvas.fill[:px_h, LEFT_COLS:LEFT_COLS + plot_w] = np.where(
+        filled[..., None], np.array(FIX_BAR, np.uint8), np.array(NO_FIX_TINT, np.uint8))
     first, stop = s.best_window()
     if stop > first:
         c0, c1 = column_of(first, n, plot_w), column_of(stop - 1, n, plot_w)
