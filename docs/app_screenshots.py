@@ -68,6 +68,41 @@ async def shoot(project: Path) -> None:
         print(f"wrote {OUT / 'app-route-track.svg'}")
 
 
+async def shoot_time(project: Path) -> None:
+    """The Time tab at 160x50 and 80x24 (in seg-001 at 1000 m, 08:00 UTC), its export, and the Log searched."""
+    import shutil
+
+    from geoloc_studio.app.studio import GeolocApp
+
+    for size, name in ((SIZE, "app-time"), ((80, 24), "app-time-80x24")):
+        app = GeolocApp(project)
+        async with app.run_test(size=size) as pilot:
+            while not app.ready.is_set() or app.session.findings is None:
+                await pilot.pause(0.05)
+            f = app.session.forecast
+            app.session.set_epoch(int(np.argmin(np.abs(f.times_utc - np.datetime64("2022-02-04T08:00")))))
+            app.move_cursor(int(np.argmin(np.abs(f.chainage_m - 1000.0))))
+            await pilot.press("9")
+            await pilot.pause(0.3)
+            app.clear_notifications()
+            await pilot.pause()
+            app.save_screenshot(str(OUT / f"{name}.svg"))
+            print(f"wrote {OUT / name}.svg")
+            if size == SIZE:
+                await pilot.press("v")
+                await pilot.pause(0.5)
+                for suffix in (".svg", ".png"):
+                    src = project / "exports" / f"time_001000m_seg-001{suffix}"
+                    shutil.copyfile(src, OUT / f"time-export{suffix}")
+                    print(f"wrote {OUT / 'time-export'}{suffix} (from {src})")
+                await pilot.press("7", "slash", *"element", "enter")
+                await pilot.pause(0.3)
+                app.clear_notifications()
+                await pilot.pause()
+                app.save_screenshot(str(OUT / "app-log.svg"))
+                print(f"wrote {OUT / 'app-log.svg'}")
+
+
 async def shoot_jobs(folder: Path) -> None:
     from geoloc_studio.app.studio import GeolocApp
     from geoloc_studio.mapping.build import BuildConfig
@@ -104,7 +139,11 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--project", type=Path, default=SAMPLE, help="a copy of the sample (with a cached forecast)")
     parser.add_argument("--no-jobs", action="store_true", help="skip the Jobs pictures (a real map build)")
+    parser.add_argument("--only-time", action="store_true", help="only the Time tab, its export and the Log")
     args = parser.parse_args()
+    asyncio.run(shoot_time(args.project))
+    if args.only_time:
+        sys.exit(0)
     asyncio.run(shoot(args.project))
     if not args.no_jobs:
         with tempfile.TemporaryDirectory() as tmp:

@@ -8,6 +8,7 @@ cursor move only indexes into them and redraws the charts of the visible tab.
 from __future__ import annotations
 
 import numpy as np
+from textual import events
 from textual.app import ComposeResult
 from textual.widget import Widget
 from textual.widgets import Static
@@ -17,7 +18,7 @@ from geoloc_studio.app.drawing import constellation_rgb
 from geoloc_studio.app.panes.cursor import CursorPane
 from geoloc_studio.app.panes.route import dop_text
 from geoloc_studio.app.panes.sky import no_fix_reason
-from geoloc_studio.app.session import Change, Session
+from geoloc_studio.app.session import CONSTELLATION_KEYS, Change, Session
 from geoloc_studio.app.time_drawing import SampleChart, SegmentChart
 from geoloc_studio.app.widgets.time_chart import TimeChart
 from geoloc_studio.app.workers import reported
@@ -40,12 +41,18 @@ def sample_title(s: Session) -> str:
     now = ("[bold green]fix[/]" if x.fix[e]
            else f"[bold red]no fix[/] ({no_fix_reason(s, int(x.total[e]), float(x.pdop[e]))})")
     return (f"[bold]cursor {x.chainage_m:.0f} m[/] over the window: a fix {x.fix_share:.0%} of the time.  "
-            f"[bold]▼ {_hm(f.times_utc[e])} UTC[/] {int(x.total[e])} usable, PDOP {dop_text(float(x.pdop[e]))}: {now}")
+            f"[bold]▼ {_hm(f.times_utc[e])} UTC[/] {int(x.total[e])} usable, PDOP {dop_text(float(x.pdop[e])).replace('-', 'none')}: {now}")
 
 
-def legend(s: Session) -> str:
+def legend(s: Session, width: int) -> str:
+    """The chart's key; below 100 columns in one line with the constellations' letters."""
     x = s.sample_series()
-    bands = " ".join(f"[{_hex(constellation_rgb(c))}]■[/]{NAMES.get(c, c)}" for c in x.constellations)
+    short = width < 100
+    bands = " ".join(f"[{_hex(constellation_rgb(c))}]■[/]{CONSTELLATION_KEYS.get(c, c) if short else NAMES.get(c, c)}"
+                     for c in x.constellations)
+    if short:
+        return (f"{bands} [bold white]━[/]PDOP [yellow]┄[/]min {x.min_satellites} [white]┄[/]PDOP {x.max_pdop:g} "
+                "[on #0e341c]fix[/] [on #421212]no fix[/] [dim], . ▼  v export[/]")
     return (f"usable: {bands}  [bold white]━[/]PDOP (right)  [yellow]┄[/]min {x.min_satellites} sats  "
             f"[white]┄[/]max PDOP {x.max_pdop:g}  [on #0e341c]fix[/] [on #421212]no fix[/]  [dim], . ▼ time  v export[/]")
 
@@ -111,14 +118,18 @@ class TimePane(CursorPane):
             return
         self.sample_head.update(sample_title(s))
         self.sample_chart.set_chart(SampleChart(s.sample_series(), s.epoch))
-        if changes & (Change.PROJECT | Change.FORECAST):
-            self.legend.update(legend(s))
+        if changes & (Change.PROJECT | Change.FORECAST | Change.SEGMENTS):
+            self.legend.update(legend(s, self.size.width))
         seg = s.selected_segment()
         self.segment_head.update(segment_title(s))
         if seg is None:
             self.segment_chart.set_chart(None, "no segment selected")
         else:
             self.segment_chart.set_chart(SegmentChart(s.segment_series(seg), s.epoch, seg.id))
+
+    def on_resize(self, event: events.Resize) -> None:
+        if self.session.sample_series() is not None:
+            self.legend.update(legend(self.session, event.size.width))
 
     def action_epoch(self, n: int) -> None:
         self.changed(self.session.set_epoch(self.session.epoch + n))
