@@ -130,3 +130,19 @@ async def test_time_tab_export_carries_the_axis_the_legend_and_the_names(forecas
         png = Image.open(io.BytesIO(svg_path.with_suffix(".png").read_bytes()))
         assert png.size[0] == 960 and png.size[1] > 400
         assert any("exported exports/time_" in text for _, text in app.log_pane.log_panel.entries)
+
+
+async def test_keys_on_other_tabs_leave_the_time_tab_for_when_it_is_shown(forecast_project):
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=SIZE) as pilot:
+        await open_and_wait(pilot, checks=False)
+        pane = app.main.pane_for_tab("time")
+        await pilot.press("2", "right", "right", "right")
+        assert pane.sample_chart.chart is None  # never drawn: the Route tab's keys did not pay for it
+        await pilot.press("9")
+        await pilot.pause()
+        assert pane.sample_chart.chart.series.chainage_m == app.session.cursor_m
+        await pilot.press("2", "n", "9")
+        await pilot.pause()
+        assert pane.sample_chart.chart.series.chainage_m == app.session.cursor_m
+        assert pane.segment_chart.chart.label == app.session.selected_id

@@ -105,10 +105,17 @@ class TimePane(CursorPane):
     def focus_target(self) -> Widget:
         return self.sample_chart
 
+    _pending = Change.NONE  # what changed while another tab was shown
+
     def show_changes(self, changes: Change) -> None:
         if not changes & (Change.PROJECT | Change.SEGMENTS | Change.FORECAST | Change.CURSOR | Change.SELECTION
                           | Change.SKY):
             return
+        # A key on another tab should not pay for this one: redraw when it is shown.
+        if self.studio.main.tabs.active != self.TAB:
+            self._pending |= changes
+            return
+        self._pending = Change.NONE
         s = self.session
         if s.sample_series() is None:
             for w in (self.sample_head, self.legend, self.segment_head):
@@ -126,6 +133,10 @@ class TimePane(CursorPane):
             self.segment_chart.set_chart(None, "no segment selected")
         else:
             self.segment_chart.set_chart(SegmentChart(s.segment_series(seg), s.epoch, seg.id))
+
+    def on_show(self, event: events.Show) -> None:
+        if self._pending:
+            self.show_changes(self._pending)
 
     def on_resize(self, event: events.Resize) -> None:
         if self.session.sample_series() is not None:
