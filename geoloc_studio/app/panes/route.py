@@ -17,7 +17,8 @@ from geoloc_studio.app.widgets.sky_donut import SkyDonut
 MAP_LEGEND = (
     "[bold green]━[/] GNSS  [bold red]━[/] visual  [grey62]━[/] not forecast / unknown  "
     "[bold yellow]◯[/] cursor   buildings: brighter = taller   drive track: [#22d3ee]●[/] RTK [#c084fc]●[/] float "
-    "[#fb923c]●[/] single [#fafafa]●[/] none   [dim]←/→ cursor  n/p segment  g go to  / notes  +/- zoom  h j k l or drag: pan  0 fit  d track[/]"
+    "[#fb923c]●[/] single [#fafafa]●[/] none   "
+    "[dim]←/→ cursor  n/p segment  g go to  / notes  +/- zoom  h j k l or drag: pan  0 fit  d track[/]"
 )
 STRIP_LEGEND = (
     "usable satellites along the route: [#fb923c]━[/] worst epoch ([red]red[/] below the minimum)  "
