@@ -95,8 +95,11 @@ class Session:
         self.epoch = 0
         self.shown = set(CONSTELLATION_KEYS)
         self.whole_window = False
+        self.last_search = ""  # the last note search (``/`` offers it again)
         self.selected_id: str | None = None
         self._sky_cache: tuple[int, tuple] | None = None
+        self._time_of_day: tuple[tuple, object] | None = None  # (forecast id, fix rule) -> forecast.timeofday.TimeOfDay
+        self._segment_series: tuple[tuple, object] | None = None
         self.drives: list | None = None  # ProjectDrive per project drive, once read
         self.drive_selected: str | None = None
         self.show_track = True
@@ -204,6 +207,44 @@ class Session:
     def goto_segment(self, seg) -> Change:
         changed = self.select(seg.id)
         return changed | self.move_cursor(self.first_sample_in(seg))
+
+    def go_to(self, text: str) -> tuple[Change, str]:
+        """Move the cursor to what ``text`` names: a segment id (its start) or a chainage
+        (``1250``, ``1.25km``). Returns the changes and where it went; raises GeolocError saying
+        why ``text`` names nowhere."""
+        from geoloc_studio.forecast.segments import find_segment
+        from geoloc_studio.route.chainage import parse_chainage_m
+
+        if self.samples is None or not self.n_samples:
+            raise GeolocError("no route loaded yet")
+        seg = find_segment(self.segments, text)
+        if seg is not None:
+            return self.goto_segment(seg), f"{seg.id} ({seg.start_m:.0f}-{seg.end_m:.0f} m, {seg.mode})"
+        if text.strip().lower().startswith("seg"):
+            ids = ", ".join(x.id for x in self.ordered_segments) or "none yet"
+            raise GeolocError(f"no segment {text.strip()!r}: the segments are {ids}")
+        ch = self.samples.chainage_m
+        target_m = parse_chainage_m(text, float(ch[-1]))
+        i = int(np.argmin(np.abs(ch - target_m)))
+        return self.move_cursor(i), f"{target_m:,.0f} m (the sample at {ch[i]:,.1f} m)"
+
+    def search_notes(self, query: str) -> tuple[Change, str]:
+        """Go to the next segment after the cursor whose note (or id) contains ``query`` (round
+        to the first one after the last). Returns the changes and what was found; raises GeolocError
+        when nothing matches."""
+        from geoloc_studio.forecast.segments import search_notes
+
+        self.last_search = query
+        hits = search_notes(self.segments, query)
+        if not hits:
+            raise GeolocError(f"no segment note (or id) contains {query.strip()!r}")
+        c = self.cursor_m
+        ahead = [h for h in hits if h.start_m > c + 1e-6]
+        target = ahead[0] if ahead else hits[0]
+        where = f"{target.id} ({target.start_m:.0f}-{target.end_m:.0f} m): match {hits.index(target) + 1} of {len(hits)}"
+        if not ahead and len(hits) > 1:
+            where += " (none further on: back to the first)"
+        return self.goto_segment(target), f"{where}, note: {target.note or '(none)'}"
 
     def neighbour_segment(self, direction: int) -> tuple[object | None, bool]:
         """The next (``direction`` > 0) or previous segment from the cursor, and whether that
@@ -348,6 +389,35 @@ class Session:
             for w in f.warnings:
                 rows.append(("warning", w))
         return rows
+
+    # ------------------------------------------------------------------ time of day
+    def time_of_day(self):
+        """The forecast's per-epoch series under the current fix rule (computed once per forecast
+        and rule, so that a cursor move only indexes into it); None before a forecast."""
+        from geoloc_studio.forecast.timeofday import time_of_day
+
+        f = self.forecast
+        if f is None or self.settings is None:
+            return None
+        key = (id(f), int(self.settings.min_satellites), float(self.settings.max_pdop))
+        if self._time_of_day is None or self._time_of_day[0] != key:
+            self._time_of_day = (key, time_of_day(f, key[1], key[2]))
+        return self._time_of_day[1]
+
+    def sample_series(self):
+        """The cursor sample over the forecast window (``forecast.timeofday.SampleSeries``)."""
+        tod = self.time_of_day()
+        return None if tod is None else tod.at_sample(self.cursor)
+
+    def segment_series(self, seg):
+        """``seg`` over the forecast window (``forecast.timeofday.SegmentSeries``), kept until it or the forecast changes."""
+        tod = self.time_of_day()
+        if tod is None or seg is None:
+            return None
+        key = (id(tod), seg.start_m, seg.end_m)
+        if self._segment_series is None or self._segment_series[0] != key:
+            self._segment_series = (key, tod.over_segment(seg.start_m, seg.end_m))
+        return self._segment_series[1]
 
     # ------------------------------------------------------------------ edits
     def edit(self, label: str, new_segments: list, select: str | None = None) -> Change:
@@ -600,6 +670,24 @@ class Session:
             f.azimuths_deg, horizon, sky, marker_index=self.epoch, cutoff_deg=cutoff, title=title, subtitle=subtitle))
         atomic_write_bytes(stem.with_suffix(".png"), skyplot_png(
             f.azimuths_deg, horizon, sky, marker_index=self.epoch, cutoff_deg=cutoff, title=title, subtitle=subtitle))
+        return stem.with_suffix(".svg")
+
+    def export_time_of_day(self) -> Path:
+        """Write the Time tab's charts (the cursor sample, the selected segment, the time marker)
+        as SVG and PNG under PROJECT/exports; returns the SVG path."""
+        from geoloc_studio.forecast.timeplot import timeplot_png, timeplot_svg
+        from geoloc_studio.fsutil import atomic_write_bytes, atomic_write_text
+
+        sample = self.sample_series()
+        seg = self.selected_segment()
+        segment = self.segment_series(seg)
+        label = f"{seg.id} ({seg.start_m:.0f}-{seg.end_m:.0f} m, {seg.mode})" if seg is not None else ""
+        where = f"{self.cursor_m:.0f} m" + (f", segment {seg.id}" if seg is not None else "")
+        kwargs = {"title": f"{self.project.model.name}: time of day at {where}", "segment_label": label,
+                  "marker_index": self.epoch}
+        stem = self.project.root / "exports" / (f"time_{self.cursor_m:06.0f}m" + (f"_{seg.id}" if seg is not None else ""))
+        atomic_write_text(stem.with_suffix(".svg"), timeplot_svg(sample, segment, **kwargs))
+        atomic_write_bytes(stem.with_suffix(".png"), timeplot_png(sample, segment, **kwargs))
         return stem.with_suffix(".svg")
 
 

@@ -23,7 +23,7 @@ def map_legend(p: Palette) -> str:
         f"[bold {c['gnss']}]━[/] GNSS  [bold {c['visual']}]━[/] visual  [{c['unknown']}]━[/] not forecast / unknown  "
         f"[bold {c['cursor']}]◯[/] cursor   buildings: {'brighter' if p.dark else 'darker'} = taller   drive track: "
         + " ".join(f"[{c[f'track {k}']}]●[/] {TRACK_NAMES[k]}" for k in (2, 1, 0, -1))
-        + "   [dim]←/→ cursor  n/p segment  +/- zoom  h j k l pan  0 fit  d track[/]"
+        + "   [dim]←/→ cursor  n/p segment  g go to  / notes  +/- zoom  h j k l or drag: pan  0 fit  d track[/]"
     )
 
 
