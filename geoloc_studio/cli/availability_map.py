@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from geoloc_studio.cli.options import add_max_hours_option, note_printer
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("availability-map", help="availability raster of every street cell in a box, tiled on a dask "
@@ -16,6 +18,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", required=True, metavar="OUT.tif")
     from geoloc_studio.scale.options import add_arguments
 
+    add_max_hours_option(p)
     add_arguments(p, region=True)
     p.set_defaults(func=run)
 
@@ -41,7 +44,8 @@ def run(args) -> int:
           file=sys.stderr)
     s = availability_map(dsm, tle, bbox, args.spacing_m, args.output, settings, dtm_path=dtm, crs=crs,
                          tile_cells=args.tile_cells, open_ground_m=args.open_ground_m, workers=args.workers,
-                         scheduler=args.scheduler, progress=progress_printer("tiles"))
+                         scheduler=args.scheduler, progress=progress_printer("tiles"),
+                         max_hours=args.max_hours, note=note_printer)
     print(f"wrote {args.output} (Cloud-Optimised GeoTIFF, {s.cols} x {s.rows} cells of {s.spacing_m:g} m, 4 bands): "
           f"{s.street_cells} street cells ({s.street_km2:.3f} km2), mean availability {s.mean_availability:.3f}, "
           f"{s.denied_cells} cells denied, {s.unknown_cells} unknown; {s.tiles} tiles on {s.workers} worker(s) in "

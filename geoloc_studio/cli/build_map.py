@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from geoloc_studio.cli import argtypes
-from geoloc_studio.cli.options import add_geoid_option, percent_printer
+from geoloc_studio.cli.options import add_geoid_option, add_max_hours_option, note_printer, percent_printer
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -32,10 +32,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("--no-route-prior", action="store_true",
                    help="georeference with the similarity alone (no lane-keeping, ground or wall priors)")
     b.add_argument("--quiet", action="store_true", help="no progress lines")
+    add_max_hours_option(b)
     b.set_defaults(func=run)
 
 
 def run(args) -> int:
+    from geoloc_studio.budget import map_build_work, require_time
     from geoloc_studio.errors import UsageError
     from geoloc_studio.mapping.build import BuildConfig
     from geoloc_studio.mapping.cleanup import CleanupConfig
@@ -52,6 +54,16 @@ def run(args) -> int:
             raise UsageError(f"{project.file}: no segments with mode 'visual' (run `geoloc-studio forecast` first)")
     else:
         segments = [args.segment]
+    # Keyframes from the segments' lengths (+ the margin each side) before any frame is read;
+    # an unknown id is left to the job, which names it.
+    margin_m = project.model.forecast.margin_m
+    lengths_m = [s.end_m - s.start_m + 2 * margin_m for s in project.model.segments if s.id in segments]
+    keyframes = [length / args.spacing_m for length in lengths_m]
+    work = map_build_work(keyframes)
+    require_time(work, f"{project.file}: the map build of {', '.join(segments)} ({sum(lengths_m):,.0f} m with margins, "
+                 f"about {sum(keyframes):,.0f} keyframes every {args.spacing_m:g} m)",
+                 "build a shorter segment (split it in the project file) or use a larger --spacing-m", args.max_hours,
+                 project.file, None if args.quiet else note_printer)
     off = {}
     if args.no_walls or args.no_route_prior:
         off["wall_shift_sigma_m"] = 0.0

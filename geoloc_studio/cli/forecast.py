@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import contextlib
 
+from geoloc_studio.cli.options import add_max_hours_option, note_printer
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("forecast", help="forecast GNSS along the route, update the auto segments, print a summary")
@@ -12,6 +14,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--samples-csv", metavar="FILE", help="write one row per sample and epoch ('-': stdout)")
     p.add_argument("--no-cache", action="store_true", help="recompute even if the cached result is current")
+    add_max_hours_option(p)
     p.set_defaults(func=run)
 
 
@@ -96,7 +99,8 @@ def run(args) -> int:
             last[0] = step
             print(f"  {fraction * 100:3.0f}%  {message}", file=sys.stderr)
 
-    result = run_forecast(project, progress=progress, use_cache=not args.no_cache)
+    result = run_forecast(project, progress=progress, use_cache=not args.no_cache, max_hours=args.max_hours,
+                          note=note_printer)
     segments, disagreements = update_auto_segments(project.model.segments, result.segments)
     if [s.model_dump() for s in segments] != [s.model_dump() for s in project.model.segments]:
         project.model.segments = segments

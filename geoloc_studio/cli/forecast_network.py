@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from geoloc_studio.cli.options import add_max_hours_option, note_printer
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("forecast-network", help="forecast GNSS on every edge of a road network (OSM .pbf, GPKG, ...) "
@@ -17,6 +19,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tile-m", type=float, default=500.0, help="task size: edges whose midpoints share a tile")
     from geoloc_studio.scale.options import add_arguments
 
+    add_max_hours_option(p)
     add_arguments(p)
     p.set_defaults(func=run)
 
@@ -34,7 +37,8 @@ def run(args) -> int:
           f"every {settings.step_s} s, clock model {settings.clock_model})", file=sys.stderr)
     s = forecast_network(args.network, dsm, tle, args.output, settings, dtm_path=dtm, crs=crs, layer=args.layer,
                          highways=highways, tile_m=args.tile_m, workers=args.workers, scheduler=args.scheduler,
-                         progress=progress_printer("tiles"))
+                         progress=progress_printer("tiles"),
+                         max_hours=args.max_hours, note=note_printer)
     for note in s.notes:
         print(f"note: {note}", file=sys.stderr)
     print(f"wrote {args.output} and {args.output.removesuffix('.gpkg')}.json: {s.edges} edges, {s.length_m / 1000:.2f} km, "

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from geoloc_studio.cli import argtypes
+from geoloc_studio.cli.options import add_max_hours_option, note_printer
 from geoloc_studio.errors import UsageError
 
 
@@ -18,6 +19,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--max-distance-m", type=argtypes.float_range(0, 20000, lo_open=True), default=500.0)
     p.add_argument("--antenna-height-m", type=argtypes.float_range(0, 20), default=1.5,
                    help="above the ground found in the DSM (when no z)")
+    add_max_hours_option(p)
     p.set_defaults(func=run)
 
 
@@ -66,7 +68,7 @@ def run(args) -> int:
 
     import numpy as np
 
-    from geoloc_studio.budget import require_memory
+    from geoloc_studio.budget import RAY_CELL, Work, ray_cells, require_memory, require_time
     from geoloc_studio.fsutil import check_output, describe_output, write_output
     from geoloc_studio.terrain import horizon_masks, open_dsm, robust_ground_m, sky_view_factor
     from geoloc_studio.terrain.masks_csv import masks_csv_bytes
@@ -81,6 +83,11 @@ def run(args) -> int:
                    "use fewer points or a larger --azimuth-step-deg", points_path)
     pad = args.max_distance_m + 10.0
     with open_dsm(dsm_paths) as mosaic:
+        cells = ray_cells(args.max_distance_m, mosaic.cell_m, mosaic.bounds)
+        require_time(Work([(len(ids) * n_az * cells, RAY_CELL)]),
+                     f"{points_path}: {len(ids):,} points x {n_az:,} azimuths x {cells:,.0f} cells of {mosaic.cell_m:g} m",
+                     "use fewer points, a larger --azimuth-step-deg or a shorter --max-distance-m", args.max_hours,
+                     points_path, note_printer)
         dsm = mosaic.read((x.min() - pad, y.min() - pad, x.max() + pad, y.max() + pad))
     ground = robust_ground_m(dsm, x, y)
     z0 = np.where(np.isnan(z), ground + args.antenna_height_m, z)

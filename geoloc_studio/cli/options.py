@@ -48,3 +48,18 @@ def percent_printer(quiet: bool, every_s: float = 10.0) -> Callable[[float, str]
             last, last_t = pct, now
             print(f"[{pct:3d}%] {message}", file=sys.stderr, flush=True)
     return show
+
+
+def add_max_hours_option(p: argparse.ArgumentParser) -> None:
+    """``--max-hours H``: the time budget of a command that can run long (see geoloc_studio.budget)."""
+    from geoloc_studio.budget import DEFAULT_MAX_HOURS
+    from geoloc_studio.cli.argtypes import positive_float
+
+    p.add_argument("--max-hours", type=positive_float, default=DEFAULT_MAX_HOURS, metavar="H",
+                   help=f"refuse work estimated above H hours before starting it (default {DEFAULT_MAX_HOURS:g}); "
+                        "estimates over a minute are printed")
+
+
+def note_printer(text: str) -> None:
+    """Where commands print a long job's time estimate: stderr, so stdout stays the output."""
+    print(f"note: {text}", file=sys.stderr, flush=True)

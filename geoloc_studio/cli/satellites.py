@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from geoloc_studio.cli import argtypes
-from geoloc_studio.cli.options import iso_utc
+from geoloc_studio.cli.options import add_max_hours_option, iso_utc, note_printer
 from geoloc_studio.errors import UsageError
 
 
@@ -21,6 +21,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--step-s", type=argtypes.int_range(1, 31 * 86400), default=300)
     p.add_argument("-o", "--output", required=True, metavar="OUT.csv",
                    help="rows time_utc,norad_id,name,constellation,azimuth_deg,elevation_deg ('-': stdout)")
+    add_max_hours_option(p)
     p.set_defaults(func=run)
 
 
@@ -30,7 +31,7 @@ def run(args) -> int:
 
     import numpy as np
 
-    from geoloc_studio.budget import require_memory
+    from geoloc_studio.budget import SATELLITES_ROW, Work, require_memory, require_time
     from geoloc_studio.fsutil import check_output, describe_output, write_output
     from geoloc_studio.satellites import azel_deg, epoch_problems, load_elements, satellite_ecef_m, stale_warnings
 
@@ -55,6 +56,8 @@ def run(args) -> int:
         raise InputError("\n".join(far))
     require_memory(times.size * len(sats) * 8 * 12, f"{len(sats)} satellites over {times.size} epochs",
                    "use a larger --step-s or fewer element sets")
+    require_time(Work([(times.size * len(sats), SATELLITES_ROW)]), f"{len(sats)} satellites over {times.size:,} epochs",
+                 "use a larger --step-s, a shorter window or fewer element sets", args.max_hours, note=note_printer)
     for w in stale_warnings(sats, args.start, args.end):
         print(f"warning: {w}", file=sys.stderr)
     az, el = azel_deg([args.lon], [args.lat], [args.height_m], satellite_ecef_m(sats, times))

@@ -270,13 +270,18 @@ class NetworkSummary:
 
 def forecast_network(network_path, dsm_paths, element_paths, output, settings, *, dtm_path=None, crs=None,
                      layer=None, highways=DRIVABLE, tile_m: float = 500.0, workers: int | None = None,
-                     scheduler: str | None = None, progress: Callable | None = None) -> NetworkSummary:
-    """Forecast every edge of ``network_path``; write ``output`` (.gpkg) and its ``.json`` beside it."""
+                     scheduler: str | None = None, progress: Callable | None = None, max_hours: float | None = None,
+                     note: Callable[[str], None] | None = None) -> NetworkSummary:
+    """Forecast every edge of ``network_path``; write ``output`` (.gpkg) and its ``.json`` beside it.
+
+    Work estimated above ``max_hours`` (default :data:`geoloc_studio.budget.DEFAULT_MAX_HOURS`)
+    on the cluster's workers is refused before any task starts; an estimate over a minute goes to ``note``."""
     import time
 
-    from geoloc_studio.forecast.points import sky_inputs
+    from geoloc_studio.forecast.points import sky_inputs, task_time_check
     from geoloc_studio.scale.cluster import open_client, run_tasks, worker_usage
     from geoloc_studio.scale.tiles import PartStore, run_key
+    from geoloc_studio.terrain import open_dsm
 
     t0 = time.perf_counter()
     output = Path(output)
@@ -295,8 +300,15 @@ def forecast_network(network_path, dsm_paths, element_paths, output, settings, *
     todo = {k: v for k, v in plan.items() if not store.done(k)}
     crs_wkt = network.crs.to_wkt()
     n_workers = 0
+    with open_dsm(dsm_paths, crs=network.crs) as mosaic:
+        cell_m, dsm_bounds = mosaic.cell_m, mosaic.bounds
+    samples = sum(int(network.edges[i].length_m // settings.sample_spacing_m) + 2 for idx in todo.values() for i in idx)
     with open_client(workers, scheduler) as client:
         n_workers = len(client.scheduler_info()["workers"])
+        task_time_check(samples, settings, element_paths, cell_m, dsm_bounds, n_workers, max_hours, note,
+                        f"{output}: {samples:,} samples on {sum(map(len, todo.values())):,} edges",
+                        "use a larger --spacing-m or --step-s, fewer --highways, or add workers (--workers, "
+                        "--scheduler)")
         sky = sky_inputs([Path(p) for p in element_paths], settings)  # after the cluster answers
         before = worker_usage(client)
         run_tasks(client, edges_task,

@@ -9,6 +9,7 @@ from __future__ import annotations
 import hashlib
 import json
 import threading
+from collections.abc import Callable
 from datetime import UTC
 from pathlib import Path
 
@@ -80,15 +81,18 @@ def forecast_bytes(n_samples: float, n_azimuths: float, n_epochs: float, n_satel
 
 
 def run_forecast(project, progress: Progress | None = None, cancel: threading.Event | None = None,
-                 use_cache: bool = True) -> ForecastResult:
+                 use_cache: bool = True, max_hours: float | None = None,
+                 note: Callable[[str], None] | None = None) -> ForecastResult:
     """Forecast GNSS along the project's route; cached in ``PROJECT/cache``.
 
     Progress goes to ``progress(fraction, message)``; setting ``cancel`` raises
     :class:`CancelledError` at the next step. The proposed segments carry ids that continue
     the project's existing ones; the project itself is not modified (see
     :func:`geoloc_studio.forecast.segments.update_auto_segments`).
+    Work estimated above ``max_hours`` (default :data:`geoloc_studio.budget.DEFAULT_MAX_HOURS`)
+    is refused before it starts; an estimate over a minute goes to ``note``.
     """
-    from geoloc_studio.budget import require_memory
+    from geoloc_studio.budget import DEFAULT_MAX_HOURS, forecast_work, ray_cells, require_memory, require_time
     from geoloc_studio.satellites import epoch_problems, load_elements, satellite_ecef_m, stale_warnings
     from geoloc_studio.terrain import (
         grid_convergence_deg,
@@ -152,6 +156,11 @@ def run_forecast(project, progress: Progress | None = None, cancel: threading.Ev
                              f"cover the route ({bounds[0] + buffer_m:.0f}, {bounds[1] + buffer_m:.0f})-"
                              f"({bounds[2] - buffer_m:.0f}, {bounds[3] - buffer_m:.0f}) in {project.model.crs}",
                              dsm_paths[0])
+        cells = ray_cells(settings.max_distance_m, mosaic.cell_m, mb)
+        require_time(forecast_work(n, 360.0 / settings.azimuth_step_deg, cells, times.size, len(sats)),
+                     f"{project.file}: the forecast of {n:,} samples x {times.size:,} epochs x {len(sats)} satellites",
+                     "use a larger forecast.step_s, sample_spacing_m or azimuth_step_deg, or a shorter window",
+                     DEFAULT_MAX_HOURS if max_hours is None else max_hours, project.file, note)
         dsm = mosaic.read(bounds)
     if project.model.inputs.dtm:
         dtm_path = project.resolve(project.model.inputs.dtm)

@@ -60,6 +60,20 @@ def sky_inputs(element_paths, settings) -> SkyInputs:
     return SkyInputs(times, satellite_ecef_m(sats, times), const)
 
 
+def task_time_check(n_samples: int, settings, element_paths, cell_m: float, dsm_bounds, workers: int,
+                    max_hours: float | None, note, what: str, hint: str) -> None:
+    """Refuse a tiled forecast of ``n_samples`` points on ``workers`` estimated above ``max_hours``
+    (see :mod:`geoloc_studio.budget`)."""
+    from geoloc_studio.budget import DEFAULT_MAX_HOURS, ray_cells, require_time, task_forecast_work
+    from geoloc_studio.satellites import load_elements
+
+    sats, _ = load_elements(element_paths, strict=True)
+    work = task_forecast_work(n_samples, 360.0 / settings.azimuth_step_deg,
+                              ray_cells(settings.max_distance_m, cell_m, dsm_bounds), epochs(settings).size, len(sats),
+                              workers)
+    require_time(work, what, hint, DEFAULT_MAX_HOURS if max_hours is None else max_hours, note=note)
+
+
 def forecast_points(dsm, x_m, y_m, settings, sky: SkyInputs, ground_m=None, chunk: int = 16) -> PointForecast:
     """Availability etc. at points (``x_m``, ``y_m`` in the DSM window's CRS).
 

@@ -138,10 +138,14 @@ class RegionSummary:
 
 def availability_map(dsm_paths, element_paths, bbox, spacing_m: float, output, settings, *, dtm_path=None,
                      crs=None, tile_cells: int = 32, open_ground_m: float = 1.0, workers: int | None = None,
-                     scheduler: str | None = None, progress: Callable | None = None) -> RegionSummary:
-    """Compute the availability raster of ``bbox`` (in ``crs``, default the first DSM's) into ``output``."""
+                     scheduler: str | None = None, progress: Callable | None = None, max_hours: float | None = None,
+                     note: Callable[[str], None] | None = None) -> RegionSummary:
+    """Compute the availability raster of ``bbox`` (in ``crs``, default the first DSM's) into ``output``.
 
-    from geoloc_studio.forecast.points import sky_inputs
+    Work estimated above ``max_hours`` (default :data:`geoloc_studio.budget.DEFAULT_MAX_HOURS`)
+    on the cluster's workers is refused before any tile starts; an estimate over a minute goes to ``note``."""
+
+    from geoloc_studio.forecast.points import sky_inputs, task_time_check
     from geoloc_studio.scale.cluster import open_client, run_tasks, worker_usage
     from geoloc_studio.scale.tiles import PartStore, run_key
 
@@ -158,6 +162,7 @@ def availability_map(dsm_paths, element_paths, bbox, spacing_m: float, output, s
     with open_dsm(dsm_paths, crs=crs) as mosaic:  # checks every tile opens; the CRS of the run
         work_crs = mosaic.crs
         mb = mosaic.bounds
+        cell_m = mosaic.cell_m
     if bbox[2] < mb[0] or bbox[0] > mb[2] or bbox[3] < mb[1] or bbox[1] > mb[3]:
         raise InputError(f"{dsm_paths[0]}: the DSM ({mb[0]:.0f}, {mb[1]:.0f})-({mb[2]:.0f}, {mb[3]:.0f}) does not "
                          f"overlap the box {tuple(bbox)} in {work_crs.to_string()}", Path(dsm_paths[0]))
@@ -171,6 +176,10 @@ def availability_map(dsm_paths, element_paths, bbox, spacing_m: float, output, s
             for k, w in plan.items() if not store.done(k)}
     with open_client(workers, scheduler) as client:
         n_workers = len(client.scheduler_info()["workers"])
+        cells = sum(w[2] * w[3] for k, w in plan.items() if k in todo)
+        task_time_check(cells, settings, element_paths, cell_m, mb, n_workers, max_hours, note,
+                        f"{output}: {cells:,} cells of {spacing_m:g} m", "use a larger --spacing-m, a smaller --bbox "
+                        "or a larger --step-s, or add workers (--workers, --scheduler)")
         sky = sky_inputs([Path(p) for p in element_paths], settings)  # after the cluster answers
         before = worker_usage(client)
         run_tasks(client, region_task, todo, on_result=store.save, skipped=len(plan) - len(todo), progress=progress,
