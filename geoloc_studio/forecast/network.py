@@ -276,6 +276,7 @@ def forecast_network(network_path, dsm_paths, element_paths, output, settings, *
 
     Work estimated above ``max_hours`` (default :data:`geoloc_studio.budget.DEFAULT_MAX_HOURS`)
     on the cluster's workers is refused before any task starts; an estimate over a minute goes to ``note``."""
+    import os
     import time
 
     from geoloc_studio.forecast.points import sky_inputs, task_time_check
@@ -296,19 +297,26 @@ def forecast_network(network_path, dsm_paths, element_paths, output, settings, *
     key = run_key(ALGORITHM_VERSION, settings.model_dump(mode="json"), network.crs.to_string(), tile_m,
                   list(highways or []), layer, *[Path(p) for p in [network_path, *dsm_paths, *element_paths]],
                   *([Path(dtm_path)] if dtm_path else []))
+    with open_dsm(dsm_paths, crs=network.crs) as mosaic:
+        cell_m, dsm_bounds = mosaic.cell_m, mosaic.bounds
+    samples = sum(int(e.length_m // settings.sample_spacing_m) + 2 for e in network.edges)
+
+    def time_check(n_workers: int) -> None:
+        task_time_check(samples, settings, element_paths, cell_m, dsm_bounds, n_workers, max_hours, note,
+                        f"{output}: {samples:,} samples on {len(network.edges):,} edges",
+                        "use a larger --spacing-m or --step-s, fewer --highways, or add workers (--workers, "
+                        "--scheduler)")
+
+    if not scheduler:  # a LocalCluster has one worker per core: refused before anything is written
+        time_check(workers or os.cpu_count() or 1)
     store = PartStore(output, key)
     todo = {k: v for k, v in plan.items() if not store.done(k)}
     crs_wkt = network.crs.to_wkt()
     n_workers = 0
-    with open_dsm(dsm_paths, crs=network.crs) as mosaic:
-        cell_m, dsm_bounds = mosaic.cell_m, mosaic.bounds
-    samples = sum(int(network.edges[i].length_m // settings.sample_spacing_m) + 2 for idx in todo.values() for i in idx)
     with open_client(workers, scheduler) as client:
         n_workers = len(client.scheduler_info()["workers"])
-        task_time_check(samples, settings, element_paths, cell_m, dsm_bounds, n_workers, max_hours, note,
-                        f"{output}: {samples:,} samples on {sum(map(len, todo.values())):,} edges",
-                        "use a larger --spacing-m or --step-s, fewer --highways, or add workers (--workers, "
-                        "--scheduler)")
+        if scheduler:
+            time_check(n_workers)
         sky = sky_inputs([Path(p) for p in element_paths], settings)  # after the cluster answers
         before = worker_usage(client)
         run_tasks(client, edges_task,

@@ -19,6 +19,7 @@ computed it. Tiles are kept in ``OUT.tif.parts/`` until the raster is written, s
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -171,15 +172,22 @@ def availability_map(dsm_paths, element_paths, bbox, spacing_m: float, output, s
     local = [Path(p) for p in [*dsm_paths, *element_paths, *([dtm_path] if dtm_path else [])] if Path(p).is_file()]
     key = run_key(ALGORITHM_VERSION, settings.model_dump(mode="json"), work_crs.to_string(), list(bbox), spacing_m,
                   tile_cells, open_ground_m, dsm_paths, *local)
+    cells = sum(w[2] * w[3] for w in plan.values())
+
+    def time_check(n_workers: int) -> None:
+        task_time_check(cells, settings, element_paths, cell_m, mb, n_workers, max_hours, note,
+                        f"{output}: {cells:,} cells of {spacing_m:g} m", "use a larger --spacing-m, a smaller --bbox "
+                        "or a larger --step-s, or add workers (--workers, --scheduler)")
+
+    if not scheduler:  # a LocalCluster has one worker per core: refused before anything is written
+        time_check(workers or os.cpu_count() or 1)
     store = PartStore(output, key)
     todo = {k: (grid, w, dsm_paths, str(dtm_path) if dtm_path else None, work_crs.to_wkt(), settings, open_ground_m)
             for k, w in plan.items() if not store.done(k)}
     with open_client(workers, scheduler) as client:
         n_workers = len(client.scheduler_info()["workers"])
-        cells = sum(w[2] * w[3] for k, w in plan.items() if k in todo)
-        task_time_check(cells, settings, element_paths, cell_m, mb, n_workers, max_hours, note,
-                        f"{output}: {cells:,} cells of {spacing_m:g} m", "use a larger --spacing-m, a smaller --bbox "
-                        "or a larger --step-s, or add workers (--workers, --scheduler)")
+        if scheduler:
+            time_check(n_workers)
         sky = sky_inputs([Path(p) for p in element_paths], settings)  # after the cluster answers
         before = worker_usage(client)
         run_tasks(client, region_task, todo, on_result=store.save, skipped=len(plan) - len(todo), progress=progress,

@@ -25,7 +25,7 @@ X0, Y0 = 530000.0, 181000.0  # British National Grid, central London
 PINHOLE_K = np.array([[525.0, 0.0, 320.0], [0.0, 525.0, 240.0], [0.0, 0.0, 1.0]])  # a 640 x 480 camera
 
 KINDS = ("project file", "routes", "DSM/DTM", "element sets", "drives", "map packs", "CLI numbers", "output paths",
-         "concurrent use", "fuzzing")
+         "concurrent use", "fuzzing", "time budgets")
 
 #: kind -> number of cases (a parametrised test counts once per parameter set), filled at import
 REGISTRY: dict[str, int] = dict.fromkeys(KINDS, 0)
