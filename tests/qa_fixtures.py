@@ -66,8 +66,8 @@ def expected_confusion(forecast, epoch_index: int, bad_samples: np.ndarray) -> d
 
     st = forecast.settings
     denied = ~fix_mask(forecast.usable[:, epoch_index], forecast.pdop[:, epoch_index], st["min_satellites"],
-                       st["max_pdop"]) | forecast.unknown
-    return {"forecast_denied": {"drive_bad": int((denied & bad_samples).sum()),
-                                "drive_good": int((denied & ~bad_samples).sum())},
-            "forecast_gnss": {"drive_bad": int((~denied & bad_samples).sum()),
-                              "drive_good": int((~denied & ~bad_samples).sum())}}, denied
+                       st["max_pdop"])
+    unknown = ~denied & forecast.unknown
+    gnss = ~denied & ~unknown
+    return {row: {"drive_bad": int((m & bad_samples).sum()), "drive_good": int((m & ~bad_samples).sum())}
+            for row, m in (("forecast_denied", denied), ("forecast_unknown", unknown), ("forecast_gnss", gnss))}, denied

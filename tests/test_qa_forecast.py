@@ -193,3 +193,46 @@ def test_no_segments_without_a_forecast_is_not_ready(canyon, tmp_path, capsys):
     shutil.copy(project.root / "cache" / "forecast.npz", copy / "cache")
     report = build_report(copy)  # the forecast is back: its proposal is checked
     assert report.reasons == [] and [s.id for s in report.segments] == ["seg-001"]
+
+
+def test_forecast_unknown_samples_are_their_own_row_and_outside_the_agreement(tmp_path):
+    """A real partial DSM: the tile starts 30 m east of the route's start, so the west samples'
+    rays leave it where the 70 m walls' height could hide something: forecast unknown, never denied."""
+    import rasterio
+
+    from terrain_fixtures import write_tif
+
+    root = tmp_path / "proj"
+    project = make_project(root)
+    with rasterio.open(root / "dsm.tif") as ds:
+        z, t = ds.read(1), ds.transform
+    cut = 180  # columns: X0 - 150 + 180 = X0 + 30
+    write_tif(root / "dsm.tif", z[:, cut:], rasterio.Affine(t.a, t.b, t.c + cut * t.a, t.d, t.e, t.f))
+    project = Project.load(root)
+    forecast = run_forecast(project, use_cache=False)
+    assert forecast.unknown.any() and not forecast.unknown.all()
+    (root / "drives").mkdir()
+    write_gnss_drive(root / "drives" / "morning.mcap", (X0, Y0 + 249.5), at(9), 400.0, morning_quality, jump_at_m=50.0)
+    register_drive(project, root / "drives" / "morning.mcap", "morning")
+    report = build_report(Project.load(root))
+    c = _drive(report, "morning")
+    ch = forecast.chainage_m
+    bad = ((ch >= 100) & (ch <= 130)) | ((ch >= 260) & (ch <= 340))
+    expected, denied = expected_confusion(forecast, 12, bad)
+    assert c.confusion == expected
+    unknown = ~denied & forecast.unknown
+    row = c.confusion["forecast_unknown"]
+    assert row["drive_bad"] + row["drive_good"] == c.samples_unknown == int(unknown.sum()) > 0
+    # the unknown samples are not counted as denied, and the agreement is over the others only
+    assert c.confusion["forecast_denied"]["drive_good"] + c.confusion["forecast_denied"]["drive_bad"] == int(denied.sum())
+    assert c.agreement == pytest.approx(float((denied == bad)[~unknown].mean()))
+    assert not any(unknown[(ch >= m["start_m"]) & (ch <= m["end_m"])].any() for m in c.missed)
+    assert "left out of the agreement" in report.forecast["fix_rule"]
+    paths = write_report(report)
+    md, html = paths["md"].read_text(), paths["html"].read_text()
+    assert f"| forecast unknown (not in agreement) | {row['drive_bad']} | {row['drive_good']} |" in md
+    assert f"{c.samples_unknown} forecast unknown left out" in md and "forecast unknown" in html
+    assert "?" in md.split("forecast    ")[1].splitlines()[0]  # the strip marks the unknown stretch
+    data = json.loads(paths["json"].read_text())
+    drive = next(d for d in data["forecast_vs_drives"]["drives"] if d["drive"] == "morning")
+    assert drive["confusion"]["forecast_unknown"] == row and drive["samples_unknown"] == c.samples_unknown

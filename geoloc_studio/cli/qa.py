@@ -27,7 +27,7 @@ def run(args) -> int:
     from geoloc_studio.errors import UsageError
     from geoloc_studio.project import Project
     from geoloc_studio.qa import build_report, write_report
-    from geoloc_studio.qa.text import SUMMARY_HEADER, summary_row
+    from geoloc_studio.qa.text import SUMMARY_HEADER, confusion_summary, summary_row
 
     root = Path(args.project)
     if not root.exists():
@@ -56,11 +56,7 @@ def run(args) -> int:
                 print(f"{s.id}: {reason}")
         for c in report.drives:
             if c.status == "compared":
-                cf = c.confusion
-                print(f"forecast vs drive {c.drive}: agreement {c.agreement:.1%} over {c.samples_compared} samples "
-                      f"(denied x bad {cf['forecast_denied']['drive_bad']}, denied x good "
-                      f"{cf['forecast_denied']['drive_good']}, GNSS x bad {cf['forecast_gnss']['drive_bad']}, "
-                      f"GNSS x good {cf['forecast_gnss']['drive_good']})")
+                print(confusion_summary(c))
             else:
                 print(f"forecast vs drive {c.drive}: {c.message}")
         if not report.forecast.get("available"):

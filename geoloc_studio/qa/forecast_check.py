@@ -3,9 +3,12 @@ the forecast predicted for that place, at the forecast epoch nearest the drive's
 
 Every fix is put on the route (chainage interpolated in time between good fixes, as frames
 are) and on the forecast sample nearest to it; a sample the drive passed is "drive bad" when
-enough of its fixes are bad by :meth:`QaConfig.bad_rule`, and "forecast denied" when the
-forecast gives no fix there at that epoch (or the DSM could not tell: unknown counts as
-denied, as it does for the segments).
+enough of its fixes are bad by :meth:`QaConfig.bad_rule`. The forecast has three states there,
+as it has for the segments: "denied" when it gives no fix at that epoch (what the DSM shows
+already blocks it; hidden obstructions could only make it worse), "unknown" when it gives a fix
+but rays leave a partial DSM where something could hide, "GNSS" otherwise. Unknown samples are
+their own row of the confusion table and are left out of the agreement: the forecast made no
+claim there.
 """
 
 from __future__ import annotations
@@ -41,13 +44,14 @@ class DriveComparison:
     epochs_utc: list[str] = field(default_factory=list)
     max_epoch_offset_s: float | None = None
     bad_fixes: dict = field(default_factory=dict)  # no_fix, sigma, jump, any
-    confusion: dict = field(default_factory=dict)  # samples: forecast_{denied,gnss} x drive_{bad,good}
+    confusion: dict = field(default_factory=dict)  # samples: forecast_{denied,unknown,gnss} x drive_{bad,good}
     confusion_fixes: dict = field(default_factory=dict)  # the same, counting fixes
     samples_compared: int = 0
-    agreement: float | None = None
+    samples_unknown: int = 0  # of samples_compared: forecast unknown, outside the agreement
+    agreement: float | None = None  # over the samples the forecast called denied or GNSS
     stretches: list[dict] = field(default_factory=list)
     missed: list[dict] = field(default_factory=list)  # forecast GNSS, drive bad, outside every visual segment
-    strip: dict = field(default_factory=dict, repr=False)  # per sample: chainage_m, forecast_denied, drive_bad
+    strip: dict = field(default_factory=dict, repr=False)  # per sample: chainage_m, forecast_{denied,unknown}, drive_bad
 
     def to_dict(self) -> dict:
         d = {k: v for k, v in self.__dict__.items() if k != "strip"}
@@ -68,9 +72,16 @@ def mode_stretches(segments, route_length_m: float) -> list[Stretch]:
     return out
 
 
-def _confusion(fd: np.ndarray, db: np.ndarray) -> dict:
-    return {"forecast_denied": {"drive_bad": int((fd & db).sum()), "drive_good": int((fd & ~db).sum())},
-            "forecast_gnss": {"drive_bad": int((~fd & db).sum()), "drive_good": int((~fd & ~db).sum())}}
+def _confusion(fd: np.ndarray, fu: np.ndarray, db: np.ndarray) -> dict:
+    """Forecast denied / unknown / GNSS (``fd``, ``fu`` disjoint) x drive bad / good."""
+    fg = ~fd & ~fu
+    return {row: {"drive_bad": int((m & db).sum()), "drive_good": int((m & ~db).sum())}
+            for row, m in (("forecast_denied", fd), ("forecast_unknown", fu), ("forecast_gnss", fg))}
+
+
+def _agreement(fd: np.ndarray, fu: np.ndarray, db: np.ndarray) -> float | None:
+    known = ~fu
+    return float((fd[known] == db[known]).mean()) if known.any() else None
 
 
 def compare_drive(forecast, fixes: DriveFixes, stretches: list[Stretch], config: QaConfig) -> DriveComparison:
@@ -105,8 +116,9 @@ def compare_drive(forecast, fixes: DriveFixes, stretches: list[Stretch], config:
     settings = forecast.settings
     has_fix = fix_mask(forecast.usable[sample, epoch], forecast.pdop[sample, epoch],
                        int(settings.get("min_satellites", 4)), float(settings.get("max_pdop", 6.0)))
-    fd_fix = ~has_fix | forecast.unknown[sample]
-    out.confusion_fixes = _confusion(fd_fix, bad_fix)
+    fd_fix = ~has_fix
+    fu_fix = has_fix & forecast.unknown[sample]
+    out.confusion_fixes = _confusion(fd_fix, fu_fix, bad_fix)
 
     n = forecast.n_samples
     count = np.bincount(sample, minlength=n)
@@ -115,19 +127,22 @@ def compare_drive(forecast, fixes: DriveFixes, stretches: list[Stretch], config:
     denied_share = np.bincount(sample, weights=fd_fix, minlength=n)[seen] / count[seen]
     db = bad_share >= config.min_bad_share
     fd = denied_share >= 0.5
+    fu = ~fd & forecast.unknown[seen]
     ch = forecast.chainage_m[seen]
     out.samples_compared = int(seen.sum())
-    out.confusion = _confusion(fd, db)
-    out.agreement = float((fd == db).mean())
-    out.strip = {"chainage_m": np.round(ch, 2), "forecast_denied": fd, "drive_bad": db,
+    out.samples_unknown = int(fu.sum())
+    out.confusion = _confusion(fd, fu, db)
+    out.agreement = _agreement(fd, fu, db)
+    out.strip = {"chainage_m": np.round(ch, 2), "forecast_denied": fd, "forecast_unknown": fu, "drive_bad": db,
                  "bad_share": np.round(bad_share, 3)}
     for st in stretches:
         inside = (ch >= st.start_m) & (ch <= st.end_m)
         k = int(inside.sum())
         out.stretches.append({
             "id": st.id, "mode": st.mode, "start_m": st.start_m, "end_m": st.end_m, "samples": k,
-            "agreement": float((fd[inside] == db[inside]).mean()) if k else None,
+            "agreement": _agreement(fd[inside], fu[inside], db[inside]) if k else None,
             "forecast_denied_share": float(fd[inside].mean()) if k else None,
+            "forecast_unknown_share": float(fu[inside].mean()) if k else None,
             "drive_bad_share": float(db[inside].mean()) if k else None})
     visual = [st for st in stretches if st.mode == "visual"]
     in_visual = np.zeros(len(ch), bool)
@@ -135,7 +150,7 @@ def compare_drive(forecast, fixes: DriveFixes, stretches: list[Stretch], config:
         in_visual |= (ch >= st.start_m) & (ch <= st.end_m)
     spacing = float(np.median(np.diff(forecast.chainage_m))) if n > 1 else 0.0
     idx = np.flatnonzero(seen)
-    for a, b in runs(~fd & db & ~in_visual):
+    for a, b in runs(~fd & ~fu & db & ~in_visual):
         # runs of samples the drive passed: a hole in the drive's coverage splits a run
         for lo, hi in _contiguous(idx[a:b + 1]):
             out.missed.append({"start_m": float(forecast.chainage_m[lo]), "end_m": float(forecast.chainage_m[hi]),

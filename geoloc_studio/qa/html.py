@@ -8,6 +8,7 @@ from geoloc_studio.qa import svg
 from geoloc_studio.qa.text import (
     STRETCH_HEADER,
     SUMMARY_HEADER,
+    agreement_text,
     confusion_rows,
     num,
     stretch_row,
@@ -116,13 +117,14 @@ def _drive(c, report, stretches) -> str:
     out.append(f"<p>{c.fixes_compared} of {c.fixes} fixes on the route compared, at forecast epoch(s) "
                f"{escape(', '.join(c.epochs_utc))} (at most {c.max_epoch_offset_s:.0f} s from the fixes). Bad fixes: "
                f"{bf['any']} ({bf['no_fix']} without a position, {bf['sigma']} with sigma above the limit, "
-               f"{bf['jump']} jumps). <b>{c.samples_compared} route samples, agreement {c.agreement:.1%}.</b></p>")
+               f"{bf['jump']} jumps). <b>{c.samples_compared} route samples, {escape(agreement_text(c))}.</b></p>")
     out.append(_table(["samples", "drive bad", "drive good"], confusion_rows(c.confusion), {1, 2}))
     s = c.strip
     spacing = report.forecast.get("sample_spacing_m") or 5.0
     out.append(svg.forecast_strip(report.route_length_m, s["chainage_m"], s["forecast_denied"], s["drive_bad"],
-                                  stretches, float(spacing), f"forecast against drive {c.drive}"))
-    out.append(_table(STRETCH_HEADER, [stretch_row(x) for x in c.stretches if x["samples"]], {3, 4, 5, 6}))
+                                  stretches, float(spacing), f"forecast against drive {c.drive}",
+                                  s.get("forecast_unknown")))
+    out.append(_table(STRETCH_HEADER, [stretch_row(x) for x in c.stretches if x["samples"]], {3, 4, 5, 6, 7}))
     if c.missed:
         out.append('<p class="reason">GNSS bad where the forecast expected a fix, outside every visual segment: ' +
                    ", ".join(f"{m['start_m']:.0f}–{m['end_m']:.0f} m" for m in c.missed) + "</p>")
@@ -143,7 +145,8 @@ def render_html(report) -> str:
     else:
         out.append("<p>No visual segments: nothing needs a visual map.</p>")
     out.append(svg.legend([(svg.GOOD, "covered / relocalised / good"), (svg.BAD, "gap / lost / bad or denied"),
-                           (svg.VISUAL, "visual segment"), (svg.NONE, "not driven")]))
+                           (svg.VISUAL, "visual segment"), (svg.UNKNOWN, "forecast unknown"),
+                           (svg.NONE, "not driven")]))
     for seg in report.segments:
         out.append(_segment(seg, cfg))
     out.append("<h2>Forecast against reality</h2>")

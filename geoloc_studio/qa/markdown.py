@@ -5,7 +5,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from geoloc_studio.qa.text import STRETCH_HEADER, SUMMARY_HEADER, confusion_rows, num, stretch_row, summary_row
+from geoloc_studio.qa.text import (
+    STRETCH_HEADER,
+    SUMMARY_HEADER,
+    agreement_text,
+    confusion_rows,
+    num,
+    stretch_row,
+    summary_row,
+)
 
 STRIP_CHARS = 80
 
@@ -19,13 +27,14 @@ def _table(header: list[str], rows: list[list[str]]) -> list[str]:
 
 def text_strip(start_m: float, end_m: float, chainage_m: np.ndarray, value: np.ndarray, chars: dict) -> str:
     """One character per (end - start) / STRIP_CHARS metres: the worst value in that stretch
-    (``chars`` maps True/False; " " where nothing lies)."""
+    (``chars`` maps the values from best to worst, e.g. False/True; " " where nothing lies)."""
     step = (end_m - start_m) / STRIP_CHARS if end_m > start_m else 1.0
     out = []
-    c, v = np.asarray(chainage_m, float), np.asarray(value, bool)
+    c, v = np.asarray(chainage_m, float), np.asarray(value)
+    order = list(chars)
     for k in range(STRIP_CHARS):
         sel = (c >= start_m + k * step) & (c < start_m + (k + 1) * step + (1e-9 if k == STRIP_CHARS - 1 else 0))
-        out.append(" " if not sel.any() else chars[bool(v[sel].any())])
+        out.append(" " if not sel.any() else chars[order[max(order.index(x) for x in set(v[sel].tolist()))]])
     return "".join(out)
 
 
@@ -98,17 +107,26 @@ def render_markdown(report) -> str:
             if c.status != "compared":
                 lines += [c.message, ""]
                 continue
-            lines += [f"{c.samples_compared} route samples, agreement **{c.agreement:.1%}** "
+            lines += [f"{c.samples_compared} route samples, **{agreement_text(c)}** "
                       f"(epochs {', '.join(c.epochs_utc)}; bad fixes {c.bad_fixes['any']} of {c.fixes_compared}).", ""]
             lines += _table(["samples", "drive bad", "drive good"], confusion_rows(c.confusion))
             lines += _table(STRETCH_HEADER, [stretch_row(x) for x in c.stretches if x["samples"]])
             s = c.strip
             L = report.route_length_m
             lines += ["```", _scale(0, L),
-                      f"{'forecast':<12}{text_strip(0, L, s['chainage_m'], s['forecast_denied'], {False: '=', True: '#'})}",
+                      f"{'forecast':<12}{text_strip(0, L, s['chainage_m'], _forecast_states(s), {0: '=', 2: '?', 1: '#'})}",
                       f"{'drive':<12}{text_strip(0, L, s['chainage_m'], s['drive_bad'], {False: '=', True: '#'})}",
-                      "```", "`#` denied / bad, `=` GNSS / good, blank: not driven", ""]
+                      "```", "`#` denied / bad, `=` GNSS / good, `?` forecast unknown (partial DSM), blank: not driven", ""]
             if c.missed:
                 lines += ["GNSS bad where the forecast expected a fix, outside every visual segment: " +
                           ", ".join(f"{m['start_m']:.0f}–{m['end_m']:.0f} m" for m in c.missed), ""]
     return "\n".join(lines).rstrip() + "\n"
+
+
+def _forecast_states(strip: dict):
+    """Per sample 0 GNSS, 1 denied, 2 unknown."""
+    import numpy as np
+
+    fd = np.asarray(strip["forecast_denied"], bool)
+    fu = np.asarray(strip.get("forecast_unknown", np.zeros_like(fd)), bool)
+    return np.where(fd, 1, np.where(fu, 2, 0))

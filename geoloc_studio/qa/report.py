@@ -190,8 +190,10 @@ def build_report(project, drive: str | None = None, config: QaConfig | None = No
               "step_s": forecast.settings.get("step_s"), "samples": forecast.n_samples,
               "sample_spacing_m": forecast.settings.get("sample_spacing_m"),
               "fix_rule": f">= {forecast.settings.get('min_satellites')} usable satellites and PDOP <= "
-                          f"{forecast.settings.get('max_pdop')} at the sample and epoch; samples whose horizon the "
-                          f"DSM cannot tell (unknown) count as denied"}
+                          f"{forecast.settings.get('max_pdop')} at the sample and epoch; a sample with a fix whose rays "
+                          f"leave a partial DSM where something could hide is 'forecast unknown': its own row of the "
+                          f"table, left out of the agreement (no fix at the epoch stays 'denied': hidden "
+                          f"obstructions could only make it worse)"}
         for i, d in enumerate(model.inputs.drives):
             say(0.7 + 0.3 * i / max(len(model.inputs.drives), 1), f"drive {d.name}")
             fixes = fixes_of(d.name)

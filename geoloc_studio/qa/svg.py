@@ -8,6 +8,7 @@ from html import escape
 import numpy as np
 
 GOOD, BAD, NONE, VISUAL, INK, GRID = "#2e9d4c", "#d23c3c", "#c9ccd1", "#f3d9d9", "#222", "#e3e5e8"
+UNKNOWN = "#e0a526"  # the forecast could not tell (partial DSM)
 FONT = 'font-family="system-ui, sans-serif" font-size="11"'
 
 
@@ -144,9 +145,10 @@ def _runs_of(chainage_m: np.ndarray, value: np.ndarray, spacing_m: float) -> lis
 
 
 def forecast_strip(route_length_m: float, chainage_m: np.ndarray, forecast_denied: np.ndarray, drive_bad: np.ndarray,
-                   stretches, spacing_m: float, title: str) -> str:
+                   stretches, spacing_m: float, title: str, forecast_unknown: np.ndarray | None = None) -> str:
     """Two rows along the whole route: the forecast at the drive's time and the drive's fixes;
-    grey where the drive did not pass. The visual segments are shaded behind, named above."""
+    grey where the drive did not pass, amber where the forecast is unknown (partial DSM). The
+    visual segments are shaded behind, named above."""
     ax = Axis(0.0, route_length_m)
     body = [ax.ticks(16, 82)]
     for st in stretches:
@@ -157,6 +159,10 @@ def forecast_strip(route_length_m: float, chainage_m: np.ndarray, forecast_denie
         body.append(_band(ax, 0, route_length_m, y, 22, NONE))
         for lo, hi, bad in _runs_of(chainage_m, values, spacing_m):
             body.append(_band(ax, max(lo, 0.0), min(hi, route_length_m), y, 22, BAD if bad else GOOD))
+    if forecast_unknown is not None:
+        for lo, hi, unknown in _runs_of(chainage_m, forecast_unknown, spacing_m):
+            if unknown:
+                body.append(_band(ax, max(lo, 0.0), min(hi, route_length_m), 24, 22, UNKNOWN))
     body += [_label(ax.left - 6, 39, "forecast"), _label(ax.left - 6, 69, "drive")]
     return _svg(ax.width, 114, "".join(body), title)
 

@@ -56,17 +56,39 @@ def summary_row(seg) -> list[str]:
     ]
 
 
+CONFUSION_ROWS = (("forecast_denied", "forecast denied"), ("forecast_unknown", "forecast unknown (not in agreement)"),
+                  ("forecast_gnss", "forecast GNSS"))
+
+
 def confusion_rows(conf: dict) -> list[list[str]]:
-    fd, fg = conf["forecast_denied"], conf["forecast_gnss"]
-    return [["forecast denied", str(fd["drive_bad"]), str(fd["drive_good"])],
-            ["forecast GNSS", str(fg["drive_bad"]), str(fg["drive_good"])]]
+    return [[label, str(conf[key]["drive_bad"]), str(conf[key]["drive_good"])] for key, label in CONFUSION_ROWS
+            if key in conf]
 
 
-STRETCH_HEADER = ["stretch", "mode", "chainage (m)", "samples", "forecast denied", "drive bad", "agreement"]
+def agreement_text(c) -> str:
+    """``agreement 91.2% over 40 samples (3 forecast unknown left out)`` of a compared drive."""
+    value = "–" if c.agreement is None else f"{c.agreement:.1%}"
+    known = c.samples_compared - c.samples_unknown
+    tail = f" ({c.samples_unknown} forecast unknown left out)" if c.samples_unknown else ""
+    return f"agreement {value} over {known} samples{tail}"
+
+
+def confusion_summary(c) -> str:
+    """The one-line forecast-against-drive summary of the CLI and the app."""
+    cf = c.confusion
+    cells = ", ".join(f"{name} x {col} {cf[key][f'drive_{col}']}" for key, name in
+                      (("forecast_denied", "denied"), ("forecast_unknown", "unknown"), ("forecast_gnss", "GNSS"))
+                      for col in ("bad", "good"))
+    return f"forecast vs drive {c.drive}: {agreement_text(c)} ({cells})"
+
+
+STRETCH_HEADER = ["stretch", "mode", "chainage (m)", "samples", "forecast denied", "forecast unknown", "drive bad",
+                  "agreement"]
 
 
 def stretch_row(st: dict) -> list[str]:
     def pct(v):
         return "–" if v is None else f"{v:.0%}"
     return [st["id"], st["mode"], f"{st['start_m']:.0f}–{st['end_m']:.0f}", str(st["samples"]),
-            pct(st["forecast_denied_share"]), pct(st["drive_bad_share"]), pct(st["agreement"])]
+            pct(st["forecast_denied_share"]), pct(st.get("forecast_unknown_share")), pct(st["drive_bad_share"]),
+            pct(st["agreement"])]

@@ -81,7 +81,7 @@ class QaPane(Pane):
         self.status.update(Text(f"QA run failed: {text}", "bold red"))
 
     def _show(self, report) -> None:
-        from geoloc_studio.qa.text import SUMMARY_HEADER, summary_row
+        from geoloc_studio.qa.text import SUMMARY_HEADER, confusion_summary, summary_row
 
         self.status.update(Text.assemble("project verdict: ", (report.verdict, VERDICT_STYLE[report.verdict]),
                                          f"   ({report.created_utc}; o opens the HTML report)"))
@@ -97,11 +97,7 @@ class QaPane(Pane):
             lines += [Text(f"  - {r}", "red") for r in seg.reasons] + [Text(f"  · {n}", "dim") for n in seg.notes]
         for c in report.drives:
             if c.status == "compared":
-                cf = c.confusion
-                lines.append(Text(f"forecast vs drive {c.drive}: agreement {c.agreement:.1%} over {c.samples_compared} "
-                                  f"samples (denied x bad {cf['forecast_denied']['drive_bad']}, denied x good "
-                                  f"{cf['forecast_denied']['drive_good']}, GNSS x bad {cf['forecast_gnss']['drive_bad']}, "
-                                  f"GNSS x good {cf['forecast_gnss']['drive_good']})"))
+                lines.append(Text(confusion_summary(c)))
             else:
                 lines.append(Text(f"forecast vs drive {c.drive}: {c.message}", "dim"))
         if not report.forecast.get("available"):
