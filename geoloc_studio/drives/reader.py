@@ -184,7 +184,9 @@ class DriveReader:
         with open(self.path, "rb") as f:
             head = f.read(8)
         if head != _MAGIC:
-            raise InputError(f"{self.path}: not an MCAP file (bad magic bytes {head[:8]!r})", self.path)
+            # what the file holds is not echoed: it may be anyone's (item 8 of the hostile-input issue)
+            raise InputError(f"{self.path}: not an MCAP file (it does not start with the 8-byte MCAP magic "
+                             f"\\x89MCAP0\\r\\n{'; it is shorter than 8 bytes' if len(head) < 8 else ''})", self.path)
         self.report = ReadReport()
         self._decoders: dict[int, object] = {}
         self._picked: dict[str, str] = {}

@@ -65,6 +65,16 @@ def test_not_a_drive(tmp_path, capsys, world, content, words):
 
 
 @case("drives")
+def test_a_foreign_file_is_not_echoed(capsys, world):
+    (world.project / "secret.mcap").write_bytes(b"s3cr3tKY" + b"password=hunter2\n" * 4)
+    world.freeze()
+    text = assert_refused(run(capsys, "drive", "info", world.project / "secret.mcap"), 1, "secret.mcap",
+                          "not an MCAP file", "MCAP magic")
+    assert "s3cr3t" not in text and "hunter2" not in text
+    world.assert_untouched()
+
+
+@case("drives")
 def test_truncated_drive_says_truncated(tmp_path, capsys):
     drive = write_drive(tmp_path / "t.mcap", n=30)
     data = drive.read_bytes()

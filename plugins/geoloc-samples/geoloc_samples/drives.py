@@ -549,13 +549,15 @@ def format_summary(s: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from geoloc_studio.cli import argtypes
+
     ap = argparse.ArgumentParser(prog="python -m geoloc_samples.drives", description=__doc__.split("\n")[0])
     ap.add_argument("project", nargs="?", default="sample_projects/urban_canyon")
     ap.add_argument("--quick", action="store_true", help="render only the first tenth of each frame window")
     ap.add_argument("--frame-margin-m", type=float, default=60.0,
                     help="frames this far before/after every visual segment (default 60)")
     ap.add_argument("--only", nargs="*", choices=DRIVE_NAMES, help="drive names to (re)generate")
-    ap.add_argument("--workers", type=int, default=2, help="render processes (default 2)")
+    ap.add_argument("--workers", type=argtypes.positive_int, default=2, help="render processes (default 2)")
     ap.add_argument("--jpeg-quality", type=int, default=85)
     args = ap.parse_args(argv)
 

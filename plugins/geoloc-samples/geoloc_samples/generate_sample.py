@@ -11,7 +11,7 @@ import os
 from pathlib import Path
 
 from geoloc_samples import DRIVE_NAMES
-from geoloc_studio.errors import UsageError
+from geoloc_studio.cli import argtypes
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -23,9 +23,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("project", nargs="?", default="sample_projects/urban_canyon",
                    help="default: sample_projects/urban_canyon")
     p.add_argument("--only", nargs="+", choices=DRIVE_NAMES, help="drives to (re)generate")
-    p.add_argument("--frame-margin-m", type=float, default=60.0,
+    p.add_argument("--frame-margin-m", type=argtypes.non_negative_float, default=60.0,
                    help="frames this far beyond each visual segment (default 60)")
-    p.add_argument("--workers", type=int, default=2, help="render processes (default 2)")
+    p.add_argument("--workers", type=argtypes.positive_int, default=2, help="render processes (default 2)")
     p.add_argument("--quick", action="store_true", help="only the first tenth of each frame window")
     p.set_defaults(func=run)
 
@@ -36,8 +36,6 @@ def run(args) -> int:
 
     from geoloc_samples.drives import format_summary, generate
 
-    if args.workers < 1:
-        raise UsageError("--workers must be >= 1")
 
     def progress(frac: float, msg: str) -> None:
         print(f"[{frac * 100:5.1f}%] {msg}", file=sys.stderr, flush=True)
