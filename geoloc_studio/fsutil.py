@@ -18,6 +18,7 @@ import contextlib
 import errno
 import fcntl
 import hashlib
+import io
 import os
 import shutil
 import stat
@@ -63,52 +64,52 @@ def _target(path: Path) -> Path:
     return path
 
 
+def _write_target(path: str | os.PathLike, in_place_ok: bool) -> tuple[Path, os.stat_result | None, bool]:
+    """Where a write to ``path`` lands (a symlink's target: the link stays a link), its ``stat``
+    (None: nothing there yet) and whether it is a character device or FIFO to write in place
+    (only when ``in_place_ok``). A folder, and anything else that is not a regular file, is
+    refused: it is never replaced."""
+    path = _target(Path(path))
+    try:
+        st = path.stat()
+    except FileNotFoundError:
+        return path, None, False
+    except OSError as exc:
+        raise _os_problem(path, exc, "write") from None
+    if stat.S_ISREG(st.st_mode):
+        return path, st, False
+    if in_place_ok and (stat.S_ISCHR(st.st_mode) or stat.S_ISFIFO(st.st_mode)):
+        return path, st, True
+    if stat.S_ISDIR(st.st_mode):
+        raise InputError(f"{path}: is a folder; " + ("give a file name inside it" if in_place_ok
+                                                     else "refusing to replace it"), path)
+    kinds = "a regular file, a character device or a FIFO" if in_place_ok else "a regular file"
+    raise InputError(f"{path}: is not {kinds}; refusing to write to it", path)
+
+
+def _fsync_folder(folder: Path) -> None:
+    dir_fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(dir_fd)
+    finally:
+        os.close(dir_fd)
+
+
+def _make_parent(path: Path) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise _os_problem(path.parent, exc, "create the folder") from None
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     """Write ``data`` to ``path`` via a temp file in the same folder, fsync, then rename.
 
     The rename is atomic on POSIX within one file system, so ``path`` holds either the old
     content or the new, never a mix. Only a regular file (or nothing) is ever replaced.
     """
-    path = _target(Path(path))
-    try:
-        st = path.stat()
-    except FileNotFoundError:
-        st = None
-    except OSError as exc:
-        raise _os_problem(path, exc, "write") from None
-    if st is not None and not stat.S_ISREG(st.st_mode):
-        kind = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file"
-        raise InputError(f"{path}: is {kind}; refusing to replace it", path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise _os_problem(path.parent, exc, "create the folder") from None
-    # mkstemp creates 0600 files; a saved file keeps its old mode, a new one follows the umask.
-    if st is not None:
-        mode = st.st_mode & 0o7777
-    else:
-        umask = os.umask(0)
-        os.umask(umask)
-        mode = 0o666 & ~umask
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    except OSError as exc:
-        raise _os_problem(path, exc, "write in its folder") from None
-    try:
-        os.fchmod(fd, mode)
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    dir_fd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(dir_fd)
-    finally:
-        os.close(dir_fd)
+    with atomic_output(path, make_parents=True, in_place_ok=False) as f:
+        f.write(data)
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
@@ -123,12 +124,8 @@ def atomic_path(path: str | Path, suffix: str | None = None):
     Refuses when ``path`` exists and is not a regular file (a device, FIFO or folder is never
     replaced); a symlinked file is written at its target.
     """
-    path = Path(path)
-    if path.is_symlink():
-        path = path.resolve()
-    if path.exists() and not path.is_file():
-        raise InputError(f"{path}: exists and is not a regular file; not replacing it", path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    path, _, _ = _write_target(path, in_place_ok=False)
+    _make_parent(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix if suffix is not None else path.suffix,
                                dir=path.parent)
     os.close(fd)
@@ -147,58 +144,21 @@ def write_output(path: str | os.PathLike, data: str | bytes) -> None:
 
     A folder, a block device or a socket is refused with an :class:`InputError`.
     """
-    raw = data.encode("utf-8") if isinstance(data, str) else data
-    if str(path) == "-":
-        sys.stdout.flush()
-        if hasattr(sys.stdout, "buffer"):
-            sys.stdout.buffer.write(raw)
-        else:  # a captured or wrapped stdout
-            sys.stdout.write(raw.decode("utf-8"))
-        sys.stdout.flush()
-        return
-    path = _target(Path(path))
-    try:
-        st = path.stat()
-    except FileNotFoundError:
-        st = None
-    except OSError as exc:
-        raise _os_problem(path, exc, "write") from None
-    if st is None or stat.S_ISREG(st.st_mode):
-        atomic_write_bytes(path, raw)
-        return
-    if stat.S_ISDIR(st.st_mode):
-        raise InputError(f"{path}: is a folder; give a file name inside it", path)
-    if stat.S_ISCHR(st.st_mode) or stat.S_ISFIFO(st.st_mode):
-        try:
-            with open(path, "ab") as f:  # "a": a device or FIFO is never truncated nor replaced
-                f.write(raw)
-        except OSError as exc:
-            raise _os_problem(path, exc, "write") from None
-        return
-    raise InputError(f"{path}: is not a regular file, a character device or a FIFO; refusing to write to it", path)
+    with atomic_output(path, make_parents=True) as f:
+        f.write(data.encode("utf-8") if isinstance(data, str) else data)
 
 
 def check_output(path: str | os.PathLike) -> None:
     """Refuse, before any work, an output path :func:`write_output` would refuse after it."""
     if str(path) == "-":
         return
-    target = _target(Path(path))
-    try:
-        st = target.stat()
-    except FileNotFoundError:
+    target, st, _ = _write_target(path, in_place_ok=True)
+    if st is None:
         parent = target.parent
         while not parent.exists() and parent != parent.parent:
             parent = parent.parent
         if not parent.is_dir():
-            raise InputError(f"{path}: cannot be created: {parent} is not a folder", Path(path)) from None
-        return
-    except OSError as exc:
-        raise _os_problem(target, exc, "write") from None
-    if stat.S_ISDIR(st.st_mode):
-        raise InputError(f"{target}: is a folder; give a file name inside it", target)
-    if not (stat.S_ISREG(st.st_mode) or stat.S_ISCHR(st.st_mode) or stat.S_ISFIFO(st.st_mode)):
-        raise InputError(f"{target}: is not a regular file, a character device or a FIFO; refusing to write to it",
-                         target)
+            raise InputError(f"{path}: cannot be created: {parent} is not a folder", Path(path))
 
 
 def describe_output(path: str | os.PathLike) -> str:
@@ -265,42 +225,45 @@ def replace_folder(new: str | Path, dest: str | Path) -> None:
 
 
 @contextlib.contextmanager
-def atomic_output(path: str | Path, binary: bool = True):
+def atomic_output(path: str | Path, binary: bool = True, make_parents: bool = False, in_place_ok: bool = True):
     """A file object for a user-named output ``path``, streamed and never half-written.
 
     ``-`` is stdout. A regular file (or nothing yet) gets a temp file beside it that replaces it
     only when the ``with`` block succeeds (a symlink is followed: the link stays a link). A
-    character device or FIFO (``/dev/null``, a pipe) is written in place, never replaced. A
-    folder, block device or socket is refused with an ``InputError`` before anything is written.
+    character device or FIFO (``/dev/null``, a pipe) is written in place, never replaced
+    (``in_place_ok=False``: refused). A folder, block device or socket is refused with an
+    ``InputError`` before anything is written. A missing folder is an error unless ``make_parents``.
     """
-    import stat
-    import sys
-
-    from geoloc_studio.errors import InputError
-
     if str(path) == "-":
-        out = sys.stdout.buffer if binary else sys.stdout
-        yield out
-        out.flush()
+        sys.stdout.flush()
+        if binary and not hasattr(sys.stdout, "buffer"):  # a captured or wrapped stdout
+            out = io.BytesIO()
+            yield out
+            sys.stdout.write(out.getvalue().decode("utf-8"))
+        else:
+            out = sys.stdout.buffer if binary else sys.stdout
+            yield out
+            out.flush()
+        sys.stdout.flush()
         return
-    path = Path(path)
-    if path.is_symlink():
-        path = path.resolve()
-    try:
-        st = path.stat()
-    except FileNotFoundError:
-        st = None
-    if st is not None and not stat.S_ISREG(st.st_mode):
-        if stat.S_ISCHR(st.st_mode) or stat.S_ISFIFO(st.st_mode):
+    path, st, in_place = _write_target(path, in_place_ok)
+    if in_place:
+        try:
             with open(path, "ab" if binary else "a", **({} if binary else {"encoding": "utf-8"})) as f:
-                yield f
-            return
-        kind = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file"
-        raise InputError(f"{path}: is {kind}; refusing to replace it", path)
-    if not path.parent.is_dir():
+                yield f  # "a": a device or FIFO is never truncated nor replaced
+        except OSError as exc:
+            raise _os_problem(path, exc, "write") from None
+        return
+    if make_parents:
+        _make_parent(path)
+    elif not path.parent.is_dir():
         raise InputError(f"{path}: the folder {path.parent} does not exist", path)
+    # mkstemp creates 0600 files; a saved file keeps its old mode, a new one follows the umask.
     mode = st.st_mode & 0o7777 if st is not None else 0o666 & ~current_umask()
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise _os_problem(path, exc, "write in its folder") from None
     try:
         os.fchmod(fd, mode)
         with os.fdopen(fd, "wb" if binary else "w", **({} if binary else {"encoding": "utf-8", "newline": ""})) as f:
@@ -311,6 +274,7 @@ def atomic_output(path: str | Path, binary: bool = True):
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    _fsync_folder(path.parent)
 
 
 def current_umask() -> int:
