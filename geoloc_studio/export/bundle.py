@@ -281,12 +281,14 @@ def import_bundle(archive: str | os.PathLike, folder: str | os.PathLike) -> Impo
 def _check_project(root: Path, archive: Path) -> None:
     """The unpacked project must load and its packs must verify, before it becomes the folder."""
     from geoloc_studio.errors import GeolocError
-    from geoloc_studio.mapping.mappack import MapPack
     from geoloc_studio.project import Project
+    from geoloc_studio.qa.packs import open_verified
 
     try:
         Project.load(root)
-        for manifest in sorted(root.glob("maps/*/manifest.json")):
-            MapPack.open(manifest.parent, verify=True)
     except GeolocError as exc:
         raise BundleError(f"{archive}: {str(exc).replace(str(root) + '/', '')}", archive) from None
+    for manifest in sorted(root.glob("maps/*/manifest.json")):
+        pack, error = open_verified(manifest.parent, root)
+        if pack is None:
+            raise BundleError(f"{archive}: {error}", archive)

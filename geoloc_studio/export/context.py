@@ -204,18 +204,16 @@ class ExportContext:
         return self.root / "maps" / segment_id
 
     def pack_state(self, st: Stretch) -> PackState:
-        from geoloc_studio.mapping.mappack import MapPack, MapPackError
+        from geoloc_studio.qa.packs import built_for_segment, open_verified
 
         path = self.pack_dir(st.id)
         rel = f"maps/{st.id}"  # as the bundle and the layers name it, even when maps/<id> is a symlink
         mfile = path / "manifest.json"
         if not mfile.is_file():
             return PackState(rel, "missing", self.build_hint(st.id))
-        try:
-            pack = MapPack.open(path, verify=True)
-        except MapPackError as exc:
-            return PackState(rel, "corrupt", f"{str(exc).replace(str(self.root) + '/', '')}; rebuild: "
-                                             f"{self.build_hint(st.id)}")
+        pack, error = open_verified(path, self.root)
+        if pack is None:
+            return PackState(rel, "corrupt", f"{error}; rebuild: {self.build_hint(st.id)}")
         m = pack.manifest
         sha = sha256_file(mfile)
         try:
@@ -224,11 +222,7 @@ class ExportContext:
             return PackState(rel, "corrupt", f"{rel}/manifest.json lacks counts.points or bytes.total; rebuild: "
                                              f"{self.build_hint(st.id)}")
         built = m.get("segment") or {}
-        try:
-            same = abs(float(built["start_m"]) - st.start_m) < 0.01 and abs(float(built["end_m"]) - st.end_m) < 0.01
-        except (KeyError, TypeError, ValueError):
-            same = False
-        if not same:
+        if not built_for_segment(m, st.start_m, st.end_m):
             return PackState(rel, "stale", f"built for {built.get('start_m')}-{built.get('end_m')} m, the segment is "
                                            f"now {st.start_m:g}-{st.end_m:g} m; rebuild: {self.build_hint(st.id)}",
                              m, sha)

@@ -4,6 +4,7 @@ against the papers' figures."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from geoloc_studio.qa.config import QaConfig
 
@@ -35,26 +36,41 @@ class PackCheck:
         return d
 
 
+def open_verified(path: Path, root: Path):
+    """``(MapPack, "")`` for the pack folder ``path`` when its manifest parses and every checksum
+    verifies, else ``(None, why)`` with ``root/`` cut from the message. The one pack check of QA
+    and the export."""
+    from geoloc_studio.mapping.mappack import MapPack, MapPackError
+
+    try:
+        return MapPack.open(path, verify=True), ""
+    except MapPackError as exc:
+        return None, str(exc).replace(f"{root}/", "")
+
+
+def built_for_segment(manifest: dict, start_m: float, end_m: float) -> bool:
+    """Whether the pack's manifest says it was built for ``start_m``..``end_m`` (to 1 cm)."""
+    built = manifest.get("segment") or {}
+    try:
+        return abs(float(built.get("start_m")) - start_m) < 0.01 and abs(float(built.get("end_m")) - end_m) < 0.01
+    except (TypeError, ValueError, AttributeError):
+        return False
+
+
 def check_pack(project, segment, config: QaConfig) -> PackCheck:
     """Open ``PROJECT/maps/<segment id>`` verifying every checksum; never raises for a bad pack."""
     from geoloc_studio.mapping.jobs import pack_path_for
-    from geoloc_studio.mapping.mappack import MapPack, MapPackError
 
     path = pack_path_for(project, segment.id)
     rel = project.relative(path)
     if not (path / "manifest.json").exists():
         return PackCheck(rel, present=path.exists(), error=f"no map pack at {rel}")
-    try:
-        pack = MapPack.open(path, verify=True)
-    except MapPackError as exc:
-        return PackCheck(rel, present=True, error=str(exc).replace(f"{project.root}/", ""))
+    pack, error = open_verified(path, project.root)
+    if pack is None:
+        return PackCheck(rel, present=True, error=error)
     m = pack.manifest
     built = m.get("segment") or {}
-    try:
-        matches = (abs(float(built.get("start_m")) - segment.start_m) < 0.01
-                   and abs(float(built.get("end_m")) - segment.end_m) < 0.01)
-    except (TypeError, ValueError):
-        matches = False
+    matches = built_for_segment(m, segment.start_m, segment.end_m)
     per100 = m.get("bytes_per_100m")
     mb = per100 / 1e6 if isinstance(per100, (int, float)) else None
     counts, total = m.get("counts", {}), m.get("bytes", {}).get("total", 0)
