@@ -15,7 +15,8 @@ from datetime import UTC
 
 import numpy as np
 
-from geoloc_studio.forecast.visibility import fix_mask, visible_and_dop
+from geoloc_studio.forecast.shared_sky import DIRECTION_CELL_M, group_points, shared_sky, usable_and_pdop
+from geoloc_studio.forecast.visibility import clock_groups, fix_mask, visible_and_dop
 
 
 @dataclass
@@ -60,11 +61,15 @@ def sky_inputs(element_paths, settings) -> SkyInputs:
     return SkyInputs(times, satellite_ecef_m(sats, times), const)
 
 
-def forecast_points(dsm, x_m, y_m, settings, sky: SkyInputs, ground_m=None, chunk: int = 16) -> PointForecast:
+def forecast_points(dsm, x_m, y_m, settings, sky: SkyInputs, ground_m=None, chunk: int = 16,
+                    direction_cell_m: float | None = DIRECTION_CELL_M) -> PointForecast:
     """Availability etc. at points (``x_m``, ``y_m`` in the DSM window's CRS).
 
     ``dsm`` must hold every point buffered by ``settings.max_distance_m`` (rays that leave it
     early are flagged unknown). ``ground_m`` defaults to the DSM's robust ground under each point.
+    Satellite directions are shared by the points of each ``direction_cell_m`` square
+    (:mod:`geoloc_studio.forecast.shared_sky`); ``None`` computes them from every point, as the
+    route forecast does (~100x the CPU time of the visibility step).
     """
     from pyproj import Transformer
 
@@ -91,10 +96,18 @@ def forecast_points(dsm, x_m, y_m, settings, sky: SkyInputs, ground_m=None, chun
 
     const = sky.sat_constellation
     present = list(dict.fromkeys(const.tolist()))
-    vis = visible_and_dop(lon, lat, antenna_z, sky.sat_ecef_m, const, np.isin(const, settings.constellations),
-                          present, np.nan_to_num(masks.horizon_deg, nan=0.0), settings.azimuth_step_deg,
-                          settings.elevation_cutoff_deg, chunk=chunk, clock_model=settings.clock_model)
-    usable, pdop = vis.usable, vis.pdop
+    selected = np.isin(const, settings.constellations)
+    if direction_cell_m is None:
+        vis = visible_and_dop(lon, lat, antenna_z, sky.sat_ecef_m, const, selected, present,
+                              np.nan_to_num(masks.horizon_deg, nan=0.0), settings.azimuth_step_deg,
+                              settings.elevation_cutoff_deg, chunk=chunk, clock_model=settings.clock_model)
+        usable, pdop = vis.usable, vis.pdop
+    else:
+        clock = clock_groups(const, settings.clock_model)
+        group = group_points(x, y, direction_cell_m)
+        shared = shared_sky(lon, lat, antenna_z, group, sky.sat_ecef_m, selected, clock, settings.azimuth_step_deg,
+                            settings.elevation_cutoff_deg)
+        usable, pdop = usable_and_pdop(masks.horizon_deg, group, shared, int(clock.max()) + 1 if clock.size else 1)
     e = sky.times_utc.size
     fix = fix_mask(usable, pdop, settings.min_satellites, settings.max_pdop)
     return PointForecast(

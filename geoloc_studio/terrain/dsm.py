@@ -78,7 +78,7 @@ class DsmMosaic:
             self.crs = target
             self._sources = []
             for ds in self._datasets:
-                if CRS.from_wkt(ds.crs.to_wkt()) == target:
+                if same_crs(ds.crs, target):
                     self._sources.append(ds)
                 else:
                     self._sources.append(WarpedVRT(ds, crs=target.to_wkt(), resampling=rasterio.enums.Resampling.bilinear))
@@ -135,6 +135,20 @@ class DsmMosaic:
         if problem:
             raise InputError(problem, self.paths[0])
         return DsmWindow(band, transform, self.crs)
+
+
+def same_crs(raster_crs, crs: CRS) -> bool:
+    """Whether a raster's CRS is ``crs``: equal definitions, or the same authority code.
+
+    GDAL's and pyproj's EPSG databases can differ in an old name (rasterio's wheel writes EPSG:3067
+    as "EUREF-FIN / TM35FIN", pyproj's reads "ETRS89 / TM35FIN"), and pyproj then calls the two
+    unequal: warping such a tile onto its own grid cost the Helsinki network half its read time.
+    """
+    theirs = CRS.from_wkt(raster_crs.to_wkt())
+    if theirs == crs:
+        return True
+    code = raster_crs.to_authority() if hasattr(raster_crs, "to_authority") else None
+    return code is not None and code[0] == "EPSG" and crs.to_authority() == tuple(code)
 
 
 #: Surface heights a DSM or DTM on Earth can hold (the Dead Sea shore, -430 m, to above Everest).
