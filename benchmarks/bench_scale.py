@@ -1,66 +1,157 @@
-"""Numbers to plan by: road-network forecast throughput on a dask LocalCluster at 1 and 2 workers.
+"""Numbers to plan by: road-network forecast throughput, where its time goes, and what coarser settings cost.
 
-Workload: the Helsinki sample (OSM extract, DSM extruded from its buildings), the chosen highway
-classes, with the project's forecast settings (24 h at 5 min, 4 constellations, 5 m samples,
-2 deg / 500 m horizons). For each worker count: wall time, route-km per worker-hour (wall), route-km
-per worker CPU-hour (what a dedicated core would do: the machine is shared), the scaling ratio
-(wall at 1 worker / wall at 2) and the peak RSS of a worker. Then the UK estimate: 400,000 km on 32
-workers from the measured per-CPU-hour rate and the measured 1 -> 2 scaling efficiency.
+Two networks of different kinds: the Helsinki sample (OSM, 1112 drivable edges, 32 km, DSM of
+mostly 6 m buildings) and a generated grid city of tall blocks (``scale_scenes.grid_city``: 312
+edges, 31 km, 12-180 m towers, UTM 18N). All runs use the sample's element sets and its 24 h
+window, 4 constellations, 2 deg / 500 m horizons.
 
-    .venv/bin/python benchmarks/bench_scale.py [--highways primary] [--tile-m 250]
+1. **Profile and speed-up** (Helsinki, 1 worker): the per-sample engine of the route forecast
+   (``direction_cell_m=None``, the baseline) against directions shared per 1 km cell; CPU seconds
+   of every task step and wall seconds of every driver step.
+2. **Throughput** at 1 and 2 workers: route-km per worker-hour (wall) and per worker CPU-hour,
+   scaling ratio, peak RSS per worker.
+3. **Accuracy cost** of the shared directions and of coarser sample spacing / epoch steps:
+   denied (visual) length and per-edge disagreement (length of the symmetric difference of the
+   visual intervals) against the fine settings (5 m, 300 s), on both networks.
+4. The UK estimate from these measurements.
+
+    nice -n 15 .venv/bin/python benchmarks/bench_scale.py [--quick]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import sys
 import tempfile
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "sample_projects" / "helsinki"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
 UK_KM, UK_WORKERS = 400_000.0, 32
+UK_ROAD_AREA_KM2 = 243_000.0  # land area of the UK: every tile holds a road (an upper bound)
+
+
+def run(network, dsm, tle, settings, workers, tmp, name, **kw):
+    from geoloc_studio.forecast.network import forecast_network
+
+    out = Path(tmp) / f"{name}.gpkg"
+    s = forecast_network(network, dsm, tle, out, settings, workers=workers, **kw)
+    edges = {e["edge_id"]: e["visual"] for e in json.loads(out.with_suffix(".json").read_text())["edges"]}
+    return s, edges
+
+
+def disagreement_m(a: dict, b: dict) -> float:
+    """Sum over edges of the length where exactly one of the two runs says visual."""
+    total = 0.0
+    for k in a.keys() | b.keys():
+        ia, ib = a.get(k, []), b.get(k, [])
+        cuts = sorted({v for s, e in [*ia, *ib] for v in (s, e)})
+        for lo, hi in zip(cuts, cuts[1:]):
+            mid = (lo + hi) / 2
+            if any(s <= mid <= e for s, e in ia) != any(s <= mid <= e for s, e in ib):
+                total += hi - lo
+    return total
+
+
+def line(name, s) -> str:
+    km = s.length_m / 1000
+    cpu = s.worker_cpu_s
+    return (f"{name}: {s.edges} edges, {km:.2f} km, {s.samples} samples, {s.tasks} tasks on {s.workers} worker(s); "
+            f"wall {s.seconds:.1f} s, worker CPU {cpu:.1f} s ({1000 * cpu / s.samples:.2f} ms/sample); "
+            f"{km / (s.seconds / 3600 * s.workers):.0f} km per worker-hour (wall), {km / (cpu / 3600):.0f} km per "
+            f"worker CPU-hour; peak worker RSS {s.peak_worker_rss_mb:.0f} MB; visual {s.visual_m:.1f} m")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--highways", default="primary")
-    ap.add_argument("--tile-m", type=float, default=250.0)
-    ap.add_argument("--workers", default="1,2")
+    ap.add_argument("--quick", action="store_true", help="skip the per-sample baseline and the coarse variants")
     args = ap.parse_args()
 
-    from geoloc_studio.forecast.network import forecast_network
     from geoloc_studio.project import Project
+    from geoloc_studio.terrain import open_dsm
+    from scale_scenes import grid_city
 
     project = Project.load(SAMPLE)
-    settings = project.model.forecast
-    dsm = [project.resolve(p) for p in project.model.inputs.dsm]
+    fine = project.model.forecast
+    hel = (SAMPLE / "Helsinki.osm.pbf", [project.resolve(p) for p in project.model.inputs.dsm])
     tle = [project.resolve(p) for p in project.model.inputs.elements]
-    highways = tuple(args.highways.split(","))
     print(f"load average at start: {' '.join(f'{v:.1f}' for v in os.getloadavg())} on {os.cpu_count()} cores")
-    runs = {}
-    for n in (int(v) for v in args.workers.split(",")):
-        with tempfile.TemporaryDirectory() as tmp:
-            s = forecast_network(SAMPLE / "Helsinki.osm.pbf", dsm, tle, Path(tmp) / "net.gpkg", settings,
-                                 crs=project.model.crs, highways=highways, tile_m=args.tile_m, workers=n)
-        runs[n] = s
-        km = s.length_m / 1000.0
-        print(f"{n} worker(s): {s.edges} edges, {km:.2f} km, {s.samples} samples, {s.tasks} tasks; wall {s.seconds:.1f} s, "
-              f"worker CPU {s.worker_cpu_s:.1f} s; {km / (s.seconds / 3600 * n):.1f} km per worker-hour (wall), "
-              f"{km / (s.worker_cpu_s / 3600):.1f} km per worker CPU-hour; peak worker RSS {s.peak_worker_rss_mb:.0f} MB; "
-              f"load {os.getloadavg()[0]:.1f}")
-    if 1 in runs and 2 in runs:
-        one, two = runs[1], runs[2]
-        scaling = one.seconds / two.seconds
-        efficiency = scaling / 2.0
-        rate = one.length_m / 1000.0 / (one.worker_cpu_s / 3600)
-        hours_ideal = UK_KM / (rate * UK_WORKERS)
-        hours = UK_KM / (rate * UK_WORKERS * min(efficiency, 1.0))
-        print(f"scaling 1 -> 2 workers: {scaling:.2f}x wall (efficiency {100 * efficiency:.0f} %, measured on 2 cores "
-              f"shared with other jobs)")
-        print(f"UK estimate: {UK_KM:,.0f} km / ({rate:.1f} km per worker CPU-hour x {UK_WORKERS} workers) = "
-              f"{hours_ideal:.1f} h with dedicated cores and perfect scaling; {hours:.1f} h at the measured "
-              f"{100 * min(efficiency, 1.0):.0f} % efficiency (goal < 1 h)")
+    with tempfile.TemporaryDirectory() as tmp:
+        gdsm, groads = grid_city(Path(tmp) / "grid")
+        grid = (groads, [gdsm])
+        nets = {"helsinki": (hel, {"crs": project.model.crs}), "grid city": (grid, {})}
+
+        print("\n## 1. profile (Helsinki, 1 worker)")
+        s1, e_fine = run(*hel, tle, fine, 1, tmp, "h1", crs=project.model.crs)
+        print(line("shared directions (1 km cells)", s1))
+        n = s1.samples
+        print("  task CPU per sample: " + ", ".join(f"{k} {1000 * v / n:.3f} ms" for k, v in s1.task_cpu_s.items())
+              + f"; outside tasks (dask, imports, JIT cache loads) {1000 * (s1.worker_cpu_s - sum(s1.task_cpu_s.values())) / n:.3f} ms")
+        print("  driver wall: " + ", ".join(f"{k} {v:.2f} s" for k, v in s1.driver_s.items()))
+        if not args.quick:
+            s0, e_exact = run(*hel, tle, fine, 1, tmp, "h0", crs=project.model.crs, direction_cell_m=None)
+            print(line("per-sample directions (the route engine, baseline)", s0))
+            print("  task CPU per sample: " + ", ".join(f"{k} {1000 * v / n:.3f} ms" for k, v in s0.task_cpu_s.items()))
+            print(f"  speed-up of the tasks: {sum(s0.task_cpu_s.values()) / sum(s1.task_cpu_s.values()):.1f}x CPU; "
+                  f"visibility step {(s0.task_cpu_s['visibility']) / (s1.task_cpu_s['visibility'] + s1.task_cpu_s['directions']):.0f}x; "
+                  f"visual {s0.visual_m:.1f} m vs {s1.visual_m:.1f} m, edges disagree on {disagreement_m(e_exact, e_fine):.1f} m")
+        with open_dsm([gdsm]) as m:
+            b = m.bounds
+            t = time.process_time()
+            w = m.read((b[0], b[1], b[0] + 3000, b[1] + 3000))
+            read_s = time.process_time() - t
+        read_per_mcell = read_s / (w.z_m.size / 1e6)
+        print(f"  DSM window read (deflate GeoTIFF, {w.z_m.shape[0]} x {w.z_m.shape[1]} cells): {read_s:.2f} s CPU, "
+              f"{read_per_mcell * 1000:.1f} ms per million cells")
+
+        print("\n## 2. throughput")
+        s2, _ = run(*hel, tle, fine, 2, tmp, "h2", crs=project.model.crs)
+        print(line("helsinki 1 worker ", s1))
+        print(line("helsinki 2 workers", s2))
+        print(f"scaling 1 -> 2 workers: {s1.seconds / s2.seconds:.2f}x wall, worker CPU {s1.worker_cpu_s:.1f} -> "
+              f"{s2.worker_cpu_s:.1f} s; load average now {os.getloadavg()[0]:.1f}")
+        g1, g_fine = run(*grid, tle, fine, 1, tmp, "g1")
+        print(line("grid city 1 worker", g1))
+        gn = g1.samples
+        print("  task CPU per sample: " + ", ".join(f"{k} {1000 * v / gn:.3f} ms" for k, v in g1.task_cpu_s.items()))
+
+        print("\n## 3. accuracy cost against 5 m samples, 300 s epochs, per-sample directions")
+        variants = {"shared directions": {}, "10 m samples": {"sample_spacing_m": 10.0}, "600 s epochs": {"step_s": 600},
+                    "10 m + 600 s": {"sample_spacing_m": 10.0, "step_s": 600},
+                    "10 m + 900 s": {"sample_spacing_m": 10.0, "step_s": 900}}
+        if args.quick:
+            variants = {}
+        for net_name, ((network, dsm), kw) in nets.items():
+            ref, e_ref = run(network, dsm, tle, fine, 2, tmp, "ref", direction_cell_m=None, **kw)
+            print(f"{net_name}: fine {ref.visual_m:.1f} m visual of {ref.length_m / 1000:.2f} km "
+                  f"({100 * ref.visual_m / ref.length_m:.1f} %), {ref.worker_cpu_s:.1f} s worker CPU")
+            for name, change in variants.items():
+                s, e = run(network, dsm, tle, fine.model_copy(update=change), 2, tmp, "v", **kw)
+                print(f"  {name:18s}: visual {s.visual_m:8.1f} m ({s.visual_m - ref.visual_m:+7.1f} m, "
+                      f"{100 * (s.visual_m - ref.visual_m) / max(ref.visual_m, 1):+.1f} %), edges disagree on "
+                      f"{disagreement_m(e, e_ref):6.1f} m; worker CPU {s.worker_cpu_s:.1f} s "
+                      f"({ref.worker_cpu_s / s.worker_cpu_s:.1f}x less)")
+
+        print("\n## 4. UK estimate")
+        for name, s in (("helsinki", s1), ("grid city", g1)):
+            cpu = s.task_cpu_s
+            per_km = (sum(cpu.values()) - cpu["dsm_read"] + (s.worker_cpu_s - sum(cpu.values()))) / (s.length_m / 1000)
+            driver_per_km = (s.driver_s["segment_rules"] + s.driver_s["write"]) / (s.length_m / 1000)
+            for tile_m in (500.0, 2000.0, 5000.0):
+                pad = fine.max_distance_m + 10
+                area_factor = ((tile_m + 2 * pad) / tile_m) ** 2
+                read_h = UK_ROAD_AREA_KM2 * 1e6 * area_factor / 1e6 * read_per_mcell / 3600
+                work_h = UK_KM * per_km / 3600
+                driver_h = UK_KM * driver_per_km / 3600
+                total = (work_h + read_h) / UK_WORKERS + driver_h
+                print(f"{name:9s} tile {tile_m:5.0f} m: samples {work_h:6.1f} CPU-h + DSM reads {read_h:6.1f} CPU-h "
+                      f"over {UK_WORKERS} workers = {(work_h + read_h) / UK_WORKERS:5.2f} h, + driver (segment rule, "
+                      f"GeoPackage) {driver_h:4.2f} h serial = {total:5.2f} h (goal < 1 h)")
 
 
 if __name__ == "__main__":

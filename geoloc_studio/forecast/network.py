@@ -25,12 +25,15 @@ import numpy as np
 from pyproj import CRS, Transformer
 
 from geoloc_studio.errors import InputError
+from geoloc_studio.forecast.shared_sky import DIRECTION_CELL_M
 
 #: OSM highway classes a vehicle drives on (the default selection).
 DRIVABLE = ("motorway", "trunk", "primary", "secondary", "tertiary", "unclassified", "residential",
             "living_street", "service", "road", "motorway_link", "trunk_link", "primary_link",
             "secondary_link", "tertiary_link")
-ALGORITHM_VERSION = "network-1"
+ALGORITHM_VERSION = "network-2"  # 2: satellite directions shared per 1 km cell
+#: Steps of a task whose CPU seconds the summary adds up (where the time of a forecast goes).
+TASK_STAGES = ("dsm_read", "ground", "horizon", "directions", "visibility")
 
 
 @dataclass
@@ -188,11 +191,17 @@ def edge_samples(xy_m: np.ndarray, spacing_m: float) -> tuple[np.ndarray, np.nda
 
 
 def edges_task(edge_xy: list[np.ndarray], dsm_paths: list[str], dtm_path: str | None, crs_wkt: str, settings,
-               sky) -> dict[str, np.ndarray]:
-    """Run on a worker: the point forecast of every sample of a tile's edges, its DSM window read here."""
+               direction_cell_m: float | None, sky) -> dict[str, np.ndarray]:
+    """Run on a worker: the point forecast of every sample of a tile's edges, its DSM window read here.
+
+    ``cpu_s`` in the result: the task's CPU seconds per :data:`TASK_STAGES` step.
+    """
+    import time
+
     from geoloc_studio.forecast.points import forecast_points
     from geoloc_studio.terrain import open_dsm
 
+    t0 = time.process_time()
     samples = [edge_samples(xy, settings.sample_spacing_m) for xy in edge_xy]
     x = np.concatenate([s[1] for s in samples])
     y = np.concatenate([s[2] for s in samples])
@@ -204,10 +213,11 @@ def edges_task(edge_xy: list[np.ndarray], dsm_paths: list[str], dtm_path: str | 
     if dtm_path:
         with open_dsm([dtm_path], crs=crs_wkt) as dtm:
             ground = dtm.read((x.min() - 5, y.min() - 5, x.max() + 5, y.max() + 5)).sample(x, y)
-    pf = forecast_points(dsm, x, y, settings, sky, ground_m=ground)
+    cpu = {"dsm_read": time.process_time() - t0}
+    pf = forecast_points(dsm, x, y, settings, sky, ground_m=ground, cpu_s=cpu, direction_cell_m=direction_cell_m)
     return {"count": np.array([s[0].size for s in samples]), "chainage_m": np.concatenate([s[0] for s in samples]),
             "availability": pf.availability, "min_usable": pf.min_usable, "unknown": pf.unknown,
-            "sky_view_factor": pf.sky_view_factor}
+            "sky_view_factor": pf.sky_view_factor, "cpu_s": np.array([cpu.get(k, 0.0) for k in TASK_STAGES])}
 
 
 # ----------------------------------------------------------------------------- the stage
@@ -263,6 +273,8 @@ class NetworkSummary:
     worker_cpu_s: float  # CPU time all workers spent on this run
     peak_worker_rss_mb: float
     notes: list[str]
+    task_cpu_s: dict[str, float] = field(default_factory=dict)  # CPU seconds of all tasks per TASK_STAGES step
+    driver_s: dict[str, float] = field(default_factory=dict)  # wall seconds of the driver's steps
 
     def as_dict(self) -> dict:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
@@ -270,8 +282,13 @@ class NetworkSummary:
 
 def forecast_network(network_path, dsm_paths, element_paths, output, settings, *, dtm_path=None, crs=None,
                      layer=None, highways=DRIVABLE, tile_m: float = 500.0, workers: int | None = None,
-                     scheduler: str | None = None, progress: Callable | None = None) -> NetworkSummary:
-    """Forecast every edge of ``network_path``; write ``output`` (.gpkg) and its ``.json`` beside it."""
+                     scheduler: str | None = None, progress: Callable | None = None,
+                     direction_cell_m: float | None = DIRECTION_CELL_M) -> NetworkSummary:
+    """Forecast every edge of ``network_path``; write ``output`` (.gpkg) and its ``.json`` beside it.
+
+    ``direction_cell_m``: samples within one such square share satellite directions
+    (:mod:`geoloc_studio.forecast.shared_sky`); ``None`` computes them per sample as a route does.
+    """
     import time
 
     from geoloc_studio.forecast.points import sky_inputs
@@ -286,9 +303,16 @@ def forecast_network(network_path, dsm_paths, element_paths, output, settings, *
     for p in [*dsm_paths, *([dtm_path] if dtm_path else []), *element_paths]:
         if not Path(p).is_file():
             raise InputError(f"{p}: file not found", Path(p))
+    marks, driver = [time.perf_counter()], {}
+
+    def lap(step: str) -> None:  # wall seconds of the driver's steps, each from the end of the last
+        marks.append(time.perf_counter())
+        driver[step] = round(marks[-1] - marks[-2], 3)
+
     network = read_network(network_path, crs=crs, layer=layer, highways=highways)
+    lap("read_network")
     plan = plan_tasks(network, tile_m)
-    key = run_key(ALGORITHM_VERSION, settings.model_dump(mode="json"), network.crs.to_string(), tile_m,
+    key = run_key(ALGORITHM_VERSION, settings.model_dump(mode="json"), network.crs.to_string(), tile_m, direction_cell_m,
                   list(highways or []), layer, *[Path(p) for p in [network_path, *dsm_paths, *element_paths]],
                   *([Path(dtm_path)] if dtm_path else []))
     store = PartStore(output, key)
@@ -297,17 +321,23 @@ def forecast_network(network_path, dsm_paths, element_paths, output, settings, *
     n_workers = 0
     with open_client(workers, scheduler) as client:
         n_workers = len(client.scheduler_info()["workers"])
+        lap("cluster_start")
         sky = sky_inputs([Path(p) for p in element_paths], settings)  # after the cluster answers
+        lap("satellites")
         before = worker_usage(client)
         run_tasks(client, edges_task,
-                  {k: ([network.edges[i].xy_m for i in idx], dsm_paths, dtm_path, crs_wkt, settings)
+                  {k: ([network.edges[i].xy_m for i in idx], dsm_paths, dtm_path, crs_wkt, settings, direction_cell_m)
                    for k, idx in todo.items()},
                   on_result=store.save, skipped=len(plan) - len(todo), progress=progress, shared={"sky": sky})
         after = worker_usage(client)
+        lap("tasks")
+    lap("cluster_stop")
     usage = (sum(after[w][0] - before.get(w, (0.0, 0.0))[0] for w in after), max(v[1] for v in after.values()))
     results: list[EdgeForecast] = []
+    task_cpu = np.zeros(len(TASK_STAGES))
     for k, idx in plan.items():
         part = store.load(k)
+        task_cpu += part["cpu_s"]
         offsets = np.concatenate([[0], np.cumsum(part["count"])])
         for j, i in enumerate(idx):
             sl = slice(offsets[j], offsets[j + 1])
@@ -315,9 +345,14 @@ def forecast_network(network_path, dsm_paths, element_paths, output, settings, *
                                                          ("chainage_m", "availability", "min_usable", "unknown",
                                                           "sky_view_factor")}, settings))
     results.sort(key=lambda r: [int(v) if v.isdigit() else v for v in r.edge.id.replace(".", "-").split("-")])
-    summary = _summary(results, len(plan), len(plan) - len(todo), n_workers, time.perf_counter() - t0, network.notes,
-                       usage)
-    _write_outputs(output, network, results, summary, settings)
+    lap("segment_rules")
+    summary = _summary(results, len(plan), len(plan) - len(todo), n_workers, time.perf_counter() - t0,
+                       network.notes, usage)
+    summary.task_cpu_s = {k: round(float(v), 3) for k, v in zip(TASK_STAGES, task_cpu)}
+    summary.driver_s = driver
+    _write_outputs(output, network, results, summary, settings)  # its JSON's seconds end before the writing
+    lap("write")
+    summary.seconds = round(time.perf_counter() - t0, 2)
     store.remove()
     return summary
 

@@ -62,15 +62,26 @@ def sky_inputs(element_paths, settings) -> SkyInputs:
 
 
 def forecast_points(dsm, x_m, y_m, settings, sky: SkyInputs, ground_m=None, chunk: int = 16,
-                    direction_cell_m: float | None = DIRECTION_CELL_M) -> PointForecast:
+                    direction_cell_m: float | None = DIRECTION_CELL_M, cpu_s: dict | None = None) -> PointForecast:
     """Availability etc. at points (``x_m``, ``y_m`` in the DSM window's CRS).
 
     ``dsm`` must hold every point buffered by ``settings.max_distance_m`` (rays that leave it
     early are flagged unknown). ``ground_m`` defaults to the DSM's robust ground under each point.
     Satellite directions are shared by the points of each ``direction_cell_m`` square
     (:mod:`geoloc_studio.forecast.shared_sky`); ``None`` computes them from every point, as the
-    route forecast does (~100x the CPU time of the visibility step).
+    route forecast does (~100x the CPU time of the visibility step). ``cpu_s``, if given, gets the
+    CPU seconds of each step added under ``ground``, ``horizon``, ``directions`` and ``visibility``.
     """
+    import time
+
+    lap = [time.process_time()]
+
+    def spent(step: str) -> None:
+        now = time.process_time()
+        if cpu_s is not None:
+            cpu_s[step] = cpu_s.get(step, 0.0) + now - lap[0]
+        lap[0] = now
+
     from pyproj import Transformer
 
     from geoloc_studio.terrain import (
@@ -87,12 +98,14 @@ def forecast_points(dsm, x_m, y_m, settings, sky: SkyInputs, ground_m=None, chun
     ground = robust_ground_m(dsm, x, y) if ground_m is None else np.asarray(ground_m, dtype=np.float64)
     antenna_z = ground + settings.antenna_height_m
     conv = grid_convergence_deg(dsm.crs, x, y)
+    spent("ground")
     masks = horizon_masks(dsm, x, y, antenna_z, settings.azimuth_step_deg, settings.max_distance_m,
                           convergence_deg=conv)
     top_m = float(np.nanmax(dsm.z_m)) if np.isfinite(dsm.z_m).any() else -np.inf
     unknown = unknown_rays(masks, antenna_z, top_m, settings.elevation_cutoff_deg).any(axis=1) | np.isnan(antenna_z)
     lon, lat = Transformer.from_crs(dsm.crs, "EPSG:4326", always_xy=True).transform(x, y)
     lon, lat = np.asarray(lon), np.asarray(lat)
+    spent("horizon")
 
     const = sky.sat_constellation
     present = list(dict.fromkeys(const.tolist()))
@@ -107,10 +120,11 @@ def forecast_points(dsm, x_m, y_m, settings, sky: SkyInputs, ground_m=None, chun
         group = group_points(x, y, direction_cell_m)
         shared = shared_sky(lon, lat, antenna_z, group, sky.sat_ecef_m, selected, clock, settings.azimuth_step_deg,
                             settings.elevation_cutoff_deg)
+        spent("directions")
         usable, pdop = usable_and_pdop(masks.horizon_deg, group, shared, int(clock.max()) + 1 if clock.size else 1)
     e = sky.times_utc.size
     fix = fix_mask(usable, pdop, settings.min_satellites, settings.max_pdop)
-    return PointForecast(
+    out = PointForecast(
         availability=fix.mean(axis=1) if e else np.zeros(n),
         min_usable=usable.min(axis=1) if e else np.zeros(n, np.int16),
         mean_usable=usable.mean(axis=1).astype(np.float32) if e else np.zeros(n, np.float32),
@@ -118,3 +132,5 @@ def forecast_points(dsm, x_m, y_m, settings, sky: SkyInputs, ground_m=None, chun
         unknown=unknown,
         ground_m=ground,
     )
+    spent("visibility")
+    return out
