@@ -21,6 +21,7 @@ window, 4 constellations, 2 deg / 500 m horizons.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import sys
@@ -51,7 +52,7 @@ def disagreement_m(a: dict, b: dict) -> float:
     for k in a.keys() | b.keys():
         ia, ib = a.get(k, []), b.get(k, [])
         cuts = sorted({v for s, e in [*ia, *ib] for v in (s, e)})
-        for lo, hi in zip(cuts, cuts[1:]):
+        for lo, hi in itertools.pairwise(cuts):
             mid = (lo + hi) / 2
             if any(s <= mid <= e for s, e in ia) != any(s <= mid <= e for s, e in ib):
                 total += hi - lo
@@ -72,9 +73,10 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="skip the per-sample baseline and the coarse variants")
     args = ap.parse_args()
 
+    from scale_scenes import grid_city
+
     from geoloc_studio.project import Project
     from geoloc_studio.terrain import open_dsm
-    from scale_scenes import grid_city
 
     project = Project.load(SAMPLE)
     fine = project.model.forecast
@@ -115,7 +117,7 @@ def main() -> None:
         print(line("helsinki 2 workers", s2))
         print(f"scaling 1 -> 2 workers: {s1.seconds / s2.seconds:.2f}x wall, worker CPU {s1.worker_cpu_s:.1f} -> "
               f"{s2.worker_cpu_s:.1f} s; load average now {os.getloadavg()[0]:.1f}")
-        g1, g_fine = run(*grid, tle, fine, 1, tmp, "g1")
+        g1, _ = run(*grid, tle, fine, 1, tmp, "g1")
         print(line("grid city 1 worker", g1))
         gn = g1.samples
         print("  task CPU per sample: " + ", ".join(f"{k} {1000 * v / gn:.3f} ms" for k, v in g1.task_cpu_s.items()))

@@ -31,6 +31,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="do not register facade points to the DSM's walls (e.g. when the DSM predates the drive)")
     b.add_argument("--no-route-prior", action="store_true",
                    help="georeference with the similarity alone (no lane-keeping, ground or wall priors)")
+    cluster = b.add_mutually_exclusive_group()
+    cluster.add_argument("--workers", type=argtypes.int_range(1, 4096), metavar="N",
+                         help="build the segments as tasks on a dask LocalCluster of N one-thread workers")
+    cluster.add_argument("--scheduler", metavar="ADDRESS",
+                         help="build the segments as tasks on an existing dask cluster (tcp://HOST:PORT; the "
+                              "workers must see the project folder)")
     b.add_argument("--quiet", action="store_true", help="no progress lines")
     b.set_defaults(func=run)
 
@@ -62,6 +68,8 @@ def run(args) -> int:
                          cleanup=CleanupConfig() if args.max_points_per_100m is None
                          else CleanupConfig(max_points_per_100m=args.max_points_per_100m),
                          pack=PackConfig(descriptor_dims=args.descriptor_dims))
+    if args.workers or args.scheduler:
+        return _on_cluster(args, project, segments, config)
     show = percent_printer(args.quiet)
     jobs_q = JobQueue(on_update=lambda j: show(j.fraction, f"{j.segment_id}: {j.message}"))
     jobs = [jobs_q.submit(MapJob(project.root, s, args.drive, config, args.geoid_height_m,
@@ -82,15 +90,41 @@ def run(args) -> int:
             pack = j.result.pack
             t = ", ".join(f"{k} {v:.1f} s" if k not in j.result.skipped else f"{k} {j.result.made_s[k]:.1f} s (earlier run)"
                           for k, v in j.result.stage_s.items())
-            skipped = f" (skipped: {', '.join(j.result.skipped)})" if j.result.skipped else ""
-            print(f"{j.segment_id}: map pack {project.relative(project.root / 'maps' / j.segment_id)}: "
-                  f"{pack.describe()}{skipped}")
-            for line in pack.describe_uncertainty():
-                print(f"  {line}")
-            print(f"  stages: {t}; log {project.relative(j.log_path)}")
+            _print_done(project, j.segment_id, pack.describe(), j.result.skipped, pack.describe_uncertainty(), t,
+                        project.relative(j.log_path))
         else:
             failed += 1
             print(f"{j.segment_id}: {j.status}: {j.error}", file=sys.stderr)
             if j.log_path is not None:
                 print(f"  log {project.relative(j.log_path)}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+def _print_done(project, segment_id, describe, skipped, uncertainty, stages, log) -> None:
+    skipped = f" (skipped: {', '.join(skipped)})" if skipped else ""
+    print(f"{segment_id}: map pack {project.relative(project.root / 'maps' / segment_id)}: {describe}{skipped}")
+    for line in uncertainty:
+        print(f"  {line}")
+    print(f"  stages: {stages}; log {log}")
+
+
+def _on_cluster(args, project, segments, config) -> int:
+    from geoloc_studio.scale.builds import build_maps_on_cluster
+
+    where = args.scheduler or f"a LocalCluster of {args.workers} worker(s)"
+    print(f"building {len(segments)} segment(s) from drive {args.drive} on {where}", file=sys.stderr)
+    show = None if args.quiet else (lambda p: print(f"  {p.text('segments')}", file=sys.stderr, flush=True))
+    outcomes = build_maps_on_cluster(project.root, segments, args.drive, config, geoid_height_m=args.geoid_height_m,
+                                     antenna_above_camera_m=args.antenna_above_camera_m, workers=args.workers,
+                                     scheduler=args.scheduler, progress=show)
+    failed = 0
+    for o in outcomes:
+        if o.status == "done":
+            _print_done(project, o.segment_id, o.describe, [], o.uncertainty, o.stages, o.log_path)
+        else:
+            failed += 1
+            print(f"{o.segment_id}: {o.status}: {o.error}", file=sys.stderr)
+            if o.log_path is not None:
+                print(f"  log {o.log_path}", file=sys.stderr)
+    print(f"{len(outcomes) - failed} of {len(outcomes)} segment(s) built", file=sys.stderr)
     return 1 if failed else 0

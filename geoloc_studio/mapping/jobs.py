@@ -164,11 +164,17 @@ class MapJob:
         self.cancel_event.set()
 
 
-def run_job(job: MapJob, on_update: Callable[[MapJob], None] | None = None) -> MapJob:
-    """Run one job to completion in this thread (what the queue worker does)."""
+def run_job(job: MapJob, on_update: Callable[[MapJob], None] | None = None,
+            record: Callable[..., None] | None = record_build) -> MapJob:
+    """Run one job to completion in this thread (what the queue worker does).
+
+    ``record`` writes the job's ``map_builds`` rows; ``None`` leaves project.toml to the caller
+    (a cluster task: the driver alone writes the file).
+    """
     from geoloc_studio.project import Project
 
     update = on_update or (lambda _j: None)
+    record = record or (lambda *_a, **_k: None)
     project = Project.load(job.project_root)
     ws = workspace_for(project, job.segment_id, job.drive)
     ws.mkdir(parents=True, exist_ok=True)
@@ -186,7 +192,7 @@ def run_job(job: MapJob, on_update: Callable[[MapJob], None] | None = None) -> M
         job.status = "running"
         update(job)
         say(f"build {job.segment_id} from drive {job.drive}: started")
-        record_build(project.root, job.segment_id, job.drive, "running")
+        record(project.root, job.segment_id, job.drive, "running")
         try:
             inputs = build_inputs(project, job.segment_id, job.drive, job.geoid_height_m)
             lever = job.antenna_above_camera_m
@@ -208,10 +214,10 @@ def run_job(job: MapJob, on_update: Callable[[MapJob], None] | None = None) -> M
             job.status = "done"
         if job.status == "done":
             stats = job.result.pack.stats()
-            record_build(project.root, job.segment_id, job.drive, "done", project.relative(pack), stats)
+            record(project.root, job.segment_id, job.drive, "done", project.relative(pack), stats)
             say(f"done: {stats}")
         else:
-            record_build(project.root, job.segment_id, job.drive, job.status, None, {"error": job.error[:300]})
+            record(project.root, job.segment_id, job.drive, job.status, None, {"error": job.error[:300]})
             say(f"{job.status}: {job.error}")
     job.fraction = 1.0 if job.status == "done" else job.fraction
     job.finished.set()

@@ -41,10 +41,24 @@ class Progress:
         rate = self.rate_per_s
         return (self.total - self.done) / rate if rate > 0 else float("inf")
 
+    @property
+    def fraction(self) -> float:
+        return self.done / self.total if self.total else 1.0
+
     def text(self, unit: str = "tiles") -> str:
         eta = f"{self.eta_s:.0f} s" if self.eta_s != float("inf") else "?"
         return (f"{self.done}/{self.total} {unit} ({100.0 * self.done / max(self.total, 1):.0f} %), "
                 f"{self.rate_per_s * 60:.1f} {unit}/min, ETA {eta}")
+
+
+def job_progress(progress, unit: str = "tiles") -> Callable[[Progress], None] | None:
+    """A run's progress told to a job's ``progress(fraction, message)`` (:mod:`geoloc_studio.progress`):
+    the message is :meth:`Progress.text` (done / total, rate, ETA), what the app's Jobs tab shows."""
+    from geoloc_studio.progress import report
+
+    if progress is None:
+        return None
+    return lambda p: report(progress, p.fraction, p.text(unit))
 
 
 def _usage() -> tuple[float, float]:
@@ -108,15 +122,20 @@ def open_client(workers: int | None = None, scheduler: str | None = None) -> Ite
 
 def run_tasks(client, fn: Callable, tasks: dict[str, tuple], *, on_result: Callable[[str, object], None],
               skipped: int = 0, progress: Callable[[Progress], None] | None = None,
-              shared: dict | None = None) -> None:
+              shared: dict | None = None, on_error: Callable[[str, BaseException], None] | None = None,
+              cancel=None) -> None:
     """Submit ``fn(*args, **shared)`` for every ``name: args`` of ``tasks`` and hand each result to
     ``on_result(name, result)`` as it completes; ``progress`` is told after each.
 
     ``shared`` values (e.g. satellite positions) are scattered to the workers once, not per task.
-    A task's exception is raised here after the other tasks are cancelled; the results already
-    handed over stay (that is what makes a run resumable).
+    A task's exception (a lost worker too) goes to ``on_error(name, exc)`` and the other tasks
+    go on; without ``on_error`` it is raised here after the other tasks are cancelled, and the
+    results already handed over stay (that is what makes a run resumable). ``cancel``
+    (a ``threading.Event``) stops the run between results with ``CancelledError``.
     """
     from distributed import as_completed
+
+    from geoloc_studio.progress import check_cancel
 
     total = len(tasks) + skipped
     kwargs = {key: client.scatter(value, broadcast=True, hash=False) for key, value in (shared or {}).items()}
@@ -129,7 +148,11 @@ def run_tasks(client, fn: Callable, tasks: dict[str, tuple], *, on_result: Calla
         progress(Progress(done, total, 0.0, skipped))
     try:
         for fut in as_completed(futures):
-            on_result(futures[fut], fut.result())
+            check_cancel(cancel, "cluster run")
+            if on_error is not None and fut.status == "error":
+                on_error(futures[fut], fut.exception())
+            else:
+                on_result(futures[fut], fut.result())
             done += 1
             fut.release()
             if progress is not None:
