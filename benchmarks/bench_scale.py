@@ -35,6 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 UK_KM, UK_WORKERS = 400_000.0, 32
 UK_ROAD_AREA_KM2 = 243_000.0  # land area of the UK: every tile holds a road (an upper bound)
+UK_EDGES = 4_000_000  # ~100 m between junctions (OS Open Roads has ~4 million links)
 
 
 def run(network, dsm, tle, settings, workers, tmp, name, **kw):
@@ -143,13 +144,14 @@ def main() -> None:
         for name, s in (("helsinki", s1), ("grid city", g1)):
             cpu = s.task_cpu_s
             per_km = (sum(cpu.values()) - cpu["dsm_read"] + (s.worker_cpu_s - sum(cpu.values()))) / (s.length_m / 1000)
-            driver_per_km = (s.driver_s["segment_rules"] + s.driver_s["write"]) / (s.length_m / 1000)
+            # the driver's import of shapely/pyogrio is a one-off: this overstates small networks' per-edge cost
+            driver_per_edge = (s.driver_s["segment_rules"] + s.driver_s["write"]) / s.edges
             for tile_m in (500.0, 2000.0, 5000.0):
                 pad = fine.max_distance_m + 10
                 area_factor = ((tile_m + 2 * pad) / tile_m) ** 2
                 read_h = UK_ROAD_AREA_KM2 * 1e6 * area_factor / 1e6 * read_per_mcell / 3600
                 work_h = UK_KM * per_km / 3600
-                driver_h = UK_KM * driver_per_km / 3600
+                driver_h = UK_EDGES * driver_per_edge / 3600
                 total = (work_h + read_h) / UK_WORKERS + driver_h
                 print(f"{name:9s} tile {tile_m:5.0f} m: samples {work_h:6.1f} CPU-h + DSM reads {read_h:6.1f} CPU-h "
                       f"over {UK_WORKERS} workers = {(work_h + read_h) / UK_WORKERS:5.2f} h, + driver (segment rule, "

@@ -236,6 +236,10 @@ class JobQueue:
         self._worker = threading.Thread(target=self._work, name="map-build-jobs", daemon=True)
         self._worker.start()
 
+    def next_id(self) -> int:
+        """A job id no job of this queue has (for jobs run elsewhere but shown beside these)."""
+        return next(self._ids)
+
     def submit(self, job: MapJob) -> MapJob:
         if job.id == 0:
             job.id = next(self._ids)

@@ -11,6 +11,7 @@ reported for its segment and the others go on.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,10 +54,12 @@ def build_task(project_root: str, segment_id: str, drive: str, config, geoid_hei
     return out
 
 
-def build_maps_on_cluster(project_root, segments: list[str], drive: str, config, *, geoid_height_m=None,
+def build_maps_on_cluster(project_root, segments: list[str], drive: str | dict[str, str], config, *,
+                          geoid_height_m=None,
                           antenna_above_camera_m=None, workers: int | None = None, scheduler: str | None = None,
                           progress: Callable | None = None, cancel=None) -> list[BuildOutcome]:
-    """Build every segment of ``segments`` from ``drive``, one cluster task each; outcomes in order.
+    """Build every segment of ``segments`` from ``drive`` (one, or one per segment), one cluster
+    task each; outcomes in order.
 
     ``progress`` gets the run's :class:`geoloc_studio.scale.cluster.Progress` (segments done /
     total, rate, ETA) after each build.
@@ -67,14 +70,15 @@ def build_maps_on_cluster(project_root, segments: list[str], drive: str, config,
 
     project = Project.load(project_root)
     root = project.root
+    drive_of = drive if isinstance(drive, dict) else dict.fromkeys(segments, drive)
     for s in segments:  # names checked before anything is submitted
-        workspace_for(project, s, drive)
+        workspace_for(project, s, drive_of[s])
         pack_path_for(project, s)
     outcomes: dict[str, BuildOutcome] = {}
 
     def done(name: str, out: BuildOutcome) -> None:
         outcomes[name] = out
-        record_build(root, name, drive, out.status, out.map_pack,
+        record_build(root, name, drive_of[name], out.status, out.map_pack,
                      out.stats if out.status == "done" else {"error": (out.error or "")[:300]})
 
     def failed(name: str, exc: BaseException) -> None:  # the task itself died: a lost worker, say
@@ -82,8 +86,75 @@ def build_maps_on_cluster(project_root, segments: list[str], drive: str, config,
 
     with open_client(workers, scheduler) as client:
         for s in segments:
-            record_build(root, s, drive, "queued")
+            record_build(root, s, drive_of[s], "queued")
         run_tasks(client, build_task,
-                  {s: (str(root), s, drive, config, geoid_height_m, antenna_above_camera_m) for s in segments},
+                  {s: (str(root), s, drive_of[s], config, geoid_height_m, antenna_above_camera_m) for s in segments},
                   on_result=done, on_error=failed, progress=progress, cancel=cancel)
     return [outcomes[s] for s in segments]
+
+
+@dataclass
+class ClusterBuildJob:
+    """Builds of many segments on a cluster as one job, in the vocabulary of
+    :class:`geoloc_studio.mapping.jobs.MapJob` that the app's Jobs tab shows: status, fraction,
+    message (segments done / total, rate, ETA), error, cancel."""
+
+    project_root: Path
+    drives: dict[str, str]  # segment id -> drive
+    config: object
+    workers: int | None = None
+    scheduler: str | None = None
+    id: int = 0
+    status: str = "queued"
+    fraction: float = 0.0
+    message: str = ""
+    error: str | None = None
+    result: None = None  # no single pack: see outcomes
+    outcomes: list[BuildOutcome] = field(default_factory=list)
+    log_path: Path | None = None
+    cancel_event: threading.Event = field(default_factory=threading.Event)
+    finished: threading.Event = field(default_factory=threading.Event)
+
+    @property
+    def segment_id(self) -> str:
+        return f"{len(self.drives)} segment(s) on {self.scheduler or 'a local cluster'}"
+
+    @property
+    def drive(self) -> str:
+        return ", ".join(sorted(set(self.drives.values())))
+
+    def cancel(self) -> None:
+        self.cancel_event.set()
+
+
+def run_cluster_build_job(job: ClusterBuildJob, on_update: Callable | None = None) -> ClusterBuildJob:
+    """Run ``job`` in this thread, telling ``on_update(job)`` after every segment."""
+    from geoloc_studio.errors import CancelledError, GeolocError
+    from geoloc_studio.scale.cluster import job_progress
+
+    update = on_update or (lambda _j: None)
+
+    def progress(fraction: float, message: str) -> None:
+        job.fraction, job.message = fraction, message
+        update(job)
+
+    job.status, job.message = "running", "starting the cluster"
+    update(job)
+    try:
+        job.outcomes = build_maps_on_cluster(job.project_root, list(job.drives), job.drives, job.config,
+                                             workers=job.workers, scheduler=job.scheduler,
+                                             progress=job_progress(progress, "segments"), cancel=job.cancel_event)
+    except CancelledError as exc:
+        job.status, job.error = "cancelled", str(exc)
+    except GeolocError as exc:
+        job.status, job.error = "failed", str(exc)
+    else:
+        bad = [o for o in job.outcomes if o.status != "done"]
+        job.status = "failed" if bad else "done"
+        job.message = f"{len(job.outcomes) - len(bad)} of {len(job.outcomes)} segment(s) built"
+        if bad:
+            job.error = job.message + "; " + "; ".join(f"{o.segment_id}: {o.error}" for o in bad)
+    job.fraction = 1.0 if job.status == "done" else job.fraction
+    job.finished.set()
+    update(job)
+    return job

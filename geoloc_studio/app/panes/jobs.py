@@ -22,9 +22,11 @@ class JobsPane(ViewerKey, Pane):
     ACTIONS = [
         Action("ctrl+x,delete,backspace", "cancel_job", "Cancel the selected map build", "Jobs", False,
                "ctrl+x / delete"),
+        Action("B", "build_all_on_cluster", "Build every visual segment as tasks on a local dask cluster", "Jobs",
+               False, "shift+b"),
         VIEW_ACTION,
     ]
-    WORKER_LABELS = {"submit": "map build", **ViewerKey.WORKER_LABELS}
+    WORKER_LABELS = {"submit": "map build", "cluster_builds": "map builds on the cluster", **ViewerKey.WORKER_LABELS}
 
     def __init__(self) -> None:
         super().__init__(id="jobs-pane")
@@ -62,6 +64,36 @@ class JobsPane(ViewerKey, Pane):
         self._queue.submit(job)
         self.session.job_objects[job.id] = job
         return self.session.job_view(job, reload=True)
+
+    def action_build_all_on_cluster(self) -> None:
+        from geoloc_studio.drives.project_drives import best_drive_for
+
+        s = self.session
+        if s.project is None:
+            self.notify("open a project first", severity="warning")
+            return
+        readable = [d.name for d in s.readable_drives()]
+        segs = [g for g in s.project.model.segments if g.mode == "visual" and s.build_blocker(g) is None]
+        drives = {g.id: best_drive_for(g.id, s.coverage([g]), readable) for g in segs}
+        drives = {k: v for k, v in drives.items() if v}
+        if not drives:
+            self.notify("no visual segment with a readable drive to build from", severity="warning", timeout=6)
+            return
+        self.report("info", f"building {len(drives)} segment(s) as tasks on a local dask cluster")
+        self._cluster_builds(s.project.root, drives)
+
+    @work(thread=True, name="cluster_builds", exit_on_error=False)
+    def _cluster_builds(self, root, drives: dict[str, str]) -> None:
+        from geoloc_studio.mapping.build import BuildConfig
+        from geoloc_studio.mapping.jobs import JobQueue
+        from geoloc_studio.scale.builds import ClusterBuildJob, run_cluster_build_job
+
+        with self._queue_lock:
+            if self._queue is None:
+                self._queue = JobQueue(on_update=self._job_changed)
+        job = ClusterBuildJob(root, drives, self.session.build_config or BuildConfig(), id=self._queue.next_id())
+        self.session.job_objects[job.id] = job
+        run_cluster_build_job(job, self._job_changed)
 
     def submit_done(self, view: JobView) -> None:
         self._take(view)
