@@ -148,6 +148,8 @@ def run_cluster_build_job(job: ClusterBuildJob, on_update: Callable | None = Non
         job.status, job.error = "cancelled", str(exc)
     except GeolocError as exc:
         job.status, job.error = "failed", str(exc)
+    except Exception as exc:  # noqa: BLE001 -- the cluster itself failed (e.g. a worker could not start): say so
+        job.status, job.error = "failed", f"{type(exc).__name__}: {exc}"
     else:
         bad = [o for o in job.outcomes if o.status != "done"]
         job.status = "failed" if bad else "done"

@@ -80,6 +80,30 @@ def _one_thread_numba() -> None:
     numba.set_num_threads(1)
 
 
+def _start_resource_tracker() -> None:
+    """Start multiprocessing's resource tracker with a real stderr.
+
+    The tracker is spawned with ``sys.stderr.fileno()``; inside a Textual app that is a capture
+    object whose fileno is -1, and every worker process then fails to start ("bad value(s) in
+    fds_to_keep"). Started once with the process's own stderr, it is reused by every spawn.
+    """
+    import sys
+    from multiprocessing import resource_tracker
+
+    try:
+        ok = sys.stderr is not None and sys.stderr.fileno() >= 0
+    except (OSError, ValueError, AttributeError):
+        ok = False
+    if ok or sys.__stderr__ is None:
+        return
+    saved = sys.stderr
+    sys.stderr = sys.__stderr__
+    try:
+        resource_tracker.ensure_running()
+    finally:
+        sys.stderr = saved
+
+
 @contextlib.contextmanager
 def open_client(workers: int | None = None, scheduler: str | None = None) -> Iterator:
     """A ``distributed.Client``: on ``scheduler`` (``tcp://HOST:PORT``) if given, else on a new
@@ -114,6 +138,7 @@ def open_client(workers: int | None = None, scheduler: str | None = None) -> Ite
     n = workers if workers is not None else (os.cpu_count() or 1)
     if n < 1:
         raise ClusterError(f"--workers must be >= 1, not {n}")
+    _start_resource_tracker()
     with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                       scheduler_kwargs={"dashboard": False}, host="127.0.0.1", silence_logs=40) as cluster, Client(cluster) as client:
         client.run(_one_thread_numba)
