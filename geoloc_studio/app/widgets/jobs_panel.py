@@ -96,8 +96,7 @@ class JobsPanel(Vertical):
     def compose(self) -> ComposeResult:
         yield Static(
             "[bold]map builds[/]: [bold]b[/] on the Segments tab queues one for the selected visual segment; "
-            "jobs run one after another in the background; [bold]B[/] builds every visual segment as tasks on a "
-            "local dask cluster   [dim]↑ ↓ pick a job  ctrl+x (or delete) cancels it[/]",
+            "jobs run one after another in the background   [dim]↑ ↓ pick a job  ctrl+x (or delete) cancels it[/]",
             id="jobs-help", classes="legend",
         )
         yield self.table
