@@ -73,9 +73,10 @@ SKY_TEST = Cost(2.3e-7, "sample-epoch-satellite", "benchmarks/bench_budget.py, v
 SGP4 = Cost(7.0e-6, "satellite-epoch", "benchmarks/bench_budget.py, SGP4 of the sample's element sets")
 #: ``geoloc-studio satellites`` as a whole: SGP4, az/el at one place and the CSV rows.
 SATELLITES_ROW = Cost(1.2e-5, "satellite-epoch", "benchmarks/bench_budget.py, the satellites command over 7 days")
-#: One dask task worker of ``forecast-network``/``availability-map``: 464 km of 5 m samples per
-#: worker CPU-hour at 289 epochs x 134 satellites (benchmarks/bench_scale.py, Helsinki).
-TASK_SKY_TEST = Cost(1.0e-6, "sample-epoch-satellite", "benchmarks/bench_scale.py, 464 km per worker CPU-hour")
+#: One dask task worker of ``forecast-network``/``availability-map`` with directions shared per
+#: 1 km cell: directions + visibility 0.74 ms per 5 m sample at 289 epochs x 134 satellites
+#: (benchmarks/bench_scale.py, Helsinki, on a loaded machine); the horizon is priced by RAY_CELL.
+TASK_SKY_TEST = Cost(2.0e-8, "sample-epoch-satellite", "benchmarks/bench_scale.py, shared-direction visibility")
 #: A map build: keyframes, SIFT, matching, georeferencing and cleanup grow with the keyframes...
 KEYFRAME = Cost(1.46, "keyframe", "docs/mapping.md seg-001 stage times (bench_mapping.py): 1203 s linear stages "
                 "for 823 keyframes")
