@@ -81,7 +81,7 @@ def test_availability_map_of_a_big_box_is_refused_before_any_tile(capsys, world)
                        "--bbox", f"{X0 - 100},{Y0 - 5000},{X0 + 5000},{Y0 + 400}", "--spacing-m", "1",
                        "--start", "2022-02-04T06:00:00Z", "--end", "2022-02-04T07:00:00Z", "--workers", "1",
                        "-o", out, "--max-hours", "1"), 1,
-                   "big.tif", "cells of 1 m", "sample-epoch-satellites at the measured", "bench_scale.py",
+                   "big.tif", "cells of 1 m", "ray-cell steps at the measured", "bench_budget.py",
                    "more than --max-hours 1", "a larger --spacing-m")
     assert not out.exists()
     world.assert_untouched()
