@@ -90,3 +90,36 @@ def test_network_command_and_errors(tmp_path, capsys):
     empty.write_text('{"type": "FeatureCollection", "features": []}')
     with pytest.raises(InputError, match="no road lines"):
         read_network(empty, crs="EPSG:27700")
+
+
+def test_resume_from_parts_written_by_tasks(tmp_path):
+    """Parts hold the tasks' output rows: a run stopped after its first task and resumed writes the
+    same GeoPackage rows and JSON as a run straight through."""
+    dsm, roads = city_dsm(tmp_path), network_geojson(tmp_path)
+    whole = forecast_network(roads, [dsm], TLE, tmp_path / "whole.gpkg", settings(), tile_m=200.0, workers=1)
+
+    def stop_after_first(p):
+        if p.done >= 1:
+            raise KeyboardInterrupt
+
+    out = tmp_path / "resumed.gpkg"
+    with pytest.raises(KeyboardInterrupt):
+        forecast_network(roads, [dsm], TLE, out, settings(), tile_m=200.0, workers=1, progress=stop_after_first)
+    assert len(list(out.with_name("resumed.gpkg.parts").glob("*.npz"))) == 1
+    resumed = forecast_network(roads, [dsm], TLE, out, settings(), tile_m=200.0, workers=1)
+    assert resumed.tasks_resumed == 1 and resumed.tasks == whole.tasks
+    for layer in ("edges", "visual_segments"):
+        a = pyogrio.raw.read(tmp_path / "whole.gpkg", layer=layer)
+        b = pyogrio.raw.read(out, layer=layer)
+        assert a[0]["fields"].tolist() == b[0]["fields"].tolist() and list(a[2]) == list(b[2])
+        for ca, cb in zip(a[3], b[3]):
+            assert ca.tolist() == cb.tolist()
+    da, db = (json.loads(p.with_suffix(".json").read_text()) for p in (tmp_path / "whole.gpkg", out))
+    assert da["edges"] == db["edges"] and len(da["edges"]) == 6
+    timing = {"tasks_resumed", "seconds", "worker_cpu_s", "peak_worker_rss_mb", "task_cpu_s", "driver_s"}
+    assert {k: v for k, v in da["totals"].items() if k not in timing} == \
+        {k: v for k, v in db["totals"].items() if k not in timing}
+    # Each edge's JSON entry (made in its task) agrees with its GeoPackage row.
+    _, _, _, cols = pyogrio.raw.read(out, layer="edges")
+    assert [e["edge_id"] for e in db["edges"]] == cols[0].tolist()
+    np.testing.assert_allclose([e["visual_m"] for e in db["edges"]], cols[5])

@@ -31,9 +31,9 @@ from geoloc_studio.forecast.shared_sky import DIRECTION_CELL_M
 DRIVABLE = ("motorway", "trunk", "primary", "secondary", "tertiary", "unclassified", "residential",
             "living_street", "service", "road", "motorway_link", "trunk_link", "primary_link",
             "secondary_link", "tertiary_link")
-ALGORITHM_VERSION = "network-2"  # 2: satellite directions shared per 1 km cell
+ALGORITHM_VERSION = "network-3"  # 2: satellite directions shared per 1 km cell; 3: parts hold output rows
 #: Steps of a task whose CPU seconds the summary adds up (where the time of a forecast goes).
-TASK_STAGES = ("dsm_read", "ground", "horizon", "directions", "visibility")
+TASK_STAGES = ("dsm_read", "ground", "horizon", "directions", "visibility", "outputs")
 
 
 @dataclass
@@ -190,9 +190,10 @@ def edge_samples(xy_m: np.ndarray, spacing_m: float) -> tuple[np.ndarray, np.nda
     return chain, np.interp(chain, vertex_m, xy_m[:, 0]), np.interp(chain, vertex_m, xy_m[:, 1])
 
 
-def edges_task(edge_xy: list[np.ndarray], dsm_paths: list[str], dtm_path: str | None, crs_wkt: str, settings,
+def edges_task(edges: list[Edge], dsm_paths: list[str], dtm_path: str | None, crs_wkt: str, settings,
                direction_cell_m: float | None, sky) -> dict[str, np.ndarray]:
-    """Run on a worker: the point forecast of every sample of a tile's edges, its DSM window read here.
+    """Run on a worker: the point forecast of every sample of a tile's edges, its DSM window read
+    here, then the segment rule and the output rows of each edge (:func:`edge_outputs`).
 
     ``cpu_s`` in the result: the task's CPU seconds per :data:`TASK_STAGES` step.
     """
@@ -202,7 +203,7 @@ def edges_task(edge_xy: list[np.ndarray], dsm_paths: list[str], dtm_path: str | 
     from geoloc_studio.terrain import open_dsm
 
     t0 = time.process_time()
-    samples = [edge_samples(xy, settings.sample_spacing_m) for xy in edge_xy]
+    samples = [edge_samples(e.xy_m, settings.sample_spacing_m) for e in edges]
     x = np.concatenate([s[1] for s in samples])
     y = np.concatenate([s[2] for s in samples])
     pad = settings.max_distance_m + 10.0
@@ -215,9 +216,15 @@ def edges_task(edge_xy: list[np.ndarray], dsm_paths: list[str], dtm_path: str | 
             ground = dtm.read((x.min() - 5, y.min() - 5, x.max() + 5, y.max() + 5)).sample(x, y)
     cpu = {"dsm_read": time.process_time() - t0}
     pf = forecast_points(dsm, x, y, settings, sky, ground_m=ground, cpu_s=cpu, direction_cell_m=direction_cell_m)
-    return {"count": np.array([s[0].size for s in samples]), "chainage_m": np.concatenate([s[0] for s in samples]),
-            "availability": pf.availability, "min_usable": pf.min_usable, "unknown": pf.unknown,
-            "sky_view_factor": pf.sky_view_factor, "cpu_s": np.array([cpu.get(k, 0.0) for k in TASK_STAGES])}
+    t1 = time.process_time()
+    offsets = np.cumsum([0] + [s[0].size for s in samples])
+    results = [edge_rules(e, {"chainage_m": samples[j][0], "availability": pf.availability[a:b],
+                              "min_usable": pf.min_usable[a:b], "unknown": pf.unknown[a:b],
+                              "sky_view_factor": pf.sky_view_factor[a:b]}, settings)
+               for j, (e, a, b) in enumerate(zip(edges, offsets[:-1], offsets[1:]))]
+    out = edge_outputs(results)
+    cpu["outputs"] = time.process_time() - t1
+    return {**out, "cpu_s": np.array([cpu.get(k, 0.0) for k in TASK_STAGES])}
 
 
 # ----------------------------------------------------------------------------- the stage
@@ -345,45 +352,40 @@ def forecast_network(network_path, dsm_paths, element_paths, output, settings, *
         lap("satellites")
         before = worker_usage(client)
         run_tasks(client, edges_task,
-                  {k: ([network.edges[i].xy_m for i in idx], dsm_paths, dtm_path, crs_wkt, settings, direction_cell_m)
+                  {k: ([network.edges[i] for i in idx], dsm_paths, dtm_path, crs_wkt, settings, direction_cell_m)
                    for k, idx in todo.items()},
                   on_result=store.save, skipped=len(plan) - len(todo), progress=progress, shared={"sky": sky})
         after = worker_usage(client)
         lap("tasks")
     lap("cluster_stop")
     usage = (sum(after[w][0] - before.get(w, (0.0, 0.0))[0] for w in after), max(v[1] for v in after.values()))
-    results: list[EdgeForecast] = []
-    task_cpu = np.zeros(len(TASK_STAGES))
-    for k, idx in plan.items():
-        part = store.load(k)
-        task_cpu += part["cpu_s"]
-        offsets = np.concatenate([[0], np.cumsum(part["count"])])
-        for j, i in enumerate(idx):
-            sl = slice(offsets[j], offsets[j + 1])
-            results.append(edge_rules(network.edges[i], {name: part[name][sl] for name in
-                                                         ("chainage_m", "availability", "min_usable", "unknown",
-                                                          "sky_view_factor")}, settings))
-    results.sort(key=lambda r: [int(v) if v.isdigit() else v for v in r.edge.id.replace(".", "-").split("-")])
+    parts = [store.load(k) for k in plan]
+    task_cpu = np.sum([part["cpu_s"] for part in parts], axis=0)
+    cols = _concat_parts(parts)
+    # Same order as the per-edge path had: edge ids' numbers compared as numbers.
+    order = np.array(sorted(range(len(cols["edge_id"])), key=lambda n: [
+        int(v) if v.isdigit() else v for v in str(cols["edge_id"][n]).replace(".", "-").split("-")]), dtype=np.int64)
     lap("segment_rules")
-    summary = _summary(results, len(plan), len(plan) - len(todo), n_workers, time.perf_counter() - t0,
+    summary = _summary(cols, order, len(plan), len(plan) - len(todo), n_workers, time.perf_counter() - t0,
                        network.notes, usage)
     summary.task_cpu_s = {k: round(float(v), 3) for k, v in zip(TASK_STAGES, task_cpu)}
     summary.driver_s = driver
-    _write_outputs(output, network, results, summary, settings)  # its JSON's seconds end before the writing
+    _write_outputs(output, network, cols, order, summary, settings)  # its JSON's seconds end before the writing
     lap("write")
     summary.seconds = round(time.perf_counter() - t0, 2)
     store.remove()
     return summary
 
 
-def _summary(results, tasks, resumed, workers, seconds, notes, usage) -> NetworkSummary:
+def _summary(cols, order, tasks, resumed, workers, seconds, notes, usage) -> NetworkSummary:
     from geoloc_studio.forecast.segments import COMPACT_PACK_BYTES_PER_M, predicted_storage_bytes
 
-    visual = sum(r.visual_m for r in results)
+    # Python's sum in edge order, as the per-edge path added them, so the rounded totals are the same.
+    visual = sum(cols["edge_visual_m"][order].tolist())
     return NetworkSummary(
-        edges=len(results), samples=int(sum(r.chainage_m.size for r in results)),
-        length_m=round(sum(r.edge.length_m for r in results), 1), visual_m=round(visual, 1),
-        unknown_samples=int(sum(r.unknown.sum() for r in results)),
+        edges=len(order), samples=int(cols["sample_count"].sum()),
+        length_m=round(sum(cols["edge_length_m"][order].tolist()), 1), visual_m=round(visual, 1),
+        unknown_samples=int(cols["unknown_samples"].sum()),
         storage_paper_bytes=predicted_storage_bytes(visual),
         storage_compact_bytes=predicted_storage_bytes(visual, COMPACT_PACK_BYTES_PER_M),
         tasks=tasks, tasks_resumed=resumed, workers=workers, seconds=round(seconds, 2),
@@ -403,30 +405,88 @@ def _edge_record(r: EdgeForecast) -> dict:
             "storage_compact_mb": round(predicted_storage_bytes(r.visual_m, COMPACT_PACK_BYTES_PER_M) / 1e6, 4)}
 
 
-def _write_outputs(output: Path, network: Network, results: list[EdgeForecast], summary: NetworkSummary,
-                   settings) -> None:
+#: Columns of the ``edges`` layer, in order (:func:`_edge_record`'s keys).
+EDGE_FIELDS = ("edge_id", "source_id", "name", "highway", "length_m", "visual_m", "gnss_m", "mode", "min_availability",
+               "mean_availability", "min_usable", "unknown_samples", "mean_sky_view_factor", "storage_compact_mb")
+SEGMENT_FIELDS = ("edge_id", "name", "start_m", "end_m", "length_m", "min_availability")
+
+
+def _packed(wkbs) -> tuple[np.ndarray, np.ndarray]:
+    """WKB blobs as one byte array and their sizes: a part is an .npz read without pickle."""
+    return np.frombuffer(b"".join(wkbs), dtype=np.uint8), np.array([len(b) for b in wkbs], dtype=np.int64)
+
+
+def _unpacked(data: np.ndarray, sizes: np.ndarray) -> np.ndarray:
+    ends = np.cumsum(sizes)
+    raw = data.tobytes()
+    return np.array([raw[e - n:e] for n, e in zip(sizes.tolist(), ends.tolist())], dtype=object)
+
+
+def edge_outputs(results: list[EdgeForecast]) -> dict[str, np.ndarray]:
+    """The output rows of a task's edges as columns: the edge and visual-segment layers' fields and
+    geometries (WKB), each edge's JSON entry, and the unrounded lengths the totals add up.
+
+    Made in the task, so that the client's work per edge is only concatenating and writing them.
+    """
     from shapely import LineString, line_interpolate_point, to_wkb
     from shapely.ops import substring
-
-    from geoloc_studio.fsutil import atomic_write_text
-    from geoloc_studio.scale.gpkg import EDGES_QML, SEGMENTS_QML, GpkgLayer, write_gpkg
 
     records = [_edge_record(r) for r in results]
     lines = [LineString(r.edge.xy_m) for r in results]
     seg_rows, seg_geoms = [], []
-    for r, line in zip(results, lines):
+    for j, (r, line) in enumerate(zip(results, lines)):
         for s, e in r.visual:
             inside = (r.chainage_m >= s) & (r.chainage_m <= e)
-            seg_rows.append({"edge_id": r.edge.id, "name": r.edge.name, "start_m": s, "end_m": e,
-                             "length_m": round(e - s, 2),
-                             "min_availability": round(float(r.availability[inside].min()) if inside.any() else 0.0, 4)})
+            seg_rows.append((j, s, e, round(e - s, 2),
+                             round(float(r.availability[inside].min()) if inside.any() else 0.0, 4)))
             seg_geoms.append(substring(line, s, e) if e - s > 1e-6 else line_interpolate_point(line, s))
-    fields = list(records[0]) if records else ["edge_id"]
-    layers = [GpkgLayer("edges", to_wkb(lines), records, fields, "LineString", EDGES_QML),
-              GpkgLayer("visual_segments", to_wkb(seg_geoms) if seg_geoms else [], seg_rows,
-                        ["edge_id", "name", "start_m", "end_m", "length_m", "min_availability"], "LineString",
-                        SEGMENTS_QML)]
+    # Each entry as json.dumps(doc, indent=1) writes it two levels down (doc -> "edges" -> entry).
+    entries = [json.dumps({**rec, "visual": r.visual}, indent=1).replace("\n", "\n  ")
+               for rec, r in zip(records, results)]
+    out = {f: np.array([rec[f] for rec in records]) for f in EDGE_FIELDS}
+    out["edge_wkb"], out["edge_wkb_bytes"] = _packed(to_wkb(lines).tolist())
+    out["segment_wkb"], out["segment_wkb_bytes"] = _packed(to_wkb(seg_geoms).tolist() if seg_geoms else [])
+    seg = np.array(seg_rows, dtype=np.float64).reshape(-1, 5)
+    out.update(segment_edge=seg[:, 0].astype(np.int64), segment_start_m=seg[:, 1], segment_end_m=seg[:, 2],
+               segment_length_m=seg[:, 3], segment_min_availability=seg[:, 4], json_entry=np.array(entries, dtype=str),
+               edge_length_m=np.array([r.edge.length_m for r in results]),
+               edge_visual_m=np.array([r.visual_m for r in results]),
+               sample_count=np.array([r.chainage_m.size for r in results], dtype=np.int64))
+    return out
+
+
+def _concat_parts(parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """The tasks' columns end to end; segments point at their edge's row in the whole."""
+    first = np.cumsum([0] + [len(p["edge_id"]) for p in parts])[:-1]
+    names = [k for k in parts[0] if k != "cpu_s"] if parts else []
+    cols = {k: np.concatenate([p[k] for p in parts]) for k in names if k != "segment_edge"}
+    cols["segment_edge"] = np.concatenate([p["segment_edge"] + f for p, f in zip(parts, first)])
+    return cols
+
+
+def _write_outputs(output: Path, network: Network, cols: dict[str, np.ndarray], order: np.ndarray,
+                   summary: NetworkSummary, settings) -> None:
+    from geoloc_studio.fsutil import atomic_write_text
+    from geoloc_studio.scale.gpkg import EDGES_QML, SEGMENTS_QML, GpkgLayer, write_gpkg
+
+    def column(values: np.ndarray) -> np.ndarray:  # text as Python str objects, as pyogrio writes them
+        return values.astype(object) if values.dtype.kind == "U" else values
+
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    seg_order = np.argsort(rank[cols["segment_edge"]], kind="stable")  # by edge, each edge's in chainage order
+    seg_edge = cols["segment_edge"][seg_order]
+    seg_cols = [column(cols["edge_id"][seg_edge]), column(cols["name"][seg_edge])] + [
+        cols[f"segment_{f}"][seg_order] for f in ("start_m", "end_m", "length_m", "min_availability")]
+    layers = [GpkgLayer("edges", _unpacked(cols["edge_wkb"], cols["edge_wkb_bytes"])[order], [], list(EDGE_FIELDS),
+                        "LineString", EDGES_QML, columns=[column(cols[f][order]) for f in EDGE_FIELDS]),
+              GpkgLayer("visual_segments", _unpacked(cols["segment_wkb"], cols["segment_wkb_bytes"])[seg_order], [],
+                        list(SEGMENT_FIELDS), "LineString", SEGMENTS_QML, columns=seg_cols)]
     write_gpkg(output, layers, network.crs)
     doc = {"network": str(network.source), "crs": network.crs.to_string(), "settings": settings.model_dump(mode="json"),
-           "totals": summary.as_dict(), "edges": [{**rec, "visual": r.visual} for rec, r in zip(records, results)]}
-    atomic_write_text(output.with_suffix(".json"), json.dumps(doc, indent=1))
+           "totals": summary.as_dict(), "edges": []}
+    text = json.dumps(doc, indent=1)
+    entries = cols["json_entry"][order].tolist()
+    if entries:  # the tasks' entries spliced in where json.dumps put the empty list: the same bytes
+        text = text[:-len("[]\n}")] + "[\n  " + ",\n  ".join(entries) + "\n ]\n}"
+    atomic_write_text(output.with_suffix(".json"), text)

@@ -18,6 +18,7 @@ class GpkgLayer:
     fields: list[str]
     geometry_type: str
     qml: str = ""
+    columns: list[np.ndarray] | None = None  # the fields' values as arrays, instead of ``rows``
 
 
 def _line_symbol(name: str, rgba: str, width_mm: float) -> str:
@@ -72,7 +73,8 @@ def write_gpkg(path: str | Path, layers: list[GpkgLayer], crs) -> None:
 
     with atomic_path(path) as tmp:
         for k, layer in enumerate(layers):
-            pyogrio.raw.write(tmp, np.array(layer.wkb, dtype=object), _columns(layer.rows, layer.fields),
+            pyogrio.raw.write(tmp, np.array(layer.wkb, dtype=object),
+                              layer.columns if layer.columns is not None else _columns(layer.rows, layer.fields),
                               layer.fields, layer=layer.name, driver="GPKG", geometry_type=layer.geometry_type,
                               crs=crs.to_wkt(), append=k > 0)
         _styles(tmp, [layer for layer in layers if layer.qml])
