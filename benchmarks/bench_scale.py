@@ -13,9 +13,10 @@ window, 4 constellations, 2 deg / 500 m horizons.
 3. **Accuracy cost** of the shared directions and of coarser sample spacing / epoch steps:
    denied (visual) length and per-edge disagreement (length of the symmetric difference of the
    visual intervals) against the fine settings (5 m, 300 s), on both networks.
-4. The UK estimate from these measurements.
+4. The UK estimate from these measurements, the client's serial cost per edge measured on ten
+   copies of Helsinki's task parts (11,120 edges); ``--client`` runs only that measurement.
 
-    nice -n 15 .venv/bin/python benchmarks/bench_scale.py [--quick]
+    nice -n 15 .venv/bin/python benchmarks/bench_scale.py [--quick | --client]
 """
 
 from __future__ import annotations
@@ -60,6 +61,40 @@ def disagreement_m(a: dict, b: dict) -> float:
     return total
 
 
+def client_per_edge_s(network, dsm, tle, settings, tmp, crs) -> float:
+    """Wall seconds per edge the client spends after the tasks (concatenating their rows, the
+    order, the totals, the GeoPackage and the JSON), on ten copies of one run's parts: one run of
+    1112 edges is too small to tell the per-edge cost from one-off costs."""
+    import shutil
+
+    import numpy as np
+
+    from geoloc_studio.forecast import network as nw
+
+    out, keep = Path(tmp) / "client.gpkg", Path(tmp) / "client-parts"
+
+    def keep_parts(p):  # the run removes its parts once written
+        if p.done == p.total:
+            shutil.copytree(out.with_name(out.name + ".parts"), keep, dirs_exist_ok=True)
+
+    nw.forecast_network(network, dsm, tle, out, settings, workers=1, crs=crs, progress=keep_parts)
+    parts = []
+    for f in sorted(keep.glob("*.npz")):
+        with np.load(f) as z:
+            part = {k: z[k] for k in z.files}
+        parts += [{**part, "edge_id": np.char.add(f"{c}", part["edge_id"])} for c in range(10)]
+    net = nw.read_network(network, crs=crs)
+    t0 = time.perf_counter()
+    cols = nw._concat_parts(parts)
+    order = np.array(sorted(range(len(cols["edge_id"])), key=lambda n: [
+        int(v) if v.isdigit() else v for v in str(cols["edge_id"][n]).replace(".", "-").split("-")]))
+    totals = nw._summary(cols, order, len(parts), 0, 1, 0.0, [], (0.0, 0.0))
+    nw._write_outputs(Path(tmp) / "client-x10.gpkg", net, cols, order, totals, settings)
+    seconds = time.perf_counter() - t0
+    print(f"client after the tasks, {len(order)} edges: {seconds:.2f} s, {1000 * seconds / len(order):.3f} ms per edge")
+    return seconds / len(order)
+
+
 def line(name, s) -> str:
     km = s.length_m / 1000
     cpu = s.worker_cpu_s
@@ -72,6 +107,7 @@ def line(name, s) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="skip the per-sample baseline and the coarse variants")
+    ap.add_argument("--client", action="store_true", help="only the client's cost per edge (section 4's driver)")
     args = ap.parse_args()
 
     from scale_scenes import grid_city
@@ -85,6 +121,9 @@ def main() -> None:
     tle = [project.resolve(p) for p in project.model.inputs.elements]
     print(f"load average at start: {' '.join(f'{v:.1f}' for v in os.getloadavg())} on {os.cpu_count()} cores")
     with tempfile.TemporaryDirectory() as tmp:
+        driver_per_edge = client_per_edge_s(*hel, tle, fine, tmp, project.model.crs)
+        if args.client:
+            return
         gdsm, groads = grid_city(Path(tmp) / "grid")
         grid = (groads, [gdsm])
         nets = {"helsinki": (hel, {"crs": project.model.crs}), "grid city": (grid, {})}
@@ -144,8 +183,6 @@ def main() -> None:
         for name, s in (("helsinki", s1), ("grid city", g1)):
             cpu = s.task_cpu_s
             per_km = (sum(cpu.values()) - cpu["dsm_read"] + (s.worker_cpu_s - sum(cpu.values()))) / (s.length_m / 1000)
-            # the driver's import of shapely/pyogrio is a one-off: this overstates small networks' per-edge cost
-            driver_per_edge = (s.driver_s["segment_rules"] + s.driver_s["write"]) / s.edges
             for tile_m in (500.0, 2000.0, 5000.0):
                 pad = fine.max_distance_m + 10
                 area_factor = ((tile_m + 2 * pad) / tile_m) ** 2
