@@ -411,9 +411,9 @@ EDGE_FIELDS = ("edge_id", "source_id", "name", "highway", "length_m", "visual_m"
 SEGMENT_FIELDS = ("edge_id", "name", "start_m", "end_m", "length_m", "min_availability")
 
 
-def _packed(wkbs) -> tuple[np.ndarray, np.ndarray]:
-    """WKB blobs as one byte array and their sizes: a part is an .npz read without pickle."""
-    return np.frombuffer(b"".join(wkbs), dtype=np.uint8), np.array([len(b) for b in wkbs], dtype=np.int64)
+def _packed(blobs: list[bytes]) -> tuple[np.ndarray, np.ndarray]:
+    """Byte strings (WKB, JSON) as one byte array and their sizes: a part is an .npz read without pickle."""
+    return np.frombuffer(b"".join(blobs), dtype=np.uint8), np.array([len(b) for b in blobs], dtype=np.int64)
 
 
 def _unpacked(data: np.ndarray, sizes: np.ndarray) -> np.ndarray:
@@ -441,14 +441,15 @@ def edge_outputs(results: list[EdgeForecast]) -> dict[str, np.ndarray]:
                              round(float(r.availability[inside].min()) if inside.any() else 0.0, 4)))
             seg_geoms.append(substring(line, s, e) if e - s > 1e-6 else line_interpolate_point(line, s))
     # Each entry as json.dumps(doc, indent=1) writes it two levels down (doc -> "edges" -> entry).
-    entries = [json.dumps({**rec, "visual": r.visual}, indent=1).replace("\n", "\n  ")
+    entries = [json.dumps({**rec, "visual": r.visual}, indent=1).replace("\n", "\n  ").encode()
                for rec, r in zip(records, results)]
     out = {f: np.array([rec[f] for rec in records]) for f in EDGE_FIELDS}
     out["edge_wkb"], out["edge_wkb_bytes"] = _packed(to_wkb(lines).tolist())
     out["segment_wkb"], out["segment_wkb_bytes"] = _packed(to_wkb(seg_geoms).tolist() if seg_geoms else [])
+    out["json_entry"], out["json_entry_bytes"] = _packed(entries)  # UTF-8: a text array pads every entry to the longest
     seg = np.array(seg_rows, dtype=np.float64).reshape(-1, 5)
     out.update(segment_edge=seg[:, 0].astype(np.int64), segment_start_m=seg[:, 1], segment_end_m=seg[:, 2],
-               segment_length_m=seg[:, 3], segment_min_availability=seg[:, 4], json_entry=np.array(entries, dtype=str),
+               segment_length_m=seg[:, 3], segment_min_availability=seg[:, 4],
                edge_length_m=np.array([r.edge.length_m for r in results]),
                edge_visual_m=np.array([r.visual_m for r in results]),
                sample_count=np.array([r.chainage_m.size for r in results], dtype=np.int64))
@@ -486,7 +487,7 @@ def _write_outputs(output: Path, network: Network, cols: dict[str, np.ndarray], 
     doc = {"network": str(network.source), "crs": network.crs.to_string(), "settings": settings.model_dump(mode="json"),
            "totals": summary.as_dict(), "edges": []}
     text = json.dumps(doc, indent=1)
-    entries = cols["json_entry"][order].tolist()
-    if entries:  # the tasks' entries spliced in where json.dumps put the empty list: the same bytes
-        text = text[:-len("[]\n}")] + "[\n  " + ",\n  ".join(entries) + "\n ]\n}"
+    if len(order):  # the tasks' entries spliced in where json.dumps put the empty list: the same bytes
+        entries = b",\n  ".join(_unpacked(cols["json_entry"], cols["json_entry_bytes"])[order].tolist()).decode()
+        text = text[:-len("[]\n}")] + "[\n  " + entries + "\n ]\n}"
     atomic_write_text(output.with_suffix(".json"), text)
