@@ -8,7 +8,9 @@ Edges: an OSM extract (``.osm.pbf`` / ``.osm``, read with pyosmium) gives its ``
 the chosen classes, split at every node another selected way shares (junctions) and where the
 extract cut a way; any line file GDAL reads (GeoPackage, Shapefile, GeoJSON) gives its lines,
 split at vertices they share. Tasks are the edges whose midpoints fall in one square tile of
-``tile_m``; each reads its own DSM window (tile + ``max_distance_m``) on the worker.
+``tile_m``; each reads its own DSM window (tile + ``max_distance_m``) on the worker and returns
+its edges' finished output rows (segment rule applied), so the client's serial work per edge is
+only concatenating and writing them.
 """
 
 from __future__ import annotations
@@ -365,7 +367,7 @@ def forecast_network(network_path, dsm_paths, element_paths, output, settings, *
     # Same order as the per-edge path had: edge ids' numbers compared as numbers.
     order = np.array(sorted(range(len(cols["edge_id"])), key=lambda n: [
         int(v) if v.isdigit() else v for v in str(cols["edge_id"][n]).replace(".", "-").split("-")]), dtype=np.int64)
-    lap("segment_rules")
+    lap("assemble")  # the tasks' rows concatenated and ordered
     summary = _summary(cols, order, len(plan), len(plan) - len(todo), n_workers, time.perf_counter() - t0,
                        network.notes, usage)
     summary.task_cpu_s = {k: round(float(v), 3) for k, v in zip(TASK_STAGES, task_cpu)}
