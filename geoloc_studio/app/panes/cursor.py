@@ -8,6 +8,16 @@ from geoloc_studio.app.panes.base import Pane
 from geoloc_studio.app.session import Change
 
 
+def epoch_actions(noun: str, group: str) -> list[Action]:
+    """The keys that move the forecast epoch (shared by the Sky and Time tabs, which show it)."""
+    return [
+        Action("full_stop", "epoch(1)", f"{noun} forward one epoch", group, False, "."),
+        Action("comma", "epoch(-1)", f"{noun} back one epoch", group, False, ","),
+        Action("greater_than_sign", "epoch(12)", f"{noun} forward 12 epochs", group, False, ">"),
+        Action("less_than_sign", "epoch(-12)", f"{noun} back 12 epochs", group, False, "<"),
+    ]
+
+
 class CursorPane(Pane):
     """A pane whose arrow keys move the route cursor."""
 

@@ -10,7 +10,7 @@ from textual.widgets import Static
 
 from geoloc_studio.app.actions import Action
 from geoloc_studio.app.palette import Palette, rgb_hex
-from geoloc_studio.app.panes.cursor import CursorPane
+from geoloc_studio.app.panes.cursor import CursorPane, epoch_actions
 from geoloc_studio.app.panes.route import dop_text
 from geoloc_studio.app.session import CONSTELLATION_KEYS, TRACK_HALF_SPAN_S, Change, Session
 from geoloc_studio.app.widgets.legend import Legend
@@ -99,10 +99,7 @@ def no_fix_reason(s: Session, usable: int, pdop: float) -> str:
 class SkyPane(CursorPane):
     TAB, KEY, LABEL, TITLE = "sky", "3", "Sky", "Sky view"
     ACTIONS = [
-        Action("full_stop", "epoch(1)", "Time forward one epoch", "Sky", False, "."),
-        Action("comma", "epoch(-1)", "Time back one epoch", "Sky", False, ","),
-        Action("greater_than_sign", "epoch(12)", "Time forward 12 epochs", "Sky", False, ">"),
-        Action("less_than_sign", "epoch(-12)", "Time back 12 epochs", "Sky", False, "<"),
+        *epoch_actions("Time", "Sky"),
         Action("G", "toggle_constellation('gps')", "Show/hide GPS", "Sky"),
         Action("E", "toggle_constellation('galileo')", "Show/hide Galileo", "Sky"),
         Action("R", "toggle_constellation('glonass')", "Show/hide GLONASS", "Sky"),

@@ -15,7 +15,7 @@ from textual.widgets import Static
 
 from geoloc_studio.app.actions import Action
 from geoloc_studio.app.drawing import constellation_rgb
-from geoloc_studio.app.panes.cursor import CursorPane
+from geoloc_studio.app.panes.cursor import CursorPane, epoch_actions
 from geoloc_studio.app.panes.route import dop_text
 from geoloc_studio.app.panes.sky import no_fix_reason
 from geoloc_studio.app.session import CONSTELLATION_KEYS, Change, Session
@@ -80,10 +80,7 @@ def segment_title(s: Session) -> str:
 class TimePane(CursorPane):
     TAB, KEY, LABEL, TITLE = "time", "9", "Time", "Time of day"
     ACTIONS = [
-        Action("full_stop", "epoch(1)", "Time marker forward one epoch", "Time", False, "."),
-        Action("comma", "epoch(-1)", "Time marker back one epoch", "Time", False, ","),
-        Action("greater_than_sign", "epoch(12)", "Time marker forward 12 epochs", "Time", False, ">"),
-        Action("less_than_sign", "epoch(-12)", "Time marker back 12 epochs", "Time", False, "<"),
+        *epoch_actions("Time marker", "Time"),
         Action("v", "export_time", "Export the time-of-day charts (SVG + PNG)", "Time", True, short="Export"),
     ]
 
