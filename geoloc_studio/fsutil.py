@@ -278,6 +278,17 @@ def atomic_output(path: str | Path, binary: bool = True, make_parents: bool = Fa
 
 
 def current_umask() -> int:
-    umask = os.umask(0)
+    """The process umask, read without changing it where Linux shows it.
+
+    Setting and restoring it (the only portable way) briefly changes it for every thread, so a
+    file another thread creates in that moment would get the wrong mode.
+    """
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except OSError:
+        pass
+    umask = os.umask(0o022)
     os.umask(umask)
     return umask

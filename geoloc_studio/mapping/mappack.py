@@ -28,7 +28,7 @@ import numpy as np
 
 from geoloc_studio import __version__
 from geoloc_studio.errors import InputError
-from geoloc_studio.fsutil import atomic_write_bytes, replace_folder
+from geoloc_studio.fsutil import atomic_write_bytes, current_umask, replace_folder
 from geoloc_studio.mapping.frames import Camera
 
 FORMAT = "geoloc-studio-map-pack"
@@ -166,19 +166,6 @@ def _npy_bytes(a: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
-def _umask() -> int:
-    """The process umask, read without changing it (Linux) or by setting and restoring it."""
-    try:
-        for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith("Umask:"):
-                return int(line.split()[1], 8)
-    except OSError:
-        pass
-    old = os.umask(0o022)
-    os.umask(old)
-    return old
-
-
 def _software() -> dict:
     from importlib.metadata import PackageNotFoundError, version
 
@@ -290,7 +277,7 @@ def write_map_pack(content: MapContent, dest: str | Path) -> dict:
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent))
     try:
-        os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700; a pack folder is an ordinary folder
+        os.chmod(tmp, 0o777 & ~current_umask())  # mkdtemp makes 0700; a pack folder is an ordinary folder
         for rel, data in files.items():
             atomic_write_bytes(tmp / rel, data)
         replace_folder(tmp, dest)
