@@ -131,8 +131,14 @@ def test_the_same_inputs_give_the_same_pack(built):
     again = build_map(built["inputs"], root / "ws-again", root / "pack-again", BuildConfig(keyframes=KeyframeConfig(spacing_m=1.0)))
     assert again.skipped == []
     first, second = MapPack.open(root / "pack").manifest, MapPack.open(root / "pack-again").manifest
-    assert first["files"] == second["files"]
-    assert first["georef"] == second["georef"]
+    # Name what differs: a bare dict inequality once failed in CI with nothing to go on.
+    files = sorted(k for k in first["files"].keys() | second["files"].keys()
+                   if first["files"].get(k) != second["files"].get(k))
+    georef = {k: (first["georef"].get(k), second["georef"].get(k))
+              for k in first["georef"].keys() | second["georef"].keys()
+              if first["georef"].get(k) != second["georef"].get(k)}
+    assert not files, f"pack files differ: {files}; georef differs: {georef}"
+    assert not georef, f"georef differs: {georef}"
 
 
 def test_uncertainty_per_keyframe_and_tile_says_what_rests_on_sfm(built):
