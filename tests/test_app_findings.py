@@ -183,3 +183,34 @@ async def test_overview_stacks_at_80_columns(forecast_project):
         assert ov.inputs.size.width >= 70  # it was 12 columns beside the settings
         button = ov.forecast_panel.run_button
         assert button.region.right <= 80 and button.region.width > 0
+
+
+async def test_glonass_shows_the_slots_a_receiver_shows(forecast_project):
+    # `3`: the donut named GLONASS satellites by vehicle ("R743"); a receiver shows the slot (R08).
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=SIZE) as pilot:
+        await open_and_wait(pilot, checks=False)
+        s = app.session
+        f = s.forecast
+        glo = [k for k, c in enumerate(f.sat_constellation) if str(c) == "glonass"]
+        labels = s.satellite_labels()
+        by_vehicle = {str(f.sat_name[k]).split("(")[-1].rstrip(") "): labels[k] for k in glo}
+        assert by_vehicle["743"] == "R08" and by_vehicle["720"] == "R19" and by_vehicle["705K"] == "R11"
+        assert by_vehicle["753"] == "R753"  # a spare next to 705K: its number, not a guessed slot
+        assert sorted(labels[k] for k in glo if labels[k] != "R753") == [f"R{j:02d}" for j in range(1, 25)]
+        await pilot.press("3")
+        await pilot.pause()
+        data = s.donut_data()
+        canvas = CellCanvas(110, 40)
+        draw_donut(canvas, data)
+        drawn = "".join(ch for ch, _, _ in canvas._text.values())
+        up = [k for k in glo if data.el_deg[k, data.epoch] >= 0 and labels[k] != "R753"]
+        assert up and any(labels[k] in drawn for k in up)
+        assert not any(f"R{v}" in drawn for v in ("743", "720", "730", "745"))
+        # The vehicle stays visible for a cross-check: the Overview's row and the export's tooltips.
+        rows = dict(s.summary_rows())
+        assert rows["GLONASS slots"].startswith("24 of 25 in a slot") and "R08 743" in rows["GLONASS slots"]
+        assert "753 keeps its number: shares R11 with 705K" in rows["GLONASS slots"]
+        svg = s.export_sky().read_text()
+        assert "<title>R08 = COSMOS 2475 (743)</title>" in svg or "R08" not in svg
+        assert any(f"<title>{labels[k]} = {f.sat_name[k]}</title>" in svg for k in up)

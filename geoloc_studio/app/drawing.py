@@ -290,14 +290,21 @@ class DonutData:
     cutoff_deg: float = 0.0
     span: tuple[int, int] | None = None  # epochs [first, last) of the tracks drawn; None = all
     labels: bool = True  # name the satellites at ``epoch``
+    slots: tuple[int, ...] = ()  # (s,) GLONASS slot per satellite (0: none), from the satellites domain
 
 
 _LABEL_RE = re.compile(r"\(([^)]*)\)\s*$")
 _PREFIX = {"gps": "G", "galileo": "E", "glonass": "R", "beidou": "C", "qzss": "J"}
 
 
-def short_label(name: str, constellation: str) -> str:
-    """A compact satellite label like ``G29`` or ``E11`` from a TLE name such as ``GPS BIIR-2 (PRN 13)``."""
+def short_label(name: str, constellation: str, slot: int = 0) -> str:
+    """A compact satellite label like ``G29`` or ``E11`` from a TLE name such as ``GPS BIIR-2 (PRN 13)``;
+    a GLONASS satellite with an orbital ``slot`` is ``R07`` as a receiver shows it, one without keeps
+    its vehicle number (``R753``)."""
+    if slot:
+        from geoloc_studio.satellites.glonass import slot_label  # only once there is a forecast: not at start-up
+
+        return slot_label(slot)
     m = _LABEL_RE.search(str(name))
     token = m.group(1).split()[-1] if m else str(name).split()[-1]
     token = token.split("-")[-1]
@@ -402,7 +409,8 @@ def draw_donut(canvas: CellCanvas, data: DonutData, p: Palette = DARK) -> None:
             rr_t = r * (90.0 - min(el_t[k], 90.0)) / 90.0
             labels.append((
                 cx + rr_t * np.sin(a[k, t]), cy - rr_t * np.cos(a[k, t]),
-                short_label(data.names[k], consts[k]), p.constellation(consts[k]), bool(ok[k, t]),
+                short_label(data.names[k], consts[k], data.slots[k] if data.slots else 0),
+                p.constellation(consts[k]), bool(ok[k, t]),
             ))
     for label, az_deg in (("N", 0.0), ("E", 90.0), ("S", 180.0), ("W", 270.0)):
         a = np.radians(az_deg)

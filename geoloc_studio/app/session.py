@@ -100,6 +100,7 @@ class Session:
         self._sky_cache: tuple[int, tuple] | None = None
         self._time_of_day: tuple[tuple, object] | None = None  # (forecast id, fix rule) -> forecast.timeofday.TimeOfDay
         self._segment_series: tuple[tuple, object] | None = None
+        self._glonass: tuple[int, object] | None = None  # (forecast id, satellites.glonass.GlonassSlots)
         self.drives: list | None = None  # ProjectDrive per project drive, once read
         self.drive_selected: str | None = None
         self.show_track = True
@@ -119,6 +120,7 @@ class Session:
         self.cursor = 0
         self.epoch = 0
         self._sky_cache = None
+        self._glonass = None
         notes = []
         forecast = data.forecast
         if forecast is not None and not project.model.segments and forecast.segments:
@@ -328,6 +330,45 @@ class Session:
             ids.index(self.selected_id) if self.selected_id in ids else None,
         )
 
+    def glonass_slots(self):
+        """The GLONASS slots (``satellites.glonass.GlonassSlots``) of the forecast's satellites, from
+        their stored positions: once per forecast (None before one)."""
+        from geoloc_studio.satellites.glonass import slots_from_positions
+
+        f = self.forecast
+        if f is None:
+            return None
+        if self._glonass is None or self._glonass[0] != id(f):
+            self._glonass = (id(f), slots_from_positions(f.sat_ecef_m, f.times_utc, f.sat_name, f.sat_constellation))
+        return self._glonass[1]
+
+    def satellite_labels(self) -> list[str]:
+        """The label of each forecast satellite as a receiver shows it (``G13``, ``E11``, ``R07``)."""
+        from geoloc_studio.app.drawing import short_label
+
+        f, slots = self.forecast, self.glonass_slots()
+        if f is None:
+            return []
+        return [short_label(str(n), str(c), int(slots.slot[k])) for k, (n, c) in enumerate(zip(f.sat_name, f.sat_constellation))]
+
+    def glonass_summary(self) -> str | None:
+        """One line for the Overview: how many GLONASS satellites have a slot, each slot's vehicle,
+        and the vehicles kept unlabelled with the reason (None when the forecast has no GLONASS)."""
+        from geoloc_studio.satellites.glonass import slot_label, vehicle_number
+
+        f, g = self.forecast, self.glonass_slots()
+        if f is None or not (np.asarray(f.sat_constellation).astype(str) == "glonass").any():
+            return None
+        names = [str(n) for n in f.sat_name]
+        glo = np.flatnonzero(np.asarray(f.sat_constellation).astype(str) == "glonass")
+        held = sorted((int(g.slot[k]), vehicle_number(names[k]) or names[k]) for k in glo if g.slot[k])
+        free = [k for k in glo if not g.slot[k]]
+        text = (f"{len(held)} of {glo.size} in a slot by their orbit (ICD nominal slots, within 10°): "
+                + ", ".join(f"{slot_label(j)} {v}" for j, v in held))
+        for k in free:
+            text += f"; {vehicle_number(names[k]) or names[k]} keeps its number: {g.reasons[k]}"
+        return text
+
     def donut_data(self, labels: bool = True):
         """The sky donut at the cursor sample and epoch (None before a forecast)."""
         from geoloc_studio.app.drawing import DonutData
@@ -342,7 +383,7 @@ class Session:
             f.azimuths_deg, f.horizon_deg[self.cursor], az, el, usable,
             [str(n) for n in f.sat_name], [str(c) for c in f.sat_constellation],
             self.epoch, frozenset(self.shown), float(self.settings.elevation_cutoff_deg), self.track_span(),
-            labels=labels,
+            labels=labels, slots=tuple(int(x) for x in self.glonass_slots().slot),
         )
 
     def fix(self, i: int) -> np.ndarray:
@@ -380,6 +421,9 @@ class Session:
         ]
         if f is not None:
             rows.append(("forecast", f"{f.n_samples} samples x {f.n_epochs} epochs, {len(f.sat_name)} satellites"))
+            glonass = self.glonass_summary()
+            if glonass:
+                rows.append(("GLONASS slots", glonass))
             n_unknown = int((f.unknown & ~f.denied).sum())
             if n_unknown:
                 rows.append(("unknown (DSM too small)", f"{f.unknown_length_m:,.0f} m, {n_unknown} samples: neither "
@@ -455,6 +499,7 @@ class Session:
         self.data.forecast = result
         self.data.samples = Samples(result.chainage_m, result.x_m, result.y_m)
         self._sky_cache = None
+        self._glonass = None
         self.cursor = int(np.clip(self.cursor, 0, result.n_samples - 1))
         new_segments, disagreements = _edits().segments_from_result(result, self.segments)
         if self.history is not None and tuple(new_segments) != self.history.current.segments:
@@ -643,7 +688,6 @@ class Session:
     def export_sky(self) -> Path:
         """Write the sky plot as the Sky tab shows it (same tracks, span, marker epoch and
         constellations) as SVG and PNG under PROJECT/exports; returns the SVG path."""
-        from geoloc_studio.app.drawing import short_label
         from geoloc_studio.forecast.skyplot import SkyTrack, skyplot_png, skyplot_svg
         from geoloc_studio.fsutil import atomic_write_bytes, atomic_write_text
 
@@ -656,8 +700,9 @@ class Session:
         el[:, last:] = np.nan
         names = [str(n) for n in f.sat_name]
         consts = [str(c) for c in f.sat_constellation]
+        labels = self.satellite_labels()
         sky = [
-            SkyTrack(short_label(names[k], consts[k]), consts[k], az[k], el[k], usable[k])
+            SkyTrack(labels[k], consts[k], az[k], el[k], usable[k], detail=f"{labels[k]} = {names[k]}")
             for k in range(az.shape[0]) if consts[k] in self.shown
         ]
         t0, t1, te = (_minute(f.times_utc[i]) for i in (first, last - 1, self.epoch))

@@ -41,6 +41,7 @@ class SkyTrack:
     az_deg: np.ndarray
     el_deg: np.ndarray
     usable: np.ndarray
+    detail: str = ""  # the marker's tooltip in SVG (e.g. "R07 = COSMOS 2477 (745)"); the name when empty
 
 
 def polar_xy(az_deg: np.ndarray, el_deg: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
@@ -183,7 +184,8 @@ def skyplot_svg(
             ok = bool(np.asarray(tr.usable)[marker_index])
             fill = _colour(tr.constellation) if ok else "#ffffff"
             stroke = "#111827" if ok else "#dc2626"
-            out.append(f'<circle cx="{cx + x[0]:.1f}" cy="{cy + y[0]:.1f}" r="5" fill="{fill}" stroke="{stroke}" stroke-width="1.5"/>')
+            out.append(f'<circle cx="{cx + x[0]:.1f}" cy="{cy + y[0]:.1f}" r="5" fill="{fill}" stroke="{stroke}" '
+                       f'stroke-width="1.5"><title>{escape(tr.detail or tr.name)}</title></circle>')
             out.append(f'<text x="{cx + x[0] + 7:.1f}" y="{cy + y[0] + 4:.1f}" font-size="10" fill="#111827">{escape(tr.name)}</text>')
     ly = head + size_px + 8
     items = [("usable", "solid"), ("blocked / below cut-off", "dash")]

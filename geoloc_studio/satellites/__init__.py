@@ -1,4 +1,4 @@
-"""Satellites from TLE/3LE/OMM element sets and their vectorised azimuth/elevation."""
+"""Satellites from TLE/3LE/OMM element sets, their vectorised azimuth/elevation and GLONASS slots."""
 
 from geoloc_studio.satellites.azel import (
     azel_deg,
@@ -18,20 +18,36 @@ from geoloc_studio.satellites.elements import (
     stale_warnings,
     tle_checksum,
 )
+from geoloc_studio.satellites.glonass import (
+    GlonassSlots,
+    fit_slots,
+    glonass_slots,
+    nominal_slots_deg,
+    slot_label,
+    slots_from_positions,
+    vehicle_number,
+)
 
 __all__ = [
     "CONSTELLATIONS",
+    "GlonassSlots",
     "Satellite",
     "azel_deg",
     "azel_from_enu",
     "constellation_of",
     "enu_rotation",
     "epoch_problems",
+    "fit_slots",
     "geodetic_to_ecef_m",
+    "glonass_slots",
     "load_elements",
+    "nominal_slots_deg",
     "satellite_ecef_m",
     "skyfield_times",
+    "slot_label",
+    "slots_from_positions",
     "stale_warnings",
     "tle_checksum",
     "topocentric_enu_m",
+    "vehicle_number",
 ]
