@@ -153,3 +153,17 @@ def test_forecast_positions_give_the_same_slots_as_the_elements():
     assert np.array_equal(from_positions.slot, fit.slot)
     assert (fit.slot > 0).sum() == 24 and all(fit.slot[k] == 0 for k, s in enumerate(sats) if s.constellation != "glonass")
     assert from_positions.reasons[0] == "not GLONASS" or sats[0].constellation == "glonass"
+
+
+def test_the_glonass_slots_command(capsys):
+    from geoloc_studio.cli.main import main
+
+    assert main(["glonass-slots", str(OTHER / "glo-ops_2015-12-27.txt")]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("29 GLONASS satellites at 2015-12-27 ") and "; 22 in a slot" in out
+    rows = {line.split()[1]: line for line in out.splitlines()[2:]}
+    assert rows["743"].startswith("R08 ") and rows["712"].startswith("R712 ")
+    assert "off its plane" in rows["712"] and "between slots" in rows["746"]
+    gps = SAMPLE.parent / "gps-ops_2022-02-04.txt"
+    assert main(["glonass-slots", str(gps)]) == 1
+    assert "no GLONASS element sets in" in capsys.readouterr().err
