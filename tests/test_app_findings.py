@@ -214,3 +214,34 @@ async def test_glonass_shows_the_slots_a_receiver_shows(forecast_project):
         svg = s.export_sky().read_text()
         assert "<title>R08 = COSMOS 2475 (743)</title>" in svg or "R08" not in svg
         assert any(f"<title>{labels[k]} = {f.sat_name[k]}</title>" in svg for k in up)
+
+
+async def test_no_fix_with_enough_satellites_says_why_on_the_sky_and_time_tabs(forecast_project):
+    # `3`: "no fix now" at an epoch with 5 usable satellites (more than min_satellites) gave no
+    # reason; both tabs that say "no fix" name the failing rule, for both rules that can fail then.
+    from geoloc_studio.app.panes.time import TimePane
+
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=SIZE) as pilot:
+        await open_and_wait(pilot, checks=False)
+        s = app.session
+        f = s.forecast
+        limit = float(s.settings.max_pdop)
+        enough = f.usable >= s.settings.min_satellites
+        cases = {"the geometry gives no PDOP": enough & ~np.isfinite(f.pdop),
+                 "above the limit": enough & np.isfinite(f.pdop) & (f.pdop > limit)}
+        for rule, where in cases.items():
+            assert where.any(), rule  # the sample forecast has both (one clock per constellation)
+            i, e = np.argwhere(where)[0]
+            app.move_cursor(int(i))
+            s.set_epoch(int(e))
+            want = rule if rule.startswith("the") else f"PDOP {f.pdop[i, e]:.1f} above the limit {limit:g}"
+            await pilot.press("3")
+            app.refresh_panes(Change.SKY)
+            await pilot.pause()
+            sky = str(app.main.pane(SkyPane).info.render()).splitlines()
+            assert f"no fix now: {want}" in sky
+            await pilot.press("9")
+            app.refresh_panes(Change.SKY)
+            await pilot.pause()
+            assert f"no fix ({want})" in str(app.main.pane(TimePane).sample_head.render())
