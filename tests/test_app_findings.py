@@ -245,3 +245,21 @@ async def test_no_fix_with_enough_satellites_says_why_on_the_sky_and_time_tabs(f
             app.refresh_panes(Change.SKY)
             await pilot.pause()
             assert f"no fix ({want})" in str(app.main.pane(TimePane).sample_head.render())
+
+
+async def test_the_sky_tab_keys_each_constellation_to_its_track_colour(forecast_project):
+    # `3`: there was no constellation colour key; the side panel now gives each of the project's
+    # constellations its toggle key and a swatch in its track colour (the donut's palette).
+    from geoloc_studio.app.palette import rgb_hex
+
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=SIZE) as pilot:
+        await open_and_wait(pilot, checks=False)
+        await pilot.press("3")
+        await pilot.pause()
+        sky = app.main.pane(SkyPane)
+        markup = sky.toggles.content
+        palette = sky.donut.palette
+        for name, key in (("gps", "G"), ("galileo", "E"), ("glonass", "R"), ("beidou", "C")):
+            assert f"[bold]{key}[/]" in markup and f"[{rgb_hex(palette.constellation(name))}]●━[/] {name}" in markup
+        assert len({rgb_hex(palette.constellation(n)) for n in ("gps", "galileo", "glonass", "beidou")}) == 4

@@ -300,6 +300,8 @@ async def test_cancel_forecast(small_project):
         cancelled = any("cancelled" in t for _, t in log.entries)
         assert cancelled == (app.session.data.forecast is None)
         assert app.main.query_one("#cancel-forecast").disabled
+        # The bar says what is there (issue 15: it stayed at 57 % after a cancel).
+        assert app.overview.forecast_panel.bar.progress == (0.0 if cancelled else 1.0)
 
 
 async def test_map_zoom_pan_and_clicks_move_the_cursor(forecast_project):
