@@ -1,4 +1,9 @@
-"""Satellites from TLE/3LE/OMM element sets, their vectorised azimuth/elevation and GLONASS slots."""
+"""Satellites from TLE/3LE/OMM element sets, their vectorised azimuth/elevation and GLONASS slots.
+
+The element-set names load on first use (they bring sgp4 and its OMM reader, ~60 ms): the app
+labels a cached forecast's GLONASS satellites through ``glonass`` and ``azel`` (numpy only)
+while it starts.
+"""
 
 from geoloc_studio.satellites.azel import (
     azel_deg,
@@ -8,15 +13,6 @@ from geoloc_studio.satellites.azel import (
     satellite_ecef_m,
     skyfield_times,
     topocentric_enu_m,
-)
-from geoloc_studio.satellites.elements import (
-    CONSTELLATIONS,
-    Satellite,
-    constellation_of,
-    epoch_problems,
-    load_elements,
-    stale_warnings,
-    tle_checksum,
 )
 from geoloc_studio.satellites.glonass import (
     GlonassSlots,
@@ -51,3 +47,14 @@ __all__ = [
     "topocentric_enu_m",
     "vehicle_number",
 ]
+
+_ELEMENTS = ("CONSTELLATIONS", "Satellite", "constellation_of", "epoch_problems", "load_elements",
+             "stale_warnings", "tle_checksum")
+
+
+def __getattr__(name: str):
+    if name in _ELEMENTS:
+        from geoloc_studio.satellites import elements
+
+        return getattr(elements, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

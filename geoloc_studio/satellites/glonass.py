@@ -131,7 +131,9 @@ def fit_slots(node_deg, latitude_deg, epoch_utc: datetime, vehicles: list[str] |
     for p in range(3):
         members = in_plane & (plane0 == p)
         if members.any():
-            median = np.median(node_off_nominal[members])
+            # The middle of the sorted nodes (np.median would import numpy.ma: 60 ms at app start).
+            v = np.sort(node_off_nominal[members])
+            median = 0.5 * (v[(v.size - 1) // 2] + v[v.size // 2])
             off_plane[members] = node_off_nominal[members] - median
     # Nearest slot of the plane along the orbit (the plane's slots are 45 deg apart).
     first = 8 * plane0
@@ -155,7 +157,7 @@ def fit_slots(node_deg, latitude_deg, epoch_utc: datetime, vehicles: list[str] |
         elif abs(along[k]) > SLOT_TOLERANCE_DEG:
             reasons[k] = (f"between slots: {along[k]:+.1f}° from {slot_label(candidate[k])} along the orbit "
                           f"(over {SLOT_TOLERANCE_DEG:g}°): a spare or a satellite being moved")
-    for s in np.unique(candidate[fits]):
+    for s in sorted(set(candidate[fits].tolist())):  # (np.unique imports numpy.ma too)
         here = np.flatnonzero(fits & (candidate == s))
         here = here[np.argsort(dist[here])]
         best = here[0]
@@ -213,31 +215,34 @@ def glonass_slots(satellites, epoch_utc: datetime | None = None) -> GlonassSlots
     return _aligned(fit_slots(node, lat, epoch_utc, names), glo, epoch_utc)
 
 
+def gmst_rad(times_utc: np.ndarray) -> np.ndarray:
+    """Greenwich mean sidereal time (IAU 1982, the angle between TEME and the Earth-fixed frame)
+    at UTC ``datetime64`` times, taking UT1 = UTC (under 0.9 s: 0.004 deg)."""
+    t = np.asarray(times_utc, dtype="datetime64[us]")
+    jd = (t - np.datetime64("2000-01-01T12:00:00", "us")).astype(np.float64) / 86400e6  # days from J2000
+    c = jd / 36525.0
+    seconds = 67310.54841 + (876600.0 * 3600.0 + 8640184.812866) * c + 0.093104 * c**2 - 6.2e-6 * c**3
+    return np.radians(np.mod(seconds, 86400.0) / 240.0)
+
+
 def slots_from_positions(itrs_m: np.ndarray, times_utc: np.ndarray, names, constellations) -> GlonassSlots:
     """Slots from Earth-fixed positions ``itrs_m`` (e, s, 3) at ``times_utc`` (e,) datetime64 UTC,
     as a forecast stores them: two epochs nearest a quarter orbit apart, turned back into TEME
-    (the frame the element sets were propagated in)."""
-    from skyfield.framelib import itrs
-    from skyfield.sgp4lib import TEME
-
-    from geoloc_studio.satellites.azel import skyfield_times
-
+    (the frame the element sets were propagated in) by the sidereal angle alone; polar motion
+    (under 0.5") is left out. Numpy only: the app calls it when a cached forecast opens."""
     names = [str(x) for x in names]
     glo = _is_glonass(constellations, len(names))
     times = np.asarray(times_utc, dtype="datetime64[s]")
+    epoch = datetime.fromisoformat(str(times[0])).replace(tzinfo=UTC) if times.size else datetime(2000, 1, 1, tzinfo=UTC)
     if not glo.any() or times.size < 2:
-        epoch = datetime.fromisoformat(str(times[0])).replace(tzinfo=UTC) if times.size else datetime(2000, 1, 1, tzinfo=UTC)
         fit = None if not glo.any() else fit_slots(np.full(glo.sum(), np.nan), np.full(glo.sum(), np.nan), epoch)
         return _aligned(fit, glo, epoch)
     dt_s = (times - times[0]).astype(np.float64)
     k = int(np.argmax(np.abs(np.sin(2 * np.pi * dt_s / DRACONIC_PERIOD_S))))
-    t = skyfield_times(times[[0, k]])
-    # TEME <- GCRS <- ITRS, per epoch: the inverse of satellite_ecef_m's chain.
-    teme_from_gcrs = np.moveaxis(TEME.rotation_at(t), -1, 0)
-    gcrs_from_itrs = np.moveaxis(itrs.rotation_at(t), -1, 0).swapaxes(1, 2)
-    r = np.einsum("eij,esj->esi", teme_from_gcrs @ gcrs_from_itrs,
-                  np.asarray(itrs_m, dtype=np.float64)[[0, k]][:, glo])
-    node, lat = node_and_latitude_deg(r[0], r[1])
-    epoch = datetime.fromisoformat(str(times[0])).replace(tzinfo=UTC)
+    theta = gmst_rad(times[[0, k]])
+    cos, sin = np.cos(theta)[:, None], np.sin(theta)[:, None]
+    r = np.asarray(itrs_m, dtype=np.float64)[[0, k]][:, glo]  # (2, g, 3)
+    r_teme = np.stack([cos * r[..., 0] - sin * r[..., 1], sin * r[..., 0] + cos * r[..., 1], r[..., 2]], axis=-1)
+    node, lat = node_and_latitude_deg(r_teme[0], r_teme[1])
     vehicles = [vehicle_number(x) or x for x, g in zip(names, glo) if g]
     return _aligned(fit_slots(node, lat, epoch, vehicles), glo, epoch)
