@@ -167,3 +167,15 @@ def test_the_glonass_slots_command(capsys):
     gps = SAMPLE.parent / "gps-ops_2022-02-04.txt"
     assert main(["glonass-slots", str(gps)]) == 1
     assert "no GLONASS element sets in" in capsys.readouterr().err
+
+
+def test_no_position_and_no_glonass_are_said():
+    from geoloc_studio.satellites import fit_slots
+
+    epoch = datetime(2022, 2, 4, 12, tzinfo=UTC)
+    node, lat = nominal_slots_deg(epoch)
+    fit = fit_slots(np.r_[node[:2], np.nan], np.r_[lat[:2], 10.0], epoch, ["a", "b", "c"])
+    assert list(fit.slot) == [1, 2, 0] and fit.reasons == ["", "", "no position at the slot epoch"]
+    gps, _ = load_elements(SAMPLE.parent / "gps-ops_2022-02-04.txt")
+    none = glonass_slots(gps)
+    assert not none.slot.any() and set(none.reasons) == {"not GLONASS"}

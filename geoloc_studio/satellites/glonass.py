@@ -122,10 +122,10 @@ def fit_slots(node_deg, latitude_deg, epoch_utc: datetime, vehicles: list[str] |
     n = node.size
     names = list(vehicles) if vehicles is not None else [f"#{k + 1}" for k in range(n)]
     slot_node, slot_lat = nominal_slots_deg(epoch_utc)
-    to_plane1 = _wrap_deg(node - slot_node[0])
+    known = np.isfinite(node) & np.isfinite(lat)
+    to_plane1 = _wrap_deg(np.where(known, node, 0.0) - slot_node[0])
     plane0 = np.mod(np.round(to_plane1 / 120.0), 3).astype(np.int64)  # 0..2
     node_off_nominal = _wrap_deg(to_plane1 - 120.0 * plane0)
-    known = np.isfinite(node) & np.isfinite(lat)
     in_plane = known & (np.abs(node_off_nominal) <= PLANE_MATCH_DEG)
     off_plane = np.full(n, np.nan)
     for p in range(3):
