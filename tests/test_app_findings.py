@@ -147,6 +147,14 @@ async def test_sky_export_is_what_the_sky_tab_shows(forecast_project):
     t0 = str(f.times_utc[max(first, 0)].astype("datetime64[m]")).replace("T", " ")
     t1 = str(f.times_utc[min(last, f.n_epochs) - 1].astype("datetime64[m]")).replace("T", " ")
     assert f"tracks {t0} to {t1} UTC" in text  # the screen's +-1 h, not the whole window
+    # The PNG carries the time (title and subtitle band) and the legend too (it had neither).
+    from PIL import Image
+
+    with Image.open(svg.with_suffix(".png")) as im:
+        rgb = np.asarray(im.convert("RGB"))
+    assert rgb.shape[:2] == (480 + 30 + 16 + 44, 480)
+    assert (rgb[:46].min(axis=2) < 100).sum() > 200  # dark text in the title band
+    assert (rgb[-44:].min(axis=2) < 100).sum() > 200  # and in the legend band
 
 
 async def test_segments_header_follows_the_cursor_and_n_says_when_it_wraps(forecast_project):
