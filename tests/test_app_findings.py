@@ -147,6 +147,14 @@ async def test_sky_export_is_what_the_sky_tab_shows(forecast_project):
     t0 = str(f.times_utc[max(first, 0)].astype("datetime64[m]")).replace("T", " ")
     t1 = str(f.times_utc[min(last, f.n_epochs) - 1].astype("datetime64[m]")).replace("T", " ")
     assert f"tracks {t0} to {t1} UTC" in text  # the screen's +-1 h, not the whole window
+    # The PNG carries the time (title and subtitle band) and the legend too (it had neither).
+    from PIL import Image
+
+    with Image.open(svg.with_suffix(".png")) as im:
+        rgb = np.asarray(im.convert("RGB"))
+    assert rgb.shape[:2] == (480 + 30 + 16 + 44, 480)
+    assert (rgb[:46].min(axis=2) < 100).sum() > 200  # dark text in the title band
+    assert (rgb[-44:].min(axis=2) < 100).sum() > 200  # and in the legend band
 
 
 async def test_segments_header_follows_the_cursor_and_n_says_when_it_wraps(forecast_project):
@@ -183,3 +191,83 @@ async def test_overview_stacks_at_80_columns(forecast_project):
         assert ov.inputs.size.width >= 70  # it was 12 columns beside the settings
         button = ov.forecast_panel.run_button
         assert button.region.right <= 80 and button.region.width > 0
+
+
+async def test_glonass_shows_the_slots_a_receiver_shows(forecast_project):
+    # `3`: the donut named GLONASS satellites by vehicle ("R743"); a receiver shows the slot (R08).
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=SIZE) as pilot:
+        await open_and_wait(pilot, checks=False)
+        s = app.session
+        f = s.forecast
+        glo = [k for k, c in enumerate(f.sat_constellation) if str(c) == "glonass"]
+        labels = s.satellite_labels()
+        by_vehicle = {str(f.sat_name[k]).split("(")[-1].rstrip(") "): labels[k] for k in glo}
+        assert by_vehicle["743"] == "R08" and by_vehicle["720"] == "R19" and by_vehicle["705K"] == "R11"
+        assert by_vehicle["753"] == "R753"  # a spare next to 705K: its number, not a guessed slot
+        assert sorted(labels[k] for k in glo if labels[k] != "R753") == [f"R{j:02d}" for j in range(1, 25)]
+        await pilot.press("3")
+        await pilot.pause()
+        data = s.donut_data()
+        canvas = CellCanvas(110, 40)
+        draw_donut(canvas, data)
+        drawn = "".join(ch for ch, _, _ in canvas._text.values())
+        up = [k for k in glo if data.el_deg[k, data.epoch] >= 0 and labels[k] != "R753"]
+        assert up and any(labels[k] in drawn for k in up)
+        assert not any(f"R{v}" in drawn for v in ("743", "720", "730", "745"))
+        # The vehicle stays visible for a cross-check: the Overview's row and the export's tooltips.
+        rows = dict(s.summary_rows())
+        assert rows["GLONASS slots"].startswith("24 of 25 in a slot") and "R08 743" in rows["GLONASS slots"]
+        assert "753 keeps its number: shares R11 with 705K" in rows["GLONASS slots"]
+        svg = s.export_sky().read_text()
+        assert "<title>R08 = COSMOS 2475 (743)</title>" in svg or "R08" not in svg
+        assert any(f"<title>{labels[k]} = {f.sat_name[k]}</title>" in svg for k in up)
+
+
+async def test_no_fix_with_enough_satellites_says_why_on_the_sky_and_time_tabs(forecast_project):
+    # `3`: "no fix now" at an epoch with 5 usable satellites (more than min_satellites) gave no
+    # reason; both tabs that say "no fix" name the failing rule, for both rules that can fail then.
+    from geoloc_studio.app.panes.time import TimePane
+
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=SIZE) as pilot:
+        await open_and_wait(pilot, checks=False)
+        s = app.session
+        f = s.forecast
+        limit = float(s.settings.max_pdop)
+        enough = f.usable >= s.settings.min_satellites
+        cases = {"the geometry gives no PDOP": enough & ~np.isfinite(f.pdop),
+                 "above the limit": enough & np.isfinite(f.pdop) & (f.pdop > limit)}
+        for rule, where in cases.items():
+            assert where.any(), rule  # the sample forecast has both (one clock per constellation)
+            i, e = np.argwhere(where)[0]
+            app.move_cursor(int(i))
+            s.set_epoch(int(e))
+            want = rule if rule.startswith("the") else f"PDOP {f.pdop[i, e]:.1f} above the limit {limit:g}"
+            await pilot.press("3")
+            app.refresh_panes(Change.SKY)
+            await pilot.pause()
+            sky = str(app.main.pane(SkyPane).info.render()).splitlines()
+            assert f"no fix now: {want}" in sky
+            await pilot.press("9")
+            app.refresh_panes(Change.SKY)
+            await pilot.pause()
+            assert f"no fix ({want})" in str(app.main.pane(TimePane).sample_head.render())
+
+
+async def test_the_sky_tab_keys_each_constellation_to_its_track_colour(forecast_project):
+    # `3`: there was no constellation colour key; the side panel now gives each of the project's
+    # constellations its toggle key and a swatch in its track colour (the donut's palette).
+    from geoloc_studio.app.palette import rgb_hex
+
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=SIZE) as pilot:
+        await open_and_wait(pilot, checks=False)
+        await pilot.press("3")
+        await pilot.pause()
+        sky = app.main.pane(SkyPane)
+        markup = sky.toggles.content
+        palette = sky.donut.palette
+        for name, key in (("gps", "G"), ("galileo", "E"), ("glonass", "R"), ("beidou", "C")):
+            assert f"[bold]{key}[/]" in markup and f"[{rgb_hex(palette.constellation(name))}]●━[/] {name}" in markup
+        assert len({rgb_hex(palette.constellation(n)) for n in ("gps", "galileo", "glonass", "beidou")}) == 4
