@@ -69,26 +69,36 @@ def jumps(stamp_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, positioned: np.
 def load_drive_fixes(project, drive, route_xy_m: np.ndarray, config: QaConfig) -> DriveFixes:
     """The fixes of a project drive (``[[inputs.drives]]`` entry), from the drive scan cache.
 
+    Every fix is put on the route in time, between the fixes this report itself calls good
+    (:meth:`DriveFixes.bad` is false and the fix lies within ``config.max_off_route_m`` of the
+    route), each of those at its own foot on the route. A map build places frames only between
+    RTK-grade fixes (route.geometry's ``PLACE_MAX_SIGMA_H_M``); a drive without RTK (a plain
+    receiver, the very drive whose fix quality is in question) would then not be placed at all,
+    and a metre of fix error is small against the forecast's sample spacing.
+
     Raises ``InputError`` when the file is missing or unreadable.
     """
     from pyproj import Transformer
 
-    from geoloc_studio.drives.coverage import track_chainage
-    from geoloc_studio.drives.info import DriveTrack
     from geoloc_studio.drives.project_drives import scan_project_drive
+    from geoloc_studio.route.geometry import place_in_time, project_onto_route
 
     info, track, _ = scan_project_drive(project, drive)
     order = np.argsort(track.fix_stamp_ns, kind="stable")
-    stamp_ns = track.fix_stamp_ns[order]
+    stamp_s = track.fix_stamp_ns[order].astype(np.float64) * 1e-9
     lat, lon = track.lat_deg[order], track.lon_deg[order]
     status = np.asarray(track.status, int)[order]
     sigma = np.asarray(track.sigma_h_m, float)[order]
-    # place every fix on the route the way the frames are placed: in time, between good fixes
-    by_fix = DriveTrack(stamp_ns, lat, lon, status, sigma, stamp_ns)
-    chainage, match, _ = track_chainage(by_fix, route_xy_m, project.model.crs)
     ok = (status >= 0) & np.isfinite(lat) & np.isfinite(lon)
     to_crs = Transformer.from_crs("EPSG:4326", project.model.crs, always_xy=True)
     x, y = to_crs.transform(np.where(ok, lon, 0.0), np.where(ok, lat, 0.0))
     x, y = np.where(ok, x, np.nan), np.where(ok, y, np.nan)
-    return DriveFixes(drive.name, stamp_ns.astype(np.float64) * 1e-9, x, y, status, sigma, chainage,
-                      np.where(ok, match.distance_m, np.nan), info.start_utc)
+    match = project_onto_route(np.column_stack([np.where(ok, x, 0.0), np.where(ok, y, 0.0)]), route_xy_m)
+    off_route = np.where(ok, match.distance_m, np.nan)
+    fixes = DriveFixes(drive.name, stamp_s, x, y, status, sigma, np.full(len(stamp_s), np.nan), off_route,
+                       info.start_utc)
+    anchor = ~fixes.bad(config) & (np.nan_to_num(off_route, nan=np.inf) <= config.max_off_route_m)
+    if anchor.sum() >= 2:
+        chainage, inside, _ = place_in_time(stamp_s, stamp_s[anchor], match.chainage_m[anchor])
+        fixes.chainage_m = np.where(inside, chainage, np.nan)
+    return fixes
