@@ -3,6 +3,7 @@ damaged archive (zip or tar) is refused before anything is written."""
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import os
@@ -108,6 +109,16 @@ def test_unlisted_missing_absolute_and_dotdot_members(built, tmp_path):
     _refused(_rewrite_zip(built["archive"], tmp_path / "e.zip", change=("MANIFEST.json", lambda d: json.dumps(manifest).encode())),
              tmp_path / "p", "not a geoloc-studio bundle manifest")
     assert not (tmp_path.parent / "evil").exists()
+
+
+def test_a_member_that_is_also_a_folder_is_refused_by_name(built, tmp_path):
+    """'maps' as a file beside 'maps/<seg>/...': listed with its right checksum, so only the
+    name clash is wrong; it is named, not an OS error about a temporary folder."""
+    manifest = json.loads(zipfile.ZipFile(built["archive"]).read("MANIFEST.json"))
+    manifest["files"]["maps"] = {"sha256": hashlib.sha256(b"x").hexdigest(), "bytes": 1}
+    archive = _rewrite_zip(built["archive"], tmp_path / "clash.zip", add={"maps": b"x"},
+                           change=("MANIFEST.json", lambda d: json.dumps(manifest).encode()))
+    _refused(archive, tmp_path / "p", "member\\(s\\) maps are both a file and a folder")
 
 
 def _tar_from_zip(src: Path, dst: Path, extra: list[tarfile.TarInfo]):

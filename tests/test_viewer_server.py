@@ -96,8 +96,35 @@ def test_busy_port_is_named_and_port_zero_picks_one(project, capsys):
             free_port("127.0.0.1", port)
         assert main(["view", str(project.root), "--host", "0.0.0.0", "--port", str(port)]) == 1
     err = capsys.readouterr().err
-    assert "anyone who can reach this machine" in err and f"port {port} on 0.0.0.0 is already in use" in err
+    assert f"port {port} on 0.0.0.0 is already in use" in err
     assert free_port("127.0.0.1", 0) > 0
+
+
+def test_busy_port_is_said_before_the_forecast_and_port_zero_is_named(tmp_path, capsys, monkeypatch):
+    import geoloc_studio.viewer.launch as launch
+
+    root = write_project(tmp_path / "p", with_pack=False)
+    opened = []
+    monkeypatch.setattr(launch, "project_forecast", lambda *a, **k: opened.append(a) or None)
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        assert main(["view", str(root), "--port", str(port)]) == 1
+    assert f"port {port} on 127.0.0.1 is already in use" in capsys.readouterr().err and opened == []
+    # --host 0.0.0.0 --port 0: the warning names the port the viewer is then given, not 0
+    from geoloc_studio.errors import GeolocError
+
+    given = []
+
+    def stop(project, segments, host, port, **kw):
+        given.append(port)
+        raise GeolocError("stopped before serving")
+
+    monkeypatch.setattr(launch, "open_viewer", stop)
+    assert main(["view", str(root), "--host", "0.0.0.0", "--port", "0"]) == 1
+    (port,) = given
+    assert port > 0 and f"anyone who can reach this machine on port {port} can read the map" in capsys.readouterr().err
 
 
 @needs_chromium

@@ -42,7 +42,7 @@ def run(args) -> int:
     from geoloc_studio.errors import UsageError
     from geoloc_studio.project import Project
     from geoloc_studio.viewer.launch import open_viewer, screenshot
-    from geoloc_studio.viewer.server import DEFAULT_POINT_BUDGET, ViewState
+    from geoloc_studio.viewer.server import DEFAULT_POINT_BUDGET, ViewState, free_port
 
     size = _size(args.size)
     if not 0 <= args.port <= 65535:
@@ -50,13 +50,15 @@ def run(args) -> int:
     if args.point_budget is not None and args.point_budget < 1:
         raise UsageError(f"--point-budget {args.point_budget}: must be at least 1")
     project = Project.load(args.project)
+    # a busy port is said before the forecast and the scene are made, not a minute later
+    port = free_port(args.host, args.port)
     if args.host not in ("127.0.0.1", "localhost", "::1"):
-        print(f"warning: listening on {args.host}: anyone who can reach this machine on port {args.port} can read "
+        print(f"warning: listening on {args.host}: anyone who can reach this machine on port {port} can read "
               f"the map", file=sys.stderr)
     state = ViewState(colour_by=args.colour_by, point_budget=args.point_budget or DEFAULT_POINT_BUDGET,
                       sky=True if (args.sky_at is not None or args.epoch) else None, sky_chainage_m=args.sky_at,
                       sky_epoch_utc=args.epoch, surface=args.surface)
-    viewer = open_viewer(project, args.segment, args.host, args.port, state=state)
+    viewer = open_viewer(project, args.segment, args.host, port, state=state)
     try:
         sc = viewer.scene
         print(f"{sc.name}: {len(sc.packs)} map pack(s), {viewer.drawn_points:,} of {sc.point_count:,} points drawn, "

@@ -222,6 +222,10 @@ def import_bundle(archive: str | os.PathLike, folder: str | os.PathLike) -> Impo
             if name in files:
                 raise BundleError(f"{archive}: member {m.name!r} appears twice; refused", archive)
             files[name] = m
+        folders = {parent for name in files for parent in name.parents}
+        clash = sorted(str(n) for n in files if n in folders)
+        if clash:
+            raise BundleError(f"{archive}: member(s) {', '.join(clash)} are both a file and a folder; refused", archive)
         mkey = PurePosixPath(MANIFEST)
         if mkey not in files:
             raise BundleError(f"{archive}: no {MANIFEST}; not a geoloc-studio bundle", archive)
