@@ -10,7 +10,6 @@ Then: ``geoloc-studio forecast``, ``build-map``, ``relocalise``, ``qa`` on it (s
 
 from __future__ import annotations
 
-import json
 import shutil
 import sys
 from datetime import UTC, datetime
@@ -21,6 +20,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))
 
+from geoloc_samples.street_project import write_street_drive, write_street_project  # noqa: E402
 from mapping_fixtures import CAMERA, ORIGIN_M, Street, make_drive  # noqa: E402
 
 CRS = "EPSG:25833"
@@ -44,26 +44,9 @@ def dsm_from_scene(street: Street, x0: float, x1: float, y0: float, y1: float, c
 
 
 def write_drive(path: Path, frames, fixes, truth, t0: datetime) -> None:
-    import cv2
-    from pyproj import Transformer
-
-    from geoloc_studio.drives.write import DriveWriter
-
-    to_wgs = Transformer.from_crs(CRS, "EPSG:4326", always_xy=True)
-    shift_s = t0.timestamp() - 1000.0  # make_drive stamps start at 1000 s
-    k = np.array([[CAMERA.fx_px, 0, CAMERA.cx_px], [0, CAMERA.fy_px, CAMERA.cy_px], [0, 0, 1]])
-    move = ORIGIN[:2] - ORIGIN_M[:2]
-    with DriveWriter(path) as w:
-        w.camera_info(int((frames[0].stamp_s + shift_s) * 1e9), k, CAMERA.width_px, CAMERA.height_px, D=(0, 0, 0, 0, 0))
-        for fr, fx in zip(frames, fixes):
-            t_ns = int(round((fr.stamp_s + shift_s) * 1e9))
-            _, buf = cv2.imencode(".jpg", fr.data[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 92])
-            w.compressed_image(t_ns, buf.tobytes())
-            lon, lat = to_wgs.transform(fx.x_m + move[0], fx.y_m + move[1])
-            vh, vv = fx.sigma_h_m ** 2, fx.sigma_v_m ** 2
-            w.navsat_fix(t_ns, lat, lon, fx.z_m, fx.status, [vh, 0, 0, 0, vh, 0, 0, 0, vv])
-    rows = ["t_s,x_m,y_m,z_m"] + [f"{t + shift_s:.6f},{x + move[0]:.4f},{y + move[1]:.4f},{z:.4f}" for t, x, y, z in truth]
-    path.with_suffix(".gt.csv").write_text("\n".join(rows) + "\n")
+    """The drive at ``t0`` (make_drive stamps start at 1000 s) in Berlin, with its ground truth."""
+    write_street_drive(path, frames, fixes, CAMERA, CRS, shift_s=t0.timestamp() - 1000.0,
+                       move_xy_m=ORIGIN[:2] - ORIGIN_M[:2], truth=truth)
 
 
 def main(dest: str) -> None:
@@ -83,44 +66,12 @@ def main(dest: str) -> None:
         shutil.copy(f, root / "tle" / f.name)
         names.append(f"tle/{f.name}")
     route = [[ORIGIN[0] - 30.0, ORIGIN[1]], [ORIGIN[0] + LENGTH_M + 60.0, ORIGIN[1]]]
-    (root / "route.geojson").write_text(json.dumps({
-        "type": "FeatureCollection", "crs": {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::25833"}},
-        "features": [{"type": "Feature", "properties": {}, "geometry": {"type": "LineString", "coordinates": route}}]}))
-    elements = ", ".join(f'"{n}"' for n in names)
-    (root / "project.toml").write_text(f"""schema_version = 1
-name = "berlin_street"
-description = "The test street ray-cast in open3d, 110 m, moved to Berlin (UTM 33N); not a bundled sample."
-crs = "{CRS}"
-
-[inputs]
-dsm = ["dsm.tif"]
-elements = [{elements}]
-
-[inputs.route]
-path = "route.geojson"
-
-[[inputs.drives]]
-name = "mapping"
-path = "drives/mapping.mcap"
-
-[[inputs.drives]]
-name = "qa"
-path = "drives/qa.mcap"
-
-[forecast]
-max_distance_m = 100.0
-start_utc = 2022-02-04T06:00:00Z
-end_utc = 2022-02-04T18:00:00Z
-step_s = 600
-margin_m = 10.0
-
-[[segments]]
-id = "seg-a"
-start_m = {SEGMENT[0]}
-end_m = {SEGMENT[1]}
-mode = "visual"
-source = "manual"
-""")
+    write_street_project(
+        root, name="berlin_street", crs=CRS, route_xy_m=route, elements=names,
+        description="The test street ray-cast in open3d, 110 m, moved to Berlin (UTM 33N); not a bundled sample.",
+        forecast={"max_distance_m": 100.0, "start_utc": datetime(2022, 2, 4, 6, tzinfo=UTC),
+                  "end_utc": datetime(2022, 2, 4, 18, tzinfo=UTC), "step_s": 600, "margin_m": 10.0},
+        segment={"id": "seg-a", "start_m": SEGMENT[0], "end_m": SEGMENT[1], "source": "manual"})
     day = datetime(2022, 2, 4, tzinfo=UTC)
     local_end = SEGMENT[1] - 30.0 + 12.0
     frames, fixes, truth, _, _ = make_drive(street, 0.0, local_end, 0.5, good_until_m=14.0, good_from_m=local_end - 14.0)

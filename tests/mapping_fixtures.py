@@ -128,65 +128,20 @@ def make_drive(street: Street, start_m: float, end_m: float, step_m: float, late
 def write_project(root, street: Street, segment=(40.0, 60.0), margin_m: float = 10.0) -> None:
     """A minimal project around the street: route, one visual segment, a mapping drive and a
     QA drive (another lane, with its ground-truth CSV) as ROS 2 MCAP files."""
-    import json
     from pathlib import Path
 
-    import cv2
-    from pyproj import Transformer
-
-    from geoloc_studio.drives.write import DriveWriter
+    from geoloc_samples.street_project import write_street_drive, write_street_project
 
     root = Path(root)
     (root / "drives").mkdir(parents=True, exist_ok=True)
-    route = [[float(ORIGIN_M[0] - 30), float(ORIGIN_M[1])], [float(ORIGIN_M[0] + 200), float(ORIGIN_M[1])]]
-    (root / "route.geojson").write_text(json.dumps({
-        "type": "FeatureCollection", "crs": {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::27700"}},
-        "features": [{"type": "Feature", "properties": {}, "geometry": {"type": "LineString", "coordinates": route}}]}))
-    (root / "project.toml").write_text(f'''schema_version = 1
-name = "street"
-crs = "EPSG:27700"
-
-[inputs]
-dsm = ["dsm.tif"]
-elements = ["tle.txt"]
-
-[inputs.route]
-path = "route.geojson"
-
-[[inputs.drives]]
-name = "mapping"
-path = "drives/mapping.mcap"
-
-[[inputs.drives]]
-name = "qa"
-path = "drives/qa.mcap"
-
-[forecast]
-margin_m = {margin_m}
-
-[[segments]]
-id = "seg-t"
-start_m = {segment[0]}
-end_m = {segment[1]}
-mode = "visual"
-''')
-    to_wgs = Transformer.from_crs("EPSG:27700", "EPSG:4326", always_xy=True)
-    k = np.array([[CAMERA.fx_px, 0, CAMERA.cx_px], [0, CAMERA.fy_px, CAMERA.cy_px], [0, 0, 1]])
+    write_street_project(root, name="street", crs="EPSG:27700", route_xy_m=ORIGIN_M[:2] + np.array([[-30.0, 0], [200.0, 0]]),
+                         segment={"id": "seg-t", "start_m": segment[0], "end_m": segment[1]}, elements=["tle.txt"],
+                         forecast={"margin_m": margin_m})
     drives = {"mapping": make_drive(street, 0, 42, 0.5, good_until_m=8, good_from_m=34),
               "qa": make_drive(street, 1.3, 40, 2.5, lateral_m=-0.6, seed=5)}
     for name, (frames, fixes, truth, _, _) in drives.items():
-        with DriveWriter(root / "drives" / f"{name}.mcap") as w:
-            w.camera_info(int(frames[0].stamp_s * 1e9), k, CAMERA.width_px, CAMERA.height_px, D=(0, 0, 0, 0, 0))
-            for fr, fx in zip(frames, fixes):
-                t_ns = int(round(fr.stamp_s * 1e9))
-                _ok, buf = cv2.imencode(".jpg", fr.data[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 92])
-                w.compressed_image(t_ns, buf.tobytes())
-                lon, lat = to_wgs.transform(fx.x_m, fx.y_m)
-                var_h, var_v = fx.sigma_h_m**2, fx.sigma_v_m**2
-                w.navsat_fix(t_ns, lat, lon, fx.z_m, fx.status, [var_h, 0, 0, 0, var_h, 0, 0, 0, var_v])
-        if name == "qa":
-            rows = ["t_s,x_m,y_m,z_m"] + [f"{t:.6f},{x:.4f},{y:.4f},{z:.4f}" for t, x, y, z in truth]
-            (root / "drives" / "qa.gt.csv").write_text("\n".join(rows) + "\n")
+        write_street_drive(root / "drives" / f"{name}.mcap", frames, fixes, CAMERA, "EPSG:27700",
+                           truth=truth if name == "qa" else None)
 
 
 class Canyon(Street):

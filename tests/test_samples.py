@@ -233,3 +233,28 @@ def test_bilbao_committed_dsm_is_dem_plus_ndsm():
 def test_bilbao_compose_names_missing_file(tmp_path):
     with pytest.raises(InputError, match="source raster not found"):
         bilbao.compose(tmp_path)
+
+
+def test_street_project_writer_gives_a_loadable_project(tmp_path):
+    """The one writer of the mapping tests' and docs/qa_street_project.py's project files."""
+    from datetime import UTC, datetime
+
+    from geoloc_samples.street_project import write_street_project
+    from geoloc_studio.project import Project
+
+    write_street_project(tmp_path, name="berlin_street", crs="EPSG:25833", route_xy_m=[[391000.0, 5819000.0],
+                                                                                       [391170.0, 5819000.0]],
+                         segment={"id": "seg-a", "start_m": 55.0, "end_m": 115.0, "source": "manual"},
+                         elements=["tle/a.txt", "tle/b.txt"], description='a "quoted" description',
+                         forecast={"max_distance_m": 100.0, "start_utc": datetime(2022, 2, 4, 6, tzinfo=UTC),
+                                   "step_s": 600})
+    m = Project.load(tmp_path).model
+    assert (m.name, m.crs, m.description) == ("berlin_street", "EPSG:25833", 'a "quoted" description')
+    assert [d.name for d in m.inputs.drives] == ["mapping", "qa"] and m.inputs.elements == ["tle/a.txt", "tle/b.txt"]
+    assert m.forecast.max_distance_m == 100.0 and m.forecast.step_s == 600
+    assert m.forecast.start_utc == datetime(2022, 2, 4, 6, tzinfo=UTC)
+    (seg,) = m.segments
+    assert (seg.id, seg.start_m, seg.end_m, seg.mode, seg.source) == ("seg-a", 55.0, 115.0, "visual", "manual")
+    route = json.loads((tmp_path / "route.geojson").read_text())
+    assert route["features"][0]["geometry"]["coordinates"][1] == [391170.0, 5819000.0]
+    assert "25833" in route["crs"]["properties"]["name"]

@@ -105,17 +105,19 @@ def _qml(renderer: str, label_field: str | None = None) -> str:
             f'<qgis version="3.28.0" styleCategories="Symbology|Labeling">{renderer}{labels}</qgis>\n')
 
 
+def _by_mode(symbol, size_mm: float, labels: dict[str, str]) -> str:
+    """Green GNSS, red visual: the one colour rule of every layer split by ``mode``."""
+    return _categorized("mode", [(mode, labels[mode], symbol(str(i), layers.MODE_COLOURS[mode], size_mm))
+                                 for i, mode in enumerate(("gnss", "visual"))])
+
+
 def styles() -> dict[str, str]:
     """The default QML of every layer."""
-    gnss, visual = layers.MODE_COLOURS["gnss"], layers.MODE_COLOURS["visual"]
     return {
-        "route_modes": _qml(_categorized("mode", [
-            ("gnss", layers.MODE_LABELS["gnss"], _line_symbol("0", gnss, 1.4)),
-            ("visual", layers.MODE_LABELS["visual"], _line_symbol("1", visual, 1.4))]), label_field="id"),
-        "samples": _qml(_categorized("mode", [
-            ("gnss", "sample on a GNSS stretch", _marker_symbol("0", gnss, 1.2)),
-            ("visual", "sample on a visual segment", _marker_symbol("1", visual, 1.2))])),
-        "map_coverage": _qml(_single(_fill_symbol("0", visual, 70))),
+        "route_modes": _qml(_by_mode(_line_symbol, 1.4, layers.MODE_LABELS), label_field="id"),
+        "samples": _qml(_by_mode(_marker_symbol, 1.2, {"gnss": "sample on a GNSS stretch",
+                                                       "visual": "sample on a visual segment"})),
+        "map_coverage": _qml(_single(_fill_symbol("0", layers.MODE_COLOURS["visual"], 70))),
         "drives": _qml(_categorized("status_name", [
             (name, f"drive fix: {name}", _line_symbol(str(i), rgb, 0.5)) for i, (name, rgb) in enumerate(_DRIVE_COLOURS.items())])),
     }
