@@ -157,22 +157,25 @@ def test_without_a_current_forecast_the_drives_are_not_compared(canyon, tmp_path
 
 
 def test_a_drive_without_rtk_is_placed_by_its_own_good_fixes(canyon, tmp_path):
-    """A plain receiver (status fix, 0.7 m sigma, never RTK) is compared: its fixes are put on the
-    route between the fixes QA calls good, not only between RTK-grade ones (as the sample's
-    Foxglove clip, whose 0.5-4 m fixes were once 'not placed on the route' at all)."""
+    """A plain receiver (status fix, 0.7 m sigma, never RTK; 3 m sigma over its first 32 m) is
+    compared: its fixes are put on the route between the fixes QA calls good, not only between
+    RTK-grade ones, and the bad fixes before the first good one at their own foot (the sample's
+    Foxglove clip, 0.5-4 m fixes, was once 'not placed on the route' at all)."""
     project, forecast, _ = canyon
     copy = tmp_path / "plain"
     shutil.copytree(project.root, copy)
 
     def plain(s: float) -> tuple[int, float]:
-        return (-1, math.nan) if NO_FIX[0] <= s < NO_FIX[1] else (0, 0.7)
+        if NO_FIX[0] <= s < NO_FIX[1]:
+            return -1, math.nan
+        return (0, 3.0) if s < 32.5 else (0, 0.7)
 
     write_gnss_drive(copy / "drives" / "plain.mcap", (X0, Y0 + 249.5), at(9), 400.0, plain)
     register_drive(Project.load(copy), copy / "drives" / "plain.mcap", "plain")
     c = _drive(build_report(copy), "plain")
     assert c.status == "compared" and c.fixes == c.fixes_compared == 401
     ch = forecast.chainage_m
-    expected, _ = expected_confusion(forecast, 12, (ch >= 260) & (ch <= 340))
+    expected, _ = expected_confusion(forecast, 12, (ch <= 30) | ((ch >= 260) & (ch <= 340)))
     assert c.samples_compared == forecast.n_samples and c.confusion == expected
 
 

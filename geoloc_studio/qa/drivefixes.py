@@ -71,7 +71,9 @@ def load_drive_fixes(project, drive, route_xy_m: np.ndarray, config: QaConfig) -
 
     Every fix is put on the route in time, between the fixes this report itself calls good
     (:meth:`DriveFixes.bad` is false and the fix lies within ``config.max_off_route_m`` of the
-    route), each of those at its own foot on the route. A map build places frames only between
+    route), each of those at its own foot on the route; before the first and after the last of
+    them (or without two of them) a fix with a position near the route is put at its own foot,
+    a no-fix message is not placed. A map build places frames only between
     RTK-grade fixes (route.geometry's ``PLACE_MAX_SIGMA_H_M``); a drive without RTK (a plain
     receiver, the very drive whose fix quality is in question) would then not be placed at all,
     and a metre of fix error is small against the forecast's sample spacing.
@@ -97,8 +99,12 @@ def load_drive_fixes(project, drive, route_xy_m: np.ndarray, config: QaConfig) -
     off_route = np.where(ok, match.distance_m, np.nan)
     fixes = DriveFixes(drive.name, stamp_s, x, y, status, sigma, np.full(len(stamp_s), np.nan), off_route,
                        info.start_utc)
-    anchor = ~fixes.bad(config) & (np.nan_to_num(off_route, nan=np.inf) <= config.max_off_route_m)
+    near = np.nan_to_num(off_route, nan=np.inf) <= config.max_off_route_m
+    anchor = ~fixes.bad(config) & near
+    own = np.where(near, match.chainage_m, np.nan)
     if anchor.sum() >= 2:
         chainage, inside, _ = place_in_time(stamp_s, stamp_s[anchor], match.chainage_m[anchor])
-        fixes.chainage_m = np.where(inside, chainage, np.nan)
+        fixes.chainage_m = np.where(inside, chainage, own)
+    else:
+        fixes.chainage_m = own
     return fixes
