@@ -112,6 +112,9 @@ def test_busy_port_is_said_before_the_forecast_and_port_zero_is_named(tmp_path, 
         port = s.getsockname()[1]
         assert main(["view", str(root), "--port", str(port)]) == 1
     assert f"port {port} on 127.0.0.1 is already in use" in capsys.readouterr().err and opened == []
+    # a malformed --epoch is a usage error, found before the forecast too
+    assert main(["view", str(root), "--epoch", "garbage", "--port", "0"]) == 2
+    assert "--epoch: epoch 'garbage': not an ISO 8601 time" in capsys.readouterr().err and opened == []
     # --host 0.0.0.0 --port 0: the warning names the port the viewer is then given, not 0
     from geoloc_studio.errors import GeolocError
 

@@ -49,6 +49,14 @@ def run(args) -> int:
         raise UsageError(f"--port {args.port}: must be 0..65535")
     if args.point_budget is not None and args.point_budget < 1:
         raise UsageError(f"--point-budget {args.point_budget}: must be at least 1")
+    if args.epoch is not None:
+        from geoloc_studio.errors import InputError
+        from geoloc_studio.viewer.sky import parse_epoch
+
+        try:
+            parse_epoch(args.epoch)
+        except InputError as exc:
+            raise UsageError(f"--epoch: {exc}") from None
     project = Project.load(args.project)
     # a busy port is said before the forecast and the scene are made, not a minute later
     port = free_port(args.host, args.port)

@@ -45,14 +45,19 @@ def direction_enu(az_deg: np.ndarray, el_deg: np.ndarray, convergence_deg: float
     return np.stack([np.cos(e) * np.sin(b), np.cos(e) * np.cos(b), np.sin(e)], -1)
 
 
-def epoch_index(forecast, when_utc: str) -> int:
-    """Index of the forecast epoch nearest ``when_utc`` (ISO 8601, UTC)."""
+def parse_epoch(when_utc: str) -> np.datetime64:
+    """``when_utc`` (ISO 8601, UTC) as a datetime64[s]; InputError when it is not one."""
     from geoloc_studio.errors import InputError
 
     try:
-        t = np.datetime64(when_utc.rstrip("Z"), "s")
+        return np.datetime64(when_utc.rstrip("Z"), "s")
     except ValueError as exc:
         raise InputError(f"epoch {when_utc!r}: not an ISO 8601 time such as 2022-02-04T08:00Z ({exc})") from None
+
+
+def epoch_index(forecast, when_utc: str) -> int:
+    """Index of the forecast epoch nearest ``when_utc`` (ISO 8601, UTC)."""
+    t = parse_epoch(when_utc)
     return int(np.argmin(np.abs(forecast.times_utc.astype("datetime64[s]") - t)))
 
 
