@@ -17,7 +17,8 @@ from geoloc_studio.mapping.frames import Camera
 from geoloc_studio.mapping.mappack import DescriptorCodec, MapContent, write_map_pack
 
 SAMPLE_TLE = Path(__file__).resolve().parent.parent / "sample_projects" / "urban_canyon" / "tle"
-ORIGINS = {"EPSG:27700": (530000.0, 180000.0), "EPSG:32756": (334000.0, 6251000.0)}  # London; Sydney (UTM 56S)
+ORIGINS = {"EPSG:27700": (530000.0, 180000.0), "EPSG:32756": (334000.0, 6251000.0),  # London; Sydney (UTM 56S)
+           "EPSG:3006": (674000.0, 6580000.0), "EPSG:32723": (333000.0, 7395000.0)}  # Stockholm; São Paulo (UTM 23S)
 GROUND_M = 12.0
 CAMERA = Camera(640, 480, 500.0, 500.0, 320.0, 240.0)
 
