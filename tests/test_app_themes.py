@@ -23,6 +23,10 @@ def _luminance(style) -> float:
     return (0.2126 * c.red + 0.7152 * c.green + 0.0722 * c.blue) / 255
 
 
+def _luminance_rgb(c) -> float:
+    return (0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2]) / 255
+
+
 def _mean_background_luminance(widget) -> float:
     lum = [_luminance(seg.style) for strip in widget.render_canvas() for seg in strip if seg.style and seg.style.bgcolor]
     return float(np.mean(lum))
@@ -69,3 +73,33 @@ async def test_light_theme_redraws_map_strip_donut_light_and_is_kept(forecast_pr
     async with again.run_test(size=SIZE) as pilot:
         await open_and_wait(pilot, checks=False)
         assert again.theme == "textual-light"
+
+
+async def test_time_tab_shading_and_legend_follow_the_light_theme(forecast_project, user_config_home):
+    from geoloc_studio.app.panes.time import TimePane
+
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=SIZE) as pilot:
+        await open_and_wait(pilot, checks=False)
+        app.theme = "textual-light"
+        await pilot.press("9", "n")
+        fix = app.session.time_of_day().fix
+        mixed = np.flatnonzero(fix.any(axis=1) & ~fix.all(axis=1))
+        assert mixed.size  # a sample with a fix at some epochs only: both shades on its chart
+        app.move_cursor(int(mixed[0]))
+        await pilot.pause()
+        pane = app.main.pane(TimePane)
+        for chart in (pane.sample_chart, pane.segment_chart):
+            shades = {tuple(seg.style.bgcolor.get_truecolor()) for strip in chart.render_canvas()
+                      for seg in strip if seg.style and seg.style.bgcolor}
+            # The fix / no-fix shading and the axes' ground are the light palette's (they stayed dark).
+            assert {LIGHT.visual_shade, chart.palette.background} <= shades, shades
+            assert not {DARK.gnss_shade, DARK.visual_shade, DARK.background} & shades
+            assert _luminance_rgb(chart.palette.background) > 0.8
+        sample_shades = {tuple(seg.style.bgcolor.get_truecolor()) for strip in pane.sample_chart.render_canvas()
+                         for seg in strip if seg.style and seg.style.bgcolor}
+        assert LIGHT.gnss_shade in sample_shades
+        # The legend's fix / no-fix swatches are the chart's shades.
+        spans = pane.legend.render().spans
+        swatch = {str(s.style) for s in spans}
+        assert any("#afffaf" in s for s in swatch) and any("#ffafaf" in s for s in swatch), swatch

@@ -6,17 +6,16 @@ import io
 import xml.etree.ElementTree as ET
 
 import numpy as np
+import pytest
 from PIL import Image
 
 from app_fixtures import open_and_wait
 from geoloc_studio.app.canvas import CellCanvas
 from geoloc_studio.app.drawing import constellation_rgb
+from geoloc_studio.app.palette import DARK, LIGHT
 from geoloc_studio.app.studio import GeolocApp
 from geoloc_studio.app.time_drawing import (
-    FIX_BAR,
-    FIX_TINT,
     LEFT_COLS,
-    NO_FIX_TINT,
     SampleChart,
     SegmentChart,
     column_of,
@@ -39,30 +38,37 @@ def _series() -> SampleSeries:
     return SampleSeries(100.0, TIMES, ("gps", "galileo"), usable, pdop, fix, 4, 6.0)
 
 
-def test_sample_chart_stacks_the_constellations_and_shades_no_fix():
+@pytest.mark.parametrize("palette", [DARK, LIGHT], ids=["dark", "light"])
+def test_sample_chart_stacks_the_constellations_and_shades_no_fix(palette):
     # 8 plot columns: one epoch each.
     canvas = CellCanvas(LEFT_COLS + 8 + 5, 11)
-    draw_sample_chart(canvas, SampleChart(_series(), epoch=0))
+    draw_sample_chart(canvas, SampleChart(_series(), epoch=0), palette)
     px_h = 2 * 10  # 10 plot rows of 2 fill pixels
-    gps, gal = constellation_rgb("gps"), constellation_rgb("galileo")
+    gps, gal = constellation_rgb("gps", palette), constellation_rgb("galileo", palette)
     for c, (n_each, fix) in enumerate([(4, True)] * 4 + [(1, False)] * 2 + [(4, True)] * 2):
         col = canvas.fill[:px_h, LEFT_COLS + c]
         ymax = 10.0  # 8 usable at most -> rounded up to 10
         assert (col == gps).all(axis=1).sum() == round(n_each / ymax * px_h)
         assert (col == gal).all(axis=1).sum() == round(2 * n_each / ymax * px_h) - round(n_each / ymax * px_h)
-        assert tuple(col[0]) == (FIX_TINT if fix else NO_FIX_TINT)
+        # The fix / no-fix shading is the theme's GNSS / visual shade (it was a fixed dark green / red).
+        assert tuple(col[0]) == (palette.gnss_shade if fix else palette.visual_shade)
+    assert (canvas.fill[:, :LEFT_COLS] == palette.background).all()  # the axes stand on the theme's background
     text = canvas.plain()
     assert "UTC 06:00" in text.splitlines()[-1]  # the time axis (one label fits 8 columns)
     assert text.splitlines()[0][LEFT_COLS] == "▼"  # the marker on epoch 0
 
 
-def test_segment_chart_fills_the_share_and_marks_the_best_window():
+@pytest.mark.parametrize("palette", [DARK, LIGHT], ids=["dark", "light"])
+def test_segment_chart_fills_the_share_and_marks_the_best_window(palette):
     share = np.array([0.0, 0.5, 1.0, 1.0, 1.0, 0.2, 1.0, 0.0])
     canvas = CellCanvas(LEFT_COLS + 8 + 5, 11)
-    draw_segment_chart(canvas, SegmentChart(SegmentSeries(0.0, 50.0, TIMES, share, 10), epoch=7, label="seg-001"))
+    draw_segment_chart(canvas, SegmentChart(SegmentSeries(0.0, 50.0, TIMES, share, 10), epoch=7, label="seg-001"),
+                       palette)
     px_h = 20
     for c, v in enumerate(share):
-        assert (canvas.fill[:px_h, LEFT_COLS + c] == FIX_BAR).all(axis=1).sum() == round(v * px_h)
+        col = canvas.fill[:px_h, LEFT_COLS + c]
+        assert (col == palette.gnss_shade_sel).all(axis=1).sum() == round(v * px_h)
+        assert (col == palette.visual_shade).all(axis=1).sum() == px_h - round(v * px_h)
     top = canvas.plain().splitlines()[0]
     assert top[LEFT_COLS + 2] == "├" and top[LEFT_COLS + 4] == "┤"  # epochs 2-4, the longest full run
 

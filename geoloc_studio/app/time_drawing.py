@@ -14,18 +14,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from geoloc_studio.app.canvas import CellCanvas
-from geoloc_studio.app.drawing import BACKGROUND, GREY, WHITE, YELLOW, constellation_rgb
+from geoloc_studio.app.palette import DARK, Palette
 
 if TYPE_CHECKING:  # the forecast package loads with the first forecast, not at start-up
     from geoloc_studio.forecast.timeofday import SampleSeries, SegmentSeries
 
 LEFT_COLS = 5  # left axis labels
 RIGHT_COLS = 5  # PDOP axis labels (the segment chart keeps the same width so the time axes line up)
-FIX_TINT = (14, 52, 28)  # sky behind the stack where the sample has a fix
-NO_FIX_TINT = (66, 18, 18)
-FIX_BAR = (22, 130, 60)  # the same green / red as the Sky tab's time bar
-PDOP_RGB = WHITE
-MARKER_RGB = YELLOW
 _STEPS_MIN = (15, 30, 60, 120, 180, 360, 720, 1440)
 
 
@@ -61,7 +56,7 @@ def column_of(epoch: float, n_epochs: int, plot_w: int) -> int:
     return LEFT_COLS + int(np.clip(np.floor((epoch + 0.5) / max(n_epochs, 1) * plot_w), 0, plot_w - 1))
 
 
-def _time_axis(canvas: CellCanvas, row: int, times_utc: np.ndarray) -> None:
+def _time_axis(canvas: CellCanvas, row: int, times_utc: np.ndarray, p: Palette) -> None:
     """``HH:MM`` labels at round times (the date at midnight), as many as fit apart."""
     n = times_utc.size
     plot_w = plot_width(canvas.width)
@@ -82,28 +77,29 @@ def _time_axis(canvas: CellCanvas, row: int, times_utc: np.ndarray) -> None:
             text = str(t)[5:10]
         c = min(max(col - 2, 4), canvas.width - len(text))
         if c >= free_from:
-            canvas.text(row, c, text, WHITE, BACKGROUND)
+            canvas.text(row, c, text, p.text, p.background)
             free_from = c + len(text) + 1
         t = t + np.timedelta64(step_min, "m")
-    canvas.text(row, 0, "UTC", GREY, BACKGROUND)
+    canvas.text(row, 0, "UTC", p.muted, p.background)
 
 
-def _marker(canvas: CellCanvas, epoch: int, n_epochs: int, rows: int) -> None:
+def _marker(canvas: CellCanvas, epoch: int, n_epochs: int, rows: int, p: Palette) -> None:
     col = column_of(epoch, n_epochs, plot_width(canvas.width))
-    ink = canvas.ink(MARKER_RGB)
+    ink = canvas.ink(p.cursor)
     canvas.vline(col * 2 + 1, 4, rows * 4 - 1, ink, dash=1)
-    canvas.text(0, col, "▼", MARKER_RGB, None)
+    canvas.text(0, col, "▼", p.cursor, None)
 
 
-def draw_sample_chart(canvas: CellCanvas, chart: SampleChart) -> None:
+def draw_sample_chart(canvas: CellCanvas, chart: SampleChart, p: Palette = DARK) -> None:
     """Usable satellites at one sample, stacked by constellation, with PDOP on the right axis.
 
-    The sky behind the stack is tinted green where the sample has a fix and red where it has
-    none; the dashed yellow line is ``min_satellites``, the dashed white one ``max_pdop``.
+    The sky behind the stack takes the palette's GNSS shade where the sample has a fix and its
+    visual shade where it has none; the dashed threshold line is ``min_satellites``, the dashed
+    text-coloured one ``max_pdop``.
     """
     s = chart.series
     w, h = canvas.width, canvas.height
-    canvas.fill[:] = BACKGROUND
+    canvas.fill[:] = p.background
     n = s.times_utc.size
     if n == 0:
         return
@@ -122,36 +118,41 @@ def draw_sample_chart(canvas: CellCanvas, chart: SampleChart) -> None:
     # Pixel row y of a column is in the first band whose top is at or above it, else it is sky.
     inside = np.arange(px_h)[None, :, None] >= tops[:, None, :]  # (c, px_h, plot_w)
     band = np.argmax(inside, axis=0)
-    palette = np.array([constellation_rgb(c) for c in s.constellations] or [FIX_TINT], dtype=np.uint8)
-    sky = np.where(col_fix[None, :, None], np.array(FIX_TINT, np.uint8), np.array(NO_FIX_TINT, np.uint8))
-    canvas.fill[:px_h, LEFT_COLS:LEFT_COLS + plot_w] = np.where(inside.any(axis=0)[..., None], palette[band], sky)
+    bands = np.array([p.constellation(c) for c in s.constellations] or [p.gnss_shade], dtype=np.uint8)
+    sky = np.where(col_fix[None, :, None], np.array(p.gnss_shade, np.uint8), np.array(p.visual_shade, np.uint8))
+    canvas.fill[:px_h, LEFT_COLS:LEFT_COLS + plot_w] = np.where(inside.any(axis=0)[..., None], bands[band], sky)
     dots_h = rows * 4
 
     def ydot(v, vmax):
         return dots_h - 1 - np.asarray(v, dtype=np.float64) / vmax * (dots_h - 1)
 
     x0, x1 = LEFT_COLS * 2, (LEFT_COLS + plot_w) * 2 - 1
-    canvas.hline(float(ydot(s.min_satellites, ymax)), x0, x1, canvas.ink(YELLOW), dash=2)
+    canvas.hline(float(ydot(s.min_satellites, ymax)), x0, x1, canvas.ink(p.threshold), dash=2)
     pmax = max(2.0 * s.max_pdop, 4.0)
-    pdop_ink = canvas.ink(PDOP_RGB)
+    pdop_ink = canvas.ink(p.text)
     canvas.hline(float(ydot(s.max_pdop, pmax)), x0, x1, pdop_ink, dash=1)
-    p = np.where(np.isfinite(s.pdop), np.minimum(s.pdop, pmax), np.nan)
+    pdop = np.where(np.isfinite(s.pdop), np.minimum(s.pdop, pmax), np.nan)
     xs = LEFT_COLS * 2 + (np.arange(n) + 0.5) / n * (plot_w * 2)
-    canvas.polyline(xs, ydot(p, pmax), pdop_ink)
-    _marker(canvas, chart.epoch, n, rows)
+    canvas.polyline(xs, ydot(pdop, pmax), pdop_ink)
+    _marker(canvas, chart.epoch, n, rows, p)
     for v in sorted({0, s.min_satellites, int(ymax)}):
-        canvas.text(int(ydot(v, ymax) // 4), 0, f"{v:>3d}", YELLOW if v == s.min_satellites else WHITE, BACKGROUND)
+        canvas.text(int(ydot(v, ymax) // 4), 0, f"{v:>3d}", p.threshold if v == s.min_satellites else p.text,
+                    p.background)
     right = LEFT_COLS + plot_w + 1
     for v in sorted({0.0, s.max_pdop, pmax}):
-        canvas.text(int(ydot(v, pmax) // 4), right, f"{v:g}"[:4], WHITE, BACKGROUND)
-    _time_axis(canvas, h - 1, s.times_utc)
+        canvas.text(int(ydot(v, pmax) // 4), right, f"{v:g}"[:4], p.text, p.background)
+    _time_axis(canvas, h - 1, s.times_utc, p)
 
 
-def draw_segment_chart(canvas: CellCanvas, chart: SegmentChart) -> None:
-    """The share of the segment with a fix per column (green, the rest red) and its best window."""
+def draw_segment_chart(canvas: CellCanvas, chart: SegmentChart, p: Palette = DARK) -> None:
+    """The share of the segment with a fix per column and its best window.
+
+    The share is filled in the green of the Sky tab's time bar (the palette's selected GNSS
+    shade), the rest in the visual shade behind the sample chart's no-fix columns.
+    """
     s = chart.series
     w, h = canvas.width, canvas.height
-    canvas.fill[:] = BACKGROUND
+    canvas.fill[:] = p.background
     n = s.times_utc.size
     if n == 0:
         return
@@ -162,19 +163,19 @@ def draw_segment_chart(canvas: CellCanvas, chart: SegmentChart) -> None:
     tops = np.clip(px_h - np.round(share * px_h).astype(np.int64), 0, px_h)
     filled = np.arange(px_h)[:, None] >= tops[None, :]  # (px_h, plot_w)
     canvas.fill[:px_h, LEFT_COLS:LEFT_COLS + plot_w] = np.where(
-        filled[..., None], np.array(FIX_BAR, np.uint8), np.array(NO_FIX_TINT, np.uint8))
+        filled[..., None], np.array(p.gnss_shade_sel, np.uint8), np.array(p.visual_shade, np.uint8))
     first, stop = s.best_window()
     if stop > first:
         c0, c1 = column_of(first, n, plot_w), column_of(stop - 1, n, plot_w)
         bar = "├" + "─" * max(c1 - c0 - 1, 0) + "┤" if c1 > c0 else "┃"
-        canvas.text(0, c0, bar, YELLOW, None)
+        canvas.text(0, c0, bar, p.cursor, None)
         label = " best "
         at = c0 + (c1 - c0 + 1 - len(label)) // 2 if c1 - c0 + 1 >= len(label) + 2 else c1 + 1
         if at + len(label) > LEFT_COLS + plot_w:
             at = c0 - len(label)
-        canvas.text(0, at, label, YELLOW, BACKGROUND)
-    _marker(canvas, chart.epoch, n, rows)
+        canvas.text(0, at, label, p.cursor, p.background)
+    _marker(canvas, chart.epoch, n, rows, p)
     dots_h = rows * 4
     for v, text in ((0.0, "  0%"), (0.5, " 50%"), (1.0, "100%")):
-        canvas.text(int((dots_h - 1 - v * (dots_h - 1)) // 4), 0, text, WHITE, BACKGROUND)
-    _time_axis(canvas, h - 1, s.times_utc)
+        canvas.text(int((dots_h - 1 - v * (dots_h - 1)) // 4), 0, text, p.text, p.background)
+    _time_axis(canvas, h - 1, s.times_utc, p)

@@ -14,7 +14,7 @@ from textual.widget import Widget
 from textual.widgets import Static
 
 from geoloc_studio.app.actions import Action
-from geoloc_studio.app.drawing import constellation_rgb
+from geoloc_studio.app.palette import Palette, markup
 from geoloc_studio.app.panes.cursor import CursorPane, epoch_actions
 from geoloc_studio.app.panes.route import dop_text
 from geoloc_studio.app.panes.sky import no_fix_reason
@@ -24,10 +24,6 @@ from geoloc_studio.app.widgets.time_chart import TimeChart
 from geoloc_studio.app.workers import reported
 
 NAMES = {"gps": "GPS", "galileo": "Galileo", "glonass": "GLONASS", "beidou": "BeiDou", "qzss": "QZSS"}
-
-
-def _hex(rgb: tuple[int, int, int]) -> str:
-    return "#{:02x}{:02x}{:02x}".format(*rgb)
 
 
 def _hm(t: np.datetime64) -> str:
@@ -44,17 +40,19 @@ def sample_title(s: Session) -> str:
             f"[bold]▼ {_hm(f.times_utc[e])} UTC[/] {int(x.total[e])} usable, PDOP {dop_text(float(x.pdop[e])).replace('-', 'none')}: {now}")
 
 
-def legend(s: Session, width: int) -> str:
-    """The chart's key; below 100 columns in one line with the constellations' letters."""
+def legend(s: Session, width: int, p: Palette) -> str:
+    """The chart's key in the chart's colours; below 100 columns in one line with the constellations' letters."""
     x = s.sample_series()
     short = width < 100
-    bands = " ".join(f"[{_hex(constellation_rgb(c))}]■[/]{CONSTELLATION_KEYS.get(c, c) if short else NAMES.get(c, c)}"
+    bands = " ".join(f"[{markup(p.constellation(c))}]■[/]{CONSTELLATION_KEYS.get(c, c) if short else NAMES.get(c, c)}"
                      for c in x.constellations)
+    text, threshold, cursor = markup(p.text), markup(p.threshold), markup(p.cursor)
+    fix = f"[{text} on {markup(p.gnss_shade)}]fix[/] [{text} on {markup(p.visual_shade)}]no fix[/]"
     if short:
-        return (f"{bands} [bold white]━[/]PDOP [yellow]┄[/]min {x.min_satellites} [white]┄[/]PDOP {x.max_pdop:g} "
-                "[on #0e341c]fix[/] [on #421212]no fix[/] [dim], . ▼  v export[/]")
-    return (f"usable: {bands}  [bold white]━[/]PDOP (right)  [yellow]┄[/]min {x.min_satellites} sats  "
-            f"[white]┄[/]max PDOP {x.max_pdop:g}  [on #0e341c]fix[/] [on #421212]no fix[/]  [dim], . ▼ time  v export[/]")
+        return (f"{bands} [bold {text}]━[/]PDOP [{threshold}]┄[/]min {x.min_satellites} [{text}]┄[/]PDOP {x.max_pdop:g} "
+                f"{fix} [{cursor}]▼[/][dim], .  v export[/]")
+    return (f"usable: {bands}  [bold {text}]━[/]PDOP (right)  [{threshold}]┄[/]min {x.min_satellites} sats  "
+            f"[{text}]┄[/]max PDOP {x.max_pdop:g}  {fix}  [{cursor}]▼[/][dim] time , .  v export[/]")
 
 
 def segment_title(s: Session) -> str:
@@ -122,8 +120,8 @@ class TimePane(CursorPane):
             return
         self.sample_head.update(sample_title(s))
         self.sample_chart.set_chart(SampleChart(s.sample_series(), s.epoch))
-        if changes & (Change.PROJECT | Change.FORECAST | Change.SEGMENTS):
-            self.legend.update(legend(s, self.size.width))
+        if changes & (Change.PROJECT | Change.FORECAST | Change.SEGMENTS | Change.SKY):  # SKY: also a new theme
+            self.legend.update(legend(s, self.size.width, self.sample_chart.palette))
         seg = s.selected_segment()
         self.segment_head.update(segment_title(s))
         if seg is None:
@@ -137,7 +135,7 @@ class TimePane(CursorPane):
 
     def on_resize(self, event: events.Resize) -> None:
         if self.session.sample_series() is not None:
-            self.legend.update(legend(self.session, event.size.width))
+            self.legend.update(legend(self.session, event.size.width, self.sample_chart.palette))
 
     def action_epoch(self, n: int) -> None:
         self.changed(self.session.set_epoch(self.session.epoch + n))

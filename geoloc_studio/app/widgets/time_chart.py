@@ -5,7 +5,6 @@ from __future__ import annotations
 from textual import events
 
 from geoloc_studio.app.canvas import CellCanvas
-from geoloc_studio.app.drawing import GREY
 from geoloc_studio.app.messages import EpochChosen
 from geoloc_studio.app.time_drawing import SampleChart, SegmentChart, draw_sample_chart, draw_segment_chart, epoch_at
 from geoloc_studio.app.widgets import css_beside
@@ -29,12 +28,13 @@ class TimeChart(CanvasWidget):
         self.redraw()
 
     def draw(self, canvas: CellCanvas) -> None:
+        p = self.palette
         if self.chart is None:
-            canvas.text(canvas.height // 2, 2, self.message, GREY)
+            canvas.text(canvas.height // 2, 2, self.message, p.muted)
         elif isinstance(self.chart, SampleChart):
-            draw_sample_chart(canvas, self.chart)
+            draw_sample_chart(canvas, self.chart, p)
         else:
-            draw_segment_chart(canvas, self.chart)
+            draw_segment_chart(canvas, self.chart, p)
 
     def on_click(self, event: events.Click) -> None:
         if self.chart is not None and self.chart.series.times_utc.size:
