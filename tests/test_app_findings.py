@@ -183,3 +183,45 @@ async def test_overview_stacks_at_80_columns(forecast_project):
         assert ov.inputs.size.width >= 70  # it was 12 columns beside the settings
         button = ov.forecast_panel.run_button
         assert button.region.right <= 80 and button.region.width > 0
+
+
+async def test_every_tab_is_readable_at_80_columns(forecast_project):
+    from textual.widgets import Tab, Tabs
+
+    from geoloc_studio.app.panes import PANES
+
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await open_and_wait(pilot, checks=False)
+        for key in ("1", "9", "4"):
+            await pilot.press(key)
+            await pilot.pause()
+            tabs = app.main.tabs.query_one(Tabs)
+            assert tabs.scroll_x == 0  # the bar does not scroll (at 80 columns the Overview fell off its left edge)
+            shown = {t.id.removeprefix("--content-tab-"): t for t in tabs.query(Tab)}
+            for pane in PANES:
+                tab = shown[pane.TAB]
+                assert tab.region.x >= 0 and tab.region.right <= 80, (pane.TAB, tab.region)
+                assert pane.KEY in tab.label_text  # every tab keeps its key
+            active = app.main.active_pane()
+            assert active.LABEL in shown[active.TAB].label_text  # the shown one keeps its name
+    # Wide, the labels stay as they were.
+    async with GeolocApp(forecast_project).run_test(size=(160, 50)) as pilot:
+        await pilot.pause()
+        assert pilot.app.main.tabs.get_tab("overview").label_text == "Overview [1]"
+
+
+def test_tab_labels_shorten_only_as_far_as_the_width_needs():
+    from geoloc_studio.app.panes import PANES
+    from geoloc_studio.app.screens.main import TAB_PADDING, tab_labels
+
+    def width(labels):
+        return sum(len(t) + TAB_PADDING for t in labels)
+
+    wide = tab_labels(PANES, 200, "sky")
+    assert wide[0] == "Overview [1]"
+    mid = tab_labels(PANES, width(wide) - 1, "sky")
+    assert mid[0] == "1 Overview" and width(mid) < width(wide)
+    narrow = tab_labels(PANES, width(mid) - 1, "sky")
+    assert narrow[2] == "3 Sky" and narrow[0] == "1" and width(narrow) < width(mid)
+    assert tab_labels(PANES, 10, "sky") == narrow  # narrower still: the keys only, the bar scrolls

@@ -54,6 +54,11 @@ def test_snapshot_overview(snap_compare, forecast_project):
     assert snap_compare(GeolocApp(forecast_project), terminal_size=SIZE, run_before=_before("1"))
 
 
+def test_snapshot_overview_at_80x24(snap_compare, forecast_project):
+    # Every tab named by its key and the shown one by its name too: the bar no longer scrolls.
+    assert snap_compare(GeolocApp(forecast_project), terminal_size=(80, 24), run_before=_before("1"))
+
+
 def test_snapshot_route(snap_compare, forecast_project):
     assert snap_compare(GeolocApp(forecast_project), terminal_size=SIZE, run_before=_before("2", chainage_m=1000.0, epoch=4))
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import TypeVar
 
+from textual import events, on
 from textual.app import ComposeResult
 from textual.screen import Screen
 from textual.widgets import Footer, Header, Static, TabbedContent, TabPane, Tabs
@@ -12,6 +13,23 @@ from geoloc_studio.app.panes import PANES
 from geoloc_studio.app.panes.base import Pane
 
 P = TypeVar("P", bound=Pane)
+
+TAB_PADDING = 2  # a Tab's padding (Textual's ``padding: 0 1``)
+
+
+def tab_labels(panes: list[type[Pane]] | list[Pane], width: int, active: str) -> list[str]:
+    """The tabs' labels in the first style whose row fits in ``width`` columns.
+
+    ``Route [2]``, else ``2 Route``, else only the shown tab named (``1 2 3 Sky 4 ...``): a tab
+    bar wider than the terminal scrolls, and the tabs off its edge (at 80 columns the Overview
+    and the Time tab) could be neither read nor clicked.
+    """
+    styles = [
+        [f"{p.LABEL} [{p.KEY}]" for p in panes],
+        [f"{p.KEY} {p.LABEL}" for p in panes],
+        [f"{p.KEY} {p.LABEL}" if active == p.TAB else p.KEY for p in panes],
+    ]
+    return next((labels for labels in styles if sum(len(t) + TAB_PADDING for t in labels) <= width), styles[-1])
 
 
 class MainScreen(Screen):
@@ -57,6 +75,20 @@ class MainScreen(Screen):
     def on_mount(self) -> None:
         # Left/right belong to the route cursor; tabs switch with their digit or a click.
         self.tabs.query_one(Tabs).can_focus = False
+
+    def on_resize(self, event: events.Resize) -> None:
+        self._label_tabs(event.size.width)
+
+    @on(TabbedContent.TabActivated)
+    def _tab_shown(self, event: TabbedContent.TabActivated) -> None:
+        self._label_tabs(self.size.width)
+
+    def _label_tabs(self, width: int) -> None:
+        labels = tab_labels(self.panes, width, self.tabs.active)
+        for pane, label in zip(self.panes, labels, strict=True):
+            tab = self.tabs.get_tab(pane.TAB)
+            if tab.label_text != label:
+                tab.label = label
 
     def compose(self) -> ComposeResult:
         yield Header()
