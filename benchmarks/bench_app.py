@@ -1,13 +1,20 @@
-"""App responsiveness on the urban_canyon sample: launch -> first full screen, cursor move -> donut.
+"""App responsiveness on the urban_canyon sample: launch -> first useful paint and first full
+screen, cursor move -> donut.
+
+Each launch is a whole process started as a user starts it (`geoloc-studio open PROJECT`, with
+only the terminal made headless), timed to two moments:
+- first useful paint: the project's name, inputs and time window are on screen (``app.first_paint``);
+- full screen: the project is read and its Overview drawn, the settings as text (``app.screen_drawn``);
+- settings editable: their input fields mounted in its place, a frame later (``app.ready``).
 
 Baselines measured in the same run:
 - launch: a bare Textual app (one Static) started the same way, i.e. the framework's floor;
 - cursor move: a bare Textual app whose key handler updates one Static (the floor of any
   key -> repaint round trip), plus the parts of ours (sky tracks, donut drawing) on their own.
 
-Targets (issue 15): first full screen <= 2x the bare app (1.0 s on the sample), key -> donut
-<= 50 ms of our own work. Each launch also reports the child's CPU time (all threads) at that
-moment: on a machine shared with other jobs the CPU-time ratio is the steadier of the two.
+Targets (issue 15): first useful paint and full screen <= 2x the bare app (0.5 s and 1.0 s on
+the sample), key -> donut <= 50 ms of our own work. Each moment also reports the child's CPU
+time (all threads): on a machine shared with other jobs the CPU-time ratio is the steadier.
 
     /work/venv/bin/python benchmarks/bench_app.py [--runs 3]
 """
@@ -29,16 +36,25 @@ ROOT = Path(__file__).resolve().parent.parent
 BENCH_ENV = {**os.environ, "XDG_CONFIG_HOME": tempfile.mkdtemp(prefix="bench_app_config_")}
 SAMPLE = ROOT / "sample_projects" / "urban_canyon"
 
+# The CLI's own path (`geoloc-studio open`), with GeolocApp.run made headless and watched.
 CHILD_STUDIO = r"""
 import sys, threading, time
-from geoloc_studio.app.studio import GeolocApp
-app = GeolocApp(sys.argv[1])
-def watch():
-    app.ready.wait()
-    print(f"READY {time.time():.6f} {time.process_time():.6f}", flush=True)
-    app.call_from_thread(app.exit)
-threading.Thread(target=watch, daemon=True).start()
-app.run(headless=True, size=(160, 50))
+import geoloc_studio.app.studio as studio
+run = studio.GeolocApp.run
+def headless_run(app, *args, **kwargs):
+    def watch():
+        for name in ("first_paint", "screen_drawn"):  # (a build from before them has neither)
+            if hasattr(app, name):
+                getattr(app, name).wait()
+                print(f"{name} {time.time():.6f} {time.process_time():.6f}", flush=True)
+        app.ready.wait()
+        print(f"READY {time.time():.6f} {time.process_time():.6f}", flush=True)
+        app.call_from_thread(app.exit)
+    threading.Thread(target=watch, daemon=True).start()
+    return run(app, headless=True, size=(160, 50))
+studio.GeolocApp.run = headless_run
+from geoloc_studio.cli.main import main
+sys.exit(main(["open", sys.argv[1]]))
 """
 
 CHILD_BARE = r"""
@@ -57,16 +73,23 @@ Bare().run(headless=True, size=(160, 50))
 """
 
 
-def launch_s(code: str, *args: str) -> tuple[float, float]:
-    """(wall seconds, child CPU seconds) from the start of a fresh process to its READY line."""
+def launch_s(code: str, *args: str) -> dict[str, tuple[float, float]]:
+    """{"first_paint"/"screen_drawn"/"READY": (wall seconds, child CPU seconds)} from the start of a
+    fresh process to its first useful paint, its full screen and its editable screen (the bare
+    app's one frame is all three)."""
     t0 = time.time()
     out = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=300, cwd=ROOT,
                          check=False, env=BENCH_ENV)
+    marks = {}
     for line in out.stdout.splitlines():
-        if line.startswith("READY"):
-            _, wall, cpu = line.split()
-            return float(wall) - t0, float(cpu)
-    raise RuntimeError(f"child did not report READY:\n{out.stdout}\n{out.stderr}")
+        if line.startswith(("first_paint", "screen_drawn", "READY")):
+            name, wall, cpu = line.split()
+            marks[name] = (float(wall) - t0, float(cpu))
+    if "READY" not in marks:
+        raise RuntimeError(f"child did not report READY:\n{out.stdout}\n{out.stderr}")
+    marks.setdefault("screen_drawn", marks["READY"])
+    marks.setdefault("first_paint", marks["screen_drawn"])
+    return marks
 
 
 async def cursor_moves(n: int, project: Path) -> dict[str, list[float]]:
@@ -157,13 +180,15 @@ def main() -> None:
     for _ in range(args.runs):
         bare.append(launch_s(CHILD_BARE))
         studio.append(launch_s(CHILD_STUDIO, str(args.project)))
-    bare_wall, bare_cpu = [b[0] for b in bare], [b[1] for b in bare]
-    wall, cpu = [s[0] for s in studio], [s[1] for s in studio]
-    print("launch -> first full screen (fresh process, headless 160x50)")
-    print(f"  bare Textual app (baseline)  wall {ms(bare_wall)}   CPU {ms(bare_cpu)}")
-    print(f"  geoloc-studio sample         wall {ms(wall)}   CPU {ms(cpu)}")
-    print(f"  ratio studio / bare          wall {statistics.median(wall) / statistics.median(bare_wall):.2f}x   "
-          f"CPU {statistics.median(cpu) / statistics.median(bare_cpu):.2f}x   target <= 2x")
+    bare_wall, bare_cpu = [b["READY"][0] for b in bare], [b["READY"][1] for b in bare]
+    print("launch (fresh process, `geoloc-studio open`, headless 160x50)")
+    print(f"  bare Textual app (baseline)    wall {ms(bare_wall)}   CPU {ms(bare_cpu)}")
+    for mark, what in (("first_paint", "first useful paint"), ("screen_drawn", "full screen"),
+                       ("READY", "settings editable")):
+        wall, cpu = [s[mark][0] for s in studio], [s[mark][1] for s in studio]
+        print(f"  studio {what:<22}  wall {ms(wall)}   CPU {ms(cpu)}")
+        print(f"    ratio to the bare app        wall {statistics.median(wall) / statistics.median(bare_wall):.2f}x   "
+              f"CPU {statistics.median(cpu) / statistics.median(bare_cpu):.2f}x   target <= 2x")
 
     t = asyncio.run(cursor_moves(args.moves, args.project))
     floor = asyncio.run(bare_key_repaint(args.moves))

@@ -207,7 +207,7 @@ async def test_every_tab_is_readable_at_80_columns(forecast_project):
             assert active.LABEL in shown[active.TAB].label_text  # the shown one keeps its name
     # Wide, the labels stay as they were.
     async with GeolocApp(forecast_project).run_test(size=(160, 50)) as pilot:
-        await pilot.pause()
+        await open_and_wait(pilot, checks=False)
         assert pilot.app.main.tabs.get_tab("overview").label_text == "Overview [1]"
 
 

@@ -45,6 +45,8 @@ async def test_a_failing_worker_is_logged_once_and_the_app_carries_on(tmp_path):
 
     app = GeolocApp(tmp_path / "nowhere")
     async with app.run_test(size=(100, 30)) as pilot:
+        # The main screen (and its Log) replaces the first one once the open worker is done.
+        await wait_until(pilot, lambda: app.main is not None, what="the main screen")
         log = app.log_pane.log_panel
         await wait_until(pilot, lambda: any(level == "error" for level, _ in log.entries), what="the error")
         await pilot.pause(0.2)

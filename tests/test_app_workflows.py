@@ -250,6 +250,7 @@ async def test_broken_project_is_reported_not_a_traceback(tmp_path):
     (folder / "project.toml").write_text("schema_version = 1\nname = 'x'\ncrs = 'EPSG:4326'\n[inputs\n")
     app = GeolocApp(folder)
     async with app.run_test(size=SIZE) as pilot:
+        await wait_until(pilot, lambda: app.main is not None, what="the main screen")
         log = app.main.query_one("#log-panel")
         await wait_until(pilot, lambda: any(level == "error" for level, _ in log.entries), what="the error")
         assert app.session.project is None and app.is_running

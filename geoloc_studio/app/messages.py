@@ -7,11 +7,14 @@ themselves, and :class:`BuildRequested` to hand a map build to the Jobs pane.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from textual.message import Message
 
-from geoloc_studio.app.session import Change, JobView
+from geoloc_studio.app.changes import Change
+
+if TYPE_CHECKING:  # the app's first screen imports this module before the session's numpy and pydantic
+    from geoloc_studio.app.session import JobView
 
 
 class ForecastProgress(Message):

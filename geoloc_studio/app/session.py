@@ -8,7 +8,6 @@ the :class:`Change` flags of what it changed, which the app hands to every pane 
 from __future__ import annotations
 
 import contextlib
-import enum
 import sys
 import time
 from dataclasses import dataclass, field
@@ -16,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from geoloc_studio.app.changes import Change
 from geoloc_studio.app.history import History, Snapshot
 from geoloc_studio.app.loader import Samples, StudioData
 from geoloc_studio.errors import GeolocError
@@ -27,29 +27,6 @@ CONSTELLATION_KEYS = {"gps": "G", "galileo": "E", "glonass": "R", "beidou": "C",
 LOG_TAIL_LINES = 14
 TERMINAL = TERMINAL_STATUSES
 _RANK = {"queued": 0, "running": 1, "done": 2, "failed": 2, "cancelled": 2}
-
-
-class Change(enum.Flag):
-    """What a session method changed (the panes redraw only what depends on it)."""
-
-    NONE = 0
-    PROJECT = enum.auto()  # a project was opened: everything
-    SEGMENTS = enum.auto()  # segments or settings (the history moved)
-    FORECAST = enum.auto()
-    CURSOR = enum.auto()
-    SELECTION = enum.auto()  # the selected segment
-    SKY = enum.auto()  # epoch, shown constellations, track span
-    CHECKS = enum.auto()
-    DRIVES = enum.auto()  # the drives, the selected drive, the track shown
-    JOBS = enum.auto()
-    SAVED = enum.auto()
-
-    @classmethod
-    def everything(cls) -> Change:
-        out = cls.NONE
-        for c in cls:
-            out |= c
-        return out
 
 
 @dataclass(frozen=True)

@@ -11,36 +11,36 @@ import functools
 import threading
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from textual import on, work
+from textual import on
 from textual.app import App, SystemCommand
 from textual.content import Content
 from textual.screen import Screen
 from textual.widgets import TabbedContent
 
 from geoloc_studio.app.actions import APP_ACTIONS, bindings
+from geoloc_studio.app.changes import Change
 from geoloc_studio.app.messages import BuildRequested, Changed, CursorMoved, EpochChosen, SegmentChosen
-from geoloc_studio.app.panes import all_actions, view_actions
-from geoloc_studio.app.panes.base import Pane
-from geoloc_studio.app.panes.drives import DrivesPane
-from geoloc_studio.app.panes.jobs import JobsPane
-from geoloc_studio.app.panes.log import LogPane
-from geoloc_studio.app.panes.overview import OverviewPane
-from geoloc_studio.app.screens.main import MainScreen
-from geoloc_studio.app.session import Change, Session
+from geoloc_studio.app.opening import Opening
 from geoloc_studio.app.user_config import UserConfig
 from geoloc_studio.app.workers import WorkerOutcomes, reported
 
-#: How often the app looks whether another program saved the project file (a read and a compare).
-DISK_POLL_S = 2.0
+# The first screen is painted before these load (numpy, pydantic, the forecast package, every
+# pane): the modules that need them import them inside, or in the open worker's thread.
+if TYPE_CHECKING:
+    from geoloc_studio.app.panes.base import Pane
+    from geoloc_studio.app.panes.log import LogPane
+    from geoloc_studio.app.panes.overview import OverviewPane
+    from geoloc_studio.app.screens.main import MainScreen
+    from geoloc_studio.app.session import Session
 
-
-class GeolocApp(WorkerOutcomes, App):
+class GeolocApp(Opening, WorkerOutcomes, App):
     """``GeolocApp(path)`` opens the project folder (or ``project.toml``) at ``path``."""
 
     CSS_PATH = "studio.tcss"
     TITLE = "geoloc-studio"
-    BINDINGS = bindings(APP_ACTIONS + view_actions())
+    BINDINGS = bindings(APP_ACTIONS)  # and a digit per tab, bound with the main screen
     WORKER_LABELS = {"open": "opening the project failed"}
 
     def __init__(self, project_path: str | Path | None = None, *, run_forecast: bool = False, watch_css: bool = False,
@@ -50,46 +50,45 @@ class GeolocApp(WorkerOutcomes, App):
         ``build_config``: the ``geoloc_studio.mapping.build.BuildConfig`` of map builds (default settings if None).
         """
         super().__init__(watch_css=watch_css)
-        self.session = Session(build_config)
+        self._build_config = build_config
+        self._session: Session | None = None
+        self._main: MainScreen | None = None
+        self._early_reports: list[tuple] = []  # reported before the main screen (and its Log) existed
         self.project_path = Path(project_path) if project_path else None
         self.autorun_forecast = run_forecast
-        self.ready = threading.Event()  # set once the project's screen is fully drawn (benchmarks, tests)
+        # Set once the project's name and inputs are on screen (read from project.toml, not yet checked).
+        self.first_paint = threading.Event()
+        self.screen_drawn = threading.Event()  # the project's first tab is drawn (the settings as text)
+        self.ready = threading.Event()  # ... and its fields can be edited (benchmarks, tests)
+        self.startup_error: BaseException | None = None  # why the project given at start did not open
         self._quit_armed = 0.0
         self.viewer_service = None  # geoloc_studio.viewer.ViewerService, made by the first "inspect in 3D" key
         self.user_config, self._config_note = UserConfig.load()
 
     # ------------------------------------------------------------------ the screen and its panes
     @property
+    def session(self) -> Session:
+        if self._session is None:
+            from geoloc_studio.app.session import Session
+
+            self._session = Session(self._build_config)
+        return self._session
+
+    @property
     def main(self) -> MainScreen:
         return self._main
 
     @property
     def overview(self) -> OverviewPane:
+        from geoloc_studio.app.panes.overview import OverviewPane
+
         return self.main.pane(OverviewPane)
 
     @property
     def log_pane(self) -> LogPane:
+        from geoloc_studio.app.panes.log import LogPane
+
         return self.main.pane(LogPane)
-
-    async def on_mount(self) -> None:
-        self._main = MainScreen()
-        # The project is read in a thread while the screen mounts (its result is handled after).
-        if self.project_path is not None:
-            self.open_project(self.project_path)
-        await self.push_screen(self._main)
-        # Another program (the CLI, an editor, a second app) may save the project meanwhile.
-        self._disk_noticed: tuple = ()
-        self.set_interval(DISK_POLL_S, self.watch_project_file)
-        if self.user_config.theme in self.available_themes:
-            self.theme = self.user_config.theme
-        self._theme_loaded = True
-        if self._config_note:
-            self.report("warning", self._config_note, notify=False)
-        if self.project_path is None:
-            self.report("info", "no project: open one with ctrl+o or create one with ctrl+n")
-            self.call_after_refresh(self._main.build_hidden_panes)
-
-    _theme_loaded = False
 
     def watch_theme(self, theme: str) -> None:
         """Keep the chosen theme for the next start; the panes' text colours follow it."""
@@ -99,7 +98,7 @@ class GeolocApp(WorkerOutcomes, App):
             self.user_config.theme = theme
             with reported(self, "saving the theme"):
                 self.user_config.save()
-        if self.session.project is not None:
+        if self._session is not None and self.session.project is not None:
             self.refresh_panes(Change.SKY | Change.CURSOR)
 
     def refresh_panes(self, changes: Change) -> None:
@@ -111,6 +110,9 @@ class GeolocApp(WorkerOutcomes, App):
 
     def report(self, level: str, text: str, *, detail: str = "", notify: bool = True) -> None:
         """Log a message (and the full detail); errors and warnings also pop up as notifications."""
+        if self._main is None:
+            self._early_reports.append((level, text, detail, notify))
+            return
         self.log_pane.add(level, text, detail)
         if notify and level in ("error", "warning"):
             self.notify(text, severity="error" if level == "error" else "warning", timeout=8)
@@ -130,47 +132,6 @@ class GeolocApp(WorkerOutcomes, App):
             "[b]$name[/b]  " + mark + "   cursor $cursor m" + ("   selected $sel" if sel else ""),
             name=s.project.model.name, cursor=f"{s.cursor_m:.1f}", sel=sel.id if sel else "",
         ))
-
-    # ------------------------------------------------------------------ opening a project
-    def open_project(self, path: Path) -> None:
-        self.sub_title = f"opening {path} ..."
-        self._open(path)
-
-    @work(thread=True, exclusive=True, name="open", exit_on_error=False)
-    def _open(self, path: Path):
-        from geoloc_studio.app.loader import load_studio_data
-        from geoloc_studio.project import Project
-
-        project = Project.load(path)
-        return project, load_studio_data(project)
-
-    def open_failed(self, text: str, cancelled: bool) -> None:
-        self.sub_title = "no project"
-        self.call_after_refresh(self.main.build_hidden_panes)
-
-    def open_done(self, outcome) -> None:
-        project, data = outcome
-        for note in self.session.open(project, data):
-            self.report("info", note)
-        for err in data.errors:
-            self.report("error", err)
-        self.refresh_panes(Change.everything())
-        self.report("info", f"opened {project.file}")
-        self.user_config.add_recent(project.root)
-        with reported(self, "saving the recent projects"):
-            self.user_config.save()
-        self.call_after_refresh(self._first_paint_done)
-
-    def _first_paint_done(self) -> None:
-        self.ready.set()
-        self.call_after_refresh(self.main.build_hidden_panes)
-        # The checks re-read every input: start them once the screen is up, not before.
-        self.overview.start_checks()
-        self.main.pane(DrivesPane).read_drives()
-        if self.autorun_forecast and self.session.forecast is None:
-            self.autorun_forecast = False
-            self.report("info", "no cached forecast: running it now (escape cancels)")
-            self.action_run_forecast()
 
     # ------------------------------------------------------------------ what the panes and widgets ask for
     @on(Changed)
@@ -203,6 +164,8 @@ class GeolocApp(WorkerOutcomes, App):
 
     @on(BuildRequested)
     def _build_requested(self, message: BuildRequested) -> None:
+        from geoloc_studio.app.panes.jobs import JobsPane
+
         self.main.pane(JobsPane).queue_build(message.segment_id, message.drive)
         self.action_show_tab("jobs")
 
@@ -228,6 +191,10 @@ class GeolocApp(WorkerOutcomes, App):
 
     def get_system_commands(self, screen: Screen):
         yield from super().get_system_commands(screen)
+        if self._main is None:
+            return
+        from geoloc_studio.app.panes import all_actions
+
         for pane_cls, a in all_actions():
             if a.action == "quit":
                 continue  # the default palette already offers Quit
@@ -389,7 +356,10 @@ class GeolocApp(WorkerOutcomes, App):
         self.open_project(project.root)
 
     def on_unmount(self) -> None:
-        self.main.pane(JobsPane).cancel_all()
+        from geoloc_studio.app.panes.jobs import JobsPane
+
+        if self._main is not None:
+            self.main.pane(JobsPane).cancel_all()
         if self.viewer_service is not None:
             self.viewer_service.close()
 

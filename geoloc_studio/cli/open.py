@@ -15,17 +15,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_app(path: Path, run_forecast: bool = False) -> int:
+    """The app on ``path``; a project that does not open ends it, and its error is raised here.
+
+    The project is read (and checked) in the app, while its first screen already shows what
+    ``project.toml`` says: reading it here first held the terminal blank for pydantic and PROJ.
+    """
     from geoloc_studio.app.studio import GeolocApp
 
-    GeolocApp(path, run_forecast=run_forecast).run()
-    return 0
+    app = GeolocApp(path, run_forecast=run_forecast)
+    app.exit_on_startup_error = True
+    app.run()
+    if app.startup_error is not None:
+        raise app.startup_error
+    return app.return_code or 0
 
 
 def run(args) -> int:
     path = Path(args.project)
     if not path.exists():
         raise UsageError(f"{path}: no such project folder or file")
-    from geoloc_studio.project import Project
-
-    Project.load(path)  # bad project files are reported here, before the screen switches
     return run_app(path)

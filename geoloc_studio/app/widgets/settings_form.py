@@ -5,6 +5,8 @@ from __future__ import annotations
 from datetime import datetime
 
 from pydantic import ValidationError
+from rich.table import Table
+from rich.text import Text
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, VerticalScroll
@@ -90,8 +92,24 @@ def validate_field(settings: ForecastSettings, field: str, text: str) -> tuple[F
         return None, error_text(exc.errors()[0])
 
 
+def preview_table(settings: ForecastSettings) -> Table:
+    """The form's rows as one table, laid out as the fields will be (see :class:`SettingsForm`)."""
+    grid = Table.grid()
+    grid.add_column(width=24, style="dim")
+    grid.add_column(ratio=1)
+    for name in ForecastSettings.model_fields:
+        grid.add_row(name, Text(f" {format_value(getattr(settings, name))}"))
+        grid.add_row("", Text(FIELD_HELP.get(name, ""), style="dim"))
+    return grid
+
+
 class SettingsForm(VerticalScroll):
-    """Escape in a field puts back the value in use and leaves the field (the tab's keys work again)."""
+    """Escape in a field puts back the value in use and leaves the field (the tab's keys work again).
+
+    Until :meth:`build_fields` the values are one text laid out as the fields (its 17 inputs and
+    their 48 labels and rows were half the cost of the first screen): the app builds the fields
+    in the frame after the first full screen.
+    """
 
     DEFAULT_CSS = css_beside(__file__)
     BINDINGS = [Binding("escape", "leave_field", "Leave the field", show=False)]
@@ -103,17 +121,34 @@ class SettingsForm(VerticalScroll):
                        for name in ForecastSettings.model_fields}
         self.messages = {name: Label(FIELD_HELP.get(name, ""), id=f"msg-{name}", classes="field-msg")
                          for name in ForecastSettings.model_fields}
+        self.preview = Static("", id="settings-preview")
+        self.fields_built = False
 
     def compose(self) -> ComposeResult:
         yield Static("Forecast settings  [dim](Enter applies; undo with ctrl+z)[/]", classes="form-title")
+        if not self.fields_built:
+            yield self.preview
+            return
         for name in ForecastSettings.model_fields:
             with Horizontal(classes="field-row"):
                 yield Label(name, classes="field-name")
                 yield self.fields[name]
             yield self.messages[name]
 
+    async def build_fields(self) -> None:
+        """Mount the input fields in place of the text (once)."""
+        if self.fields_built:
+            return
+        self.fields_built = True
+        await self.recompose()
+        if self.settings is not None:
+            self.show(self.settings)
+
     def show(self, settings: ForecastSettings) -> None:
         self.settings = settings
+        if not self.fields_built:
+            self.preview.update(preview_table(settings))
+            return
         for name in ForecastSettings.model_fields:
             inp = self.fields[name]
             text = format_value(getattr(settings, name))

@@ -1,0 +1,87 @@
+"""Start-up (issue 15 item 8): the project's name and inputs on screen before numpy, pydantic and
+the panes load; the project read in the open worker; a bad project still ends `geoloc-studio open`."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from geoloc_studio.app.screens.start import peek_project
+
+ROOT = Path(__file__).resolve().parent.parent
+
+# A fresh interpreter: the test process has numpy and pydantic loaded already.
+CHILD = r"""
+import json, sys
+from pathlib import Path
+import geoloc_studio.app.studio as studio
+from geoloc_studio.app.studio import GeolocApp
+HEAVY = ("numpy", "pydantic", "geoloc_studio.app.session", "geoloc_studio.app.panes", "geoloc_studio.forecast")
+seen = {}
+
+class Watched(GeolocApp):
+    CSS_PATH = str(Path(studio.__file__).parent / GeolocApp.CSS_PATH)
+
+    def _first_painted(self):
+        seen["heavy_at_first_paint"] = sorted(m for m in HEAVY if m in sys.modules)
+        seen["first_screen"] = self.export_screenshot()
+        super()._first_painted()
+
+    async def _first_paint_done(self):
+        preview = self.overview.settings_form.preview
+        seen["settings_text"] = " ".join(s.text for y in range(preview.size.height) for s in preview.render_line(y))
+        seen["fields_before"] = self.overview.settings_form.fields_built
+        await super()._first_paint_done()
+        seen["fields_after"] = self.overview.settings_form.fields_built
+        self.exit()
+
+app = Watched(sys.argv[1])
+app.run(headless=True, size=(120, 40))
+seen["events"] = [app.first_paint.is_set(), app.screen_drawn.is_set()]
+print(json.dumps(seen))
+"""
+
+
+def test_the_first_screen_shows_the_project_before_the_heavy_modules_load(forecast_project, tmp_path):
+    env = {"XDG_CONFIG_HOME": str(tmp_path), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}
+    child = tmp_path / "child.py"  # a file: Textual reads an App subclass's source
+    child.write_text(CHILD)
+    out = subprocess.run([sys.executable, str(child), str(forecast_project)], capture_output=True, text=True,
+                         timeout=300, cwd=ROOT, check=True, env=env)
+    seen = json.loads(out.stdout.strip().splitlines()[-1])
+    # Nothing of numpy, pydantic, the forecast or the panes was loaded for the first frame ...
+    assert seen["heavy_at_first_paint"] == []
+    # ... which already says what the project is (read from project.toml with tomllib).
+    shot = seen["first_screen"].replace("&#160;", " ")
+    for words in ("urban_canyon", "EPSG:27700", "route.geojson", "2022-02-04 06:00", "loading the project"):
+        assert words in shot, words
+    # The full screen shows the settings as text first; their input fields follow a frame later.
+    assert "antenna_height_m" in seen["settings_text"] and "1.5" in seen["settings_text"]
+    assert seen["fields_before"] is False and seen["fields_after"] is True
+    assert seen["events"] == [True, True]
+
+
+def test_peek_reads_what_it_can_and_gives_up_quietly(tmp_path):
+    assert peek_project(tmp_path / "missing") is None
+    (tmp_path / "project.toml").write_text("name = 'x'\n[inputs\n")
+    assert peek_project(tmp_path) is None  # not TOML: the real load says why
+    (tmp_path / "project.toml").write_text("name = 3\n[inputs]\nroute = 'r.geojson'\ndrives = [{name = 'a'}]\n")
+    peek = peek_project(tmp_path / "project.toml")
+    assert (peek.name, peek.route, peek.drives, peek.window) == ("3", "r.geojson", 1, "")
+
+
+def test_open_with_a_bad_project_exits_1_and_says_why(tmp_path, monkeypatch, capsys):
+    from geoloc_studio.app.studio import GeolocApp
+    from geoloc_studio.cli.main import main
+
+    run = GeolocApp.run
+    monkeypatch.setattr(GeolocApp, "run", lambda self, **kw: run(self, headless=True, size=(80, 24)))
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
+    folder = tmp_path / "bad"
+    folder.mkdir()
+    (folder / "project.toml").write_text("schema_version = 1\nname = 'x'\ncrs = 'EPSG:4326'\n")
+    assert main(["open", str(folder)]) == 1
+    err = capsys.readouterr().err
+    assert "project.toml" in err and "crs" in err
