@@ -193,7 +193,7 @@ def edge_samples(xy_m: np.ndarray, spacing_m: float) -> tuple[np.ndarray, np.nda
 
 
 def edges_task(edges: list[Edge], dsm_paths: list[str], dtm_path: str | None, crs_wkt: str, settings,
-               direction_cell_m: float | None, sky) -> dict[str, np.ndarray]:
+               direction_cell_m: float | None, shortcuts: bool, sky) -> dict[str, np.ndarray]:
     """Run on a worker: the point forecast of every sample of a tile's edges, its DSM window read
     here, then the segment rule and the output rows of each edge (:func:`edge_outputs`).
 
@@ -217,7 +217,8 @@ def edges_task(edges: list[Edge], dsm_paths: list[str], dtm_path: str | None, cr
         with open_dsm([dtm_path], crs=crs_wkt) as dtm:
             ground = dtm.read((x.min() - 5, y.min() - 5, x.max() + 5, y.max() + 5)).sample(x, y)
     cpu = {"dsm_read": time.process_time() - t0}
-    pf = forecast_points(dsm, x, y, settings, sky, ground_m=ground, cpu_s=cpu, direction_cell_m=direction_cell_m)
+    pf = forecast_points(dsm, x, y, settings, sky, ground_m=ground, cpu_s=cpu, direction_cell_m=direction_cell_m,
+                         shortcuts=shortcuts)
     t1 = time.process_time()
     offsets = np.cumsum([0] + [s[0].size for s in samples])
     results = [edge_rules(e, {"chainage_m": samples[j][0], "availability": pf.availability[a:b],
@@ -293,11 +294,12 @@ def forecast_network(network_path, dsm_paths, element_paths, output, settings, *
                      layer=None, highways=DRIVABLE, tile_m: float = 500.0, workers: int | None = None,
                      scheduler: str | None = None, progress: Callable | None = None,
                      direction_cell_m: float | None = DIRECTION_CELL_M, max_hours: float | None = None,
-                     note: Callable[[str], None] | None = None) -> NetworkSummary:
+                     note: Callable[[str], None] | None = None, shortcuts: bool = True) -> NetworkSummary:
     """Forecast every edge of ``network_path``; write ``output`` (.gpkg) and its ``.json`` beside it.
 
     ``direction_cell_m``: samples within one such square share satellite directions
     (:mod:`geoloc_studio.forecast.shared_sky`); ``None`` computes them per sample as a route does.
+    ``shortcuts``: see :func:`geoloc_studio.forecast.points.forecast_points` (False: the benchmark's reference).
     Work estimated above ``max_hours`` (default :data:`geoloc_studio.budget.DEFAULT_MAX_HOURS`)
     on the cluster's workers is refused before any task starts; an estimate over a minute goes to ``note``.
     """
@@ -327,7 +329,7 @@ def forecast_network(network_path, dsm_paths, element_paths, output, settings, *
     lap("read_network")
     plan = plan_tasks(network, tile_m)
     key = run_key(ALGORITHM_VERSION, settings.model_dump(mode="json"), network.crs.to_string(), tile_m, direction_cell_m,
-                  list(highways or []), layer, *[Path(p) for p in [network_path, *dsm_paths, *element_paths]],
+                  shortcuts, list(highways or []), layer, *[Path(p) for p in [network_path, *dsm_paths, *element_paths]],
                   *([Path(dtm_path)] if dtm_path else []))
     with open_dsm(dsm_paths, crs=network.crs) as mosaic:
         cell_m, dsm_bounds = mosaic.cell_m, mosaic.bounds
@@ -354,7 +356,7 @@ def forecast_network(network_path, dsm_paths, element_paths, output, settings, *
         lap("satellites")
         before = worker_usage(client)
         run_tasks(client, edges_task,
-                  {k: ([network.edges[i] for i in idx], dsm_paths, dtm_path, crs_wkt, settings, direction_cell_m)
+                  {k: ([network.edges[i] for i in idx], dsm_paths, dtm_path, crs_wkt, settings, direction_cell_m, shortcuts)
                    for k, idx in todo.items()},
                   on_result=store.save, skipped=len(plan) - len(todo), progress=progress, shared={"sky": sky})
         after = worker_usage(client)

@@ -10,7 +10,7 @@ above the cut-off, DOP under the receiver's clock model) and the fix rule
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import UTC
 
 import numpy as np
@@ -76,7 +76,8 @@ def task_time_check(n_samples: int, settings, element_paths, cell_m: float, dsm_
 
 
 def forecast_points(dsm, x_m, y_m, settings, sky: SkyInputs, ground_m=None, chunk: int = 16,
-                    direction_cell_m: float | None = DIRECTION_CELL_M, cpu_s: dict | None = None) -> PointForecast:
+                    direction_cell_m: float | None = DIRECTION_CELL_M, cpu_s: dict | None = None,
+                    shortcuts: bool = True) -> PointForecast:
     """Availability etc. at points (``x_m``, ``y_m`` in the DSM window's CRS).
 
     ``dsm`` must hold every point buffered by ``settings.max_distance_m`` (rays that leave it
@@ -85,6 +86,10 @@ def forecast_points(dsm, x_m, y_m, settings, sky: SkyInputs, ground_m=None, chun
     (:mod:`geoloc_studio.forecast.shared_sky`); ``None`` computes them from every point, as the
     route forecast does (~100x the CPU time of the visibility step). ``cpu_s``, if given, gets the
     CPU seconds of each step added under ``ground``, ``horizon``, ``directions`` and ``visibility``.
+    ``shortcuts`` (same results, ``tests/test_scale_shortcuts.py``): points given more than once
+    are computed once, and negative horizons are traced only where the masks use them
+    (``needed_above_deg`` of :func:`~geoloc_studio.terrain.horizon_masks`); ``False`` is the
+    engine without them, the benchmark's reference.
     """
     import time
 
@@ -112,9 +117,21 @@ def forecast_points(dsm, x_m, y_m, settings, sky: SkyInputs, ground_m=None, chun
     ground = robust_ground_m(dsm, x, y) if ground_m is None else np.asarray(ground_m, dtype=np.float64)
     antenna_z = ground + settings.antenna_height_m
     conv = grid_convergence_deg(dsm.crs, x, y)
+    # A junction is the end of every edge meeting there: its horizon and sky are computed once.
+    if shortcuts:
+        _, first, inverse = np.unique(np.column_stack([x, y, antenna_z]), axis=0, return_index=True,
+                                      return_inverse=True)
+        inverse = inverse.reshape(-1)
+    else:
+        first = inverse = np.arange(n)
     spent("ground")
-    masks = horizon_masks(dsm, x, y, antenna_z, settings.azimuth_step_deg, settings.max_distance_m,
-                          convergence_deg=conv)
+    # Horizons at or below the cut-off (>= 0 in the settings) matter only as horizon_masks'
+    # needed_above_deg says.
+    needed = settings.elevation_cutoff_deg if shortcuts else None
+    unique_masks = horizon_masks(dsm, x[first], y[first], antenna_z[first], settings.azimuth_step_deg,
+                                 settings.max_distance_m, convergence_deg=conv[first], needed_above_deg=needed)
+    masks = replace(unique_masks, horizon_deg=unique_masks.horizon_deg[inverse],
+                    covered_m=unique_masks.covered_m[inverse], convergence_deg=conv)
     top_m = float(np.nanmax(dsm.z_m)) if np.isfinite(dsm.z_m).any() else -np.inf
     unknown = unknown_rays(masks, antenna_z, top_m, settings.elevation_cutoff_deg).any(axis=1) | np.isnan(antenna_z)
     lon, lat = Transformer.from_crs(dsm.crs, "EPSG:4326", always_xy=True).transform(x, y)
@@ -135,7 +152,9 @@ def forecast_points(dsm, x_m, y_m, settings, sky: SkyInputs, ground_m=None, chun
         shared = shared_sky(lon, lat, antenna_z, group, sky.sat_ecef_m, selected, clock, settings.azimuth_step_deg,
                             settings.elevation_cutoff_deg)
         spent("directions")
-        usable, pdop = usable_and_pdop(masks.horizon_deg, group, shared, int(clock.max()) + 1 if clock.size else 1)
+        usable, pdop = usable_and_pdop(unique_masks.horizon_deg, group[first], shared,
+                                       int(clock.max()) + 1 if clock.size else 1)
+        usable, pdop = usable[inverse], pdop[inverse]
     e = sky.times_utc.size
     fix = fix_mask(usable, pdop, settings.min_satellites, settings.max_pdop)
     out = PointForecast(

@@ -181,7 +181,7 @@ def _trace(z_m, bmax1, shift1, bmax2, shift2, top_m, row0, col0, drow, dcol, z0,
 
 @njit(parallel=True, **_JIT)
 def trace_rays(z_m, bmax1, shift1, bmax2, shift2, top_m, row0, col0, drow, dcol, z0, max_d, inv_2r,
-               best_out, covered_out):
+               best_out, covered_out, negatives):
     """Trace rays in pixel space, parametrised by distance in metres.
 
     Ray k is at (row0 + drow * t, col0 + dcol * t) at distance t; cell (i, j) spans
@@ -190,7 +190,8 @@ def trace_rays(z_m, bmax1, shift1, bmax2, shift2, top_m, row0, col0, drow, dcol,
     (``covered_out``). Blocks of ``bmax1`` / ``bmax2`` (``block_max`` levels of 2**shift cells,
     bmax2 pooled from bmax1) whose max cannot beat the best tangent so far are jumped over;
     once no surface up to ``top_m`` beyond the current distance could, only blocks holding
-    nodata are entered.
+    nodata are entered. Without ``negatives`` a ray with nothing above the eye gets tangent 0
+    (its exact negative horizon costs a walk over every cell to ``max_d``).
     """
     for k in prange(row0.size):
         # Most rays meet something above the eye: looking for positive tangents first lets every
@@ -198,7 +199,7 @@ def trace_rays(z_m, bmax1, shift1, bmax2, shift2, top_m, row0, col0, drow, dcol,
         # traced again for the best negative one.
         best, covered = _trace(z_m, bmax1, shift1, bmax2, shift2, top_m, row0[k], col0[k], drow[k], dcol[k], z0[k],
                                max_d, inv_2r, 0.0)
-        if not best > 0.0:
+        if negatives and not best > 0.0:
             best, covered = _trace(z_m, bmax1, shift1, bmax2, shift2, top_m, row0[k], col0[k], drow[k], dcol[k],
                                    z0[k], max_d, inv_2r, -np.inf)
         best_out[k], covered_out[k] = best, covered

@@ -88,6 +88,7 @@ def horizon_masks(
     progress: Progress | None = None,
     cancel: threading.Event | None = None,
     chunk_rays: int = 16384,
+    needed_above_deg: float | None = None,
 ) -> HorizonMasks:
     """Horizon elevation (degrees) at every point for true azimuths ``0, step, ..., 360 - step``.
 
@@ -96,6 +97,12 @@ def horizon_masks(
     data at all has a nan horizon. ``convergence_deg`` defaults to the DSM CRS's meridian
     convergence at each point, turning true azimuths into grid bearings. The first call in a
     fresh environment compiles the numba kernel (cached on disk afterwards).
+
+    ``needed_above_deg`` (>= 0, e.g. the elevation cut-off) says which horizons a caller uses:
+    a ray with nothing above the eye then gets 0 deg instead of its exact negative horizon
+    (a walk over every cell to ``max_distance_m``), unless an adjacent azimuth rises above
+    ``needed_above_deg``, where a mask interpolated between the two could reach it. Masks,
+    sky-view factor (negative counts as 0) and unknown rays are unchanged for such a caller.
     """
     from geoloc_studio.terrain import _traverse
 
@@ -125,14 +132,28 @@ def horizon_masks(
     tan_best = np.empty(n * a)
     covered = np.empty(n * a)
     per_chunk = max(a, (chunk_rays // a) * a)
+    negatives = needed_above_deg is None
+    if not negatives and needed_above_deg < 0:
+        raise ValueError("needed_above_deg must be >= 0 (a negative horizon counts then)")
     for start in range(0, n * a, per_chunk):
         check_cancel(cancel, "horizon computation")
         sl = slice(start, min(start + per_chunk, n * a))
         _traverse.trace_rays(z, bmax1, BLOCK_SHIFTS[0], bmax2, BLOCK_SHIFTS[1], top_m, rows[sl], cols[sl], drow[sl],
                              dcol[sl], zr[sl], float(max_distance_m), 1.0 / (2.0 * EARTH_RADIUS_M), tan_best[sl],
-                             covered[sl])
+                             covered[sl], negatives)
         if progress is not None:
             progress(sl.stop / (n * a), f"horizon masks: {sl.stop // a}/{n} samples")
+    if not negatives and n:
+        tan_ray = tan_best.reshape(n, a)
+        high = tan_ray > np.tan(np.radians(needed_above_deg))
+        again = np.flatnonzero(((tan_ray == 0.0) & (np.roll(high, 1, axis=1) | np.roll(high, -1, axis=1))).ravel())
+        if again.size:
+            check_cancel(cancel, "horizon computation")
+            best2, covered2 = np.empty(again.size), np.empty(again.size)
+            _traverse.trace_rays(z, bmax1, BLOCK_SHIFTS[0], bmax2, BLOCK_SHIFTS[1], top_m, rows[again], cols[again],
+                                 drow[again], dcol[again], zr[again], float(max_distance_m),
+                                 1.0 / (2.0 * EARTH_RADIUS_M), best2, covered2, True)
+            tan_best[again], covered[again] = best2, covered2
     ok = np.isfinite(zr)
     horizon = np.degrees(np.arctan(tan_best))
     horizon[(covered <= 0) | ~ok] = np.nan
