@@ -16,7 +16,13 @@ window, 4 constellations, 2 deg / 500 m horizons.
 4. The UK estimate from these measurements, the client's serial cost per edge measured on ten
    copies of Helsinki's task parts (11,120 edges); ``--client`` runs only that measurement.
 
-    nice -n 15 .venv/bin/python benchmarks/bench_scale.py [--quick | --client]
+``--shortcuts`` runs only the engine's shortcuts against the engine without them
+(``shortcuts=False``: every sample traced, negative horizons exactly) in one run, on both
+networks at 1 worker: CPU per step, km per worker CPU-hour, visual length and per-edge
+disagreement; the visibility loop against its earlier form with a branch (kept here as the
+reference); and the UK estimate from the new rates.
+
+    nice -n 15 .venv/bin/python benchmarks/bench_scale.py [--quick | --client | --shortcuts]
 """
 
 from __future__ import annotations
@@ -29,6 +35,9 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
+from numba import njit
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "sample_projects" / "helsinki"
@@ -61,13 +70,11 @@ def disagreement_m(a: dict, b: dict) -> float:
     return total
 
 
-def client_per_edge_s(network, dsm, tle, settings, tmp, crs) -> float:
+def client_per_edge_s(network, dsm, tle, settings, tmp, crs) -> tuple[float, object, dict]:
     """Wall seconds per edge the client spends after the tasks (concatenating their rows, the
     order, the totals, the GeoPackage and the JSON), on ten copies of one run's parts: one run of
     1112 edges is too small to tell the per-edge cost from one-off costs."""
     import shutil
-
-    import numpy as np
 
     from geoloc_studio.forecast import network as nw
 
@@ -77,7 +84,8 @@ def client_per_edge_s(network, dsm, tle, settings, tmp, crs) -> float:
         if p.done == p.total:
             shutil.copytree(out.with_name(out.name + ".parts"), keep, dirs_exist_ok=True)
 
-    nw.forecast_network(network, dsm, tle, out, settings, workers=1, crs=crs, progress=keep_parts)
+    summary = nw.forecast_network(network, dsm, tle, out, settings, workers=1, crs=crs, progress=keep_parts)
+    edges = {e["edge_id"]: e["visual"] for e in json.loads(out.with_suffix(".json").read_text())["edges"]}
     parts = []
     for f in sorted(keep.glob("*.npz")):
         with np.load(f) as z:
@@ -92,7 +100,134 @@ def client_per_edge_s(network, dsm, tle, settings, tmp, crs) -> float:
     nw._write_outputs(Path(tmp) / "client-x10.gpkg", net, cols, order, totals, settings)
     seconds = time.perf_counter() - t0
     print(f"client after the tasks, {len(order)} edges: {seconds:.2f} s, {1000 * seconds / len(order):.3f} ms per edge")
-    return seconds / len(order)
+    return seconds / len(order), summary, edges
+
+
+@njit(cache=False)
+def _usable_branchy(horizon_deg, group, offsets, unit, elevation_deg, az_index, az_frac, clock, n_clocks, usable):
+    """The visibility loop as it was before the branch went (usable counts and the same sums; the
+    DOP from them is unchanged code): the reference of the visibility timing."""
+    n, a = horizon_deg.shape
+    e = offsets.shape[1] - 1
+    for i in range(n):
+        g = group[i]
+        n_c = np.zeros(n_clocks)
+        s_c = np.zeros((n_clocks, 3))
+        for t in range(e):
+            n_c[:] = 0.0
+            s_c[:] = 0.0
+            xx = xy = xz = yy = yz = zz = 0.0
+            count = 0
+            for k in range(offsets[g, t], offsets[g, t + 1]):
+                i0 = az_index[k] % a
+                h0 = horizon_deg[i, i0]
+                h1 = horizon_deg[i, (i0 + 1) % a]
+                if elevation_deg[k] > h0 + (h1 - h0) * az_frac[k]:
+                    ux, uy, uz = unit[k, 0], unit[k, 1], unit[k, 2]
+                    xx += ux * ux
+                    xy += ux * uy
+                    xz += ux * uz
+                    yy += uy * uy
+                    yz += uy * uz
+                    zz += uz * uz
+                    c = clock[k]
+                    n_c[c] += 1.0
+                    s_c[c, 0] += ux
+                    s_c[c, 1] += uy
+                    s_c[c, 2] += uz
+                    count += 1
+            usable[i, t] = count + 0 * (xx + xy + xz + yy + yz + zz + n_c.sum() + s_c.sum())
+
+
+def visibility_loops(project, settings) -> None:
+    """CPU per sample of the visibility loop, branchless (the engine) vs with the branch, on
+    Helsinki's samples and their horizons; the usable counts must be equal."""
+    from pyproj import Transformer
+
+    from geoloc_studio.forecast import network as nw
+    from geoloc_studio.forecast.points import sky_inputs
+    from geoloc_studio.forecast.shared_sky import group_points, shared_sky, usable_and_pdop
+    from geoloc_studio.forecast.visibility import clock_groups
+    from geoloc_studio.terrain import horizon_masks, open_dsm, robust_ground_m
+
+    net = nw.read_network(SAMPLE / "Helsinki.osm.pbf", crs=project.model.crs)
+    xy = np.vstack([np.column_stack(nw.edge_samples(e.xy_m, settings.sample_spacing_m)[1:]) for e in net.edges])
+    x, y = np.unique(xy, axis=0).T
+    pad = settings.max_distance_m + 10
+    with open_dsm([project.resolve(p) for p in project.model.inputs.dsm], crs=project.model.crs) as m:
+        dsm = m.read((x.min() - pad, y.min() - pad, x.max() + pad, y.max() + pad))
+    z = robust_ground_m(dsm, x, y) + settings.antenna_height_m
+    h = horizon_masks(dsm, x, y, z, settings.azimuth_step_deg, settings.max_distance_m,
+                      needed_above_deg=settings.elevation_cutoff_deg).horizon_deg
+    sky = sky_inputs([project.resolve(p) for p in project.model.inputs.elements], settings)
+    lon, lat = Transformer.from_crs(dsm.crs, "EPSG:4326", always_xy=True).transform(x, y)
+    clock = clock_groups(sky.sat_constellation, settings.clock_model)
+    group = group_points(x, y)
+    sh = shared_sky(np.asarray(lon), np.asarray(lat), z, group, sky.sat_ecef_m,
+                    np.isin(sky.sat_constellation, settings.constellations), clock, settings.azimuth_step_deg,
+                    settings.elevation_cutoff_deg)
+    hc = np.ascontiguousarray(np.nan_to_num(h, nan=0.0))
+    old_usable = np.zeros((x.size, sh.offsets.shape[1] - 1), np.int16)
+    args = (group, sh.offsets, sh.unit, sh.elevation_deg, sh.az_index, sh.az_frac, sh.clock, int(clock.max()) + 1)
+    _usable_branchy(hc[:2], group[:2], *args[1:], old_usable[:2])  # compiled before the clock starts
+    usable_and_pdop(h[:2], group[:2], sh, int(clock.max()) + 1)
+    t = time.process_time()
+    _usable_branchy(hc, *args, old_usable)
+    old_s = time.process_time() - t
+    t = time.process_time()
+    usable, _ = usable_and_pdop(h, group, sh, int(clock.max()) + 1)
+    new_s = time.process_time() - t
+    print(f"visibility loop on {x.size} Helsinki samples: with the branch {1000 * old_s / x.size:.3f} ms/sample, "
+          f"branchless (with its DOP) {1000 * new_s / x.size:.3f} ms/sample: {old_s / new_s:.1f}x; usable counts "
+          f"equal: {np.array_equal(usable, old_usable)}")
+
+
+def uk_estimate(name, s, read_per_mcell, driver_per_edge, settings, tiles=(500.0, 2000.0, 5000.0)) -> None:
+    cpu = s.task_cpu_s
+    per_km = (sum(cpu.values()) - cpu["dsm_read"] + (s.worker_cpu_s - sum(cpu.values()))) / (s.length_m / 1000)
+    for tile_m in tiles:
+        pad = settings.max_distance_m + 10
+        area_factor = ((tile_m + 2 * pad) / tile_m) ** 2
+        read_h = UK_ROAD_AREA_KM2 * 1e6 * area_factor / 1e6 * read_per_mcell / 3600
+        work_h = UK_KM * per_km / 3600
+        driver_h = UK_EDGES * driver_per_edge / 3600
+        total = (work_h + read_h) / UK_WORKERS + driver_h
+        print(f"{name:9s} tile {tile_m:5.0f} m: samples {work_h:6.1f} CPU-h + DSM reads {read_h:6.1f} CPU-h "
+              f"over {UK_WORKERS} workers = {(work_h + read_h) / UK_WORKERS:5.2f} h, + driver "
+              f"{driver_h:4.2f} h serial = {total:5.2f} h (goal < 1 h)")
+
+
+def dsm_read_per_mcell_s(gdsm) -> float:
+    from geoloc_studio.terrain import open_dsm
+
+    with open_dsm([gdsm]) as m:
+        b = m.bounds
+        t = time.process_time()
+        w = m.read((b[0], b[1], b[0] + 3000, b[1] + 3000))
+        read_s = time.process_time() - t
+    print(f"DSM window read (deflate GeoTIFF, {w.z_m.shape[0]} x {w.z_m.shape[1]} cells): {read_s:.2f} s CPU, "
+          f"{read_s / (w.z_m.size / 1e6) * 1000:.1f} ms per million cells")
+    return read_s / (w.z_m.size / 1e6)
+
+
+def shortcuts(hel, grid, tle, fine, tmp, crs, new_hel) -> dict:
+    """The engine against the engine without its shortcuts, in this run, on both networks."""
+    out = {}
+    for net_name, ((network, dsm), kw) in {"helsinki": (hel, {"crs": crs}), "grid city": (grid, {})}.items():
+        old, e_old = run(network, dsm, tle, fine, 1, tmp, "old", shortcuts=False, **kw)
+        new, e_new = new_hel if net_name == "helsinki" else run(network, dsm, tle, fine, 1, tmp, "new", **kw)
+        out[net_name] = new
+        for label, s in (("without shortcuts", old), ("with shortcuts   ", new)):
+            print(line(f"{net_name} {label}", s))
+            print("  task CPU per sample: " + ", ".join(f"{k} {1000 * v / s.samples:.3f} ms"
+                                                        for k, v in s.task_cpu_s.items()))
+        print(f"  {net_name}: worker CPU {old.worker_cpu_s:.1f} -> {new.worker_cpu_s:.1f} s "
+              f"({old.worker_cpu_s / new.worker_cpu_s:.2f}x), horizon step "
+              f"{old.task_cpu_s['horizon'] / new.task_cpu_s['horizon']:.2f}x, visibility step "
+              f"{old.task_cpu_s['visibility'] / new.task_cpu_s['visibility']:.2f}x; visual {old.visual_m:.1f} m vs "
+              f"{new.visual_m:.1f} m, edges disagree on {disagreement_m(e_old, e_new):.1f} m, every edge's visual "
+              f"intervals identical: {e_old == e_new}")
+    return out
 
 
 def line(name, s) -> str:
@@ -108,12 +243,13 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="skip the per-sample baseline and the coarse variants")
     ap.add_argument("--client", action="store_true", help="only the client's cost per edge (section 4's driver)")
+    ap.add_argument("--shortcuts", action="store_true", help="only the shortcuts against the engine without them, "
+                    "and the UK estimate")
     args = ap.parse_args()
 
     from scale_scenes import grid_city
 
     from geoloc_studio.project import Project
-    from geoloc_studio.terrain import open_dsm
 
     project = Project.load(SAMPLE)
     fine = project.model.forecast
@@ -121,11 +257,21 @@ def main() -> None:
     tle = [project.resolve(p) for p in project.model.inputs.elements]
     print(f"load average at start: {' '.join(f'{v:.1f}' for v in os.getloadavg())} on {os.cpu_count()} cores")
     with tempfile.TemporaryDirectory() as tmp:
-        driver_per_edge = client_per_edge_s(*hel, tle, fine, tmp, project.model.crs)
+        driver_per_edge, hel_summary, hel_edges = client_per_edge_s(*hel, tle, fine, tmp, project.model.crs)
         if args.client:
             return
         gdsm, groads = grid_city(Path(tmp) / "grid")
         grid = (groads, [gdsm])
+        if args.shortcuts:
+            print("\n## shortcuts: the engine against the engine without them (1 worker each)")
+            news = shortcuts(hel, grid, tle, fine, tmp, project.model.crs, (hel_summary, hel_edges))
+            visibility_loops(project, fine)
+            read_per_mcell = dsm_read_per_mcell_s(gdsm)
+            print(f"load average now {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
+            print("\n## UK estimate (the engine with its shortcuts)")
+            for name, s in news.items():
+                uk_estimate(name, s, read_per_mcell, driver_per_edge, fine, tiles=(2000.0,))
+            return
         nets = {"helsinki": (hel, {"crs": project.model.crs}), "grid city": (grid, {})}
 
         print("\n## 1. profile (Helsinki, 1 worker)")
@@ -142,14 +288,7 @@ def main() -> None:
             print(f"  speed-up of the tasks: {sum(s0.task_cpu_s.values()) / sum(s1.task_cpu_s.values()):.1f}x CPU; "
                   f"visibility step {(s0.task_cpu_s['visibility']) / (s1.task_cpu_s['visibility'] + s1.task_cpu_s['directions']):.0f}x; "
                   f"visual {s0.visual_m:.1f} m vs {s1.visual_m:.1f} m, edges disagree on {disagreement_m(e_exact, e_fine):.1f} m")
-        with open_dsm([gdsm]) as m:
-            b = m.bounds
-            t = time.process_time()
-            w = m.read((b[0], b[1], b[0] + 3000, b[1] + 3000))
-            read_s = time.process_time() - t
-        read_per_mcell = read_s / (w.z_m.size / 1e6)
-        print(f"  DSM window read (deflate GeoTIFF, {w.z_m.shape[0]} x {w.z_m.shape[1]} cells): {read_s:.2f} s CPU, "
-              f"{read_per_mcell * 1000:.1f} ms per million cells")
+        read_per_mcell = dsm_read_per_mcell_s(gdsm)
 
         print("\n## 2. throughput")
         s2, _ = run(*hel, tle, fine, 2, tmp, "h2", crs=project.model.crs)
@@ -181,18 +320,7 @@ def main() -> None:
 
         print("\n## 4. UK estimate")
         for name, s in (("helsinki", s1), ("grid city", g1)):
-            cpu = s.task_cpu_s
-            per_km = (sum(cpu.values()) - cpu["dsm_read"] + (s.worker_cpu_s - sum(cpu.values()))) / (s.length_m / 1000)
-            for tile_m in (500.0, 2000.0, 5000.0):
-                pad = fine.max_distance_m + 10
-                area_factor = ((tile_m + 2 * pad) / tile_m) ** 2
-                read_h = UK_ROAD_AREA_KM2 * 1e6 * area_factor / 1e6 * read_per_mcell / 3600
-                work_h = UK_KM * per_km / 3600
-                driver_h = UK_EDGES * driver_per_edge / 3600
-                total = (work_h + read_h) / UK_WORKERS + driver_h
-                print(f"{name:9s} tile {tile_m:5.0f} m: samples {work_h:6.1f} CPU-h + DSM reads {read_h:6.1f} CPU-h "
-                      f"over {UK_WORKERS} workers = {(work_h + read_h) / UK_WORKERS:5.2f} h, + driver (segment rule, "
-                      f"GeoPackage) {driver_h:4.2f} h serial = {total:5.2f} h (goal < 1 h)")
+            uk_estimate(name, s, read_per_mcell, driver_per_edge, fine)
 
 
 if __name__ == "__main__":
