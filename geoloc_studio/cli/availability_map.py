@@ -10,10 +10,11 @@ from geoloc_studio.cli.options import add_max_hours_option, note_printer
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("availability-map", help="availability raster of every street cell in a box, tiled on a dask "
                                                 "cluster, written as a Cloud-Optimised GeoTIFF")
-    p.add_argument("--bbox", required=True, metavar="XMIN,YMIN,XMAX,YMAX", help="the box, in --crs (default: the DSM's)")
-    p.add_argument("--spacing-m", type=float, default=10.0, help="cell size of the raster (default 10)")
-    p.add_argument("--tile-cells", type=int, default=32, help="task size: tiles of N x N cells (default 32)")
-    p.add_argument("--open-ground-m", type=float, default=1.0,
+    p.add_argument("--bbox", metavar="XMIN,YMIN,XMAX,YMAX", help="the box, in --crs (default: the DSM's); default: "
+                                                                 "the [region] of --project")
+    p.add_argument("--spacing-m", type=float, help="cell size of the raster (default 10)")
+    p.add_argument("--tile-cells", type=int, help="task size: tiles of N x N cells (default 32)")
+    p.add_argument("--open-ground-m", type=float,
                    help="a cell is street when the DSM is within this of the ground (default 1)")
     p.add_argument("-o", "--output", required=True, metavar="OUT.tif")
     from geoloc_studio.scale.options import add_arguments
@@ -30,20 +31,33 @@ def run(args) -> int:
     from geoloc_studio.forecast.region import availability_map
     from geoloc_studio.scale.options import progress_printer, resolve_inputs
 
-    try:
-        bbox = [float(v) for v in args.bbox.split(",")]
-    except ValueError:
-        raise UsageError(f"--bbox {args.bbox!r}: give four numbers XMIN,YMIN,XMAX,YMAX") from None
-    if len(bbox) != 4:
-        raise UsageError(f"--bbox {args.bbox!r}: give four numbers XMIN,YMIN,XMAX,YMAX")
-    if args.tile_cells < 1:
+    region = {"bbox": None, "spacing_m": 10.0, "tile_cells": 32, "open_ground_m": 1.0}
+    if args.bbox is None:
+        if not args.project:
+            raise UsageError("give --bbox XMIN,YMIN,XMAX,YMAX, or --project PROJECT with a [region] section")
+        from geoloc_studio.project import Project
+        from geoloc_studio.scale.project_runs import region_arguments
+
+        region = region_arguments(Project.load(args.project))
+    else:
+        try:
+            region["bbox"] = [float(v) for v in args.bbox.split(",")]
+        except ValueError:
+            raise UsageError(f"--bbox {args.bbox!r}: give four numbers XMIN,YMIN,XMAX,YMAX") from None
+        if len(region["bbox"]) != 4:
+            raise UsageError(f"--bbox {args.bbox!r}: give four numbers XMIN,YMIN,XMAX,YMAX")
+    for name in ("spacing_m", "tile_cells", "open_ground_m"):
+        if getattr(args, name) is not None:
+            region[name] = getattr(args, name)
+    if region["tile_cells"] < 1:
         raise UsageError("--tile-cells must be >= 1")
+    bbox, spacing_m = region["bbox"], region["spacing_m"]
     dsm, dtm, tle, crs, settings = resolve_inputs(args)
-    print(f"availability map of {args.bbox} at {args.spacing_m:g} m ({settings.start_utc:%Y-%m-%dT%H:%MZ} .. "
+    print(f"availability map of {','.join(f'{v:g}' for v in bbox)} at {spacing_m:g} m ({settings.start_utc:%Y-%m-%dT%H:%MZ} .. "
           f"{settings.end_utc:%Y-%m-%dT%H:%MZ}, every {settings.step_s} s, clock model {settings.clock_model})",
           file=sys.stderr)
-    s = availability_map(dsm, tle, bbox, args.spacing_m, args.output, settings, dtm_path=dtm, crs=crs,
-                         tile_cells=args.tile_cells, open_ground_m=args.open_ground_m, workers=args.workers,
+    s = availability_map(dsm, tle, bbox, spacing_m, args.output, settings, dtm_path=dtm, crs=crs,
+                         tile_cells=region["tile_cells"], open_ground_m=region["open_ground_m"], workers=args.workers,
                          scheduler=args.scheduler, progress=progress_printer("tiles"),
                          max_hours=args.max_hours, note=note_printer)
     print(f"wrote {args.output} (Cloud-Optimised GeoTIFF, {s.cols} x {s.rows} cells of {s.spacing_m:g} m, 4 bands): "

@@ -33,6 +33,13 @@ from geoloc_studio.forecast.shared_sky import DIRECTION_CELL_M
 DRIVABLE = ("motorway", "trunk", "primary", "secondary", "tertiary", "unclassified", "residential",
             "living_street", "service", "road", "motorway_link", "trunk_link", "primary_link",
             "secondary_link", "tertiary_link")
+def parse_highways(text: str) -> tuple[str, ...] | None:
+    """OSM classes from ``drivable`` (:data:`DRIVABLE`), ``all`` (None: every class) or a comma list."""
+    if text == "all":
+        return None
+    return DRIVABLE if text == "drivable" else tuple(h.strip() for h in text.split(",") if h.strip())
+
+
 ALGORITHM_VERSION = "network-3"  # 2: satellite directions shared per 1 km cell; 3: parts hold output rows
 #: Steps of a task whose CPU seconds the summary adds up (where the time of a forecast goes).
 TASK_STAGES = ("dsm_read", "ground", "horizon", "directions", "visibility", "outputs")
@@ -294,12 +301,15 @@ def forecast_network(network_path, dsm_paths, element_paths, output, settings, *
                      layer=None, highways=DRIVABLE, tile_m: float = 500.0, workers: int | None = None,
                      scheduler: str | None = None, progress: Callable | None = None,
                      direction_cell_m: float | None = DIRECTION_CELL_M, max_hours: float | None = None,
-                     note: Callable[[str], None] | None = None, shortcuts: bool = True) -> NetworkSummary:
+                     note: Callable[[str], None] | None = None, shortcuts: bool = True,
+                     cancel=None) -> NetworkSummary:
     """Forecast every edge of ``network_path``; write ``output`` (.gpkg) and its ``.json`` beside it.
 
     ``direction_cell_m``: samples within one such square share satellite directions
     (:mod:`geoloc_studio.forecast.shared_sky`); ``None`` computes them per sample as a route does.
     ``shortcuts``: see :func:`geoloc_studio.forecast.points.forecast_points` (False: the benchmark's reference).
+    ``cancel`` (a ``threading.Event``) stops the run between tiles (``CancelledError``); the tiles
+    written so far stay for the next run to resume from.
     Work estimated above ``max_hours`` (default :data:`geoloc_studio.budget.DEFAULT_MAX_HOURS`)
     on the cluster's workers is refused before any task starts; an estimate over a minute goes to ``note``.
     """
@@ -358,7 +368,8 @@ def forecast_network(network_path, dsm_paths, element_paths, output, settings, *
         run_tasks(client, edges_task,
                   {k: ([network.edges[i] for i in idx], dsm_paths, dtm_path, crs_wkt, settings, direction_cell_m, shortcuts)
                    for k, idx in todo.items()},
-                  on_result=store.save, skipped=len(plan) - len(todo), progress=progress, shared={"sky": sky})
+                  on_result=store.save, skipped=len(plan) - len(todo), progress=progress, shared={"sky": sky},
+                  cancel=cancel)
         after = worker_usage(client)
         lap("tasks")
     lap("cluster_stop")

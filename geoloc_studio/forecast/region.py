@@ -140,8 +140,11 @@ class RegionSummary:
 def availability_map(dsm_paths, element_paths, bbox, spacing_m: float, output, settings, *, dtm_path=None,
                      crs=None, tile_cells: int = 32, open_ground_m: float = 1.0, workers: int | None = None,
                      scheduler: str | None = None, progress: Callable | None = None, max_hours: float | None = None,
-                     note: Callable[[str], None] | None = None) -> RegionSummary:
+                     note: Callable[[str], None] | None = None, cancel=None) -> RegionSummary:
     """Compute the availability raster of ``bbox`` (in ``crs``, default the first DSM's) into ``output``.
+
+    ``cancel`` (a ``threading.Event``) stops the run between tiles (``CancelledError``); the
+    tiles written so far stay for the next run to resume from.
 
     Work estimated above ``max_hours`` (default :data:`geoloc_studio.budget.DEFAULT_MAX_HOURS`)
     on the cluster's workers is refused before any tile starts; an estimate over a minute goes to ``note``."""
@@ -191,7 +194,7 @@ def availability_map(dsm_paths, element_paths, bbox, spacing_m: float, output, s
         sky = sky_inputs([Path(p) for p in element_paths], settings)  # after the cluster answers
         before = worker_usage(client)
         run_tasks(client, region_task, todo, on_result=store.save, skipped=len(plan) - len(todo), progress=progress,
-                  shared={"sky": sky})
+                  shared={"sky": sky}, cancel=cancel)
         after = worker_usage(client)
     bands = np.full((4, grid.rows, grid.cols), np.nan, np.float32)
     for k, (r0, c0, rows, cols) in plan.items():

@@ -338,6 +338,57 @@ class MappingSettings(_Strict):
         return v
 
 
+class NetworkSettings(_Strict):
+    """``[network]``: the road network that ``forecast-network --project`` and the app forecast."""
+
+    path: str = Field(min_length=1)  # .osm.pbf / .osm, GeoPackage, Shapefile, GeoJSON; relative to the project
+    layer: str | None = None
+    highways: str = "drivable"  # OSM classes: 'drivable', 'all', or a comma list such as 'primary,residential'
+    tile_m: float = 500.0  # task size: edges whose midpoints share a tile
+
+    @field_validator("path", "layer", "highways")
+    @classmethod
+    def _printable(cls, v: str | None) -> str | None:
+        return v if v is None else _no_control(v)
+
+    @field_validator("tile_m")
+    @classmethod
+    def _tile(cls, v: float) -> float:
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError("must be > 0")
+        return v
+
+
+class RegionSettings(_Strict):
+    """``[region]``: the box that ``availability-map --project`` and the app map."""
+
+    bbox: list[float] = Field(min_length=4, max_length=4)  # xmin, ymin, xmax, ymax in the project CRS
+    spacing_m: float = 10.0
+    tile_cells: int = 32
+    open_ground_m: float = 1.0
+
+    @field_validator("bbox")
+    @classmethod
+    def _box(cls, v: list[float]) -> list[float]:
+        if not all(math.isfinite(c) for c in v) or not (v[0] < v[2] and v[1] < v[3]):
+            raise ValueError("must be four finite numbers [xmin, ymin, xmax, ymax] with xmin < xmax and ymin < ymax")
+        return v
+
+    @field_validator("spacing_m", "open_ground_m")
+    @classmethod
+    def _positive(cls, v: float) -> float:
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError("must be > 0")
+        return v
+
+    @field_validator("tile_cells")
+    @classmethod
+    def _cells(cls, v: int) -> int:
+        if v < 1:
+            raise ValueError("must be >= 1")
+        return v
+
+
 class ProjectModel(_Strict):
     schema_version: int = SCHEMA_VERSION
     name: str = Field(min_length=1)
@@ -348,6 +399,8 @@ class ProjectModel(_Strict):
     mapping: MappingSettings = Field(default_factory=MappingSettings)
     segments: list[Segment] = Field(default_factory=list)
     map_builds: list[MapBuild] = Field(default_factory=list)
+    network: NetworkSettings | None = None
+    region: RegionSettings | None = None
 
     @field_validator("name", "description")
     @classmethod

@@ -24,9 +24,14 @@ class JobsPane(ViewerKey, Pane):
                "ctrl+x / delete"),
         Action("B", "build_all_on_cluster", "Build every visual segment as tasks on a local dask cluster", "Jobs",
                False, "shift+b"),
+        Action("N", "forecast_on_cluster('network')", "Forecast the project's [network] (forecast-network) on a "
+               "local dask cluster", "Jobs", False, "shift+n"),
+        Action("A", "forecast_on_cluster('region')", "Map the project's [region] (availability-map) on a local dask "
+               "cluster", "Jobs", False, "shift+a"),
         VIEW_ACTION,
     ]
-    WORKER_LABELS = {"submit": "map build", "cluster_builds": "map builds on the cluster", **ViewerKey.WORKER_LABELS}
+    WORKER_LABELS = {"submit": "map build", "cluster_builds": "map builds on the cluster",
+                     "cluster_forecast": "network / region run on the cluster", **ViewerKey.WORKER_LABELS}
 
     def __init__(self) -> None:
         super().__init__(id="jobs-pane")
@@ -95,6 +100,37 @@ class JobsPane(ViewerKey, Pane):
         self.session.job_objects[job.id] = job
         run_cluster_build_job(job, self._job_changed)
 
+    def action_forecast_on_cluster(self, kind: str) -> None:
+        from geoloc_studio.scale.project_runs import ForecastJob
+
+        s = self.session
+        if s.project is None:
+            self.notify("open a project first", severity="warning")
+            return
+        if getattr(s.project.model, kind) is None:
+            example = 'path = "roads.osm.pbf"' if kind == "network" else "bbox = [xmin, ymin, xmax, ymax]"
+            self.notify(f"{s.project.file.name} has no [{kind}] section (e.g. {example}); save one, then try again",
+                        severity="warning", timeout=8)
+            return
+        if any(isinstance(s.job_objects.get(j.id), ForecastJob) and s.job_objects[j.id].kind == kind
+               for j in s.active_jobs()):
+            self.notify(f"a {kind} run is already going (Jobs tab, 6)", severity="warning", timeout=5)
+            return
+        self.report("info", f"running the project's [{kind}] as tasks on a local dask cluster")
+        self._cluster_forecast(s.project.root, kind)
+
+    @work(thread=True, name="cluster_forecast", exit_on_error=False)
+    def _cluster_forecast(self, root, kind: str) -> None:
+        from geoloc_studio.mapping.jobs import JobQueue
+        from geoloc_studio.scale.project_runs import ForecastJob, run_forecast_job
+
+        with self._queue_lock:
+            if self._queue is None:
+                self._queue = JobQueue(on_update=self._job_changed)
+        job = ForecastJob(root, kind, id=self._queue.next_id())
+        self.session.job_objects[job.id] = job
+        run_forecast_job(job, self._job_changed)
+
     def submit_done(self, view: JobView) -> None:
         self._take(view)
 
@@ -122,7 +158,9 @@ class JobsPane(ViewerKey, Pane):
 
     def _report_end(self, v: JobView) -> None:
         what = f"map build #{v.id} of {v.segment_id} from {v.drive}"
-        if v.status == "done":
+        if v.status == "done" and not v.numbers:  # a cluster run: its message holds its numbers
+            self.report("done", f"job #{v.id} ({v.segment_id} on {v.drive}) done: {v.message}")
+        elif v.status == "done":
             n = v.numbers
             mb100 = f", {n['bytes_per_100m'] / 1e6:.2f} MB/100 m" if n.get("bytes_per_100m") else ""
             rmse = f", residual to GNSS {n['georef_rmse_m']:.3f} m" if isinstance(n.get("georef_rmse_m"), float) else ""

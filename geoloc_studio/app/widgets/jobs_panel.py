@@ -122,7 +122,9 @@ class JobsPanel(Vertical):
             (f"job #{job.id}  {job.segment_id} from drive {job.drive}  ", "bold"),
             (job.status, STATUS_STYLES.get(job.status, "")), f"   elapsed {elapsed_text(elapsed.get(job.id))}",
         ))
-        if job.status == "done":
+        if job.status == "done" and not job.numbers:  # a cluster run: its message holds its numbers
+            numbers.update(Text(job.message))
+        elif job.status == "done":
             numbers.update(numbers_table(job.numbers))
         elif job.error:
             numbers.update(Text(f"✖ {job.error}", style="bold red" if job.status == "failed" else "yellow"))
