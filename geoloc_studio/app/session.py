@@ -67,6 +67,7 @@ class JobView:
     log_path: str | None = None
     log_tail: tuple[str, ...] = ()
     map_builds: tuple | None = None  # project.toml's map_builds as the job left them (terminal states)
+    title: str | None = None  # what the job is, when it is not one segment's build from one drive
 
 
 @dataclass
@@ -616,7 +617,7 @@ class Session:
         return JobView(job.id, job.segment_id, job.drive, job.status, float(job.fraction), job.message, job.error,
                        numbers, self.project.relative(job.log_path) if job.log_path else None,
                        _tail(job.log_path, LOG_TAIL_LINES),
-                       tuple(builds) if builds is not None else None)
+                       tuple(builds) if builds is not None else None, getattr(job, "title", None))
 
     def active_job_for(self, segment_id: str):
         active = [j for j in self.jobs.values() if j.segment_id == segment_id and j.status not in TERMINAL]

@@ -117,6 +117,11 @@ class ForecastJob:
     def drive(self) -> str:
         return self.scheduler or "local cluster"
 
+    @property
+    def title(self) -> str:
+        output = NETWORK_OUTPUT if self.kind == "network" else REGION_OUTPUT
+        return f"the project's [{self.kind}] into {output} on {self.scheduler or 'a local dask cluster'}"
+
     def cancel(self) -> None:
         self.cancel_event.set()
 

@@ -119,7 +119,7 @@ class JobsPanel(Vertical):
         bar.display = True
         bar.update(progress=max(0.0, min(job.fraction, 1.0)))
         title.update(Text.assemble(
-            (f"job #{job.id}  {job.segment_id} from drive {job.drive}  ", "bold"),
+            (f"job #{job.id}  {job.title or f'{job.segment_id} from drive {job.drive}'}  ", "bold"),
             (job.status, STATUS_STYLES.get(job.status, "")), f"   elapsed {elapsed_text(elapsed.get(job.id))}",
         ))
         if job.status == "done" and not job.numbers:  # a cluster run: its message holds its numbers
