@@ -92,15 +92,31 @@ def client_per_edge_s(network, dsm, tle, settings, tmp, crs) -> tuple[float, obj
             part = {k: z[k] for k in z.files}
         parts += [{**part, "edge_id": np.char.add(f"{c}", part["edge_id"])} for c in range(10)]
     net = nw.read_network(network, crs=crs)
+
+    def client(batch: int = nw.WRITE_BATCH) -> int:
+        cols = nw._concat_parts(parts)
+        order = np.array(sorted(range(len(cols["edge_id"])), key=lambda n: [
+            int(v) if v.isdigit() else v for v in str(cols["edge_id"][n]).replace(".", "-").split("-")]))
+        totals = nw._summary(cols, order, len(parts), 0, 1, 0.0, [], (0.0, 0.0))
+        nw._write_outputs(Path(tmp) / "client-x10.gpkg", net, cols, order, totals, settings, batch)
+        return len(order)
+
     t0 = time.perf_counter()
-    cols = nw._concat_parts(parts)
-    order = np.array(sorted(range(len(cols["edge_id"])), key=lambda n: [
-        int(v) if v.isdigit() else v for v in str(cols["edge_id"][n]).replace(".", "-").split("-")]))
-    totals = nw._summary(cols, order, len(parts), 0, 1, 0.0, [], (0.0, 0.0))
-    nw._write_outputs(Path(tmp) / "client-x10.gpkg", net, cols, order, totals, settings)
+    n = client()
     seconds = time.perf_counter() - t0
-    print(f"client after the tasks, {len(order)} edges: {seconds:.2f} s, {1000 * seconds / len(order):.3f} ms per edge")
-    return seconds / len(order), summary, edges
+    import tracemalloc  # a second pass: tracing slows the first one's clock down
+
+    peaks = {}
+    for label, batch in (("all edges at once", n), (f"batches of {nw.WRITE_BATCH // 25:,}", nw.WRITE_BATCH // 25)):
+        tracemalloc.start()
+        client(batch)
+        peaks[label] = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+    print(f"client after the tasks, {n} edges: {seconds:.2f} s, {1000 * seconds / n:.3f} ms per edge; the parts "
+          f"loaded: {sum(v.nbytes for p in parts for v in p.values()) / n / 1000:.2f} KB per edge; peak Python "
+          "memory beyond them, written " + ", ".join(f"{k}: {v / 1e6:.1f} MB ({v / n / 1000:.2f} KB per edge)"
+                                                    for k, v in peaks.items()))
+    return seconds / n, summary, edges
 
 
 @njit(cache=False)

@@ -92,9 +92,13 @@ def test_network_command_and_errors(tmp_path, capsys):
         read_network(empty, crs="EPSG:27700")
 
 
-def test_resume_from_parts_written_by_tasks(tmp_path):
+def test_resume_from_parts_written_by_tasks(tmp_path, monkeypatch):
     """Parts hold the tasks' output rows: a run stopped after its first task and resumed writes the
-    same GeoPackage rows and JSON as a run straight through."""
+    same GeoPackage rows and JSON as a run straight through; so does writing them in batches of 2
+    edges (the client's memory is one batch's Python objects)."""
+    import sqlite3
+
+    from geoloc_studio.forecast import network
     dsm, roads = city_dsm(tmp_path), network_geojson(tmp_path)
     whole = forecast_network(roads, [dsm], TLE, tmp_path / "whole.gpkg", settings(), tile_m=200.0, workers=1)
 
@@ -106,7 +110,10 @@ def test_resume_from_parts_written_by_tasks(tmp_path):
     with pytest.raises(KeyboardInterrupt):
         forecast_network(roads, [dsm], TLE, out, settings(), tile_m=200.0, workers=1, progress=stop_after_first)
     assert len(list(out.with_name("resumed.gpkg.parts").glob("*.npz"))) == 1
+    monkeypatch.setattr(network, "WRITE_BATCH", 2)
     resumed = forecast_network(roads, [dsm], TLE, out, settings(), tile_m=200.0, workers=1)
+    with sqlite3.connect(out) as con:  # one style per layer, not one per batch
+        assert sorted(con.execute("SELECT f_table_name FROM layer_styles")) == [("edges",), ("visual_segments",)]
     assert resumed.tasks_resumed == 1 and resumed.tasks == whole.tasks
     for layer in ("edges", "visual_segments"):
         a = pyogrio.raw.read(tmp_path / "whole.gpkg", layer=layer)

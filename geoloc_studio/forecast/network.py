@@ -377,6 +377,7 @@ def forecast_network(network_path, dsm_paths, element_paths, output, settings, *
     parts = [store.load(k) for k in plan]
     task_cpu = np.sum([part["cpu_s"] for part in parts], axis=0)
     cols = _concat_parts(parts)
+    del parts  # one copy of the packed rows is enough
     # Same order as the per-edge path had: edge ids' numbers compared as numbers.
     order = np.array(sorted(range(len(cols["edge_id"])), key=lambda n: [
         int(v) if v.isdigit() else v for v in str(cols["edge_id"][n]).replace(".", "-").split("-")]), dtype=np.int64)
@@ -431,10 +432,16 @@ def _packed(blobs: list[bytes]) -> tuple[np.ndarray, np.ndarray]:
     return np.frombuffer(b"".join(blobs), dtype=np.uint8), np.array([len(b) for b in blobs], dtype=np.int64)
 
 
-def _unpacked(data: np.ndarray, sizes: np.ndarray) -> np.ndarray:
+def _unpacked(data: np.ndarray, sizes: np.ndarray, pick: np.ndarray) -> np.ndarray:
+    """The byte strings ``pick`` of ``_packed``'s (data, sizes), in that order."""
     ends = np.cumsum(sizes)
-    raw = data.tobytes()
-    return np.array([raw[e - n:e] for n, e in zip(sizes.tolist(), ends.tolist())], dtype=object)
+    return np.array([data[e - n:e].tobytes() for n, e in zip(sizes[pick].tolist(), ends[pick].tolist())],
+                    dtype=object)
+
+
+#: Edges the client turns into Python objects (WKB, text, JSON) at a time while writing: beyond the
+#: tasks' packed rows (~0.8 KB per edge), its memory is one batch's.
+WRITE_BATCH = 50_000
 
 
 def edge_outputs(results: list[EdgeForecast]) -> dict[str, np.ndarray]:
@@ -481,8 +488,10 @@ def _concat_parts(parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
 
 
 def _write_outputs(output: Path, network: Network, cols: dict[str, np.ndarray], order: np.ndarray,
-                   summary: NetworkSummary, settings) -> None:
-    from geoloc_studio.fsutil import atomic_write_text
+                   summary: NetworkSummary, settings, batch: int | None = None) -> None:
+    from geoloc_studio.fsutil import atomic_path
+
+    batch = batch or WRITE_BATCH
     from geoloc_studio.scale.gpkg import EDGES_QML, SEGMENTS_QML, GpkgLayer, write_gpkg
 
     def column(values: np.ndarray) -> np.ndarray:  # text as Python str objects, as pyogrio writes them
@@ -491,18 +500,34 @@ def _write_outputs(output: Path, network: Network, cols: dict[str, np.ndarray], 
     rank = np.empty_like(order)
     rank[order] = np.arange(len(order))
     seg_order = np.argsort(rank[cols["segment_edge"]], kind="stable")  # by edge, each edge's in chainage order
-    seg_edge = cols["segment_edge"][seg_order]
-    seg_cols = [column(cols["edge_id"][seg_edge]), column(cols["name"][seg_edge])] + [
-        cols[f"segment_{f}"][seg_order] for f in ("start_m", "end_m", "length_m", "min_availability")]
-    layers = [GpkgLayer("edges", _unpacked(cols["edge_wkb"], cols["edge_wkb_bytes"])[order], [], list(EDGE_FIELDS),
-                        "LineString", EDGES_QML, columns=[column(cols[f][order]) for f in EDGE_FIELDS]),
-              GpkgLayer("visual_segments", _unpacked(cols["segment_wkb"], cols["segment_wkb_bytes"])[seg_order], [],
-                        list(SEGMENT_FIELDS), "LineString", SEGMENTS_QML, columns=seg_cols)]
-    write_gpkg(output, layers, network.crs)
+
+    def batches(n: int) -> list[slice]:  # at least one, so that an empty layer is still made
+        return [slice(a, a + batch) for a in range(0, max(n, 1), batch)]
+
+    def layers():
+        for k, part in enumerate(batches(len(order))):
+            idx = order[part]
+            yield GpkgLayer("edges", _unpacked(cols["edge_wkb"], cols["edge_wkb_bytes"], idx), [], list(EDGE_FIELDS),
+                            "LineString", EDGES_QML if k == 0 else "",
+                            columns=[column(cols[f][idx]) for f in EDGE_FIELDS])
+        for k, part in enumerate(batches(len(seg_order))):
+            idx = seg_order[part]
+            seg_edge = cols["segment_edge"][idx]
+            seg_cols = [column(cols["edge_id"][seg_edge]), column(cols["name"][seg_edge])] + [
+                cols[f"segment_{f}"][idx] for f in ("start_m", "end_m", "length_m", "min_availability")]
+            yield GpkgLayer("visual_segments", _unpacked(cols["segment_wkb"], cols["segment_wkb_bytes"], idx), [],
+                            list(SEGMENT_FIELDS), "LineString", SEGMENTS_QML if k == 0 else "", columns=seg_cols)
+
+    write_gpkg(output, layers(), network.crs)
     doc = {"network": str(network.source), "crs": network.crs.to_string(), "settings": settings.model_dump(mode="json"),
            "totals": summary.as_dict(), "edges": []}
     text = json.dumps(doc, indent=1)
-    if len(order):  # the tasks' entries spliced in where json.dumps put the empty list: the same bytes
-        entries = b",\n  ".join(_unpacked(cols["json_entry"], cols["json_entry_bytes"])[order].tolist()).decode()
-        text = text[:-len("[]\n}")] + "[\n  " + entries + "\n ]\n}"
-    atomic_write_text(output.with_suffix(".json"), text)
+    with atomic_path(output.with_suffix(".json")) as tmp, open(tmp, "wb") as f:
+        if not len(order):
+            f.write(text.encode())
+        else:  # the tasks' entries spliced in where json.dumps put the empty list: the same bytes
+            f.write((text[:-len("[]\n}")] + "[\n  ").encode())
+            for k, part in enumerate(batches(len(order))):
+                entries = _unpacked(cols["json_entry"], cols["json_entry_bytes"], order[part]).tolist()
+                f.write((b",\n  " if k else b"") + b",\n  ".join(entries))
+            f.write(b"\n ]\n}")

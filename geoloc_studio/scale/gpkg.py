@@ -65,19 +65,25 @@ def _columns(rows: list[dict], fields: list[str]) -> list[np.ndarray]:
     return out
 
 
-def write_gpkg(path: str | Path, layers: list[GpkgLayer], crs) -> None:
-    """Write every layer (and its QML as the default style) into one new GeoPackage, atomically."""
+def write_gpkg(path: str | Path, layers, crs) -> None:
+    """Write every layer (and its QML as the default style) into one new GeoPackage, atomically.
+
+    ``layers`` may be any iterable; a layer named again appends its features to the one before,
+    so a large layer can come in batches (its style on the first)."""
     import pyogrio.raw
 
     from geoloc_studio.fsutil import atomic_path
 
     with atomic_path(path) as tmp:
+        styled = []
         for k, layer in enumerate(layers):
             pyogrio.raw.write(tmp, np.array(layer.wkb, dtype=object),
                               layer.columns if layer.columns is not None else _columns(layer.rows, layer.fields),
                               layer.fields, layer=layer.name, driver="GPKG", geometry_type=layer.geometry_type,
                               crs=crs.to_wkt(), append=k > 0)
-        _styles(tmp, [layer for layer in layers if layer.qml])
+            if layer.qml:  # without the features: a batch's memory goes with the batch
+                styled.append(GpkgLayer(layer.name, [], [], [], layer.geometry_type, layer.qml))
+        _styles(tmp, styled)
 
 
 def _styles(path: Path, layers: list[GpkgLayer]) -> None:
