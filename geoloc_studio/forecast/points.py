@@ -10,6 +10,7 @@ above the cut-off, DOP under the receiver's clock model) and the fix rule
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, replace
 from datetime import UTC
 
@@ -75,6 +76,21 @@ def task_time_check(n_samples: int, settings, element_paths, cell_m: float, dsm_
     require_time(work, what, hint, DEFAULT_MAX_HOURS if max_hours is None else max_hours, note=note)
 
 
+_made = threading.local()
+
+
+def _to_wgs84(crs):
+    """The transformer from ``crs`` to WGS84 lon/lat, made once per thread: making one costs ~26 ms,
+    a task's transform of its samples under 1 ms (a worker runs many tasks in one CRS)."""
+    from pyproj import CRS, Transformer
+
+    cache = _made.__dict__.setdefault("to_wgs84", {})
+    key = CRS.from_user_input(crs).to_wkt()
+    if key not in cache:
+        cache[key] = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
+    return cache[key]
+
+
 def forecast_points(dsm, x_m, y_m, settings, sky: SkyInputs, ground_m=None, chunk: int = 16,
                     direction_cell_m: float | None = DIRECTION_CELL_M, cpu_s: dict | None = None,
                     shortcuts: bool = True) -> PointForecast:
@@ -100,8 +116,6 @@ def forecast_points(dsm, x_m, y_m, settings, sky: SkyInputs, ground_m=None, chun
         if cpu_s is not None:
             cpu_s[step] = cpu_s.get(step, 0.0) + now - lap[0]
         lap[0] = now
-
-    from pyproj import Transformer
 
     from geoloc_studio.terrain import (
         grid_convergence_deg,
@@ -134,7 +148,7 @@ def forecast_points(dsm, x_m, y_m, settings, sky: SkyInputs, ground_m=None, chun
                     covered_m=unique_masks.covered_m[inverse], convergence_deg=conv)
     top_m = float(np.nanmax(dsm.z_m)) if np.isfinite(dsm.z_m).any() else -np.inf
     unknown = unknown_rays(masks, antenna_z, top_m, settings.elevation_cutoff_deg).any(axis=1) | np.isnan(antenna_z)
-    lon, lat = Transformer.from_crs(dsm.crs, "EPSG:4326", always_xy=True).transform(x, y)
+    lon, lat = _to_wgs84(dsm.crs).transform(x, y)
     lon, lat = np.asarray(lon), np.asarray(lat)
     spent("horizon")
 
