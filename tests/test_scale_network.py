@@ -31,6 +31,12 @@ def test_osm_extract_edges():
     assert sum(e.length_m for e in net.edges) == pytest.approx(32264.7, abs=1.0)
     assert {e.highway for e in net.edges} <= set(DRIVABLE)
     assert "footway 1097" in net.notes[0]
+    from geoloc_studio.forecast.network import parse_highways
+
+    assert parse_highways("drivable") == DRIVABLE and parse_highways("primary, residential") == ("primary", "residential")
+    assert parse_highways("all") is None  # every class (it once selected a class named "all": no edges)
+    every = read_network("sample_projects/helsinki/Helsinki.osm.pbf", crs="EPSG:3067", highways=parse_highways("all"))
+    assert len(every.edges) > len(net.edges) and "footway" in {e.highway for e in every.edges}
 
 
 def test_short_fully_denied_edge_counts():
