@@ -31,6 +31,12 @@ def test_osm_extract_edges():
     assert sum(e.length_m for e in net.edges) == pytest.approx(32264.7, abs=1.0)
     assert {e.highway for e in net.edges} <= set(DRIVABLE)
     assert "footway 1097" in net.notes[0]
+    from geoloc_studio.forecast.network import parse_highways
+
+    assert parse_highways("drivable") == DRIVABLE and parse_highways("primary, residential") == ("primary", "residential")
+    assert parse_highways("all") is None  # every class (it once selected a class named "all": no edges)
+    every = read_network("sample_projects/helsinki/Helsinki.osm.pbf", crs="EPSG:3067", highways=parse_highways("all"))
+    assert len(every.edges) > len(net.edges) and "footway" in {e.highway for e in every.edges}
 
 
 def test_short_fully_denied_edge_counts():
@@ -92,9 +98,13 @@ def test_network_command_and_errors(tmp_path, capsys):
         read_network(empty, crs="EPSG:27700")
 
 
-def test_resume_from_parts_written_by_tasks(tmp_path):
+def test_resume_from_parts_written_by_tasks(tmp_path, monkeypatch):
     """Parts hold the tasks' output rows: a run stopped after its first task and resumed writes the
-    same GeoPackage rows and JSON as a run straight through."""
+    same GeoPackage rows and JSON as a run straight through; so does writing them in batches of 2
+    edges (the client's memory is one batch's Python objects)."""
+    import sqlite3
+
+    from geoloc_studio.forecast import network
     dsm, roads = city_dsm(tmp_path), network_geojson(tmp_path)
     whole = forecast_network(roads, [dsm], TLE, tmp_path / "whole.gpkg", settings(), tile_m=200.0, workers=1)
 
@@ -106,7 +116,10 @@ def test_resume_from_parts_written_by_tasks(tmp_path):
     with pytest.raises(KeyboardInterrupt):
         forecast_network(roads, [dsm], TLE, out, settings(), tile_m=200.0, workers=1, progress=stop_after_first)
     assert len(list(out.with_name("resumed.gpkg.parts").glob("*.npz"))) == 1
+    monkeypatch.setattr(network, "WRITE_BATCH", 2)
     resumed = forecast_network(roads, [dsm], TLE, out, settings(), tile_m=200.0, workers=1)
+    with sqlite3.connect(out) as con:  # one style per layer, not one per batch
+        assert sorted(con.execute("SELECT f_table_name FROM layer_styles")) == [("edges",), ("visual_segments",)]
     assert resumed.tasks_resumed == 1 and resumed.tasks == whole.tasks
     for layer in ("edges", "visual_segments"):
         a = pyogrio.raw.read(tmp_path / "whole.gpkg", layer=layer)

@@ -33,6 +33,13 @@ from geoloc_studio.forecast.shared_sky import DIRECTION_CELL_M
 DRIVABLE = ("motorway", "trunk", "primary", "secondary", "tertiary", "unclassified", "residential",
             "living_street", "service", "road", "motorway_link", "trunk_link", "primary_link",
             "secondary_link", "tertiary_link")
+def parse_highways(text: str) -> tuple[str, ...] | None:
+    """OSM classes from ``drivable`` (:data:`DRIVABLE`), ``all`` (None: every class) or a comma list."""
+    if text == "all":
+        return None
+    return DRIVABLE if text == "drivable" else tuple(h.strip() for h in text.split(",") if h.strip())
+
+
 ALGORITHM_VERSION = "network-3"  # 2: satellite directions shared per 1 km cell; 3: parts hold output rows
 #: Steps of a task whose CPU seconds the summary adds up (where the time of a forecast goes).
 TASK_STAGES = ("dsm_read", "ground", "horizon", "directions", "visibility", "outputs")
@@ -193,7 +200,7 @@ def edge_samples(xy_m: np.ndarray, spacing_m: float) -> tuple[np.ndarray, np.nda
 
 
 def edges_task(edges: list[Edge], dsm_paths: list[str], dtm_path: str | None, crs_wkt: str, settings,
-               direction_cell_m: float | None, sky) -> dict[str, np.ndarray]:
+               direction_cell_m: float | None, shortcuts: bool, sky) -> dict[str, np.ndarray]:
     """Run on a worker: the point forecast of every sample of a tile's edges, its DSM window read
     here, then the segment rule and the output rows of each edge (:func:`edge_outputs`).
 
@@ -217,7 +224,8 @@ def edges_task(edges: list[Edge], dsm_paths: list[str], dtm_path: str | None, cr
         with open_dsm([dtm_path], crs=crs_wkt) as dtm:
             ground = dtm.read((x.min() - 5, y.min() - 5, x.max() + 5, y.max() + 5)).sample(x, y)
     cpu = {"dsm_read": time.process_time() - t0}
-    pf = forecast_points(dsm, x, y, settings, sky, ground_m=ground, cpu_s=cpu, direction_cell_m=direction_cell_m)
+    pf = forecast_points(dsm, x, y, settings, sky, ground_m=ground, cpu_s=cpu, direction_cell_m=direction_cell_m,
+                         shortcuts=shortcuts)
     t1 = time.process_time()
     offsets = np.cumsum([0] + [s[0].size for s in samples])
     results = [edge_rules(e, {"chainage_m": samples[j][0], "availability": pf.availability[a:b],
@@ -293,11 +301,15 @@ def forecast_network(network_path, dsm_paths, element_paths, output, settings, *
                      layer=None, highways=DRIVABLE, tile_m: float = 500.0, workers: int | None = None,
                      scheduler: str | None = None, progress: Callable | None = None,
                      direction_cell_m: float | None = DIRECTION_CELL_M, max_hours: float | None = None,
-                     note: Callable[[str], None] | None = None) -> NetworkSummary:
+                     note: Callable[[str], None] | None = None, shortcuts: bool = True,
+                     cancel=None) -> NetworkSummary:
     """Forecast every edge of ``network_path``; write ``output`` (.gpkg) and its ``.json`` beside it.
 
     ``direction_cell_m``: samples within one such square share satellite directions
     (:mod:`geoloc_studio.forecast.shared_sky`); ``None`` computes them per sample as a route does.
+    ``shortcuts``: see :func:`geoloc_studio.forecast.points.forecast_points` (False: the benchmark's reference).
+    ``cancel`` (a ``threading.Event``) stops the run between tiles (``CancelledError``); the tiles
+    written so far stay for the next run to resume from.
     Work estimated above ``max_hours`` (default :data:`geoloc_studio.budget.DEFAULT_MAX_HOURS`)
     on the cluster's workers is refused before any task starts; an estimate over a minute goes to ``note``.
     """
@@ -327,7 +339,7 @@ def forecast_network(network_path, dsm_paths, element_paths, output, settings, *
     lap("read_network")
     plan = plan_tasks(network, tile_m)
     key = run_key(ALGORITHM_VERSION, settings.model_dump(mode="json"), network.crs.to_string(), tile_m, direction_cell_m,
-                  list(highways or []), layer, *[Path(p) for p in [network_path, *dsm_paths, *element_paths]],
+                  shortcuts, list(highways or []), layer, *[Path(p) for p in [network_path, *dsm_paths, *element_paths]],
                   *([Path(dtm_path)] if dtm_path else []))
     with open_dsm(dsm_paths, crs=network.crs) as mosaic:
         cell_m, dsm_bounds = mosaic.cell_m, mosaic.bounds
@@ -354,9 +366,10 @@ def forecast_network(network_path, dsm_paths, element_paths, output, settings, *
         lap("satellites")
         before = worker_usage(client)
         run_tasks(client, edges_task,
-                  {k: ([network.edges[i] for i in idx], dsm_paths, dtm_path, crs_wkt, settings, direction_cell_m)
+                  {k: ([network.edges[i] for i in idx], dsm_paths, dtm_path, crs_wkt, settings, direction_cell_m, shortcuts)
                    for k, idx in todo.items()},
-                  on_result=store.save, skipped=len(plan) - len(todo), progress=progress, shared={"sky": sky})
+                  on_result=store.save, skipped=len(plan) - len(todo), progress=progress, shared={"sky": sky},
+                  cancel=cancel)
         after = worker_usage(client)
         lap("tasks")
     lap("cluster_stop")
@@ -364,6 +377,7 @@ def forecast_network(network_path, dsm_paths, element_paths, output, settings, *
     parts = [store.load(k) for k in plan]
     task_cpu = np.sum([part["cpu_s"] for part in parts], axis=0)
     cols = _concat_parts(parts)
+    del parts  # one copy of the packed rows is enough
     # Same order as the per-edge path had: edge ids' numbers compared as numbers.
     order = np.array(sorted(range(len(cols["edge_id"])), key=lambda n: [
         int(v) if v.isdigit() else v for v in str(cols["edge_id"][n]).replace(".", "-").split("-")]), dtype=np.int64)
@@ -418,10 +432,16 @@ def _packed(blobs: list[bytes]) -> tuple[np.ndarray, np.ndarray]:
     return np.frombuffer(b"".join(blobs), dtype=np.uint8), np.array([len(b) for b in blobs], dtype=np.int64)
 
 
-def _unpacked(data: np.ndarray, sizes: np.ndarray) -> np.ndarray:
+def _unpacked(data: np.ndarray, sizes: np.ndarray, pick: np.ndarray) -> np.ndarray:
+    """The byte strings ``pick`` of ``_packed``'s (data, sizes), in that order."""
     ends = np.cumsum(sizes)
-    raw = data.tobytes()
-    return np.array([raw[e - n:e] for n, e in zip(sizes.tolist(), ends.tolist())], dtype=object)
+    return np.array([data[e - n:e].tobytes() for n, e in zip(sizes[pick].tolist(), ends[pick].tolist())],
+                    dtype=object)
+
+
+#: Edges the client turns into Python objects (WKB, text, JSON) at a time while writing: beyond the
+#: tasks' packed rows (~0.8 KB per edge), its memory is one batch's.
+WRITE_BATCH = 50_000
 
 
 def edge_outputs(results: list[EdgeForecast]) -> dict[str, np.ndarray]:
@@ -468,8 +488,10 @@ def _concat_parts(parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
 
 
 def _write_outputs(output: Path, network: Network, cols: dict[str, np.ndarray], order: np.ndarray,
-                   summary: NetworkSummary, settings) -> None:
-    from geoloc_studio.fsutil import atomic_write_text
+                   summary: NetworkSummary, settings, batch: int | None = None) -> None:
+    from geoloc_studio.fsutil import atomic_path
+
+    batch = batch or WRITE_BATCH
     from geoloc_studio.scale.gpkg import EDGES_QML, SEGMENTS_QML, GpkgLayer, write_gpkg
 
     def column(values: np.ndarray) -> np.ndarray:  # text as Python str objects, as pyogrio writes them
@@ -478,18 +500,34 @@ def _write_outputs(output: Path, network: Network, cols: dict[str, np.ndarray], 
     rank = np.empty_like(order)
     rank[order] = np.arange(len(order))
     seg_order = np.argsort(rank[cols["segment_edge"]], kind="stable")  # by edge, each edge's in chainage order
-    seg_edge = cols["segment_edge"][seg_order]
-    seg_cols = [column(cols["edge_id"][seg_edge]), column(cols["name"][seg_edge])] + [
-        cols[f"segment_{f}"][seg_order] for f in ("start_m", "end_m", "length_m", "min_availability")]
-    layers = [GpkgLayer("edges", _unpacked(cols["edge_wkb"], cols["edge_wkb_bytes"])[order], [], list(EDGE_FIELDS),
-                        "LineString", EDGES_QML, columns=[column(cols[f][order]) for f in EDGE_FIELDS]),
-              GpkgLayer("visual_segments", _unpacked(cols["segment_wkb"], cols["segment_wkb_bytes"])[seg_order], [],
-                        list(SEGMENT_FIELDS), "LineString", SEGMENTS_QML, columns=seg_cols)]
-    write_gpkg(output, layers, network.crs)
+
+    def batches(n: int) -> list[slice]:  # at least one, so that an empty layer is still made
+        return [slice(a, a + batch) for a in range(0, max(n, 1), batch)]
+
+    def layers():
+        for k, part in enumerate(batches(len(order))):
+            idx = order[part]
+            yield GpkgLayer("edges", _unpacked(cols["edge_wkb"], cols["edge_wkb_bytes"], idx), [], list(EDGE_FIELDS),
+                            "LineString", EDGES_QML if k == 0 else "",
+                            columns=[column(cols[f][idx]) for f in EDGE_FIELDS])
+        for k, part in enumerate(batches(len(seg_order))):
+            idx = seg_order[part]
+            seg_edge = cols["segment_edge"][idx]
+            seg_cols = [column(cols["edge_id"][seg_edge]), column(cols["name"][seg_edge])] + [
+                cols[f"segment_{f}"][idx] for f in ("start_m", "end_m", "length_m", "min_availability")]
+            yield GpkgLayer("visual_segments", _unpacked(cols["segment_wkb"], cols["segment_wkb_bytes"], idx), [],
+                            list(SEGMENT_FIELDS), "LineString", SEGMENTS_QML if k == 0 else "", columns=seg_cols)
+
+    write_gpkg(output, layers(), network.crs)
     doc = {"network": str(network.source), "crs": network.crs.to_string(), "settings": settings.model_dump(mode="json"),
            "totals": summary.as_dict(), "edges": []}
     text = json.dumps(doc, indent=1)
-    if len(order):  # the tasks' entries spliced in where json.dumps put the empty list: the same bytes
-        entries = b",\n  ".join(_unpacked(cols["json_entry"], cols["json_entry_bytes"])[order].tolist()).decode()
-        text = text[:-len("[]\n}")] + "[\n  " + entries + "\n ]\n}"
-    atomic_write_text(output.with_suffix(".json"), text)
+    with atomic_path(output.with_suffix(".json")) as tmp, open(tmp, "wb") as f:
+        if not len(order):
+            f.write(text.encode())
+        else:  # the tasks' entries spliced in where json.dumps put the empty list: the same bytes
+            f.write((text[:-len("[]\n}")] + "[\n  ").encode())
+            for k, part in enumerate(batches(len(order))):
+                entries = _unpacked(cols["json_entry"], cols["json_entry_bytes"], order[part]).tolist()
+                f.write((b",\n  " if k else b"") + b",\n  ".join(entries))
+            f.write(b"\n ]\n}")
