@@ -61,7 +61,7 @@ def build_maps_on_cluster(project_root, segments: list[str], drive: str | dict[s
     """Build every segment of ``segments`` from ``drive`` (one, or one per segment), one cluster
     task each; outcomes in order.
 
-    ``progress`` gets the run's :class:`geoloc_studio.scale.cluster.Progress` (segments done /
+    ``progress`` gets the run's :class:`geoloc_studio.scale.cluster.TileProgress` (segments done /
     total, rate, ETA) after each build.
     """
     from geoloc_studio.mapping.jobs import pack_path_for, record_build, workspace_for

@@ -25,7 +25,9 @@ class ClusterError(GeolocError):
 
 
 @dataclass
-class Progress:
+class TileProgress:
+    """Where a cluster run stands: tasks done of total (with those an earlier run did), and its pace."""
+
     done: int
     total: int
     elapsed_s: float
@@ -51,9 +53,9 @@ class Progress:
                 f"{self.rate_per_s * 60:.1f} {unit}/min, ETA {eta}")
 
 
-def job_progress(progress, unit: str = "tiles") -> Callable[[Progress], None] | None:
+def job_progress(progress, unit: str = "tiles") -> Callable[[TileProgress], None] | None:
     """A run's progress told to a job's ``progress(fraction, message)`` (:mod:`geoloc_studio.progress`):
-    the message is :meth:`Progress.text` (done / total, rate, ETA), what the app's Jobs tab shows."""
+    the message is :meth:`TileProgress.text` (done / total, rate, ETA), what the app's Jobs tab shows."""
     from geoloc_studio.progress import report
 
     if progress is None:
@@ -146,7 +148,7 @@ def open_client(workers: int | None = None, scheduler: str | None = None) -> Ite
 
 
 def run_tasks(client, fn: Callable, tasks: dict[str, tuple], *, on_result: Callable[[str, object], None],
-              skipped: int = 0, progress: Callable[[Progress], None] | None = None,
+              skipped: int = 0, progress: Callable[[TileProgress], None] | None = None,
               shared: dict | None = None, on_error: Callable[[str, BaseException], None] | None = None,
               cancel=None) -> None:
     """Submit ``fn(*args, **shared)`` for every ``name: args`` of ``tasks`` and hand each result to
@@ -170,7 +172,7 @@ def run_tasks(client, fn: Callable, tasks: dict[str, tuple], *, on_result: Calla
                              pure=False): name for name, args in tasks.items()}
     done = skipped
     if progress is not None:
-        progress(Progress(done, total, 0.0, skipped))
+        progress(TileProgress(done, total, 0.0, skipped))
     try:
         for fut in as_completed(futures):
             check_cancel(cancel, "cluster run")
@@ -181,7 +183,7 @@ def run_tasks(client, fn: Callable, tasks: dict[str, tuple], *, on_result: Calla
             done += 1
             fut.release()
             if progress is not None:
-                progress(Progress(done, total, time.perf_counter() - t0, skipped))
+                progress(TileProgress(done, total, time.perf_counter() - t0, skipped))
     except BaseException:
         client.cancel(list(futures))
         raise
