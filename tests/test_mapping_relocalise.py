@@ -32,3 +32,97 @@ def test_no_usable_prior_searches_everything():
     assert prior_for(100.0, None, np.zeros(0), np.zeros((0, 2)), np.zeros(0), CFG) == (None, math.inf)
     # a pose 20 s old would need a 335 m radius: the whole pack instead
     assert prior_for(120.0, (100.0, np.zeros(3)), np.zeros(0), np.zeros((0, 2)), np.zeros(0), CFG) == (None, math.inf)
+
+
+# --- accepting a pose: its own uncertainty, the drive's motion and GNSS ---------------------------
+
+def _look(points_cam: np.ndarray, rng) -> np.ndarray:
+    """What a camera at the origin looking down +z sees of the points, with 1 px noise."""
+    fx = fy = 400.0
+    uv = np.stack([fx * points_cam[:, 0] / points_cam[:, 2] + 240, fy * points_cam[:, 1] / points_cam[:, 2] + 180], 1)
+    return uv + rng.normal(scale=1.0, size=uv.shape)
+
+
+def test_position_sigma_predicts_the_spread_of_real_pnp():
+    """The centre's 1-sigma from the inliers' geometry is what pycolmap's PnP scatters by over
+    noise draws, and it grows when the points are few and far (a view into a square)."""
+    import pycolmap
+
+    from geoloc_studio.mapping.relocalise import position_sigma_m
+
+    rng = np.random.default_rng(1)
+    cam = pycolmap.Camera(model="PINHOLE", width=480, height=360, params=[400.0, 400.0, 240.0, 180.0])
+    sigmas = {}
+    for label, n, depth in (("near", 200, (5.0, 15.0)), ("far", 30, (35.0, 45.0))):
+        z = rng.uniform(*depth, n)
+        pts = np.stack([rng.uniform(-0.5, 0.5, n) * z, rng.uniform(-0.35, 0.35, n) * z, z], 1)
+        centres = []
+        for _ in range(40):
+            uv = _look(pts, rng)
+            ans = pycolmap.estimate_and_refine_absolute_pose(uv, pts, cam)
+            centres.append(np.asarray(ans["cam_from_world"].inverse().translation))
+            last = (ans, uv)
+        ans, uv = last
+        cfw = ans["cam_from_world"]
+        predicted = position_sigma_m(cfw.rotation.matrix(), np.asarray(cfw.translation), uv, pts, [400, 400, 240, 180])
+        spread = float(np.sqrt(np.linalg.eigvalsh(np.cov(np.array(centres).T))[-1]))
+        assert 0.6 * spread < predicted < 1.6 * spread, (label, predicted, spread)
+        sigmas[label] = predicted
+    assert sigmas["far"] > 0.1 > 5 * sigmas["near"], sigmas
+
+
+def test_motion_check_rejects_a_jump_and_accepts_the_track():
+    from geoloc_studio.mapping.frames import GnssFix
+    from geoloc_studio.mapping.relocalise import MotionCheck, RelocConfig
+
+    stamps = np.arange(10) * 0.25
+    truth = np.stack([8.0 * stamps, np.zeros(10), np.full(10, 1.6)], 1)  # 8 m/s along x
+    # 4 m float fixes inside: they check nothing; the RTK fix at frame 9 does
+    fixes = [GnssFix(t, *(p + np.array([3.0, 0, 0])), status=0, sigma_h_m=4.0, sigma_v_m=6.0) for t, p in zip(stamps[:8], truth)]
+    fixes += [GnssFix(t, *p, status=2, sigma_h_m=0.02, sigma_v_m=0.04) for t, p in zip(stamps[8:], truth[8:])]
+    check = MotionCheck(stamps, fixes, RelocConfig())
+    assert check(0, truth[0] + [1.5, 0, 0]) == ""  # nothing to compare with yet (float fix only)
+    check.accept(stamps[0], truth[0])
+    # one pose: only the speed bounds the next (15 m/s x 0.25 s + 0.5 m from it; truth is 2 m on)
+    assert check(1, truth[1] + [2.0, 0, 0]) == ""
+    assert check(1, truth[1] + [2.5, 0, 0]) == "motion"
+    for i in (1, 2, 3, 4):
+        check.accept(stamps[i], truth[i] + [0.05 * (-1) ** i, 0.03, 0])
+    assert check(5, truth[5] + [0.3, 0.1, 0]) == ""
+    assert check(5, truth[5] + [1.7, 0, 0]) == "motion"  # the canyon's wrong poses were 1.7-7.7 m off
+    assert check(5, truth[5] + [0, 1.2, 0]) == "motion"
+    # an old track checks nothing (2 s): a wrong pose accepted once cannot lock out the rest
+    assert check.expected(stamps[4] + 2.5) is None
+    check.track.clear()
+    assert check(9, truth[9] + [0.6, 0, 0]) == "gnss"
+    assert check(9, truth[9] + [0.2, 0, 0]) == ""
+
+
+def test_opencv_sift_matches_the_maps_colmap_descriptors():
+    """The query extractor's keypoints and descriptors are those COLMAP stores: on the same
+    image, co-located keypoints carry nearly the same bytes (random pairs are ~8x farther)."""
+    import pycolmap
+
+    from geoloc_studio.mapping.relocalise import Relocaliser
+    from mapping_fixtures import CAMERA, Street, level_rotation
+
+    street = Street(length_m=30)
+    img = street.render(np.array([10.0, -1.8, 1.6]), level_rotation(0.0), CAMERA)
+    import cv2
+
+    grey = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+    opts = pycolmap.FeatureExtractionOptions(num_threads=1, use_gpu=False)
+    kp, desc = pycolmap.FeatureExtractor.create(opts, pycolmap.Device.cpu).extract_from_uint8_array(grey)
+    col_xy = np.array([(k.x, k.y) for k in kp])
+    col_d = np.asarray(desc.data, np.uint8).astype(float)
+    loc = Relocaliser.__new__(Relocaliser)
+    loc.config = RelocConfig()
+    loc._cv_sift = cv2.SIFT_create(nfeatures=4000, contrastThreshold=loc.config.contrast_threshold)
+    xy, d = loc._extract(grey)
+    dist = np.linalg.norm(col_xy[:, None] - xy[None], axis=2)
+    j = dist.argmin(1)
+    same = dist[np.arange(len(col_xy)), j] < 0.5
+    assert same.sum() > 0.3 * len(col_xy)
+    near = np.median(np.linalg.norm(col_d[same] - d[j[same]], axis=1))
+    rand = np.median(np.linalg.norm(col_d[same] - d[np.random.default_rng(0).permutation(j[same])], axis=1))
+    assert near < rand / 5

@@ -1,10 +1,17 @@
 """Relocalisation of query frames against a map pack: SIFT -> matches against the descriptors
 of the tiles near a position prior -> pycolmap LO-RANSAC PnP + refinement -> pose in the
 project CRS, with its error against a reference trajectory where one exists.
+
+A PnP pose is accepted only when it passes every check of :class:`PoseChecks`: enough inliers
+and inlier ratio, its own position uncertainty (from the inliers' geometry), agreement with
+the drive's motion (the poses accepted in the last seconds, extrapolated), and with the drive's
+GNSS where a fix is good. A frame looking into an open square matches a few far points: PnP
+then returns a pose metres off on 25-66 inliers, which the inlier counts alone accepted.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import threading
@@ -27,6 +34,10 @@ class RelocConfig:
     search_radius_m: float = 35.0
     ratio: float = 0.85  # Lowe ratio test on the PCA-compressed descriptors
     max_num_features: int = 4000
+    # query SIFT: "opencv" (cv2.SIFT, its descriptors turned into the RootSIFT bytes COLMAP
+    # stores; the same keypoints match the map's descriptors) or "colmap" (pycolmap's, 3-5x slower)
+    extractor: str = "opencv"
+    contrast_threshold: float = 0.02  # cv2.SIFT's; its 0.04 default finds ~35 % fewer keypoints than COLMAP's
     ransac_max_error_px: float = 6.0
     min_inliers: int = 25
     min_inlier_ratio: float = 0.15
@@ -39,6 +50,21 @@ class RelocConfig:
     # COLMAP's RANSAC default (-1) seeds itself from std::random_device on every estimate: the
     # same frame against the same pack could take another inlier set from one run to the next
     seed: int = 0
+    # the pose's own 1-sigma position (worst axis, from the inliers' geometry and residuals):
+    # few, far inliers leave the camera free along its view axis
+    max_position_sigma_m: float = 0.3
+    # motion check (check_motion): the poses accepted within track_max_age_s, fitted with a constant velocity
+    # and extrapolated; an accepted pose is taken to be within pose_error_m of the truth, the
+    # vehicle to accelerate by at most max_accel_m_s2
+    track_max_age_s: float = 2.0
+    pose_error_m: float = 0.25
+    max_accel_m_s2: float = 3.0
+    # GNSS check: a fix read at the frame's stamp, no worse than this sigma, must be within
+    # gnss_gate_sigmas of it (+ pose_error_m); worse fixes check nothing
+    gnss_gate_max_sigma_h_m: float = 1.0
+    gnss_gate_sigmas: float = 3.0
+    gnss_time_offset_s: float = 0.0
+    check_motion: bool = True  # the motion and GNSS checks (off: any PnP pose with enough inliers)
 
 
 @dataclass
@@ -53,6 +79,8 @@ class FrameResult:
     error_m: float = math.nan  # 3D position error against the reference
     error_h_m: float = math.nan
     ms: float = math.nan
+    sigma_m: float = math.nan  # the pose's own 1-sigma position (worst axis)
+    rejected: str = ""  # why a PnP pose was not accepted: inliers, uncertain, motion, gnss
 
 
 @dataclass
@@ -65,9 +93,25 @@ class RelocSummary:
     median_error_h_m: float
     mean_ms: float
     with_reference: int
+    rejected: dict  # reason -> frames whose PnP pose a check rejected
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+@dataclass
+class Candidate:
+    """One PnP attempt: the pose (camera centre in the project CRS) and what it rests on."""
+
+    matches: int
+    inliers: int
+    centre_m: np.ndarray | None = None
+    sigma_m: float = math.nan
+    rejected: str = ""  # empty: accepted
+
+    @property
+    def ok(self) -> bool:
+        return self.centre_m is not None and not self.rejected
 
 
 class Relocaliser:
@@ -78,9 +122,17 @@ class Relocaliser:
 
         self.pack = pack
         self.config = config
-        opts = pycolmap.FeatureExtractionOptions(num_threads=config.num_threads, use_gpu=False)
-        opts.sift.max_num_features = config.max_num_features
-        self._extractor = pycolmap.FeatureExtractor.create(opts, pycolmap.Device.cpu)
+        if config.extractor == "opencv":
+            import cv2
+
+            self._cv_sift = cv2.SIFT_create(nfeatures=config.max_num_features,
+                                            contrastThreshold=config.contrast_threshold)
+        elif config.extractor == "colmap":
+            opts = pycolmap.FeatureExtractionOptions(num_threads=config.num_threads, use_gpu=False)
+            opts.sift.max_num_features = config.max_num_features
+            self._extractor = pycolmap.FeatureExtractor.create(opts, pycolmap.Device.cpu)
+        else:
+            raise ValueError(f"RelocConfig.extractor: {config.extractor!r} is neither 'opencv' nor 'colmap'")
         cam = pack.camera
         self._camera = pycolmap.Camera(model="PINHOLE", width=cam.width_px, height=cam.height_px, params=cam.params)
         self._est = pycolmap.AbsolutePoseEstimationOptions()
@@ -88,6 +140,7 @@ class Relocaliser:
         self._est.ransac.random_seed = config.seed
         self._ref = pycolmap.AbsolutePoseRefinementOptions()
         self._tiles: dict[tuple[str, ...], tuple] = {}  # the last two tile sets (near and wide)
+        self.time_s = {"extract": 0.0, "tiles": 0.0, "match": 0.0, "pose": 0.0}
 
     def _map_near(self, prior_xy_m: np.ndarray | None, radius_m: float):
         names = tuple(sorted(self.pack.tiles_near(prior_xy_m, radius_m)))
@@ -104,44 +157,159 @@ class Relocaliser:
         return self._tiles[names]
 
     def locate(self, image_rgb: np.ndarray, prior_xy_m: np.ndarray | None, radius_m: float | None = None,
-               retry_radius_m: float | None = None) -> tuple[bool, int, int, np.ndarray | None]:
-        """(success, matches, inliers, camera centre in the project CRS or None) for one image,
-        matched against the tiles within ``radius_m`` (default ``search_radius_m``) of the prior;
-        if that fails and ``retry_radius_m`` is larger, against the tiles within it."""
+               retry_radius_m: float | None = None, check=None) -> Candidate:
+        """The pose of one image, matched against the tiles within ``radius_m`` (default
+        ``search_radius_m``) of the prior; if that gives no accepted pose and ``retry_radius_m``
+        is larger, against the tiles within it. ``check(centre_m) -> reason or ""`` is the
+        caller's consistency check (motion, GNSS) applied to each attempt."""
         import cv2
 
-        grey = cv2.cvtColor(np.ascontiguousarray(image_rgb), cv2.COLOR_RGB2GRAY)
-        kp, desc = self._extractor.extract_from_uint8_array(grey)
-        kp = np.array([(k.x, k.y) for k in kp], np.float64).reshape(-1, 2)
+        t0 = time.perf_counter()
+        kp, desc = self._extract(cv2.cvtColor(np.ascontiguousarray(image_rgb), cv2.COLOR_RGB2GRAY))
+        self.time_s["extract"] += time.perf_counter() - t0
         if len(kp) < self.config.min_inliers:
-            return False, 0, 0, None
-        q = self.pack.codec.project(np.asarray(desc.data, np.uint8)).astype(np.float32)
+            return Candidate(0, 0, rejected="inliers")
+        q = self.pack.codec.project(desc).astype(np.float32)
         radius = radius_m or self.config.search_radius_m
-        result = self._pose(kp, q, prior_xy_m, radius)
-        if not result[0] and prior_xy_m is not None and retry_radius_m is not None and retry_radius_m > radius:
-            result = self._pose(kp, q, prior_xy_m, retry_radius_m)
+        result = self._pose(kp, q, prior_xy_m, radius, check)
+        if not result.ok and prior_xy_m is not None and retry_radius_m is not None and retry_radius_m > radius:
+            wide = self._pose(kp, q, prior_xy_m, retry_radius_m, check)
+            # a wide attempt that finds nothing better keeps the near attempt's account of the frame
+            if wide.ok or wide.inliers > result.inliers:
+                result = wide
         return result
 
-    def _pose(self, kp: np.ndarray, q: np.ndarray, prior_xy_m: np.ndarray | None,
-              radius_m: float) -> tuple[bool, int, int, np.ndarray | None]:
+    def _extract(self, grey: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Keypoints (n, 2) in COLMAP's pixel convention and their SIFT descriptors (n, 128) as
+        COLMAP stores them (L1-root normalised, x512, uint8)."""
+        if self.config.extractor == "colmap":
+            kp, desc = self._extractor.extract_from_uint8_array(grey)
+            return (np.array([(k.x, k.y) for k in kp], np.float64).reshape(-1, 2),
+                    np.asarray(desc.data, np.uint8).reshape(-1, 128))
+        kp, desc = self._cv_sift.detectAndCompute(grey, None)
+        if desc is None:
+            return np.zeros((0, 2)), np.zeros((0, 128), np.uint8)
+        # OpenCV puts a pixel's centre at integer coordinates, COLMAP at +0.5
+        xy = np.array([k.pt for k in kp], np.float64).reshape(-1, 2) + 0.5
+        d = desc.astype(np.float64)
+        d /= np.maximum(d.sum(axis=1, keepdims=True), 1e-12)
+        return xy, np.minimum(np.round(512.0 * np.sqrt(d)), 255).astype(np.uint8)
+
+    def _pose(self, kp: np.ndarray, q: np.ndarray, prior_xy_m: np.ndarray | None, radius_m: float,
+              check) -> Candidate:
         import pycolmap
 
+        cfg = self.config
+        t0 = time.perf_counter()
         pts_local, map_desc, matcher = self._map_near(prior_xy_m, radius_m)
-        if len(pts_local) < self.config.min_inliers:
-            return False, 0, 0, None
+        t1 = time.perf_counter()
+        self.time_s["tiles"] += t1 - t0
+        if len(pts_local) < cfg.min_inliers:
+            return Candidate(0, 0, rejected="inliers")
         knn = matcher.knnMatch(q, map_desc, k=2)
         pairs = [(m[0].queryIdx, m[0].trainIdx) for m in knn
-                 if len(m) == 2 and m[0].distance < self.config.ratio * m[1].distance]
-        if len(pairs) < self.config.min_inliers:
-            return False, len(pairs), 0, None
+                 if len(m) == 2 and m[0].distance < cfg.ratio * m[1].distance]
+        t2 = time.perf_counter()
+        self.time_s["match"] += t2 - t1
+        if len(pairs) < cfg.min_inliers:
+            return Candidate(len(pairs), 0, rejected="inliers")
         qi, mi = np.array(pairs).T
         ans = pycolmap.estimate_and_refine_absolute_pose(kp[qi, :2], pts_local[mi], self._camera, self._est, self._ref)
         if ans is None:
-            return False, len(pairs), 0, None
+            self.time_s["pose"] += time.perf_counter() - t2
+            return Candidate(len(pairs), 0, rejected="inliers")
         inliers = int(ans["num_inliers"])
-        ok = inliers >= self.config.min_inliers and inliers >= self.config.min_inlier_ratio * len(pairs)
-        centre = np.asarray(ans["cam_from_world"].inverse().translation, float) + self.pack.origin_m
-        return ok, len(pairs), inliers, centre
+        cfw = ans["cam_from_world"]
+        centre = np.asarray(cfw.inverse().translation, float) + self.pack.origin_m
+        mask = np.asarray(ans["inlier_mask"], bool).reshape(-1)
+        sigma = position_sigma_m(cfw.rotation.matrix(), np.asarray(cfw.translation, float), kp[qi[mask], :2],
+                                 pts_local[mi[mask]], self.pack.camera.params)
+        self.time_s["pose"] += time.perf_counter() - t2
+        cand = Candidate(len(pairs), inliers, centre, sigma)
+        if inliers < cfg.min_inliers or inliers < cfg.min_inlier_ratio * len(pairs):
+            cand.rejected = "inliers"
+        elif not sigma <= cfg.max_position_sigma_m:
+            cand.rejected = "uncertain"
+        elif check is not None:
+            cand.rejected = check(centre)
+        return cand
+
+
+def position_sigma_m(rot_cw: np.ndarray, t_cw: np.ndarray, pts2d_px: np.ndarray, pts3d_m: np.ndarray,
+                     params: Sequence[float]) -> float:
+    """1-sigma of the camera centre along its worst axis, from the Gauss-Newton normal matrix of
+    the inliers' reprojection (pose as a rotation increment and the centre), scaled by their
+    residual (at least 0.5 px: SIFT keypoints are not better than that)."""
+    fx, fy, cx, cy = params
+    xc = pts3d_m @ rot_cw.T + t_cw
+    z = xc[:, 2]
+    if len(z) < 4 or np.any(z <= 0):
+        return math.inf
+    u = np.stack([fx * xc[:, 0] / z + cx, fy * xc[:, 1] / z + cy], 1)
+    res = u - pts2d_px
+    dof = max(2 * len(z) - 6, 1)
+    s2 = max(float((res ** 2).sum()) / dof, 0.25)
+    dproj = np.zeros((len(z), 2, 3))
+    dproj[:, 0, 0], dproj[:, 0, 2] = fx / z, -fx * xc[:, 0] / z ** 2
+    dproj[:, 1, 1], dproj[:, 1, 2] = fy / z, -fy * xc[:, 1] / z ** 2
+    # x_cam = exp(w) R (X - C): d/dw = -[x_cam]_x, d/dC = -R
+    skew = np.zeros((len(z), 3, 3))
+    skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = -xc[:, 2], xc[:, 1], -xc[:, 0]
+    skew -= np.transpose(skew, (0, 2, 1))
+    jac = np.concatenate([dproj @ -skew, dproj @ -rot_cw], axis=2).reshape(-1, 6)
+    try:
+        cov = s2 * np.linalg.inv(jac.T @ jac)
+    except np.linalg.LinAlgError:
+        return math.inf
+    eig = np.linalg.eigvalsh(cov[3:, 3:])
+    return float(math.sqrt(max(eig[-1], 0.0)))
+
+
+class MotionCheck:
+    """Whether a pose fits the drive: the poses accepted within ``track_max_age_s`` (a constant
+    velocity fitted to them, extrapolated to the frame) and the drive's GNSS where it is good."""
+
+    def __init__(self, stamps_s: np.ndarray, fixes: Sequence[GnssFix], config: RelocConfig):
+        from geoloc_studio.mapping.gnss_time import fixes_at
+
+        self.config = config
+        self.stamps_s = np.asarray(stamps_s, float)
+        self.fix = fixes_at(self.stamps_s, fixes, offset_s=config.gnss_time_offset_s)
+        self.track: list[tuple[float, np.ndarray]] = []
+
+    def accept(self, stamp_s: float, centre_m: np.ndarray) -> None:
+        self.track.append((stamp_s, np.asarray(centre_m, float)))
+
+    def expected(self, stamp_s: float) -> tuple[np.ndarray, float] | None:
+        """(expected centre, tolerance m) at ``stamp_s`` from the recent accepted poses, or None."""
+        cfg = self.config
+        recent = [(t, c) for t, c in self.track[-8:] if abs(stamp_s - t) <= cfg.track_max_age_s]
+        if not recent:
+            return None
+        t = np.array([r[0] for r in recent])
+        c = np.array([r[1] for r in recent])
+        dt = abs(stamp_s - t[-1])
+        if len(recent) == 1 or t[-1] - t[0] <= 0:
+            # one pose: only the speed bounds the distance
+            return c[-1], 2 * cfg.pose_error_m + cfg.max_speed_m_s * dt
+        span = t[-1] - t[0]
+        a = np.polyfit(t - t[-1], c, 1)  # (2, 3): velocity, position at the last stamp
+        pred = a[1] + a[0] * (stamp_s - t[-1])
+        # the new pose's error, the fitted position's, the velocity's (two poses span apart), the acceleration
+        tol = 2 * cfg.pose_error_m + 2 * cfg.pose_error_m * dt / span + 0.5 * cfg.max_accel_m_s2 * dt ** 2
+        return pred, tol
+
+    def __call__(self, i: int, centre_m: np.ndarray) -> str:
+        """"" when frame ``i``'s pose ``centre_m`` fits, else the check it fails."""
+        cfg, fix = self.config, self.fix
+        exp = self.expected(float(self.stamps_s[i]))
+        if exp is not None and np.linalg.norm(centre_m - exp[0]) > exp[1]:
+            return "motion"
+        sig = float(fix.sigma_h_m[i])
+        good = fix.valid[i] and not fix.flagged[i] and sig <= cfg.gnss_gate_max_sigma_h_m
+        if good and np.linalg.norm(centre_m[:2] - fix.xyz_m[i, :2]) > cfg.gnss_gate_sigmas * sig + cfg.pose_error_m:
+            return "gnss"
+        return ""
 
 
 def reference_positions(stamps_s: np.ndarray, reference: np.ndarray | None, max_gap_s: float = 0.5) -> np.ndarray:
@@ -179,11 +347,13 @@ def relocalise_frames(
     position (the radius grows with three times its reported sigma). No-fix epochs and
     fixes without a covariance are never priors; without any prior the whole pack is searched.
     A frame the near tiles do not place is tried again against those within
-    ``wide_search_radius_m``.
+    ``wide_search_radius_m``. A pose is accepted only when it passes :class:`MotionCheck`
+    (besides the inlier and uncertainty checks); a rejected frame is not relocalised.
     ``reference`` rows are (stamp_s, x_m, y_m, z_m) of the true camera centre (ground truth or
     an RTK track); errors are NaN without it.
     """
     loc = Relocaliser(pack, config)
+    motion = MotionCheck(np.array([f.stamp_s for f in frames], float), fixes, config)
     valid = [f for f in fixes if f.status >= 0 and math.isfinite(f.x_m) and math.isfinite(f.y_m)]
     fix_t = np.array([f.stamp_s for f in valid], float)
     fix_xy = np.array([[f.x_m, f.y_m] for f in valid], float).reshape(-1, 2)
@@ -195,17 +365,21 @@ def relocalise_frames(
         check_cancel(cancel, "relocalisation")
         prior, radius = prior_for(frame.stamp_s, last_ok, fix_t, fix_xy, fix_sig, config)
         t0 = time.perf_counter()
-        ok, n_match, n_inl, centre = loc.locate(frame.rgb(), prior, radius, config.wide_search_radius_m)
+        cand = loc.locate(frame.rgb(), prior, radius, config.wide_search_radius_m,
+                          check=(lambda c, i=i: motion(i, c)) if config.check_motion else None)
         ms = (time.perf_counter() - t0) * 1000.0
-        r = FrameResult(frame.stamp_s, ok, n_match, n_inl, ms=ms)
-        if ok and centre is not None:
-            r.x_m, r.y_m, r.z_m = (float(v) for v in centre)
-            last_ok = (frame.stamp_s, centre)
+        r = FrameResult(frame.stamp_s, cand.ok, cand.matches, cand.inliers, ms=ms, sigma_m=cand.sigma_m,
+                        rejected=cand.rejected if cand.centre_m is not None else "")
+        if cand.ok:
+            r.x_m, r.y_m, r.z_m = (float(v) for v in cand.centre_m)
+            last_ok = (frame.stamp_s, cand.centre_m)
+            motion.accept(frame.stamp_s, cand.centre_m)
             if np.all(np.isfinite(ref[i])):
-                r.error_m = float(np.linalg.norm(centre - ref[i]))
-                r.error_h_m = float(np.linalg.norm(centre[:2] - ref[i][:2]))
+                r.error_m = float(np.linalg.norm(cand.centre_m - ref[i]))
+                r.error_h_m = float(np.linalg.norm(cand.centre_m[:2] - ref[i][:2]))
         results.append(r)
-        report(progress, (i + 1) / len(frames), f"frame {i + 1}/{len(frames)}: {'ok' if ok else 'lost'} ({n_inl} inliers)")
+        state = "ok" if cand.ok else (f"rejected ({cand.rejected})" if r.rejected else "lost")
+        report(progress, (i + 1) / len(frames), f"frame {i + 1}/{len(frames)}: {state} ({cand.inliers} inliers)")
     return results, summarise(results, ref)
 
 
@@ -239,6 +413,7 @@ def summarise(results: list[FrameResult], ref: np.ndarray) -> RelocSummary:
         median_error_h_m=float(np.median(err_h)) if len(err_h) else math.nan,
         mean_ms=float(np.mean([r.ms for r in results])) if n else math.nan,
         with_reference=int(np.all(np.isfinite(ref), axis=1).sum()),
+        rejected={k: sum(r.rejected == k for r in results) for k in sorted({r.rejected for r in results} - {""})},
     )
 
 
@@ -286,6 +461,7 @@ def relocalise_project(project, segment_id: str, drive: str, reference_csv: str 
     drive_path = project.resolve(project.model.drive(drive).path)
     ref_path = Path(reference_csv) if reference_csv else drive_path.with_suffix(".gt.csv")
     reference = read_reference(ref_path) if (reference_csv or ref_path.exists()) else None
+    config = dataclasses.replace(config, gnss_time_offset_s=placement.gnss_time_offset_s)
     results, summary = relocalise_frames(pack, chosen, fixes, reference, config, progress, cancel)
     run = {
         "segment": segment_id, "drive": drive, "map_pack": project.relative(pack_dir),
