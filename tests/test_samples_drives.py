@@ -34,6 +34,12 @@ def test_frame_windows_cover_visual_segments_and_merge():
     assert sd.frame_windows(segs, 40.0) == [(827.5, 1517.5), (1537.5, 1837.5)]
     assert sd.frame_windows(segs, 60.0) == [(807.5, 1857.5)]  # the 100 m gap is shorter than 2 x 60 m
     assert sd.frame_windows([segs[2]], 60.0) == []
+    # --segment b: only b's window, however near a is
+    assert sd.frame_windows(sd.chosen_segments(segs, ["b"], "p.toml"), 60.0) == [(1517.5, 1857.5)]
+    from geoloc_studio.errors import InputError
+
+    with pytest.raises(InputError, match=r"p.toml: no visual segment c, zz \(visual segments: a, b\)"):
+        sd.chosen_segments(segs, ["c", "zz"], "p.toml")
 
 
 def test_gnss_follows_the_forecast():

@@ -433,6 +433,17 @@ def frame_windows(segments, margin_m: float) -> list[tuple[float, float]]:
     return [(lo, hi) for lo, hi in out]
 
 
+def chosen_segments(segments, ids: Sequence[str], where) -> list:
+    """The visual segments named ``ids`` (an InputError naming ``where`` for any other name)."""
+    from geoloc_studio.errors import InputError
+
+    known = [s.id for s in segments if s.mode == "visual"]
+    unknown = [i for i in ids if i not in known]
+    if unknown:
+        raise InputError(f"{where}: no visual segment {', '.join(unknown)} (visual segments: {', '.join(known) or 'none'})")
+    return [s for s in segments if s.id in ids]
+
+
 def build_scene(project) -> tuple[StreetScene, np.ndarray]:
     import rasterio
 
@@ -450,11 +461,13 @@ def build_scene(project) -> tuple[StreetScene, np.ndarray]:
 
 def generate(project_dir: Path, quick: bool = False, frame_margin_m: float = 60.0,
              progress: Callable[[float, str], None] | None = None, only: Sequence[str] | None = None,
-             workers: int = 2, jpeg_quality: int = 85, clip_start_m: float | None = None) -> list[dict]:
+             workers: int = 2, jpeg_quality: int = 85, clip_start_m: float | None = None,
+             segment_ids: Sequence[str] | None = None) -> list[dict]:
     """Generate the sample drives (see the module docstring) and register them in the project.
 
     Frames of ``mapping`` and ``qa`` cover every visual segment +- ``frame_margin_m``
-    (``quick``: the first tenth of each window); ``clip_foxglove`` is 60 m from
+    (``segment_ids``: only those segments, and without ``only`` only ``mapping`` and ``qa``: a
+    first map needs no Foxglove clip; ``quick``: the first tenth of each window); ``clip_foxglove`` is 60 m from
     ``clip_start_m`` (default: 20 m before the first visual segment). Frames are rendered in
     ``workers`` processes (1: in this process); the output does not depend on ``workers``.
     """
@@ -469,6 +482,9 @@ def generate(project_dir: Path, quick: bool = False, frame_margin_m: float = 60.
     say(0.0, "forecast (cached after the first run)")
     forecast = run_forecast(project)
     segments = project.model.segments or forecast.segments
+    if segment_ids:
+        segments = chosen_segments(segments, segment_ids, project.file)
+        only = only or ("mapping", "qa")
     windows = frame_windows(segments, frame_margin_m)
     if not windows:
         raise InputError(f"{project.file}: no visual segments, so no stretch needs camera frames")
@@ -559,6 +575,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", nargs="*", choices=DRIVE_NAMES, help="drive names to (re)generate")
     ap.add_argument("--workers", type=argtypes.positive_int, default=2, help="render processes (default 2)")
     ap.add_argument("--jpeg-quality", type=int, default=85)
+    ap.add_argument("--segment", nargs="+", metavar="ID", help="frames only around these visual segments")
     args = ap.parse_args(argv)
 
     def progress(f: float, msg: str) -> None:
@@ -566,7 +583,7 @@ def main(argv: list[str] | None = None) -> int:
 
     t0 = time.perf_counter()
     for s in generate(Path(args.project), args.quick, args.frame_margin_m, progress, args.only, args.workers,
-                      args.jpeg_quality):
+                      args.jpeg_quality, segment_ids=args.segment):
         print(format_summary(s))
     print(f"generated in {time.perf_counter() - t0:.0f} s")
     return 0

@@ -27,6 +27,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="frames this far beyond each visual segment (default 60)")
     p.add_argument("--workers", type=argtypes.positive_int, default=2, help="render processes (default 2)")
     p.add_argument("--quick", action="store_true", help="only the first tenth of each frame window")
+    p.add_argument("--segment", nargs="+", metavar="ID",
+                   help="frames only around these visual segments, and (without --only) only the mapping and qa "
+                        "drives: the quickest way to a first map (e.g. --segment seg-002)")
     p.set_defaults(func=run)
 
 
@@ -41,7 +44,8 @@ def run(args) -> int:
         print(f"[{frac * 100:5.1f}%] {msg}", file=sys.stderr, flush=True)
 
     t0 = time.perf_counter()
-    for s in generate(Path(args.project), args.quick, args.frame_margin_m, progress, args.only, args.workers):
+    for s in generate(Path(args.project), args.quick, args.frame_margin_m, progress, args.only, args.workers,
+                      segment_ids=args.segment):
         print(format_summary(s))
     print(f"generated in {time.perf_counter() - t0:.0f} s")
     return 0
