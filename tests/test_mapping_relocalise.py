@@ -126,3 +126,19 @@ def test_opencv_sift_matches_the_maps_colmap_descriptors():
     near = np.median(np.linalg.norm(col_d[same] - d[j[same]], axis=1))
     rand = np.median(np.linalg.norm(col_d[same] - d[np.random.default_rng(0).permutation(j[same])], axis=1))
     assert near < rand / 5
+
+
+def test_ratio_matches_are_opencvs_brute_force_2nn():
+    import cv2
+
+    from geoloc_studio.mapping.relocalise import ratio_matches
+
+    rng = np.random.default_rng(0)
+    train = (rng.normal(size=(1500, 32)) * 20).astype(np.float32)
+    query = np.concatenate([train[:600] + rng.normal(size=(600, 32)).astype(np.float32) * 6,
+                            (rng.normal(size=(700, 32)) * 20).astype(np.float32)])
+    knn = cv2.BFMatcher(cv2.NORM_L2).knnMatch(query, train, k=2)
+    expected = sorted((a.queryIdx, a.trainIdx) for a, b in knn if a.distance < 0.85 * b.distance)
+    qi, mi = ratio_matches(query, train, (train ** 2).sum(axis=1), 0.85, block=256)
+    assert sorted(zip(qi.tolist(), mi.tolist())) == expected
+    assert 500 < len(expected) < 700  # the true pairs pass, the random queries mostly not

@@ -94,6 +94,7 @@ class RelocSummary:
     mean_ms: float
     with_reference: int
     rejected: dict  # reason -> frames whose PnP pose a check rejected
+    ms_by_step: dict  # mean per frame: image decode, SIFT, tile loading, matching, PnP + checks
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -147,13 +148,11 @@ class Relocaliser:
         if not names:
             names = tuple(sorted(t["name"] for t in self.pack.tiles))
         if names not in self._tiles:
-            import cv2
-
             data = self.pack.load(list(names))
-            matcher = cv2.BFMatcher(cv2.NORM_L2)
             while len(self._tiles) >= 2:
                 del self._tiles[next(iter(self._tiles))]
-            self._tiles[names] = (data.points_m - self.pack.origin_m, self.pack.codec.decode(data.descriptors), matcher)
+            desc = self.pack.codec.decode(data.descriptors)
+            self._tiles[names] = (data.points_m - self.pack.origin_m, desc, (desc ** 2).sum(axis=1))
         return self._tiles[names]
 
     def locate(self, image_rgb: np.ndarray, prior_xy_m: np.ndarray | None, radius_m: float | None = None,
@@ -201,23 +200,20 @@ class Relocaliser:
 
         cfg = self.config
         t0 = time.perf_counter()
-        pts_local, map_desc, matcher = self._map_near(prior_xy_m, radius_m)
+        pts_local, map_desc, map_sq = self._map_near(prior_xy_m, radius_m)
         t1 = time.perf_counter()
         self.time_s["tiles"] += t1 - t0
         if len(pts_local) < cfg.min_inliers:
             return Candidate(0, 0, rejected="inliers")
-        knn = matcher.knnMatch(q, map_desc, k=2)
-        pairs = [(m[0].queryIdx, m[0].trainIdx) for m in knn
-                 if len(m) == 2 and m[0].distance < cfg.ratio * m[1].distance]
+        qi, mi = ratio_matches(q, map_desc, map_sq, cfg.ratio)
         t2 = time.perf_counter()
         self.time_s["match"] += t2 - t1
-        if len(pairs) < cfg.min_inliers:
-            return Candidate(len(pairs), 0, rejected="inliers")
-        qi, mi = np.array(pairs).T
+        if len(qi) < cfg.min_inliers:
+            return Candidate(len(qi), 0, rejected="inliers")
         ans = pycolmap.estimate_and_refine_absolute_pose(kp[qi, :2], pts_local[mi], self._camera, self._est, self._ref)
         if ans is None:
             self.time_s["pose"] += time.perf_counter() - t2
-            return Candidate(len(pairs), 0, rejected="inliers")
+            return Candidate(len(qi), 0, rejected="inliers")
         inliers = int(ans["num_inliers"])
         cfw = ans["cam_from_world"]
         centre = np.asarray(cfw.inverse().translation, float) + self.pack.origin_m
@@ -225,14 +221,37 @@ class Relocaliser:
         sigma = position_sigma_m(cfw.rotation.matrix(), np.asarray(cfw.translation, float), kp[qi[mask], :2],
                                  pts_local[mi[mask]], self.pack.camera.params)
         self.time_s["pose"] += time.perf_counter() - t2
-        cand = Candidate(len(pairs), inliers, centre, sigma)
-        if inliers < cfg.min_inliers or inliers < cfg.min_inlier_ratio * len(pairs):
+        cand = Candidate(len(qi), inliers, centre, sigma)
+        if inliers < cfg.min_inliers or inliers < cfg.min_inlier_ratio * len(qi):
             cand.rejected = "inliers"
         elif not sigma <= cfg.max_position_sigma_m:
             cand.rejected = "uncertain"
         elif check is not None:
             cand.rejected = check(centre)
         return cand
+
+
+def ratio_matches(query: np.ndarray, train: np.ndarray, train_sq: np.ndarray, ratio: float,
+                  block: int = 1024) -> tuple[np.ndarray, np.ndarray]:
+    """(query indices, train indices) of the query rows whose nearest train row (L2) is closer
+    than ``ratio`` times the second nearest: a brute-force 2-NN as one matrix product per block
+    of queries (~5x faster than OpenCV's BFMatcher.knnMatch with its per-match Python objects)."""
+    if len(train) < 2 or not len(query):
+        return np.zeros(0, int), np.zeros(0, int)
+    qi, mi = [], []
+    for a in range(0, len(query), block):
+        q = query[a:a + block]
+        d2 = train_sq[None, :] - 2.0 * (q @ train.T)  # + |q|^2, the same along a row
+        rows = np.arange(len(q))
+        first = d2.argmin(axis=1)
+        qsq = (q ** 2).sum(axis=1)
+        best = np.maximum(d2[rows, first] + qsq, 0.0)
+        d2[rows, first] = np.inf
+        second = np.maximum(d2.min(axis=1) + qsq, 0.0)
+        keep = best < ratio ** 2 * second
+        qi.append(a + rows[keep])
+        mi.append(first[keep])
+    return np.concatenate(qi), np.concatenate(mi)
 
 
 def position_sigma_m(rot_cw: np.ndarray, t_cw: np.ndarray, pts2d_px: np.ndarray, pts3d_m: np.ndarray,
@@ -361,11 +380,14 @@ def relocalise_frames(
     ref = reference_positions(np.array([f.stamp_s for f in frames], float), reference)
     results: list[FrameResult] = []
     last_ok: tuple[float, np.ndarray] | None = None
+    decode_s = 0.0
     for i, frame in enumerate(frames):
         check_cancel(cancel, "relocalisation")
         prior, radius = prior_for(frame.stamp_s, last_ok, fix_t, fix_xy, fix_sig, config)
         t0 = time.perf_counter()
-        cand = loc.locate(frame.rgb(), prior, radius, config.wide_search_radius_m,
+        image = frame.rgb()
+        decode_s += time.perf_counter() - t0
+        cand = loc.locate(image, prior, radius, config.wide_search_radius_m,
                           check=(lambda c, i=i: motion(i, c)) if config.check_motion else None)
         ms = (time.perf_counter() - t0) * 1000.0
         r = FrameResult(frame.stamp_s, cand.ok, cand.matches, cand.inliers, ms=ms, sigma_m=cand.sigma_m,
@@ -380,7 +402,8 @@ def relocalise_frames(
         results.append(r)
         state = "ok" if cand.ok else (f"rejected ({cand.rejected})" if r.rejected else "lost")
         report(progress, (i + 1) / len(frames), f"frame {i + 1}/{len(frames)}: {state} ({cand.inliers} inliers)")
-    return results, summarise(results, ref)
+    steps = {"decode": decode_s, **loc.time_s}
+    return results, summarise(results, ref, {k: 1000.0 * v / max(len(frames), 1) for k, v in steps.items()})
 
 
 def prior_for(stamp_s: float, last_ok: tuple[float, np.ndarray] | None, fix_t: np.ndarray, fix_xy: np.ndarray,
@@ -399,7 +422,7 @@ def prior_for(stamp_s: float, last_ok: tuple[float, np.ndarray] | None, fix_t: n
     return best
 
 
-def summarise(results: list[FrameResult], ref: np.ndarray) -> RelocSummary:
+def summarise(results: list[FrameResult], ref: np.ndarray, ms_by_step: dict | None = None) -> RelocSummary:
     n = len(results)
     ok = [r for r in results if r.success]
     err = np.array([r.error_m for r in ok if math.isfinite(r.error_m)])
@@ -414,6 +437,7 @@ def summarise(results: list[FrameResult], ref: np.ndarray) -> RelocSummary:
         mean_ms=float(np.mean([r.ms for r in results])) if n else math.nan,
         with_reference=int(np.all(np.isfinite(ref), axis=1).sum()),
         rejected={k: sum(r.rejected == k for r in results) for k in sorted({r.rejected for r in results} - {""})},
+        ms_by_step=ms_by_step or {},
     )
 
 
