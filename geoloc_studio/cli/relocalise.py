@@ -38,8 +38,14 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(out, indent=1, allow_nan=False))
     else:
+        steps = ", ".join(f"{k} {v:.0f}" for k, v in (s.get("ms_by_step") or {}).items())
         print(f"{args.segment} <- drive {args.drive}: {s['succeeded']}/{s['frames']} frames relocalised "
-              f"({s['success_rate']:.1%}), {s['mean_ms']:.0f} ms per frame")
+              f"({s['success_rate']:.1%}), {s['mean_ms']:.0f} ms per frame" + (f" ({steps})" if steps else ""))
+        if s.get("rejected"):
+            why = {"inliers": "too few inliers", "uncertain": "pose sigma over the limit",
+                   "motion": "off the drive's motion", "gnss": "off a good GNSS fix"}
+            print("  poses rejected (not counted as relocalised): "
+                  + ", ".join(f"{n} {why.get(k, k)}" for k, n in s["rejected"].items()))
         if out["reference"] and s["median_error_m"] is not None:
             print(f"  error vs {out['reference']}: median {s['median_error_m']:.3f} m, 95th percentile "
                   f"{s['p95_error_m']:.3f} m (horizontal median {s['median_error_h_m']:.3f} m)")
