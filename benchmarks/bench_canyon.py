@@ -131,7 +131,8 @@ def main() -> int:
     s = run["summary"]
     print(f"relocalisation (QA drive, other lane, every {args.every}): {s['succeeded']}/{s['frames']} = "
           f"{s['success_rate']:.1%}, median {s['median_error_m']:.3f} m, p95 {s['p95_error_m']:.3f} m, "
-          f"{s['mean_ms']:.0f} ms per frame ({time.perf_counter() - t0:.0f} s)")
+          f"{s['mean_ms']:.0f} ms per frame ({time.perf_counter() - t0:.0f} s); rejected poses {s['rejected'] or 'none'}; "
+          f"ms per step: " + ", ".join(f"{k} {v:.0f}" for k, v in s["ms_by_step"].items()))
     return 0
 
 

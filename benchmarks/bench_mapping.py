@@ -247,7 +247,8 @@ def main() -> int:
     s = reloc(pack, qa_frames)
     m = pack.manifest
     print(f"relocalisation (QA drive): {s.succeeded}/{s.frames} = {s.success_rate:.1%} (target >= 95 %), median "
-          f"{s.median_error_m:.3f} m (target <= 0.15 m), p95 {s.p95_error_m:.3f} m, {s.mean_ms:.0f} ms per frame")
+          f"{s.median_error_m:.3f} m (target <= 0.15 m), p95 {s.p95_error_m:.3f} m, {s.mean_ms:.0f} ms per frame "
+          f"({', '.join(f'{k} {v:.0f}' for k, v in s.ms_by_step.items())}); rejected poses {s.rejected or 'none'}")
     print(f"pack: {m['counts']['points']} points, {m['counts']['tiles']} tiles, {m['bytes']['total'] / 1e6:.3f} MB over "
           f"{m['mapped_length_m']:.0f} m = {m['bytes_per_100m'] / 1e6:.3f} MB/100 m (target <= 0.5)")
 

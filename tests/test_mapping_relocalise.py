@@ -119,6 +119,8 @@ def test_opencv_sift_matches_the_maps_colmap_descriptors():
     loc.config = RelocConfig()
     loc._cv_sift = cv2.SIFT_create(nfeatures=4000, contrastThreshold=loc.config.contrast_threshold)
     xy, d = loc._extract(grey)
+    again = loc._extract(grey)  # OpenCV's threads do not change the keypoints or their order
+    assert np.array_equal(xy, again[0]) and np.array_equal(d, again[1])
     dist = np.linalg.norm(col_xy[:, None] - xy[None], axis=2)
     j = dist.argmin(1)
     same = dist[np.arange(len(col_xy)), j] < 0.5
