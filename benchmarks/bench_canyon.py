@@ -2,7 +2,7 @@
 levers measured one against another on the same SfM model, then the QA drive relocalised.
 
     .venv/bin/python benchmarks/bench_canyon.py [--project DIR] [--length-m 160] [--every 2]
-        [--pose-priors on|off|robust]
+        [--pose-priors on|off|robust] [--rtk-stretch-m 15]
 
 Without ``--project`` it renders ``tests/mapping_fixtures.Canyon`` (continuous facades both
 sides, RTK only in the open squares at the ends, 4 m-sigma float fixes with a wandering
@@ -28,6 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from geoloc_studio.mapping.build import BuildConfig, build_map
 from geoloc_studio.mapping.georef import GeorefConfig, run_georef
+from geoloc_studio.mapping.keyframes import KeyframeConfig
 from geoloc_studio.mapping.relocalise import reference_positions
 from geoloc_studio.mapping.sfm import SfmConfig
 
@@ -60,6 +61,9 @@ def main() -> int:
     ap.add_argument("--every", type=int, default=2, help="QA frames: every N-th (default 2)")
     ap.add_argument("--pose-priors", choices=("on", "off", "robust"), default="on",
                     help="SfM's last bundle adjustment with the GNSS fixes as position priors (default on)")
+    ap.add_argument("--rtk-stretch-m", type=float, default=KeyframeConfig().min_good_stretch_m,
+                    help="the keyframe window's ends move out until they hold this much RTK (default 15; 30 takes "
+                         "the keyframes on into the squares)")
     args = ap.parse_args()
 
     from geoloc_studio.mapping.jobs import build_inputs, pack_path_for, workspace_for
@@ -82,7 +86,8 @@ def main() -> int:
     ws, pack = workspace_for(project, seg.id, "mapping"), pack_path_for(project, seg.id)
     t0 = time.perf_counter()
     sfm = SfmConfig(pose_priors=args.pose_priors != "off", prior_robust_loss=args.pose_priors == "robust")
-    result = build_map(inputs, ws, pack, BuildConfig(sfm=sfm), progress=None)
+    kf = KeyframeConfig(min_good_stretch_m=args.rtk_stretch_m)
+    result = build_map(inputs, ws, pack, BuildConfig(keyframes=kf, sfm=sfm), progress=None)
     build_s = time.perf_counter() - t0
     seg_len = seg.end_m - seg.start_m
     print(f"segment {seg.id} {seg.start_m:.0f}-{seg.end_m:.0f} m ({seg_len:.0f} m), {result.keyframes} keyframes; "
