@@ -38,6 +38,9 @@ class RelocConfig:
     # stores; the same keypoints match the map's descriptors) or "colmap" (pycolmap's, 3-5x slower)
     extractor: str = "opencv"
     contrast_threshold: float = 0.02  # cv2.SIFT's; its 0.04 default finds ~35 % fewer keypoints than COLMAP's
+    # the query image is resized by this before OpenCV's SIFT (0.5 drops the finest scale, as
+    # COLMAP's first_octave = 0 would); keypoints are mapped back to full resolution
+    query_scale: float = 1.0
     ransac_max_error_px: float = 6.0
     min_inliers: int = 25
     min_inlier_ratio: float = 0.15
@@ -185,11 +188,16 @@ class Relocaliser:
             kp, desc = self._extractor.extract_from_uint8_array(grey)
             return (np.array([(k.x, k.y) for k in kp], np.float64).reshape(-1, 2),
                     np.asarray(desc.data, np.uint8).reshape(-1, 128))
+        import cv2
+
+        scale = self.config.query_scale
+        if scale != 1.0:
+            grey = cv2.resize(grey, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
         kp, desc = self._cv_sift.detectAndCompute(grey, None)
         if desc is None:
             return np.zeros((0, 2)), np.zeros((0, 128), np.uint8)
-        # OpenCV puts a pixel's centre at integer coordinates, COLMAP at +0.5
-        xy = np.array([k.pt for k in kp], np.float64).reshape(-1, 2) + 0.5
+        # OpenCV puts a pixel's centre at integer coordinates, COLMAP at +0.5 (pixel corners scale)
+        xy = (np.array([k.pt for k in kp], np.float64).reshape(-1, 2) + 0.5) / scale
         d = desc.astype(np.float64)
         d /= np.maximum(d.sum(axis=1, keepdims=True), 1e-12)
         return xy, np.minimum(np.round(512.0 * np.sqrt(d)), 255).astype(np.uint8)
