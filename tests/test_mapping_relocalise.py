@@ -128,6 +128,11 @@ def test_opencv_sift_matches_the_maps_colmap_descriptors():
     near = np.median(np.linalg.norm(col_d[same] - d[j[same]], axis=1))
     rand = np.median(np.linalg.norm(col_d[same] - d[np.random.default_rng(0).permutation(j[same])], axis=1))
     assert near < rand / 5
+    # at half resolution the keypoints come back in full-resolution pixels, on COLMAP's coarser ones
+    loc.config = RelocConfig(query_scale=0.5)
+    half, _ = loc._extract(grey)
+    dist = np.linalg.norm(half[:, None] - col_xy[None], axis=2).min(axis=1)
+    assert len(half) < 0.6 * len(xy) and np.mean(dist < 1.0) > 0.5
 
 
 def test_ratio_matches_are_opencvs_brute_force_2nn():
