@@ -67,9 +67,11 @@ def test_peek_reads_what_it_can_and_gives_up_quietly(tmp_path):
     assert peek_project(tmp_path / "missing") is None
     (tmp_path / "project.toml").write_text("name = 'x'\n[inputs\n")
     assert peek_project(tmp_path) is None  # not TOML: the real load says why
-    (tmp_path / "project.toml").write_text("name = 3\n[inputs]\nroute = 'r.geojson'\ndrives = [{name = 'a'}]\n")
+    (tmp_path / "project.toml").write_text(
+        "name = 3\n[inputs]\nroute = 'r.geojson'\ndtm = 'g.tif'\ndrives = [{name = 'a'}, {name = 'b'}, 7]\n")
     peek = peek_project(tmp_path / "project.toml")
-    assert (peek.name, peek.route, peek.drives, peek.window) == ("3", "r.geojson", 1, "")
+    # The first screen names what the Overview then lists: the DTM and each drive by name.
+    assert (peek.name, peek.route, peek.dtm, peek.drives, peek.window) == ("3", "r.geojson", "g.tif", "a, b", "")
 
 
 def test_open_with_a_bad_project_exits_1_and_says_why(tmp_path, monkeypatch, capsys):

@@ -32,8 +32,9 @@ class ProjectPeek:
     crs: str
     route: str
     dsm: str
+    dtm: str
     elements: str
-    drives: int
+    drives: str  # the drives' names, as the Overview lists them
     window: str
 
 
@@ -68,8 +69,9 @@ def peek_project(path: Path) -> ProjectPeek | None:
         crs=words(data.get("crs")),
         route=words(route.get("path") if isinstance(route, dict) else route),
         dsm=words(inputs.get("dsm")),
+        dtm=words(inputs.get("dtm")),
         elements=words(inputs.get("elements")),
-        drives=len(drives) if isinstance(drives, list) else 0,
+        drives=", ".join(words(d.get("name")) for d in drives if isinstance(d, dict)) if isinstance(drives, list) else "",
         window=f"{words(start)} .. {words(end)} UTC" if start and end else "",
     )
 
@@ -98,11 +100,11 @@ class StartScreen(Screen):
         grid.add_row("project", Text(f"{p.name}  (folder {p.folder}/)", style="bold"))
         if p.description:
             grid.add_row("", Text(p.description, style="italic"))
-        for label, value in (("CRS", p.crs), ("route", p.route), ("DSM", p.dsm), ("elements", p.elements),
-                             ("window", p.window)):
+        for label, value in (("CRS", p.crs), ("route", p.route), ("DSM", p.dsm), ("DTM", p.dtm),
+                             ("elements", p.elements), ("window", p.window)):
             if value:
                 grid.add_row(label, value)
-        grid.add_row("drives", str(p.drives) if p.drives else "none")
+        grid.add_row("drives", p.drives or "none")
         grid.add_row("", "")
         grid.add_row("", Text("loading the project, its cached forecast and the map ...", style="dim"))
         return grid
