@@ -141,6 +141,14 @@ def test_usage_errors_exit_2(canyon, tmp_path, capsys):
     assert main(["qa", root, "-o", str(tmp_path / "folder.html")]) == 2
     assert main(["qa", root, "-o", str(tmp_path / "out" / "r.html")]) == 1
     assert {p.name for p in (tmp_path / "out").iterdir()} == {"r.html", "r.md", "r.json"}
+    # A project file that cannot be read makes no report: 2, not the 1 that means "needs work".
+    broken = tmp_path / "broken"
+    shutil.copytree(project.root, broken, ignore=shutil.ignore_patterns("qa"))
+    (broken / "project.toml").write_text("name = 'x'\n[inputs\n")
+    capsys.readouterr()
+    assert main(["qa", str(broken)]) == 2
+    assert "no report: project.toml: not valid TOML" in capsys.readouterr().err
+    assert not (broken / "qa").exists()
 
 
 def test_without_a_current_forecast_the_drives_are_not_compared(canyon, tmp_path):

@@ -1,5 +1,6 @@
 """`geoloc-studio qa`: the QA report of a project (HTML, Markdown, JSON); exit 0 when every
-visual segment is ready, 1 when one needs work, 2 for usage errors."""
+visual segment is ready, 1 when one needs work, 2 for usage errors and for a project that cannot be
+read (no report is made then: a CI reading 1 as "needs work" must not take a broken file for it)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,8 @@ def register(subparsers) -> None:
         description="Per visual segment: map pack and checksums, coverage, point density, size against the papers, "
                     "relocalisation of a second drive (from the runs `geoloc-studio relocalise` saved); the forecast "
                     "against every drive's own GNSS; a verdict. Writes PROJECT/qa/report.html with report.md and "
-                    "report.json beside it. Exit 0: every visual segment ready; 1: needs work; 2: usage error.")
+                    "report.json beside it. Exit 0: every visual segment ready; 1: needs work; 2: usage error or a "
+                    "project file that cannot be read.")
     p.add_argument("project", metavar="PROJECT")
     p.add_argument("--drive", metavar="NAME", help="the QA drive whose relocalisation is the evidence "
                                                    "(default: the newest usable run per segment)")
@@ -25,14 +27,17 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     from geoloc_studio.errors import UsageError
-    from geoloc_studio.project import Project
+    from geoloc_studio.project import Project, ProjectError
     from geoloc_studio.qa import build_report, write_report
     from geoloc_studio.qa.text import SUMMARY_HEADER, confusion_summary, summary_row
 
     root = Path(args.project)
     if not root.exists():
         raise UsageError(f"{root}: no such project folder")
-    project = Project.load(root)
+    try:
+        project = Project.load(root)
+    except ProjectError as exc:
+        raise UsageError(f"no report: {exc}") from None
     names = [d.name for d in project.model.inputs.drives]
     if args.drive is not None and args.drive not in names:
         raise UsageError(f"no drive {args.drive!r} in {project.file} (drives: {', '.join(names) or 'none'})")
