@@ -11,10 +11,11 @@ reported for its segment and the others go on.
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from geoloc_studio.scale.cluster import ClusterJob, run_cluster_job
 
 
 @dataclass
@@ -94,26 +95,13 @@ def build_maps_on_cluster(project_root, segments: list[str], drive: str | dict[s
 
 
 @dataclass
-class ClusterBuildJob:
-    """Builds of many segments on a cluster as one job, in the vocabulary of
-    :class:`geoloc_studio.mapping.jobs.MapJob` that the app's Jobs tab shows: status, fraction,
-    message (segments done / total, rate, ETA), error, cancel."""
+class ClusterBuildJob(ClusterJob):
+    """Builds of many segments on a cluster as one job (message: segments done / total, rate, ETA)."""
 
     project_root: Path
     drives: dict[str, str]  # segment id -> drive
     config: object
-    workers: int | None = None
-    scheduler: str | None = None
-    id: int = 0
-    status: str = "queued"
-    fraction: float = 0.0
-    message: str = ""
-    error: str | None = None
-    result: None = None  # no single pack: see outcomes
     outcomes: list[BuildOutcome] = field(default_factory=list)
-    log_path: Path | None = None
-    cancel_event: threading.Event = field(default_factory=threading.Event)
-    finished: threading.Event = field(default_factory=threading.Event)
 
     @property
     def segment_id(self) -> str:
@@ -123,40 +111,20 @@ class ClusterBuildJob:
     def drive(self) -> str:
         return ", ".join(sorted(set(self.drives.values())))
 
-    def cancel(self) -> None:
-        self.cancel_event.set()
-
 
 def run_cluster_build_job(job: ClusterBuildJob, on_update: Callable | None = None) -> ClusterBuildJob:
     """Run ``job`` in this thread, telling ``on_update(job)`` after every segment."""
-    from geoloc_studio.errors import CancelledError, GeolocError
-    from geoloc_studio.scale.cluster import job_progress
 
-    update = on_update or (lambda _j: None)
-
-    def progress(fraction: float, message: str) -> None:
-        job.fraction, job.message = fraction, message
-        update(job)
-
-    job.status, job.message = "running", "starting the cluster"
-    update(job)
-    try:
+    def work(progress) -> None:
         job.outcomes = build_maps_on_cluster(job.project_root, list(job.drives), job.drives, job.config,
-                                             workers=job.workers, scheduler=job.scheduler,
-                                             progress=job_progress(progress, "segments"), cancel=job.cancel_event)
-    except CancelledError as exc:
-        job.status, job.error = "cancelled", str(exc)
-    except GeolocError as exc:
-        job.status, job.error = "failed", str(exc)
-    except Exception as exc:  # noqa: BLE001 -- the cluster itself failed (e.g. a worker could not start): say so
-        job.status, job.error = "failed", f"{type(exc).__name__}: {exc}"
-    else:
+                                             workers=job.workers, scheduler=job.scheduler, progress=progress,
+                                             cancel=job.cancel_event)
+
+    def finish() -> None:
         bad = [o for o in job.outcomes if o.status != "done"]
         job.status = "failed" if bad else "done"
         job.message = f"{len(job.outcomes) - len(bad)} of {len(job.outcomes)} segment(s) built"
         if bad:
             job.error = job.message + "; " + "; ".join(f"{o.segment_id}: {o.error}" for o in bad)
-    job.fraction = 1.0 if job.status == "done" else job.fraction
-    job.finished.set()
-    update(job)
-    return job
+
+    return run_cluster_job(job, "segments", work, finish, on_update)

@@ -9,10 +9,12 @@ goes through the scheduler.
 from __future__ import annotations
 
 import contextlib
+import threading
 import time
 import uuid
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 
 from geoloc_studio.errors import GeolocError
 
@@ -61,6 +63,60 @@ def job_progress(progress, unit: str = "tiles") -> Callable[[TileProgress], None
     if progress is None:
         return None
     return lambda p: report(progress, p.fraction, p.text(unit))
+
+
+@dataclass(kw_only=True)
+class ClusterJob:
+    """A cluster run as one job of the app's Jobs tab, in the vocabulary of
+    :class:`geoloc_studio.mapping.jobs.MapJob`: status, fraction, message (done / total, rate,
+    ETA), error, cancel. Subclasses say what runs (:func:`run_cluster_job` runs it)."""
+
+    workers: int | None = None
+    scheduler: str | None = None
+    id: int = 0
+    status: str = "queued"
+    fraction: float = 0.0
+    message: str = ""
+    error: str | None = None
+    result: None = None  # no single map pack
+    log_path: Path | None = None
+    cancel_event: threading.Event = field(default_factory=threading.Event)
+    finished: threading.Event = field(default_factory=threading.Event)
+
+    def cancel(self) -> None:
+        self.cancel_event.set()
+
+
+def run_cluster_job(job: ClusterJob, unit: str, work: Callable, finish: Callable[[], None],
+                    on_update: Callable | None = None, cancelled_hint: str = "") -> ClusterJob:
+    """Run ``work(progress)`` for ``job`` in this thread, telling ``on_update(job)`` after every
+    task; ``finish()`` sets the status and message of a run that returned. A cancel, an input
+    error and a failing cluster each end the job with their own status and error."""
+    from geoloc_studio.errors import CancelledError
+
+    update = on_update or (lambda _j: None)
+
+    def progress(fraction: float, message: str) -> None:
+        job.fraction, job.message = fraction, message
+        update(job)
+
+    job.status, job.message = "running", "starting the cluster"
+    update(job)
+    try:
+        work(job_progress(progress, unit))
+    except CancelledError as exc:
+        job.status, job.error = "cancelled", f"{exc}{cancelled_hint}"
+    except GeolocError as exc:
+        job.status, job.error = "failed", str(exc)
+    except Exception as exc:  # noqa: BLE001 -- the cluster itself failed (e.g. a worker could not start): say so
+        job.status, job.error = "failed", f"{type(exc).__name__}: {exc}"
+    else:
+        finish()
+    if job.status == "done":
+        job.fraction = 1.0
+    job.finished.set()
+    update(job)
+    return job
 
 
 def _usage() -> tuple[float, float]:

@@ -9,12 +9,12 @@ progress (tiles done / total, rate, ETA) it shows like a map build's.
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from geoloc_studio.errors import InputError
+from geoloc_studio.scale.cluster import ClusterJob, run_cluster_job
 
 #: Where the app writes the runs, relative to the project.
 NETWORK_OUTPUT = "exports/network.gpkg"
@@ -88,26 +88,13 @@ def describe(kind: str, summary) -> str:
 
 
 @dataclass
-class ForecastJob:
-    """A network or region run as one job, in the vocabulary of
-    :class:`geoloc_studio.mapping.jobs.MapJob` that the app's Jobs tab shows: status, fraction,
-    message (tiles done / total, rate, ETA; the numbers when done), error, cancel."""
+class ForecastJob(ClusterJob):
+    """A network or region run as one job (message: tiles done / total, rate, ETA; the numbers when done)."""
 
     project_root: Path
     kind: str  # network / region
-    workers: int | None = None
-    scheduler: str | None = None
-    id: int = 0
-    status: str = "queued"
-    fraction: float = 0.0
-    message: str = ""
-    error: str | None = None
-    result: None = None  # no map pack: see output and summary
     output: Path | None = None
     summary: object = None
-    log_path: Path | None = None
-    cancel_event: threading.Event = field(default_factory=threading.Event)
-    finished: threading.Event = field(default_factory=threading.Event)
 
     @property
     def segment_id(self) -> str:
@@ -122,40 +109,23 @@ class ForecastJob:
         output = NETWORK_OUTPUT if self.kind == "network" else REGION_OUTPUT
         return f"the project's [{self.kind}] into {output} on {self.scheduler or 'a local dask cluster'}"
 
-    def cancel(self) -> None:
-        self.cancel_event.set()
-
 
 def run_forecast_job(job: ForecastJob, on_update: Callable | None = None) -> ForecastJob:
     """Run ``job`` in this thread, telling ``on_update(job)`` after every tile."""
-    from geoloc_studio.errors import CancelledError, GeolocError
-    from geoloc_studio.scale.cluster import job_progress
-
     update = on_update or (lambda _j: None)
-
-    def progress(fraction: float, message: str) -> None:
-        job.fraction, job.message = fraction, message
-        update(job)
 
     def note(text: str) -> None:
         job.message = text
         update(job)
 
-    job.status, job.message = "running", "starting the cluster"
-    update(job)
-    try:
-        job.output, job.summary = run_project(job.project_root, job.kind, workers=job.workers, scheduler=job.scheduler,
-                                              progress=job_progress(progress, "tiles"), cancel=job.cancel_event,
+    def work(progress) -> None:
+        job.output, job.summary = run_project(job.project_root, job.kind, workers=job.workers,
+                                              scheduler=job.scheduler, progress=progress, cancel=job.cancel_event,
                                               note=note)
-    except CancelledError as exc:
-        job.status, job.error = "cancelled", f"{exc} (the tiles done so far are kept: run it again to resume)"
-    except GeolocError as exc:
-        job.status, job.error = "failed", str(exc)
-    except Exception as exc:  # noqa: BLE001 -- the cluster itself failed (e.g. a worker could not start): say so
-        job.status, job.error = "failed", f"{type(exc).__name__}: {exc}"
-    else:
-        job.status, job.fraction = "done", 1.0
+
+    def finish() -> None:
+        job.status = "done"
         job.message = describe(job.kind, job.summary) + f"; wrote {job.output}"
-    job.finished.set()
-    update(job)
-    return job
+
+    return run_cluster_job(job, "tiles", work, finish, on_update,
+                           cancelled_hint=" (the tiles done so far are kept: run it again to resume)")
