@@ -100,6 +100,24 @@ def test_busy_port_is_named_and_port_zero_picks_one(project, capsys):
     assert free_port("127.0.0.1", 0) > 0
 
 
+def test_an_ipv6_host_is_bound_and_its_url_is_bracketed():
+    if not socket.has_ipv6:
+        pytest.skip("this machine has no IPv6")
+    try:
+        with socket.socket(socket.AF_INET6) as probe:
+            probe.bind(("::1", 0))
+    except OSError:
+        pytest.skip("no ::1 on this machine")
+    port = free_port("::1", 0)
+    assert port > 0
+    with socket.socket(socket.AF_INET6, socket.SOCK_STREAM) as s:
+        s.bind(("::1", 0))
+        s.listen()
+        busy = s.getsockname()[1]
+        with pytest.raises(PortBusyError, match=f"port {busy} on ::1 is already in use"):
+            free_port("::1", busy)
+
+
 def test_busy_port_is_said_before_the_forecast_and_port_zero_is_named(tmp_path, capsys, monkeypatch):
     import geoloc_studio.viewer.launch as launch
 

@@ -77,3 +77,19 @@ def test_grid_mesh_winding_faces_up_and_skips_nodata():
     v = verts[faces]
     normal_z = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])[:, 2]
     assert (normal_z > 0).all()
+
+
+def test_an_epoch_outside_the_forecast_window_is_an_error_not_the_nearest_epoch(project):
+    from geoloc_studio.errors import InputError
+    from geoloc_studio.viewer.sky import epoch_index
+
+    forecast = run_forecast(project)
+    times = forecast.times_utc.astype("datetime64[s]")
+    assert epoch_index(forecast, str(times[3]) + "Z") == 3
+    step = times[1] - times[0]
+    # half a step past the last epoch still means the last one; a day later is another day
+    assert epoch_index(forecast, str(times[-1] + step // 2) + "Z") == len(times) - 1
+    with pytest.raises(InputError, match="outside the forecast window"):
+        epoch_index(forecast, str(times[-1] + np.timedelta64(1, "D")) + "Z")
+    with pytest.raises(InputError, match="outside the forecast window"):
+        epoch_index(forecast, str(times[0] - step) + "Z")

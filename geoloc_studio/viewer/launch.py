@@ -37,6 +37,10 @@ def open_viewer(project, segment_ids=None, host: str = "127.0.0.1", port: int = 
         warn(message)
 
     forecast = project_forecast(project, both)
+    if forecast is not None and state is not None and state.sky_epoch_utc:
+        from geoloc_studio.viewer.sky import epoch_index
+
+        epoch_index(forecast, state.sky_epoch_utc)  # an epoch outside the window is said before anything is served
     scene = build_scene(project, segment_ids, forecast=forecast, warn=warn)
     scene.warnings[:0] = early  # the GUI lists them too
     return Viewer(scene, project=project, forecast=forecast, host=host, port=port, state=state or ViewState())

@@ -34,10 +34,15 @@ def free_port(host: str, port: int) -> int:
 
     viser itself would silently move to the next port, and the printed URL would then lie.
     """
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+    try:
+        # the address family follows the host: "::1" or "::" are IPv6, and an AF_INET socket cannot bind them
+        family, _, _, _, address = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)[0]
+    except socket.gaierror as exc:
+        raise GeolocError(f"cannot listen on {host}:{port} ({exc.strerror})") from None
+    with socket.socket(family, socket.SOCK_STREAM) as s:
         s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
-            s.bind((host, port))
+            s.bind(address)
         except OSError as exc:
             if exc.errno == errno.EADDRINUSE:
                 raise PortBusyError(f"port {port} on {host} is already in use: pick another with --port N, "
@@ -99,8 +104,8 @@ class Viewer:
     # -------------------------------------------------------------- life cycle
     @property
     def url(self) -> str:
-        host = "127.0.0.1" if self.host in ("0.0.0.0", "") else self.host
-        return f"http://{host}:{self.port}/"
+        host = {"0.0.0.0": "127.0.0.1", "": "127.0.0.1", "::": "::1"}.get(self.host, self.host)
+        return f"http://[{host}]:{self.port}/" if ":" in host else f"http://{host}:{self.port}/"
 
     def close(self) -> None:
         with contextlib.redirect_stdout(io.StringIO()):

@@ -56,9 +56,18 @@ def parse_epoch(when_utc: str) -> np.datetime64:
 
 
 def epoch_index(forecast, when_utc: str) -> int:
-    """Index of the forecast epoch nearest ``when_utc`` (ISO 8601, UTC)."""
+    """Index of the forecast epoch nearest ``when_utc`` (ISO 8601, UTC); InputError when it lies
+    outside the forecast's window by more than half an epoch step (the nearest epoch would then
+    be another time of day than the one asked for)."""
+    from geoloc_studio.errors import InputError
+
     t = parse_epoch(when_utc)
-    return int(np.argmin(np.abs(forecast.times_utc.astype("datetime64[s]") - t)))
+    times = forecast.times_utc.astype("datetime64[s]")
+    half_step_s = np.timedelta64(int(np.median(np.diff(times)).astype(np.int64) // 2) if len(times) > 1 else 0, "s")
+    if t < times[0] - half_step_s or t > times[-1] + half_step_s:
+        raise InputError(f"epoch {when_utc}: outside the forecast window {times[0]}Z .. {times[-1]}Z "
+                         f"(change [forecast] start_utc / end_utc in project.toml to look at another time)")
+    return int(np.argmin(np.abs(times - t)))
 
 
 def sky_rays(result, chainage_m: float, epoch_index: int, origin_m: np.ndarray) -> SkyRays:
