@@ -253,10 +253,16 @@ def canyon_drive(canyon: Canyon, step_m: float, lateral_m: float, speed_mps: flo
     return frames, fixes, truth
 
 
-def write_canyon_project(root, canyon: Canyon, step_m: float = 0.8, qa_step_m: float = 2.0) -> dict:
+# wheel odometry of the canyon drives (geoloc_samples.odometry.wheel_odometry of their ground truth)
+CANYON_ODOMETRY_SEEDS = {"mapping": 41, "qa": 47}
+
+
+def write_canyon_project(root, canyon: Canyon, step_m: float = 0.8, qa_step_m: float = 2.0,
+                         odometry: bool = True) -> dict:
     """A project around ``canyon``: route along the street centre, DSM + DTM rasters, the visual
     segment over the facades, a mapping drive (lane at -1.6 m) and a QA drive (the other lane,
-    +1.6 m, other seed) as ROS 2 MCAP, with ground truth for both. Returns the truths."""
+    +1.6 m, other seed) as ROS 2 MCAP, with ground truth for both and (``odometry``) 50 Hz wheel
+    odometry with a tyre-radius scale error (``/odom``). Returns the truths."""
     import json
     import shutil
     from pathlib import Path
@@ -265,6 +271,7 @@ def write_canyon_project(root, canyon: Canyon, step_m: float = 0.8, qa_step_m: f
     import rasterio
     from pyproj import Transformer
 
+    from geoloc_samples.odometry import wheel_odometry, write_odometry
     from geoloc_studio.drives.write import DriveWriter
 
     root = Path(root)
@@ -326,7 +333,13 @@ mode = "visual"
         with DriveWriter(root / "drives" / f"{name}.mcap") as w:
             w.camera_info(int((frames[0].stamp_s - 1.0) * 1e9), k, CAMERA.width_px, CAMERA.height_px, D=(0, 0, 0, 0, 0))
             events = [(f.stamp_s, 0, f) for f in frames] + [(g.stamp_s, 1, g) for g in fixes]
+            if odometry:
+                odo = wheel_odometry(truth[:, 0], truth[:, 1:3], CANYON_ODOMETRY_SEEDS[name])
+                events += [(t, 2, j) for j, t in enumerate(odo["t_s"])]
             for _, kind, item in sorted(events, key=lambda e: (e[0], e[1])):
+                if kind == 2:
+                    write_odometry(w, odo, item)
+                    continue
                 t_ns = int(round(item.stamp_s * 1e9))
                 if kind == 0:
                     _, buf = cv2.imencode(".jpg", item.data[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 92])

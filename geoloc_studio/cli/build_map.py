@@ -34,6 +34,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("--no-pose-priors", action="store_true",
                    help="no GNSS position priors in SfM's last bundle adjustment (the similarity and the "
                         "refinement along the route alone)")
+    b.add_argument("--no-odometry", action="store_true",
+                   help="do not use the drive's wheel odometry as the distance between keyframes (default: used "
+                        "when the drive has an odometry topic and [mapping] use_odometry is true)")
     cluster = b.add_mutually_exclusive_group()
     cluster.add_argument("--workers", type=argtypes.int_range(1, 4096), metavar="N",
                          help="build the segments as tasks on a dask LocalCluster of N one-thread workers")
@@ -79,6 +82,8 @@ def run(args) -> int:
         off["wall_shift_sigma_m"] = 0.0
     if args.no_route_prior:
         off.update(route_lateral_sigma_m=0.0, ground_sigma_m=0.0)
+    if args.no_odometry:
+        off["use_odometry"] = False
     georef = GeorefConfig(**off)
     config = BuildConfig(keyframes=KeyframeConfig(spacing_m=args.spacing_m), georef=georef,
                          sfm=SfmConfig(pose_priors=not args.no_pose_priors),

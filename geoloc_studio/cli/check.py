@@ -17,11 +17,12 @@ _MARK = {"ok": "ok  ", "warning": "WARN", "error": "FAIL"}
 
 def run(args) -> int:
     from geoloc_studio.mapping.geoid import geoid_findings
+    from geoloc_studio.mapping.source import odometry_findings
     from geoloc_studio.project import Project
     from geoloc_studio.project.checks import check_project
 
     project = Project.load(args.project)
-    findings = check_project(project) + geoid_findings(project)
+    findings = check_project(project) + geoid_findings(project) + odometry_findings(project)
     print(f"{project.file}")
     for f in findings:
         print(f"  {_MARK[f.level]} {f.topic:<9} {f.message}")

@@ -56,6 +56,8 @@ def run(args) -> int:
         if u:
             print(f"  the map itself at these frames (1 sigma): along {u['sigma_along_m_median']:.3f} m, across "
                   f"{u['sigma_across_m_median']:.3f} m (median); along-track on SfM alone at "
-                  f"{u['along_sfm_only_share']:.0%} of them")
+                  f"{u['along_sfm_only_share']:.0%} of them"
+                  + ("; backed by " + ", ".join(f"{b} {v:.0%}" for b, v in u["along_backed_by_share"].items() if v)
+                     if u.get("along_backed_by_share") else ""))
         print(f"  saved {project.relative(run_path(project, args.segment, args.drive))}")
     return 0 if s["success_rate"] > 0 else 1

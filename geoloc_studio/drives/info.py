@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from geoloc_studio.drives.reader import CameraInfoMsg, DriveReader, GnssMsg, ImageMsg
+from geoloc_studio.drives.odometry import odometry_track
+from geoloc_studio.drives.reader import CameraInfoMsg, DriveReader, GnssMsg, ImageMsg, ImuMsg, OdometryMsg
 
 STATUS_NAMES = {-1: "no fix", 0: "fix", 1: "SBAS/float", 2: "GBAS/RTK"}
 
@@ -41,6 +42,9 @@ class DriveInfo:
     warnings: list[str] = field(default_factory=list)
     has_summary: bool | None = None
     complete: bool = False
+    # wheel odometry (OdometryTrack.summary() + median speed), None without an odometry topic
+    odometry: dict | None = None
+    imu: dict | None = None  # count, rate_hz
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -68,6 +72,8 @@ def scan_drive(path: str | Path, topics: dict[str, str] | None = None,
     frame_ns: list[int] = []
     cam: CameraInfoMsg | None = None
     fixes: list[GnssMsg] = []
+    odo: list[OdometryMsg] = []
+    imu_n = 0
     for m in rd.messages():
         if isinstance(m, ImageMsg):
             img_n += 1
@@ -96,11 +102,16 @@ def scan_drive(path: str | Path, topics: dict[str, str] | None = None,
             cam = cam or m
         elif isinstance(m, GnssMsg):
             fixes.append(m)
+        elif isinstance(m, OdometryMsg):
+            odo.append(m)
+        elif isinstance(m, ImuMsg):
+            imu_n += 1
     rep = rd.report
     warnings = list(rep.warnings)
-    roles = {r: rd.topic_for(r) for r in ("image", "camera_info", "gnss", "imu")}
-    for role in ("image", "gnss", "camera_info"):
-        if roles[role] is None:
+    roles = {r: rd.topic_for(r) for r in ("image", "camera_info", "gnss", "imu", "odometry")}
+    for role in ("image", "gnss", "camera_info", "imu", "odometry"):
+        # odometry and IMU are optional: missing only when the project names a topic for them
+        if roles[role] is None and (role in ("image", "gnss", "camera_info") or rd.topics_override.get(role)):
             want = rd.topics_override.get(role)
             warnings.append(f"{rd.path}: no {role} topic" + (f" (topic {want!r} not in the file)" if want else
                                                             " (no channel with a known schema)"))
@@ -123,6 +134,18 @@ def scan_drive(path: str | Path, topics: dict[str, str] | None = None,
     med = {STATUS_NAMES.get(int(s), str(s)): float(np.nanmedian(sig[status == s]))
            for s in sorted(set(status.tolist())) if s >= 0 and np.isfinite(sig[status == s]).any()}
     img_st = next((s for s in rep.channels.values() if s.topic == roles["image"]), None)
+    odo_st = next((s for s in rep.channels.values() if s.topic == roles["odometry"]), None)
+    imu_st = next((s for s in rep.channels.values() if s.topic == roles["imu"]), None)
+    track = odometry_track(odo, odo_st.schema) if odo_st is not None else None
+    if odo_st is not None and track is None:
+        warnings.append(f"{rd.path}: odometry topic {odo_st.topic}: {len(odo)} usable of {odo_st.count} messages, "
+                        "too few to measure distance (build-map will not use it)")
+    odometry = None
+    if track is not None:
+        odometry = track.summary() | {"speed_median_m_s": round(float(np.median([m.speed_m_s for m in odo])), 2)}
+        if track.piece[-1] > 0:
+            warnings.append(f"{rd.path}: odometry topic {track.topic}: {int(track.piece[-1])} gaps over "
+                            f"0.25 s; distances are not carried across them")
     gn_st = next((s for s in rep.channels.values() if s.topic == roles["gnss"]), None)
     info = DriveInfo(
         path=str(rd.path), bytes=rd.path.stat().st_size,
@@ -138,7 +161,8 @@ def scan_drive(path: str | Path, topics: dict[str, str] | None = None,
                                          "distortion_model": cam.distortion_model},
         gnss={"count": len(fixes), "rate_hz": round(gn_st.rate_hz, 2) if gn_st else 0.0, "status": hist,
               "median_sigma_h_m": {k: round(v, 3) for k, v in med.items()}},
-        warnings=warnings, has_summary=rep.has_summary, complete=rep.complete)
+        warnings=warnings, has_summary=rep.has_summary, complete=rep.complete, odometry=odometry,
+        imu={"count": imu_n, "rate_hz": round(imu_st.rate_hz, 2)} if imu_st is not None else None)
     track = DriveTrack(np.array([f.stamp_ns for f in fixes], np.int64), np.array([f.lat_deg for f in fixes]),
                        np.array([f.lon_deg for f in fixes]), status, sig, np.array(sorted(frame_ns), np.int64))
     return info, track
@@ -171,8 +195,16 @@ def format_info(info: DriveInfo) -> str:
     if g["median_sigma_h_m"]:
         lines.append("  sigma_h   " + ", ".join(f"{k}: {v:.3f} m" for k, v in g["median_sigma_h_m"].items())
                      + " (median, from the covariances)")
-    if info.topics.get("imu"):
-        lines.append(f"  imu       {info.topics['imu']}")
+    if info.imu:
+        lines.append(f"  imu       {info.imu['count']} samples on {info.topics['imu']}, {info.imu['rate_hz']:.2f} Hz "
+                     "(not used by the map build: no along-track distance from an IMU alone)")
+    if info.odometry:
+        o = info.odometry
+        lines.append(f"  odometry  {o['messages']} messages on {o['topic']} ({o['schema']}), {o['rate_hz']:.2f} Hz, "
+                     f"{o['travel_m']:.1f} m travelled, median speed {o['speed_median_m_s']:.2f} m/s"
+                     + (" (from the pose: zero twists)" if o["from_pose"] else ""))
+    else:
+        lines.append("  odometry  none (optional: build-map then measures along-track distance from SfM and GNSS)")
     for wmsg in info.warnings:
         lines.append(f"  warning: {wmsg}")
     return "\n".join(lines)

@@ -21,7 +21,7 @@ from geoloc_studio.fsutil import atomic_write_bytes
 from geoloc_studio.progress import Progress, check_cancel
 from geoloc_studio.route.geometry import place_in_time, project_onto_route
 
-SCAN_CACHE_VERSION = 1
+SCAN_CACHE_VERSION = 2  # 2: DriveInfo.odometry and .imu
 _TRACK_FIELDS = ("fix_stamp_ns", "lat_deg", "lon_deg", "status", "sigma_h_m", "frame_stamp_ns")
 
 

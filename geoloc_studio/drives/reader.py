@@ -6,7 +6,7 @@ or does not decompress is skipped with a warning naming its offset; a truncated 
 broken record frame ends the read there, with a warning naming the offset; a file without a
 summary/index is simply scanned (a note says so).
 
-Topics are picked per role (``image``, ``camera_info``, ``gnss``, ``imu``) by schema name; an
+Topics are picked per role (``image``, ``camera_info``, ``gnss``, ``imu``, ``odometry``) by schema name; an
 explicit ``topics`` mapping (the project's ``inputs.drives[].topics``) overrides the choice.
 Times are header stamps in integer nanoseconds since the Unix epoch; where a message has no
 stamp (zero), its log time is used and counted.
@@ -31,7 +31,12 @@ ROLE_SCHEMAS: dict[str, tuple[str, ...]] = {
     "camera_info": ("sensor_msgs/msg/CameraInfo", "foxglove.CameraCalibration"),
     "gnss": ("sensor_msgs/msg/NavSatFix", "foxglove.LocationFix"),
     "imu": ("sensor_msgs/msg/Imu",),
+    # wheel odometry: nav_msgs/Odometry (pose + twist) or the bare velocity, geometry_msgs/TwistStamped
+    "odometry": ("nav_msgs/msg/Odometry", "geometry_msgs/msg/TwistStamped"),
 }
+# beyond these a vehicle's odometry is not a measurement (a unit error, a corrupt message)
+MAX_SPEED_M_S = 100.0
+MAX_YAW_RATE_RAD_S = 10.0
 _MAGIC = b"\x89MCAP0\r\n"
 
 
@@ -132,6 +137,24 @@ class ImuMsg:
     orientation_xyzw: np.ndarray
     gyro_rad_s: np.ndarray
     accel_m_s2: np.ndarray
+
+
+@dataclass
+class OdometryMsg:
+    """A nav_msgs/Odometry or geometry_msgs/TwistStamped: the vehicle's velocity in its own frame
+    (``linear_m_s`` x forward) and, for Odometry, its integrated pose in the odometry frame."""
+
+    topic: str
+    stamp_ns: int
+    linear_m_s: np.ndarray  # (3,) in the child (vehicle) frame
+    angular_rad_s: np.ndarray  # (3,)
+    position_m: np.ndarray | None  # (3,) Odometry only
+    orientation_xyzw: np.ndarray | None
+    speed_var_m2_s2: float  # twist covariance of linear x (0: not reported)
+
+    @property
+    def speed_m_s(self) -> float:
+        return float(np.hypot(self.linear_m_s[0], self.linear_m_s[1]))
 
 
 # ----------------------------------------------------------------------------- the reader
@@ -307,8 +330,9 @@ class DriveReader:
             self._decoders[channel.id] = dec
         return dec
 
-    def messages(self, roles: tuple[str, ...] = ("image", "camera_info", "gnss", "imu")) -> Iterator[object]:
-        """Decoded messages of the chosen topics, in file order (ImageMsg, CameraInfoMsg, GnssMsg, ImuMsg).
+    def messages(self, roles: tuple[str, ...] = ("image", "camera_info", "gnss", "imu", "odometry")) -> Iterator[object]:
+        """Decoded messages of the chosen topics, in file order (ImageMsg, CameraInfoMsg, GnssMsg, ImuMsg,
+        OdometryMsg).
 
         Per-topic counts (messages, undecodable, log-time stamps, non-monotonic stamps) and the
         damage found accumulate in :attr:`report` as the iteration goes.
@@ -343,10 +367,12 @@ class DriveReader:
 
     def topic_for(self, role: str) -> str | None:
         """The topic used for ``role`` (after a pass over the file), or None."""
-        for st in self.report.channels.values():
-            if self._choose(role, st):
-                return st.topic
-        return None
+        st = self.channel_for(role)
+        return None if st is None else st.topic
+
+    def channel_for(self, role: str) -> ChannelStats | None:
+        """The channel (with its counts) used for ``role`` after a pass over the file, or None."""
+        return next((st for st in self.report.channels.values() if self._choose(role, st)), None)
 
 
 def _stamp_ros(h) -> int:
@@ -400,8 +426,35 @@ def _check_fix(lat: float, lon: float, alt: float) -> None:
         raise Implausible(f"GNSS fix at altitude {alt:g} m (a vehicle is between -1000 and 20000 m)")
 
 
+def _vec(v) -> np.ndarray:
+    return np.array([float(v.x), float(v.y), float(v.z)])
+
+
+def _odometry(schema: str, topic: str, stamp: int, m) -> OdometryMsg:
+    """An Odometry / TwistStamped message, refused (Implausible) when its numbers cannot be a vehicle's."""
+    if schema.endswith("TwistStamped"):
+        tw, pos, quat, var = m.twist, None, None, 0.0
+    else:
+        tw = m.twist.twist
+        p, q = m.pose.pose.position, m.pose.pose.orientation
+        pos, quat = _vec(p), np.array([float(q.x), float(q.y), float(q.z), float(q.w)])
+        cov = list(m.twist.covariance)
+        var = float(cov[0]) if len(cov) == 36 else 0.0
+    lin, ang = _vec(tw.linear), _vec(tw.angular)
+    values = np.concatenate([lin, ang] + ([pos, quat] if pos is not None else []) + [[var]])
+    if not np.isfinite(values).all():
+        raise Implausible("odometry holds non-finite values")
+    if np.linalg.norm(lin) > MAX_SPEED_M_S:
+        raise Implausible(f"odometry speed {np.linalg.norm(lin):g} m/s (a vehicle: below {MAX_SPEED_M_S:g})")
+    if np.abs(ang).max() > MAX_YAW_RATE_RAD_S:
+        raise Implausible(f"odometry turn rate {np.abs(ang).max():g} rad/s (a vehicle: below {MAX_YAW_RATE_RAD_S:g})")
+    if var < 0:
+        raise Implausible(f"odometry speed variance {var:g} (m/s)^2 is negative")
+    return OdometryMsg(topic, stamp, lin, ang, pos, quat, var)
+
+
 def _convert(role: str, schema: str, topic: str, m, log_ns: int):
-    ros = schema.startswith("sensor_msgs/")
+    ros = schema.startswith(("sensor_msgs/", "nav_msgs/", "geometry_msgs/"))
     stamp = _stamp_ros(m.header) if ros else _stamp_fox(_get(m, "timestamp", {}) or {})
     if role == "image":
         if schema.endswith("CompressedImage"):
@@ -427,6 +480,8 @@ def _convert(role: str, schema: str, topic: str, m, log_ns: int):
         lat, lon, alt = float(_get(m, "latitude")), float(_get(m, "longitude")), float(_get(m, "altitude", 0.0))
         _check_fix(lat, lon, alt)
         return GnssMsg(topic, stamp, log_ns, lat, lon, alt, status, cov, ctype)
+    if role == "odometry":
+        return _odometry(schema, topic, stamp, m)
     q, g, a = m.orientation, m.angular_velocity, m.linear_acceleration
     return ImuMsg(topic, stamp, np.array([q.x, q.y, q.z, q.w]), np.array([g.x, g.y, g.z]), np.array([a.x, a.y, a.z]))
 
@@ -443,6 +498,7 @@ __all__ = [
     "GnssMsg",
     "ImageMsg",
     "ImuMsg",
+    "OdometryMsg",
     "open_drive",
     "role_of",
 ]

@@ -30,6 +30,7 @@ _VEC3 = "float64 x\nfloat64 y\nfloat64 z\n"
 _NAVSATSTATUS = ("int8 STATUS_NO_FIX=-1\nint8 STATUS_FIX=0\nint8 STATUS_SBAS_FIX=1\nint8 STATUS_GBAS_FIX=2\n"
                  "uint16 SERVICE_GPS=1\nuint16 SERVICE_GLONASS=2\nuint16 SERVICE_COMPASS=4\n"
                  "uint16 SERVICE_GALILEO=8\nint8 status\nuint16 service\n")
+_TWIST = "geometry_msgs/Vector3 linear\ngeometry_msgs/Vector3 angular\n"
 _ROI = "uint32 x_offset\nuint32 y_offset\nuint32 height\nuint32 width\nbool do_rectify\n"
 
 #: ROS 2 message definitions (with their dependencies appended, as ros2 bag writes them).
@@ -52,6 +53,16 @@ ROS2_MSGDEFS: dict[str, str] = {
         "geometry_msgs/Vector3 angular_velocity\nfloat64[9] angular_velocity_covariance\n"
         "geometry_msgs/Vector3 linear_acceleration\nfloat64[9] linear_acceleration_covariance\n",
         ("geometry_msgs/Quaternion", _QUAT), ("geometry_msgs/Vector3", _VEC3)),
+    "nav_msgs/msg/Odometry": _msgdef(
+        "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/PoseWithCovariance pose\n"
+        "geometry_msgs/TwistWithCovariance twist\n",
+        ("geometry_msgs/PoseWithCovariance", "geometry_msgs/Pose pose\nfloat64[36] covariance\n"),
+        ("geometry_msgs/Pose", "geometry_msgs/Point position\ngeometry_msgs/Quaternion orientation\n"),
+        ("geometry_msgs/Point", _VEC3), ("geometry_msgs/Quaternion", _QUAT),
+        ("geometry_msgs/TwistWithCovariance", "geometry_msgs/Twist twist\nfloat64[36] covariance\n"),
+        ("geometry_msgs/Twist", _TWIST), ("geometry_msgs/Vector3", _VEC3)),
+    "geometry_msgs/msg/TwistStamped": _msgdef("std_msgs/Header header\ngeometry_msgs/Twist twist\n",
+                                              ("geometry_msgs/Twist", _TWIST), ("geometry_msgs/Vector3", _VEC3)),
 }
 
 
@@ -75,11 +86,11 @@ class DriveWriter:
         self.path = Path(path)
         self.encoding = encoding
         self.topics = {"image": "/camera/image/compressed", "camera_info": "/camera/camera_info",
-                       "gnss": "/gnss/fix", "imu": "/imu/data", "raw_image": "/camera/image_raw"} | (topics or {})
+                       "gnss": "/gnss/fix", "imu": "/imu/data", "odometry": "/odom", "raw_image": "/camera/image_raw"} | (topics or {})
         self._f = open(self.path, "wb")  # noqa: SIM115 -- the writer owns it; close() and __exit__ close it
         comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[compression]
-        self._schemas: dict[str, object] = {}
-        self._channels: dict[str, int] = {}
+        self._schemas: dict[object, object] = {}  # datatype (or ("copy", name)) -> schema
+        self._channels: dict[object, int] = {}
         self._seq = 0
         if encoding == "ros2":
             from mcap_ros2.writer import Writer
@@ -112,6 +123,23 @@ class DriveWriter:
         self._f.close()
 
     # -- low level ---------------------------------------------------------------------------
+    def copy_message(self, schema, channel, message) -> None:
+        """Copy a message record read from another MCAP (``mcap.records`` Schema, Channel,
+        Message) as it is: what a tool adding a topic to a recording does (ros2 encoding only)."""
+        if self.encoding != "ros2":
+            raise ValueError("copying messages needs the ros2 encoding")
+        mcap = self._w._writer  # the mcap writer under mcap_ros2's: raw records need it
+        key = ("copy", channel.topic)
+        if key not in self._channels:
+            sid = self._schemas.get(("copy", schema.name))
+            if sid is None:
+                sid = self._schemas[("copy", schema.name)] = mcap.register_schema(schema.name, schema.encoding,
+                                                                                   schema.data)
+            self._channels[key] = mcap.register_channel(channel.topic, channel.message_encoding, sid,
+                                                        dict(channel.metadata))
+        mcap.add_message(self._channels[key], log_time=message.log_time, data=message.data,
+                         publish_time=message.publish_time, sequence=message.sequence)
+
     def _ros2(self, topic: str, datatype: str, msg: dict, stamp_ns: int, log_ns: int | None) -> None:
         if datatype not in self._schemas:
             self._schemas[datatype] = self._w.register_msgdef(datatype, ROS2_MSGDEFS[datatype])
@@ -249,3 +277,37 @@ class DriveWriter:
                     "angular_velocity_covariance": [1e-6, 0, 0, 0, 1e-6, 0, 0, 0, 1e-6],
                     "linear_acceleration": dict(zip("xyz", map(float, accel_m_s2))),
                     "linear_acceleration_covariance": [1e-3, 0, 0, 0, 1e-3, 0, 0, 0, 1e-3]}, stamp_ns, log_ns)
+
+    def odometry(self, stamp_ns: int, position_m: Sequence[float], quat_xyzw: Sequence[float],
+                 linear_m_s: Sequence[float], angular_rad_s: Sequence[float], pose_var: Sequence[float] = (0.0,) * 6,
+                 twist_var: Sequence[float] = (0.0,) * 6, frame_id: str = "odom", child_frame_id: str = "base_link",
+                 log_ns: int | None = None, topic: str | None = None) -> None:
+        """A nav_msgs/Odometry (ROS 2 only): pose in ``frame_id``, twist in ``child_frame_id``;
+        ``pose_var`` / ``twist_var`` are the diagonals (x, y, z, roll, pitch, yaw) of the 6x6 covariances."""
+        if self.encoding != "ros2":
+            raise ValueError("odometry messages need the ros2 encoding")
+        q = [float(v) for v in quat_xyzw]
+
+        def cov(diag):
+            c = [0.0] * 36
+            for i, v in enumerate(diag):
+                c[7 * i] = float(v)
+            return c
+        self._ros2(topic or self.topics["odometry"], "nav_msgs/msg/Odometry",
+                   {"header": {"stamp": _stamp(stamp_ns), "frame_id": frame_id}, "child_frame_id": child_frame_id,
+                    "pose": {"pose": {"position": dict(zip("xyz", map(float, position_m))),
+                                      "orientation": {"x": q[0], "y": q[1], "z": q[2], "w": q[3]}},
+                             "covariance": cov(pose_var)},
+                    "twist": {"twist": {"linear": dict(zip("xyz", map(float, linear_m_s))),
+                                        "angular": dict(zip("xyz", map(float, angular_rad_s)))},
+                              "covariance": cov(twist_var)}}, stamp_ns, log_ns)
+
+    def twist(self, stamp_ns: int, linear_m_s: Sequence[float], angular_rad_s: Sequence[float],
+              frame_id: str = "base_link", log_ns: int | None = None, topic: str | None = None) -> None:
+        """A geometry_msgs/TwistStamped (ROS 2 only): the vehicle's velocity in its own frame."""
+        if self.encoding != "ros2":
+            raise ValueError("twist messages need the ros2 encoding")
+        self._ros2(topic or self.topics.get("twist", "/vehicle/twist"), "geometry_msgs/msg/TwistStamped",
+                   {"header": {"stamp": _stamp(stamp_ns), "frame_id": frame_id},
+                    "twist": {"linear": dict(zip("xyz", map(float, linear_m_s))),
+                              "angular": dict(zip("xyz", map(float, angular_rad_s)))}}, stamp_ns, log_ns)

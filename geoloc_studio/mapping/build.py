@@ -23,7 +23,7 @@ from geoloc_studio.progress import Progress, check_cancel
 
 # Bumped when a stage's algorithm changes its output for the same settings, so that a
 # workspace made by older code is rebuilt from that stage on instead of being reused.
-STAGE_VERSIONS = {"keyframes": 3, "sfm": 3, "georef": 6, "cleanup": 1, "mappack": 2}
+STAGE_VERSIONS = {"keyframes": 3, "sfm": 3, "georef": 7, "cleanup": 1, "mappack": 3}
 # Rough share of build time per stage, for one overall progress fraction.
 _WEIGHTS = {"keyframes": 0.15, "sfm": 0.7, "georef": 0.02, "cleanup": 0.05, "mappack": 0.08}
 
@@ -54,6 +54,9 @@ class BuildInputs:
     ground_source: str = ""  # what ground_m reads (e.g. the DTM's sha256), for the stage keys
     load_walls: Callable[[], object] | None = None  # the segment's WallField, only made if georef runs
     walls_source: str = ""  # what load_walls reads (the DSM tiles' sha256), for the stage keys
+    # the drive's wheel odometry (an OdometryTrack, None without an odometry topic), read only if georef runs
+    load_odometry: Callable[[], object] | None = None
+    odometry_source: str = ""  # which topic load_odometry reads (the drive's sha256 is upstream already)
 
     @property
     def window_m(self) -> tuple[float, float]:
@@ -80,7 +83,7 @@ def stage_keys(inputs: BuildInputs, config: BuildConfig) -> dict[str, str]:
                 repr(np.round(inputs.route_xy_m, 3).tolist()[:2]), str(len(inputs.route_xy_m))]
     for name in STAGES:
         cfg = getattr(config, name if name != "mappack" else "pack")
-        extra = [inputs.ground_source, inputs.walls_source] if name == "georef" else []
+        extra = [inputs.ground_source, inputs.walls_source, inputs.odometry_source] if name == "georef" else []
         if name == "sfm" and config.sfm.pose_priors:  # the priors are the camera centres: fix minus lever arm
             extra = [repr(config.georef.antenna_above_camera_m)]
         keys[name] = stage_key(cfg, [*upstream, f"{name} v{STAGE_VERSIONS[name]}", *extra])
@@ -127,9 +130,15 @@ def _georef(run: StageRun, progress: Progress) -> dict:
             walls = i.load_walls()
         else:
             run.say("georef: no DTM in the project, so no wall term (the DSM alone cannot say what is ground)")
+    odometry = None
+    if run.config.georef.use_odometry and i.load_odometry is not None:
+        progress(0.1, "reading the wheel odometry")
+        odometry = i.load_odometry()
+        run.say("georef: " + (f"wheel odometry {odometry.summary()}" if odometry is not None
+                              else "the drive has no odometry topic: along-track distance from SfM and GNSS"))
     progress(0.2, "similarity, refinement along the route, uncertainty")
     return run_georef(run.workspace, run.keys["georef"], run.config.georef, f"georeferencing {run.what}",
-                      i.route_xy_m, i.route_chainage_m, i.ground_m, walls)
+                      i.route_xy_m, i.route_chainage_m, i.ground_m, walls, odometry)
 
 
 def _cleanup(run: StageRun, progress: Progress) -> dict:

@@ -35,10 +35,11 @@ import numpy as np
 
 from geoloc_studio.errors import GeolocError
 from geoloc_studio.fsutil import atomic_write_bytes, atomic_write_text
-from geoloc_studio.mapping.stages import mark_done
+from geoloc_studio.mapping.stages import mark_done, read_marker
 from geoloc_studio.route.geometry import project_onto_route
 
 if TYPE_CHECKING:
+    from geoloc_studio.drives.odometry import OdometryTrack
     from geoloc_studio.terrain.walls import WallField
 
 STAGE = "georef"
@@ -89,6 +90,13 @@ class GeorefConfig:
     # rest on SfM alone along the route
     along_fix_sigma_m: float = 0.3
     along_reach_m: float = 10.0
+    # wheel odometry (the drive's nav_msgs/Odometry or TwistStamped; [mapping] use_odometry,
+    # --no-odometry): the distance travelled between keyframes ~odometry_window_m apart is an
+    # observation of the refinement, the odometry's scale error (tyre radius) an unknown of it
+    use_odometry: bool = True
+    odometry_window_m: float = 2.5
+    odometry_sigma_rel: float = 0.002  # slip and tyre deformation beyond the constant scale error
+    odometry_keyframe_sigma_m: float = 0.02  # a keyframe centre's own scatter along the drive (SfM)
 
 
 @dataclass
@@ -322,6 +330,8 @@ def refine_along_route(
     config: GeorefConfig = GeorefConfig(),
     iterations: int = 4,
     walls: WallTerm | None = None,
+    odometry: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    prior_fixes: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, dict]:
     """Smooth correction (k, 3) of camera centres ``world_m`` (time order, after the similarity).
 
@@ -332,7 +342,13 @@ def refine_along_route(
     residuals get Huber weights (lane changes, a swerve round a parked car). With ``walls``,
     every iteration adds the along- and across-track shifts that lay each window's facade
     points onto the DSM's walls (:func:`_wall_shift_rows`; each point follows its keyframe's
-    correction and yaw change), searched within a reach that shrinks every iteration.
+    correction and yaw change), searched within a reach that shrinks every iteration. With
+    ``odometry`` ((k,) distance travelled, its variance and its piece at each keyframe: see
+    :meth:`~geoloc_studio.drives.odometry.OdometryTrack.at`), the distance between keyframes
+    ``odometry_window_m`` apart is observed (:func:`_odometry_rows`) and the odometry's scale
+    error is a further unknown. ``prior_fixes`` ((k, 3) positions, NaN: none, and their (k, 3)
+    sigmas) are the fixes SfM's bundle adjustment already took as pose priors: the model holds
+    their information, so they enter the covariance of the correction (not the solve again).
     Returns the correction and a summary.
     """
     w = np.asarray(world_m, float)
@@ -342,7 +358,7 @@ def refine_along_route(
     knots = np.linspace(0.0, arc[-1], n_knots)
     B = _hat_basis(arc, knots)
     nk = n_knots
-    n_unk = 3 * nk + 2  # corrections (x, y, z at each knot), lane offset, camera height
+    n_unk = 3 * nk + 3  # corrections (x, y, z at each knot), lane offset, camera height, odometry scale error
     use_route = route_xy_m is not None and config.route_lateral_sigma_m > 0
     use_ground = ground_m is not None and config.ground_sigma_m > 0
     has_fix = np.all(np.isfinite(fixes_m), axis=1)
@@ -361,9 +377,14 @@ def refine_along_route(
         iterations = max(iterations, config.wall_iterations)
     wall_stats: dict = {}
     wall_along = np.zeros(k, bool)
+    pairs = _odometry_pairs(arc, odometry, config.odometry_window_m) if odometry is not None else np.zeros((0, 2), int)
     for it in range(iterations):
         p = w + delta
         rows, rhs = [], []
+        if len(pairs):
+            A, b = _odometry_rows(p, delta, B, nk, n_unk, odometry, pairs, config)
+            rows.append(A)
+            rhs.append(b)
         if use_walls:
             reach = max(config.wall_min_capture_m, config.wall_capture_m * 0.75 ** it)
             A, b, wall_stats, wall_along = _wall_shift_rows(walls, w, p, B, arc, nk, n_unk, reach, config)
@@ -403,11 +424,11 @@ def refine_along_route(
                 D[j, axis * nk + j:axis * nk + j + 3] = [1.0, -2.0, 1.0]
             rows.append(D / config.smooth_sigma_m)
             rhs.append(np.zeros(nk - 2))
-        # weak priors keep the lane offset / height defined when their terms are absent
-        P = np.zeros((2, n_unk))
-        P[0, 3 * nk] = P[1, 3 * nk + 1] = 1e-3
+        # weak priors keep the lane offset / height / scale error defined when their terms are absent
+        P = np.zeros((3, n_unk))
+        P[0, 3 * nk] = P[1, 3 * nk + 1] = P[2, 3 * nk + 2] = 1e-3
         rows.append(P)
-        rhs.append(np.zeros(2))
+        rhs.append(np.zeros(3))
         A_all, b_all = np.vstack(rows), np.concatenate(rhs)
         x, *_ = np.linalg.lstsq(A_all, b_all, rcond=None)
         delta = np.stack([B @ x[a * nk:(a + 1) * nk] for a in range(3)], 1)
@@ -433,27 +454,100 @@ def refine_along_route(
         ok = np.isfinite(gz)
         info["camera_height_m"] = height
         info["height_rmse_m"] = float(np.sqrt(np.mean((p[ok, 2] - gz[ok] - height) ** 2)))
-    cov, info["variance_factor"] = _solve_covariance(A_all, b_all, x, B, nk)
-    # what fixes the position along the route: good fixes (RTK-grade sigma) and decided wall windows
+    extra = None
+    if prior_fixes is not None:  # what the priors told the model: rows of the covariance only
+        pf, ps = prior_fixes
+        sel = np.flatnonzero(np.all(np.isfinite(pf), axis=1) & ~has_fix & np.all(np.isfinite(ps) & (ps > 0), axis=1))
+        extra = np.zeros((3 * len(sel), n_unk))
+        for axis in range(3):
+            extra[axis * len(sel):(axis + 1) * len(sel), axis * nk:(axis + 1) * nk] = B[sel] / ps[sel, axis:axis + 1]
+        info["prior_fixes_in_covariance"] = int(len(sel))
+    cov, info["variance_factor"], C = _solve_covariance(A_all, b_all, x, B, nk, extra)
+    # what fixes the position along the route: good fixes (RTK-grade sigma), decided wall windows,
+    # and, between them, the distance the odometry measured
     sig_h = np.where(has_fix, fix_sigma_m[:, 0], np.inf)
-    along_obs = (sig_h <= config.along_fix_sigma_m) | wall_along
+    by_odometry = np.zeros(k, bool)
+    if len(pairs):
+        for a, b in pairs:
+            by_odometry[a:b + 1] = True
+        c = p[pairs[:, 1]] - p[pairs[:, 0]]
+        d = odometry[0][pairs[:, 1]] - odometry[0][pairs[:, 0]]
+        e = float(x[3 * nk + 2])
+        info["odometry"] = {"observations": int(len(pairs)), "window_m": config.odometry_window_m,
+                            "scale_error": e, "scale_error_sigma": float(math.sqrt(max(C[3 * nk + 2, 3 * nk + 2], 0.0))),
+                            "residual_rms_m": float(np.sqrt(np.mean((d / (1 + e) - np.linalg.norm(c, axis=1)) ** 2))),
+                            "keyframes_covered": int(by_odometry.sum())}
     info["keyframe_cov_m2"] = cov
-    info["along_observed"] = along_obs
+    info["along_observed"] = {"gnss": sig_h <= config.along_fix_sigma_m, "walls": wall_along, "odometry": by_odometry}
     return delta, info
 
 
-def _solve_covariance(A: np.ndarray, b: np.ndarray, x: np.ndarray, B: np.ndarray, nk: int) -> tuple[np.ndarray, float]:
+def _odometry_pairs(arc: np.ndarray, odometry: tuple[np.ndarray, np.ndarray, np.ndarray], window_m: float) -> np.ndarray:
+    """(m, 2) keyframe index pairs (time order), each ~``window_m`` of travel apart and in one piece of
+    the odometry track, chained (each pair starts where the previous ended)."""
+    travel, _var, piece = odometry
+    pairs, a = [], None
+    for i in range(len(arc)):
+        if not np.isfinite(travel[i]):
+            a = None
+        elif a is None or piece[i] != piece[a]:
+            a = i
+        elif arc[i] - arc[a] >= window_m:
+            if travel[i] - travel[a] > 0.1 * window_m:  # the vehicle moved (a stop gives no distance to compare)
+                pairs.append((a, i))
+            a = i
+    return np.asarray(pairs, int).reshape(-1, 2)
+
+
+def _odometry_rows(p: np.ndarray, delta: np.ndarray, B: np.ndarray, nk: int, n_unk: int,
+                   odometry: tuple[np.ndarray, np.ndarray, np.ndarray], pairs: np.ndarray,
+                   config: GeorefConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Whitened rows: the distance d the odometry measured between each pair of keyframes is
+    (1 + scale error) x their distance along the corrected trajectory (the chord, linearised at the
+    current trajectory ``p``): u . (delta_b - delta_a) + e d = d - |p_b - p_a| + u . (current).
+
+    Errors: the odometry's own (``odometry_sigma_rel`` of d, plus the reported speed variances
+    integrated) and each keyframe centre's scatter (``odometry_keyframe_sigma_m``), which pairs that
+    share a keyframe share, with opposite signs: the covariance is tridiagonal, whitened by its
+    Cholesky factor so that a chain of pairs weighs what the drive's length does, not more."""
+    from scipy.linalg import cholesky, solve_triangular
+
+    travel, var, _piece = odometry
+    a, b = pairs[:, 0], pairs[:, 1]
+    c = p[b] - p[a]
+    length = np.linalg.norm(c, axis=1)
+    u = c / np.maximum(length, 1e-9)[:, None]
+    d = travel[b] - travel[a]
+    A = np.zeros((len(pairs), n_unk))
+    for axis in range(3):
+        A[:, axis * nk:(axis + 1) * nk] = u[:, axis:axis + 1] * (B[b] - B[a])
+    A[:, 3 * nk + 2] = d
+    rhs = d - length + ((delta[b] - delta[a]) * u).sum(1)
+    s2 = config.odometry_keyframe_sigma_m ** 2
+    cov = np.diag((config.odometry_sigma_rel * d) ** 2 + np.maximum(var[b] - var[a], 0.0) + 2 * s2)
+    shared = a[1:] == b[:-1]
+    idx = np.flatnonzero(shared)
+    cov[idx, idx + 1] = cov[idx + 1, idx] = -s2
+    L = cholesky(cov, lower=True)
+    return solve_triangular(L, A, lower=True), solve_triangular(L, rhs, lower=True)
+
+
+def _solve_covariance(A: np.ndarray, b: np.ndarray, x: np.ndarray, B: np.ndarray, nk: int,
+                      extra: np.ndarray | None = None) -> tuple[np.ndarray, float, np.ndarray]:
     """Per-keyframe 3x3 covariance (m^2) of the correction from the normal equations of the
     (whitened) solve, scaled by the a posteriori variance factor when the residuals exceed the
-    stated sigmas (never below: the sigmas are what the inputs claim)."""
-    C = np.linalg.pinv(A.T @ A)
+    stated sigmas (never below: the sigmas are what the inputs claim); the factor; and the
+    (scaled) covariance of every unknown. ``extra`` (whitened rows) is information the solve did
+    not take but the trajectory holds; it adds to the normal matrix, not to the factor."""
+    N = A.T @ A if extra is None else A.T @ A + extra.T @ extra
+    C = np.linalg.pinv(N)
     r = A @ x - b
     factor = max(1.0, float(r @ r) / max(len(b) - len(x), 1))
     cov = np.zeros((len(B), 3, 3))
     for a in range(3):
         for c in range(3):
             cov[:, a, c] = np.einsum("kj,jl,kl->k", B, C[a * nk:(a + 1) * nk, c * nk:(c + 1) * nk], B) * factor
-    return cov, factor
+    return cov, factor, C * factor
 
 
 @dataclass
@@ -649,6 +743,33 @@ def similarity_uncertainty(centres_m: np.ndarray, targets_m: np.ndarray, sigma_h
     return out
 
 
+def keyframe_along_scatter(centres_m: np.ndarray, stamps_s: np.ndarray, order: np.ndarray, half: int = 4) -> float:
+    """A keyframe centre's own scatter along the drive (1 sigma, m), which no smooth correction
+    removes: the distance travelled, as a function of the stamp, against a quadratic through the
+    2 x ``half`` + 1 keyframes around each (a vehicle's speed is smooth over a second), each residual
+    scaled by its leverage; robust (MAD). NaN with too few keyframes."""
+    k = len(order)
+    if k < 2 * half + 3:
+        return math.nan
+    c = centres_m[order]
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(c[:, :2], axis=0), axis=1))])
+    t = np.asarray(stamps_s, float)[order]
+    res = []
+    for i in range(half, k - half):
+        sl = slice(i - half, i + half + 1)
+        X = np.stack([np.ones(2 * half + 1), t[sl] - t[i], (t[sl] - t[i]) ** 2], 1)
+        XtX = X.T @ X
+        if np.linalg.cond(XtX) > 1e12:
+            continue
+        coef = np.linalg.solve(XtX, X.T @ arc[sl])
+        h = float(np.linalg.solve(XtX, X[half]) @ X[half])
+        res.append((arc[i] - coef[0]) / math.sqrt(max(1.0 - h, 1e-6)))
+    if len(res) < 5:
+        return math.nan
+    r = np.asarray(res)
+    return float(1.4826 * np.median(np.abs(r - np.median(r))))
+
+
 def _beyond_reach(centres_m: np.ndarray, order: np.ndarray, observed: np.ndarray, reach_m: float) -> np.ndarray:
     """Keyframes farther than ``reach_m`` of travel from every ``observed`` one (all if none is)."""
     return _travel_to_observed(centres_m, order, observed) > reach_m
@@ -666,38 +787,79 @@ def _travel_to_observed(centres_m: np.ndarray, order: np.ndarray, observed: np.n
     return np.minimum(np.abs(arc - obs[i - 1 if len(obs) > 1 else i]), np.abs(arc - obs[i]))
 
 
-def uncertainty_summary(sig: np.ndarray, sfm_only: np.ndarray, chainage_m: np.ndarray, order: np.ndarray,
-                        method: str) -> dict:
-    """The manifest's ``georef.uncertainty``: 1-sigma statistics and the stretches (chainage) whose
-    along-track position rests on SfM alone."""
+ALONG_BACKING = ("gnss", "walls", "odometry", "sfm")  # what fixes a keyframe's along-track position, best first
+
+
+def along_backing(centres_m: np.ndarray, order: np.ndarray, observed: dict[str, np.ndarray], reach_m: float) -> np.ndarray:
+    """Per keyframe, what its along-track position rests on: ``gnss`` (within ``reach_m`` of travel
+    of an RTK-grade fix), ``walls`` (of a window whose facades decided the along shift),
+    ``odometry`` (inside a chain of odometry distances that reaches one of those: the distance
+    from the anchor was measured) or ``sfm`` (the smoothness of the SfM trajectory alone)."""
+    out = np.full(len(centres_m), "sfm", dtype="<U8")
+    anchored = np.zeros(len(centres_m), bool)
+    for name in ("walls", "gnss"):  # the better backing last, so it wins
+        obs = observed.get(name)
+        if obs is not None and obs.any():
+            near = ~_beyond_reach(centres_m, order, obs, reach_m)
+            out[near] = name
+            anchored |= near
+    odo = observed.get("odometry")
+    if odo is not None and odo.any():
+        run_id = np.cumsum(np.concatenate([[True], ~odo[order][1:] | ~odo[order][:-1]]))  # chains of covered keyframes
+        for r in np.unique(run_id[odo[order]]):
+            members = order[(run_id == r) & odo[order]]
+            if anchored[members].any():
+                out[members[out[members] == "sfm"]] = "odometry"
+    return out
+
+
+def _stretches(flag: np.ndarray, chainage_m: np.ndarray, order: np.ndarray) -> list[list[float]]:
+    """Chainage [start, end] of each run of consecutive (time order) flagged keyframes."""
     stretches = []
     start = None
     for i in order:
-        if sfm_only[i] and start is None:
+        if flag[i] and start is None:
             start = last = float(chainage_m[i])
-        elif sfm_only[i]:
+        elif flag[i]:
             last = float(chainage_m[i])
         elif start is not None:
             stretches.append([round(min(start, last), 1), round(max(start, last), 1)])
             start = None
     if start is not None:
         stretches.append([round(min(start, last), 1), round(max(start, last), 1)])
+    return stretches
+
+
+def uncertainty_summary(sig: np.ndarray, sfm_only: np.ndarray, chainage_m: np.ndarray, order: np.ndarray,
+                        method: str, backing: np.ndarray | None = None, sfm_pose_priors: bool = False) -> dict:
+    """The manifest's ``georef.uncertainty``: 1-sigma statistics, the stretches (chainage) whose
+    along-track position rests on SfM alone, and those of each backing (:func:`along_backing`)."""
+    stretches = _stretches(sfm_only, chainage_m, order)
 
     def stats(v):
         v = v[np.isfinite(v)]
         return {"median": float(np.median(v)), "p95": float(np.percentile(v, 95)), "max": float(v.max())} if len(v) else None
-    return {"method": method, "sigma_along_m": stats(sig[:, 0]), "sigma_across_m": stats(sig[:, 1]),
-            "sigma_up_m": stats(sig[:, 2]), "along_sfm_only_m": stretches,
-            "along_sfm_only_keyframes": int(sfm_only.sum())}
+    out = {"method": method, "sigma_along_m": stats(sig[:, 0]), "sigma_across_m": stats(sig[:, 1]),
+           "sigma_up_m": stats(sig[:, 2]), "along_sfm_only_m": stretches,
+           "along_sfm_only_keyframes": int(sfm_only.sum())}
+    if backing is not None:
+        out["along_backed_by_m"] = {b: _stretches(backing == b, chainage_m, order) for b in ALONG_BACKING
+                                    if (backing == b).any()}
+        out["along_backed_by_keyframes"] = {b: int((backing == b).sum()) for b in ALONG_BACKING}
+    # the SfM model itself was bundle-adjusted with every keyframe's fix as a prior (float fixes at
+    # their metres of sigma): it is in the trajectory, not an along-track backing of its own
+    out["sfm_pose_priors"] = sfm_pose_priors
+    return out
 
 
 def run_georef(workspace: Path, key: str, config: GeorefConfig = GeorefConfig(), what: str = "georeferencing",
                route_xy_m: np.ndarray | None = None, route_chainage_m: np.ndarray | None = None,
-               ground_m=None, walls: WallField | None = None) -> dict:
+               ground_m=None, walls: WallField | None = None, odometry: OdometryTrack | None = None) -> dict:
     """Georeference ``sfm/export.npz`` with the fixes in ``keyframes.json``: the similarity,
-    then (maps longer than ``min_refine_length_m``, with a route and/or ground given)
+    then (maps longer than ``min_refine_length_m``, with a route, ground or odometry given)
     :func:`refine_along_route`, with the facade points against ``walls`` (a
-    :class:`~geoloc_studio.terrain.walls.WallField`) when it and ``ground_m`` are given.
+    :class:`~geoloc_studio.terrain.walls.WallField`) when it and ``ground_m`` are given, and the
+    distances of the drive's wheel ``odometry`` when ``config.use_odometry``.
 
     Writes ``georef/model.npz`` (points, keyframe poses in the project CRS) and
     ``georef/georef.json`` (transform, correction, residuals, summary), then the stage marker.
@@ -746,8 +908,15 @@ def run_georef(workspace: Path, key: str, config: GeorefConfig = GeorefConfig(),
     order = np.argsort(stamps, kind="stable")
     length = float(np.linalg.norm(np.diff(centres_w[order, :2], axis=0), axis=1).sum()) if len(order) > 1 else 0.0
     refined = None
+    sfm_marker = read_marker(workspace, "sfm") or {}
+    pose_priors = (sfm_marker.get("info") or {}).get("pose_priors") or {}
+    odo_at = None
+    if odometry is not None and config.use_odometry:
+        odo_at = odometry.at(stamps[order])
+        if not np.isfinite(odo_at[0]).any():
+            odo_at = None
     priors = ((route_xy_m is not None and config.route_lateral_sigma_m > 0)
-              or (ground_m is not None and config.ground_sigma_m > 0))
+              or (ground_m is not None and config.ground_sigma_m > 0) or odo_at is not None)
     if length >= config.min_refine_length_m and priors:
         keep = result.inlier.copy()
         if config.refine_with_float_fixes:  # every fix with a position, weighted by its own sigma
@@ -763,8 +932,14 @@ def run_georef(workspace: Path, key: str, config: GeorefConfig = GeorefConfig(),
         term = None
         if walls is not None and ground_m is not None and config.wall_shift_sigma_m > 0:
             term = _facade_points(walls, ground_m, points_w, near, dist, config)
+        prior_fixes = None
+        if pose_priors.get("applied"):  # SfM's bundle adjustment took every fix with a sigma as a prior
+            has_sigma = (status >= 0) & np.isfinite(sigma) & np.all(np.isfinite(fixes), axis=1)
+            prior_fixes = (np.where(has_sigma[:, None], fixes - lever, np.nan)[order], fsig[order])
         delta, refined = refine_along_route(centres_w[order], tgt[order], fsig[order], route_xy_m, route_chainage_m,
-                                            ground_m, config, walls=term)
+                                            ground_m, config, walls=term, odometry=odo_at, prior_fixes=prior_fixes)
+        if "odometry" in refined:
+            refined["odometry"].update(odometry.summary())
         new_centres = centres_w[order] + delta
         points_w = moved_points(points_w, near, centres_w[order], new_centres)
         yaw = _yaw_rotations(centres_w[order], new_centres)
@@ -776,24 +951,39 @@ def run_georef(workspace: Path, key: str, config: GeorefConfig = GeorefConfig(),
         refined["gnss_rmse_m"] = float(np.sqrt(np.mean(res[inl] ** 2))) if inl.any() else math.nan
         refined["gnss_rmse_h_m"] = float(np.sqrt(np.mean((d[inl, :2] ** 2).sum(1)))) if inl.any() else math.nan
         cov = refined.pop("keyframe_cov_m2")
-        along_obs = np.zeros(len(names), bool)
-        along_obs[order] = refined.pop("along_observed")
+        along_obs = {}
+        for name, obs in refined.pop("along_observed").items():
+            along_obs[name] = np.zeros(len(names), bool)
+            along_obs[name][order] = obs
         cov_all = np.zeros((len(names), 3, 3))
         cov_all[order] = cov
         sig = _along_across(cov_all, centres_w, order)
-        method = "refined solve (GNSS, lane, ground, walls, smoothness)"
+        # the solve's covariance is the smooth correction's; each keyframe also has its own scatter
+        # (from its stamps; where the odometry measured the distances between keyframes, their
+        # residual says it better: it also holds what is correlated over a few keyframes)
+        scatter = keyframe_along_scatter(centres_w, stamps, order)
+        if "odometry" in refined:
+            scatter = float(np.nanmax([scatter, refined["odometry"]["residual_rms_m"] / math.sqrt(2.0)]))
+        if math.isfinite(scatter):
+            sig[:, 0] = np.hypot(sig[:, 0], scatter)
+        refined["keyframe_along_scatter_m"] = scatter
+        method = ("refined solve (GNSS, lane, ground, walls, " + ("odometry, " if "odometry" in refined else "")
+                  + "smoothness" + ("; SfM's GNSS pose priors" if refined.get("prior_fixes_in_covariance") else "")
+                  + "; each keyframe's own scatter)")
         summary["similarity_rmse_m"] = summary["rmse_m"]
         summary["rmse_m"], summary["rmse_h_m"] = refined["gnss_rmse_m"], refined["gnss_rmse_h_m"]
         result.residual_m = np.where(np.isfinite(result.residual_m), res, np.nan)
     if refined is None:
-        along_obs = result.inlier & (np.nan_to_num(sigma, nan=np.inf) <= config.along_fix_sigma_m)
+        along_obs = {"gnss": result.inlier & (np.nan_to_num(sigma, nan=np.inf) <= config.along_fix_sigma_m)}
         sig = similarity_uncertainty(centres_w, fixes - lever, sigma, sigma_v, result.inlier, order,
-                                     _travel_to_observed(centres_w, order, along_obs))
+                                     _travel_to_observed(centres_w, order, along_obs["gnss"]))
         method = "similarity fit to the GNSS fixes"
-    sfm_only = _beyond_reach(centres_w, order, along_obs, config.along_reach_m)
+    backing = along_backing(centres_w, order, along_obs, config.along_reach_m)
+    sfm_only = backing == "sfm"
     summary["refined"] = refined
     summary["gnss_time_offset"] = offset.to_dict()
-    summary["uncertainty"] = uncertainty_summary(sig, sfm_only, chain, order, method)
+    summary["uncertainty"] = uncertainty_summary(sig, sfm_only, chain, order, method, backing,
+                                                 bool(pose_priors.get("applied")))
     out = workspace / "georef"
     out.mkdir(exist_ok=True)
     import io
@@ -815,6 +1005,7 @@ def run_georef(workspace: Path, key: str, config: GeorefConfig = GeorefConfig(),
         sigma_across_m=sig[:, 1],
         sigma_up_m=sig[:, 2],
         along_sfm_only=sfm_only,
+        along_backed_by=backing,
     )
     atomic_write_bytes(out / "model.npz", buf.getvalue())
     doc = {

@@ -79,7 +79,7 @@ def build_inputs(project, segment_id: str, drive: str, geoid_height_m: float | N
     """
     import numpy as np
 
-    from geoloc_studio.mapping.source import drive_source, read_drive
+    from geoloc_studio.mapping.source import drive_source, read_drive, read_odometry
     from geoloc_studio.route import load_project_route
 
     try:
@@ -114,6 +114,8 @@ def build_inputs(project, segment_id: str, drive: str, geoid_height_m: float | N
         crs=crs, route_xy_m=np.column_stack([route.x_m, route.y_m]), route_chainage_m=np.asarray(route.chainage_m),
         source_drive=source, load_drive=lambda: read_drive(path, crs, drv.topics or None, geoid_height_m),
         ground_m=ground, ground_source=ground_source, load_walls=load_walls, walls_source=walls_source,
+        load_odometry=lambda: read_odometry(path, drv.topics or None),
+        odometry_source=f"odometry topic {(drv.topics or {}).get('odometry')!r}",
     )
 
 
@@ -200,7 +202,9 @@ def run_job(job: MapJob, on_update: Callable[[MapJob], None] | None = None,
             offset_s = project.model.mapping.gnss_time_offset_s
             config = dataclasses.replace(
                 job.config, georef=dataclasses.replace(job.config.georef, antenna_above_camera_m=lever,
-                                                       gnss_time_offset_s=offset_s),
+                                                       gnss_time_offset_s=offset_s,
+                                                       use_odometry=job.config.georef.use_odometry
+                                                       and project.model.mapping.use_odometry),
                 keyframes=dataclasses.replace(job.config.keyframes, gnss_time_offset_s=offset_s))
             job.result = build_map(inputs, ws, pack, config, progress, job.cancel_event, say)
         except CancelledError as exc:

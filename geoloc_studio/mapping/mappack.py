@@ -117,6 +117,7 @@ class MapContent:
     tile_size_m: float = 20.0
     keyframe_sigma_m: np.ndarray | None = None  # (k, 3) 1-sigma along the route, across it, up
     keyframe_sfm_only: np.ndarray | None = None  # (k,) along-track position from SfM alone
+    keyframe_along_backing: np.ndarray | None = None  # (k,) str: gnss | walls | odometry | sfm (georef.along_backing)
 
 
 def _sha256(data: bytes) -> str:
@@ -196,8 +197,14 @@ def _tile_uncertainty(content: MapContent, origin: np.ndarray, x_min: float, y_m
     def mx(v):
         v = v[np.isfinite(v)]
         return round(float(v.max()), 3) if len(v) else None
-    return {"sigma_along_m": mx(sig[:, 0]), "sigma_across_m": mx(sig[:, 1]), "sigma_up_m": mx(sig[:, 2]),
-            "along_sfm_only": bool(sfm.any())}
+    out = {"sigma_along_m": mx(sig[:, 0]), "sigma_across_m": mx(sig[:, 1]), "sigma_up_m": mx(sig[:, 2]),
+           "along_sfm_only": bool(sfm.any())}
+    if content.keyframe_along_backing is not None:  # the weakest backing among its keyframes
+        from geoloc_studio.mapping.georef import ALONG_BACKING
+
+        have = set(content.keyframe_along_backing[sel].tolist())
+        out["along_backed_by"] = max(have, key=ALONG_BACKING.index)
+    return out
 
 
 def write_map_pack(content: MapContent, dest: str | Path) -> dict:
@@ -234,13 +241,15 @@ def write_map_pack(content: MapContent, dest: str | Path) -> dict:
     k = len(content.keyframe_names)
     sig = content.keyframe_sigma_m if content.keyframe_sigma_m is not None else np.full((k, 3), np.nan)
     sfm_only = content.keyframe_sfm_only if content.keyframe_sfm_only is not None else np.zeros(k, bool)
+    backing = (content.keyframe_along_backing if content.keyframe_along_backing is not None
+               else np.where(sfm_only, "sfm", ""))
     w.writerow(["name", "stamp_s", "chainage_m", "x_m", "y_m", "z_m", "qx", "qy", "qz", "qw",
-                "sigma_along_m", "sigma_across_m", "sigma_up_m", "along_sfm_only"])
+                "sigma_along_m", "sigma_across_m", "sigma_up_m", "along_sfm_only", "along_backed_by"])
     for i, n in enumerate(content.keyframe_names):
         c, q = content.keyframe_centres_m[i], content.keyframe_quat_xyzw[i]
         w.writerow([n, f"{content.keyframe_stamps_s[i]:.6f}", f"{content.keyframe_chainage_m[i]:.3f}",
                     *(f"{v:.4f}" for v in c), *(f"{v:.8f}" for v in q), *(f"{v:.3f}" for v in sig[i]),
-                    int(bool(sfm_only[i]))])
+                    int(bool(sfm_only[i])), str(backing[i])])
     files["keyframes.csv"] = kbuf.getvalue().encode()
     span_m = float(np.ptp(content.keyframe_chainage_m)) if len(content.keyframe_chainage_m) > 1 else 0.0
     by_kind = {
@@ -419,9 +428,22 @@ class PackManifest:
             lines.append(f"uncertainty (1 sigma, {u['method']}): along the route median {a['median']:.3f} m, "
                          f"max {a['max']:.3f} m; across median {c['median']:.3f} m, max {c['max']:.3f} m")
             stretches = u.get("along_sfm_only_m") or []
+            backed = u.get("along_backed_by_m")
+            if backed:
+                what = {"gnss": "RTK-grade GNSS", "walls": "the DSM's walls", "odometry": "wheel odometry from an anchor",
+                        "sfm": "SfM alone"}
+                lines.append("along-track position backed by: " + "; ".join(
+                    f"{what[b]} at " + ", ".join(f"{a:.0f}-{z:.0f} m" for a, z in v) for b, v in backed.items()))
             if stretches:
-                lines.append("along-track position rests on SfM alone (no RTK-grade fix or DSM wall within 10 m) at "
+                lines.append("along-track position rests on SfM alone (no RTK-grade fix or DSM wall within 10 m"
+                             + (", no wheel odometry" if backed is not None else "") + ") at "
                              + ", ".join(f"{a:.0f}-{b:.0f} m" for a, b in stretches))
+        odo = ((self.raw.get("georef") or {}).get("refined") or {}).get("odometry")
+        if odo:
+            lines.append(f"wheel odometry ({odo.get('topic', '?')}): scale error {100 * odo['scale_error']:+.2f} % "
+                         f"(+-{100 * odo['scale_error_sigma']:.2f}) estimated between the anchors, "
+                         f"{odo['observations']} distances of {odo['window_m']:g} m, residual "
+                         f"{odo['residual_rms_m']:.3f} m RMS")
         o = self.gnss_time_offset
         if o and o.get("fixes"):
             if o.get("identifiable"):
@@ -565,6 +587,7 @@ class MapPack:
             "sigma_m": np.array([[_num(r.get(k)) for k in ("sigma_along_m", "sigma_across_m", "sigma_up_m")]
                                  for r in rows]).reshape(-1, 3),
             "along_sfm_only": np.array([r.get("along_sfm_only") == "1" for r in rows], bool),
+            "along_backed_by": [r.get("along_backed_by") or "" for r in rows],  # "" in older packs
         }
 
 
@@ -636,6 +659,7 @@ def run_mappack(workspace: Path, key: str, dest: Path, segment: dict, crs: str, 
         keyframe_sigma_m=(np.stack([m["sigma_along_m"], m["sigma_across_m"], m["sigma_up_m"]], 1)
                           if "sigma_along_m" in m else None),
         keyframe_sfm_only=m.get("along_sfm_only"),
+        keyframe_along_backing=m.get("along_backed_by"),
     )
     manifest = write_map_pack(content, dest)
     mark_done(workspace, "mappack", key, [Path(dest) / "manifest.json"],

@@ -533,7 +533,9 @@ def map_uncertainty_at(pack: MapPack, results: Sequence[FrameResult]) -> dict | 
     near = np.argmin(np.linalg.norm(pos[:, None, :] - kf["centres_m"][None, :, :2], axis=2), axis=1)
     return {"sigma_along_m_median": float(np.nanmedian(sig[near, 0])),
             "sigma_across_m_median": float(np.nanmedian(sig[near, 1])),
-            "along_sfm_only_share": float(np.mean(sfm[near]))}
+            "along_sfm_only_share": float(np.mean(sfm[near])),
+            "along_backed_by_share": {b: float(np.mean(np.asarray(kf["along_backed_by"])[near] == b))
+                                      for b in sorted(set(kf["along_backed_by"])) if b}}
 
 
 RUNS_DIR = Path("qa") / "relocalise"

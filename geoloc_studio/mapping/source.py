@@ -63,6 +63,68 @@ def read_drive(path: str | Path, crs: str, topics: dict[str, str] | None = None,
     return frames, fixes, camera
 
 
+def read_odometry(path: str | Path, topics: dict[str, str] | None = None):
+    """The drive's wheel odometry as a :class:`~geoloc_studio.drives.odometry.OdometryTrack`, or
+    None when it has no odometry topic (optional: a drive without one builds as before).
+
+    A topic named in ``topics["odometry"]`` that is not in the file, or an odometry topic whose
+    messages do not decode or hold impossible values (fewer than two usable), is an ``InputError``
+    naming the file: a build asked to use odometry must not quietly go without it.
+    """
+    from geoloc_studio.drives.odometry import odometry_track
+    from geoloc_studio.drives.reader import OdometryMsg, open_drive
+
+    path = Path(path)
+    reader = open_drive(path, topics)
+    msgs = [m for m in reader.messages(("odometry",)) if isinstance(m, OdometryMsg)]
+    want = (topics or {}).get("odometry")
+    st = reader.channel_for("odometry")
+    if st is None:
+        if want:
+            raise InputError(f"{path}: odometry topic {want!r} is not in the file (topics: "
+                             f"{', '.join(sorted(c.topic for c in reader.report.channels.values()))})", path)
+        return None
+    track = odometry_track(msgs, st.schema)
+    if track is None:
+        why = (f"{st.undecodable} do not decode as {st.schema or 'a known schema'}" if st.undecodable else
+               f"{st.implausible} hold impossible values (first: {st.implausible_reason})" if st.implausible else
+               "too few messages")
+        raise InputError(f"{path}: odometry topic {st.topic}: {len(msgs)} usable of {st.count} messages ({why}); "
+                         "fix the topic or build without odometry ([mapping] use_odometry = false, or --no-odometry)",
+                         path)
+    return track
+
+
+def odometry_findings(project) -> list:
+    """`check`'s findings on the drives' wheel odometry (``project.checks.Finding``): which topic a
+    build will use and how much it covers, or that there is none (optional), or why it cannot."""
+    from geoloc_studio.errors import GeolocError
+    from geoloc_studio.project.checks import Finding
+
+    out = []
+    use = project.model.mapping.use_odometry
+    for d in project.model.inputs.drives:
+        path = project.resolve(d.path)
+        if not path.is_file():
+            continue  # check_project reports the missing file
+        try:
+            track = read_odometry(path, d.topics or None)
+        except GeolocError as exc:
+            out.append(Finding("error" if use else "warning", "mapping", f"{d.name}: {exc}",
+                               "fix inputs.drives.topics.odometry, or set [mapping] use_odometry = false"))
+            continue
+        if track is None:
+            out.append(Finding("ok", "mapping", f"{d.name}: no wheel odometry topic (optional: along-track distance "
+                                                "then rests on SfM, GNSS and the DSM's walls)"))
+            continue
+        o = track.summary()
+        gaps = f", {o['pieces'] - 1} gaps over 0.25 s" if o["pieces"] > 1 else ""
+        out.append(Finding("ok", "mapping", f"{d.name}: wheel odometry on {o['topic']} ({o['schema']}, "
+                                            f"{o['rate_hz']:.0f} Hz, {o['travel_m']:.0f} m{gaps})"
+                                            + ("" if use else "; not used: [mapping] use_odometry = false")))
+    return out
+
+
 def read_reference(path: str | Path) -> np.ndarray:
     """Reference camera centres from a ``t_s,x_m,y_m,z_m,...`` CSV (e.g. a drive's ``.gt.csv``;
     lines starting with ``#`` are comments): rows (stamp_s, x_m, y_m, z_m)."""

@@ -65,6 +65,8 @@ _MAPPING_COMMENTS = {
     "antenna_above_camera_m": "lever arm: GNSS antenna phase centre above the camera centre (m)",
     "gnss_time_offset_s": "the receiver stamps its fixes this late (s); `build-map` estimates it where speed or "
                           "heading vary (georef.gnss_time_offset in the pack manifest)",
+    "use_odometry": "use a drive's wheel odometry (nav_msgs/Odometry or TwistStamped topic) as the distance "
+                    "travelled between keyframes; its scale error is estimated (build-map --no-odometry: off)",
 }
 
 

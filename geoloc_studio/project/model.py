@@ -19,7 +19,7 @@ SCHEMA_VERSION = 1
 CONSTELLATIONS = ("gps", "galileo", "glonass", "beidou", "qzss", "other")
 #: How many receiver clock unknowns the position solution carries (see docs/forecast.md).
 CLOCK_MODELS = ("per_constellation", "single")
-DRIVE_TOPIC_ROLES = ("image", "camera_info", "gnss", "imu")
+DRIVE_TOPIC_ROLES = ("image", "camera_info", "gnss", "imu", "odometry")
 
 
 #: Segment ids, drive names and job names become file and folder names (maps/<id>,
@@ -315,6 +315,8 @@ class MappingSettings(_Strict):
     antenna_above_camera_m: float = 0.0
     # the GNSS receiver stamps its fixes this late (s): a fix stamped T is the position at T - offset
     gnss_time_offset_s: float = 0.0
+    # the drives' wheel odometry (nav_msgs/Odometry, TwistStamped) measures the distance between keyframes
+    use_odometry: bool = True
 
     @field_validator("gnss_time_offset_s")
     @classmethod

@@ -5,7 +5,8 @@ Run ``python -m geoloc_samples.drives [PROJECT] [--quick] [--workers 2]`` (or
 not depend on the number of render processes). Writes into ``PROJECT/drives/`` and registers
 each drive in ``project.toml`` as it is written:
 
-- ``mapping.mcap`` — ROS 2 messages (sensor_msgs CompressedImage, CameraInfo, NavSatFix, Imu),
+- ``mapping.mcap`` — ROS 2 messages (sensor_msgs CompressedImage, CameraInfo, NavSatFix, Imu; nav_msgs
+  Odometry at 50 Hz with a tyre-radius scale error, see ``geoloc_samples.odometry``),
   left lane, morning sun.
 - ``qa.mcap`` — ROS 2, another lane (2.2 m to the right), afternoon light, some parked cars moved.
 - ``clip_foxglove.mcap`` — a 60 m clip in Foxglove protobuf schemas (foxglove.CompressedImage,
@@ -353,10 +354,12 @@ def write_drive(path: Path, plan: DrivePlan, jpegs, to_wgs84) -> dict:
 
     Returns a summary dict (counts, sizes, fix-status histogram).
     """
+    from geoloc_samples.odometry import wheel_odometry, write_odometry
     from geoloc_studio.drives.write import DriveWriter
     from geoloc_studio.fsutil import atomic_write_text
 
     spec, traj, gn, z_ground = plan.spec, plan.traj, plan.gnss, plan.z_ground_m
+    odo = wheel_odometry(traj["t_s"], np.stack([traj["x_m"], traj["y_m"]], 1), spec.seed + 9)
     n = len(traj["t_s"])
     t0_ns = int(spec.start_utc.timestamp() * 1e9)
     rng = np.random.default_rng(spec.seed + 5)
@@ -384,6 +387,8 @@ def write_drive(path: Path, plan: DrivePlan, jpegs, to_wgs84) -> dict:
                           [rng.normal(0, 0.002), rng.normal(0, 0.002), -yaw_rate + rng.normal(0, 0.002)],
                           [acc + rng.normal(0, 0.05), traj["speed_m_s"][k] * -yaw_rate + rng.normal(0, 0.05),
                            9.81 + rng.normal(0, 0.05)])
+                    if 5 * k + j < len(odo["t_s"]):  # wheel odometry at 50 Hz, beside the IMU
+                        write_odometry(w, odo, 5 * k + j, t0_ns)
             # GNSS antenna above the camera's ground point
             st = int(gn["status"][k])
             lon, lat = to_wgs84(traj["x_m"][k] + gn["de_m"][k], traj["y_m"][k] + gn["dn_m"][k])
@@ -412,6 +417,7 @@ def write_drive(path: Path, plan: DrivePlan, jpegs, to_wgs84) -> dict:
     hist = {int(s): int((gn["status"] == s).sum()) for s in (-1, 0, 1, 2)}
     ch = traj["chainage_m"][plan.has_image]
     return {"name": spec.name, "path": str(path), "epochs": n, "frames": n_frames, "bytes": path.stat().st_size,
+            "odometry_scale_error": float(odo["scale_error"]) if spec.encoding == "ros2" else None,
             "jpeg_kib_mean": jpeg_bytes / max(n_frames, 1) / 1024, "duration_s": float(traj["t_s"][-1]),
             "status_histogram": hist, "chainage_m": (float(traj["chainage_m"][0]), float(traj["chainage_m"][-1])),
             "frame_chainage_m": (float(ch.min()), float(ch.max())) if len(ch) else None}
