@@ -122,3 +122,12 @@ def test_written_drive_reads_back(tmp_path):
     assert np.hypot(f.x_m - 530000.0 - ref[i, 1], f.y_m - 180000.0 - ref[i, 2]) < 0.15
     assert f.z_m == pytest.approx(ref[i, 3] - 0.1, abs=0.2)
     assert [round(fr.stamp_s, 3) for fr in frames] == [round(t, 3) for t in ref[plan.has_image, 0]]
+    # wheel odometry at 50 Hz, its distance off the truth's by the drive's tyre-radius scale error
+    from geoloc_studio.mapping.source import read_odometry
+
+    odo = read_odometry(tmp_path / "t.mcap")
+    assert info.odometry["topic"] == "/odom" and info.odometry["rate_hz"] == pytest.approx(50.0, abs=0.1)
+    e = summary["odometry_scale_error"]
+    assert 0.005 <= abs(e) <= 0.02
+    true_m = np.linalg.norm(np.diff(ref[:, 1:3], axis=0), axis=1).sum()
+    assert odo.travel_m[-1] / true_m - 1 == pytest.approx(e, abs=1e-3)

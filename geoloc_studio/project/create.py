@@ -77,9 +77,10 @@ def _mapping_table():
     table = tomlkit.table()
     table.add(tomlkit.comment("visual map builds (geoloc-studio build-map / relocalise)"))
     for key, value in MappingSettings().model_dump(mode="python").items():
-        table.add(key, value)
+        item = tomlkit.item(value)  # an item, not the value: tomlkit hands a bool back as a plain bool
         if key in _MAPPING_COMMENTS:
-            table[key].comment(_MAPPING_COMMENTS[key])
+            item.comment(_MAPPING_COMMENTS[key])
+        table.add(key, item)
     return table
 
 
