@@ -90,6 +90,7 @@ class GeorefConfig:
     # rest on SfM alone along the route
     along_fix_sigma_m: float = 0.3
     along_reach_m: float = 10.0
+    sfm_drift_per_m: float = 0.02  # 1-sigma along-track drift of SfM per metre from what fixes it (docs/mapping.md)
     # wheel odometry (the drive's nav_msgs/Odometry or TwistStamped; [mapping] use_odometry,
     # --no-odometry): the distance travelled between keyframes ~odometry_window_m apart is an
     # observation of the refinement, the odometry's scale error (tyre radius) an unknown of it
@@ -97,6 +98,8 @@ class GeorefConfig:
     odometry_window_m: float = 2.5
     odometry_sigma_rel: float = 0.002  # slip and tyre deformation beyond the constant scale error
     odometry_keyframe_sigma_m: float = 0.02  # a keyframe centre's own scatter along the drive (SfM)
+    odometry_knot_m: float = 10.0  # with odometry: knots this close (at most knot_m) ...
+    odometry_smooth_sigma_m: float = 0.5  # ... and the correction's second difference along the route this loose
 
 
 @dataclass
@@ -354,7 +357,17 @@ def refine_along_route(
     w = np.asarray(world_m, float)
     k = len(w)
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(w[:, :2], axis=0), axis=1))])
-    n_knots = max(2, int(math.ceil(arc[-1] / config.knot_m)) + 1)
+    pairs = _odometry_pairs(arc, odometry, config.odometry_window_m) if odometry is not None else np.zeros((0, 2), int)
+    # measured distances say where along the street every keyframe is: the correction may bend
+    # along the route as much as they ask (monocular drift of metres over 200 m is not smooth at
+    # 20 m), while across it and up the lane and the ground keep it smooth as before
+    knot_m = min(config.knot_m, config.odometry_knot_m) if len(pairs) else config.knot_m
+    smooth_along_m = config.odometry_smooth_sigma_m if len(pairs) else config.smooth_sigma_m
+    # across as stiff as before (a second difference over knots half as far apart is a curvature
+    # four times larger for the same sigma: measured, 10 m knots at 5 cm let the lane term's noise
+    # in, 0.024 -> 0.036 m across on the 160 m canyon); up keeps 5 cm per knot (the ground holds it)
+    smooth_across_m = config.smooth_sigma_m * (knot_m / config.knot_m) ** 2
+    n_knots = max(2, int(math.ceil(arc[-1] / knot_m)) + 1)
     knots = np.linspace(0.0, arc[-1], n_knots)
     B = _hat_basis(arc, knots)
     nk = n_knots
@@ -377,7 +390,8 @@ def refine_along_route(
         iterations = max(iterations, config.wall_iterations)
     wall_stats: dict = {}
     wall_along = np.zeros(k, bool)
-    pairs = _odometry_pairs(arc, odometry, config.odometry_window_m) if odometry is not None else np.zeros((0, 2), int)
+    tk = np.gradient(np.stack([np.interp(knots, arc, w[:, 0]), np.interp(knots, arc, w[:, 1])], 1), axis=0)
+    tk /= np.maximum(np.linalg.norm(tk, axis=1), 1e-12)[:, None]  # the direction of travel at each knot
     for it in range(iterations):
         p = w + delta
         rows, rhs = [], []
@@ -418,11 +432,15 @@ def refine_along_route(
             A[:, 3 * nk + 1] = -1.0
             rows.append(A / config.ground_sigma_m)
             rhs.append((gz[sel] - w[sel, 2]) / config.ground_sigma_m)
-        for axis in range(3):  # smoothness
+        # smoothness: second differences of the correction, horizontally along and across the
+        # direction of travel at the middle knot (with one sigma for both, the same as per axis)
+        for name in ("along", "across", "up"):
             D = np.zeros((nk - 2, n_unk))
             for j in range(nk - 2):
-                D[j, axis * nk + j:axis * nk + j + 3] = [1.0, -2.0, 1.0]
-            rows.append(D / config.smooth_sigma_m)
+                u = tk[j + 1] if name == "along" else np.array([tk[j + 1, 1], -tk[j + 1, 0]])
+                for axis in ((0, 1) if name != "up" else (2,)):
+                    D[j, axis * nk + j:axis * nk + j + 3] = np.array([1.0, -2.0, 1.0]) * (u[axis] if name != "up" else 1.0)
+            rows.append(D / {"along": smooth_along_m, "across": smooth_across_m, "up": config.smooth_sigma_m}[name])
             rhs.append(np.zeros(nk - 2))
         # weak priors keep the lane offset / height / scale error defined when their terms are absent
         P = np.zeros((3, n_unk))
@@ -440,7 +458,7 @@ def refine_along_route(
             lat_w = np.where(r <= h, 1.0, h / np.maximum(r, 1e-9))
     p = w + delta
     info = {"knots": int(nk), "correction_max_m": float(np.linalg.norm(delta, axis=1).max()),
-            "correction_rms_m": float(np.sqrt(np.mean((delta ** 2).sum(1)))),
+            "correction_rms_m": float(np.sqrt(np.mean((delta ** 2).sum(1)))), "knot_m": float(knots[1] - knots[0]),
             "route_constrained_keyframes": int(straight.sum()) if use_route else 0,
             "ground_constrained_keyframes": int(ground_ok.sum()) if use_ground else 0}
     if use_route and straight.any():
@@ -976,10 +994,16 @@ def run_georef(workspace: Path, key: str, config: GeorefConfig = GeorefConfig(),
     if refined is None:
         along_obs = {"gnss": result.inlier & (np.nan_to_num(sigma, nan=np.inf) <= config.along_fix_sigma_m)}
         sig = similarity_uncertainty(centres_w, fixes - lever, sigma, sigma_v, result.inlier, order,
-                                     _travel_to_observed(centres_w, order, along_obs["gnss"]))
+                                     _travel_to_observed(centres_w, order, along_obs["gnss"]), config.sfm_drift_per_m)
         method = "similarity fit to the GNSS fixes"
     backing = along_backing(centres_w, order, along_obs, config.along_reach_m)
     sfm_only = backing == "sfm"
+    if refined is not None and sfm_only.any() and (~sfm_only).any():
+        # The smoothness of the correction is a model of the drift, not a measure of it: where
+        # nothing measures the along-track position, monocular SfM drifts with the distance from
+        # what does (0.1 % on the 160 m canyon, 0.6 % on seg-001, 2-4 % in the 245 m one)
+        drift = config.sfm_drift_per_m * _travel_to_observed(centres_w, order, ~sfm_only)
+        sig[sfm_only, 0] = np.hypot(sig[sfm_only, 0], drift[sfm_only])
     summary["refined"] = refined
     summary["gnss_time_offset"] = offset.to_dict()
     summary["uncertainty"] = uncertainty_summary(sig, sfm_only, chain, order, method, backing,
