@@ -65,6 +65,8 @@ _MAPPING_COMMENTS = {
     "antenna_above_camera_m": "lever arm: GNSS antenna phase centre above the camera centre (m)",
     "gnss_time_offset_s": "the receiver stamps its fixes this late (s); `build-map` estimates it where speed or "
                           "heading vary (georef.gnss_time_offset in the pack manifest)",
+    "use_odometry": "use a drive's wheel odometry (nav_msgs/Odometry or TwistStamped topic) as the distance "
+                    "travelled between keyframes; its scale error is estimated (build-map --no-odometry: off)",
 }
 
 
@@ -75,9 +77,10 @@ def _mapping_table():
     table = tomlkit.table()
     table.add(tomlkit.comment("visual map builds (geoloc-studio build-map / relocalise)"))
     for key, value in MappingSettings().model_dump(mode="python").items():
-        table.add(key, value)
+        item = tomlkit.item(value)  # an item, not the value: tomlkit hands a bool back as a plain bool
         if key in _MAPPING_COMMENTS:
-            table[key].comment(_MAPPING_COMMENTS[key])
+            item.comment(_MAPPING_COMMENTS[key])
+        table.add(key, item)
     return table
 
 
