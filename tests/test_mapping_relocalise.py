@@ -149,3 +149,86 @@ def test_ratio_matches_are_opencvs_brute_force_2nn():
     qi, mi = ratio_matches(query, train, (train ** 2).sum(axis=1), 0.85, block=256)
     assert sorted(zip(qi.tolist(), mi.tolist())) == expected
     assert 500 < len(expected) < 700  # the true pairs pass, the random queries mostly not
+
+
+# --- speed: tracking between SIFT placements, a coarser first try ------------------------------
+
+@pytest.fixture(scope="module")
+def true_street_pack(tmp_path_factory):
+    """A pack of the test street whose points are where the mapping frames' SIFT keypoints truly
+    lie (each keypoint's ray cast into the scene; OpenCV SIFT as relocalisation extracts it), and
+    a QA drive in another lane: (pack, frames, fixes, truth)."""
+    import cv2
+    import open3d as o3d
+
+    from geoloc_studio.mapping.frames import Camera
+    from geoloc_studio.mapping.mappack import DescriptorCodec, MapContent, MapPack, write_map_pack
+    from geoloc_studio.mapping.relocalise import Relocaliser
+    from mapping_fixtures import CAMERA, ORIGIN_M, Street, level_rotation, make_drive
+
+    street = Street(length_m=40)
+    loc = Relocaliser.__new__(Relocaliser)
+    loc.config = RelocConfig()
+    loc._cv_sift = cv2.SIFT_create(nfeatures=4000, contrastThreshold=loc.config.contrast_threshold)
+    pts, descs, centres = [], [], []
+    rot = level_rotation(0.0)
+    for x in np.arange(0.0, 34.0, 3.0):
+        centre = np.array([x, -1.8, 1.6])
+        xy, d = loc._extract(cv2.cvtColor(street.render(centre, rot, CAMERA), cv2.COLOR_RGB2GRAY))
+        ray = np.stack([(xy[:, 0] - CAMERA.cx_px) / CAMERA.fx_px, (xy[:, 1] - CAMERA.cy_px) / CAMERA.fy_px,
+                        np.ones(len(xy))], 1) @ rot.T
+        ray /= np.linalg.norm(ray, axis=1, keepdims=True)
+        hit = street.scene.cast_rays(o3d.core.Tensor(np.hstack([np.broadcast_to(centre, ray.shape), ray])
+                                                     .astype(np.float32)))["t_hit"].numpy()
+        ok = np.isfinite(hit) & (hit < 60)
+        pts.append(centre + ray[ok] * hit[ok, None] + ORIGIN_M)
+        descs.append(d[ok])
+        centres.append(centre + ORIGIN_M)
+    pts, descs, k = np.concatenate(pts), np.concatenate(descs), len(centres)
+    codec = DescriptorCodec.fit(descs, 32)
+    dest = tmp_path_factory.mktemp("pack") / "seg-t"
+    write_map_pack(MapContent(
+        segment={"id": "seg-t", "start_m": 30.0, "end_m": 60.0, "margin_m": 5.0}, crs="EPSG:27700", points_m=pts,
+        colors=np.zeros((len(pts), 3), np.uint8), observations=np.full(len(pts), 3), descriptors=codec.encode(descs),
+        codec=codec, keyframe_names=[f"{i:05d}.jpg" for i in range(k)], keyframe_stamps_s=np.arange(k, dtype=float),
+        keyframe_chainage_m=np.arange(k) * 3.0 + 30, keyframe_centres_m=np.array(centres),
+        keyframe_quat_xyzw=np.tile([0.5, -0.5, 0.5, -0.5], (k, 1)), camera=Camera(**vars(CAMERA)),
+        source_drive={"name": "mapping", "path": "drives/mapping.mcap", "sha256": "ab" * 32}), dest)
+    pack = MapPack.open(dest)
+    frames, fixes, truth, _, _ = make_drive(street, 2.0, 24.0, 1.0, lateral_m=-0.6, seed=5)
+    return pack, frames, fixes, truth
+
+
+def test_tracking_places_frames_between_sift_and_says_so(true_street_pack):
+    from geoloc_studio.mapping.relocalise import relocalise_frames
+
+    pack, frames, fixes, truth = true_street_pack
+    sift_only, s0 = relocalise_frames(pack, frames, fixes, truth, RelocConfig(track_every=0))
+    tracked, s1 = relocalise_frames(pack, frames, fixes, truth, RelocConfig(track_every=3))
+    assert s0.success_rate == 1.0 and s0.placed_by == {"sift": len(frames)}
+    assert all(r.placed_by == "sift" for r in sift_only)
+    how = [r.placed_by for r in tracked]
+    assert s1.success_rate == 1.0 and s1.placed_by == {"sift": how.count("sift"), "tracked": how.count("tracked")}
+    assert how.count("tracked") >= len(frames) // 2
+    # SIFT again at least every third frame: never three tracked in a row
+    assert "tracked,tracked,tracked" not in ",".join(how)
+    # tracked poses rest on the same map points: as good as SIFT's against this exact map
+    err_t = np.array([r.error_m for r in tracked if r.placed_by == "tracked"])
+    err_s = np.array([r.error_m for r in sift_only])
+    assert np.all(err_t < 0.1) and np.median(err_t) < 2 * np.median(err_s) + 0.01
+    assert s1.ms_by_step["track"] > 0 and s0.ms_by_step["track"] == 0
+
+
+def test_a_coarse_first_try_falls_back_to_full_resolution(true_street_pack):
+    from geoloc_studio.mapping.relocalise import Relocaliser
+
+    pack, frames, _, _ = true_street_pack
+    img = frames[5].rgb()
+    prior = np.array([530007.0, 179999.4])
+    n_half = Relocaliser(pack, RelocConfig(query_scale=0.5, full_resolution_retry=False)).locate(img, prior).inliers
+    n_full = Relocaliser(pack, RelocConfig(query_scale=1.0)).locate(img, prior).inliers
+    assert n_half < n_full
+    need = (n_half + n_full) // 2  # a frame the half-resolution try does not place
+    alone = Relocaliser(pack, RelocConfig(query_scale=0.5, full_resolution_retry=False, min_inliers=need)).locate(img, prior)
+    retried = Relocaliser(pack, RelocConfig(query_scale=0.5, min_inliers=need)).locate(img, prior)
+    assert not alone.ok and retried.ok and retried.inliers == n_full

@@ -12,8 +12,9 @@ from geoloc_studio.cli.options import add_geoid_option, percent_printer
 def register(subparsers: argparse._SubParsersAction) -> None:
     r = subparsers.add_parser("relocalise", help="relocalise a drive's frames against a segment's map pack",
                               description="SIFT -> matches with the map pack tiles near the prior -> PnP RANSAC "
-                                          "(pycolmap); errors against the drive's reference (<drive>.gt.csv) "
-                                          "when there is one.")
+                                          "(pycolmap); between SIFT frames, the last frame's map points "
+                                          "tracked by optical flow; errors against the drive's reference "
+                                          "(<drive>.gt.csv) when there is one.")
     r.add_argument("project", metavar="PROJECT")
     r.add_argument("--segment", metavar="ID", required=True)
     r.add_argument("--drive", metavar="NAME", required=True)
@@ -41,6 +42,10 @@ def run(args) -> int:
         steps = ", ".join(f"{k} {v:.0f}" for k, v in (s.get("ms_by_step") or {}).items())
         print(f"{args.segment} <- drive {args.drive}: {s['succeeded']}/{s['frames']} frames relocalised "
               f"({s['success_rate']:.1%}), {s['mean_ms']:.0f} ms per frame" + (f" ({steps})" if steps else ""))
+        how = s.get("placed_by") or {}
+        if how.get("tracked"):
+            print(f"  placed by SIFT matches with the map: {how.get('sift', 0)} frames; by tracking the previous "
+                  f"frame's map points (optical flow, then PnP against the same map points): {how['tracked']}")
         if s.get("rejected"):
             why = {"inliers": "too few inliers", "uncertain": "pose sigma over the limit",
                    "motion": "off the drive's motion", "gnss": "off a good GNSS fix"}

@@ -41,6 +41,20 @@ class RelocConfig:
     # the query image is resized by this before OpenCV's SIFT (0.5 drops the finest scale, as
     # COLMAP's first_octave = 0 would); keypoints are mapped back to full resolution
     query_scale: float = 1.0
+    # a frame that query_scale < 1 does not place is extracted again at full resolution (the
+    # far facades' fine texture is what places some canyon frames)
+    full_resolution_retry: bool = True
+    # tracking (0 or 1: off): after an accepted pose, the next frames follow its inliers'
+    # keypoints with pyramidal Lucas-Kanade (cv2.calcOpticalFlowPyrLK, started where the drive's
+    # motion puts them) and PnP against the same map points, under the same checks; SIFT again on
+    # every track_every-th frame, when the tracked inliers fall below track_min_inliers, or when
+    # the last accepted pose is older than track_max_gap_s (docs/mapping.md: 2.0-2.3x faster on
+    # the canyon, median error +0.02 m)
+    track_every: int = 3
+    track_min_inliers: int = 40
+    track_max_gap_s: float = 0.6
+    track_fb_max_px: float = 1.0  # forward-backward consistency of a tracked keypoint
+    track_window_px: int = 21  # Lucas-Kanade window
     ransac_max_error_px: float = 6.0
     min_inliers: int = 25
     min_inlier_ratio: float = 0.15
@@ -84,6 +98,9 @@ class FrameResult:
     ms: float = math.nan
     sigma_m: float = math.nan  # the pose's own 1-sigma position (worst axis)
     rejected: str = ""  # why a PnP pose was not accepted: inliers, uncertain, motion, gnss
+    # how the correspondences with the map were found: "sift" (descriptors matched against the
+    # tiles) or "tracked" (the previous accepted frame's inliers followed by optical flow)
+    placed_by: str = ""
 
 
 @dataclass
@@ -97,7 +114,8 @@ class RelocSummary:
     mean_ms: float
     with_reference: int
     rejected: dict  # reason -> frames whose PnP pose a check rejected
-    ms_by_step: dict  # mean per frame: image decode, SIFT, tile loading, matching, PnP + checks
+    ms_by_step: dict  # mean per frame: image decode, SIFT, tile loading, matching, PnP + checks, tracking
+    placed_by: dict = dataclasses.field(default_factory=dict)  # "sift" / "tracked" -> relocalised frames
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -112,6 +130,12 @@ class Candidate:
     centre_m: np.ndarray | None = None
     sigma_m: float = math.nan
     rejected: str = ""  # empty: accepted
+    placed_by: str = "sift"
+    # the inliers (keypoints in COLMAP's pixels, their map points pack-local) and the pose: what
+    # the next frame's tracking follows
+    inlier_xy_px: np.ndarray | None = None
+    inlier_points_local: np.ndarray | None = None
+    cam_from_world: object = None
 
     @property
     def ok(self) -> bool:
@@ -144,7 +168,7 @@ class Relocaliser:
         self._est.ransac.random_seed = config.seed
         self._ref = pycolmap.AbsolutePoseRefinementOptions()
         self._tiles: dict[tuple[str, ...], tuple] = {}  # the last two tile sets (near and wide)
-        self.time_s = {"extract": 0.0, "tiles": 0.0, "match": 0.0, "pose": 0.0}
+        self.time_s = {"extract": 0.0, "tiles": 0.0, "match": 0.0, "pose": 0.0, "track": 0.0}
 
     def _map_near(self, prior_xy_m: np.ndarray | None, radius_m: float):
         names = tuple(sorted(self.pack.tiles_near(prior_xy_m, radius_m)))
@@ -159,15 +183,26 @@ class Relocaliser:
         return self._tiles[names]
 
     def locate(self, image_rgb: np.ndarray, prior_xy_m: np.ndarray | None, radius_m: float | None = None,
-               retry_radius_m: float | None = None, check=None) -> Candidate:
+               retry_radius_m: float | None = None, check=None, grey: np.ndarray | None = None) -> Candidate:
         """The pose of one image, matched against the tiles within ``radius_m`` (default
         ``search_radius_m``) of the prior; if that gives no accepted pose and ``retry_radius_m``
         is larger, against the tiles within it. ``check(centre_m) -> reason or ""`` is the
-        caller's consistency check (motion, GNSS) applied to each attempt."""
-        import cv2
+        caller's consistency check (motion, GNSS) applied to each attempt. With ``query_scale``
+        < 1 and ``full_resolution_retry``, a frame not placed so is tried again at full resolution."""
+        if grey is None:
+            grey = to_grey(image_rgb)
+        scale = self.config.query_scale if self.config.extractor == "opencv" else 1.0
+        result = self._locate_at(grey, scale, prior_xy_m, radius_m, retry_radius_m, check)
+        if not result.ok and scale != 1.0 and self.config.full_resolution_retry:
+            full = self._locate_at(grey, 1.0, prior_xy_m, radius_m, retry_radius_m, check)
+            if full.ok or full.inliers > result.inliers:
+                result = full
+        return result
 
+    def _locate_at(self, grey: np.ndarray, scale: float, prior_xy_m: np.ndarray | None, radius_m: float | None,
+                   retry_radius_m: float | None, check) -> Candidate:
         t0 = time.perf_counter()
-        kp, desc = self._extract(cv2.cvtColor(np.ascontiguousarray(image_rgb), cv2.COLOR_RGB2GRAY))
+        kp, desc = self._extract(grey, scale)
         self.time_s["extract"] += time.perf_counter() - t0
         if len(kp) < self.config.min_inliers:
             return Candidate(0, 0, rejected="inliers")
@@ -181,16 +216,62 @@ class Relocaliser:
                 result = wide
         return result
 
-    def _extract(self, grey: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def track(self, prev_grey: np.ndarray, prev: Candidate, grey: np.ndarray, predicted_centre_m: np.ndarray | None,
+              check=None) -> Candidate:
+        """The pose of ``grey`` from the accepted frame before it: ``prev``'s inlier keypoints
+        followed into this image by pyramidal Lucas-Kanade (each started where the map point
+        projects from the pose the drive's motion predicts: ``predicted_centre_m``, ``prev``'s
+        rotation), kept when tracking back lands within ``track_fb_max_px`` of where it
+        started, then PnP against the same map points with :meth:`_pose`'s checks."""
+        import cv2
+
+        cfg = self.config
+        t0 = time.perf_counter()
+        xy0 = prev.inlier_xy_px - 0.5  # OpenCV's pixel centres
+        pts = prev.inlier_points_local
+        guess = xy0.copy()
+        if predicted_centre_m is not None:
+            rot = prev.cam_from_world.rotation.matrix()
+            t_cw = -rot @ (np.asarray(predicted_centre_m, float) - self.pack.origin_m)
+            xc = pts @ rot.T + t_cw
+            fx, fy, cx, cy = self.pack.camera.params
+            ahead = xc[:, 2] > 0.5
+            with np.errstate(divide="ignore", invalid="ignore"):
+                proj = np.stack([fx * xc[:, 0] / xc[:, 2] + cx, fy * xc[:, 1] / xc[:, 2] + cy], 1) - 0.5
+            guess[ahead] = proj[ahead]
+        h, w = grey.shape
+        inside = (guess[:, 0] >= 0) & (guess[:, 0] < w) & (guess[:, 1] >= 0) & (guess[:, 1] < h)
+        xy0, pts, guess = xy0[inside], pts[inside], guess[inside]
+        if len(xy0) < cfg.min_inliers:
+            self.time_s["track"] += time.perf_counter() - t0
+            return Candidate(0, 0, rejected="inliers", placed_by="tracked")
+        lk = {"winSize": (cfg.track_window_px, cfg.track_window_px), "maxLevel": 3,
+              "criteria": (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 0.01)}
+        p0 = xy0.astype(np.float32).reshape(-1, 1, 2)
+        p1, st1, _ = cv2.calcOpticalFlowPyrLK(prev_grey, grey, p0, guess.astype(np.float32).reshape(-1, 1, 2),
+                                              flags=cv2.OPTFLOW_USE_INITIAL_FLOW, **lk)
+        back, st2, _ = cv2.calcOpticalFlowPyrLK(grey, prev_grey, p1, p0.copy(), flags=cv2.OPTFLOW_USE_INITIAL_FLOW, **lk)
+        fb = np.linalg.norm((back - p0).reshape(-1, 2), axis=1)
+        good = (st1.reshape(-1) == 1) & (st2.reshape(-1) == 1) & (fb <= cfg.track_fb_max_px)
+        xy1 = p1.reshape(-1, 2).astype(np.float64)[good] + 0.5
+        self.time_s["track"] += time.perf_counter() - t0
+        if good.sum() < cfg.min_inliers:
+            return Candidate(int(good.sum()), 0, rejected="inliers", placed_by="tracked")
+        cand = self._solve(xy1, pts[good], check)
+        cand.placed_by = "tracked"
+        return cand
+
+    def _extract(self, grey: np.ndarray, scale: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Keypoints (n, 2) in COLMAP's pixel convention and their SIFT descriptors (n, 128) as
-        COLMAP stores them (L1-root normalised, x512, uint8)."""
+        COLMAP stores them (L1-root normalised, x512, uint8); OpenCV's SIFT runs on the image
+        resized by ``scale`` (default ``query_scale``)."""
         if self.config.extractor == "colmap":
             kp, desc = self._extractor.extract_from_uint8_array(grey)
             return (np.array([(k.x, k.y) for k in kp], np.float64).reshape(-1, 2),
                     np.asarray(desc.data, np.uint8).reshape(-1, 128))
         import cv2
 
-        scale = self.config.query_scale
+        scale = self.config.query_scale if scale is None else scale
         if scale != 1.0:
             grey = cv2.resize(grey, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
         kp, desc = self._cv_sift.detectAndCompute(grey, None)
@@ -204,8 +285,6 @@ class Relocaliser:
 
     def _pose(self, kp: np.ndarray, q: np.ndarray, prior_xy_m: np.ndarray | None, radius_m: float,
               check) -> Candidate:
-        import pycolmap
-
         cfg = self.config
         t0 = time.perf_counter()
         pts_local, map_desc, map_sq = self._map_near(prior_xy_m, radius_m)
@@ -218,25 +297,41 @@ class Relocaliser:
         self.time_s["match"] += t2 - t1
         if len(qi) < cfg.min_inliers:
             return Candidate(len(qi), 0, rejected="inliers")
-        ans = pycolmap.estimate_and_refine_absolute_pose(kp[qi, :2], pts_local[mi], self._camera, self._est, self._ref)
+        return self._solve(kp[qi, :2], pts_local[mi], check)
+
+    def _solve(self, xy_px: np.ndarray, pts_local: np.ndarray, check) -> Candidate:
+        """PnP of 2D-3D correspondences (keypoints in COLMAP's pixels, map points pack-local)
+        and the checks every accepted pose passes."""
+        import pycolmap
+
+        cfg = self.config
+        t2 = time.perf_counter()
+        ans = pycolmap.estimate_and_refine_absolute_pose(xy_px, pts_local, self._camera, self._est, self._ref)
         if ans is None:
             self.time_s["pose"] += time.perf_counter() - t2
-            return Candidate(len(qi), 0, rejected="inliers")
+            return Candidate(len(xy_px), 0, rejected="inliers")
         inliers = int(ans["num_inliers"])
         cfw = ans["cam_from_world"]
         centre = np.asarray(cfw.inverse().translation, float) + self.pack.origin_m
         mask = np.asarray(ans["inlier_mask"], bool).reshape(-1)
-        sigma = position_sigma_m(cfw.rotation.matrix(), np.asarray(cfw.translation, float), kp[qi[mask], :2],
-                                 pts_local[mi[mask]], self.pack.camera.params)
+        sigma = position_sigma_m(cfw.rotation.matrix(), np.asarray(cfw.translation, float), xy_px[mask],
+                                 pts_local[mask], self.pack.camera.params)
         self.time_s["pose"] += time.perf_counter() - t2
-        cand = Candidate(len(qi), inliers, centre, sigma)
-        if inliers < cfg.min_inliers or inliers < cfg.min_inlier_ratio * len(qi):
+        cand = Candidate(len(xy_px), inliers, centre, sigma, inlier_xy_px=xy_px[mask],
+                         inlier_points_local=pts_local[mask], cam_from_world=cfw)
+        if inliers < cfg.min_inliers or inliers < cfg.min_inlier_ratio * len(xy_px):
             cand.rejected = "inliers"
         elif not sigma <= cfg.max_position_sigma_m:
             cand.rejected = "uncertain"
         elif check is not None:
             cand.rejected = check(centre)
         return cand
+
+
+def to_grey(image_rgb: np.ndarray) -> np.ndarray:
+    import cv2
+
+    return cv2.cvtColor(np.ascontiguousarray(image_rgb), cv2.COLOR_RGB2GRAY)
 
 
 def ratio_matches(query: np.ndarray, train: np.ndarray, train_sq: np.ndarray, ratio: float,
@@ -375,7 +470,9 @@ def relocalise_frames(
     fixes without a covariance are never priors; without any prior the whole pack is searched.
     A frame the near tiles do not place is tried again against those within
     ``wide_search_radius_m``. A pose is accepted only when it passes :class:`MotionCheck`
-    (besides the inlier and uncertainty checks); a rejected frame is not relocalised.
+    (besides the inlier and uncertainty checks); a rejected frame is not relocalised. With
+    ``track_every`` > 1, frames between SIFT placements are first tried by tracking the last
+    accepted frame's inliers (:meth:`Relocaliser.track`); each result says how it was placed.
     ``reference`` rows are (stamp_s, x_m, y_m, z_m) of the true camera centre (ground truth or
     an RTK track); errors are NaN without it.
     """
@@ -389,26 +486,42 @@ def relocalise_frames(
     results: list[FrameResult] = []
     last_ok: tuple[float, np.ndarray] | None = None
     decode_s = 0.0
+    # what tracking follows: the last accepted frame's grey image, its pose and inliers, and how
+    # many frames it is from the last SIFT placement
+    track: tuple[np.ndarray, Candidate, int] | None = None
     for i, frame in enumerate(frames):
         check_cancel(cancel, "relocalisation")
         prior, radius = prior_for(frame.stamp_s, last_ok, fix_t, fix_xy, fix_sig, config)
         t0 = time.perf_counter()
         image = frame.rgb()
+        grey = to_grey(image)
         decode_s += time.perf_counter() - t0
-        cand = loc.locate(image, prior, radius, config.wide_search_radius_m,
-                          check=(lambda c, i=i: motion(i, c)) if config.check_motion else None)
+        check = (lambda c, i=i: motion(i, c)) if config.check_motion else None
+        cand = None
+        if (track is not None and track[2] + 1 < config.track_every and last_ok is not None
+                and frame.stamp_s - last_ok[0] <= config.track_max_gap_s):
+            expected = motion.expected(frame.stamp_s)
+            tracked = loc.track(track[0], track[1], grey, expected[0] if expected else None, check)
+            if tracked.ok and tracked.inliers >= config.track_min_inliers:
+                cand = tracked
+        if cand is None:
+            cand = loc.locate(image, prior, radius, config.wide_search_radius_m, check=check, grey=grey)
         ms = (time.perf_counter() - t0) * 1000.0
         r = FrameResult(frame.stamp_s, cand.ok, cand.matches, cand.inliers, ms=ms, sigma_m=cand.sigma_m,
-                        rejected=cand.rejected if cand.centre_m is not None else "")
+                        rejected=cand.rejected if cand.centre_m is not None else "",
+                        placed_by=cand.placed_by if cand.ok else "")
         if cand.ok:
             r.x_m, r.y_m, r.z_m = (float(v) for v in cand.centre_m)
             last_ok = (frame.stamp_s, cand.centre_m)
             motion.accept(frame.stamp_s, cand.centre_m)
+            # chained: tracking from the last SIFT frame instead lost most keypoints two frames on
+            # (4 m at 8 m/s) for the same median error
+            track = (grey, cand, track[2] + 1 if cand.placed_by == "tracked" and track else 0)
             if np.all(np.isfinite(ref[i])):
                 r.error_m = float(np.linalg.norm(cand.centre_m - ref[i]))
                 r.error_h_m = float(np.linalg.norm(cand.centre_m[:2] - ref[i][:2]))
         results.append(r)
-        state = "ok" if cand.ok else (f"rejected ({cand.rejected})" if r.rejected else "lost")
+        state = f"ok ({cand.placed_by})" if cand.ok else (f"rejected ({cand.rejected})" if r.rejected else "lost")
         report(progress, (i + 1) / len(frames), f"frame {i + 1}/{len(frames)}: {state} ({cand.inliers} inliers)")
     steps = {"decode": decode_s, **loc.time_s}
     return results, summarise(results, ref, {k: 1000.0 * v / max(len(frames), 1) for k, v in steps.items()})
@@ -446,6 +559,7 @@ def summarise(results: list[FrameResult], ref: np.ndarray, ms_by_step: dict | No
         with_reference=int(np.all(np.isfinite(ref), axis=1).sum()),
         rejected={k: sum(r.rejected == k for r in results) for k in sorted({r.rejected for r in results} - {""})},
         ms_by_step=ms_by_step or {},
+        placed_by={k: sum(r.placed_by == k for r in ok) for k in sorted({r.placed_by for r in ok})},
     )
 
 
@@ -464,15 +578,14 @@ def drive_frames_in_window(frames: Sequence[Frame], fixes: Sequence[GnssFix], ro
     return [frames[i] for i in order if window_m[0] <= chain[i] <= window_m[1]]
 
 
-def relocalise_project(project, segment_id: str, drive: str, reference_csv: str | None = None, every: int = 1,
-                       geoid_height_m: float | None = None, config: RelocConfig = RelocConfig(),
-                       progress: Progress | None = None, cancel: threading.Event | None = None, save: bool = True) -> dict:
-    """Relocalise the frames of a project drive inside a segment (plus margin) against the
-    segment's map pack. The reference is ``reference_csv`` or, when present, the drive's
-    ``<stem>.gt.csv`` beside it. Returns {"frames": [...], "summary": {...}, ...} (strict JSON
-    values: NaN is None) and, with ``save``, keeps it at :func:`run_path`."""
+def project_inputs(project, segment_id: str, drive: str, reference_csv: str | None = None, every: int = 1,
+                   geoid_height_m: float | None = None):
+    """What :func:`relocalise_project` relocalises: (pack folder, pack, the drive's frames in the
+    segment's window (every ``every``-th), its fixes, the reference rows or None, the reference
+    path, the window, the GNSS time offset)."""
     from geoloc_studio.errors import InputError
     from geoloc_studio.mapping.jobs import build_inputs, pack_path_for
+    from geoloc_studio.mapping.keyframes import KeyframeConfig
     from geoloc_studio.mapping.source import read_reference
 
     inputs = build_inputs(project, segment_id, drive, geoid_height_m)
@@ -483,8 +596,6 @@ def relocalise_project(project, segment_id: str, drive: str, reference_csv: str 
         raise InputError(f"{project.resolve(project.model.drive(drive).path)}: camera {camera} differs from the map "
                          f"pack's {pack.camera}")
     window = inputs.window_m
-    from geoloc_studio.mapping.keyframes import KeyframeConfig
-
     placement = KeyframeConfig(gnss_time_offset_s=project.model.mapping.gnss_time_offset_s)
     chosen = drive_frames_in_window(frames, fixes, inputs.route_xy_m, inputs.route_chainage_m, window,
                                     placement)[::max(every, 1)]
@@ -493,7 +604,19 @@ def relocalise_project(project, segment_id: str, drive: str, reference_csv: str 
     drive_path = project.resolve(project.model.drive(drive).path)
     ref_path = Path(reference_csv) if reference_csv else drive_path.with_suffix(".gt.csv")
     reference = read_reference(ref_path) if (reference_csv or ref_path.exists()) else None
-    config = dataclasses.replace(config, gnss_time_offset_s=placement.gnss_time_offset_s)
+    return pack_dir, pack, chosen, fixes, reference, ref_path, window, placement.gnss_time_offset_s
+
+
+def relocalise_project(project, segment_id: str, drive: str, reference_csv: str | None = None, every: int = 1,
+                       geoid_height_m: float | None = None, config: RelocConfig = RelocConfig(),
+                       progress: Progress | None = None, cancel: threading.Event | None = None, save: bool = True) -> dict:
+    """Relocalise the frames of a project drive inside a segment (plus margin) against the
+    segment's map pack. The reference is ``reference_csv`` or, when present, the drive's
+    ``<stem>.gt.csv`` beside it. Returns {"frames": [...], "summary": {...}, ...} (strict JSON
+    values: NaN is None) and, with ``save``, keeps it at :func:`run_path`."""
+    pack_dir, pack, chosen, fixes, reference, ref_path, window, offset_s = project_inputs(
+        project, segment_id, drive, reference_csv, every, geoid_height_m)
+    config = dataclasses.replace(config, gnss_time_offset_s=offset_s)
     results, summary = relocalise_frames(pack, chosen, fixes, reference, config, progress, cancel)
     run = {
         "segment": segment_id, "drive": drive, "map_pack": project.relative(pack_dir),
