@@ -36,6 +36,15 @@ def test_build_map_then_relocalise_the_qa_drive(tmp_path, capsys):
     assert doc["summary"]["success_rate"] >= 0.9
     assert doc["summary"]["median_error_m"] < 0.1
     assert len(doc["frames"]) == doc["summary"]["frames"] >= 10
+    # every relocalised frame says how it was placed, and the summary counts them
+    how = [f["placed_by"] for f in doc["frames"] if f["success"]]
+    assert set(how) <= {"sift", "tracked"} and sum(doc["summary"]["placed_by"].values()) == len(how)
+    assert main(["relocalise", str(tmp_path), "--segment", "seg-t", "--drive", "qa", "--track-every", "0",
+                 "--quiet"]) == 0
+    assert "placed by" not in capsys.readouterr().out  # SIFT on every frame: nothing tracked to report
+    assert set(load_run(Project.load(tmp_path), "seg-t", "qa")["summary"]["placed_by"]) == {"sift"}
+    assert main(["relocalise", str(tmp_path), "--segment", "seg-t", "--drive", "qa", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
 
     # The run is kept for the viewer and the QA report, tied to the pack it was made against.
     saved = load_run(Project.load(tmp_path), "seg-t", "qa")

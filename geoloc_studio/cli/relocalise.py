@@ -21,6 +21,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_geoid_option(r)
     r.add_argument("--reference", metavar="CSV", help="reference poses (t_s,x_m,y_m,z_m,...)")
     r.add_argument("--every", type=argtypes.positive_int, default=1, metavar="N", help="use every N-th frame (default 1)")
+    r.add_argument("--track-every", type=argtypes.int_range(0), default=None, metavar="N",
+                   help="SIFT on every N-th frame, the frames between placed by tracking the last frame's map points "
+                        "(default 3; 0 or 1: SIFT on every frame)")
     r.add_argument("--json", action="store_true",
                    help="print the per-frame results and summary as JSON on stdout (progress stays on stderr)")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -28,13 +31,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args) -> int:
-    from geoloc_studio.mapping.relocalise import relocalise_project, run_path
+    from geoloc_studio.mapping.relocalise import RelocConfig, relocalise_project, run_path
     from geoloc_studio.project import Project
 
     project = Project.load(args.project)
     show = percent_printer(args.quiet)
+    config = RelocConfig() if args.track_every is None else RelocConfig(track_every=args.track_every)
     out = relocalise_project(project, args.segment, args.drive, args.reference, args.every, args.geoid_height_m,
-                             progress=show)
+                             config=config, progress=show)
     s = out["summary"]
     if args.json:
         print(json.dumps(out, indent=1, allow_nan=False))
