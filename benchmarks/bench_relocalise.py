@@ -3,7 +3,7 @@ process, round-robin (so the machine's load falls on every variant alike).
 
     .venv/bin/python benchmarks/bench_relocalise.py --project DIR [--segment ID] [--drive qa] [--every 1]
     .venv/bin/python benchmarks/bench_relocalise.py --street DIR     # the test street of bench_mapping.py --keep DIR
-        [--variants NAME,NAME ...] [--rounds 2]
+        [--variants NAME,NAME ...] [--rounds 2] [--budget INSIDE[:OUTSIDE] [--rtk-stretch-m M]]
 
 Prints per variant: relocalised (and how: SIFT or tracked), median / p95 / max error against the
 reference, ms per frame in total and per stage (decode, SIFT, tiles, matching, PnP + checks,
@@ -44,6 +44,25 @@ def load() -> str:
     return "load {:.2f} {:.2f} {:.2f}".format(*os.getloadavg())
 
 
+def rebuilt_pack(project, segment_id: str, budget: str, rtk_stretch_m: float | None):
+    """The project's build again from its workspace (keyframes, SfM and georef reused) with
+    another point budget, into cache/bench_budget (the project's own pack is left alone)."""
+    from geoloc_studio.mapping.build import BuildConfig, build_map
+    from geoloc_studio.mapping.cleanup import CleanupConfig
+    from geoloc_studio.mapping.jobs import build_inputs, workspace_for
+    from geoloc_studio.mapping.keyframes import KeyframeConfig
+    from geoloc_studio.mapping.mappack import MapPack
+
+    inside, _, outside = budget.partition(":")
+    kf = KeyframeConfig() if rtk_stretch_m is None else KeyframeConfig(min_good_stretch_m=rtk_stretch_m)
+    cfg = BuildConfig(keyframes=kf, cleanup=CleanupConfig(max_points_per_100m=int(inside),
+                                                          max_points_per_100m_outside=int(outside) if outside else None))
+    dest = project.cache_dir / "bench_budget"
+    res = build_map(build_inputs(project, segment_id, "mapping"), workspace_for(project, segment_id, "mapping"), dest, cfg)
+    print(f"pack rebuilt with budget {budget} per 100 m (reused: {res.skipped})")
+    return MapPack.open(dest)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--project")
@@ -53,6 +72,11 @@ def main() -> int:
     ap.add_argument("--street", help="the folder bench_mapping.py --keep wrote (its pack is reused)")
     ap.add_argument("--variants", help="comma-separated names (default: all): " + ", ".join(VARIANTS))
     ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--budget", metavar="INSIDE[:OUTSIDE]",
+                    help="--project only: cleanup + pack made again from the project's build workspace with this "
+                         "point budget per 100 m inside the segment's window (and beyond it), into cache/bench_budget; "
+                         "give --rtk-stretch-m as the build had it")
+    ap.add_argument("--rtk-stretch-m", type=float, default=None, help="the build's KeyframeConfig.min_good_stretch_m")
     args = ap.parse_args()
     base = RelocConfig()
     if args.project:
@@ -64,6 +88,8 @@ def main() -> int:
         _, pack, frames, fixes, reference, _, _window, offset_s = project_inputs(project, seg, args.drive,
                                                                                  every=args.every)
         base = dataclasses.replace(base, gnss_time_offset_s=offset_s)
+        if args.budget:
+            pack = rebuilt_pack(project, seg, args.budget, args.rtk_stretch_m)
         segment_m = next(s for s in project.model.segments if s.id == seg)
         segment_m = segment_m.end_m - segment_m.start_m
     else:

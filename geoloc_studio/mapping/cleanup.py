@@ -38,6 +38,9 @@ class CleanupConfig:
     # the second paper's 0.15 MB per 100 m of segment: 1200 points (32-byte descriptors) per
     # 100 m of route, longest tracks first (docs/mapping.md: the size/quality curve)
     max_points_per_100m: int | None = 1200
+    # the budget beyond the segment's window (its look-ahead: what the cameras at its ends see
+    # across a square); None: the same as inside
+    max_points_per_100m_outside: int | None = None
     budget_bin_m: float = 10.0
 
 
@@ -81,14 +84,19 @@ def clean_points(
         idx = idx[np.sort(np.asarray(best, np.int64))]
     if config.max_points_per_100m is not None and len(idx):
         per_bin = max(1, int(round(config.max_points_per_100m * config.budget_bin_m / 100.0)))
+        outside = config.max_points_per_100m if config.max_points_per_100m_outside is None \
+            else config.max_points_per_100m_outside
+        per_bin_out = max(1, int(round(outside * config.budget_bin_m / 100.0)))
         bins = np.floor(chain[idx] / config.budget_bin_m).astype(np.int64)
+        # a bin is outside when it lies wholly beyond the window's ends
+        lo_bin, hi_bin = np.floor(window_m[0] / config.budget_bin_m), np.ceil(window_m[1] / config.budget_bin_m)
         # Longest tracks first, then lowest reprojection error.
         order = np.lexsort((reproj_err_px[idx], -track_len[idx]))
         taken = np.zeros(len(idx), bool)
         counts: dict[int, int] = {}
         for o in order:
             b = int(bins[o])
-            if counts.get(b, 0) < per_bin:
+            if counts.get(b, 0) < (per_bin if lo_bin <= b < hi_bin else per_bin_out):
                 counts[b] = counts.get(b, 0) + 1
                 taken[o] = True
         stats["budget_removed"] = int(len(idx) - taken.sum())
