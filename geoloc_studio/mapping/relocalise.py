@@ -48,8 +48,9 @@ class RelocConfig:
     # keypoints with pyramidal Lucas-Kanade (cv2.calcOpticalFlowPyrLK, started where the drive's
     # motion puts them) and PnP against the same map points, under the same checks; SIFT again on
     # every track_every-th frame, when the tracked inliers fall below track_min_inliers, or when
-    # the last accepted pose is older than track_max_gap_s (docs/mapping.md: 2.0-2.3x faster on
-    # the canyon, median error +0.02 m)
+    # the last accepted pose is older than track_max_gap_s (docs/mapping.md: 0.40-0.56x the time
+    # of SIFT on every frame on the canyons and the street, median error +0.02 m on the canyon;
+    # SIFT on every 5th frame put that median over 0.10 m)
     track_every: int = 3
     track_min_inliers: int = 40
     track_max_gap_s: float = 0.6
