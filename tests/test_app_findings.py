@@ -217,8 +217,9 @@ async def test_glonass_shows_the_slots_a_receiver_shows(forecast_project):
         assert not any(f"R{v}" in drawn for v in ("743", "720", "730", "745"))
         # The vehicle stays visible for a cross-check: the Overview's row and the export's tooltips.
         rows = dict(s.summary_rows())
-        assert rows["GLONASS slots"].startswith("24 of 25 in a slot") and "R08 743" in rows["GLONASS slots"]
-        assert "753 keeps its number: shares R11 with 705K" in rows["GLONASS slots"]
+        glonass = str(rows["GLONASS slots"])
+        assert glonass.startswith("24 of 25 in a slot") and "R08 743" in glonass
+        assert "753 keeps its number: shares R11 with 705K" in glonass
         svg = s.export_sky().read_text()
         assert "<title>R08 = COSMOS 2475 (743)</title>" in svg or "R08" not in svg
         assert any(f"<title>{labels[k]} = {f.sat_name[k]}</title>" in svg for k in up)
@@ -271,6 +272,47 @@ async def test_the_sky_tab_keys_each_constellation_to_its_track_colour(forecast_
         for name, key in (("gps", "G"), ("galileo", "E"), ("glonass", "R"), ("beidou", "C")):
             assert f"[bold]{key}[/]" in markup and f"[{rgb_hex(palette.constellation(name))}]●━[/] {name}" in markup
         assert len({rgb_hex(palette.constellation(n)) for n in ("gps", "galileo", "glonass", "beidou")}) == 4
+async def test_the_status_line_keeps_every_fact_at_80_columns(forecast_project):
+    # At 80 columns with unsaved changes and the cursor past 1 km, "selected seg-001" ran off the edge.
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await open_and_wait(pilot, checks=False)
+        s = app.session
+        app.move_cursor(len(s.samples.chainage_m) - 1)
+        await pilot.pause()
+        assert s.dirty and s.selected_segment() is not None
+        shown = app.main.status.render_line(0).text
+        for fact in (s.project.model.name, "unsaved", f"{s.cursor_m:.1f} m", s.selected_segment().id):
+            assert fact in shown, (fact, shown)
+    # Wide, the whole sentence; narrower than any wording, the name gives way, never the facts.
+    from geoloc_studio.app.screens.main import status_line
+
+    wide = status_line("urban_canyon", True, 3103.0, "seg-001", 158).plain
+    assert wide == "urban_canyon  ● unsaved changes (ctrl+s saves)   cursor 3103.0 m   selected seg-001"
+    narrow = status_line("a_project_with_a_very_long_name_indeed", True, 12345.6, "seg-123", 50)
+    assert narrow.cell_length <= 50 and narrow.plain.endswith("12345.6 m  seg-123") and "…" in narrow.plain
+
+
+async def test_the_glonass_row_never_splits_a_slot_from_its_vehicle(forecast_project):
+    # At 80 columns the Overview's GLONASS row wrapped as words: "R12" ended one line, "758" began the next.
+    import re
+
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await open_and_wait(pilot, checks=False)
+        box = app.overview.forecast_panel.summary_box
+        box.scroll_visible(animate=False, top=True)
+        await pilot.pause()
+        lines = [box.render_line(y).text.rstrip() for y in range(box.size.height)]
+        text = "\n".join(lines)
+        assert "GLONASS slots" in text
+        pairs = re.findall(r"R\d\d [0-9K]+", str(app.session.glonass_summary()))
+        assert len(pairs) == 24
+        for pair in pairs:
+            assert any(pair in line for line in lines), pair
+        assert not any(re.search(r"\bR\d\d$", line) for line in lines), text
+
+
 async def test_every_tab_is_readable_at_80_columns(forecast_project):
     from textual.widgets import Tab, Tabs
 

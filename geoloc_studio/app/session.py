@@ -47,6 +47,19 @@ class JobView:
     title: str | None = None  # what the job is, when it is not one segment's build from one drive
 
 
+@dataclass(frozen=True)
+class SlotSummary:
+    """The GLONASS slots row of the Overview: its text is ``str()``; the panel lays the pairs out
+    in columns, so that a slot and its vehicle (``R12 758``) are never split across two lines."""
+
+    head: str
+    pairs: tuple[str, ...]  # "R01 730": slot, then the vehicle holding it
+    notes: tuple[str, ...]  # the vehicles that keep their number, and why
+
+    def __str__(self) -> str:
+        return self.head + ", ".join(self.pairs) + "".join(f"; {n}" for n in self.notes)
+
+
 @dataclass
 class JobTimes:
     """When the UI first saw each job running and finished (for the elapsed column)."""
@@ -329,8 +342,8 @@ class Session:
             return []
         return [short_label(str(n), str(c), int(slots.slot[k])) for k, (n, c) in enumerate(zip(f.sat_name, f.sat_constellation))]
 
-    def glonass_summary(self) -> str | None:
-        """One line for the Overview: how many GLONASS satellites have a slot, each slot's vehicle,
+    def glonass_summary(self) -> SlotSummary | None:
+        """The Overview's GLONASS row: how many GLONASS satellites have a slot, each slot's vehicle,
         and the vehicles kept unlabelled with the reason (None when the forecast has no GLONASS)."""
         from geoloc_studio.satellites.glonass import slot_label, vehicle_number
 
@@ -341,11 +354,11 @@ class Session:
         glo = np.flatnonzero(np.asarray(f.sat_constellation).astype(str) == "glonass")
         held = sorted((int(g.slot[k]), vehicle_number(names[k]) or names[k]) for k in glo if g.slot[k])
         free = [k for k in glo if not g.slot[k]]
-        text = (f"{len(held)} of {glo.size} in a slot by their orbit (ICD nominal slots, within 10°): "
-                + ", ".join(f"{slot_label(j)} {v}" for j, v in held))
-        for k in free:
-            text += f"; {vehicle_number(names[k]) or names[k]} keeps its number: {g.reasons[k]}"
-        return text
+        return SlotSummary(
+            f"{len(held)} of {glo.size} in a slot by their orbit (ICD nominal slots, within 10°): ",
+            tuple(f"{slot_label(j)} {v}" for j, v in held),
+            tuple(f"{vehicle_number(names[k]) or names[k]} keeps its number: {g.reasons[k]}" for k in free),
+        )
 
     def donut_data(self, labels: bool = True):
         """The sky donut at the cursor sample and epoch (None before a forecast)."""
@@ -383,7 +396,7 @@ class Session:
         unknown = f.unknown if f is not None and f.n_samples == s.chainage_m.size else None
         return mode_per_sample(s.chainage_m, self.segments, unknown)
 
-    def summary_rows(self) -> list[tuple[str, str]] | None:
+    def summary_rows(self) -> list[tuple[str, str | SlotSummary]] | None:
         f = self.forecast
         s = self.samples
         if s is None:

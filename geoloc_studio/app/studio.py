@@ -15,7 +15,6 @@ from typing import TYPE_CHECKING
 
 from textual import on
 from textual.app import App, SystemCommand
-from textual.content import Content
 from textual.screen import Screen
 from textual.widgets import TabbedContent
 
@@ -122,16 +121,11 @@ class GeolocApp(Opening, WorkerOutcomes, App):
     def _refresh_status(self) -> None:
         s = self.session
         if s.project is None:
-            self.main.status.update("no project open")
+            self.main.status.show_text("no project open")
             return
         self.sub_title = f"{s.project.model.name} ({_home_short(s.project.root)}){'  ● unsaved' if s.dirty else ''}"
-        # Theme variables made for text on the status bar's background (yellow on a light bar was unreadable).
-        mark = "[b $text-warning]● unsaved changes (ctrl+s saves)[/]" if s.dirty else "[$text-success]saved[/]"
         sel = s.selected_segment()
-        self.main.status.update(Content.from_markup(
-            "[b]$name[/b]  " + mark + "   cursor $cursor m" + ("   selected $sel" if sel else ""),
-            name=s.project.model.name, cursor=f"{s.cursor_m:.1f}", sel=sel.id if sel else "",
-        ))
+        self.main.status.show(s.project.model.name, s.dirty, s.cursor_m, sel.id if sel else None)
 
     # ------------------------------------------------------------------ what the panes and widgets ask for
     @on(Changed)

@@ -6,6 +6,7 @@ from typing import TypeVar
 
 from textual import events, on
 from textual.app import ComposeResult
+from textual.content import Content
 from textual.screen import Screen
 from textual.widgets import Footer, Header, Static, TabbedContent, TabPane, Tabs
 
@@ -32,6 +33,49 @@ def tab_labels(panes: list[type[Pane]] | list[Pane], width: int, active: str) ->
     return next((labels for labels in styles if sum(len(t) + TAB_PADDING for t in labels) <= width), styles[-1])
 
 
+def status_line(name: str, dirty: bool, cursor_m: float, selected: str | None, width: int | None) -> Content:
+    """The status line in the first wording that fits ``width`` cells (None: the longest).
+
+    At 80 columns the whole sentence ran past the edge and cut the selected segment's id; the
+    shorter wordings keep every fact and shorten the words around them, then the project name.
+    """
+    wordings = (
+        ("● unsaved changes (ctrl+s saves)", "   ", "cursor ", "selected "),
+        ("● unsaved (ctrl+s)", "  ", "cursor ", "selected "),
+        ("● unsaved (^s)", "  ", "", ""),
+    )
+    for unsaved, gap, cursor, sel in wordings:
+        # Theme variables made for text on the status bar's background (yellow on a light bar was unreadable).
+        mark = f"[b $text-warning]{unsaved}[/]" if dirty else "[$text-success]saved[/]"
+        rest = Content.from_markup("  " + mark + gap + f"{cursor}$cursor m" + (f"{gap}{sel}$sel" if selected else ""),
+                                   cursor=f"{cursor_m:.1f}", sel=selected or "")
+        if width is None or rest.cell_length + len(name) <= width:
+            return Content.from_markup("[b]$name[/b]", name=name) + rest
+    # Even the shortest wording leaves too little room: the project's name gives way (the title has it).
+    room = max(width - rest.cell_length - 1, 1)
+    return Content.from_markup("[b]$name[/b]", name=name[:room] + "…") + rest
+
+
+class StatusLine(Static):
+    """The project, saved or not, the cursor and the selected segment, worded to fit its width."""
+
+    _facts: tuple | None = None
+
+    def show(self, name: str, dirty: bool, cursor_m: float, selected: str | None) -> None:
+        self._facts = (name, dirty, cursor_m, selected)
+        self.refresh()
+
+    def show_text(self, text: str) -> None:
+        self._facts = None
+        self.update(text)
+
+    def render(self):
+        # Worded at each render: a resize re-renders it at the new width.
+        if self._facts is None:
+            return super().render()
+        return status_line(*self._facts, self.content_size.width or None)
+
+
 class MainScreen(Screen):
     CSS_PATH = "main.tcss"
 
@@ -40,7 +84,7 @@ class MainScreen(Screen):
         self.panes: list[Pane] = [cls() for cls in PANES]
         self.panes[0]._built = True  # the first tab's widgets are mounted with the screen; the others when shown
         self.tabs = TabbedContent(id="tabs", initial=PANES[0].TAB)
-        self.status = Static("", id="status")
+        self.status = StatusLine("", id="status")
 
     def pane(self, cls: type[P]) -> P:
         """The pane of class ``cls``."""

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from rich.columns import Columns
+from rich.console import Group
 from rich.table import Table
 from rich.text import Text
 from textual.app import ComposeResult
@@ -50,7 +52,7 @@ class ForecastPanel(Vertical):
     def status(self, text: str, style: str = "") -> None:
         self.status_line.update(Text(text, style=style))
 
-    def summary(self, rows: list[tuple[str, str]] | None) -> None:
+    def summary(self, rows: list[tuple] | None) -> None:
         if not rows:
             self.summary_box.update(Text("no forecast yet", style="dim"))
             return
@@ -58,5 +60,15 @@ class ForecastPanel(Vertical):
         grid.add_column(style="dim")
         grid.add_column(style="bold")
         for k, v in rows:
-            grid.add_row(k, v)
+            grid.add_row(k, _value(v))
         self.summary_box.update(grid)
+
+
+def _value(value):
+    """A summary value as text; the GLONASS slots (``session.SlotSummary``) as its sentence over
+    columns of ``R01 730`` pairs: wrapped as words, a pair broke across two lines."""
+    pairs = getattr(value, "pairs", None)
+    if pairs is None:
+        return str(value)
+    return Group(Text(value.head.rstrip(": ") + ":"), Columns(pairs, padding=(0, 2)),
+                 *(Text(note) for note in value.notes))
