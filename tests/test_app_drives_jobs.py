@@ -205,6 +205,21 @@ async def test_build_job_fails_fast_with_a_clear_error_and_keeps_unsaved_edits(t
 
 
 @pytest.mark.slow
+def test_a_job_that_has_ended_keeps_its_first_final_copy():
+    # A build that fails at once has ended before its submitter makes its own copy of it; that copy
+    # arrived after the job's own and replaced it (the failed-build snapshot flaked on the time
+    # stamps it had masked in the first copy).
+    import dataclasses
+
+    from geoloc_studio.app.session import JobView, Session
+
+    s = Session(None)
+    first = JobView(1, "seg-001", "poor", "failed", 0.0, "keyframes", "only 0 frames", log_tail=("masked",))
+    s.take_job_view(first)
+    assert not s.take_job_view(dataclasses.replace(first, log_tail=("read again",)))[0]  # nothing to redraw
+    assert s.jobs[1] is first
+
+
 async def test_real_build_shows_progress_and_the_pack_numbers(tmp_path):
     from geoloc_studio.mapping.build import BuildConfig
     from geoloc_studio.mapping.keyframes import KeyframeConfig

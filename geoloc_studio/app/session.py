@@ -616,8 +616,10 @@ class Session:
     def take_job_view(self, view) -> tuple[Change, bool, bool]:
         """Record a job's new state; returns (changes, is it new, did it just end)."""
         prev = self.jobs.get(view.id)
-        if prev is not None and _RANK[view.status] < _RANK[prev.status]:
-            return Change.NONE, False, False  # the submitter's "queued" copy can arrive after "running"
+        if prev is not None and (prev.status in TERMINAL or _RANK[view.status] < _RANK[prev.status]):
+            # The submitter's "queued" copy can arrive after "running"; and a job that has ended does
+            # not change: a later copy (the submitter's, of a job that failed at once) only re-read it.
+            return Change.NONE, False, False
         self.jobs[view.id] = view
         now = time.perf_counter()
         times = self.job_times
