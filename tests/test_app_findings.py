@@ -313,6 +313,39 @@ async def test_the_glonass_row_never_splits_a_slot_from_its_vehicle(forecast_pro
         assert not any(re.search(r"\bR\d\d$", line) for line in lines), text
 
 
+async def test_the_add_drive_fields_show_their_whole_hint(forecast_project):
+    # `5`: the fields' hints were cut ("name (default: file name", at 80 columns "add a drive: path of an").
+    from geoloc_studio.app.panes.drives import DrivesPane
+
+    for size in ((80, 24), (180, 50)):
+        app = GeolocApp(forecast_project)
+        async with app.run_test(size=size) as pilot:
+            await open_and_wait(pilot, checks=False)
+            await pilot.press("5")
+            await pilot.pause()
+            panel = app.main.pane(DrivesPane).panel
+            for field in (panel.add_path, panel.add_name):
+                assert len(field.placeholder) <= field.content_region.width, (size, field.placeholder, field.content_region)
+
+
+async def test_the_drives_tab_first_shown_after_the_read_says_it_is_done(forecast_project):
+    # `5` once the drives were read (in the background, from the Overview): the tab said
+    # "reading the drives ... 0%" over the table of the drives it had read.
+    from geoloc_studio.app.panes.drives import DrivesPane
+    from test_app_drives_jobs import _with_drives
+
+    _with_drives(forecast_project)  # one readable drive, one missing
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=(160, 50)) as pilot:
+        await open_and_wait(pilot, checks=False)
+        await wait_until(pilot, lambda: app.session.drives is not None, what="the drives")
+        await pilot.press("5")
+        await pilot.pause()
+        panel = app.main.pane(DrivesPane).panel
+        assert str(panel.status_line.render()) == "1 of 2 drive(s) missing or unreadable"
+        assert panel.bar.progress is None or panel.bar.progress >= 1.0
+
+
 async def test_every_tab_is_readable_at_80_columns(forecast_project):
     from textual.widgets import Tab, Tabs
 

@@ -41,7 +41,9 @@ class DrivesPane(Pane):
 
     def show_changes(self, changes: Change) -> None:
         s = self.session
-        if changes & Change.PROJECT:
+        if changes & Change.PROJECT and s.drives is None:
+            # Once read, the line keeps what the read ended with: this tab is first shown later (it
+            # said "reading the drives ... 0%" over the drives it had read).
             self.panel.progress(0.0, "reading the drives ...")
         if s.project is None or s.drives is None:
             return  # still reading; the progress line says so

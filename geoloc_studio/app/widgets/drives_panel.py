@@ -87,7 +87,7 @@ class DrivesPanel(Vertical):
         self.status_line = Label("", id="drives-status")
         self.coverage_title = Static("", id="coverage-title", classes="legend")
         self.coverage_table = DataTable(id="coverage-table", cursor_type="none", zebra_stripes=True)
-        self.add_path = Input(placeholder="add a drive: path of an MCAP file", id="drive-add-path")
+        self.add_path = Input(placeholder="add a drive: .mcap path", id="drive-add-path")
         self.add_name = Input(placeholder="name (default: file name)", id="drive-add-name")
 
     def compose(self) -> ComposeResult:
