@@ -16,7 +16,7 @@ Targets (issue 15): first useful paint and full screen <= 2x the bare app (0.5 s
 the sample), key -> donut <= 50 ms of our own work. Each moment also reports the child's CPU
 time (all threads): on a machine shared with other jobs the CPU-time ratio is the steadier.
 
-    /work/venv/bin/python benchmarks/bench_app.py [--runs 3]
+    .venv/bin/python benchmarks/bench_app.py [--runs 3] [--project PROJECT] [--no-bytecode-cache]
 """
 
 from __future__ import annotations
@@ -34,6 +34,15 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 # The app keeps recent projects in the user's config dir: the benchmark's launches use a scratch one.
 BENCH_ENV = {**os.environ, "XDG_CONFIG_HOME": tempfile.mkdtemp(prefix="bench_app_config_")}
+
+
+def cache_bytecode(env: dict[str, str]) -> None:
+    """Launch as an installed app does: with its modules' bytecode cached (pip compiles a wheel's
+    modules when it installs them, as it did Textual's). In a shell with PYTHONDONTWRITEBYTECODE
+    set, a source checkout recompiled its ~60 modules at every launch (0.1-0.15 s of CPU) while the
+    bare app's Textual was compiled: the cache goes to a scratch folder, not the checkout."""
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    env["PYTHONPYCACHEPREFIX"] = tempfile.mkdtemp(prefix="bench_app_pyc_")
 SAMPLE = ROOT / "sample_projects" / "urban_canyon"
 
 # The CLI's own path (`geoloc-studio open`), with GeolocApp.run made headless and watched.
@@ -171,10 +180,17 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=3, help="launches of each app")
     parser.add_argument("--moves", type=int, default=30, help="cursor moves measured")
     parser.add_argument("--project", type=Path, default=SAMPLE, help="project to open (with a cached forecast)")
+    parser.add_argument("--no-bytecode-cache", action="store_true",
+                        help="keep the shell's PYTHONDONTWRITEBYTECODE (our modules compiled at every launch)")
     args = parser.parse_args()
     os.environ["XDG_CONFIG_HOME"] = BENCH_ENV["XDG_CONFIG_HOME"]  # the in-process app of the key benchmark too
 
     print(f"project: {args.project}")
+    if not args.no_bytecode_cache:
+        cache_bytecode(BENCH_ENV)
+        launch_s(CHILD_BARE)  # not timed: fills the bytecode cache
+        launch_s(CHILD_STUDIO, str(args.project))
+    print(f"bytecode cached: {'PYTHONDONTWRITEBYTECODE' not in BENCH_ENV}   load average {os.getloadavg()[0]:.1f}")
     # Interleaved, so that a change in the machine's load hits both alike.
     bare, studio = [], []
     for _ in range(args.runs):
@@ -201,6 +217,7 @@ def main() -> None:
     print(f"    of which sky_tracks (one sample)      {ms(t['sky_tracks'])}")
     print(f"    of which donut canvas draw            {ms(t['donut draw'])}")
     print(f"  ratio studio / bare key->repaint        {statistics.median(t['press->repaint']) / statistics.median(floor):.2f}x")
+    print(f"load average at the end {os.getloadavg()[0]:.1f}")
 
 
 if __name__ == "__main__":
