@@ -9,6 +9,7 @@ from textual.app import ComposeResult
 from textual.content import Content
 from textual.screen import Screen
 from textual.widgets import Footer, Header, Static, TabbedContent, TabPane, Tabs
+from textual.widgets._footer import FooterKey
 
 from geoloc_studio.app.panes import PANES
 from geoloc_studio.app.panes.base import Pane
@@ -76,6 +77,35 @@ class StatusLine(Static):
         return status_line(*self._facts, self.content_size.width or None)
 
 
+class StudioFooter(Footer):
+    """Textual's footer, which at 80 columns ran its last keys under the palette key (``f Fore▏``):
+    where the keys do not fit, the project keys that the help lists anyway give way, in this order."""
+
+    GIVE_WAY = ("redo", "undo", "run_forecast")
+
+    async def recompose(self) -> None:
+        await super().recompose()
+        self._fit(self.size.width)
+
+    def on_resize(self, event: events.Resize) -> None:
+        self._fit(event.size.width)
+
+    def _fit(self, width: int) -> None:
+        keys = list(self.query(FooterKey))
+        if not width or not keys:
+            return
+        # A key's cells: its padding (one each side of the key, one after the description) and
+        # text; the palette key adds its left border.
+        cells = {k: len(k.key_display) + len(k.description) + 3 + k.has_class("-command-palette") for k in keys}
+        shown = set(keys)
+        for action in self.GIVE_WAY:
+            if sum(cells[k] for k in shown) <= width:
+                break
+            shown -= {k for k in keys if k.action == action}
+        for k in keys:
+            k.display = k in shown
+
+
 class MainScreen(Screen):
     CSS_PATH = "main.tcss"
 
@@ -141,4 +171,4 @@ class MainScreen(Screen):
                 with TabPane(f"{pane.LABEL} [{pane.KEY}]", id=pane.TAB):
                     yield pane
         yield self.status
-        yield Footer()
+        yield StudioFooter()
