@@ -217,8 +217,9 @@ async def test_glonass_shows_the_slots_a_receiver_shows(forecast_project):
         assert not any(f"R{v}" in drawn for v in ("743", "720", "730", "745"))
         # The vehicle stays visible for a cross-check: the Overview's row and the export's tooltips.
         rows = dict(s.summary_rows())
-        assert rows["GLONASS slots"].startswith("24 of 25 in a slot") and "R08 743" in rows["GLONASS slots"]
-        assert "753 keeps its number: shares R11 with 705K" in rows["GLONASS slots"]
+        glonass = str(rows["GLONASS slots"])
+        assert glonass.startswith("24 of 25 in a slot") and "R08 743" in glonass
+        assert "753 keeps its number: shares R11 with 705K" in glonass
         svg = s.export_sky().read_text()
         assert "<title>R08 = COSMOS 2475 (743)</title>" in svg or "R08" not in svg
         assert any(f"<title>{labels[k]} = {f.sat_name[k]}</title>" in svg for k in up)
@@ -271,6 +272,109 @@ async def test_the_sky_tab_keys_each_constellation_to_its_track_colour(forecast_
         for name, key in (("gps", "G"), ("galileo", "E"), ("glonass", "R"), ("beidou", "C")):
             assert f"[bold]{key}[/]" in markup and f"[{rgb_hex(palette.constellation(name))}]●━[/] {name}" in markup
         assert len({rgb_hex(palette.constellation(n)) for n in ("gps", "galileo", "glonass", "beidou")}) == 4
+async def test_the_status_line_keeps_every_fact_at_80_columns(forecast_project):
+    # At 80 columns with unsaved changes and the cursor past 1 km, "selected seg-001" ran off the edge.
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await open_and_wait(pilot, checks=False)
+        s = app.session
+        app.move_cursor(len(s.samples.chainage_m) - 1)
+        await pilot.pause()
+        assert s.dirty and s.selected_segment() is not None
+        shown = app.main.status.render_line(0).text
+        for fact in (s.project.model.name, "unsaved", f"{s.cursor_m:.1f} m", s.selected_segment().id):
+            assert fact in shown, (fact, shown)
+    # Wide, the whole sentence; narrower than any wording, the name gives way, never the facts.
+    from geoloc_studio.app.screens.main import status_line
+
+    wide = status_line("urban_canyon", True, 3103.0, "seg-001", 158).plain
+    assert wide == "urban_canyon  ● unsaved changes (ctrl+s saves)   cursor 3103.0 m   selected seg-001"
+    narrow = status_line("a_project_with_a_very_long_name_indeed", True, 12345.6, "seg-123", 50)
+    assert narrow.cell_length <= 50 and narrow.plain.endswith("12345.6 m  seg-123") and "…" in narrow.plain
+
+
+async def test_the_glonass_row_never_splits_a_slot_from_its_vehicle(forecast_project):
+    # At 80 columns the Overview's GLONASS row wrapped as words: "R12" ended one line, "758" began the next.
+    import re
+
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await open_and_wait(pilot, checks=False)
+        box = app.overview.forecast_panel.summary_box
+        box.scroll_visible(animate=False, top=True)
+        await pilot.pause()
+        lines = [box.render_line(y).text.rstrip() for y in range(box.size.height)]
+        text = "\n".join(lines)
+        assert "GLONASS slots" in text
+        pairs = re.findall(r"R\d\d [0-9K]+", str(app.session.glonass_summary()))
+        assert len(pairs) == 24
+        for pair in pairs:
+            assert any(pair in line for line in lines), pair
+        assert not any(re.search(r"\bR\d\d$", line) for line in lines), text
+
+
+async def test_the_add_drive_fields_show_their_whole_hint(forecast_project):
+    # `5`: the fields' hints were cut ("name (default: file name", at 80 columns "add a drive: path of an").
+    from geoloc_studio.app.panes.drives import DrivesPane
+
+    for size in ((80, 24), (180, 50)):
+        app = GeolocApp(forecast_project)
+        async with app.run_test(size=size) as pilot:
+            await open_and_wait(pilot, checks=False)
+            await pilot.press("5")
+            await pilot.pause()
+            panel = app.main.pane(DrivesPane).panel
+            for field in (panel.add_path, panel.add_name):
+                assert len(field.placeholder) <= field.content_region.width, (size, field.placeholder, field.content_region)
+
+
+async def test_the_drives_tab_first_shown_after_the_read_says_it_is_done(forecast_project):
+    # `5` once the drives were read (in the background, from the Overview): the tab said
+    # "reading the drives ... 0%" over the table of the drives it had read.
+    from geoloc_studio.app.panes.drives import DrivesPane
+    from test_app_drives_jobs import _with_drives
+
+    _with_drives(forecast_project)  # one readable drive, one missing
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=(160, 50)) as pilot:
+        await open_and_wait(pilot, checks=False)
+        await wait_until(pilot, lambda: app.session.drives is not None, what="the drives")
+        await pilot.press("5")
+        await pilot.pause()
+        panel = app.main.pane(DrivesPane).panel
+        assert str(panel.status_line.render()) == "1 of 2 drive(s) missing or unreadable"
+        assert panel.bar.progress is None or panel.bar.progress >= 1.0
+
+
+async def test_the_footer_keys_are_not_cut_at_80_columns(forecast_project):
+    # `4` at 80 columns: the footer's last keys ran under the palette key ("f Fore▏^p palette").
+    from textual.widgets._footer import FooterKey
+
+    async def shown_keys(app, key: str) -> tuple[list, FooterKey]:
+        await pilot.press(key)
+        await pilot.pause()
+        await pilot.pause()
+        keys = [k for k in app.screen.query(FooterKey) if k.display]
+        palette = next(k for k in keys if k.has_class("-command-palette"))
+        return [k for k in keys if k is not palette], palette
+
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await open_and_wait(pilot, checks=False)
+        for key in ("4", "8", "9", "1"):
+            keys, palette = await shown_keys(app, key)
+            assert all(k.region.right <= palette.region.x for k in keys), (key, [(k.description, k.region) for k in keys])
+            pane = app.main.active_pane()
+            own = {a.action for a in pane.actions() if a.footer}
+            assert own <= {k.action for k in keys}, key  # the tab's own keys stay
+            assert {"save", "quit", "help"} <= {k.action for k in keys}
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=(160, 50)) as pilot:
+        await open_and_wait(pilot, checks=False)
+        keys, _ = await shown_keys(app, "4")
+        assert {"undo", "redo", "run_forecast"} <= {k.action for k in keys}  # wide, nothing gives way
+
+
 async def test_every_tab_is_readable_at_80_columns(forecast_project):
     from textual.widgets import Tab, Tabs
 
