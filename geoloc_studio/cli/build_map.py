@@ -105,10 +105,8 @@ def run(args) -> int:
     for j in jobs:
         if j.status == "done":
             pack = j.result.pack
-            t = ", ".join(f"{k} {v:.1f} s" if k not in j.result.skipped else f"{k} {j.result.made_s[k]:.1f} s (earlier run)"
-                          for k, v in j.result.stage_s.items())
-            _print_done(project, j.segment_id, pack.describe(), j.result.skipped, pack.describe_uncertainty(), t,
-                        project.relative(j.log_path))
+            _print_done(project, j.segment_id, pack.describe(), j.result.skipped, pack.describe_uncertainty(),
+                        j.result.describe_stages(), project.relative(j.log_path))
         else:
             failed += 1
             print(f"{j.segment_id}: {j.status}: {j.error}", file=sys.stderr)

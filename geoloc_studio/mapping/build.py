@@ -69,6 +69,28 @@ class BuildResult:
     info: dict[str, dict] = field(default_factory=dict)
     keyframes: int = 0
     pack: PackManifest | None = None  # the typed view of ``manifest``
+    sfm_steps_s: dict[str, float] = field(default_factory=dict)  # SfM's own steps, as made (see SFM_STEPS)
+    segment_m: float = 0.0  # the segment's length (without margins), for the time per 100 m
+
+    def describe_stages(self) -> str:
+        """Every stage's time as made (a skipped stage's from the run that made it), SfM's steps
+        inside it, and the total per 100 m of segment."""
+        parts = []
+        for k, v in self.stage_s.items():
+            made = self.made_s.get(k, v)
+            text = f"{k} {made:.1f} s" + (" (earlier run)" if k in self.skipped else "")
+            if k == "sfm" and self.sfm_steps_s:
+                reused = (self.info.get("sfm") or {}).get("reused_steps", [])
+                text += " (" + ", ".join(f"{SFM_STEPS[n]} {t:.1f}" + (" earlier run" if n in reused else "")
+                                         for n, t in self.sfm_steps_s.items()) + ")"
+            parts.append(text)
+        total = sum(self.made_s.values())
+        per = f" = {total / self.segment_m * 100:.0f} s per 100 m of segment" if self.segment_m > 0 else ""
+        return ", ".join(parts) + f"; total {total:.1f} s{per}"
+
+
+# SfM's steps (their markers) and how build-map names them; the rest of the sfm stage is the export
+SFM_STEPS = {"sfm_extract": "SIFT", "sfm_match": "matching", "sfm_map": "mapping", "sfm_priors": "GNSS priors"}
 
 
 def stage_keys(inputs: BuildInputs, config: BuildConfig) -> dict[str, str]:
@@ -207,5 +229,10 @@ def build_map(
             progress(done_share, f"{stage}: done")
     pack = MapPack.open(pack_dir)
     result.manifest, result.pack = pack.manifest, pack.info
+    result.segment_m = inputs.end_m - inputs.start_m
+    for step in SFM_STEPS:
+        elapsed = ((read_marker(workspace, step) or {}).get("info") or {}).get("elapsed_s")
+        if elapsed is not None:
+            result.sfm_steps_s[step] = float(elapsed)
     result.keyframes = len(load_keyframes(workspace)["keyframes"])
     return result

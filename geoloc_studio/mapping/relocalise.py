@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from geoloc_studio.fsutil import sha256_file
+from geoloc_studio.mapping.features import opencv_sift
 from geoloc_studio.mapping.frames import Frame, GnssFix
 from geoloc_studio.mapping.mappack import MapPack
 from geoloc_studio.progress import Progress, check_cancel, report
@@ -188,19 +189,7 @@ class Relocaliser:
             kp, desc = self._extractor.extract_from_uint8_array(grey)
             return (np.array([(k.x, k.y) for k in kp], np.float64).reshape(-1, 2),
                     np.asarray(desc.data, np.uint8).reshape(-1, 128))
-        import cv2
-
-        scale = self.config.query_scale
-        if scale != 1.0:
-            grey = cv2.resize(grey, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
-        kp, desc = self._cv_sift.detectAndCompute(grey, None)
-        if desc is None:
-            return np.zeros((0, 2)), np.zeros((0, 128), np.uint8)
-        # OpenCV puts a pixel's centre at integer coordinates, COLMAP at +0.5 (pixel corners scale)
-        xy = (np.array([k.pt for k in kp], np.float64).reshape(-1, 2) + 0.5) / scale
-        d = desc.astype(np.float64)
-        d /= np.maximum(d.sum(axis=1, keepdims=True), 1e-12)
-        return xy, np.minimum(np.round(512.0 * np.sqrt(d)), 255).astype(np.uint8)
+        return opencv_sift(self._cv_sift, grey, self.config.query_scale)
 
     def _pose(self, kp: np.ndarray, q: np.ndarray, prior_xy_m: np.ndarray | None, radius_m: float,
               check) -> Candidate:

@@ -13,13 +13,14 @@ import io
 import shutil
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from geoloc_studio.errors import CancelledError, GeolocError
-from geoloc_studio.fsutil import atomic_write_bytes, replace_folder
+from geoloc_studio.fsutil import atomic_write_bytes, atomic_write_text, replace_folder
 from geoloc_studio.mapping.frames import Camera
 from geoloc_studio.mapping.stages import is_done, mark_done, read_marker
 from geoloc_studio.progress import Progress, check_cancel, report
@@ -35,6 +36,19 @@ class SfmError(GeolocError):
 class SfmConfig:
     max_num_features: int = 4000
     num_threads: int = 2
+    # "opencv": OpenCV's SIFT as COLMAP's bytes (features.opencv_sift), images in parallel,
+    # written to the database in name order (deterministic on any number of threads);
+    # "colmap": pycolmap's extract_features, on one thread when deterministic (it numbers the
+    # images in the order their extraction finishes)
+    extractor: str = "opencv"
+    # "travel": the pairs of keyframes within pair_window_m of travel (their chainage, from GNSS or
+    # image motion), matched and verified by COLMAP on num_threads threads; "sequential":
+    # COLMAP's match_sequential (each keyframe with its next ``overlap``), on one thread when
+    # deterministic (the previous default)
+    matcher: str = "travel"
+    pair_window_m: float = 7.5  # = overlap 10 at 0.75 m
+    min_pair_neighbours: int = 3  # ... and always the next few keyframes (a chainage that stalls)
+    match_ratio: float = 0.8  # the ratio test (COLMAP's max_ratio)
     overlap: int = 10
     # pairs 2^k keyframes apart (up to 380 m on a straight drive) match nothing there: 27 % of the
     # pairs of a 370-keyframe segment (5029 -> 3665) for no registered keyframe
@@ -43,13 +57,14 @@ class SfmConfig:
     init_max_forward_motion: float = 1.0
     min_registered_share: float = 0.6  # fewer keyframes in the largest model: the build fails
     seed: int = 0  # every RANSAC (two-view verification, registration) and the mapper draw from it
-    # The same inputs give the same model: SIFT on one thread (COLMAP numbers the images in the
-    # order their extraction finishes, and pairs, matches and the mapper follow those numbers) and
-    # the mapper on one thread (with 2, bundle adjustment and registration differ run to run even
-    # with every seed fixed), and matching on one thread too: with two, a CI run got another pack
-    # from byte-identical inputs (which thread verifies which pair is not fixed, and the RANSAC
-    # generator is not reseeded per pair)
+    # The same inputs give the same model: the mapper on one thread (with 2, bundle adjustment and
+    # registration differ run to run even with every seed fixed); COLMAP's own SIFT and matching
+    # on one thread too (see extractor, matcher)
     deterministic: bool = True
+    # the mapper's global bundle adjustment runs when the model has grown by this factor (COLMAP's
+    # 1.1 for frames and points alike), its local one over this many images (COLMAP's 6)
+    ba_global_ratio: float = 1.1
+    ba_local_num_images: int = 6
     # A last bundle adjustment with every keyframe's GNSS position (read at its stamp) as a prior,
     # weighted by the fix's own reported covariance: RTK ends pull hard, 4 m float fixes barely.
     # Measured against the similarity + refinement alone in docs/mapping.md (a long canyon).
@@ -140,48 +155,79 @@ def run_sfm(
     # Each step's key holds only what changes its output, so a rerun with other mapping settings
     # keeps the SIFT and the matches (minutes), and other matching settings keep the SIFT.
     images_key = (read_marker(workspace, "keyframes") or {}).get("key", key)
-    k_extract = _step_key({"max_num_features": config.max_num_features, "deterministic": config.deterministic},
-                          [images_key, "extract v2"])
-    if not is_done(workspace, "sfm_extract", k_extract) or not db_path.exists():
+    k_extract = _step_key({f: getattr(config, f) for f in ("max_num_features", "extractor")}
+                          | {"one_thread": config.deterministic and config.extractor == "colmap"},
+                          [images_key, "extract v3"])
+    reused = []  # steps whose outputs came from an earlier run
+    if is_done(workspace, "sfm_extract", k_extract) and db_path.exists():
+        reused.append("sfm_extract")
+    else:
         for stale in ("sfm_match", "sfm_map", "sfm_priors"):
             (workspace / f"{stale}.done.json").unlink(missing_ok=True)
         db_path.unlink(missing_ok=True)
         pycolmap.logging.minloglevel = 1  # warnings and errors only: keep job logs readable
+        t0 = time.perf_counter()
         report(progress, 0.0, f"extracting SIFT from {len(names)} keyframes")
-        extraction = pycolmap.FeatureExtractionOptions(num_threads=1 if config.deterministic else config.num_threads,
-                                                       use_gpu=False)
-        extraction.sift.max_num_features = config.max_num_features
         reader = pycolmap.ImageReaderOptions(camera_model="PINHOLE",
                                              camera_params=",".join(f"{v:.6f}" for v in camera.params))
-        poll = _heartbeat(progress, 0.0, f"extracting SIFT from {len(names)} keyframes")
-        _run_cancellable(pycolmap.extract_features, cancel, "feature extraction", poll, database_path=db_path,
-                         image_path=images, image_names=names, camera_mode=pycolmap.CameraMode.SINGLE,
-                         reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
-        mark_done(workspace, "sfm_extract", k_extract, [], {"images": len(names)})
+        if config.extractor == "opencv":
+            features = extract_opencv(db_path, images, names, reader, config, progress, cancel)
+        elif config.extractor == "colmap":
+            extraction = pycolmap.FeatureExtractionOptions(
+                num_threads=1 if config.deterministic else config.num_threads, use_gpu=False)
+            extraction.sift.max_num_features = config.max_num_features
+            poll = _heartbeat(progress, 0.0, f"extracting SIFT from {len(names)} keyframes")
+            _run_cancellable(pycolmap.extract_features, cancel, "feature extraction", poll, database_path=db_path,
+                             image_path=images, image_names=names, camera_mode=pycolmap.CameraMode.SINGLE,
+                             reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
+            features = None
+        else:
+            raise ValueError(f"SfmConfig.extractor: {config.extractor!r} is neither 'opencv' nor 'colmap'")
+        mark_done(workspace, "sfm_extract", k_extract, [],
+                  {"images": len(names), "features": features, "elapsed_s": round(time.perf_counter() - t0, 3)})
 
-    k_match = _step_key({"overlap": config.overlap, "quadratic_overlap": config.quadratic_overlap, "seed": config.seed,
-                         "deterministic": config.deterministic},
-                        [k_extract, "match v2"])
-    if not is_done(workspace, "sfm_match", k_match):
+    match_settings = ("matcher", "seed") + (("pair_window_m", "min_pair_neighbours", "match_ratio")
+                                            if config.matcher == "travel" else ("overlap", "quadratic_overlap"))
+    k_match = _step_key({f: getattr(config, f) for f in match_settings}
+                        | {"one_thread": config.deterministic and config.matcher == "sequential"},
+                        [k_extract, "match v3"])
+    if is_done(workspace, "sfm_match", k_match):
+        reused.append("sfm_match")
+    else:
         (workspace / "sfm_map.done.json").unlink(missing_ok=True)
-        report(progress, 0.35, "matching sequential pairs")
-        matching = pycolmap.FeatureMatchingOptions(num_threads=1 if config.deterministic else config.num_threads,
-                                                   use_gpu=False)
-        pairing = pycolmap.SequentialPairingOptions(overlap=config.overlap, quadratic_overlap=config.quadratic_overlap)
+        t0 = time.perf_counter()
+        _keep_matches_only_of(db_path, out / "matching.key", k_match)
         verification = pycolmap.TwoViewGeometryOptions()
         verification.ransac.random_seed = config.seed
-        # Pairs matched before an interruption are skipped by COLMAP: matching resumes.
-        pairs = _sequential_pairs(len(names), config.overlap, config.quadratic_overlap)
-        poll = _heartbeat(progress, 0.35, f"matching {pairs} sequential pairs")
-        _run_cancellable(pycolmap.match_sequential, cancel, "feature matching", poll, database_path=db_path,
-                         matching_options=matching, pairing_options=pairing, verification_options=verification,
-                         device=pycolmap.Device.cpu)
-        mark_done(workspace, "sfm_match", k_match, [])
+        if config.matcher == "travel":
+            chain = _keyframe_chainage(workspace, names)
+            pairs = travel_pairs(chain, config.pair_window_m, config.min_pair_neighbours)
+            info_m = match_travel_pairs(db_path, out / "pairs.txt", names, pairs, verification, config, progress, cancel)
+        elif config.matcher == "sequential":
+            matching = pycolmap.FeatureMatchingOptions(num_threads=1 if config.deterministic else config.num_threads,
+                                                       use_gpu=False)
+            pairing = pycolmap.SequentialPairingOptions(overlap=config.overlap,
+                                                        quadratic_overlap=config.quadratic_overlap)
+            # Pairs matched before an interruption are skipped by COLMAP: matching resumes.
+            n_pairs = _sequential_pairs(len(names), config.overlap, config.quadratic_overlap)
+            report(progress, 0.35, f"matching {n_pairs} sequential pairs")
+            poll = _heartbeat(progress, 0.35, f"matching {n_pairs} sequential pairs")
+            _run_cancellable(pycolmap.match_sequential, cancel, "feature matching", poll, database_path=db_path,
+                             matching_options=matching, pairing_options=pairing, verification_options=verification,
+                             device=pycolmap.Device.cpu)
+            info_m = {"pairs": n_pairs}
+        else:
+            raise ValueError(f"SfmConfig.matcher: {config.matcher!r} is neither 'travel' nor 'sequential'")
+        mark_done(workspace, "sfm_match", k_match, [], info_m | {"elapsed_s": round(time.perf_counter() - t0, 3)})
 
     k_map = _step_key({f: getattr(config, f) for f in ("init_min_tri_angle_deg", "init_max_forward_motion", "seed",
-                                                       "deterministic", "min_registered_share")}, [k_match, "map v2"])
+                                                       "deterministic", "min_registered_share", "ba_global_ratio",
+                                                       "ba_local_num_images")}, [k_match, "map v2"])
     model_dir = out / "model"
-    if not is_done(workspace, "sfm_map", k_map):
+    if is_done(workspace, "sfm_map", k_map):
+        reused.append("sfm_map")
+    else:
+        t0 = time.perf_counter()
         report(progress, 0.55, "incremental mapping")
         shutil.rmtree(out / "models", ignore_errors=True)
         (out / "models").mkdir()
@@ -192,6 +238,8 @@ def run_sfm(
         opts.mapper.random_seed = config.seed
         opts.mapper.init_min_tri_angle = config.init_min_tri_angle_deg
         opts.mapper.init_max_forward_motion = config.init_max_forward_motion
+        opts.ba_global_frames_ratio = opts.ba_global_points_ratio = config.ba_global_ratio
+        opts.mapper.ba_local_num_images = config.ba_local_num_images
         opts.ba_refine_focal_length = False
         opts.ba_refine_principal_point = False
         opts.ba_refine_extra_params = False
@@ -216,7 +264,8 @@ def run_sfm(
         replace_folder(tmp, model_dir)
         shutil.rmtree(out / "models", ignore_errors=True)
         mark_done(workspace, "sfm_map", k_map, sorted(model_dir.iterdir()),
-                  {"registered": rec.num_reg_images(), "points": rec.num_points3D(), "models": len(recs)})
+                  {"registered": rec.num_reg_images(), "points": rec.num_points3D(), "models": len(recs),
+                   "elapsed_s": round(time.perf_counter() - t0, 3)})
 
     final_dir = model_dir
     if config.pose_priors:
@@ -224,10 +273,14 @@ def run_sfm(
         k_priors = _step_key({f: getattr(config, f) for f in ("pose_priors", "prior_sigma_floor_m", "prior_robust_loss",
                                                            "prior_max_iterations", "seed")},
                              [k_map, repr(antenna_above_camera_m), "priors v1"])
-        if not is_done(workspace, "sfm_priors", k_priors):
+        if is_done(workspace, "sfm_priors", k_priors):
+            reused.append("sfm_priors")
+        else:
+            t0 = time.perf_counter()
             report(progress, 0.85, "bundle adjustment with the GNSS position priors")
             shutil.rmtree(final_dir, ignore_errors=True)
             info_p = adjust_with_gnss_priors(workspace, model_dir, final_dir, config, antenna_above_camera_m)
+            info_p["elapsed_s"] = round(time.perf_counter() - t0, 3)
             mark_done(workspace, "sfm_priors", k_priors, sorted(final_dir.iterdir()) if info_p["applied"] else [], info_p)
         if not final_dir.is_dir():  # the priors were not applied: the model as mapped
             final_dir = model_dir
@@ -236,11 +289,118 @@ def run_sfm(
     rec = pycolmap.Reconstruction(str(final_dir))
     info = export_model(rec, db_path, out / "export.npz")
     info["keyframes"] = len(names)
+    info["reused_steps"] = reused
     if config.pose_priors:
         info["pose_priors"] = (read_marker(workspace, "sfm_priors") or {}).get("info", {})
     mark_done(workspace, STAGE, key, [out / "export.npz"], info)
     report(progress, 1.0, f"registered {info['registered']}/{len(names)} keyframes, {info['points']} points")
     return info
+
+
+def extract_opencv(db_path: Path, images: Path, names: list[str], reader, config: SfmConfig,
+                   progress: Progress | None = None, cancel: threading.Event | None = None) -> dict:
+    """SIFT of every keyframe by OpenCV (:func:`~geoloc_studio.mapping.features.opencv_sift`,
+    at most ``max_num_features``), images on ``num_threads`` threads, written to a new COLMAP
+    database in name order: the image ids, keypoints and descriptors do not depend on which
+    thread finished first."""
+    import cv2
+    import pycolmap
+
+    from geoloc_studio.mapping.features import CONTRAST_THRESHOLD, opencv_sift
+
+    pycolmap.Database.open(str(db_path)).close()  # import_images wants the database to exist
+    pycolmap.import_images(db_path, images, pycolmap.CameraMode.SINGLE, names, reader)
+
+    def one(name: str) -> tuple[np.ndarray, np.ndarray]:
+        if cancel is not None and cancel.is_set():
+            return np.zeros((0, 2)), np.zeros((0, 128), np.uint8)
+        sift = cv2.SIFT_create(nfeatures=config.max_num_features, contrastThreshold=CONTRAST_THRESHOLD)
+        return opencv_sift(sift, cv2.imread(str(images / name), cv2.IMREAD_GRAYSCALE))
+
+    counts = []
+    db = pycolmap.Database.open(str(db_path))
+    try:
+        ids = {img.name: img.image_id for img in db.read_all_images()}
+        with ThreadPoolExecutor(max(config.num_threads, 1)) as pool:
+            for k, (name, (xy, desc)) in enumerate(zip(names, pool.map(one, names), strict=True)):
+                check_cancel(cancel, "feature extraction")
+                db.write_keypoints(ids[name], xy.astype(np.float32))
+                db.write_descriptors(ids[name], pycolmap.FeatureDescriptors(pycolmap.FeatureExtractorType.SIFT, desc))
+                counts.append(len(xy))
+                if k % 20 == 0:
+                    report(progress, 0.35 * k / len(names), f"extracting SIFT: keyframe {k}/{len(names)}")
+    finally:
+        db.close()
+    return {"median": int(np.median(counts)), "min": int(np.min(counts))}
+
+
+def _keep_matches_only_of(db_path: Path, key_file: Path, key: str) -> None:
+    """Pairs already in the database are skipped by both matchers (an interrupted run resumes),
+    so matches written under other settings are cleared first."""
+    import pycolmap
+
+    if key_file.is_file() and key_file.read_text() == key:
+        return
+    db = pycolmap.Database.open(str(db_path))
+    try:
+        db.clear_matches()
+        db.clear_two_view_geometries()
+    finally:
+        db.close()
+    atomic_write_text(key_file, key)
+
+
+def _keyframe_chainage(workspace: Path, names: list[str]) -> np.ndarray:
+    from geoloc_studio.mapping.keyframes import load_keyframes
+
+    by_name = {k["name"]: k["chainage_m"] for k in load_keyframes(workspace)["keyframes"]}
+    return np.array([by_name[n] for n in names], float)
+
+
+def travel_pairs(chainage_m: np.ndarray, window_m: float, min_neighbours: int) -> list[tuple[int, int]]:
+    """Index pairs (i < j) of keyframes whose chainage lies within ``window_m`` of each other,
+    and every keyframe with its next ``min_neighbours`` (a chainage that stalls or jumps, e.g.
+    where image motion stood in for GNSS, still gets its neighbours)."""
+    c = np.asarray(chainage_m, float)
+    pairs = []
+    for i in range(len(c)):
+        for j in range(i + 1, len(c)):
+            if j - i > min_neighbours and not abs(c[j] - c[i]) <= window_m:
+                if j - i > 4 * min_neighbours:  # keyframes are in time order: a stall ends within a few
+                    break
+                continue
+            pairs.append((i, j))
+    return pairs
+
+
+def match_travel_pairs(db_path: Path, pairs_file: Path, names: list[str], pairs: list[tuple[int, int]],
+                       verification, config: SfmConfig, progress: Progress | None = None,
+                       cancel: threading.Event | None = None, chunk: int = 64) -> dict:
+    """Match and verify ``pairs`` (indices into ``names``) with COLMAP on ``num_threads`` threads,
+    ``chunk`` pairs per call: COLMAP looks at its cancellation token only between blocks of
+    pairs, so chunks are what make cancel prompt and progress a share. Each pair's matches and
+    geometry depend on that pair alone (an exact matcher, the RANSAC reseeded per pair), so the
+    threads do not change them (measured byte-identical on 1 and 2), and a pair an interrupted
+    run finished is skipped by COLMAP: matching resumes."""
+    import pycolmap
+
+    matching = pycolmap.FeatureMatchingOptions(num_threads=config.num_threads, use_gpu=False)
+    matching.sift.max_ratio = config.match_ratio
+    what = f"matching {len(pairs)} pairs within {config.pair_window_m:g} m of travel"
+    for a in range(0, len(pairs), chunk):
+        report(progress, 0.35 + 0.2 * a / max(len(pairs), 1), f"{what}: {a}/{len(pairs)}")
+        check_cancel(cancel, "feature matching")
+        atomic_write_text(pairs_file, "".join(f"{names[i]} {names[j]}\n" for i, j in pairs[a:a + chunk]))
+        _run_cancellable(pycolmap.match_image_pairs, cancel, "feature matching", None, database_path=db_path,
+                         matching_options=matching,
+                         pairing_options=pycolmap.ImportedPairingOptions(match_list_path=str(pairs_file)),
+                         verification_options=verification, device=pycolmap.Device.cpu)
+    db = pycolmap.Database.open(str(db_path))
+    try:
+        verified = int(db.num_verified_image_pairs())
+    finally:
+        db.close()
+    return {"pairs": len(pairs), "verified_pairs": verified}
 
 
 def keyframe_priors(workspace: Path, antenna_above_camera_m: float, sigma_floor_m: float

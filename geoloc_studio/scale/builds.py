@@ -50,8 +50,7 @@ def build_task(project_root: str, segment_id: str, drive: str, config, geoid_hei
         out.stats = {k: v for k, v in r.pack.stats().items() if isinstance(v, (int, float, str))}
         out.describe = r.pack.describe()
         out.uncertainty = list(r.pack.describe_uncertainty())
-        out.stages = ", ".join(f"{k} {v:.1f} s" if k not in r.skipped else f"{k} {r.made_s[k]:.1f} s (earlier run)"
-                               for k, v in r.stage_s.items())
+        out.stages = r.describe_stages()
     return out
 
 

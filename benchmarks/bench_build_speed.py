@@ -1,0 +1,157 @@
+"""Map build speed: the previous SfM path against the current one, in the same run and load.
+
+    .venv/bin/python benchmarks/bench_build_speed.py [--project DIR] [--workdir DIR]
+        [--variants old,new] [--every 2] [--repeat VARIANT]
+
+Without ``--project`` it renders the test street of ``bench_mapping.py``; with it, the project's
+first visual segment (e.g. a canyon made by ``bench_canyon.py``; its own cache is not touched:
+every variant builds in ``--workdir``). Each variant builds the segment in its own workspace,
+one after another; variants with the same keyframe settings share the keyframes stage (made
+once, by the first). Prints per variant the uptime load, every stage's seconds and SfM's
+steps, s per 100 m of segment, the keyframes' RMSE against ground truth, the QA drive
+relocalised (every N-th frame), the pack's size, and the pack's digest (the sha256 of its
+manifest's file list). ``--repeat V`` builds variant V a second time from scratch and says
+whether every pack file is byte-identical.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+from bench_mapping import along_track_error_m, street_setup
+
+from geoloc_studio.mapping.build import BuildConfig, build_map
+from geoloc_studio.mapping.georef import GeorefConfig
+from geoloc_studio.mapping.keyframes import KeyframeConfig
+from geoloc_studio.mapping.mappack import MapPack
+from geoloc_studio.mapping.relocalise import reference_positions, relocalise_frames
+from geoloc_studio.mapping.sfm import SfmConfig
+
+# name -> (keyframe settings, SfM settings); "old" is the SfM path before issue 13 item 4
+VARIANTS = {
+    "old": ({}, {"extractor": "colmap", "matcher": "sequential", "num_threads": 1}),
+    "new": ({}, {}),
+    "new-2000": ({}, {"max_num_features": 2000}),
+    "new-1000": ({}, {"max_num_features": 1000}),
+    "new-1.0m": ({"spacing_m": 1.0}, {"pair_window_m": 7.5}),
+    "new-1.5m": ({"spacing_m": 1.5}, {"pair_window_m": 7.5}),
+    "new-win5": ({}, {"pair_window_m": 5.0}),
+    "new-ba1.4": ({}, {"ba_global_ratio": 1.4}),
+    "new-mt": ({}, {"deterministic": False}),
+}
+
+
+def setup(args, tmp: Path):
+    """(inputs, truth, QA frames, QA fixes, QA truth, antenna lever arm)."""
+    if not args.project:
+        inputs, truth, qa_frames, qa_fixes, qa_truth, _n, _places = street_setup(tmp)
+        return inputs, truth, qa_frames, qa_fixes, qa_truth, 0.0
+    from geoloc_studio.mapping.jobs import build_inputs
+    from geoloc_studio.mapping.relocalise import drive_frames_in_window
+    from geoloc_studio.mapping.source import read_drive, read_reference
+    from geoloc_studio.project import Project
+
+    project = Project.load(args.project)
+    seg = next(s for s in project.model.segments if s.mode == "visual")
+    inputs = build_inputs(project, seg.id, "mapping")
+    frames, fixes, camera = inputs.load_drive()
+    inputs.load_drive = lambda: (frames, fixes, camera)
+    truth = read_reference(project.resolve(project.model.drive("mapping").path).with_suffix(".gt.csv"))
+    qpath = project.resolve(project.model.drive("qa").path)
+    qa_frames, qa_fixes, _ = read_drive(qpath, project.model.crs, None, inputs.source_drive.get("geoid_height_m"))
+    qa_frames = drive_frames_in_window(qa_frames, qa_fixes, inputs.route_xy_m, inputs.route_chainage_m, inputs.window_m)
+    return (inputs, truth, qa_frames, qa_fixes, read_reference(qpath.with_suffix(".gt.csv")),
+            project.model.mapping.antenna_above_camera_m)
+
+
+def load() -> str:
+    return " ".join(f"{v:.1f}" for v in os.getloadavg())
+
+
+def pack_digest(pack_dir: Path) -> str:
+    files = MapPack.open(pack_dir).manifest["files"]
+    return hashlib.sha256(json.dumps(files, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def run_variant(name: str, inputs, lever: float, tmp: Path, tag: str = "") -> tuple:
+    kf_over, sfm_over = VARIANTS[name]
+    config = BuildConfig(keyframes=KeyframeConfig(**kf_over), sfm=SfmConfig(**sfm_over),
+                         georef=GeorefConfig(antenna_above_camera_m=lever))
+    ws, pack = tmp / f"ws-{name}{tag}", tmp / f"pack-{name}{tag}"
+    shutil.rmtree(ws, ignore_errors=True)
+    shutil.rmtree(pack, ignore_errors=True)
+    shared = tmp / f"keyframes-{json.dumps(kf_over, sort_keys=True)}"
+    if shared.exists():  # the same keyframes: made once, by the first variant that needs them
+        shutil.copytree(shared, ws)
+    before = load()
+    result = build_map(inputs, ws, pack, config)
+    if not shared.exists():
+        shared.mkdir()
+        for f in ("keyframes", "keyframes.json", "keyframes.done.json"):
+            src = ws / f
+            (shutil.copytree if src.is_dir() else shutil.copy2)(src, shared / f)
+    return result, ws, pack, f"{before} -> {load()}"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--project", help="a project (its first visual segment; drives 'mapping' and 'qa' with .gt.csv)")
+    ap.add_argument("--workdir", default="/tmp/bench-build-speed")
+    ap.add_argument("--variants", default="old,new", help=f"comma-separated, of: {', '.join(VARIANTS)}")
+    ap.add_argument("--every", type=int, default=2, help="QA frames: every N-th (default 2)")
+    ap.add_argument("--repeat", metavar="VARIANT", help="build this variant again from scratch; compare the packs")
+    args = ap.parse_args()
+    tmp = Path(args.workdir)
+    tmp.mkdir(parents=True, exist_ok=True)
+    for old in tmp.glob("keyframes-*"):
+        shutil.rmtree(old)
+    inputs, truth, qa_frames, qa_fixes, qa_truth, lever = setup(args, tmp)
+    seg_m = inputs.end_m - inputs.start_m
+    print(f"segment {inputs.segment_id} {inputs.start_m:.0f}-{inputs.end_m:.0f} m ({seg_m:.0f} m); "
+          f"{len(qa_frames[::args.every])} QA frames (every {args.every}); {os.cpu_count()} cores")
+    rows = []
+    for name in args.variants.split(","):
+        result, _ws, pack, loads = run_variant(name, inputs, lever, tmp)
+        kf = MapPack.open(pack).keyframes()
+        err = np.linalg.norm(kf["centres_m"] - reference_positions(kf["stamps_s"], truth), axis=1)
+        along = along_track_error_m(kf["stamps_s"], kf["centres_m"], truth)
+        _, q = relocalise_frames(MapPack.open(pack), qa_frames[::args.every], qa_fixes, qa_truth)
+        m = MapPack.open(pack).manifest
+        sfm = result.info.get("sfm", {})
+        total = sum(result.made_s.values())
+        rows.append((name, total))
+        print(f"\n{name}: load {loads}; {result.keyframes} keyframes, {sfm.get('registered')} registered, "
+              f"{sfm.get('points')} SfM points")
+        print(f"  stages: {result.describe_stages()}")
+        print(f"  keyframes vs truth: RMSE {np.sqrt(np.nanmean(err ** 2)):.3f} m, along RMS "
+              f"{np.sqrt(np.nanmean(along ** 2)):.3f} m; QA {q.succeeded}/{q.frames} = {q.success_rate:.1%}, median "
+              f"{q.median_error_m:.3f} m, p95 {q.p95_error_m:.3f} m; pack {m['counts']['points']} points, "
+              f"{m['bytes_per_100m_segment'] / 1e6:.3f} MB per 100 m of segment "
+              f"({m['bytes_per_100m'] / 1e6:.3f} per 100 m mapped); digest {pack_digest(pack)}")
+    base = dict(rows).get("old")
+    if base:
+        print("\nbuild time against 'old' (same run): "
+              + ", ".join(f"{n} {t:.0f} s = {base / t:.2f}x" for n, t in rows if n != "old"))
+    if args.repeat:
+        _r, _ws, pack2, loads = run_variant(args.repeat, inputs, lever, tmp, tag="-again")
+        a = MapPack.open(tmp / f"pack-{args.repeat}").manifest["files"]
+        b = MapPack.open(pack2).manifest["files"]
+        differ = sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
+        print(f"\n{args.repeat} built again from scratch (load {loads}): "
+              + ("every pack file byte-identical" if not differ else f"pack files differ: {differ}"))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,127 @@
+"""SfM's faster steps stay deterministic: OpenCV SIFT on several threads written in name order,
+pairs chosen by the distance driven, matching in chunks that cancel and resume to what a fresh
+run writes (real pycolmap and OpenCV on a few rendered street frames)."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+
+from geoloc_studio.errors import CancelledError
+from geoloc_studio.mapping.sfm import SfmConfig, extract_opencv, match_travel_pairs, travel_pairs
+from mapping_fixtures import CAMERA, Street, make_drive
+
+
+def test_pairs_follow_the_distance_driven_not_the_keyframe_count():
+    # 0.75 m apart, then a stretch at 2 m (a faster drive): the window is metres, not keyframes
+    chain = np.concatenate([np.arange(0, 6, 0.75), 6 + np.arange(1, 9) * 2.0])
+    pairs = travel_pairs(chain, window_m=4.0, min_neighbours=1)
+    assert all(abs(chain[j] - chain[i]) <= 4.0 or j == i + 1 for i, j in pairs)
+    assert (0, 5) in pairs and (0, 6) not in pairs  # 3.75 m in, 4.5 m out
+    assert (10, 12) in pairs and (10, 13) not in pairs  # 4 m in, 6 m out
+    # every keyframe has its next one, even across a jump the chainage makes
+    jump = np.array([0.0, 0.7, 1.4, 30.0, 30.7])
+    assert {(0, 1), (1, 2), (2, 3), (3, 4)} <= set(travel_pairs(jump, 5.0, 1))
+    assert (2, 3) not in travel_pairs(jump, 5.0, 0)
+
+
+@pytest.fixture(scope="module")
+def keyframes(tmp_path_factory):
+    import cv2
+
+    root = tmp_path_factory.mktemp("kf")
+    street = Street(length_m=20)
+    frames, _fixes, _truth, _, _ = make_drive(street, 2, 9, 0.7)
+    images = root / "keyframes"
+    images.mkdir()
+    names = []
+    for k, f in enumerate(frames):
+        names.append(f"{k:05d}.jpg")
+        cv2.imwrite(str(images / names[-1]), f.rgb()[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 95])
+    return root, images, names
+
+
+def _reader():
+    import pycolmap
+
+    return pycolmap.ImageReaderOptions(camera_model="PINHOLE", camera_params=",".join(f"{v:.6f}" for v in CAMERA.params))
+
+
+def _features(db_path):
+    import pycolmap
+
+    db = pycolmap.Database.open(str(db_path))
+    try:
+        return {img.name: (img.image_id, np.asarray(db.read_keypoints(img.image_id)).tobytes(),
+                           np.asarray(db.read_descriptors(img.image_id).data).tobytes())
+                for img in db.read_all_images()}
+    finally:
+        db.close()
+
+
+def test_opencv_features_are_the_same_on_one_or_two_threads(keyframes, tmp_path):
+    root, images, names = keyframes
+    got = {}
+    for threads in (1, 2):
+        db_path = tmp_path / f"t{threads}.db"
+        info = extract_opencv(db_path, images, names, _reader(), SfmConfig(num_threads=threads, max_num_features=800))
+        got[threads] = _features(db_path)
+        assert 100 < info["min"] <= info["median"] <= 800
+    assert got[1] == got[2]
+    # image ids follow the names (COLMAP's own extraction numbers them as threads finish)
+    assert [got[2][n][0] for n in names] == list(range(1, len(names) + 1))
+
+
+def _pairs_written(db_path, names, pairs):
+    import pycolmap
+
+    db = pycolmap.Database.open(str(db_path))
+    try:
+        ids = {img.name: img.image_id for img in db.read_all_images()}
+        out = {}
+        for i, j in pairs:
+            a, b = ids[names[i]], ids[names[j]]
+            if db.exists_two_view_geometry(a, b):
+                g = db.read_two_view_geometry(a, b)
+                out[(i, j)] = (np.asarray(db.read_matches(a, b)).tobytes(), int(g.config),
+                               np.asarray(g.inlier_matches).tobytes())
+        return out
+    finally:
+        db.close()
+
+
+def test_cancelled_matching_resumes_to_what_a_fresh_run_writes(keyframes, tmp_path):
+    import shutil
+
+    import pycolmap
+
+    root, images, names = keyframes
+    config = SfmConfig(num_threads=2, max_num_features=800)
+    base = tmp_path / "features.db"
+    extract_opencv(base, images, names, _reader(), config)
+    pairs = travel_pairs(np.arange(len(names)) * 0.7, 3.0, 1)
+    verification = pycolmap.TwoViewGeometryOptions()
+    verification.ransac.random_seed = config.seed
+
+    fresh = tmp_path / "fresh.db"
+    shutil.copy(base, fresh)
+    info = match_travel_pairs(fresh, tmp_path / "p1.txt", names, pairs, verification, config, chunk=4)
+    assert info["pairs"] == len(pairs) and info["verified_pairs"] >= len(pairs) - 2
+    want = _pairs_written(fresh, names, pairs)
+    assert len(want) == len(pairs)
+
+    resumed = tmp_path / "resumed.db"
+    shutil.copy(base, resumed)
+    cancel = threading.Event()
+
+    def progress(_frac, msg):
+        if msg.endswith(f": 4/{len(pairs)}"):  # the second chunk is about to start
+            cancel.set()
+
+    with pytest.raises(CancelledError):
+        match_travel_pairs(resumed, tmp_path / "p2.txt", names, pairs, verification, config, progress, cancel, chunk=4)
+    assert len(_pairs_written(resumed, names, pairs)) == 4  # the first chunk only
+    match_travel_pairs(resumed, tmp_path / "p2.txt", names, pairs, verification, config, chunk=4)
+    assert _pairs_written(resumed, names, pairs) == want
