@@ -31,6 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from bench_mapping import along_track_error_m, street_setup
 
+from geoloc_studio.errors import GeolocError
 from geoloc_studio.mapping.build import BuildConfig, build_map
 from geoloc_studio.mapping.georef import GeorefConfig
 from geoloc_studio.mapping.keyframes import KeyframeConfig
@@ -49,6 +50,9 @@ VARIANTS = {
     "new-win5": ({}, {"pair_window_m": 5.0}),
     "new-ba1.4": ({}, {"ba_global_ratio": 1.4}),
     "new-mt": ({}, {"deterministic": False}),
+    "new-win10": ({}, {"pair_window_m": 10.0}),
+    "cv-seq": ({}, {"matcher": "sequential"}),  # OpenCV SIFT, COLMAP's sequential matching
+    "colmap-travel": ({}, {"extractor": "colmap"}),  # COLMAP's SIFT, pairs by travel
 }
 
 
@@ -122,7 +126,11 @@ def main() -> int:
           f"{len(qa_frames[::args.every])} QA frames (every {args.every}); {os.cpu_count()} cores")
     rows = []
     for name in args.variants.split(","):
-        result, _ws, pack, loads = run_variant(name, inputs, lever, tmp)
+        try:
+            result, _ws, pack, loads = run_variant(name, inputs, lever, tmp)
+        except GeolocError as exc:  # e.g. a spacing too wide to hold the model together
+            print(f"\n{name}: failed: {exc}")
+            continue
         kf = MapPack.open(pack).keyframes()
         err = np.linalg.norm(kf["centres_m"] - reference_positions(kf["stamps_s"], truth), axis=1)
         along = along_track_error_m(kf["stamps_s"], kf["centres_m"], truth)

@@ -40,7 +40,7 @@ def keyframes(tmp_path_factory):
     for k, f in enumerate(frames):
         names.append(f"{k:05d}.jpg")
         cv2.imwrite(str(images / names[-1]), f.rgb()[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 95])
-    return root, images, names
+    return images, names
 
 
 def _reader():
@@ -62,7 +62,7 @@ def _features(db_path):
 
 
 def test_opencv_features_are_the_same_on_one_or_two_threads(keyframes, tmp_path):
-    root, images, names = keyframes
+    images, names = keyframes
     got = {}
     for threads in (1, 2):
         db_path = tmp_path / f"t{threads}.db"
@@ -97,7 +97,7 @@ def test_cancelled_matching_resumes_to_what_a_fresh_run_writes(keyframes, tmp_pa
 
     import pycolmap
 
-    root, images, names = keyframes
+    images, names = keyframes
     config = SfmConfig(num_threads=2, max_num_features=800)
     base = tmp_path / "features.db"
     extract_opencv(base, images, names, _reader(), config)

@@ -47,7 +47,10 @@ class SfmConfig:
     # deterministic (the previous default)
     matcher: str = "travel"
     pair_window_m: float = 7.5  # = overlap 10 at 0.75 m
-    min_pair_neighbours: int = 3  # ... and always the next few keyframes (a chainage that stalls)
+    # ... and always the next this many keyframes (as COLMAP's sequential overlap 10): with only
+    # the 7.5 m, keyframes 1.2 m apart got 6 neighbours and the small canyon (tests/test_mapping_priors.py)
+    # came out too deformed to georeference
+    min_pair_neighbours: int = 10
     match_ratio: float = 0.8  # the ratio test (COLMAP's max_ratio)
     overlap: int = 10
     # pairs 2^k keyframes apart (up to 380 m on a straight drive) match nothing there: 27 % of the
