@@ -39,7 +39,8 @@ from geoloc_studio.mapping.mappack import MapPack
 from geoloc_studio.mapping.relocalise import reference_positions, relocalise_frames
 from geoloc_studio.mapping.sfm import SfmConfig
 
-# name -> (keyframe settings, SfM settings); "old" is the SfM path before issue 13 item 4
+# name -> (keyframe settings, SfM settings); "old" is the SfM path before issue 13 item 4,
+# "new" today's default (COLMAP's SIFT per thread in name order, pairs by travel on 2 threads)
 VARIANTS = {
     "old": ({}, {"extractor": "colmap", "matcher": "sequential", "num_threads": 1}),
     "new": ({}, {}),
@@ -51,8 +52,9 @@ VARIANTS = {
     "new-ba1.4": ({}, {"ba_global_ratio": 1.4}),
     "new-mt": ({}, {"deterministic": False}),
     "new-win10": ({}, {"pair_window_m": 10.0}),
-    "cv-seq": ({}, {"matcher": "sequential"}),  # OpenCV SIFT, COLMAP's sequential matching
-    "colmap-travel": ({}, {"extractor": "colmap"}),  # COLMAP's SIFT, pairs by travel
+    "cv-seq": ({}, {"extractor": "opencv", "matcher": "sequential"}),  # OpenCV SIFT, sequential matching
+    "colmap-travel": ({}, {"extractor": "colmap"}),  # COLMAP's one-call SIFT, pairs by travel
+    "opencv": ({}, {"extractor": "opencv"}),  # OpenCV's SIFT per thread, in name order
 }
 
 

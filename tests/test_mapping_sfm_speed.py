@@ -1,4 +1,4 @@
-"""SfM's faster steps stay deterministic: OpenCV SIFT on several threads written in name order,
+"""SfM's faster steps stay deterministic: SIFT (COLMAP's or OpenCV's) on several threads written in name order,
 pairs chosen by the distance driven, matching in chunks that cancel and resume to what a fresh
 run writes (real pycolmap and OpenCV on a few rendered street frames)."""
 
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from geoloc_studio.errors import CancelledError
-from geoloc_studio.mapping.sfm import SfmConfig, extract_opencv, match_travel_pairs, travel_pairs
+from geoloc_studio.mapping.sfm import SfmConfig, extract_in_name_order, match_travel_pairs, travel_pairs
 from mapping_fixtures import CAMERA, Street, make_drive
 
 
@@ -61,14 +61,17 @@ def _features(db_path):
         db.close()
 
 
-def test_opencv_features_are_the_same_on_one_or_two_threads(keyframes, tmp_path):
+@pytest.mark.parametrize("extractor", ["colmap-pool", "opencv"])
+def test_features_are_the_same_on_one_or_two_threads(keyframes, tmp_path, extractor):
     images, names = keyframes
     got = {}
     for threads in (1, 2):
         db_path = tmp_path / f"t{threads}.db"
-        info = extract_opencv(db_path, images, names, _reader(), SfmConfig(num_threads=threads, max_num_features=800))
+        config = SfmConfig(num_threads=threads, max_num_features=800, extractor=extractor)
+        info = extract_in_name_order(db_path, images, names, _reader(), config)
         got[threads] = _features(db_path)
-        assert 100 < info["min"] <= info["median"] <= 800
+        # COLMAP caps the keypoints; each may give two descriptors (max_num_orientations 2)
+        assert 100 < info["min"] <= info["median"] <= 2 * 800
     assert got[1] == got[2]
     # image ids follow the names (COLMAP's own extraction numbers them as threads finish)
     assert [got[2][n][0] for n in names] == list(range(1, len(names) + 1))
@@ -100,7 +103,7 @@ def test_cancelled_matching_resumes_to_what_a_fresh_run_writes(keyframes, tmp_pa
     images, names = keyframes
     config = SfmConfig(num_threads=2, max_num_features=800)
     base = tmp_path / "features.db"
-    extract_opencv(base, images, names, _reader(), config)
+    extract_in_name_order(base, images, names, _reader(), config)
     pairs = travel_pairs(np.arange(len(names)) * 0.7, 3.0, 1)
     verification = pycolmap.TwoViewGeometryOptions()
     verification.ransac.random_seed = config.seed

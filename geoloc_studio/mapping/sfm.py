@@ -36,11 +36,13 @@ class SfmError(GeolocError):
 class SfmConfig:
     max_num_features: int = 4000
     num_threads: int = 2
-    # "opencv": OpenCV's SIFT as COLMAP's bytes (features.opencv_sift), images in parallel,
-    # written to the database in name order (deterministic on any number of threads);
-    # "colmap": pycolmap's extract_features, on one thread when deterministic (it numbers the
-    # images in the order their extraction finishes)
-    extractor: str = "opencv"
+    # "colmap-pool": COLMAP's SIFT, one extractor per thread on num_threads threads, written to
+    # the database in name order (deterministic on any number of threads); "opencv": OpenCV's
+    # SIFT as COLMAP's bytes (features.opencv_sift), the same way: 2.2x faster again, but on the
+    # canyon its model drifted more along the street (docs/mapping.md, build speed); "colmap":
+    # pycolmap's extract_features, on one thread when deterministic (it numbers the images in
+    # the order their extraction finishes; the previous default)
+    extractor: str = "colmap-pool"
     # "travel": the pairs of keyframes within pair_window_m of travel (their chainage, from GNSS or
     # image motion), matched and verified by COLMAP on num_threads threads; "sequential":
     # COLMAP's match_sequential (each keyframe with its next ``overlap``), on one thread when
@@ -173,8 +175,8 @@ def run_sfm(
         report(progress, 0.0, f"extracting SIFT from {len(names)} keyframes")
         reader = pycolmap.ImageReaderOptions(camera_model="PINHOLE",
                                              camera_params=",".join(f"{v:.6f}" for v in camera.params))
-        if config.extractor == "opencv":
-            features = extract_opencv(db_path, images, names, reader, config, progress, cancel)
+        if config.extractor in ("opencv", "colmap-pool"):
+            features = extract_in_name_order(db_path, images, names, reader, config, progress, cancel)
         elif config.extractor == "colmap":
             extraction = pycolmap.FeatureExtractionOptions(
                 num_threads=1 if config.deterministic else config.num_threads, use_gpu=False)
@@ -185,7 +187,7 @@ def run_sfm(
                              reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
             features = None
         else:
-            raise ValueError(f"SfmConfig.extractor: {config.extractor!r} is neither 'opencv' nor 'colmap'")
+            raise ValueError(f"SfmConfig.extractor: {config.extractor!r} is not 'colmap-pool', 'opencv' or 'colmap'")
         mark_done(workspace, "sfm_extract", k_extract, [],
                   {"images": len(names), "features": features, "elapsed_s": round(time.perf_counter() - t0, 3)})
 
@@ -300,12 +302,13 @@ def run_sfm(
     return info
 
 
-def extract_opencv(db_path: Path, images: Path, names: list[str], reader, config: SfmConfig,
+def extract_in_name_order(db_path: Path, images: Path, names: list[str], reader, config: SfmConfig,
                    progress: Progress | None = None, cancel: threading.Event | None = None) -> dict:
-    """SIFT of every keyframe by OpenCV (:func:`~geoloc_studio.mapping.features.opencv_sift`,
-    at most ``max_num_features``), images on ``num_threads`` threads, written to a new COLMAP
-    database in name order: the image ids, keypoints and descriptors do not depend on which
-    thread finished first."""
+    """SIFT of every keyframe (COLMAP's, or OpenCV's by
+    :func:`~geoloc_studio.mapping.features.opencv_sift`, as ``config.extractor`` says; at most
+    ``max_num_features``), images on ``num_threads`` threads, written to a new COLMAP database
+    in name order: the image ids, keypoints and descriptors do not depend on which thread
+    finished first."""
     import cv2
     import pycolmap
 
@@ -314,11 +317,21 @@ def extract_opencv(db_path: Path, images: Path, names: list[str], reader, config
     pycolmap.Database.open(str(db_path)).close()  # import_images wants the database to exist
     pycolmap.import_images(db_path, images, pycolmap.CameraMode.SINGLE, names, reader)
 
+    local = threading.local()  # one COLMAP extractor per thread
+
     def one(name: str) -> tuple[np.ndarray, np.ndarray]:
         if cancel is not None and cancel.is_set():
             return np.zeros((0, 2)), np.zeros((0, 128), np.uint8)
+        grey = cv2.imread(str(images / name), cv2.IMREAD_GRAYSCALE)
+        if config.extractor == "colmap-pool":
+            if not hasattr(local, "sift"):
+                opts = pycolmap.FeatureExtractionOptions(num_threads=1, use_gpu=False)
+                opts.sift.max_num_features = config.max_num_features
+                local.sift = pycolmap.FeatureExtractor.create(opts, pycolmap.Device.cpu)
+            kp, desc = local.sift.extract_from_uint8_array(grey)
+            return np.array([(k.x, k.y) for k in kp], np.float64).reshape(-1, 2), np.asarray(desc.data, np.uint8)
         sift = cv2.SIFT_create(nfeatures=config.max_num_features, contrastThreshold=CONTRAST_THRESHOLD)
-        return opencv_sift(sift, cv2.imread(str(images / name), cv2.IMREAD_GRAYSCALE))
+        return opencv_sift(sift, grey)
 
     counts = []
     db = pycolmap.Database.open(str(db_path))
