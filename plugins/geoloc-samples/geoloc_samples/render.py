@@ -37,6 +37,7 @@ renders a few demo frames and prints timings and SIFT counts.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -126,21 +127,60 @@ def box_street_buildings(seed: int = 0, length_m: float = 240.0, street_half_wid
 
 # ----------------------------------------------------------------------------- hashing & noise
 
+# Textures are evaluated in float32: local coordinates stay within a few km of the scene origin,
+# where float32 resolves 0.2 mm, far below the finest pattern (1 cm mortar), at half the memory
+# traffic of float64 on ~300k pixels a frame.
+_F32 = np.float32
 _U32 = np.uint32
+_M32 = 0xFFFFFFFF
+_UNIT_24 = _F32(1.0 / (1 << 24))
+
+
+def _u32(c: np.ndarray) -> np.ndarray:
+    """Lattice coordinates (integral floats or ints) as uint32, wrapping like int64 -> uint32.
+
+    Through int32 for floats: one cast instead of two, the same bits for |c| < 2**31 (lattice
+    indices here are below 1e7).
+    """
+    c = np.asarray(c)
+    if c.dtype.kind == "f":
+        return c.astype(np.int32).view(_U32)
+    return c.astype(_U32)
+
+
+def _avalanche(h: np.ndarray) -> np.ndarray:
+    h ^= h >> _U32(16)
+    h *= _U32(0x7FEB352D)
+    h ^= h >> _U32(15)
+    h *= _U32(0x846CA68B)
+    h ^= h >> _U32(16)
+    return h
+
+
+def _mix_first(seed: int, c_u32: np.ndarray) -> np.ndarray:
+    """The hash state after the first coordinate; the constant part of the mix folded in Python."""
+    h0 = (seed * 0x9E3779B1 + 0x7F4A7C15) & _M32
+    k = (0xC2B2AE3D + ((h0 << 6) & _M32) + (h0 >> 2)) & _M32
+    return _avalanche((c_u32 * _U32(0x85EBCA77) + _U32(k)) ^ _U32(h0))
+
+
+def _mix(h: np.ndarray, c_u32: np.ndarray) -> np.ndarray:
+    return _avalanche(h ^ (c_u32 * _U32(0x85EBCA77) + _U32(0xC2B2AE3D) + (h << _U32(6)) + (h >> _U32(2))))
+
+
+def _to_unit(h: np.ndarray) -> np.ndarray:
+    """uint32 hash -> float32 in [0, 1) (the top 24 bits: float32 cannot round them up to 1)."""
+    out = (h >> _U32(8)).astype(_F32)
+    out *= _UNIT_24
+    return out
 
 
 def _hash(seed: int, *coords: np.ndarray) -> np.ndarray:
-    """Deterministic hash of integer lattice coordinates to floats in [0, 1)."""
-    h = np.full(np.shape(coords[0]), (seed * 0x9E3779B1 + 0x7F4A7C15) & 0xFFFFFFFF, dtype=_U32)
-    for c in coords:
-        c = np.asarray(c).astype(np.int64).astype(_U32)
-        h = h ^ (c * _U32(0x85EBCA77) + _U32(0xC2B2AE3D) + (h << _U32(6)) + (h >> _U32(2)))
-        h = h ^ (h >> _U32(16))
-        h = h * _U32(0x7FEB352D)
-        h = h ^ (h >> _U32(15))
-        h = h * _U32(0x846CA68B)
-        h = h ^ (h >> _U32(16))
-    return h.astype(np.float64) * (1.0 / 4294967296.0)
+    """Deterministic hash of integer lattice coordinates to float32 in [0, 1)."""
+    h = _mix_first(seed, _u32(coords[0]))
+    for c in coords[1:]:
+        h = _mix(h, _u32(c))
+    return _to_unit(h)
 
 
 def _value_noise(seed: int, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -148,26 +188,43 @@ def _value_noise(seed: int, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     fx, fy = x - ix, y - iy
     fx = fx * fx * (3 - 2 * fx)
     fy = fy * fy * (3 - 2 * fy)
-    a = _hash(seed, ix, iy)
-    b = _hash(seed, ix + 1, iy)
-    c = _hash(seed, ix, iy + 1)
-    d = _hash(seed, ix + 1, iy + 1)
+    # the four corners share their first coordinate's half of the hash
+    ux, uy = _u32(ix), _u32(iy)
+    hx0, hx1 = _mix_first(seed, ux), _mix_first(seed, ux + _U32(1))
+    uy1 = uy + _U32(1)
+    a = _to_unit(_mix(hx0, uy))
+    b = _to_unit(_mix(hx1, uy))
+    c = _to_unit(_mix(hx0, uy1))
+    d = _to_unit(_mix(hx1, uy1))
     ab = a + (b - a) * fx
     return ab + ((c + (d - c) * fx) - ab) * fy
 
 
 def _lod(feature_m: float | np.ndarray, footprint_m: np.ndarray) -> np.ndarray:
     """Contrast weight of a pattern of size ``feature_m``: 1 when it spans >= 1.5 pixels, 0 under 0.5."""
-    return np.clip(np.asarray(feature_m) / footprint_m - 0.5, 0.0, 1.0)
+    return np.clip(np.asarray(feature_m, _F32) / footprint_m - _F32(0.5), _F32(0.0), _F32(1.0))
+
+
+def _where_visible(weight: np.ndarray) -> np.ndarray | None:
+    """Indices of the pixels where a pattern of that LOD ``weight`` shows, None when it shows on
+    (nearly) all: a pattern below the pixel footprint is not evaluated at all."""
+    sel = np.flatnonzero(weight > 0)
+    return None if len(sel) > 0.85 * len(weight) else sel
 
 
 def _fbm(seed: int, x: np.ndarray, y: np.ndarray, scales_m: Sequence[float], footprint_m: np.ndarray,
          gains: Sequence[float] | None = None) -> np.ndarray:
     """Sum of value-noise octaves (zero mean), each faded by its level of detail."""
     gains = gains or [1.0] * len(scales_m)
-    out = np.zeros_like(x)
+    out = np.zeros(np.shape(x), _F32)
     for k, (sc, g) in enumerate(zip(scales_m, gains)):
-        out += g * (_value_noise(seed + 101 * k, x / sc, y / sc) - 0.5) * _lod(sc, footprint_m)
+        w = _lod(sc, footprint_m)
+        sel = _where_visible(w)
+        inv = _F32(1.0 / sc)
+        if sel is None:
+            out += _F32(g) * (_value_noise(seed + 101 * k, x * inv, y * inv) - _F32(0.5)) * w
+        elif len(sel):
+            out[sel] += _F32(g) * (_value_noise(seed + 101 * k, x[sel] * inv, y[sel] * inv) - _F32(0.5)) * w[sel]
     return out
 
 
@@ -177,14 +234,22 @@ def _speckle(seed: int, x: np.ndarray, y: np.ndarray, cell_m: float, prob: float
 
     Blob-like, location-unique marks (stones, stains, chewing gum) are what SIFT keys on.
     """
-    cx, cy = np.floor(x / cell_m), np.floor(y / cell_m)
-    h = _hash(seed, cx, cy)
-    ox = _hash(seed + 1, cx, cy) * 0.5 + 0.25
-    oy = _hash(seed + 2, cx, cy) * 0.5 + 0.25
-    r = np.hypot(x / cell_m - cx - ox, y / cell_m - cy - oy)
-    spot = (h < prob) & (r < 0.12 + 0.2 * _hash(seed + 3, cx, cy))
-    sign = np.where(_hash(seed + 4, cx, cy) < 0.5, -1.0, 1.0)
-    return np.where(spot, sign, 0.0) * _lod(cell_m * 0.4, footprint_m)
+    out = np.zeros(np.shape(x), _F32)
+    w = _lod(cell_m * 0.4, footprint_m)
+    sel = np.flatnonzero(w > 0)
+    inv = _F32(1.0 / cell_m)
+    xs, ys = x[sel] * inv, y[sel] * inv
+    cx, cy = np.floor(xs), np.floor(ys)
+    # only cells that hold a spot (``prob`` of them) need the spot's position and size
+    cand = np.flatnonzero(_hash(seed, cx, cy) < prob)
+    sel, xs, ys, cx, cy = sel[cand], xs[cand], ys[cand], cx[cand], cy[cand]
+    ox = _hash(seed + 1, cx, cy) * _F32(0.5) + _F32(0.25)
+    oy = _hash(seed + 2, cx, cy) * _F32(0.5) + _F32(0.25)
+    r = np.hypot(xs - cx - ox, ys - cy - oy)
+    spot = r < _F32(0.12) + _F32(0.2) * _hash(seed + 3, cx, cy)
+    sign = np.where(_hash(seed + 4, cx[spot], cy[spot]) < 0.5, _F32(-1.0), _F32(1.0))
+    out[sel[spot]] = sign * w[sel[spot]]
+    return out
 
 
 # ----------------------------------------------------------------------------- lighting
@@ -230,18 +295,62 @@ class Lighting:
         return np.array([math.sin(az) * math.cos(el), math.cos(az) * math.cos(el), math.sin(el)])
 
 
+def _c(rgb: Sequence[float]) -> np.ndarray:
+    """A colour constant in the textures' float32."""
+    return np.asarray(rgb, _F32)
+
+
+def _rotate_rows(v_cols: np.ndarray, R: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """``v @ R`` for rows given as columns (3, N), elementwise: a BLAS product would start threads
+    that fight the other render process for the two cores."""
+    R = np.asarray(R, _F32)
+    for j in range(3):
+        out[:, j] = v_cols[0] * R[0, j] + v_cols[1] * R[1, j] + v_cols[2] * R[2, j]
+    return out
+
+
+# display gamma as a table over 14-bit linear levels: within 0.1 of a grey level of the exact power
+_GAMMA_LEVELS = 1 << 14
+_GAMMA_LUT = (np.linspace(0.0, 1.0, _GAMMA_LEVELS) ** (1 / 1.15) * 255.0 + 0.5).astype(_F32)
+
+
+def _gamma_255(linear: np.ndarray) -> np.ndarray:
+    """Linear [0, 1] (clipped) -> gamma-encoded 0-255 + 0.5 (ready to truncate to uint8), float32."""
+    idx = linear * _F32(_GAMMA_LEVELS - 1)
+    np.clip(idx, 0, _GAMMA_LEVELS - 1, out=idx)
+    idx += _F32(0.5)
+    return _GAMMA_LUT[idx.astype(np.int32)]
+
+
+@functools.lru_cache(maxsize=8)
+def _camera_rays(K_bytes: bytes, width: int, height: int, ss: int) -> tuple[np.ndarray, np.ndarray]:
+    """Unit ray directions in the camera frame as columns (3, N) and the vignetting (height, width),
+    float32: the same for every frame of a camera, so made once."""
+    K = np.frombuffer(K_bytes, float).reshape(3, 3)
+    U, V = np.meshgrid((np.arange(width * ss) + 0.5) / ss, (np.arange(height * ss) + 0.5) / ss)
+    d = np.stack([(U - K[0, 2]) / K[0, 0], (V - K[1, 2]) / K[1, 1], np.ones_like(U)], -1).reshape(-1, 3)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    yy, xx = np.mgrid[0:height, 0:width]
+    r2 = ((xx + 0.0 - K[0, 2]) ** 2 + (yy - K[1, 2]) ** 2) / (K[0, 0] ** 2)
+    d32, vig = np.ascontiguousarray(d.T, _F32), (1.0 - 0.18 * r2).astype(_F32)
+    d32.flags.writeable = vig.flags.writeable = False
+    return d32, vig
+
+
 # ----------------------------------------------------------------------------- the scene
 
 _WALL, _ROOF, _GROUND, _VEHICLE = 0, 1, 2, 3
+_ROUTE_CELL_M = 0.5  # nearest-route lookup cells (the route is densified every 0.5 m)
+_ROUTE_TILE_BITS = 6  # 64 x 64 cells a tile
 
 _BRICKS = np.array([[0.55, 0.27, 0.18], [0.62, 0.36, 0.24], [0.48, 0.30, 0.22], [0.70, 0.55, 0.38],
                     [0.42, 0.22, 0.17]])
 _RENDERS = np.array([[0.86, 0.84, 0.78], [0.80, 0.76, 0.66], [0.72, 0.74, 0.75], [0.88, 0.80, 0.70],
                      [0.62, 0.66, 0.64], [0.78, 0.70, 0.62]])
 _FRAMES = np.array([[0.93, 0.93, 0.90], [0.08, 0.08, 0.09], [0.12, 0.25, 0.16], [0.35, 0.22, 0.12],
-                    [0.45, 0.47, 0.50], [0.50, 0.10, 0.10]])
+                    [0.45, 0.47, 0.50], [0.50, 0.10, 0.10]], _F32)
 _SIGNS = np.array([[0.70, 0.08, 0.08], [0.06, 0.22, 0.50], [0.05, 0.35, 0.18], [0.10, 0.10, 0.10],
-                   [0.85, 0.65, 0.10], [0.45, 0.10, 0.45], [0.90, 0.90, 0.88]])
+                   [0.85, 0.65, 0.10], [0.45, 0.10, 0.45], [0.90, 0.90, 0.88]], _F32)
 CAR_COLOURS = np.array([[0.62, 0.08, 0.07], [0.10, 0.15, 0.40], [0.75, 0.75, 0.77], [0.08, 0.08, 0.09],
                         [0.90, 0.90, 0.88], [0.25, 0.35, 0.30], [0.55, 0.55, 0.58], [0.70, 0.55, 0.20]])
 
@@ -351,8 +460,8 @@ class StreetScene:
             return g
 
         gid = add(verts, tris)
-        tables[gid] = _Tri(np.asarray(kind), np.asarray(owner), np.asarray(a_xy, float),
-                           np.asarray(dir_xy, float), np.asarray(elen), np.asarray(eid))
+        tables[gid] = _Tri(np.asarray(kind), np.asarray(owner), np.asarray(a_xy, _F32),
+                           np.asarray(dir_xy, _F32), np.asarray(elen, _F32), np.asarray(eid))
 
         # ground: a height field over the buildings' extent plus a margin
         gx = np.arange(lo[0] - ground_margin_m, hi[0] + ground_margin_m + ground_step_m, ground_step_m)
@@ -425,8 +534,9 @@ class StreetScene:
         pavement = np.clip(0.3 * clear, 1.8, 4.0)
         half = np.clip(clear - pavement, 3.0, cap_m or 7.5)
         lx, ly = x - self.origin_m[0], y - self.origin_m[1]
-        return {"tree": cKDTree(np.stack([lx, ly], 1)), "s": s, "tx": tx, "ty": ty, "x": lx, "y": ly,
-                "half_m": half}
+        out = {"tree": cKDTree(np.stack([lx, ly], 1)), "s": s, "tx": tx, "ty": ty, "x": lx, "y": ly, "half_m": half}
+        out["f32"] = {k: v.astype(_F32) for k, v in out.items() if k != "tree"}  # what the ground texture reads
+        return out
 
     def road_half_width(self, chainage_m: np.ndarray) -> np.ndarray:
         """Half-width of the carriageway (kerb to centreline) along the route, metres."""
@@ -458,57 +568,52 @@ class StreetScene:
         light = lighting or Lighting()
         T = np.asarray(cam_from_world_4x4, float)
         R, t = T[:3, :3], T[:3, 3]
-        centre = -R.T @ t - self.origin_m
+        centre = (-R.T @ t - self.origin_m).astype(_F32)
         ss = max(1, int(supersample))
-        U, V = np.meshgrid((np.arange(width * ss) + 0.5) / ss, (np.arange(height * ss) + 0.5) / ss)
-        d_cam = np.stack([(U - K[0, 2]) / K[0, 0], (V - K[1, 2]) / K[1, 1], np.ones_like(U)], -1).reshape(-1, 3)
-        d = d_cam @ R
-        d /= np.linalg.norm(d, axis=1, keepdims=True)
-        rays = np.concatenate([np.broadcast_to(centre, d.shape), d], 1).astype(np.float32)
+        d_cam, vignette = _camera_rays(K.tobytes(), width, height, ss)
+        rays = np.empty((d_cam.shape[1], 6), _F32)
+        rays[:, :3] = centre
+        d = rays[:, 3:]
+        _rotate_rows(d_cam, R, out=d)  # unit directions stay unit under a rotation
         hit = self._rc.cast_rays(o3d.core.Tensor(rays))
-        t_hit = hit["t_hit"].numpy().astype(np.float64)
-        gids = hit["geometry_ids"].numpy().astype(np.int64)
-        pids = hit["primitive_ids"].numpy().astype(np.int64)
-        normals = hit["primitive_normals"].numpy().astype(np.float64)
-        ok = np.isfinite(t_hit)
-        rgb = np.empty((len(d), 3))
+        t_all = hit["t_hit"].numpy()
+        ok = np.isfinite(t_all)
+        rgb = np.empty((len(d), 3), _F32)
         rgb[~ok] = self._sky(d[~ok], light)
         if ok.any():
-            p = centre + d[ok] * t_hit[ok, None]
-            n = normals[ok]
-            n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-9)
-            n[np.einsum("ij,ij->i", n, d[ok]) > 0] *= -1
-            cos_inc = np.abs(np.einsum("ij,ij->i", n, d[ok]))
-            footprint = t_hit[ok] / (K[0, 0] * ss) / np.maximum(cos_inc, 0.15)
-            albedo = np.zeros((len(p), 3))
-            g, pr = gids[ok], pids[ok]
+            t_hit = t_all[ok]
+            d_ok = d[ok]
+            p = centre + d_ok * t_hit[:, None]
+            n = hit["primitive_normals"].numpy()[ok]
+            n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), _F32(1e-9))
+            dn = np.einsum("ij,ij->i", n, d_ok)
+            n[dn > 0] *= -1
+            footprint = t_hit / _F32(K[0, 0] * ss) / np.maximum(np.abs(dn), _F32(0.15))
+            albedo = np.zeros((len(p), 3), _F32)
+            g, pr = hit["geometry_ids"].numpy()[ok], hit["primitive_ids"].numpy()[ok].astype(np.int64)
             for gid, tab in self._tris.items():
-                m = g == gid
-                if not m.any():
+                m = np.flatnonzero(g == gid)
+                if not len(m):
                     continue
                 k = tab.kind[pr[m]]
                 for kind, fn in ((_WALL, self._tex_wall), (_ROOF, self._tex_roof), (_GROUND, self._tex_ground),
                                  (_VEHICLE, self._tex_vehicle)):
-                    mk = k == kind
-                    if mk.any():
-                        idx = np.flatnonzero(m)[mk]
+                    idx = m[k == kind]
+                    if len(idx):
                         albedo[idx] = fn(p[idx], pr[idx], tab, footprint[idx])
-            rgb[ok] = albedo * self._shade(p, n, light)[:, None]
-            haze = (1.0 - np.exp(-t_hit[ok] / 900.0))[:, None]  # aerial perspective
-            rgb[ok] = rgb[ok] * (1 - haze) + np.asarray(light.sky_horizon) * haze
-        rgb = rgb * np.asarray(light.tint) * light.exposure
+            keep = np.exp(t_hit / _F32(-900.0))[:, None]  # aerial perspective: the share of the surface's own light
+            rgb[ok] = albedo * (self._shade(p, n, light) * keep[:, 0])[:, None] + _c(light.sky_horizon) * (1 - keep)
+        rgb *= _c(light.tint) * _F32(light.exposure)
         if auto_exposure:
-            rgb *= float(np.clip(auto_exposure / max(float(rgb.mean()), 1e-6), 0.8, 2.2))
+            rgb *= _F32(np.clip(auto_exposure / max(float(rgb.mean(dtype=np.float64)), 1e-6), 0.8, 2.2))
         img = rgb.reshape(height * ss, width * ss, 3)
         if ss > 1:
             img = img.reshape(height, ss, width, ss, 3).mean(axis=(1, 3))
-        yy, xx = np.mgrid[0:height, 0:width]
-        r2 = ((xx - K[0, 2]) ** 2 + (yy - K[1, 2]) ** 2) / (K[0, 0] ** 2)
-        img = img * (1.0 - 0.18 * r2)[..., None]  # lens vignetting
-        out = np.clip(img, 0.0, 1.0) ** (1 / 1.15) * 255.0
+        img *= vignette[..., None]  # lens vignetting
+        out = _gamma_255(img)
         if noise_seed is not None:
             out = out + np.random.default_rng(noise_seed).normal(0.0, 1.6, out.shape)
-        return np.clip(out + 0.5, 0, 255).astype(np.uint8)
+        return np.clip(out, 0, 255).astype(np.uint8)
 
     def ground_height(self, x_m: np.ndarray, y_m: np.ndarray) -> np.ndarray:
         return self._ground_fn(np.asarray(x_m, float), np.asarray(y_m, float))
@@ -526,13 +631,13 @@ class StreetScene:
     def _shade(self, p: np.ndarray, n: np.ndarray, light: Lighting) -> np.ndarray:
         import open3d as o3d
 
-        sun = light.sun_vector()
-        lam = np.clip(n @ sun, 0.0, 1.0)
+        sun = light.sun_vector().astype(_F32)
+        lam = np.clip(n[:, 0] * sun[0] + n[:, 1] * sun[1] + n[:, 2] * sun[2], 0.0, 1.0)
         lit = np.ones(len(p), bool)
         if light.shadows and light.sun_strength > 0.05:
             cand = lam > 0
-            o = p[cand] + n[cand] * 0.02
-            rays = np.concatenate([o, np.broadcast_to(sun, o.shape)], 1).astype(np.float32)
+            o = p[cand] + n[cand] * _F32(0.02)
+            rays = np.concatenate([o, np.broadcast_to(sun, o.shape)], 1)
             occ = self._rc.test_occlusions(o3d.core.Tensor(rays), tnear=0.01, tfar=2000.0).numpy()
             lit[np.flatnonzero(cand)[occ.astype(bool)]] = False
         sky = 0.75 + 0.25 * n[:, 2]  # upward faces see more sky
@@ -540,18 +645,18 @@ class StreetScene:
 
     def _sky(self, d: np.ndarray, light: Lighting) -> np.ndarray:
         w = np.sqrt(np.clip(d[:, 2], 0.0, 1.0))[:, None]
-        col = np.asarray(light.sky_horizon) * (1 - w) + np.asarray(light.sky_zenith) * w
+        col = _c(light.sky_horizon) * (1 - w) + _c(light.sky_zenith) * w
         # soft clouds on a plane 1 km up, fixed to the world
-        h = 1000.0 / np.maximum(d[:, 2], 0.05)
+        h = _F32(1000.0) / np.maximum(d[:, 2], _F32(0.05))
         cx, cy = d[:, 0] * h / 400.0, d[:, 1] * h / 400.0
         c = _value_noise(self.seed + 7, cx, cy) * 0.6 + _value_noise(self.seed + 8, cx * 3, cy * 3) * 0.4
         cloud = np.clip((c - 0.55) * 2.5, 0, 1)[:, None] * 0.6
-        return col * (1 - cloud) + np.array([0.95, 0.95, 0.96]) * cloud
+        return col * (1 - cloud) + _c([0.95, 0.95, 0.96]) * cloud
 
     # -- textures -------------------------------------------------------------------------
     def _tex_roof(self, p, pr, tab, fp):
         g = _fbm(self.seed + 3, p[:, 0], p[:, 1], [2.0, 0.4, 0.1], fp)
-        return np.array([0.35, 0.33, 0.32]) * (1 + 0.5 * g)[:, None]
+        return _c([0.35, 0.33, 0.32]) * (1 + 0.5 * g)[:, None]
 
     def _tex_wall(self, p, pr, tab, fp):
         bp = self._bparams
@@ -563,33 +668,7 @@ class StreetScene:
         z = p[:, 2] - bp["ground"][b]
         top = bp["roof"][b] - bp["ground"][b]
         mat = bp["material"][b]
-        base = bp["wall"][b].copy()
-        col = base.copy()
-
-        # masonry: bricks, stone blocks or panels, each unit with its own tone
-        for m_id, bw, bh, mortar_w, var in ((0, 0.225, 0.075, 0.012, 0.5), (1, 0.90, 0.45, 0.015, 0.3),
-                                            (3, 1.50, 1.20, 0.025, 0.2)):
-            mm = mat == m_id
-            if not mm.any():
-                continue
-            uu, zz = u[mm], z[mm]
-            row = np.floor(zz / bh)
-            uo = uu + (row % 2) * bw * 0.5
-            ci = np.floor(uo / bw)
-            tone = 1.0 + var * (_hash(seed + 11, b[mm], e[mm], ci, row) - 0.5)
-            joint = ((uo - ci * bw) < mortar_w) | ((zz - row * bh) < mortar_w)
-            jl = _lod(bh, fp[mm])[:, None]
-            c = base[mm] * tone[:, None]
-            mortar = np.array([0.72, 0.70, 0.66]) if m_id == 0 else base[mm] * 0.6
-            col[mm] = np.where(joint[:, None], c * (1 - jl) + mortar * jl, c)
-
-        # grime and stains at several scales, with vertical rain streaks
-        ue = u + 37.0 * e
-        grime = _fbm(seed + 21, ue, z, [3.0, 0.8, 0.2, 0.05], fp, [0.35, 0.25, 0.2, 0.15])
-        streak = (_value_noise(seed + 23, ue / 0.15, z / 6.0) - 0.5) * _lod(0.15, fp) * 0.25
-        stain = 0.3 * _speckle(seed + 25, ue, z, 0.12, 0.25, fp) + 0.2 * _speckle(seed + 27, ue, z, 0.4, 0.2, fp)
-        col *= (1.0 + grime + streak + stain)[:, None]
-        col *= (0.75 + 0.25 * np.clip(z, 0, 1))[:, None]  # splash-back near the pavement
+        base = bp["wall"][b]
 
         # window grid: bays centred on the wall, storeys above a taller ground floor
         bay = bp["bay"][b]
@@ -608,21 +687,55 @@ class StreetScene:
         wx = np.abs(fu - 0.5) * bay
         wz = (fz - sill) * storey
         win = upper & (wx < ww / 2) & (wz > 0) & (wz < wh)
+        sl = upper & (wx < ww / 2 + 0.08) & (((wz > -0.12) & (wz <= 0)) | ((wz >= wh) & (wz < wh + 0.15)))
+        gfm = in_bay & (z < gf) & (z >= 0)
+        # windows, sills and shopfronts (fascia down to the stall riser) paint over the wall
+        # entirely: masonry and grime are evaluated on the rest only
+        shopfront = gfm & (z > 0.55) & (z < gf - 0.25)
+        shopfront[shopfront] = (_hash(seed + 51, b[shopfront], e[shopfront], np.floor(bi[shopfront] / 2))
+                                < bp["shop_p"][b[shopfront]])
+        bare = np.flatnonzero(~(win | sl | shopfront))
+        col = base.copy()
+
+        # masonry: bricks, stone blocks or panels, each unit with its own tone
+        mat_bare = mat[bare]
+        for m_id, bw, bh, mortar_w, var in ((0, 0.225, 0.075, 0.012, 0.5), (1, 0.90, 0.45, 0.015, 0.3),
+                                            (3, 1.50, 1.20, 0.025, 0.2)):
+            mm = bare[mat_bare == m_id]
+            if not len(mm):
+                continue
+            uu, zz = u[mm], z[mm]
+            row = np.floor(zz / bh)
+            uo = uu + (row % 2) * bw * 0.5
+            ci = np.floor(uo / bw)
+            tone = 1.0 + var * (_hash(seed + 11, b[mm], e[mm], ci, row) - 0.5)
+            joint = ((uo - ci * bw) < mortar_w) | ((zz - row * bh) < mortar_w)
+            jl = _lod(bh, fp[mm])[:, None]
+            c = base[mm] * tone[:, None]
+            mortar = _c([0.72, 0.70, 0.66]) if m_id == 0 else base[mm] * 0.6
+            col[mm] = np.where(joint[:, None], c * (1 - jl) + mortar * jl, c)
+
+        # grime and stains at several scales, with vertical rain streaks
+        ue, zb, fb = u[bare] + 37.0 * e[bare], z[bare], fp[bare]
+        grime = _fbm(seed + 21, ue, zb, [3.0, 0.8, 0.2, 0.05], fb, [0.35, 0.25, 0.2, 0.15])
+        streak = (_value_noise(seed + 23, ue / 0.15, zb / 6.0) - 0.5) * _lod(0.15, fb) * 0.25
+        stain = 0.3 * _speckle(seed + 25, ue, zb, 0.12, 0.25, fb) + 0.2 * _speckle(seed + 27, ue, zb, 0.4, 0.2, fb)
+        splash = 0.75 + 0.25 * np.clip(zb, 0, 1)  # splash-back near the pavement
+        col[bare] *= ((1.0 + grime + streak + stain) * splash)[:, None]
+
         frame_w = bp["frame_w"][b]
         inner = win & (wx < ww / 2 - frame_w) & (wz > frame_w) & (wz < wh - frame_w)
         wid = _hash(seed + 31, b, e, bi, fi)
         col = self._window(col, win & ~inner, inner, b, e, bi, fi, wx, wz, ww, wh, wid, fp)
-        sl = upper & (wx < ww / 2 + 0.08) & (((wz > -0.12) & (wz <= 0)) | ((wz >= wh) & (wz < wh + 0.15)))
-        col[sl] = np.array([0.82, 0.80, 0.75]) * (0.9 + 0.2 * wid[sl, None])
+        col[sl] = _c([0.82, 0.80, 0.75]) * (0.9 + 0.2 * wid[sl, None])
         band = bp["band"][b] & (fi >= 0) & (fz < 0.06) & (z < top - 1.0)
-        col[band] = col[band] * 0.7 + 0.3 * np.array([0.85, 0.83, 0.78])
+        col[band] = col[band] * 0.7 + 0.3 * _c([0.85, 0.83, 0.78])
 
-        gfm = in_bay & (z < gf) & (z >= 0)
         if gfm.any():
             col[gfm] = self._ground_floor(col[gfm], b[gfm], e[gfm], bi[gfm], fu[gfm], z[gfm], bay[gfm],
                                           gf[gfm], fp[gfm])
         cop = z > top - 0.25  # parapet coping
-        col[cop] = col[cop] * 0.55 + 0.45 * np.array([0.75, 0.74, 0.72])
+        col[cop] = col[cop] * 0.55 + 0.45 * _c([0.75, 0.74, 0.72])
         return col
 
     def _window(self, col, frame, inner, b, e, bi, fi, wx, wz, ww, wh, wid, fp):
@@ -635,13 +748,13 @@ class StreetScene:
         r = wz[i] / wh[i]
         refl = _fbm(seed + 45, wx[i] + 7.0 * bi[i] + 13.0 * e[i], wz[i] + 5.0 * fi[i], [0.5, 0.15, 0.05], fp[i],
                     [0.5, 0.4, 0.3])
-        glass = np.array([0.10, 0.13, 0.17]) + (0.20 * wid[i] + 0.12 * r + refl)[:, None] * np.array([0.7, 0.8, 1.0])
-        glass[wid[i] > 0.93] = np.array([0.85, 0.70, 0.40])  # a lit room
+        glass = _c([0.10, 0.13, 0.17]) + (0.20 * wid[i] + 0.12 * r + refl)[:, None] * _c([0.7, 0.8, 1.0])
+        glass[wid[i] > 0.93] = _c([0.85, 0.70, 0.40])  # a lit room
         # curtains / blinds on some windows
         cur_h = _hash(seed + 43, b[i], e[i], bi[i], fi[i])
         blind = (wid[i] > 0.55) & (wid[i] < 0.75) & (r > 1.0 - cur_h)
         slat = (np.floor(wz[i] / 0.05) % 2 == 0) & (_lod(0.05, fp[i]) > 0.5)
-        cc = np.array([0.80, 0.76, 0.66]) * (0.8 + 0.3 * cur_h)[:, None]
+        cc = _c([0.80, 0.76, 0.66]) * (0.8 + 0.3 * cur_h)[:, None]
         glass[blind] = np.where(slat[blind, None], cc[blind] * 0.85, cc[blind])
         # glazing bars in the building's style
         style = bp["mullion"][b[i]]
@@ -683,14 +796,14 @@ class StreetScene:
             door = (_hash(seed + 55, b[s], e[s], bi[s]) < 0.3) & (np.abs(x[s] - bay[s] / 2) < 0.5) & (z[s] < 2.2)
             rr = (z[s] - 0.55) / np.maximum(sign_lo - 0.7, 0.5)
             interior = _fbm(seed + 57, x[s] * 3 + 17 * bi[s], z[s] * 3, [0.6, 0.25, 0.08], fp[s], [0.5, 0.4, 0.3])
-            glass = np.array([0.18, 0.20, 0.22]) + 0.10 * rr[:, None] + interior[:, None] * 0.6
+            glass = _c([0.18, 0.20, 0.22]) + 0.10 * rr[:, None] + interior[:, None] * 0.6
             gi, gj = np.floor((x[s] + 7.0 * bi[s]) / 0.16), np.floor(z[s] / 0.22)
             gh = _hash(seed + 58, b[s], e[s], gi, gj)
             goods = (gh < 0.45) & (_lod(0.1, fp[s]) > 0.3)
             gc = _SIGNS[(gh * 1e4).astype(int) % len(_SIGNS)] * 0.8 + 0.1
             glass[goods] = glass[goods] * 0.4 + gc[goods] * 0.6
             c[win] = glass[win]
-            c[door] = np.array([0.12, 0.10, 0.09]) + 0.2 * h[s][door, None]
+            c[door] = _c([0.12, 0.10, 0.09]) + 0.2 * h[s][door, None]
             frm = (z[s] < sign_lo) & ~win & ~door & (z[s] > 0.55)
             c[frm] = sign_c[frm] * 0.5 + 0.15
             out[s] = c
@@ -703,50 +816,101 @@ class StreetScene:
             dc = _FRAMES[(d_ * 61).astype(int) % len(_FRAMES)] * 0.8
             panel = (np.abs(x[ns] - bay[ns] / 2) > 0.4) | (np.abs(z[ns] - 1.2) < 0.04)
             c[door] = np.where(panel[door, None], dc[door] * 0.7, dc[door])
-            c[win] = np.array([0.15, 0.18, 0.21]) + 0.25 * d_[win, None]
+            c[win] = _c([0.15, 0.18, 0.21]) + 0.25 * d_[win, None]
             out[ns] = c
         return out
 
     def _tex_ground(self, p, pr, tab, fp):
         x, y = p[:, 0], p[:, 1]
-        col = np.empty((len(p), 3))
         if self._route is None:
             return self._asphalt(x, y, fp)
-        rt = self._route
-        dist, j = rt["tree"].query(np.stack([x, y], 1), k=1)
-        dx, dy = x - rt["x"][j], y - rt["y"][j]
-        s = rt["s"][j] + dx * rt["tx"][j] + dy * rt["ty"][j]
-        lat = dx * rt["ty"][j] - dy * rt["tx"][j]  # positive to the right of travel
-        W = rt["half_m"][j]
+        # kerbs, pavements and markings lie within 40 m of the route; beyond it is plain asphalt
+        j, dx, dy = self._nearest_route_sample(x, y)
+        near = np.flatnonzero(dx * dx + dy * dy < _F32(40.0 ** 2))
+        f, j, dx, dy = self._route["f32"], j[near], dx[near], dy[near]
+        s = f["s"][j] + dx * f["tx"][j] + dy * f["ty"][j]
+        lat = dx * f["ty"][j] - dy * f["tx"][j]  # positive to the right of travel
+        W = f["half_m"][j]
         a = np.abs(lat)
-        near = dist < 40.0
-        road = near & (a < W)
-        kerb = near & (a >= W) & (a < W + 0.3)
-        pave = near & (a >= W + 0.3) & (a < W + 12.0)
-        asphalt = ~(kerb | pave)
+        kerb = (a >= W) & (a < W + 0.3)
+        pave = (a >= W + 0.3) & (a < W + 12.0)
+        col = np.empty((len(p), 3), _F32)
+        asphalt = np.ones(len(p), bool)
+        asphalt[near[kerb | pave]] = False
         if kerb.any():
             k = kerb
             blk = np.floor(s[k] / 0.9)
             tone = 0.62 + 0.12 * _hash(self.seed + 61, blk, np.sign(lat[k]))
-            joint = ((s[k] - blk * 0.9) < 0.015) & (_lod(0.05, fp[k]) > 0.5)
+            joint = ((s[k] - blk * 0.9) < 0.015) & (_lod(0.05, fp[near[k]]) > 0.5)
             top_edge = np.abs(a[k] - W[k] - 0.15) < 0.02
-            c = np.repeat(tone[:, None], 3, 1) * np.array([1.0, 1.0, 0.97])
+            c = np.repeat(tone[:, None], 3, 1) * _c([1.0, 1.0, 0.97])
             c[joint | top_edge] *= 0.6
-            col[k] = c
+            col[near[k]] = c
         if pave.any():
-            col[pave] = self._paving(s[pave], a[pave], fp[pave], np.sign(lat[pave]))
+            col[near[pave]] = self._paving(s[pave], a[pave], fp[near[pave]], np.sign(lat[pave]))
         col[asphalt] = self._asphalt(x[asphalt], y[asphalt], fp[asphalt])
-        r = road & asphalt
-        if r.any():
-            col[r] = self._markings(col[r], s[r], lat[r], W[r], fp[r])
+        road = a < W
+        if road.any():
+            r = near[road]
+            col[r] = self._markings(col[r], s[road], lat[road], W[road], fp[r])
         return col
+
+    def _nearest_route_sample(self, x, y):
+        """The densified route sample nearest each ground point, and the offset (dx, dy) to it.
+
+        Read from tiles of 0.5 m cells that hold the sample nearest each cell's centre (made
+        once per scene, when a frame first sees them), then refined among that sample and its
+        two neighbours: a k-d query per pixel cost more than the rest of the ground texture.
+        Points with no sample within ~40 m get index 0 and a large offset.
+        """
+        rt, f = self._route, self._route["f32"]
+        tiles = rt.setdefault("tiles", {})
+        n = len(f["s"])
+        cx = np.floor(x * _F32(1 / _ROUTE_CELL_M)).astype(np.int64)
+        cy = np.floor(y * _F32(1 / _ROUTE_CELL_M)).astype(np.int64)
+        kx, ky = cx >> _ROUTE_TILE_BITS, cy >> _ROUTE_TILE_BITS
+        keys, first, inv = np.unique((kx << 24) + ky, return_index=True, return_inverse=True)
+        stack = np.empty((len(keys), 1 << _ROUTE_TILE_BITS, 1 << _ROUTE_TILE_BITS), np.int32)
+        for i, key in enumerate(keys.tolist()):
+            tile = tiles.get(key)
+            if tile is None:
+                tile = tiles[key] = self._route_tile(int(kx[first[i]]), int(ky[first[i]]), n)
+            stack[i] = tile
+        mask = (1 << _ROUTE_TILE_BITS) - 1
+        j0 = stack[inv.ravel(), cy & mask, cx & mask]
+        best = np.clip(j0, 0, n - 1)
+        dx, dy = x - f["x"][best], y - f["y"][best]
+        d2 = np.where(j0 < n, dx * dx + dy * dy, np.inf)
+        for step in (-1, 1):
+            jj = np.clip(best + step, 0, n - 1)
+            ex, ey = x - f["x"][jj], y - f["y"][jj]
+            e2 = ex * ex + ey * ey
+            better = (e2 < d2) & (j0 < n)
+            best = np.where(better, jj, best)
+            dx, dy, d2 = np.where(better, ex, dx), np.where(better, ey, dy), np.where(better, e2, d2)
+        far = j0 >= n
+        dx[far] = dy[far] = _F32(1e6)
+        return best, dx, dy
+
+    def _route_tile(self, kx: int, ky: int, n: int) -> np.ndarray:
+        """Nearest route sample to each cell centre of tile (kx, ky); ``n`` where none is within 41 m."""
+        side = 1 << _ROUTE_TILE_BITS
+        tree = self._route["tree"]
+        half_diag_m = side * _ROUTE_CELL_M / math.sqrt(2)
+        centre = (np.array([kx, ky]) * side + side / 2) * _ROUTE_CELL_M
+        if tree.query(centre, k=1)[0] > 41.0 + half_diag_m:
+            return np.full((side, side), n, np.int32)
+        c = (np.arange(side) + 0.5) * _ROUTE_CELL_M
+        gx, gy = np.meshgrid(kx * side * _ROUTE_CELL_M + c, ky * side * _ROUTE_CELL_M + c)
+        _d, j = tree.query(np.stack([gx.ravel(), gy.ravel()], 1), k=1, distance_upper_bound=41.0)
+        return j.reshape(side, side).astype(np.int32)
 
     def _asphalt(self, x, y, fp):
         seed = self.seed
         g = _fbm(seed + 71, x, y, [6.0, 1.5, 0.35, 0.08, 0.03], fp, [0.3, 0.25, 0.3, 0.4, 0.5])
         g += (0.45 * _speckle(seed + 72, x, y, 0.07, 0.4, fp) + 0.4 * _speckle(seed + 74, x, y, 0.2, 0.35, fp)
               + 0.3 * _speckle(seed + 76, x, y, 0.6, 0.3, fp))
-        c = np.array([0.27, 0.27, 0.28]) * (1 + g)[:, None]
+        c = _c([0.27, 0.27, 0.28]) * (1 + g)[:, None]
         c[_value_noise(seed + 73, x / 7.0, y / 7.0) > 0.78] *= 0.78  # repair patches
         # cracks: thin dark lines along a noise level set
         crack = (np.abs(_value_noise(seed + 75, x / 1.7, y / 1.7) - 0.5) < 0.006) & (_lod(0.04, fp) > 0.5)
@@ -770,7 +934,7 @@ class StreetScene:
         cs = s + (row % 2) * bs * 0.5
         ci = np.floor(cs / bs)
         tone = 0.52 + 0.24 * _hash(seed + 81, ci, row, side)
-        c = np.repeat(tone[:, None], 3, 1) * np.array([1.0, 0.98, 0.94])
+        c = np.repeat(tone[:, None], 3, 1) * _c([1.0, 0.98, 0.94])
         joint = (((cs - ci * bs) < 0.012) | ((a - row * bs) < 0.012)) & (_lod(0.04, fp) > 0.5)
         c[joint] *= 0.55
         c *= (1 + _fbm(seed + 83, s, a * side, [2.0, 0.3, 0.05], fp, [0.2, 0.2, 0.3])
@@ -781,8 +945,8 @@ class StreetScene:
 
     def _markings(self, c, s, lat, W, fp):
         c = c.copy()
-        white = np.array([0.85, 0.85, 0.82])
-        yellow = np.array([0.85, 0.70, 0.15])
+        white = _c([0.85, 0.85, 0.82])
+        yellow = _c([0.85, 0.70, 0.15])
         wear = 0.75 + 0.25 * _value_noise(self.seed + 91, s / 0.3, lat / 0.3)
         centre = (np.abs(lat) < 0.05) & ((s % 9.0) < 4.0)
         lane_l = (np.abs(lat + W / 2) < 0.05) & ((s % 6.0) < 2.0) & (W > 5.0)
@@ -799,7 +963,7 @@ class StreetScene:
 
     def _tex_vehicle(self, p, pr, tab, fp):
         vi = tab.owner[pr]
-        out = np.empty((len(p), 3))
+        out = np.empty((len(p), 3), _F32)
         for k in np.unique(vi):
             m = vi == k
             v = self.vehicles[k]
@@ -812,11 +976,11 @@ class StreetScene:
             h = v.height_m
             c = np.tile(np.asarray(v.colour), (m.sum(), 1))
             glass = (zc > 0.55 * h) & (zc < 0.92 * h) & (np.abs(lon) < 0.42 * v.length_m)
-            c[glass] = np.array([0.12, 0.14, 0.17]) + 0.1 * (zc[glass, None] / h)
+            c[glass] = _c([0.12, 0.14, 0.17]) + 0.1 * (zc[glass, None] / h)
             wheel = (zc < 0.38) & (np.abs(np.abs(lon) - 0.32 * v.length_m) < 0.33)
             c[wheel] = 0.05
             hub = wheel & (np.hypot(np.abs(lon) - 0.32 * v.length_m, zc - 0.32) < 0.14)
-            c[hub] = np.array([0.55, 0.55, 0.57])
+            c[hub] = _c([0.55, 0.55, 0.57])
             ends = np.abs(np.abs(lon) - v.length_m / 2) < 0.02
             plate = ends & (np.abs(lat) < 0.26) & (zc > 0.35) & (zc < 0.47)
             c[plate] = np.where((lon[plate] > 0)[:, None], [0.92, 0.92, 0.90], [0.90, 0.75, 0.10])
@@ -871,12 +1035,12 @@ def _building_params(buildings: Sequence[Building], seed: int) -> dict[str, np.n
     hs = [_hash(seed + 1000 + k, ids) for k in range(16)]
     material = np.select([hs[0] < 0.45, hs[0] < 0.6, hs[0] < 0.85], [0, 1, 2], 3)
     wall = np.where((material == 0)[:, None], _BRICKS[(hs[1] * len(_BRICKS)).astype(int)],
-                    _RENDERS[(hs[1] * len(_RENDERS)).astype(int)])
+                    _RENDERS[(hs[1] * len(_RENDERS)).astype(int)]).astype(_F32)
     storey = 2.9 + 0.9 * hs[2]
     bay = 2.2 + 1.8 * hs[4]
     return {
-        "ground": np.array([b.ground_m for b in buildings]),
-        "roof": np.array([b.roof_m for b in buildings]),
+        "ground": np.array([b.ground_m for b in buildings], _F32),
+        "roof": np.array([b.roof_m for b in buildings], _F32),
         "material": material,
         "wall": wall,
         "storey": storey,
@@ -886,10 +1050,10 @@ def _building_params(buildings: Sequence[Building], seed: int) -> dict[str, np.n
         "win_h": storey * (0.45 + 0.2 * hs[6]),
         "sill": 0.22 + 0.1 * hs[7],
         "frame_w": 0.05 + 0.07 * hs[8],
-        "frame": _FRAMES[(hs[9] * len(_FRAMES)).astype(int)],
+        "frame": _FRAMES[(hs[9] * len(_FRAMES)).astype(int)].astype(_F32),
         "mullion": (hs[10] * 4).astype(int),
         "band": hs[11] < 0.5,
-        "shop_p": np.where(hs[12] < 0.6, 0.8, 0.1),
+        "shop_p": np.where(hs[12] < 0.6, 0.8, 0.1).astype(_F32),
     }
 
 
