@@ -69,3 +69,20 @@ def test_texture_is_anchored_to_the_world(scene):
 def test_sift_finds_features(scene):
     img = scene.render(position_m=(-1.5, 40.0, 1.6), yaw_deg=0.0, lighting=Lighting.noon(), noise_seed=1)
     assert sift_count(img) > 1000
+
+
+def test_tiled_route_lookup_agrees_with_the_exact_nearest_sample(scene):
+    """The ground texture's nearest route sample comes from cached 0.5 m tiles, refined among
+    neighbours: it must be the exact nearest (k-d tree), so kerbs and markings do not move."""
+    rng = np.random.default_rng(4)
+    route = scene._route
+    j_ref = rng.integers(0, len(route["s"]), 4000)
+    xy = np.stack([route["x"][j_ref], route["y"][j_ref]], 1) + rng.uniform(-25, 25, (4000, 2))
+    x, y = xy[:, 0].astype(np.float32), xy[:, 1].astype(np.float32)
+    dist, exact = route["tree"].query(np.stack([x, y], 1).astype(float), k=1)
+    j, dx, dy = scene._nearest_route_sample(x, y)
+    near = dist < 40.0
+    assert near.all() and (j == exact).mean() > 0.999
+    assert np.hypot(dx, dy) == pytest.approx(dist, abs=1e-3)
+    _j, dx2, _dy = scene._nearest_route_sample(x + 1000.0, y)  # 1 km away from the street
+    assert (np.abs(dx2) > 1e5).all()  # no sample within 40 m

@@ -122,3 +122,22 @@ def test_written_drive_reads_back(tmp_path):
     assert np.hypot(f.x_m - 530000.0 - ref[i, 1], f.y_m - 180000.0 - ref[i, 2]) < 0.15
     assert f.z_m == pytest.approx(ref[i, 3] - 0.1, abs=0.2)
     assert [round(fr.stamp_s, 3) for fr in frames] == [round(t, 3) for t in ref[plan.has_image, 0]]
+
+
+def test_qa_drive_of_a_first_map_has_a_frame_every_third_epoch():
+    """A first map's QA drive (generate-sample --segment) is rendered at 3.3 Hz: still ~40 frames per
+    100 m to relocalise, a third of the rendering; GNSS keeps its 10 Hz."""
+    scene, route = demo_scene(1)
+    ch = np.arange(0.0, 241.0, 5.0)
+    fc = _forecast(ch, np.full(len(ch), 20), np.full(len(ch), 1.3))
+    spec = sd.DriveSpec("qa", T0, 0.6, Lighting.noon(), seed=5, cruise_m_s=9.0)
+    full = sd.plan_drive(spec, scene, route, fc, [(40.0, 140.0)])
+    thin = sd.plan_drive(spec, scene, route, fc, [(40.0, 140.0)], sd.qa_frame_every(["seg-002"]))
+    k = np.flatnonzero(full.has_image)
+    assert np.array_equal(np.flatnonzero(thin.has_image), k[k % 3 == 0])
+    assert len(thin.traj["t_s"]) == len(full.traj["t_s"])  # every GNSS epoch stays
+    assert 100 / 9.0 * 10 / 3 - 1 <= thin.has_image.sum() <= 100 / 9.0 * 10 / 3 + 1  # 37 per 100 m at 9 m/s
+    # the frames kept are the same frames (poses, noise seeds) as at the full rate
+    kept = {t[3]: t for t in full.render_tasks(85)}
+    assert all(np.array_equal(kept[t[3]][1], t[1]) for t in thin.render_tasks(85))
+    assert sd.qa_frame_every(None) == 1 and sd.qa_frame_every(["seg-002"], 1) == 1

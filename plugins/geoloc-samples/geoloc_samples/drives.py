@@ -331,7 +331,8 @@ class DrivePlan:
 
 
 def plan_drive(spec: DriveSpec, scene: StreetScene, route_xy: np.ndarray, forecast,
-               frame_windows: list[tuple[float, float]]) -> DrivePlan:
+               frame_windows: list[tuple[float, float]], frame_every: int = 1) -> DrivePlan:
+    """``frame_every`` N: a frame at every N-th camera epoch only (GNSS and IMU keep their rates)."""
     traj = trajectory(route_xy, spec)
     n = len(traj["t_s"])
     gn = gnss_fixes(traj, forecast, spec.start_utc, spec.seed)
@@ -343,6 +344,7 @@ def plan_drive(spec: DriveSpec, scene: StreetScene, route_xy: np.ndarray, foreca
     has_image = np.zeros(n, bool)
     for lo, hi in frame_windows:
         has_image |= (traj["chainage_m"] >= lo) & (traj["chainage_m"] <= hi)
+    has_image &= np.arange(n) % max(int(frame_every), 1) == 0
     poses = [cam_from_world((traj["x_m"][k], traj["y_m"][k], z_ground[k] + CAMERA_HEIGHT_M),
                             math.degrees(traj["yaw_rad"][k]), pitch[k], roll[k]) for k in range(n)]
     return DrivePlan(spec, traj, gn, z_ground, poses, exposure, has_image)
@@ -462,12 +464,13 @@ def build_scene(project) -> tuple[StreetScene, np.ndarray]:
 def generate(project_dir: Path, quick: bool = False, frame_margin_m: float = 60.0,
              progress: Callable[[float, str], None] | None = None, only: Sequence[str] | None = None,
              workers: int = 2, jpeg_quality: int = 85, clip_start_m: float | None = None,
-             segment_ids: Sequence[str] | None = None) -> list[dict]:
+             segment_ids: Sequence[str] | None = None, qa_every: int | None = None) -> list[dict]:
     """Generate the sample drives (see the module docstring) and register them in the project.
 
     Frames of ``mapping`` and ``qa`` cover every visual segment +- ``frame_margin_m``
     (``segment_ids``: only those segments, and without ``only`` only ``mapping`` and ``qa``: a
-    first map needs no Foxglove clip; ``quick``: the first tenth of each window); ``clip_foxglove`` is 60 m from
+    first map needs no Foxglove clip; ``quick``: the first tenth of each window); ``qa`` has a frame at
+    every ``qa_every``-th camera epoch (default :func:`qa_frame_every`); ``clip_foxglove`` is 60 m from
     ``clip_start_m`` (default: 20 m before the first visual segment). Frames are rendered in
     ``workers`` processes (1: in this process); the output does not depend on ``workers``.
     """
@@ -512,7 +515,9 @@ def generate(project_dir: Path, quick: bool = False, frame_margin_m: float = 60.
                    Lighting.overcast(), 303, "protobuf", 8.0, clip_win), cars, [clip_win]),
     ]
     specs = [s for s in specs if not only or s[0].name in only]
-    plans = [plan_drive(spec, scene, route_xy, forecast, win) for spec, _v, win in specs]
+    every = qa_frame_every(segment_ids, qa_every)
+    plans = [plan_drive(spec, scene, route_xy, forecast, win, every if spec.name == "qa" else 1)
+             for spec, _v, win in specs]
     tasks = [p.render_tasks(jpeg_quality) for p in plans]
     total = sum(len(t) for t in tasks)
     vehicles = {spec.name: v for spec, v, _w in specs}
@@ -541,6 +546,15 @@ def generate(project_dir: Path, quick: bool = False, frame_margin_m: float = 60.
             summaries.append(write_drive(drives_dir / f"{plan.spec.name}.mcap", plan, counted(stream), to_wgs84))
             register_drive(project.root, plan.spec.name)
     return summaries
+
+
+def qa_frame_every(segment_ids: Sequence[str] | None, qa_every: int | None = None) -> int:
+    """The QA drive's frame interval in camera epochs: ``qa_every`` when given, else 3 for a first
+    map of chosen segments (3.3 Hz: ~44 relocalisation frames per 100 m of the sample's seg-002
+    window, a third of the rendering and relocalising), else every epoch (10 Hz)."""
+    if qa_every is not None:
+        return qa_every
+    return 3 if segment_ids else 1
 
 
 def register_drive(project_dir: Path, name: str) -> None:
@@ -576,6 +590,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=argtypes.positive_int, default=2, help="render processes (default 2)")
     ap.add_argument("--jpeg-quality", type=int, default=85)
     ap.add_argument("--segment", nargs="+", metavar="ID", help="frames only around these visual segments")
+    ap.add_argument("--qa-every", type=argtypes.positive_int, metavar="N",
+                    help="qa frames at every N-th camera epoch (default 3 with --segment, else 1)")
     args = ap.parse_args(argv)
 
     def progress(f: float, msg: str) -> None:
@@ -583,7 +599,7 @@ def main(argv: list[str] | None = None) -> int:
 
     t0 = time.perf_counter()
     for s in generate(Path(args.project), args.quick, args.frame_margin_m, progress, args.only, args.workers,
-                      args.jpeg_quality, segment_ids=args.segment):
+                      args.jpeg_quality, segment_ids=args.segment, qa_every=args.qa_every):
         print(format_summary(s))
     print(f"generated in {time.perf_counter() - t0:.0f} s")
     return 0

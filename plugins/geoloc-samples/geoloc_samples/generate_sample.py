@@ -30,6 +30,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--segment", nargs="+", metavar="ID",
                    help="frames only around these visual segments, and (without --only) only the mapping and qa "
                         "drives: the quickest way to a first map (e.g. --segment seg-002)")
+    p.add_argument("--qa-every", type=argtypes.positive_int, metavar="N",
+                   help="qa frames at every N-th camera epoch of 10 Hz (default 3 with --segment: enough to "
+                        "relocalise for a first look; else 1)")
     p.set_defaults(func=run)
 
 
@@ -45,7 +48,7 @@ def run(args) -> int:
 
     t0 = time.perf_counter()
     for s in generate(Path(args.project), args.quick, args.frame_margin_m, progress, args.only, args.workers,
-                      segment_ids=args.segment):
+                      segment_ids=args.segment, qa_every=args.qa_every):
         print(format_summary(s))
     print(f"generated in {time.perf_counter() - t0:.0f} s")
     return 0
