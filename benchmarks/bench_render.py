@@ -60,6 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--save", type=Path, help="write both renderings of the first frames here as PNG")
     args = ap.parse_args(argv)
 
+    import open3d  # noqa: F401 -- imported before the timed scene builds, not inside the first
     import rasterio
 
     from geoloc_samples import render as new
