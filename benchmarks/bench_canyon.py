@@ -39,11 +39,13 @@ from geoloc_studio.mapping.relocalise import reference_positions
 from geoloc_studio.mapping.sfm import SfmConfig
 
 NO_ODO = {"use_odometry": False}
+NO_BA = {"final_bundle_adjustment": False}  # every lever but the default: the refinement's points as carried
 LEVERS = {
     "similarity alone": {"route_lateral_sigma_m": 0.0, "ground_sigma_m": 0.0, "wall_shift_sigma_m": 0.0, **NO_ODO},
     "+ lane and ground": {"wall_shift_sigma_m": 0.0, **NO_ODO},
     "+ DSM walls": NO_ODO,
-    "+ wheel odometry (default)": {},
+    "+ wheel odometry": {},
+    "+ final bundle adjustment (default)": {"final_bundle_adjustment": True},
     "+ float fixes by covariance": {"refine_with_float_fixes": True, **NO_ODO},
     "+ odometry + float fixes": {"refine_with_float_fixes": True},
     "lane/ground + float fixes": {"wall_shift_sigma_m": 0.0, "refine_with_float_fixes": True, **NO_ODO},
@@ -89,6 +91,22 @@ def true_scale_error(project, drive: str, stamps_s: np.ndarray, truth: np.ndarra
     return float((travel[1] - travel[0]) / true_m - 1.0)
 
 
+def facade_offsets(points_m: np.ndarray, length_m: float, bearing_deg: float) -> str:
+    """Median distance of the pack's facade points (over 3 m up, within 3 m of a facade) from the
+    canyon's true facade planes (+ = outside the street, i.e. the street too wide), per 20 m."""
+    from mapping_fixtures import ORIGIN_M, Canyon
+
+    c = Canyon(length_m=length_m, bearing_deg=bearing_deg)
+    loc = (points_m[:, :2] - ORIGIN_M[:2]) @ c.rotation
+    z = points_m[:, 2] - ORIGIN_M[2]
+    half = 8.0  # Canyon's default half_width_m (the benchmark builds it so)
+    fac = (z > 3) & (np.abs(np.abs(loc[:, 1]) - half) < 3) & (loc[:, 0] > 30) & (loc[:, 0] < c.length_m - 30)
+    err = np.abs(loc[fac, 1]) - half
+    bins = np.floor(loc[fac, 0] / 20) * 20
+    return " ".join(f"{b:.0f}:{np.median(err[bins == b]):+.2f}" for b in np.unique(bins)) + (
+        f"; all {np.median(err):+.2f}, |.| p90 {np.percentile(np.abs(err), 90):.2f} ({fac.sum()} points)")
+
+
 def errors_along_across(stamps_s, centres_m, truth):
     """Per keyframe: error along the direction of travel, across it, 3-D norm."""
     ref = reference_positions(stamps_s, truth)
@@ -109,7 +127,8 @@ def main() -> int:
     ap.add_argument("--bearing-deg", type=float, default=62.0)
     ap.add_argument("--copy-with-odometry", metavar="SRC", help="a canyon project without odometry to copy to "
                     "--project with /odom added to its drives (not rendered again)")
-    ap.add_argument("--qa-levers", nargs="*", default=["+ DSM walls", "+ wheel odometry (default)"],
+    ap.add_argument("--qa-levers", nargs="*", default=["+ DSM walls", "+ wheel odometry",
+                                                       "+ final bundle adjustment (default)"],
                     help="levers whose own pack the QA drive is relocalised against")
     ap.add_argument("--no-qa", action="store_true", help="the levers only (no relocalisation)")
     ap.add_argument("--every", type=int, default=2, help="QA frames: every N-th (default 2)")
@@ -168,9 +187,14 @@ def main() -> int:
         shutil.copy(ws / "keyframes.json", scratch / "keyframes.json")
         shutil.copy(ws / "sfm" / "export.npz", scratch / "sfm" / "export.npz")
         shutil.copy(ws / "sfm.done.json", scratch / "sfm.done.json")  # says whether SfM had the GNSS priors
-        cfg = dataclasses.replace(GeorefConfig(), **over)
+        for model in ("model", "model_priors"):  # the final bundle adjustment starts from the SfM model
+            if (ws / "sfm" / model).is_dir():
+                shutil.copytree(ws / "sfm" / model, scratch / "sfm" / model)
+        cfg = dataclasses.replace(GeorefConfig(), **{**NO_BA, **over})
+        t_lever = time.perf_counter()
         summary = run_georef(scratch, "lever", cfg, name, inputs.route_xy_m, inputs.route_chainage_m, inputs.ground_m,
                              walls if cfg.wall_shift_sigma_m > 0 else None, odometry)
+        lever_s = time.perf_counter() - t_lever
         with np.load(scratch / "georef" / "model.npz") as z:
             along, across, err, order = errors_along_across(z["stamps_s"], z["centres_m"], truth)
             sig = z["sigma_along_m"][order]
@@ -187,6 +211,14 @@ def main() -> int:
               f"{sig.max():13.3f} {within.mean():11.0%} {est:>13}")
         bins = np.floor(chain / 20.0) * 20.0
         print("      along per 20 m: " + " ".join(f"{b:.0f}:{np.mean(along[bins == b]):+.2f}" for b in np.unique(bins)))
+        fba = (summary.get("refined") or {}).get("final_bundle_adjustment")
+        print(f"      georef {lever_s:.1f} s" + (f" (final bundle adjustment {fba['elapsed_s']:.1f} s: keyframes moved "
+                                                 f"median {fba['keyframe_shift_median_m']:.3f} m, points median "
+                                                 f"{fba['point_shift_median_m']:.3f} m, p95 {fba['point_shift_p95_m']:.3f} m; "
+                                                 f"median reprojection (carried points) "
+                                                 f"{fba['reprojection_error_px_before']:.2f} -> "
+                                                 f"{fba['reprojection_error_px_after']:.2f} px)"
+                                                 if fba and fba.get("applied") else ""))
         print("      backed by: " + ", ".join(f"{b} {int((backing == b).sum())} kf (within 2 sigma "
                                               f"{within[backing == b].mean():.0%})" for b in np.unique(backing)))
         if name in args.qa_levers and not args.no_qa:
@@ -199,6 +231,8 @@ def main() -> int:
                                                        "margin_m": inputs.margin_m}, inputs.crs,
                         MapPack.open(pack).camera, inputs.source_drive, {})
             qa_packs[name] = lever_pack
+            print("      facade points off the true facades (median per 20 m of local x, m): "
+                  + facade_offsets(MapPack.open(lever_pack).load().points_m, args.length_m, args.bearing_deg))
     shutil.rmtree(scratch, ignore_errors=True)
     print(f"  true odometry scale error (odometry distance / ground truth - 1 over the keyframes): "
           f"{100 * true_scale:+.2f} %")

@@ -100,6 +100,13 @@ class GeorefConfig:
     odometry_keyframe_sigma_m: float = 0.02  # a keyframe centre's own scatter along the drive (SfM)
     odometry_knot_m: float = 10.0  # with odometry: knots this close (at most knot_m) ...
     odometry_smooth_sigma_m: float = 0.5  # ... and the correction's second difference along the route this loose
+    # After the refinement, a bundle adjustment of the SfM model with every keyframe's refined centre
+    # as a prior weighted by its claimed sigma (floored), points free: the points are triangulated
+    # again with the corrected cameras instead of being carried by their nearest keyframe, which
+    # cannot undo a model that drifted anisotropically (docs/mapping.md, the 245 m canyon)
+    final_bundle_adjustment: bool = True
+    final_ba_sigma_floor_m: float = 0.02
+    final_ba_max_iterations: int = 50
 
 
 @dataclass
@@ -667,6 +674,86 @@ def _wall_shift_rows(walls: WallTerm, w: np.ndarray, p: np.ndarray, B: np.ndarra
         return np.zeros((0, n_unk)), np.zeros(0), stats, along_kf
     return np.vstack(rows), np.concatenate(rhs), stats, along_kf
 
+def final_bundle_adjustment(workspace: Path, names: list[str], centres_m: np.ndarray,
+                            world_rot: np.ndarray, points_m: np.ndarray, sigma_m: np.ndarray, order: np.ndarray,
+                            config: GeorefConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict] | None:
+    """Bundle-adjust the SfM model, started from the refined keyframe poses ``centres_m`` /
+    ``world_rot`` and the carried ``points_m`` (rows as in ``sfm/export.npz``), with each keyframe's
+    centre held to its refined position by a prior of its claimed ``sigma_m`` (along, across, up;
+    floored at ``final_ba_sigma_floor_m``); intrinsics fixed, points free, one thread, seeded.
+    Returns (centres, world_rot, points, reprojection errors, info), or None without the SfM model."""
+    import pycolmap
+
+    from geoloc_studio.mapping.sfm import solve_with_position_priors
+
+    pose_priors = ((read_marker(workspace, "sfm") or {}).get("info") or {}).get("pose_priors") or {}
+    model_dir = workspace / "sfm" / ("model_priors" if pose_priors.get("applied") else "model")
+    if not (model_dir / "points3D.bin").is_file():
+        return None
+    rec = pycolmap.Reconstruction(str(model_dir))
+    pids = sorted(rec.point3D_ids())
+    if len(pids) != len(points_m) or rec.num_reg_images() != len(names):
+        raise GeorefError(f"{model_dir}: the SfM model does not match sfm/export.npz "
+                          f"({len(pids)} vs {len(points_m)} points)")
+    origin = np.round(centres_m.mean(axis=0))  # small coordinates for the solver
+    t = _tangents(centres_m, order)
+    n = np.stack([t[:, 1], -t[:, 0]], 1)
+    sig = np.maximum(np.nan_to_num(sigma_m, nan=1.0), config.final_ba_sigma_floor_m)
+    by_name, row = {}, {nm: i for i, nm in enumerate(names)}
+    for i, nm in enumerate(names):
+        cov = np.zeros((3, 3))
+        cov[:2, :2] = sig[i, 0] ** 2 * np.outer(t[i], t[i]) + sig[i, 1] ** 2 * np.outer(n[i], n[i])
+        cov[2, 2] = sig[i, 2] ** 2
+        by_name[nm] = (centres_m[i] - origin, cov)
+    for iid in rec.reg_image_ids():
+        img = rec.image(iid)
+        i = row[img.name]
+        r_cw = world_rot[i].T
+        pose = pycolmap.Rigid3d(pycolmap.Rotation3d(r_cw), -r_cw @ (centres_m[i] - origin))
+        rec.frame(img.frame_id).set_cam_from_world(img.camera_id, pose)
+    for k, pid in enumerate(pids):
+        rec.point3D(pid).xyz = points_m[k] - origin
+    rec.update_point_3d_errors()
+    err_before = float(np.median([rec.point3D(pid).error for pid in pids])) if pids else 0.0
+    solve_with_position_priors(rec, by_name, config.final_ba_max_iterations, config.seed, 1, False, str(workspace))
+    rec.update_point_3d_errors()
+    new_centres = np.zeros_like(centres_m)
+    new_rot = np.zeros_like(world_rot)
+    for iid in rec.reg_image_ids():
+        img = rec.image(iid)
+        i = row[img.name]
+        m = img.cam_from_world().matrix()
+        new_rot[i] = m[:, :3].T
+        new_centres[i] = -m[:, :3].T @ m[:, 3] + origin
+    pts = np.array([rec.point3D(pid).xyz for pid in pids]).reshape(-1, 3) + origin
+    errs = np.array([rec.point3D(pid).error for pid in pids], np.float64)
+    # Position priors along a straight drive leave the rotation about the drive's line free (and
+    # COLMAP's alignment to them picks one): turn the adjusted model about that line (its centroid,
+    # its main direction) back to the refined cameras' roll, which georef levelled; rigid, so the
+    # reprojection errors stay as solved. Only that angle: the refined yaws are carried ones.
+    mid = new_centres.mean(axis=0)
+    a = np.linalg.svd(new_centres - mid, full_matrices=False)[2][0]
+    k = np.einsum("kij,klj->il", new_rot, world_rot)  # sum of N_i W_i^T: maximise trace(R(a, t) K)
+    ax = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    angle = math.atan2(np.trace(ax @ k), np.trace(k) - a @ k @ a)
+    back = np.cos(angle) * np.eye(3) + np.sin(angle) * ax + (1 - np.cos(angle)) * np.outer(a, a)
+    new_centres = (new_centres - mid) @ back.T + mid
+    pts = (pts - mid) @ back.T + mid
+    new_rot = np.einsum("ij,kjl->kil", back, new_rot)
+    moved = np.linalg.norm(new_centres - centres_m, axis=1)
+    shift = np.linalg.norm(pts - points_m, axis=1)
+    info = {"applied": True, "priors": len(by_name), "prior_sigma_median_m": float(np.median(sig[:, :2])),
+            "roll_turned_back_deg": math.degrees(angle),
+            "keyframe_shift_median_m": float(np.median(moved)), "keyframe_shift_max_m": float(moved.max()),
+            "point_shift_median_m": float(np.median(shift)) if len(shift) else 0.0,
+            "point_shift_p95_m": float(np.percentile(shift, 95)) if len(shift) else 0.0,
+            # medians: a few points seen from nearly one direction run off (their error is huge;
+            # cleanup drops them by their reprojection error)
+            "reprojection_error_px_before": err_before,
+            "reprojection_error_px_after": float(np.median(errs)) if len(errs) else 0.0}
+    return new_centres, new_rot, pts, errs, info
+
+
 def _facade_points(field: WallField, ground_m, points_m: np.ndarray, near: np.ndarray, dist_m: np.ndarray,
                    config: GeorefConfig) -> WallTerm:
     """The points that may be on a wall: high enough above the ground, close enough to their
@@ -1004,6 +1091,17 @@ def run_georef(workspace: Path, key: str, config: GeorefConfig = GeorefConfig(),
         # what does (0.1 % on the 160 m canyon, 0.6 % on seg-001, 2-4 % in the 245 m one)
         drift = config.sfm_drift_per_m * _travel_to_observed(centres_w, order, ~sfm_only)
         sig[sfm_only, 0] = np.hypot(sig[sfm_only, 0], drift[sfm_only])
+    reproj = sfm["reproj_err_px"]
+    if refined is not None and config.final_bundle_adjustment:
+        import time
+
+        t0 = time.perf_counter()
+        done = final_bundle_adjustment(workspace, names, centres_w, world_rot, points_w, sig, order, config)
+        if done is None:
+            refined["final_bundle_adjustment"] = {"applied": False, "why": "no SfM model in the workspace"}
+        else:
+            centres_w, world_rot, points_w, reproj, refined["final_bundle_adjustment"] = done
+            refined["final_bundle_adjustment"]["elapsed_s"] = round(time.perf_counter() - t0, 2)
     summary["refined"] = refined
     summary["gnss_time_offset"] = offset.to_dict()
     summary["uncertainty"] = uncertainty_summary(sig, sfm_only, chain, order, method, backing,
@@ -1024,7 +1122,7 @@ def run_georef(workspace: Path, key: str, config: GeorefConfig = GeorefConfig(),
         colors=sfm["colors"],
         track_len=sfm["track_len"],
         descriptors=sfm["descriptors"],
-        reproj_err_px=sfm["reproj_err_px"],
+        reproj_err_px=reproj,
         sigma_along_m=sig[:, 0],
         sigma_across_m=sig[:, 1],
         sigma_up_m=sig[:, 2],

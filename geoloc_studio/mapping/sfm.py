@@ -280,6 +280,36 @@ def adjust_with_gnss_priors(workspace: Path, model_dir: Path, dest: Path, config
     priors_by_name, origin = keyframe_priors(workspace, antenna_above_camera_m, config.prior_sigma_floor_m)
     rec = pycolmap.Reconstruction(str(model_dir))
     image_ids = sorted(rec.reg_image_ids())
+    n_priors = sum(rec.image(i).name in priors_by_name for i in image_ids)
+    if n_priors < 3:  # nothing to weigh honestly (e.g. a receiver that reports no covariance)
+        return {"priors": n_priors, "applied": False,
+                "why": "fewer than 3 keyframes have a GNSS position with a reported sigma"}
+    sigmas = np.sqrt(np.array([np.diag(priors_by_name[rec.image(i).name][1]) for i in image_ids
+                               if rec.image(i).name in priors_by_name]))
+    solve_with_position_priors(rec, priors_by_name, config.prior_max_iterations, config.seed,
+                               1 if config.deterministic else config.num_threads, config.prior_robust_loss,
+                               str(workspace))
+    tmp = dest.with_name(dest.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    rec.write_binary(str(tmp))
+    replace_folder(tmp, dest)
+    resid = np.array([np.linalg.norm(rec.image(i).projection_center() - priors_by_name[rec.image(i).name][0])
+                      for i in image_ids if rec.image(i).name in priors_by_name])
+    return {"priors": n_priors, "applied": True, "priors_sigma_h_le_0.1m": int((sigmas[:, 0] <= 0.1).sum()),
+            "origin_m": origin.tolist(), "prior_residual_median_m": float(np.median(resid)),
+            "robust_loss": config.prior_robust_loss}
+
+
+def solve_with_position_priors(rec, priors_by_name: dict[str, tuple[np.ndarray, np.ndarray]], max_iterations: int,
+                               seed: int, num_threads: int, robust_loss: bool, what: str) -> None:
+    """Bundle-adjust ``rec`` in place with a camera-centre prior (position, 3x3 covariance) for every
+    registered image named in ``priors_by_name``: COLMAP's PosePriorBundleAdjuster, intrinsics fixed,
+    points free. It first aligns the model to the priors by RANSAC (seeded here; COLMAP's default is
+    not), a near-identity for a model that is already in the priors' frame."""
+    import pycolmap
+
+    image_ids = sorted(rec.reg_image_ids())
     priors = []
     for iid in image_ids:
         img = rec.image(iid)
@@ -290,40 +320,25 @@ def adjust_with_gnss_priors(workspace: Path, model_dir: Path, dest: Path, config
             pp.coordinate_system = pycolmap.PosePriorCoordinateSystem.CARTESIAN
             pp.corr_data_id = img.data_id
             priors.append(pp)
-    if len(priors) < 3:  # nothing to weigh honestly (e.g. a receiver that reports no covariance)
-        return {"priors": len(priors), "applied": False,
-                "why": "fewer than 3 keyframes have a GNSS position with a reported sigma"}
-    sigmas = np.sqrt(np.array([np.diag(p.position_covariance) for p in priors]))
     ba = pycolmap.BundleAdjustmentOptions()
     ba.refine_focal_length = ba.refine_principal_point = ba.refine_extra_params = False
     ba.print_summary = False
-    ba.ceres.solver_options.max_num_iterations = config.prior_max_iterations
-    ba.ceres.solver_options.num_threads = 1 if config.deterministic else config.num_threads
+    ba.ceres.solver_options.max_num_iterations = max_iterations
+    ba.ceres.solver_options.num_threads = num_threads
     bac = pycolmap.BundleAdjustmentConfig()
     for iid in image_ids:
         bac.add_image(iid)
     for cid in rec.cameras:
         bac.set_constant_cam_intrinsics(cid)
     popts = pycolmap.PosePriorBundleAdjustmentOptions()
-    # COLMAP's default alignment RANSAC is unseeded (random_seed -1): seed it, one thread
-    popts.alignment_ransac.random_seed = config.seed
+    popts.alignment_ransac.random_seed = seed
     popts.alignment_ransac.num_threads = 1
-    if config.prior_robust_loss:
+    if robust_loss:
         popts.ceres.prior_position_loss_function_type = pycolmap.LossFunctionType.CAUCHY
     summary = pycolmap.create_pose_prior_bundle_adjuster(ba, popts, bac, priors, rec).solve()
     if not summary.is_solution_usable():
-        raise SfmError(f"{workspace}: the bundle adjustment with GNSS priors found no usable solution "
+        raise SfmError(f"{what}: the bundle adjustment with position priors found no usable solution "
                        f"({summary.termination_type})")
-    tmp = dest.with_name(dest.name + ".tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
-    rec.write_binary(str(tmp))
-    replace_folder(tmp, dest)
-    resid = np.array([np.linalg.norm(rec.image(i).projection_center() - priors_by_name[rec.image(i).name][0])
-                      for i in image_ids if rec.image(i).name in priors_by_name])
-    return {"priors": len(priors), "applied": True, "priors_sigma_h_le_0.1m": int((sigmas[:, 0] <= 0.1).sum()),
-            "origin_m": origin.tolist(), "prior_residual_median_m": float(np.median(resid)),
-            "robust_loss": config.prior_robust_loss}
 
 
 def _step_key(settings: dict, upstream: list[str]) -> str:
