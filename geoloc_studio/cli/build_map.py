@@ -37,6 +37,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("--no-odometry", action="store_true",
                    help="do not use the drive's wheel odometry as the distance between keyframes (default: used "
                         "when the drive has an odometry topic and [mapping] use_odometry is true)")
+    b.add_argument("--no-final-ba", action="store_true",
+                   help="no last bundle adjustment with the refined keyframes as priors (the points are then "
+                        "carried by their nearest keyframe's correction)")
     cluster = b.add_mutually_exclusive_group()
     cluster.add_argument("--workers", type=argtypes.int_range(1, 4096), metavar="N",
                          help="build the segments as tasks on a dask LocalCluster of N one-thread workers")
@@ -84,6 +87,8 @@ def run(args) -> int:
         off.update(route_lateral_sigma_m=0.0, ground_sigma_m=0.0)
     if args.no_odometry:
         off["use_odometry"] = False
+    if args.no_final_ba:
+        off["final_bundle_adjustment"] = False
     georef = GeorefConfig(**off)
     config = BuildConfig(keyframes=KeyframeConfig(spacing_m=args.spacing_m), georef=georef,
                          sfm=SfmConfig(pose_priors=not args.no_pose_priors),

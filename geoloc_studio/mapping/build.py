@@ -23,7 +23,7 @@ from geoloc_studio.progress import Progress, check_cancel
 
 # Bumped when a stage's algorithm changes its output for the same settings, so that a
 # workspace made by older code is rebuilt from that stage on instead of being reused.
-STAGE_VERSIONS = {"keyframes": 3, "sfm": 3, "georef": 8, "cleanup": 1, "mappack": 3}
+STAGE_VERSIONS = {"keyframes": 3, "sfm": 3, "georef": 9, "cleanup": 1, "mappack": 3}
 # Rough share of build time per stage, for one overall progress fraction.
 _WEIGHTS = {"keyframes": 0.15, "sfm": 0.7, "georef": 0.02, "cleanup": 0.05, "mappack": 0.08}
 

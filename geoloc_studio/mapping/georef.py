@@ -107,6 +107,9 @@ class GeorefConfig:
     final_bundle_adjustment: bool = True
     final_ba_sigma_floor_m: float = 0.02
     final_ba_max_iterations: int = 50
+    # a Cauchy loss (1 px) on the reprojection errors: the carried points start up to metres off, and
+    # a plain loss let a few bad tracks bend the open squares (160 m canyon: QA 52/59 plain, 55/59 robust)
+    final_ba_robust_reprojection: bool = True
 
 
 @dataclass
@@ -715,7 +718,8 @@ def final_bundle_adjustment(workspace: Path, names: list[str], centres_m: np.nda
         rec.point3D(pid).xyz = points_m[k] - origin
     rec.update_point_3d_errors()
     err_before = float(np.median([rec.point3D(pid).error for pid in pids])) if pids else 0.0
-    solve_with_position_priors(rec, by_name, config.final_ba_max_iterations, config.seed, 1, False, str(workspace))
+    solve_with_position_priors(rec, by_name, config.final_ba_max_iterations, config.seed, 1, False, str(workspace),
+                               robust_reprojection=config.final_ba_robust_reprojection)
     rec.update_point_3d_errors()
     new_centres = np.zeros_like(centres_m)
     new_rot = np.zeros_like(world_rot)
@@ -1102,6 +1106,13 @@ def run_georef(workspace: Path, key: str, config: GeorefConfig = GeorefConfig(),
         else:
             centres_w, world_rot, points_w, reproj, refined["final_bundle_adjustment"] = done
             refined["final_bundle_adjustment"]["elapsed_s"] = round(time.perf_counter() - t0, 2)
+            d = centres_w - (fixes - lever)  # the residual to GNSS of the cameras the pack keeps
+            res = np.linalg.norm(d, axis=1)
+            inl = result.inlier & np.isfinite(res)
+            if inl.any():
+                summary["rmse_m"] = refined["gnss_rmse_m"] = float(np.sqrt(np.mean(res[inl] ** 2)))
+                summary["rmse_h_m"] = refined["gnss_rmse_h_m"] = float(np.sqrt(np.mean((d[inl, :2] ** 2).sum(1))))
+            result.residual_m = np.where(np.isfinite(result.residual_m), res, np.nan)
     summary["refined"] = refined
     summary["gnss_time_offset"] = offset.to_dict()
     summary["uncertainty"] = uncertainty_summary(sig, sfm_only, chain, order, method, backing,

@@ -444,6 +444,12 @@ class PackManifest:
                          f"(+-{100 * odo['scale_error_sigma']:.2f}) estimated between the anchors, "
                          f"{odo['observations']} distances of {odo['window_m']:g} m, residual "
                          f"{odo['residual_rms_m']:.3f} m RMS")
+        fba = ((self.raw.get("georef") or {}).get("refined") or {}).get("final_bundle_adjustment")
+        if fba and fba.get("applied"):
+            lines.append(f"final bundle adjustment with the refined keyframes as priors: points moved median "
+                         f"{fba['point_shift_median_m']:.3f} m (p95 {fba['point_shift_p95_m']:.3f}), keyframes "
+                         f"{fba['keyframe_shift_median_m']:.3f} m; reprojection {fba['reprojection_error_px_before']:.2f}"
+                         f" -> {fba['reprojection_error_px_after']:.2f} px (median), {fba['elapsed_s']:.1f} s")
         o = self.gnss_time_offset
         if o and o.get("fixes"):
             if o.get("identifiable"):

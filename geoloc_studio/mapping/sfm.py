@@ -302,11 +302,13 @@ def adjust_with_gnss_priors(workspace: Path, model_dir: Path, dest: Path, config
 
 
 def solve_with_position_priors(rec, priors_by_name: dict[str, tuple[np.ndarray, np.ndarray]], max_iterations: int,
-                               seed: int, num_threads: int, robust_loss: bool, what: str) -> None:
+                               seed: int, num_threads: int, robust_loss: bool, what: str,
+                               robust_reprojection: bool = False) -> None:
     """Bundle-adjust ``rec`` in place with a camera-centre prior (position, 3x3 covariance) for every
     registered image named in ``priors_by_name``: COLMAP's PosePriorBundleAdjuster, intrinsics fixed,
     points free. It first aligns the model to the priors by RANSAC (seeded here; COLMAP's default is
-    not), a near-identity for a model that is already in the priors' frame."""
+    not), a near-identity for a model that is already in the priors' frame. ``robust_loss``: a Cauchy
+    loss on the prior residuals; ``robust_reprojection``: one (scale 1 px) on the reprojection errors."""
     import pycolmap
 
     image_ids = sorted(rec.reg_image_ids())
@@ -325,6 +327,8 @@ def solve_with_position_priors(rec, priors_by_name: dict[str, tuple[np.ndarray, 
     ba.print_summary = False
     ba.ceres.solver_options.max_num_iterations = max_iterations
     ba.ceres.solver_options.num_threads = num_threads
+    if robust_reprojection:
+        ba.ceres.loss_function_type = pycolmap.LossFunctionType.CAUCHY
     bac = pycolmap.BundleAdjustmentConfig()
     for iid in image_ids:
         bac.add_image(iid)
