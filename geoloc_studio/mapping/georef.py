@@ -677,6 +677,7 @@ def _wall_shift_rows(walls: WallTerm, w: np.ndarray, p: np.ndarray, B: np.ndarra
         return np.zeros((0, n_unk)), np.zeros(0), stats, along_kf
     return np.vstack(rows), np.concatenate(rhs), stats, along_kf
 
+
 def final_bundle_adjustment(workspace: Path, names: list[str], centres_m: np.ndarray,
                             world_rot: np.ndarray, points_m: np.ndarray, sigma_m: np.ndarray, order: np.ndarray,
                             config: GeorefConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict] | None:
