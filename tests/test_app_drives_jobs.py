@@ -48,6 +48,14 @@ def _cells(table) -> list[list[str]]:
     return [[str(c) for c in table.get_row_at(r)] for r in range(table.row_count)]
 
 
+async def open_on_drives_tab(pilot) -> None:
+    """Open the project, wait until its drives are read (in the background), show the Drives tab."""
+    await open_and_wait(pilot, checks=False)
+    await wait_until(pilot, lambda: pilot.app.session.drives is not None, what="the drives")
+    await pilot.press("5")
+    await pilot.pause()
+
+
 async def _map_track(pilot):
     """The track the Route map draws (its tab shown, as hidden tabs redraw when shown), back on Drives."""
     await pilot.press("2")
@@ -61,9 +69,7 @@ async def test_drives_panel_table_missing_file_coverage_and_track(forecast_proje
     monkeypatch.chdir(forecast_project.parent)  # the hint names the project as the user would type it
     app = GeolocApp(forecast_project)
     async with app.run_test(size=SIZE) as pilot:
-        await open_and_wait(pilot, checks=False)
-        await wait_until(pilot, lambda: app.session.drives is not None, what="the drives")
-        await pilot.press("5")
+        await open_on_drives_tab(pilot)
         rows = _cells(app.main.query_one("#drives-table"))
         assert [r[0] for r in rows] == ["clip_foxglove", "mapping"]
         info = drive_info(CLIP)
@@ -268,10 +274,7 @@ async def test_drives_columns_that_tell_drives_apart_fit_80_columns(forecast_pro
     _with_drives(forecast_project)
     app = GeolocApp(forecast_project)
     async with app.run_test(size=(80, 24)) as pilot:
-        await open_and_wait(pilot, checks=False)
-        await wait_until(pilot, lambda: app.session.drives is not None, what="the drives")
-        await pilot.press("5")
-        await pilot.pause()
+        await open_on_drives_tab(pilot)
         table = app.main.query_one("#drives-table")
         header = table.render_line(0).text
         # frames and fix shares fell off the right edge behind the file path (issue 15)

@@ -332,15 +332,12 @@ async def test_the_drives_tab_first_shown_after_the_read_says_it_is_done(forecas
     # `5` once the drives were read (in the background, from the Overview): the tab said
     # "reading the drives ... 0%" over the table of the drives it had read.
     from geoloc_studio.app.panes.drives import DrivesPane
-    from test_app_drives_jobs import _with_drives
+    from test_app_drives_jobs import _with_drives, open_on_drives_tab
 
     _with_drives(forecast_project)  # one readable drive, one missing
     app = GeolocApp(forecast_project)
     async with app.run_test(size=(160, 50)) as pilot:
-        await open_and_wait(pilot, checks=False)
-        await wait_until(pilot, lambda: app.session.drives is not None, what="the drives")
-        await pilot.press("5")
-        await pilot.pause()
+        await open_on_drives_tab(pilot)
         panel = app.main.pane(DrivesPane).panel
         assert str(panel.status_line.render()) == "1 of 2 drive(s) missing or unreadable"
         assert panel.bar.progress is None or panel.bar.progress >= 1.0

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from geoloc_studio.drives.odometry import odometry_track
+from geoloc_studio.drives.odometry import MAX_GAP_S, odometry_track
 from geoloc_studio.drives.reader import CameraInfoMsg, DriveReader, GnssMsg, ImageMsg, ImuMsg, OdometryMsg
 
 STATUS_NAMES = {-1: "no fix", 0: "fix", 1: "SBAS/float", 2: "GBAS/RTK"}
@@ -133,9 +133,7 @@ def scan_drive(path: str | Path, topics: dict[str, str] | None = None,
     hist = {STATUS_NAMES.get(int(s), str(s)): int((status == s).sum()) for s in sorted(set(status.tolist()))}
     med = {STATUS_NAMES.get(int(s), str(s)): float(np.nanmedian(sig[status == s]))
            for s in sorted(set(status.tolist())) if s >= 0 and np.isfinite(sig[status == s]).any()}
-    img_st = next((s for s in rep.channels.values() if s.topic == roles["image"]), None)
-    odo_st = next((s for s in rep.channels.values() if s.topic == roles["odometry"]), None)
-    imu_st = next((s for s in rep.channels.values() if s.topic == roles["imu"]), None)
+    img_st, odo_st, imu_st = (rd.channel_for(r) for r in ("image", "odometry", "imu"))
     track = odometry_track(odo, odo_st.schema) if odo_st is not None else None
     if odo_st is not None and track is None:
         warnings.append(f"{rd.path}: odometry topic {odo_st.topic}: {len(odo)} usable of {odo_st.count} messages, "
@@ -145,8 +143,8 @@ def scan_drive(path: str | Path, topics: dict[str, str] | None = None,
         odometry = track.summary() | {"speed_median_m_s": round(float(np.median([m.speed_m_s for m in odo])), 2)}
         if track.piece[-1] > 0:
             warnings.append(f"{rd.path}: odometry topic {track.topic}: {int(track.piece[-1])} gaps over "
-                            f"0.25 s; distances are not carried across them")
-    gn_st = next((s for s in rep.channels.values() if s.topic == roles["gnss"]), None)
+                            f"{MAX_GAP_S:g} s; distances are not carried across them")
+    gn_st = rd.channel_for("gnss")
     info = DriveInfo(
         path=str(rd.path), bytes=rd.path.stat().st_size,
         channels=[{"topic": s.topic, "schema": s.schema, "encoding": s.message_encoding, "role": s.role,

@@ -98,6 +98,7 @@ def read_odometry(path: str | Path, topics: dict[str, str] | None = None):
 def odometry_findings(project) -> list:
     """`check`'s findings on the drives' wheel odometry (``project.checks.Finding``): which topic a
     build will use and how much it covers, or that there is none (optional), or why it cannot."""
+    from geoloc_studio.drives.odometry import MAX_GAP_S
     from geoloc_studio.errors import GeolocError
     from geoloc_studio.project.checks import Finding
 
@@ -118,7 +119,7 @@ def odometry_findings(project) -> list:
                                                 "then rests on SfM, GNSS and the DSM's walls)"))
             continue
         o = track.summary()
-        gaps = f", {o['pieces'] - 1} gaps over 0.25 s" if o["pieces"] > 1 else ""
+        gaps = f", {o['pieces'] - 1} gaps over {MAX_GAP_S:g} s" if o["pieces"] > 1 else ""
         out.append(Finding("ok", "mapping", f"{d.name}: wheel odometry on {o['topic']} ({o['schema']}, "
                                             f"{o['rate_hz']:.0f} Hz, {o['travel_m']:.0f} m{gaps})"
                                             + ("" if use else "; not used: [mapping] use_odometry = false")))
