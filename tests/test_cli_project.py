@@ -101,8 +101,9 @@ def test_broken_project_file_gets_precise_errors(tmp_path, inputs, capsys):
     capsys.readouterr()
     assert main(["check", str(tmp_path / "proj")]) == 1
     err = capsys.readouterr().err
-    assert "project.toml: forecast.azimuth_step_deg = -2: must be > 0 and divide 360" in err
-    assert "project.toml: forecast.margn_m: unknown key (did you mean 'margin_m'?)" in err
+    # the whole path: with several projects open, "project.toml" alone does not say which
+    assert f"{f}: forecast.azimuth_step_deg = -2: must be > 0 and divide 360" in err
+    assert f"{f}: forecast.margn_m: unknown key (did you mean 'margin_m'?)" in err
     assert "Traceback" not in err
 
 

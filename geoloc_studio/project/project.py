@@ -32,7 +32,7 @@ class ProjectError(GeolocError):
 
     def __init__(self, path: Path, problems: list[str]):
         self.problems = problems
-        lines = [f"{path.name}: {p}" for p in problems]
+        lines = [f"{path}: {p}" for p in problems]
         super().__init__("\n".join(lines) if len(lines) > 1 else lines[0], path)
 
 
