@@ -19,7 +19,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                               help="render the sample drives of a sample project (mapping, qa, Foxglove clip)",
                               description="Renders camera frames over every visual segment (+ margin) and GNSS/IMU "
                                           "over the whole route, writes PROJECT/drives/*.mcap and registers them. "
-                                          "Deterministic; takes a while (~0.8 s a frame on 2 cores).")
+                                          "Deterministic; takes a while (~0.5 s a frame on 2 cores).")
     p.add_argument("project", nargs="?", default="sample_projects/urban_canyon",
                    help="default: sample_projects/urban_canyon")
     p.add_argument("--only", nargs="+", choices=DRIVE_NAMES, help="drives to (re)generate")
