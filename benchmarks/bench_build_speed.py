@@ -38,6 +38,7 @@ from geoloc_studio.mapping.keyframes import KeyframeConfig
 from geoloc_studio.mapping.mappack import MapPack
 from geoloc_studio.mapping.relocalise import reference_positions, relocalise_frames
 from geoloc_studio.mapping.sfm import SfmConfig
+from geoloc_studio.mapping.stages import read_marker
 
 # name -> (keyframe settings, SfM settings); "old" is the SfM path before issue 13 item 4,
 # "new" today's default (COLMAP's SIFT per thread in name order, pairs by travel on 2 threads)
@@ -55,6 +56,13 @@ VARIANTS = {
     "cv-seq": ({}, {"extractor": "opencv", "matcher": "sequential"}),  # OpenCV SIFT, sequential matching
     "colmap-travel": ({}, {"extractor": "colmap"}),  # COLMAP's one-call SIFT, pairs by travel
     "opencv": ({}, {"extractor": "opencv"}),  # OpenCV's SIFT per thread, in name order
+    # COLMAP's SIFT from the image's own resolution (first octave 0) against the doubled image (-1)
+    "oct-1": ({}, {"sift_first_octave": -1}),
+    "oct0": ({}, {"sift_first_octave": 0}),
+    "oct0-1.0m": ({"spacing_m": 1.0}, {"sift_first_octave": 0}),  # frames 0.8 m apart: still every frame
+    "oct0-1.5m": ({"spacing_m": 1.5}, {"sift_first_octave": 0}),  # every 2nd frame, still the next 10 paired
+    "oct0-fine2": ({}, {"sift_first_octave": 0, "sift_fine_every": 2}),  # every 2nd keyframe from -1
+    "oct0-fine3": ({}, {"sift_first_octave": 0, "sift_fine_every": 3}),
 }
 
 
@@ -129,7 +137,7 @@ def main() -> int:
     rows = []
     for name in args.variants.split(","):
         try:
-            result, _ws, pack, loads = run_variant(name, inputs, lever, tmp)
+            result, ws, pack, loads = run_variant(name, inputs, lever, tmp)
         except GeolocError as exc:  # e.g. a spacing too wide to hold the model together
             print(f"\n{name}: failed: {exc}")
             continue
@@ -144,6 +152,8 @@ def main() -> int:
         print(f"\n{name}: load {loads}; {result.keyframes} keyframes, {sfm.get('registered')} registered, "
               f"{sfm.get('points')} SfM points")
         print(f"  stages: {result.describe_stages()}")
+        ext, mat = (read_marker(ws, s) or {} for s in ("sfm_extract", "sfm_match"))
+        print(f"  SIFT keypoints per keyframe {ext.get('info', {}).get('features')}; pairs {mat.get('info')}")
         print(f"  keyframes vs truth: RMSE {np.sqrt(np.nanmean(err ** 2)):.3f} m, along RMS "
               f"{np.sqrt(np.nanmean(along ** 2)):.3f} m; QA {q.succeeded}/{q.frames} = {q.success_rate:.1%}, median "
               f"{q.median_error_m:.3f} m, p95 {q.p95_error_m:.3f} m; pack {m['counts']['points']} points, "
