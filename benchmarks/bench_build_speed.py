@@ -61,8 +61,7 @@ VARIANTS = {
     "oct0": ({}, {"sift_first_octave": 0}),
     "oct0-1.0m": ({"spacing_m": 1.0}, {"sift_first_octave": 0}),  # frames 0.8 m apart: still every frame
     "oct0-1.5m": ({"spacing_m": 1.5}, {"sift_first_octave": 0}),  # every 2nd frame, still the next 10 paired
-    "oct0-fine2": ({}, {"sift_first_octave": 0, "sift_fine_every": 2}),  # every 2nd keyframe from -1
-    "oct0-fine3": ({}, {"sift_first_octave": 0, "sift_fine_every": 3}),
+    "pairs-5m-6": ({}, {"pair_window_m": 5.0, "min_pair_neighbours": 6}),  # ~0.6x the pairs at 0.8 m
 }
 
 

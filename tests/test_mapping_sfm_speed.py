@@ -82,17 +82,11 @@ def test_first_octave_zero_skips_the_doubled_image(keyframes, tmp_path, extracto
     # -1 doubles the image before SIFT (the finest keypoints, ~4x the pixels); 0 starts at the
     # image as it is: the finest scale's keypoints are gone, the coarser ones remain
     images, names = keyframes
-    got, features = {}, {}
-    for octave, fine_every in ((-1, 0), (0, 0), (0, 2)):
-        config = SfmConfig(max_num_features=8000, extractor=extractor, sift_first_octave=octave,
-                           sift_fine_every=fine_every, num_threads=2)
-        db_path = tmp_path / f"o{octave}-{fine_every}.db"
-        got[octave, fine_every] = extract_in_name_order(db_path, images, names, _reader(), config)
-        features[octave, fine_every] = _features(db_path)
-    assert got[0, 0]["min"] > 100 and got[0, 0]["median"] < 0.7 * got[-1, 0]["median"]
-    # every 2nd keyframe (in name order) from the doubled image, the others from the image itself
-    for k, name in enumerate(names):
-        assert features[0, 2][name] == features[-1 if k % 2 == 0 else 0, 0][name]
+    got = {}
+    for octave in (-1, 0):
+        config = SfmConfig(max_num_features=8000, extractor=extractor, sift_first_octave=octave, num_threads=2)
+        got[octave] = extract_in_name_order(tmp_path / f"o{octave}.db", images, names, _reader(), config)
+    assert got[0]["min"] > 100 and got[0]["median"] < 0.7 * got[-1]["median"]
 
 
 def _pairs_written(db_path, names, pairs):

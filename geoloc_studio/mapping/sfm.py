@@ -45,13 +45,10 @@ class SfmConfig:
     extractor: str = "colmap-pool"
     # COLMAP's SIFT octave to start from: -1 (COLMAP's default) doubles the image first, 4x the
     # pixels, for keypoints finer than the image's own pixels; 0 starts at the image as it is
-    # (OpenCV's extractor: the image halved before its always-doubling SIFT). Measured against
-    # each other in docs/mapping.md (build speed, first octave).
+    # (OpenCV's extractor: the image halved before its always-doubling SIFT). 0 halved the build
+    # on two canyons but lost the far points beyond the run's end, and with them 9-25 % of the QA
+    # frames (docs/mapping.md, build speed: the front of SfM), so -1 stays the default.
     sift_first_octave: int = -1
-    # ... and on every this many-th keyframe (0: none) one octave finer: with first octave 0 the
-    # far facades' fine texture is lost, and the QA frames that look down the street need it
-    # (colmap-pool and opencv only)
-    sift_fine_every: int = 0
     # "travel": the pairs of keyframes within pair_window_m of travel (their chainage, from GNSS or
     # image motion), matched and verified by COLMAP on num_threads threads; "sequential":
     # COLMAP's match_sequential (each keyframe with its next ``overlap``), on one thread when
@@ -169,8 +166,7 @@ def run_sfm(
     # Each step's key holds only what changes its output, so a rerun with other mapping settings
     # keeps the SIFT and the matches (minutes), and other matching settings keep the SIFT.
     images_key = (read_marker(workspace, "keyframes") or {}).get("key", key)
-    k_extract = _step_key({f: getattr(config, f) for f in ("max_num_features", "extractor", "sift_first_octave",
-                                                          "sift_fine_every")}
+    k_extract = _step_key({f: getattr(config, f) for f in ("max_num_features", "extractor", "sift_first_octave")}
                           | {"one_thread": config.deterministic and config.extractor == "colmap"},
                           [images_key, "extract v4"])
     reused = []  # steps whose outputs came from an earlier run
@@ -187,7 +183,7 @@ def run_sfm(
                                              camera_params=",".join(f"{v:.6f}" for v in camera.params))
         if config.extractor in ("opencv", "colmap-pool"):
             features = extract_in_name_order(db_path, images, names, reader, config, progress, cancel)
-        elif config.extractor == "colmap" and not config.sift_fine_every:
+        elif config.extractor == "colmap":
             extraction = pycolmap.FeatureExtractionOptions(
                 num_threads=1 if config.deterministic else config.num_threads, use_gpu=False)
             extraction.sift.max_num_features = config.max_num_features
@@ -198,8 +194,7 @@ def run_sfm(
                              reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
             features = None
         else:
-            raise ValueError(f"SfmConfig.extractor: {config.extractor!r} is not 'colmap-pool', 'opencv' or 'colmap' "
-                             "(and 'colmap' takes no sift_fine_every)")
+            raise ValueError(f"SfmConfig.extractor: {config.extractor!r} is not 'colmap-pool', 'opencv' or 'colmap'")
         mark_done(workspace, "sfm_extract", k_extract, [],
                   {"images": len(names), "features": features, "elapsed_s": round(time.perf_counter() - t0, 3)})
 
@@ -314,13 +309,6 @@ def run_sfm(
     return info
 
 
-def sift_octave(config: SfmConfig, k: int) -> int:
-    """The first SIFT octave of the ``k``-th keyframe in name order: ``sift_first_octave``, one
-    finer on every ``sift_fine_every``-th keyframe."""
-    fine = config.sift_fine_every > 0 and k % config.sift_fine_every == 0
-    return config.sift_first_octave - 1 if fine else config.sift_first_octave
-
-
 def extract_in_name_order(db_path: Path, images: Path, names: list[str], reader, config: SfmConfig,
                    progress: Progress | None = None, cancel: threading.Event | None = None) -> dict:
     """SIFT of every keyframe (COLMAP's, or OpenCV's by
@@ -336,34 +324,29 @@ def extract_in_name_order(db_path: Path, images: Path, names: list[str], reader,
     pycolmap.Database.open(str(db_path)).close()  # import_images wants the database to exist
     pycolmap.import_images(db_path, images, pycolmap.CameraMode.SINGLE, names, reader)
 
-    local = threading.local()  # one COLMAP extractor per thread and first octave
+    local = threading.local()  # one COLMAP extractor per thread
 
-    def one(index_name: tuple[int, str]) -> tuple[np.ndarray, np.ndarray]:
-        index, name = index_name
+    def one(name: str) -> tuple[np.ndarray, np.ndarray]:
         if cancel is not None and cancel.is_set():
             return np.zeros((0, 2)), np.zeros((0, 128), np.uint8)
         grey = cv2.imread(str(images / name), cv2.IMREAD_GRAYSCALE)
-        octave = sift_octave(config, index)
         if config.extractor == "colmap-pool":
-            if not hasattr(local, "sifts"):
-                local.sifts = {}
-            sifts = local.sifts
-            if octave not in sifts:
+            if not hasattr(local, "sift"):
                 opts = pycolmap.FeatureExtractionOptions(num_threads=1, use_gpu=False)
                 opts.sift.max_num_features = config.max_num_features
-                opts.sift.first_octave = octave
-                sifts[octave] = pycolmap.FeatureExtractor.create(opts, pycolmap.Device.cpu)
-            kp, desc = sifts[octave].extract_from_uint8_array(grey)
+                opts.sift.first_octave = config.sift_first_octave
+                local.sift = pycolmap.FeatureExtractor.create(opts, pycolmap.Device.cpu)
+            kp, desc = local.sift.extract_from_uint8_array(grey)
             return np.array([(k.x, k.y) for k in kp], np.float64).reshape(-1, 2), np.asarray(desc.data, np.uint8)
         sift = cv2.SIFT_create(nfeatures=config.max_num_features, contrastThreshold=CONTRAST_THRESHOLD)
-        return opencv_sift(sift, grey, scale=2.0 ** -(octave + 1))
+        return opencv_sift(sift, grey, scale=2.0 ** -(config.sift_first_octave + 1))
 
     counts = []
     db = pycolmap.Database.open(str(db_path))
     try:
         ids = {img.name: img.image_id for img in db.read_all_images()}
         with ThreadPoolExecutor(max(config.num_threads, 1)) as pool:
-            for k, (name, (xy, desc)) in enumerate(zip(names, pool.map(one, enumerate(names)), strict=True)):
+            for k, (name, (xy, desc)) in enumerate(zip(names, pool.map(one, names), strict=True)):
                 check_cancel(cancel, "feature extraction")
                 db.write_keypoints(ids[name], xy.astype(np.float32))
                 db.write_descriptors(ids[name], pycolmap.FeatureDescriptors(pycolmap.FeatureExtractorType.SIFT, desc))
