@@ -17,6 +17,7 @@ whether every pack file is byte-identical.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import hashlib
 import json
 import os
@@ -62,6 +63,9 @@ VARIANTS = {
     "oct0-1.0m": ({"spacing_m": 1.0}, {"sift_first_octave": 0}),  # frames 0.8 m apart: still every frame
     "oct0-1.5m": ({"spacing_m": 1.5}, {"sift_first_octave": 0}),  # every 2nd frame, still the next 10 paired
     "pairs-5m-6": ({}, {"pair_window_m": 5.0, "min_pair_neighbours": 6}),  # ~0.6x the pairs at 0.8 m
+    # first octave 0 with the keyframes 20 m further past each end of the segment (margin_m, the
+    # project's 10 m + 20): the points beyond the run's end seen close up, not only from afar
+    "oct0-margin30": ({"margin_m": 30.0}, {"sift_first_octave": 0}),
 }
 
 
@@ -99,7 +103,10 @@ def pack_digest(pack_dir: Path) -> str:
 
 def run_variant(name: str, inputs, lever: float, tmp: Path, tag: str = "") -> tuple:
     kf_over, sfm_over = VARIANTS[name]
-    config = BuildConfig(keyframes=KeyframeConfig(**kf_over), sfm=SfmConfig(**sfm_over),
+    if "margin_m" in kf_over:  # the build's window only: the QA frames stay those of the segment's
+        inputs = dataclasses.replace(inputs, margin_m=kf_over["margin_m"])
+    config = BuildConfig(keyframes=KeyframeConfig(**{k: v for k, v in kf_over.items() if k != "margin_m"}),
+                         sfm=SfmConfig(**sfm_over),
                          georef=GeorefConfig(antenna_above_camera_m=lever))
     ws, pack = tmp / f"ws-{name}{tag}", tmp / f"pack-{name}{tag}"
     shutil.rmtree(ws, ignore_errors=True)
