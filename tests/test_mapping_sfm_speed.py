@@ -77,6 +77,18 @@ def test_features_are_the_same_on_one_or_two_threads(keyframes, tmp_path, extrac
     assert [got[2][n][0] for n in names] == list(range(1, len(names) + 1))
 
 
+@pytest.mark.parametrize("extractor", ["colmap-pool", "opencv"])
+def test_first_octave_zero_skips_the_doubled_image(keyframes, tmp_path, extractor):
+    # -1 doubles the image before SIFT (the finest keypoints, ~4x the pixels); 0 starts at the
+    # image as it is: the finest scale's keypoints are gone, the coarser ones remain
+    images, names = keyframes
+    got = {}
+    for octave in (-1, 0):
+        config = SfmConfig(max_num_features=8000, extractor=extractor, sift_first_octave=octave, num_threads=2)
+        got[octave] = extract_in_name_order(tmp_path / f"o{octave}.db", images, names, _reader(), config)
+    assert got[0]["min"] > 100 and got[0]["median"] < 0.7 * got[-1]["median"]
+
+
 def _pairs_written(db_path, names, pairs):
     import pycolmap
 

@@ -43,6 +43,12 @@ class SfmConfig:
     # pycolmap's extract_features, on one thread when deterministic (it numbers the images in
     # the order their extraction finishes; the previous default)
     extractor: str = "colmap-pool"
+    # COLMAP's SIFT octave to start from: -1 (COLMAP's default) doubles the image first, 4x the
+    # pixels, for keypoints finer than the image's own pixels; 0 starts at the image as it is
+    # (OpenCV's extractor: the image halved before its always-doubling SIFT). 0 halved the build
+    # on two canyons but lost the far points beyond the run's end, and with them 9-25 % of the QA
+    # frames (docs/mapping.md, build speed: the front of SfM), so -1 stays the default.
+    sift_first_octave: int = -1
     # "travel": the pairs of keyframes within pair_window_m of travel (their chainage, from GNSS or
     # image motion), matched and verified by COLMAP on num_threads threads; "sequential":
     # COLMAP's match_sequential (each keyframe with its next ``overlap``), on one thread when
@@ -160,9 +166,9 @@ def run_sfm(
     # Each step's key holds only what changes its output, so a rerun with other mapping settings
     # keeps the SIFT and the matches (minutes), and other matching settings keep the SIFT.
     images_key = (read_marker(workspace, "keyframes") or {}).get("key", key)
-    k_extract = _step_key({f: getattr(config, f) for f in ("max_num_features", "extractor")}
+    k_extract = _step_key({f: getattr(config, f) for f in ("max_num_features", "extractor", "sift_first_octave")}
                           | {"one_thread": config.deterministic and config.extractor == "colmap"},
-                          [images_key, "extract v3"])
+                          [images_key, "extract v4"])
     reused = []  # steps whose outputs came from an earlier run
     if is_done(workspace, "sfm_extract", k_extract) and db_path.exists():
         reused.append("sfm_extract")
@@ -181,6 +187,7 @@ def run_sfm(
             extraction = pycolmap.FeatureExtractionOptions(
                 num_threads=1 if config.deterministic else config.num_threads, use_gpu=False)
             extraction.sift.max_num_features = config.max_num_features
+            extraction.sift.first_octave = config.sift_first_octave
             poll = _heartbeat(progress, 0.0, f"extracting SIFT from {len(names)} keyframes")
             _run_cancellable(pycolmap.extract_features, cancel, "feature extraction", poll, database_path=db_path,
                              image_path=images, image_names=names, camera_mode=pycolmap.CameraMode.SINGLE,
@@ -327,11 +334,12 @@ def extract_in_name_order(db_path: Path, images: Path, names: list[str], reader,
             if not hasattr(local, "sift"):
                 opts = pycolmap.FeatureExtractionOptions(num_threads=1, use_gpu=False)
                 opts.sift.max_num_features = config.max_num_features
+                opts.sift.first_octave = config.sift_first_octave
                 local.sift = pycolmap.FeatureExtractor.create(opts, pycolmap.Device.cpu)
             kp, desc = local.sift.extract_from_uint8_array(grey)
             return np.array([(k.x, k.y) for k in kp], np.float64).reshape(-1, 2), np.asarray(desc.data, np.uint8)
         sift = cv2.SIFT_create(nfeatures=config.max_num_features, contrastThreshold=CONTRAST_THRESHOLD)
-        return opencv_sift(sift, grey)
+        return opencv_sift(sift, grey, scale=2.0 ** -(config.sift_first_octave + 1))
 
     counts = []
     db = pycolmap.Database.open(str(db_path))
