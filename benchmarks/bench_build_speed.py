@@ -39,8 +39,14 @@ from geoloc_studio.mapping.mappack import MapPack
 from geoloc_studio.mapping.relocalise import reference_positions, relocalise_frames
 from geoloc_studio.mapping.sfm import SfmConfig
 
-# name -> (keyframe settings, SfM settings); "old" is the SfM path before issue 13 item 4,
-# "new" today's default (COLMAP's SIFT per thread in name order, pairs by travel on 2 threads)
+# the mapper and BA settings before session 5 (issue 13, item 4: the back of SfM)
+BACK_S4 = {"ba_global_ratio": 1.1, "ba_global_ignore_redundant_points": False, "ba_global_max_iterations": -1,
+           "ba_global_max_refinements": 5, "ba_local_max_iterations": -1, "ba_local_max_refinements": 2,
+           "prior_max_iterations": 100}
+FAST_MAPPER = {"ba_global_ratio": 1.5, "ba_global_ignore_redundant_points": True, "ba_global_max_refinements": 1,
+               "ba_local_max_refinements": 1}
+# name -> (keyframe settings, SfM settings[, georef settings]); "old" is the SfM path before issue 13
+# item 4, "new" today's default (COLMAP's SIFT per thread in name order, pairs by travel on 2 threads)
 VARIANTS = {
     "old": ({}, {"extractor": "colmap", "matcher": "sequential", "num_threads": 1}),
     "new": ({}, {}),
@@ -49,13 +55,28 @@ VARIANTS = {
     "new-1.0m": ({"spacing_m": 1.0}, {"pair_window_m": 7.5}),
     "new-1.5m": ({"spacing_m": 1.5}, {"pair_window_m": 7.5}),
     "new-win5": ({}, {"pair_window_m": 5.0}),
-    "new-ba1.4": ({}, {"ba_global_ratio": 1.4}),
     "new-mt": ({}, {"deterministic": False}),
     "new-win10": ({}, {"pair_window_m": 10.0}),
     "cv-seq": ({}, {"extractor": "opencv", "matcher": "sequential"}),  # OpenCV SIFT, sequential matching
     "colmap-travel": ({}, {"extractor": "colmap"}),  # COLMAP's one-call SIFT, pairs by travel
     "opencv": ({}, {"extractor": "opencv"}),  # OpenCV's SIFT per thread, in name order
+    # the back of SfM (mapper, GNSS-prior BA, final BA), against its settings before session 5's
+    # ("back-s4"; "new" is today's: all of map-fast plus the iteration caps); these share the SIFT and matches
+    "back-s4": ({}, BACK_S4, {"final_ba_max_iterations": 50}),
+    "map-ratio1.5": ({}, BACK_S4 | {"ba_global_ratio": 1.5}, {"final_ba_max_iterations": 50}),  # fewer global BAs
+    "map-redundant": ({}, BACK_S4 | {"ba_global_ignore_redundant_points": True}, {"final_ba_max_iterations": 50}),
+    "map-refine1": ({}, BACK_S4 | {"ba_global_max_refinements": 1, "ba_local_max_refinements": 1},
+                    {"final_ba_max_iterations": 50}),
+    "map-fast": ({}, BACK_S4 | FAST_MAPPER, {"final_ba_max_iterations": 50}),  # the three above together
+    "ba-caps": ({}, BACK_S4 | {"prior_max_iterations": 30}, {"final_ba_max_iterations": 20}),  # prior BA, final BA
+    "fast": ({}, BACK_S4 | FAST_MAPPER | {"prior_max_iterations": 30}, {"final_ba_max_iterations": 20}),
+    "fast-caps15": ({}, BACK_S4 | FAST_MAPPER | {"prior_max_iterations": 15}, {"final_ba_max_iterations": 10}),
 }
+# what SfM's extraction and matching depend on: variants that differ only in other settings share them
+FRONT_SETTINGS = ("max_num_features", "extractor", "matcher", "pair_window_m", "min_pair_neighbours",
+                  "match_ratio", "overlap", "quadratic_overlap", "seed", "deterministic", "num_threads")
+SHARED_FILES = ("keyframes", "keyframes.json", "keyframes.done.json", "sfm_extract.done.json",
+                "sfm_match.done.json", "sfm/database.db", "sfm/matching.key", "sfm/pairs.txt")
 
 
 def setup(args, tmp: Path):
@@ -69,7 +90,7 @@ def setup(args, tmp: Path):
     from geoloc_studio.project import Project
 
     project = Project.load(args.project)
-    seg = next(s for s in project.model.segments if s.mode == "visual")
+    seg = next(s for s in project.model.segments if s.mode == "visual" and args.segment in (None, s.id))
     inputs = build_inputs(project, seg.id, "mapping")
     frames, fixes, camera = inputs.load_drive()
     inputs.load_drive = lambda: (frames, fixes, camera)
@@ -85,43 +106,73 @@ def load() -> str:
     return " ".join(f"{v:.1f}" for v in os.getloadavg())
 
 
+def cpu_s() -> float:
+    """This process's CPU seconds (user + system, every thread): at a load of 5-10 on 2 cores
+    the same single-threaded mapping took 23 s or 106 s of wall time, its CPU time does not vary so."""
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
 def pack_digest(pack_dir: Path) -> str:
     files = MapPack.open(pack_dir).manifest["files"]
     return hashlib.sha256(json.dumps(files, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def run_variant(name: str, inputs, lever: float, tmp: Path, tag: str = "") -> tuple:
-    kf_over, sfm_over = VARIANTS[name]
+    kf_over, sfm_over, *rest = VARIANTS[name]
+    georef_over = rest[0] if rest else {}
     config = BuildConfig(keyframes=KeyframeConfig(**kf_over), sfm=SfmConfig(**sfm_over),
-                         georef=GeorefConfig(antenna_above_camera_m=lever))
+                         georef=GeorefConfig(antenna_above_camera_m=lever, **georef_over))
     ws, pack = tmp / f"ws-{name}{tag}", tmp / f"pack-{name}{tag}"
     shutil.rmtree(ws, ignore_errors=True)
     shutil.rmtree(pack, ignore_errors=True)
-    shared = tmp / f"keyframes-{json.dumps(kf_over, sort_keys=True)}"
-    if shared.exists():  # the same keyframes: made once, by the first variant that needs them
+    front = {k: v for k, v in sfm_over.items() if k in FRONT_SETTINGS}
+    # the same keyframes and matches: made once, by the first variant that needs them (--repeat
+    # too: it checks what the variant's own settings make); their markers' keys decide reuse
+    shared = tmp / f"front-{json.dumps([kf_over, front], sort_keys=True)}"
+    if shared.exists():
         shutil.copytree(shared, ws)
-    before = load()
+    before, cpu0 = load(), cpu_s()
     result = build_map(inputs, ws, pack, config)
+    result.cpu_s = cpu_s() - cpu0
     if not shared.exists():
-        shared.mkdir()
-        for f in ("keyframes", "keyframes.json", "keyframes.done.json"):
-            src = ws / f
-            (shutil.copytree if src.is_dir() else shutil.copy2)(src, shared / f)
+        for f in SHARED_FILES:
+            src, dst = ws / f, shared / f
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            if src.is_dir():
+                shutil.copytree(src, dst)
+            elif src.exists():
+                shutil.copy2(src, dst)
     return result, ws, pack, f"{before} -> {load()}"
 
 
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--project", help="a project (its first visual segment; drives 'mapping' and 'qa' with .gt.csv)")
+    ap.add_argument("--segment", help="the project's segment (default: its first visual one)")
+    ap.add_argument("--seed-workspace", metavar="DIR",
+                    help="start the default's SIFT and matches from this build workspace (e.g. the project's cache)")
     ap.add_argument("--workdir", default="/tmp/bench-build-speed")
     ap.add_argument("--variants", default="old,new", help=f"comma-separated, of: {', '.join(VARIANTS)}")
     ap.add_argument("--every", type=int, default=2, help="QA frames: every N-th (default 2)")
-    ap.add_argument("--repeat", metavar="VARIANT", help="build this variant again from scratch; compare the packs")
+    ap.add_argument("--repeat", metavar="VARIANT",
+                    help="build this variant again (from the shared keyframes, SIFT and matches); compare the packs")
     args = ap.parse_args()
     tmp = Path(args.workdir)
     tmp.mkdir(parents=True, exist_ok=True)
-    for old in tmp.glob("keyframes-*"):
+    for old in tmp.glob("front-*"):
         shutil.rmtree(old)
+    if args.seed_workspace:  # an earlier build's keyframes, SIFT and matches (their keys decide reuse)
+        seed = tmp / f"front-{json.dumps([{}, {}], sort_keys=True)}"
+        for f in SHARED_FILES:
+            src, dst = Path(args.seed_workspace) / f, seed / f
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            if src.is_dir():
+                shutil.copytree(src, dst)
+            elif src.exists():
+                shutil.copy2(src, dst)
     inputs, truth, qa_frames, qa_fixes, qa_truth, lever = setup(args, tmp)
     seg_m = inputs.end_m - inputs.start_m
     print(f"segment {inputs.segment_id} {inputs.start_m:.0f}-{inputs.end_m:.0f} m ({seg_m:.0f} m); "
@@ -139,11 +190,19 @@ def main() -> int:
         _, q = relocalise_frames(MapPack.open(pack), qa_frames[::args.every], qa_fixes, qa_truth)
         m = MapPack.open(pack).manifest
         sfm = result.info.get("sfm", {})
-        total = sum(result.made_s.values())
+        # a step shared with an earlier variant counts with the time it took there: from scratch
+        reused = sum(result.sfm_steps_s.get(k, 0.0) for k in sfm.get("reused_steps", []))
+        total = sum(result.made_s.values()) + reused
+        final_ba = ((result.info.get("georef") or {}).get("refined") or {}).get("final_bundle_adjustment") or {}
+        back = {k: result.sfm_steps_s.get(k, float("nan")) for k in ("sfm_map", "sfm_priors")}
+        back["final_ba"] = final_ba.get("elapsed_s", float("nan"))
         rows.append((name, total))
         print(f"\n{name}: load {loads}; {result.keyframes} keyframes, {sfm.get('registered')} registered, "
               f"{sfm.get('points')} SfM points")
         print(f"  stages: {result.describe_stages()}")
+        print(f"  back of SfM: mapping {back['sfm_map']:.1f} s + GNSS priors BA {back['sfm_priors']:.1f} s + final BA "
+              f"{back['final_ba']:.1f} s = {sum(back.values()):.1f} s; from scratch {total:.1f} s = "
+              f"{total / seg_m * 100:.0f} s per 100 m of segment; this build's CPU {result.cpu_s:.1f} s")
         print(f"  keyframes vs truth: RMSE {np.sqrt(np.nanmean(err ** 2)):.3f} m, along RMS "
               f"{np.sqrt(np.nanmean(along ** 2)):.3f} m; QA {q.succeeded}/{q.frames} = {q.success_rate:.1%}, median "
               f"{q.median_error_m:.3f} m, p95 {q.p95_error_m:.3f} m; pack {m['counts']['points']} points, "
@@ -158,7 +217,7 @@ def main() -> int:
         a = MapPack.open(tmp / f"pack-{args.repeat}").manifest["files"]
         b = MapPack.open(pack2).manifest["files"]
         differ = sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
-        print(f"\n{args.repeat} built again from scratch (load {loads}): "
+        print(f"\n{args.repeat} built again (load {loads}): "
               + ("every pack file byte-identical" if not differ else f"pack files differ: {differ}"))
     return 0
 

@@ -128,3 +128,26 @@ def test_cancelled_matching_resumes_to_what_a_fresh_run_writes(keyframes, tmp_pa
     assert len(_pairs_written(resumed, names, pairs)) == 4  # the first chunk only
     match_travel_pairs(resumed, tmp_path / "p2.txt", names, pairs, verification, config, chunk=4)
     assert _pairs_written(resumed, names, pairs) == want
+
+
+def test_the_mapper_settings_reach_colmap_and_key_the_mapping_step():
+    """The mapper's bundle-adjustment settings (docs/mapping.md, the back of SfM: measured 3.7x
+    faster on the 245 m canyon for the same map) go to COLMAP as set, and each one keys the
+    mapping step: a model mapped under other settings is never reused."""
+    import dataclasses
+
+    from geoloc_studio.mapping.sfm import MAPPER_SETTINGS, incremental_options, map_step_key
+
+    cfg = SfmConfig()
+    opts = incremental_options(cfg)
+    assert opts.mapper.ba_global_ignore_redundant_points3D is True
+    assert opts.ba_global_frames_ratio == opts.ba_global_points_ratio == 1.5
+    assert (opts.ba_global_max_num_iterations, opts.ba_global_max_refinements) == (20, 1)
+    assert (opts.ba_local_max_num_iterations, opts.ba_local_max_refinements, opts.mapper.ba_local_num_images) == (10, 1, 6)
+    assert opts.num_threads == 1 and opts.random_seed == opts.mapper.random_seed == 0  # deterministic
+    base = map_step_key(cfg, "matches")
+    for name in MAPPER_SETTINGS:
+        value = getattr(cfg, name)
+        other = (not value) if isinstance(value, bool) else value + 1
+        assert map_step_key(dataclasses.replace(cfg, **{name: other}), "matches") != base, name
+    assert map_step_key(cfg, "other matches") != base

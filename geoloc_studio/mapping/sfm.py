@@ -66,10 +66,20 @@ class SfmConfig:
     # registration differ run to run even with every seed fixed); COLMAP's own SIFT and matching
     # on one thread too (see extractor, matcher)
     deterministic: bool = True
-    # the mapper's global bundle adjustment runs when the model has grown by this factor (COLMAP's
-    # 1.1 for frames and points alike), its local one over this many images (COLMAP's 6)
-    ba_global_ratio: float = 1.1
+    # The incremental mapper's bundle adjustments (COLMAP's defaults in brackets). Its global BA
+    # runs when the model has grown by this factor (1.1, frames and points alike), on the points
+    # that add coverage only (COLMAP 3.12+; all), at most this many iterations (-1: COLMAP's own)
+    # and rounds of re-triangulation (5); its local BA over this many images (6), at most this
+    # many iterations (-1) and rounds (2). The GNSS-prior BA and the final BA re-solve the whole
+    # model afterwards, so the mapper's own BAs need only keep registration on track: the same
+    # keyframe RMSE and QA in a fraction of the time (docs/mapping.md, the back of SfM)
+    ba_global_ratio: float = 1.5
+    ba_global_ignore_redundant_points: bool = True
+    ba_global_max_iterations: int = 20
+    ba_global_max_refinements: int = 1
     ba_local_num_images: int = 6
+    ba_local_max_iterations: int = 10
+    ba_local_max_refinements: int = 1
     # A last bundle adjustment with every keyframe's GNSS position (read at its stamp) as a prior,
     # weighted by the fix's own reported covariance: RTK ends pull hard, 4 m float fixes barely.
     # Measured against the similarity + refinement alone in docs/mapping.md (a long canyon).
@@ -78,7 +88,8 @@ class SfmConfig:
     # Cauchy loss on the prior residuals (COLMAP's chi2 95 % scale): a multipath fix whose error
     # exceeds its reported sigma stops pulling
     prior_robust_loss: bool = False
-    prior_max_iterations: int = 100
+    # COLMAP's BA has no function tolerance (0): it runs to its cap; 100 took 3-10x as long for the same map
+    prior_max_iterations: int = 15
 
 
 def _watch(cancel: threading.Event | None, token, done: threading.Event, poll=None,
@@ -225,9 +236,7 @@ def run_sfm(
             raise ValueError(f"SfmConfig.matcher: {config.matcher!r} is neither 'travel' nor 'sequential'")
         mark_done(workspace, "sfm_match", k_match, [], info_m | {"elapsed_s": round(time.perf_counter() - t0, 3)})
 
-    k_map = _step_key({f: getattr(config, f) for f in ("init_min_tri_angle_deg", "init_max_forward_motion", "seed",
-                                                       "deterministic", "min_registered_share", "ba_global_ratio",
-                                                       "ba_local_num_images")}, [k_match, "map v2"])
+    k_map = map_step_key(config, k_match)
     model_dir = out / "model"
     if is_done(workspace, "sfm_map", k_map):
         reused.append("sfm_map")
@@ -236,24 +245,11 @@ def run_sfm(
         report(progress, 0.55, "incremental mapping")
         shutil.rmtree(out / "models", ignore_errors=True)
         (out / "models").mkdir()
-        opts = pycolmap.IncrementalPipelineOptions()
-        opts.num_threads = 1 if config.deterministic else config.num_threads
         pycolmap.logging.minloglevel = 1  # warnings and errors only: keep job logs readable
-        opts.random_seed = config.seed
-        opts.mapper.random_seed = config.seed
-        opts.mapper.init_min_tri_angle = config.init_min_tri_angle_deg
-        opts.mapper.init_max_forward_motion = config.init_max_forward_motion
-        opts.ba_global_frames_ratio = opts.ba_global_points_ratio = config.ba_global_ratio
-        opts.mapper.ba_local_num_images = config.ba_local_num_images
-        opts.ba_refine_focal_length = False
-        opts.ba_refine_principal_point = False
-        opts.ba_refine_extra_params = False
-        opts.mapper.abs_pose_refine_focal_length = False
-        opts.mapper.abs_pose_refine_extra_params = False
         recs = _run_cancellable(pycolmap.incremental_mapping, cancel, "incremental mapping",
                                 _heartbeat(progress, 0.55, f"incremental mapping of {len(names)} keyframes"),
-                                database_path=db_path,
-                                image_path=images, output_path=out / "models", options=opts)
+                                database_path=db_path, image_path=images, output_path=out / "models",
+                                options=incremental_options(config))
         if not recs:
             raise SfmError(f"{workspace}: incremental mapping found no initial pair among {len(names)} keyframes")
         rec = max(recs.values(), key=lambda r: r.num_reg_images())
@@ -300,6 +296,44 @@ def run_sfm(
     mark_done(workspace, STAGE, key, [out / "export.npz"], info)
     report(progress, 1.0, f"registered {info['registered']}/{len(names)} keyframes, {info['points']} points")
     return info
+
+
+# what the mapping step's output depends on (its step key)
+MAPPER_SETTINGS = ("init_min_tri_angle_deg", "init_max_forward_motion", "seed", "deterministic",
+                   "min_registered_share", "ba_global_ratio", "ba_local_num_images",
+                   "ba_global_ignore_redundant_points", "ba_global_max_iterations", "ba_local_max_iterations",
+                   "ba_global_max_refinements", "ba_local_max_refinements")
+
+
+def map_step_key(config: SfmConfig, k_match: str) -> str:
+    """The mapping step's key: every setting in MAPPER_SETTINGS (a model mapped under others is
+    not reused) and the matches it stands on."""
+    return _step_key({f: getattr(config, f) for f in MAPPER_SETTINGS}, [k_match, "map v3"])
+
+
+def incremental_options(config: SfmConfig):
+    """COLMAP's incremental mapper as ``config`` says: seeded, intrinsics fixed (the camera_info's)."""
+    import pycolmap
+
+    opts = pycolmap.IncrementalPipelineOptions()
+    opts.num_threads = 1 if config.deterministic else config.num_threads
+    opts.random_seed = config.seed
+    opts.mapper.random_seed = config.seed
+    opts.mapper.init_min_tri_angle = config.init_min_tri_angle_deg
+    opts.mapper.init_max_forward_motion = config.init_max_forward_motion
+    opts.ba_global_frames_ratio = opts.ba_global_points_ratio = config.ba_global_ratio
+    opts.mapper.ba_local_num_images = config.ba_local_num_images
+    opts.mapper.ba_global_ignore_redundant_points3D = config.ba_global_ignore_redundant_points
+    opts.ba_global_max_num_iterations = config.ba_global_max_iterations
+    opts.ba_local_max_num_iterations = config.ba_local_max_iterations
+    opts.ba_global_max_refinements = config.ba_global_max_refinements
+    opts.ba_local_max_refinements = config.ba_local_max_refinements
+    opts.ba_refine_focal_length = False
+    opts.ba_refine_principal_point = False
+    opts.ba_refine_extra_params = False
+    opts.mapper.abs_pose_refine_focal_length = False
+    opts.mapper.abs_pose_refine_extra_params = False
+    return opts
 
 
 def extract_in_name_order(db_path: Path, images: Path, names: list[str], reader, config: SfmConfig,
