@@ -1,16 +1,20 @@
-"""Map build speed: the previous SfM path against the current one, in the same run and load.
+"""Map build speed: SfM variants against the default, in the same run and load.
 
-    .venv/bin/python benchmarks/bench_build_speed.py [--project DIR] [--workdir DIR]
-        [--variants old,new] [--every 2] [--repeat VARIANT]
+    .venv/bin/python benchmarks/bench_build_speed.py [--project DIR] [--segment ID] [--workdir DIR]
+        [--seed-workspace DIR] [--variants old,new] [--every 2] [--repeat VARIANT]
 
 Without ``--project`` it renders the test street of ``bench_mapping.py``; with it, the project's
-first visual segment (e.g. a canyon made by ``bench_canyon.py``; its own cache is not touched:
-every variant builds in ``--workdir``). Each variant builds the segment in its own workspace,
-one after another; variants with the same keyframe settings share the keyframes stage (made
-once, by the first). Prints per variant the uptime load, every stage's seconds and SfM's
-steps, s per 100 m of segment, the keyframes' RMSE against ground truth, the QA drive
-relocalised (every N-th frame), the pack's size, and the pack's digest (the sha256 of its
-manifest's file list). ``--repeat V`` builds variant V a second time from scratch and says
+first visual segment (or ``--segment``; e.g. a canyon made by ``bench_canyon.py``; its own cache
+is not touched: every variant builds in ``--workdir``). Each variant builds the segment in its
+own workspace, one after another; variants with the same keyframe, SIFT and matching settings
+share the keyframes, SIFT and matches (made once, by the first; ``--seed-workspace`` takes them
+from a build's workspace, e.g. the project's ``cache/mapping/<segment>--<drive>``), so a mapper
+or bundle-adjustment variant costs only its own steps. Prints per variant the uptime load,
+every stage's seconds and SfM's steps, the back of SfM (mapping + GNSS-prior BA + final BA),
+the time from scratch per 100 m of segment (shared steps counted as they were made), the
+build's CPU seconds, the keyframes' RMSE against ground truth, the QA drive relocalised
+(every N-th frame), the pack's size and its digest (the sha256 of its manifest's file list).
+``--repeat V`` builds variant V a second time (from the shared SIFT and matches) and says
 whether every pack file is byte-identical.
 """
 
@@ -71,6 +75,7 @@ VARIANTS = {
     "ba-caps": ({}, BACK_S4 | {"prior_max_iterations": 30}, {"final_ba_max_iterations": 20}),  # prior BA, final BA
     "fast": ({}, BACK_S4 | FAST_MAPPER | {"prior_max_iterations": 30}, {"final_ba_max_iterations": 20}),
     "fast-caps15": ({}, BACK_S4 | FAST_MAPPER | {"prior_max_iterations": 15}, {"final_ba_max_iterations": 10}),
+    "new-lean": ({}, {"ba_local_num_images": 4, "ba_global_ratio": 2.0}),  # local BA over 4 images, global at 2x
 }
 # what SfM's extraction and matching depend on: variants that differ only in other settings share them
 FRONT_SETTINGS = ("max_num_features", "extractor", "matcher", "pair_window_m", "min_pair_neighbours",

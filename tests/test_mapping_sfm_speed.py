@@ -131,8 +131,8 @@ def test_cancelled_matching_resumes_to_what_a_fresh_run_writes(keyframes, tmp_pa
 
 
 def test_the_mapper_settings_reach_colmap_and_key_the_mapping_step():
-    """The mapper's bundle-adjustment settings (docs/mapping.md, the back of SfM: measured 3.7x
-    faster on the 245 m canyon for the same map) go to COLMAP as set, and each one keys the
+    """The mapper's bundle-adjustment settings (docs/mapping.md, the back of SfM: on the 245 m
+    canyon 2.2x less CPU with the same accuracy) go to COLMAP as set, and each one keys the
     mapping step: a model mapped under other settings is never reused."""
     import dataclasses
 

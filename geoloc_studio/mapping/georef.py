@@ -106,7 +106,7 @@ class GeorefConfig:
     # cannot undo a model that drifted anisotropically (docs/mapping.md, the 245 m canyon)
     final_bundle_adjustment: bool = True
     final_ba_sigma_floor_m: float = 0.02
-    final_ba_max_iterations: int = 10  # it starts from the refined solve: 50 gave the same map, 10x slower
+    final_ba_max_iterations: int = 10  # it starts from the refined solve: 50 gave the same accuracy in 10x the time
     # a Cauchy loss (1 px) on the reprojection errors: the carried points start up to metres off, and
     # a plain loss let a few bad tracks bend the open squares (160 m canyon: QA 52/59 plain, 55/59 robust)
     final_ba_robust_reprojection: bool = True

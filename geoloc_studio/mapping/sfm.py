@@ -88,7 +88,7 @@ class SfmConfig:
     # Cauchy loss on the prior residuals (COLMAP's chi2 95 % scale): a multipath fix whose error
     # exceeds its reported sigma stops pulling
     prior_robust_loss: bool = False
-    # COLMAP's BA has no function tolerance (0): it runs to its cap; 100 took 3-10x as long for the same map
+    # COLMAP's BA has no function tolerance (0): it runs to its cap; 100 took 3-10x as long for the same accuracy
     prior_max_iterations: int = 15
 
 
