@@ -1,5 +1,6 @@
-"""Start-up (issue 15 item 8): the project's name and inputs on screen before numpy, pydantic and
-the panes load; the project read in the open worker; a bad project still ends `geoloc-studio open`."""
+"""Start-up (issue 15 item 8): the main screen, its Overview showing the project's name and inputs,
+before numpy, pydantic and the forecast load; the project read in the open worker and shown in the
+same screen; a bad project still ends `geoloc-studio open`."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from geoloc_studio.app.screens.start import peek_project
+from geoloc_studio.app.peek import peek_project
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -18,7 +19,7 @@ import json, sys
 from pathlib import Path
 import geoloc_studio.app.studio as studio
 from geoloc_studio.app.studio import GeolocApp
-HEAVY = ("numpy", "pydantic", "geoloc_studio.app.session", "geoloc_studio.app.panes", "geoloc_studio.forecast")
+HEAVY = ("numpy", "pydantic", "geoloc_studio.project", "geoloc_studio.forecast", "geoloc_studio.app.drawing")
 seen = {}
 
 class Watched(GeolocApp):
@@ -27,14 +28,16 @@ class Watched(GeolocApp):
     def _first_painted(self):
         seen["heavy_at_first_paint"] = sorted(m for m in HEAVY if m in sys.modules)
         seen["first_screen"] = self.export_screenshot()
+        seen["first_screen_is_main"] = self.screen is self.main
         super()._first_painted()
 
-    async def _first_paint_done(self):
+    async def _full_screen_drawn(self):
         preview = self.overview.settings_form.preview
         seen["settings_text"] = " ".join(s.text for y in range(preview.size.height) for s in preview.render_line(y))
         seen["fields_before"] = self.overview.settings_form.fields_built
-        await super()._first_paint_done()
+        await super()._full_screen_drawn()
         seen["fields_after"] = self.overview.settings_form.fields_built
+        seen["same_screen"] = self.screen is self.main
         self.exit()
 
 app = Watched(sys.argv[1])
@@ -51,11 +54,13 @@ def test_the_first_screen_shows_the_project_before_the_heavy_modules_load(foreca
     out = subprocess.run([sys.executable, str(child), str(forecast_project)], capture_output=True, text=True,
                          timeout=300, cwd=ROOT, check=True, env=env)
     seen = json.loads(out.stdout.strip().splitlines()[-1])
-    # Nothing of numpy, pydantic, the forecast or the panes was loaded for the first frame ...
+    # Nothing of numpy, pydantic, the project model or the forecast was loaded for the first frame ...
     assert seen["heavy_at_first_paint"] == []
-    # ... which already says what the project is (read from project.toml with tomllib).
+    # ... which is the main screen, its Overview already saying what the project is (read from
+    # project.toml with tomllib); the project then fills in the same screen (no second one).
+    assert seen["first_screen_is_main"] and seen["same_screen"]
     shot = seen["first_screen"].replace("&#160;", " ")
-    for words in ("urban_canyon", "EPSG:27700", "route.geojson", "2022-02-04 06:00", "loading the project"):
+    for words in ("Overview", "urban_canyon", "EPSG:27700", "route.geojson", "2022-02-04 06:00", "loading the project"):
         assert words in shot, words
     # The full screen shows the settings as text first; their input fields follow a frame later.
     assert "antenna_height_m" in seen["settings_text"] and "1.5" in seen["settings_text"]
@@ -87,3 +92,31 @@ def test_open_with_a_bad_project_exits_1_and_says_why(tmp_path, monkeypatch, cap
     assert main(["open", str(folder)]) == 1
     err = capsys.readouterr().err
     assert "project.toml" in err and "crs" in err
+
+
+async def test_the_footer_composes_its_keys_once_while_the_project_opens(forecast_project, monkeypatch):
+    from textual.widgets._footer import FooterKey
+
+    from app_fixtures import open_and_wait
+    from geoloc_studio.app.screens.main import StudioFooter
+    from geoloc_studio.app.studio import GeolocApp
+
+    composed = []
+    compose = StudioFooter.compose
+
+    def counted(self):
+        widgets = list(compose(self))
+        if widgets:  # (its first compose, before the screen's keys are known, is empty)
+            composed.append(len(widgets))
+        yield from widgets
+
+    monkeypatch.setattr(StudioFooter, "compose", counted)
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=(160, 50)) as pilot:
+        await open_and_wait(pilot, checks=False)
+        await pilot.pause(0.2)
+        # Once, greyed while the project loads; its keys then come alive in place (it composed
+        # three times before the first frame and once more after the load, each a layout and a redraw).
+        assert len(composed) == 1
+        keys = list(app.screen.query(FooterKey))
+        assert keys and not any(k.has_class("-disabled") for k in keys)

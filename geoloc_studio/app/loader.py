@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
-from geoloc_studio.app.drawing import Raster
+    from geoloc_studio.app.drawing import Raster
+
+
 
 # The DSM picture never needs more pixels than a large terminal shows at full zoom-out.
 OVERVIEW_MAX_PX = 800
@@ -32,6 +36,9 @@ class StudioData:
 
 def cached_overview(project) -> Raster:
     """The DSM overview, kept in ``PROJECT/cache`` keyed by the rasters' sizes and times."""
+    import numpy as np
+
+    from geoloc_studio.app.drawing import Raster
     dsm = [project.resolve(p) for p in project.model.inputs.dsm]
     dtm = project.resolve(project.model.inputs.dtm) if project.model.inputs.dtm else None
     files = dsm + ([dtm] if dtm else [])

@@ -1,10 +1,11 @@
-"""How the studio starts and opens projects: the first screen at once, the rest in a worker.
+"""How the studio starts and opens projects: the main screen at once, the project in a worker.
 
-The first frame shows what ``project.toml`` says (``screens/start.py``: Textual and ``tomllib``
-only). Then the open worker imports the main screen's modules (numpy, pydantic, the forecast
-package, every pane) and reads the project off the UI thread; the main screen replaces the first
-one when it is done. Start-up is measured by ``benchmarks/bench_app.py`` at three moments:
-``first_paint``, ``screen_drawn`` and ``ready`` (events on the app).
+The first frame is the main screen itself, its Overview showing what ``project.toml`` says
+(``app/peek.py``, ``tomllib``); the panes' modules import no numpy and no pydantic, and the
+hidden tabs' widgets mount later. The open worker then reads and checks the project (numpy,
+pydantic, the cached forecast) off the UI thread, and the same Overview fills in. Start-up is
+measured by ``benchmarks/bench_app.py`` at three moments: ``first_paint``, ``screen_drawn`` and
+``ready`` (events on the app).
 """
 
 from __future__ import annotations
@@ -28,6 +29,9 @@ class Opening:
     #: Set by the CLI: a project that does not open at start ends the app (the CLI prints why).
     exit_on_startup_error = False
 
+    #: The project given at start is being read: only quitting acts (there is nothing to act on yet).
+    _starting = False
+
     async def on_mount(self) -> None:
         if self.user_config.theme in self.available_themes:
             self.theme = self.user_config.theme
@@ -38,13 +42,15 @@ class Opening:
             self.report("info", "no project: open one with ctrl+o or create one with ctrl+n")
             self.call_after_refresh(self._main.build_hidden_panes)
             return
-        from geoloc_studio.app.screens.start import StartScreen, peek_project
+        from geoloc_studio.app.peek import peek_project
 
-        # The project's name and inputs from its TOML at once; the open worker starts after that
-        # frame (its imports would hold the interpreter while the frame is drawn).
+        # The project's name and inputs from its TOML in the Overview at once; the open worker
+        # starts after that frame (its imports would hold the interpreter while it is drawn).
+        self._starting = True
         peek = peek_project(self.project_path)
         self.sub_title = f"opening {peek.name if peek else self.project_path} ..."
-        self.push_screen(StartScreen(self.project_path, peek))
+        await self._show_main()
+        self.overview.inputs.show_peek(peek, self.project_path)
         self.call_after_refresh(self._first_painted)
 
     def _first_painted(self) -> None:
@@ -52,20 +58,16 @@ class Opening:
         self.open_project(self.project_path)
 
     async def _show_main(self) -> None:
-        """Make the main screen (the panes' modules are loaded by now, or here) and show it."""
+        """Make the main screen (its first tab mounted, the others when shown) and show it."""
         if self._main is not None:
             return
         from geoloc_studio.app.panes import view_actions
         from geoloc_studio.app.screens.main import MainScreen
-        from geoloc_studio.app.screens.start import StartScreen
 
         for b in bindings(view_actions()):
             self.bind(b.key, b.action, description=b.description, show=b.show)
         main = MainScreen()
-        if isinstance(self.screen, StartScreen):
-            await self.switch_screen(main)
-        else:
-            await self.push_screen(main)
+        await self.push_screen(main)
         self._main = main
         # Another program (the CLI, an editor, a second app) may save the project meanwhile.
         self._disk_noticed: tuple = ()
@@ -76,10 +78,14 @@ class Opening:
         self._early_reports.clear()
 
     def check_action(self, action: str, parameters: tuple) -> bool | None:
-        # Before the main screen only quitting makes sense (there is no project to act on yet).
-        return self._main is not None or action == "quit"
+        # While the first project loads only quitting acts; the other keys show, greyed (None),
+        # so that the footer keeps its layout when they come alive.
+        return True if not self._starting or action == "quit" else None
 
-
+    def _started(self) -> None:
+        if self._starting:
+            self._starting = False
+            self.refresh_bindings()
 
     def open_project(self, path: Path) -> None:
         self.sub_title = f"opening {path} ..."
@@ -87,15 +93,14 @@ class Opening:
 
     @work(thread=True, exclusive=True, name="open", exit_on_error=False)
     def _open(self, path: Path):
-        # The main screen's modules (numpy, pydantic, the panes) load here, off the UI thread.
-        import geoloc_studio.app.screens.main  # noqa: F401
+        # The project model (pydantic), numpy and the forecast package load here, off the UI thread.
         from geoloc_studio.app.loader import load_studio_data
         from geoloc_studio.project import Project
 
         try:
             project = Project.load(path)
         except Exception as exc:
-            if self._main is None:
+            if self._starting:
                 self.startup_error = exc
             raise
         return project, load_studio_data(project)
@@ -108,6 +113,7 @@ class Opening:
 
     async def _open_failed(self) -> None:
         await self._show_main()
+        self._started()
         self.sub_title = "no project"
         self.call_after_refresh(self.main.build_hidden_panes)
 
@@ -116,6 +122,7 @@ class Opening:
 
     async def _opened(self, outcome) -> None:
         await self._show_main()
+        self._started()
         project, data = outcome
         for note in self.session.open(project, data):
             self.report("info", note)
@@ -126,17 +133,21 @@ class Opening:
         self.user_config.add_recent(project.root)
         with reported(self, "saving the recent projects"):
             self.user_config.save()
-        self.call_after_refresh(self._first_paint_done)
+        self.call_after_refresh(self._full_screen_drawn)
 
-    async def _first_paint_done(self) -> None:
+    async def _full_screen_drawn(self) -> None:
+        self.screen_drawn.set()
+        # The settings' input fields replace their text in the next frame.
+        await self.overview.settings_form.build_fields()
+        self.call_after_refresh(self._fields_drawn)
+
+    def _fields_drawn(self) -> None:
         from geoloc_studio.app.panes.drives import DrivesPane
 
-        self.screen_drawn.set()
-        # The settings' input fields replace their text in the next frame, then the hidden tabs mount.
-        await self.overview.settings_form.build_fields()
-        self.call_after_refresh(self.ready.set)
+        self.ready.set()
+        # Then the hidden tabs mount, one per frame; the checks re-read every input and the drives
+        # are scanned in threads, started only now: before, they slowed the frames above.
         self.call_after_refresh(self.main.build_hidden_panes)
-        # The checks re-read every input: start them once the screen is up, not before.
         self.overview.start_checks()
         self.main.pane(DrivesPane).read_drives()
         if self.autorun_forecast and self.session.forecast is None:

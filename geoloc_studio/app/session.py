@@ -12,20 +12,20 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from geoloc_studio.app.changes import Change
 from geoloc_studio.app.history import History, Snapshot
 from geoloc_studio.app.loader import Samples, StudioData
 from geoloc_studio.errors import GeolocError
-from geoloc_studio.project.model import TERMINAL_STATUSES
+
+if TYPE_CHECKING:
+    import numpy as np
 
 # Tracks drawn this long either side of the time marker (a whole day of tracks hides the mask).
 TRACK_HALF_SPAN_S = 3600.0
 CONSTELLATION_KEYS = {"gps": "G", "galileo": "E", "glonass": "R", "beidou": "C", "qzss": "J"}
 LOG_TAIL_LINES = 14
-TERMINAL = TERMINAL_STATUSES
 _RANK = {"queued": 0, "running": 1, "done": 2, "failed": 2, "cancelled": 2}
 
 
@@ -173,6 +173,7 @@ class Session:
     # ------------------------------------------------------------------ cursor, selection, time
     def move_cursor(self, index: int) -> Change:
         """Put the cursor on sample ``index`` (clamped); the segment under it becomes the selected one."""
+        import numpy as np
         if not self.n_samples:
             return Change.NONE
         self.cursor = int(np.clip(index, 0, self.n_samples - 1))
@@ -191,6 +192,7 @@ class Session:
 
     def first_sample_in(self, seg) -> int:
         """The first sample inside ``seg`` (so that split and the info panel see it)."""
+        import numpy as np
         ch = self.samples.chainage_m
         i = int(np.searchsorted(ch, seg.start_m - 1e-9))
         if i >= len(ch) or ch[i] > seg.end_m:
@@ -205,6 +207,8 @@ class Session:
         """Move the cursor to what ``text`` names: a segment id (its start) or a chainage
         (``1250``, ``1.25km``). Returns the changes and where it went; raises GeolocError saying
         why ``text`` names nowhere."""
+        import numpy as np
+
         from geoloc_studio.forecast.segments import find_segment
         from geoloc_studio.route.chainage import parse_chainage_m
 
@@ -254,6 +258,7 @@ class Session:
         return (behind[-1], False) if behind else (segs[-1], True)
 
     def set_epoch(self, index: int) -> Change:
+        import numpy as np
         f = self.forecast
         if f is None:
             return Change.NONE
@@ -308,6 +313,8 @@ class Session:
 
     def strip_data(self):
         """The chainage strip: usable satellites along the route, the segments, the cursor."""
+        import numpy as np
+
         from geoloc_studio.app.drawing import StripData
 
         f = self.forecast
@@ -345,6 +352,8 @@ class Session:
     def glonass_summary(self) -> SlotSummary | None:
         """The Overview's GLONASS row: how many GLONASS satellites have a slot, each slot's vehicle,
         and the vehicles kept unlabelled with the reason (None when the forecast has no GLONASS)."""
+        import numpy as np
+
         from geoloc_studio.satellites.glonass import slot_label, vehicle_number
 
         f, g = self.forecast, self.glonass_slots()
@@ -362,6 +371,8 @@ class Session:
 
     def donut_data(self, labels: bool = True):
         """The sky donut at the cursor sample and epoch (None before a forecast)."""
+        import numpy as np
+
         from geoloc_studio.app.drawing import DonutData
 
         f = self.forecast
@@ -487,6 +498,7 @@ class Session:
 
         Returns the disagreements between the proposals and manual segments.
         """
+        import numpy as np
         self.data.forecast = result
         self.data.samples = Samples(result.chainage_m, result.x_m, result.y_m)
         self._sky_cache = None
@@ -615,8 +627,9 @@ class Session:
 
     def take_job_view(self, view) -> tuple[Change, bool, bool]:
         """Record a job's new state; returns (changes, is it new, did it just end)."""
+        from geoloc_studio.project.model import TERMINAL_STATUSES
         prev = self.jobs.get(view.id)
-        if prev is not None and (prev.status in TERMINAL or _RANK[view.status] < _RANK[prev.status]):
+        if prev is not None and (prev.status in TERMINAL_STATUSES or _RANK[view.status] < _RANK[prev.status]):
             # The submitter's "queued" copy can arrive after "running"; and a job that has ended does
             # not change: a later copy (the submitter's, of a job that failed at once) only re-read it.
             return Change.NONE, False, False
@@ -625,7 +638,7 @@ class Session:
         times = self.job_times
         if view.status == "running":
             times.started.setdefault(view.id, now)
-        ended = view.status in TERMINAL and view.id not in times.ended
+        ended = view.status in TERMINAL_STATUSES and view.id not in times.ended
         if ended:
             times.ended[view.id] = now
             times.started.setdefault(view.id, now)
@@ -657,7 +670,8 @@ class Session:
                        tuple(builds) if builds is not None else None, getattr(job, "title", None))
 
     def active_job_for(self, segment_id: str):
-        active = [j for j in self.jobs.values() if j.segment_id == segment_id and j.status not in TERMINAL]
+        from geoloc_studio.project.model import TERMINAL_STATUSES
+        active = [j for j in self.jobs.values() if j.segment_id == segment_id and j.status not in TERMINAL_STATUSES]
         return active[-1] if active else None
 
     def last_build_of(self, segment_id: str):
@@ -681,6 +695,8 @@ class Session:
     def export_sky(self) -> Path:
         """Write the sky plot as the Sky tab shows it (same tracks, span, marker epoch and
         constellations) as SVG and PNG under PROJECT/exports; returns the SVG path."""
+        import numpy as np
+
         from geoloc_studio.forecast.skyplot import SkyTrack, skyplot_png, skyplot_svg
         from geoloc_studio.fsutil import atomic_write_bytes, atomic_write_text
 

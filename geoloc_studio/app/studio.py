@@ -25,8 +25,8 @@ from geoloc_studio.app.opening import Opening
 from geoloc_studio.app.user_config import UserConfig
 from geoloc_studio.app.workers import WorkerOutcomes, reported
 
-# The first screen is painted before these load (numpy, pydantic, the forecast package, every
-# pane): the modules that need them import them inside, or in the open worker's thread.
+# Loaded with the main screen, which is made in on_mount (the panes' modules import numpy and
+# pydantic only inside the functions that need them: those load in the open worker's thread).
 if TYPE_CHECKING:
     from geoloc_studio.app.panes.base import Pane
     from geoloc_studio.app.panes.log import LogPane

@@ -20,65 +20,43 @@ from __future__ import annotations
 
 import argparse
 import difflib
+import importlib
 import os
 import sys
 from pathlib import Path
 from types import ModuleType
 
 from geoloc_studio import __version__
-from geoloc_studio.cli import (
-    availability_map,
-    build_map,
-    check,
-    demo,
-    drive,
-    export,
-    forecast,
-    forecast_network,
-    glonass_slots,
-    horizon,
-    import_bundle,
-    new,
-    qa,
-    relocalise,
-    satellites,
-    view,
-)
-from geoloc_studio.cli import open as open_command
-from geoloc_studio.cli import plugins as plugins_command
 from geoloc_studio.errors import GeolocError, UsageError, printable
 
 # Kept importable from here for command modules written against the first layout.
-__all__ = ["COMMANDS", "UsageError", "build_parser", "command_table", "main"]
+__all__ = ["COMMANDS", "UsageError", "build_parser", "command_table", "main"]  # noqa: F822 - COMMANDS: __getattr__
 
-COMMANDS: dict[str, ModuleType] = {
-    "new": new,
-    "check": check,
-    "horizon": horizon,
-    "satellites": satellites,
-    "glonass-slots": glonass_slots,
-    "forecast": forecast,
-    "drive": drive,
-    "build-map": build_map,
-    "relocalise": relocalise,
-    "export": export,
-    "import-bundle": import_bundle,
-    "qa": qa,
-    "open": open_command,
-    "demo": demo,
-    "forecast-network": forecast_network,
-    "availability-map": availability_map,
-    "plugins": plugins_command,
-    "view": view,
-}
+# The built-in commands in the order of --help; each is ``geoloc_studio.cli.<name>`` (dashes as
+# underscores), imported when the parser is built: `geoloc-studio open` imports only its own
+# module (the others and the plugins' metadata cost the app ~0.07 s before its first frame).
+COMMAND_NAMES = ("new", "check", "horizon", "satellites", "glonass-slots", "forecast", "drive", "build-map",
+                 "relocalise", "export", "import-bundle", "qa", "open", "demo", "forecast-network",
+                 "availability-map", "plugins", "view")
+
+
+def command_module(name: str) -> ModuleType:
+    return importlib.import_module(f"geoloc_studio.cli.{name.replace('-', '_')}")
+
+
+def __getattr__(name: str):
+    if name == "COMMANDS":  # the table of built-in commands, {name: module}
+        return {n: command_module(n) for n in COMMAND_NAMES}
+    raise AttributeError(name)
 
 
 def command_table() -> dict[str, ModuleType]:
     """Every command: the built-in ones, then those installed plugins add (a plugin cannot replace one)."""
     from geoloc_studio.plugins import load_commands
 
-    plugins = {name: module for name, module in load_commands().items() if name not in COMMANDS}
-    return {**COMMANDS, **plugins}
+    builtin = {n: command_module(n) for n in COMMAND_NAMES}
+    plugins = {name: module for name, module in load_commands().items() if name not in builtin}
+    return {**builtin, **plugins}
 
 
 def build_parser(table: dict[str, ModuleType] | None = None) -> argparse.ArgumentParser:
@@ -101,7 +79,11 @@ def _unknown_command(word: str, names: list[str]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    table = command_table()
+    if argv[:1] == ["open"]:
+        # The app's own path: a plugin cannot replace a built-in command, so no other is needed.
+        table = {"open": command_module("open")}
+    else:
+        table = command_table()
     names = list(table)
     parser = build_parser(table)
     if argv and not argv[0].startswith("-") and argv[0] not in names:

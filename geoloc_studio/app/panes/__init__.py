@@ -17,8 +17,8 @@ How to add a pane (say ``qa.py``, the QA tab):
    ``CursorMoved``, ``BuildRequested``); add a new one there when no message fits.
    ``show_changes`` runs only while the pane's tab is shown: what changed while it was hidden is
    handed over (all flags together) when it is shown again. Its widgets are mounted when the tab
-   is first shown, or one tab per frame after the first screen; ``LAZY = False`` mounts them with
-   the screen (the Log, written to from the start).
+   is first shown, or one tab per frame after the first screen (the Log keeps what is reported
+   before and writes it when it mounts).
 4. Long work runs in a worker: ``@work(thread=True, name="qa_run", exit_on_error=False)`` that
    returns its result or raises; ``qa_run_done(self, result)`` gets the result, errors are logged
    for you (``WORKER_LABELS = {"qa_run": "QA run failed"}`` names them), and ``qa_run_failed(self,

@@ -31,7 +31,6 @@ class Pane(WorkerOutcomes, Vertical):
     LABEL: ClassVar[str] = ""  # the tab's label (the key is added)
     TITLE: ClassVar[str] = ""  # "Show <TITLE>" in the help and the palette
     ACTIONS: ClassVar[list[Action]] = []
-    LAZY: ClassVar[bool] = True  # its widgets are mounted when the tab is first shown (False: at start)
 
     def __init_subclass__(cls, **kwargs) -> None:
         cls.BINDINGS = bindings(cls.__dict__.get("ACTIONS", []))
@@ -41,7 +40,7 @@ class Pane(WorkerOutcomes, Vertical):
             # eight tabs before the first frame was most of the start-up time.
             @functools.wraps(own_compose)
             def compose(self, _own=own_compose):
-                if self._built or not self.LAZY:
+                if self._built:
                     yield from _own(self)
 
             cls.compose = compose
@@ -85,7 +84,7 @@ class Pane(WorkerOutcomes, Vertical):
     def take_changes(self, changes: Change) -> None:
         """Redraw for ``changes`` now if the pane is shown, else when it is next shown (a hidden
         pane redrawing on every cursor move cost the shown one its speed)."""
-        if (self._built or not self.LAZY) and self.display_shown:
+        if self._built and self.display_shown:
             self.show_changes(changes | self._pending)
             self._pending = Change.NONE
         else:
@@ -101,8 +100,7 @@ class Pane(WorkerOutcomes, Vertical):
         """Mount the pane's widgets (once)."""
         if not self._built:
             self._built = True
-            if self.LAZY:
-                await self.recompose()
+            await self.recompose()
 
     async def reveal(self) -> None:
         """The pane's tab was shown: mount its widgets the first time, then redraw what changed."""

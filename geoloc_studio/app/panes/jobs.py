@@ -13,7 +13,7 @@ from geoloc_studio.app.actions import Action
 from geoloc_studio.app.messages import JobChosen, JobUpdated
 from geoloc_studio.app.panes.base import Pane
 from geoloc_studio.app.panes.viewer_key import VIEW_ACTION, ViewerKey
-from geoloc_studio.app.session import TERMINAL, Change, JobView
+from geoloc_studio.app.session import Change, JobView
 from geoloc_studio.app.widgets.jobs_panel import JobsPanel
 
 
@@ -171,11 +171,13 @@ class JobsPane(ViewerKey, Pane):
             self.report("error", f"{what} failed: {v.error}")
 
     def _tick(self) -> None:
+        from geoloc_studio.project.model import TERMINAL_STATUSES
+
         s = self.session
         # A job cancelled while queued finishes without a callback: notice it here.
         for job_id, job in s.job_objects.items():
             view = s.jobs.get(job_id)
-            if job.finished.is_set() and view is not None and view.status not in TERMINAL:
+            if job.finished.is_set() and view is not None and view.status not in TERMINAL_STATUSES:
                 self._posted[job_id] = (time.monotonic(), job.status)
                 self._final_view(job)
         if not s.active_jobs() and self._timer is not None:

@@ -15,7 +15,6 @@ from geoloc_studio.app.widgets.log_panel import LogPanel
 
 class LogPane(Pane):
     TAB, KEY, LABEL, TITLE = "log", "7", "Log", "Log"
-    LAZY = False  # written to from the start
     ACTIONS = [
         Action("slash", "search_log", "Search the log (shows only the matching entries)", "Log", True, "/", "Search"),
         Action("escape", "clear_search", "Clear the log search (else: cancel the running forecast)", "Log"),

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
 from textual.app import ComposeResult
 from textual.containers import Horizontal, Vertical
 from textual.widget import Widget
@@ -30,6 +29,7 @@ def sky_legend(p: Palette) -> str:
 
 def present_constellations(s: Session) -> list[str]:
     """The constellations this project has (in the forecast, else in its settings), in key order."""
+    import numpy as np
     f = s.forecast
     have = set(np.asarray(f.sat_constellation).astype(str)) if f is not None else set(s.settings.constellations if s.settings else ())
     return [c for c in CONSTELLATION_KEYS if c in have]
@@ -47,6 +47,7 @@ def toggles_text(s: Session, p: Palette) -> str:
 
 def sky_lines(s: Session) -> list[str]:
     """What the antenna sees at the cursor and the marker epoch, per constellation."""
+    import numpy as np
     f, tracks = s.forecast, s.sky_tracks()
     if f is None or s.samples is None or tracks is None:
         return ["[dim]no forecast yet: press f to run it[/]"]
@@ -88,6 +89,7 @@ def sky_lines(s: Session) -> list[str]:
 
 def no_fix_reason(s: Session, usable: int, pdop: float) -> str:
     """Which rule of a fix fails (the same rule as the forecast's availability)."""
+    import numpy as np
     need, max_pdop = int(s.settings.min_satellites), float(s.settings.max_pdop)
     if usable < need:
         return f"{usable} usable, {need} needed"

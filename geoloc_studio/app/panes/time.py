@@ -7,7 +7,8 @@ cursor move only indexes into them and redraws the charts of the visible tab.
 
 from __future__ import annotations
 
-import numpy as np
+from typing import TYPE_CHECKING
+
 from textual import events
 from textual.app import ComposeResult
 from textual.widget import Widget
@@ -19,9 +20,11 @@ from geoloc_studio.app.panes.cursor import CursorPane, epoch_actions
 from geoloc_studio.app.panes.route import dop_text
 from geoloc_studio.app.panes.sky import no_fix_reason
 from geoloc_studio.app.session import CONSTELLATION_KEYS, Change, Session
-from geoloc_studio.app.time_drawing import SampleChart, SegmentChart
 from geoloc_studio.app.widgets.time_chart import TimeChart
 from geoloc_studio.app.workers import reported
+
+if TYPE_CHECKING:
+    import numpy as np
 
 NAMES = {"gps": "GPS", "galileo": "Galileo", "glonass": "GLONASS", "beidou": "BeiDou", "qzss": "QZSS"}
 
@@ -31,6 +34,7 @@ def _hm(t: np.datetime64) -> str:
 
 
 def sample_title(s: Session) -> str:
+    import numpy as np
     x = s.sample_series()
     f = s.forecast
     e = int(np.clip(s.epoch, 0, f.n_epochs - 1))
@@ -103,6 +107,7 @@ class TimePane(CursorPane):
     _pending = Change.NONE  # what changed while another tab was shown
 
     def show_changes(self, changes: Change) -> None:
+        from geoloc_studio.app.time_drawing import SampleChart, SegmentChart
         if not changes & (Change.PROJECT | Change.SEGMENTS | Change.FORECAST | Change.CURSOR | Change.SELECTION
                           | Change.SKY):
             return

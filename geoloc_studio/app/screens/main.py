@@ -83,6 +83,44 @@ class StudioFooter(Footer):
 
     GIVE_WAY = ("redo", "undo", "run_forecast")
 
+    _composed: tuple = ()  # the keys as last composed
+    _queued = False
+
+    def compose(self) -> ComposeResult:
+        self._composed = self._keys()
+        yield from super().compose()
+
+    def _keys(self) -> tuple:
+        if not self._bindings_ready:
+            return ()
+        return tuple((node_binding.key, node_binding.action, node_binding.description, node_binding.show, enabled, tip)
+                     for _, node_binding, enabled, tip in self.screen.active_bindings.values())
+
+    def bindings_changed(self, screen: Screen) -> None:
+        # Textual's footer recomposes at every bindings update, three times at start as the screen's
+        # focus and keys settle (each a layout and a redraw): here only when the keys it shows change.
+        self._bindings_ready = True
+        if self._queued or not screen.app.app_focus or not self.is_attached or screen is not self.screen:
+            return
+        self._queued = True
+        self.call_after_refresh(self._recompose_if_changed)
+
+    async def _recompose_if_changed(self) -> None:
+        self._queued = False
+        keys = self._keys()
+        if not self.is_attached or keys == self._composed:
+            return
+        if [k[:4] + k[5:] for k in keys] == [k[:4] + k[5:] for k in self._composed]:
+            # Only keys came alive or went grey (the project has opened): no new widgets needed.
+            enabled = {(k[0], k[1]): k[4] for k in keys}
+            for key in self.query(FooterKey):
+                # What FooterKey's constructor does with its ``disabled`` (not the widget's own state).
+                key._disabled = not enabled.get((key.key, key.action), not key._disabled)
+                key.set_class(key._disabled, "-disabled")
+            self._composed = keys
+            return
+        await self.recompose()
+
     async def recompose(self) -> None:
         await super().recompose()
         self._fit(self.size.width)
@@ -108,6 +146,9 @@ class StudioFooter(Footer):
 
 class MainScreen(Screen):
     CSS_PATH = "main.tcss"
+    # The shown tab puts the focus where its keys work (``GeolocApp._tab_activated``): Textual's
+    # own first focus (the tab bar, which then refuses it) only made the footer compose once more.
+    AUTO_FOCUS = ""
 
     def __init__(self) -> None:
         super().__init__()

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from textual.strip import Strip
 from textual.widget import Widget
 
-from geoloc_studio.app.canvas import CellCanvas
 from geoloc_studio.app.palette import DARK, Palette, palette_for
+
+if TYPE_CHECKING:
+    from geoloc_studio.app.canvas import CellCanvas
 
 
 class CanvasWidget(Widget):
@@ -43,6 +47,7 @@ class CanvasWidget(Widget):
 
     def render_canvas(self) -> list[Strip]:
         """Draw now if stale; returns the strips (one per row)."""
+        from geoloc_studio.app.canvas import CellCanvas
         w, h = self.size.width, self.size.height
         if self._drawn_size != (w, h):
             if w <= 0 or h <= 0:

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
-import numpy as np
+from typing import TYPE_CHECKING
+
 from textual import events
 
-from geoloc_studio.app.canvas import CellCanvas
-from geoloc_studio.app.drawing import STRIP_LABEL_COLS, StripData, draw_strip
 from geoloc_studio.app.messages import CursorMoved
 from geoloc_studio.app.widgets import css_beside
 from geoloc_studio.app.widgets.canvas_widget import CanvasWidget
+
+if TYPE_CHECKING:
+    from geoloc_studio.app.canvas import CellCanvas
+    from geoloc_studio.app.drawing import StripData
 
 
 class ChainageStrip(CanvasWidget):
@@ -30,12 +33,16 @@ class ChainageStrip(CanvasWidget):
             self.redraw()
 
     def draw(self, canvas: CellCanvas) -> None:
+        from geoloc_studio.app.drawing import draw_strip
         if self.data is None:
             canvas.text(canvas.height // 2, 2, self.message, self.palette.muted)
             return
         draw_strip(canvas, self.data, self.palette)
 
     def on_click(self, event: events.Click) -> None:
+        import numpy as np
+
+        from geoloc_studio.app.drawing import STRIP_LABEL_COLS
         if self.data is None or not self.data.chainage_m.size:
             return
         plot_w = max(self.size.width - STRIP_LABEL_COLS, 2)

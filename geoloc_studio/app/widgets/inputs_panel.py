@@ -18,21 +18,24 @@ class InputsPanel(Static):
     def __init__(self, *, id: str | None = None):
         super().__init__("checking inputs...", id=id)
 
+    def show_peek(self, peek, path) -> None:
+        """What ``project.toml`` says (``app.peek.ProjectPeek``, None: unreadable) while the project loads."""
+        if peek is None:
+            self.update(Text(f"opening {path} ...", style="bold"))
+            return
+        head = _head(peek.name, peek.folder, peek.description,
+                     [("CRS", peek.crs), ("route", peek.route), ("DSM", peek.dsm), ("DTM", peek.dtm),
+                      ("elements", peek.elements), ("window", peek.window), ("drives", peek.drives or "none")])
+        self.update(Group(head, Text(""), Text("loading the project, its cached forecast and the map ...", style="dim")))
+
     def show(self, project, findings: list | None, error: str | None = None) -> None:
         m = project.model
-        head = Table.grid(padding=(0, 1))
-        head.add_column(style="dim")
-        head.add_column()
-        head.add_row("project", Text(f"{m.name}  (folder {project.root.name}/)", style="bold"))
-        if m.description:
-            head.add_row("", Text(m.description, style="italic"))
-        head.add_row("CRS", m.crs)
-        head.add_row("route", m.inputs.route.path + (f" [{m.inputs.route.layer}]" if m.inputs.route.layer else ""))
-        head.add_row("DSM", ", ".join(m.inputs.dsm))
-        if m.inputs.dtm:
-            head.add_row("DTM", m.inputs.dtm)
-        head.add_row("elements", ", ".join(m.inputs.elements))
-        head.add_row("drives", ", ".join(d.name for d in m.inputs.drives) or "none")
+        head = _head(m.name, project.root.name, m.description,
+                     [("CRS", m.crs),
+                      ("route", m.inputs.route.path + (f" [{m.inputs.route.layer}]" if m.inputs.route.layer else "")),
+                      ("DSM", ", ".join(m.inputs.dsm)), ("DTM", m.inputs.dtm or ""),
+                      ("elements", ", ".join(m.inputs.elements)),
+                      ("drives", ", ".join(d.name for d in m.inputs.drives) or "none")])
         parts = [head, Text("")]
         if error:
             parts.append(Text(f"✖ the checks failed: {error}", style="bold red"))
@@ -57,3 +60,17 @@ class InputsPanel(Static):
                 grid.add_row(Text(mark, style=style), f.topic, body)
             parts.append(grid)
         self.update(Group(*parts))
+
+
+def _head(name: str, folder: str, description: str, rows: list[tuple[str, str]]) -> Table:
+    """The project's name and inputs (the rows with a value)."""
+    head = Table.grid(padding=(0, 1))
+    head.add_column(style="dim")
+    head.add_column()
+    head.add_row("project", Text(f"{name}  (folder {folder}/)", style="bold"))
+    if description:
+        head.add_row("", Text(description, style="italic"))
+    for label, value in rows:
+        if value:
+            head.add_row(label, value)
+    return head

@@ -31,8 +31,13 @@ class LogPanel(RichLog):
     def add(self, level: str, text: str, when: datetime | None = None) -> None:
         self.entries.append((level, text))
         self.times.append(when or datetime.now())
-        if self._matches(len(self.entries) - 1):
+        if self.is_mounted and self._matches(len(self.entries) - 1):
             self.write(self._row(len(self.entries) - 1))
+
+    def on_mount(self) -> None:
+        # The Log tab mounts when first shown: what was reported before is written now.
+        for i in self.matching():
+            self.write(self._row(i))
 
     def matching(self) -> list[int]:
         """Indices of the entries the search shows."""

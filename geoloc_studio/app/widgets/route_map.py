@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
-import numpy as np
+from typing import TYPE_CHECKING
+
 from textual import events
 
-from geoloc_studio.app.canvas import CellCanvas
-from geoloc_studio.app.drawing import MapView, Raster, RouteLayer, TrackLayer, draw_map
 from geoloc_studio.app.messages import CursorMoved
 from geoloc_studio.app.widgets import css_beside
 from geoloc_studio.app.widgets.canvas_widget import CanvasWidget
+
+if TYPE_CHECKING:
+    from geoloc_studio.app.canvas import CellCanvas
+    from geoloc_studio.app.drawing import MapView, Raster, RouteLayer, TrackLayer
 
 
 class RouteMap(CanvasWidget):
@@ -23,7 +26,7 @@ class RouteMap(CanvasWidget):
         self.raster: Raster | None = None
         self.route: RouteLayer | None = None
         self.track: TrackLayer | None = None
-        self.view = MapView()
+        self._view: MapView | None = None
         self.message = "loading the route and the DSM..."
         self._fitted = False
         self._drag: tuple[int, int, float, float] | None = None  # pointer cell and view centre at the press
@@ -49,8 +52,18 @@ class RouteMap(CanvasWidget):
         self._fitted = False
         self.redraw()
 
+    @property
+    def view(self) -> MapView:
+        # Made on first use: drawing.py needs numpy, which loads after the first frame.
+        if self._view is None:
+            from geoloc_studio.app.drawing import MapView
+
+            self._view = MapView()
+        return self._view
+
     def zoom(self, factor: float) -> None:
         """Zoom by ``factor`` (> 1 zooms in) about the map centre."""
+        import numpy as np
         self.view.m_per_dot = float(np.clip(self.view.m_per_dot / factor, 0.05, 500.0))
         self.redraw()
 
@@ -76,6 +89,7 @@ class RouteMap(CanvasWidget):
             self.centre_on_cursor()
 
     def draw(self, canvas: CellCanvas) -> None:
+        from geoloc_studio.app.drawing import draw_map
         if self.route is None:
             canvas.text(canvas.height // 2, 2, self.message, self.palette.muted)
             return
@@ -122,6 +136,7 @@ class RouteMap(CanvasWidget):
             self.release_mouse()
 
     def on_click(self, event: events.Click) -> None:
+        import numpy as np
         if self._dragged:  # the end of a drag, not a click
             self._dragged = False
             return

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from datetime import datetime
+from typing import TYPE_CHECKING
 
-from pydantic import ValidationError
 from rich.table import Table
 from rich.text import Text
 from textual.app import ComposeResult
@@ -14,7 +14,9 @@ from textual.widgets import Input, Label, Static
 
 from geoloc_studio.app.messages import SettingsEdited
 from geoloc_studio.app.widgets import css_beside
-from geoloc_studio.project import ForecastSettings
+
+if TYPE_CHECKING:
+    from geoloc_studio.project import ForecastSettings
 
 FIELD_HELP = {
     "sample_spacing_m": "metres between route samples",
@@ -34,6 +36,13 @@ FIELD_HELP = {
     "merge_gap_m": "segments closer than this are merged, m",
     "margin_m": "safety margin added at both ends, m",
 }
+
+
+def field_names() -> list[str]:
+    """The settings' fields in the model's order (the project model loads after the first frame)."""
+    from geoloc_studio.project import ForecastSettings
+
+    return list(ForecastSettings.model_fields)
 
 
 def format_value(value) -> str:
@@ -82,6 +91,10 @@ def error_text(err: dict) -> str:
 
 def validate_field(settings: ForecastSettings, field: str, text: str) -> tuple[ForecastSettings | None, str]:
     """The settings with ``field`` set from ``text``, or None and the reason it is invalid."""
+    from pydantic import ValidationError
+
+    from geoloc_studio.project import ForecastSettings
+
     data = settings.model_dump()
     data[field] = parse_value(field, text)
     if not text.strip():
@@ -97,7 +110,7 @@ def preview_table(settings: ForecastSettings) -> Table:
     grid = Table.grid()
     grid.add_column(width=24, style="dim")
     grid.add_column(ratio=1)
-    for name in ForecastSettings.model_fields:
+    for name in field_names():
         grid.add_row(name, Text(f" {format_value(getattr(settings, name))}"))
         grid.add_row("", Text(FIELD_HELP.get(name, ""), style="dim"))
     return grid
@@ -117,10 +130,9 @@ class SettingsForm(VerticalScroll):
     def __init__(self, *, id: str | None = None):
         super().__init__(id=id)
         self.settings: ForecastSettings | None = None
-        self.fields = {name: Input(id=f"set-{name}", classes="field-input", select_on_focus=False)
-                       for name in ForecastSettings.model_fields}
-        self.messages = {name: Label(FIELD_HELP.get(name, ""), id=f"msg-{name}", classes="field-msg")
-                         for name in ForecastSettings.model_fields}
+        # Made by build_fields: the field names come from the project model, which loads later.
+        self.fields: dict[str, Input] = {}
+        self.messages: dict[str, Label] = {}
         self.preview = Static("", id="settings-preview")
         self.fields_built = False
 
@@ -129,7 +141,7 @@ class SettingsForm(VerticalScroll):
         if not self.fields_built:
             yield self.preview
             return
-        for name in ForecastSettings.model_fields:
+        for name in self.fields:
             with Horizontal(classes="field-row"):
                 yield Label(name, classes="field-name")
                 yield self.fields[name]
@@ -140,6 +152,9 @@ class SettingsForm(VerticalScroll):
         if self.fields_built:
             return
         self.fields_built = True
+        names = field_names()
+        self.fields = {name: Input(id=f"set-{name}", classes="field-input", select_on_focus=False) for name in names}
+        self.messages = {name: Label(FIELD_HELP.get(name, ""), id=f"msg-{name}", classes="field-msg") for name in names}
         await self.recompose()
         if self.settings is not None:
             self.show(self.settings)
@@ -149,8 +164,7 @@ class SettingsForm(VerticalScroll):
         if not self.fields_built:
             self.preview.update(preview_table(settings))
             return
-        for name in ForecastSettings.model_fields:
-            inp = self.fields[name]
+        for name, inp in self.fields.items():
             text = format_value(getattr(settings, name))
             if inp.value != text:
                 with inp.prevent(Input.Changed):

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
-from geoloc_studio.app.canvas import CellCanvas
-from geoloc_studio.app.drawing import DonutData, draw_donut
+from typing import TYPE_CHECKING
+
 from geoloc_studio.app.widgets import css_beside
 from geoloc_studio.app.widgets.canvas_widget import CanvasWidget
+
+if TYPE_CHECKING:
+    from geoloc_studio.app.canvas import CellCanvas
+    from geoloc_studio.app.drawing import DonutData
 
 
 class SkyDonut(CanvasWidget):
@@ -21,6 +25,7 @@ class SkyDonut(CanvasWidget):
         self.redraw()
 
     def draw(self, canvas: CellCanvas) -> None:
+        from geoloc_studio.app.drawing import draw_donut
         if self.data is None:
             canvas.text(canvas.height // 2, 2, self.message, self.palette.muted)
             return

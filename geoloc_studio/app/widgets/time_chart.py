@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from textual import events
 
-from geoloc_studio.app.canvas import CellCanvas
 from geoloc_studio.app.messages import EpochChosen
-from geoloc_studio.app.time_drawing import SampleChart, SegmentChart, draw_sample_chart, draw_segment_chart, epoch_at
 from geoloc_studio.app.widgets import css_beside
 from geoloc_studio.app.widgets.canvas_widget import CanvasWidget
+
+if TYPE_CHECKING:
+    from geoloc_studio.app.canvas import CellCanvas
+    from geoloc_studio.app.time_drawing import SampleChart, SegmentChart
 
 
 class TimeChart(CanvasWidget):
@@ -28,6 +32,7 @@ class TimeChart(CanvasWidget):
         self.redraw()
 
     def draw(self, canvas: CellCanvas) -> None:
+        from geoloc_studio.app.time_drawing import SampleChart, draw_sample_chart, draw_segment_chart
         p = self.palette
         if self.chart is None:
             canvas.text(canvas.height // 2, 2, self.message, p.muted)
@@ -37,5 +42,6 @@ class TimeChart(CanvasWidget):
             draw_segment_chart(canvas, self.chart, p)
 
     def on_click(self, event: events.Click) -> None:
+        from geoloc_studio.app.time_drawing import epoch_at
         if self.chart is not None and self.chart.series.times_utc.size:
             self.post_message(EpochChosen(epoch_at(event.x, self.size.width, self.chart.series.times_utc.size)))

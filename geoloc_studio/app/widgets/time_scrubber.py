@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
-import numpy as np
+from typing import TYPE_CHECKING
+
 from textual import events
 
-from geoloc_studio.app.canvas import CellCanvas
 from geoloc_studio.app.messages import EpochChosen
 from geoloc_studio.app.widgets import css_beside
 from geoloc_studio.app.widgets.canvas_widget import CanvasWidget
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from geoloc_studio.app.canvas import CellCanvas
 
 
 class TimeScrubber(CanvasWidget):
@@ -31,6 +36,7 @@ class TimeScrubber(CanvasWidget):
         return int(round(epoch / max(n - 1, 1) * (width - 1)))
 
     def draw(self, canvas: CellCanvas) -> None:
+        import numpy as np
         p = self.palette
         canvas.fill[:] = p.background
         if self.times_utc is None or self.fix is None or len(self.times_utc) == 0:
@@ -55,6 +61,7 @@ class TimeScrubber(CanvasWidget):
                 canvas.text(2, c, label, p.text)
 
     def on_click(self, event: events.Click) -> None:
+        import numpy as np
         if self.times_utc is None or len(self.times_utc) == 0:
             return
         n = len(self.times_utc)
