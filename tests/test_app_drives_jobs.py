@@ -250,7 +250,9 @@ async def test_real_build_shows_progress_and_the_pack_numbers(tmp_path):
         await wait_until(pilot, lambda: any(j.status == "running" for j in app.session.jobs.values()), 60, "the start")
         # Quitting while a build runs asks for a second q (which would cancel it).
         await pilot.press("q")
-        assert app.is_running and any("press q again" in n.message for n in app._notifications)
+        # (Waited for: under load the pilot returned before the async quit action had run.)
+        await wait_until(pilot, lambda: any("press q again" in n.message for n in app._notifications), 10, "the warning")
+        assert app.is_running
         await wait_until(pilot, progressed, 600, "the build")
         await pilot.pause(0.2)
         job = app.session.jobs[1]

@@ -19,7 +19,10 @@ import json, sys
 from pathlib import Path
 import geoloc_studio.app.studio as studio
 from geoloc_studio.app.studio import GeolocApp
-HEAVY = ("numpy", "pydantic", "geoloc_studio.project", "geoloc_studio.forecast", "geoloc_studio.app.drawing")
+HEAVY = ("numpy", "pydantic", "geoloc_studio.project", "geoloc_studio.forecast", "geoloc_studio.app.drawing",
+         # the hidden tabs' panes: imported when their tab is first shown
+         "geoloc_studio.app.panes.route", "geoloc_studio.app.panes.sky", "geoloc_studio.app.panes.drives",
+         "geoloc_studio.app.panes.log", "geoloc_studio.app.panes.time")
 seen = {}
 
 class Watched(GeolocApp):
@@ -54,7 +57,8 @@ def test_the_first_screen_shows_the_project_before_the_heavy_modules_load(foreca
     out = subprocess.run([sys.executable, str(child), str(forecast_project)], capture_output=True, text=True,
                          timeout=300, cwd=ROOT, check=True, env=env)
     seen = json.loads(out.stdout.strip().splitlines()[-1])
-    # Nothing of numpy, pydantic, the project model or the forecast was loaded for the first frame ...
+    # Nothing of numpy, pydantic, the project model, the forecast or the hidden tabs' panes was
+    # loaded for the first frame ...
     assert seen["heavy_at_first_paint"] == []
     # ... which is the main screen, its Overview already saying what the project is (read from
     # project.toml with tomllib); the project then fills in the same screen (no second one).

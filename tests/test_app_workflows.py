@@ -251,7 +251,7 @@ async def test_broken_project_is_reported_not_a_traceback(tmp_path):
     app = GeolocApp(folder)
     async with app.run_test(size=SIZE) as pilot:
         await wait_until(pilot, lambda: app.main is not None, what="the main screen")
-        log = app.main.query_one("#log-panel")
+        log = app.log_pane.log_panel  # (the Log tab's widgets mount when it is first shown)
         await wait_until(pilot, lambda: any(level == "error" for level, _ in log.entries), what="the error")
         assert app.session.project is None and app.is_running
         text = " ".join(t for _, t in log.entries)

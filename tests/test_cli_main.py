@@ -77,3 +77,14 @@ def test_a_broken_plugin_command_is_named_and_left_out(tmp_path):
     assert out.returncode == 0
     assert "plugin command 'boom' (no_such_module_for_geoloc) cannot be loaded: ModuleNotFoundError" in out.stderr
     assert "relocalise" in out.stdout
+
+
+def test_open_imports_only_its_own_command_module():
+    # `geoloc-studio open` starts the app: the other commands and the plugins' metadata
+    # (importlib.metadata) cost it ~0.07 s before its first frame.
+    code = ("import sys, geoloc_studio.cli.open as o; o.run = lambda args: 0; "
+            "from geoloc_studio.cli.main import main; assert main(['open', sys.argv[1]]) == 0; "
+            "print(' '.join(sorted(n for n in sys.modules if n.startswith('geoloc_studio.cli.') "
+            "or n == 'importlib.metadata')))")
+    out = subprocess.run([sys.executable, "-c", code, "."], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["geoloc_studio.cli.main", "geoloc_studio.cli.open"]

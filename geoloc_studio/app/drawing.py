@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from geoloc_studio.app.canvas import CellCanvas, nice_length
+from geoloc_studio.app.loader import Raster
 from geoloc_studio.app.palette import DARK, Palette, hex_rgb  # noqa: F401 - hex_rgb is re-exported
 from geoloc_studio.forecast.segments import MODE_GNSS, MODE_UNKNOWN, MODE_VISUAL
 from geoloc_studio.forecast.skyplot import CONSTELLATION_COLOURS
@@ -42,22 +43,6 @@ def constellation_rgb(name: str, p: Palette = DARK) -> tuple[int, int, int]:
 
 
 # ------------------------------------------------------------------------------------ map
-@dataclass
-class Raster:
-    """A north-up height grid: ``values[r, c]`` is at x = x0 + (c + .5) res, y = y0 - (r + .5) res."""
-
-    values: np.ndarray  # float32, nan where no data
-    x0_m: float
-    y0_m: float
-    res_m: float
-    ground_m: float = 0.0  # heights below ground + 2 m are drawn as open ground
-
-    @property
-    def bounds(self) -> tuple[float, float, float, float]:
-        h, w = self.values.shape
-        return self.x0_m, self.y0_m - h * self.res_m, self.x0_m + w * self.res_m, self.y0_m
-
-
 @dataclass
 class MapView:
     """What part of the world the map shows: centre and metres per braille dot."""

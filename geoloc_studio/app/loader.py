@@ -8,13 +8,27 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     import numpy as np
 
-    from geoloc_studio.app.drawing import Raster
-
-
-
 # The DSM picture never needs more pixels than a large terminal shows at full zoom-out.
 OVERVIEW_MAX_PX = 800
 OVERVIEW_CACHE = "app_dsm_overview.npz"
+
+
+@dataclass
+class Raster:
+    """A north-up height grid: ``values[r, c]`` is at x = x0 + (c + .5) res, y = y0 - (r + .5) res.
+
+    Defined here, not in drawing.py: the first full screen reads it but draws no map."""
+
+    values: np.ndarray  # float32, nan where no data
+    x0_m: float
+    y0_m: float
+    res_m: float
+    ground_m: float = 0.0  # heights below ground + 2 m are drawn as open ground
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        h, w = self.values.shape
+        return self.x0_m, self.y0_m - h * self.res_m, self.x0_m + w * self.res_m, self.y0_m
 
 
 @dataclass
@@ -38,7 +52,6 @@ def cached_overview(project) -> Raster:
     """The DSM overview, kept in ``PROJECT/cache`` keyed by the rasters' sizes and times."""
     import numpy as np
 
-    from geoloc_studio.app.drawing import Raster
     dsm = [project.resolve(p) for p in project.model.inputs.dsm]
     dtm = project.resolve(project.model.inputs.dtm) if project.model.inputs.dtm else None
     files = dsm + ([dtm] if dtm else [])

@@ -1,11 +1,11 @@
 """How the studio starts and opens projects: the main screen at once, the project in a worker.
 
 The first frame is the main screen itself, its Overview showing what ``project.toml`` says
-(``app/peek.py``, ``tomllib``); the panes' modules import no numpy and no pydantic, and the
-hidden tabs' widgets mount later. The open worker then reads and checks the project (numpy,
-pydantic, the cached forecast) off the UI thread, and the same Overview fills in. Start-up is
-measured by ``benchmarks/bench_app.py`` at three moments: ``first_paint``, ``screen_drawn`` and
-``ready`` (events on the app).
+(``app/peek.py``, ``tomllib``); the app's modules import no numpy and no pydantic for it, and
+the hidden tabs' panes are imported and made later. The open worker then reads and checks
+the project (numpy, pydantic, the cached forecast) off the UI thread, and the same Overview
+fills in. Start-up is measured by ``benchmarks/bench_app.py`` at three moments:
+``first_paint``, ``screen_drawn`` and ``ready`` (events on the app).
 """
 
 from __future__ import annotations
@@ -33,49 +33,42 @@ class Opening:
     _starting = False
 
     async def on_mount(self) -> None:
+        from geoloc_studio.app.panes import view_actions
+        from geoloc_studio.app.screens.main import MainScreen
+
         if self.user_config.theme in self.available_themes:
             self.theme = self.user_config.theme
+        for b in bindings(view_actions()):
+            self.bind(b.key, b.action, description=b.description, show=b.show)
+        # The main screen is the first frame (its first tab mounted, the others when shown).
+        # (Returned by get_default_screen instead of pushed, its CSS_PATH was not applied.)
+        self._main = MainScreen()
+        await self.push_screen(self._main)
+        # Another program (the CLI, an editor, a second app) may save the project meanwhile.
+        self._disk_noticed: tuple = ()
+        self.set_interval(DISK_POLL_S, self.watch_project_file)
+        self._theme_loaded = True
+        peek = None
+        if self.project_path is not None:
+            from geoloc_studio.app.peek import peek_project
+
+            self._starting = True
+            peek = peek_project(self.project_path)
+            self.sub_title = f"opening {peek.name if peek else self.project_path} ..."
         if self._config_note:
             self.report("warning", self._config_note, notify=False)
         if self.project_path is None:
-            await self._show_main()
             self.report("info", "no project: open one with ctrl+o or create one with ctrl+n")
             self.call_after_refresh(self._main.build_hidden_panes)
             return
-        from geoloc_studio.app.peek import peek_project
-
         # The project's name and inputs from its TOML in the Overview at once; the open worker
         # starts after that frame (its imports would hold the interpreter while it is drawn).
-        self._starting = True
-        peek = peek_project(self.project_path)
-        self.sub_title = f"opening {peek.name if peek else self.project_path} ..."
-        await self._show_main()
         self.overview.inputs.show_peek(peek, self.project_path)
         self.call_after_refresh(self._first_painted)
 
     def _first_painted(self) -> None:
         self.first_paint.set()
         self.open_project(self.project_path)
-
-    async def _show_main(self) -> None:
-        """Make the main screen (its first tab mounted, the others when shown) and show it."""
-        if self._main is not None:
-            return
-        from geoloc_studio.app.panes import view_actions
-        from geoloc_studio.app.screens.main import MainScreen
-
-        for b in bindings(view_actions()):
-            self.bind(b.key, b.action, description=b.description, show=b.show)
-        main = MainScreen()
-        await self.push_screen(main)
-        self._main = main
-        # Another program (the CLI, an editor, a second app) may save the project meanwhile.
-        self._disk_noticed: tuple = ()
-        self.set_interval(DISK_POLL_S, self.watch_project_file)
-        self._theme_loaded = True
-        for level, text, detail, notify in self._early_reports:
-            self.report(level, text, detail=detail, notify=notify)
-        self._early_reports.clear()
 
     def check_action(self, action: str, parameters: tuple) -> bool | None:
         # While the first project loads only quitting acts; the other keys show, greyed (None),
@@ -111,8 +104,7 @@ class Opening:
             return
         self.call_next(self._open_failed)
 
-    async def _open_failed(self) -> None:
-        await self._show_main()
+    def _open_failed(self) -> None:
         self._started()
         self.sub_title = "no project"
         self.call_after_refresh(self.main.build_hidden_panes)
@@ -120,8 +112,7 @@ class Opening:
     def open_done(self, outcome) -> None:
         self.call_next(self._opened, outcome)
 
-    async def _opened(self, outcome) -> None:
-        await self._show_main()
+    def _opened(self, outcome) -> None:
         self._started()
         project, data = outcome
         for note in self.session.open(project, data):

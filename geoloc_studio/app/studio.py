@@ -52,7 +52,6 @@ class GeolocApp(Opening, WorkerOutcomes, App):
         self._build_config = build_config
         self._session: Session | None = None
         self._main: MainScreen | None = None
-        self._early_reports: list[tuple] = []  # reported before the main screen (and its Log) existed
         self.project_path = Path(project_path) if project_path else None
         self.autorun_forecast = run_forecast
         # Set once the project's name and inputs are on screen (read from project.toml, not yet checked).
@@ -109,10 +108,7 @@ class GeolocApp(Opening, WorkerOutcomes, App):
 
     def report(self, level: str, text: str, *, detail: str = "", notify: bool = True) -> None:
         """Log a message (and the full detail); errors and warnings also pop up as notifications."""
-        if self._main is None:
-            self._early_reports.append((level, text, detail, notify))
-            return
-        self.log_pane.add(level, text, detail)
+        self.main.write_log(level, text, detail)
         if notify and level in ("error", "warning"):
             self.notify(text, severity="error" if level == "error" else "warning", timeout=8)
         elif notify and level == "done":
@@ -169,9 +165,9 @@ class GeolocApp(Opening, WorkerOutcomes, App):
 
     @on(TabbedContent.TabActivated)
     async def _tab_activated(self, event: TabbedContent.TabActivated) -> None:
-        pane = self.main.pane_for_tab(event.pane.id or "")
+        pane = await self.main.mounted_pane(event.pane.id or "")
         if pane is not None:
-            await pane.reveal()
+            pane.reveal()
         target = pane.focus_target() if pane is not None else None
         if target is not None:
             target.focus()
@@ -352,8 +348,9 @@ class GeolocApp(Opening, WorkerOutcomes, App):
     def on_unmount(self) -> None:
         from geoloc_studio.app.panes.jobs import JobsPane
 
-        if self._main is not None:
-            self.main.pane(JobsPane).cancel_all()
+        jobs = self._main.made(JobsPane.TAB) if self._main is not None else None
+        if jobs is not None:
+            jobs.cancel_all()
         if self.viewer_service is not None:
             self.viewer_service.close()
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 from typing import TYPE_CHECKING, ClassVar
 
 from textual.containers import Vertical
@@ -26,6 +25,7 @@ class Pane(WorkerOutcomes, Vertical):
     (the route cursor) are bound too.
     """
 
+    # From the pane's row in ``app.panes.TABS``:
     TAB: ClassVar[str] = ""  # the tab's id
     KEY: ClassVar[str] = ""  # the digit that shows the tab
     LABEL: ClassVar[str] = ""  # the tab's label (the key is added)
@@ -33,17 +33,12 @@ class Pane(WorkerOutcomes, Vertical):
     ACTIONS: ClassVar[list[Action]] = []
 
     def __init_subclass__(cls, **kwargs) -> None:
-        cls.BINDINGS = bindings(cls.__dict__.get("ACTIONS", []))
-        own_compose = cls.__dict__.get("compose")
-        if own_compose is not None:
-            # A hidden tab's widgets are mounted when it is first shown: mounting and styling all
-            # eight tabs before the first frame was most of the start-up time.
-            @functools.wraps(own_compose)
-            def compose(self, _own=own_compose):
-                if self._built:
-                    yield from _own(self)
+        from geoloc_studio.app.panes import tab_of
 
-            cls.compose = compose
+        tab = tab_of(cls.__module__, cls.__name__)
+        if tab is not None:
+            cls.TAB, cls.KEY, cls.LABEL, cls.TITLE = tab.TAB, tab.KEY, tab.LABEL, tab.TITLE
+        cls.BINDINGS = bindings(cls.__dict__.get("ACTIONS", []))
         if "DEFAULT_CSS" not in cls.__dict__:
             module = __import__(cls.__module__, fromlist=["__file__"])
             cls.DEFAULT_CSS = css_beside(module.__file__)
@@ -78,13 +73,12 @@ class Pane(WorkerOutcomes, Vertical):
         if changes or label:
             self.post_message(Changed(changes, label))
 
-    _built = False  # its widgets are mounted (it has been shown once)
     _pending: Change = Change.NONE  # what changed while it was hidden
 
     def take_changes(self, changes: Change) -> None:
         """Redraw for ``changes`` now if the pane is shown, else when it is next shown (a hidden
         pane redrawing on every cursor move cost the shown one its speed)."""
-        if self._built and self.display_shown:
+        if self.display_shown:
             self.show_changes(changes | self._pending)
             self._pending = Change.NONE
         else:
@@ -96,15 +90,8 @@ class Pane(WorkerOutcomes, Vertical):
         parent = self.parent  # the TabPane, which the tabs show and hide
         return parent is not None and parent.display
 
-    async def build(self) -> None:
-        """Mount the pane's widgets (once)."""
-        if not self._built:
-            self._built = True
-            await self.recompose()
-
-    async def reveal(self) -> None:
-        """The pane's tab was shown: mount its widgets the first time, then redraw what changed."""
-        await self.build()
+    def reveal(self) -> None:
+        """The pane's tab was shown: redraw what changed while it was hidden."""
         changes, self._pending = self._pending, Change.NONE
         if changes:
             self.show_changes(changes)

@@ -19,7 +19,6 @@ from geoloc_studio.app.workers import reported
 
 
 class DrivesPane(Pane):
-    TAB, KEY, LABEL, TITLE = "drives", "5", "Drives", "Drives"
     ACTIONS = [
         Action("d", "toggle_track", "Show/hide the selected drive's GNSS track on the Route map", "Drives"),
     ]

@@ -18,7 +18,6 @@ from geoloc_studio.app.widgets.jobs_panel import JobsPanel
 
 
 class JobsPane(ViewerKey, Pane):
-    TAB, KEY, LABEL, TITLE = "jobs", "6", "Jobs", "Jobs (map builds)"
     ACTIONS = [
         Action("ctrl+x,delete,backspace", "cancel_job", "Cancel the selected map build", "Jobs", False,
                "ctrl+x / delete"),

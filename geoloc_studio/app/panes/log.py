@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from datetime import datetime
+
 from rich.markup import escape
 from textual import on
 from textual.app import ComposeResult
@@ -14,7 +16,6 @@ from geoloc_studio.app.widgets.log_panel import LogPanel
 
 
 class LogPane(Pane):
-    TAB, KEY, LABEL, TITLE = "log", "7", "Log", "Log"
     ACTIONS = [
         Action("slash", "search_log", "Search the log (shows only the matching entries)", "Log", True, "/", "Search"),
         Action("escape", "clear_search", "Clear the log search (else: cancel the running forecast)", "Log"),
@@ -39,10 +40,10 @@ class LogPane(Pane):
     def focus_target(self) -> Widget:
         return self.log_panel
 
-    def add(self, level: str, text: str, detail: str = "") -> None:
-        self.log_panel.add(level, text)
+    def add(self, level: str, text: str, detail: str = "", when: datetime | None = None) -> None:
+        self.log_panel.add(level, text, when)
         if detail:
-            self.log_panel.add("detail", detail)
+            self.log_panel.add("detail", detail, when)
         if self.log_panel.query:
             self._show_count()
 

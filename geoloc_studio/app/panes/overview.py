@@ -19,7 +19,6 @@ from geoloc_studio.app.widgets.settings_form import SettingsForm
 
 
 class OverviewPane(Pane):
-    TAB, KEY, LABEL, TITLE = "overview", "1", "Overview", "Overview (inputs, settings, forecast)"
     WORKER_LABELS = {"forecast": "forecast failed", "checks": "input checks failed"}
 
     def __init__(self) -> None:

@@ -17,7 +17,6 @@ VERDICT_STYLE = {"ready": "bold green", "needs work": "bold red"}
 
 
 class QaPane(Pane):
-    TAB, KEY, LABEL, TITLE = "qa", "8", "QA", "QA (report and verdicts)"
     ACTIONS = [
         Action("r", "run_qa", "Run the QA checks (map packs, relocalisation, forecast vs drives)", "QA", True,
                short="Run QA"),

@@ -65,7 +65,6 @@ def dop_text(value: float) -> str:
 
 
 class RoutePane(CursorPane):
-    TAB, KEY, LABEL, TITLE = "route", "2", "Route", "Route map"
     ACTIONS = [
         Action("plus,equals_sign", "zoom(2.0)", "Zoom in", "Map", False, "+ / ="),
         Action("minus", "zoom(0.5)", "Zoom out", "Map", False, "-"),

@@ -29,7 +29,6 @@ def _edits():
 
 
 class SegmentsPane(ViewerKey, CursorPane):
-    TAB, KEY, LABEL, TITLE = "segments", "4", "Segments", "Segments table"
     ACTIONS = [
         Action("a", "add_segment", "Add a segment at the cursor", "Segments", True, short="Add seg"),
         Action("x", "split_segment", "Split the segment at the cursor", "Segments"),

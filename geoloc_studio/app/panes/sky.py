@@ -99,7 +99,6 @@ def no_fix_reason(s: Session, usable: int, pdop: float) -> str:
 
 
 class SkyPane(CursorPane):
-    TAB, KEY, LABEL, TITLE = "sky", "3", "Sky", "Sky view"
     ACTIONS = [
         *epoch_actions("Time", "Sky"),
         Action("G", "toggle_constellation('gps')", "Show/hide GPS", "Sky"),

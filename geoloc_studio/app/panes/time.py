@@ -80,7 +80,6 @@ def segment_title(s: Session) -> str:
 
 
 class TimePane(CursorPane):
-    TAB, KEY, LABEL, TITLE = "time", "9", "Time", "Time of day"
     ACTIONS = [
         *epoch_actions("Time marker", "Time"),
         Action("v", "export_time", "Export the time-of-day charts (SVG + PNG)", "Time", True, short="Export"),

@@ -2,16 +2,19 @@
 
 from __future__ import annotations
 
+from datetime import datetime
 from typing import TypeVar
 
 from textual import events, on
 from textual.app import ComposeResult
 from textual.content import Content
 from textual.screen import Screen
+from textual.widget import AwaitMount
 from textual.widgets import Footer, Header, Static, TabbedContent, TabPane, Tabs
 from textual.widgets._footer import FooterKey
 
-from geoloc_studio.app.panes import PANES
+from geoloc_studio.app.changes import Change
+from geoloc_studio.app.panes import TABS, Tab
 from geoloc_studio.app.panes.base import Pane
 
 P = TypeVar("P", bound=Pane)
@@ -19,7 +22,7 @@ P = TypeVar("P", bound=Pane)
 TAB_PADDING = 2  # a Tab's padding (Textual's ``padding: 0 1``)
 
 
-def tab_labels(panes: list[type[Pane]] | list[Pane], width: int, active: str) -> list[str]:
+def tab_labels(panes: list[Tab] | list[type[Pane]], width: int, active: str) -> list[str]:
     """The tabs' labels in the first style whose row fits in ``width`` columns.
 
     ``Route [2]``, else ``2 Route``, else only the shown tab named (``1 2 3 Sky 4 ...``): a tab
@@ -152,26 +155,71 @@ class MainScreen(Screen):
 
     def __init__(self) -> None:
         super().__init__()
-        self.panes: list[Pane] = [cls() for cls in PANES]
-        self.panes[0]._built = True  # the first tab's widgets are mounted with the screen; the others when shown
-        self.tabs = TabbedContent(id="tabs", initial=PANES[0].TAB)
+        # The panes made so far, by tab: the first tab's now (mounted with the screen), each other
+        # when its tab is first shown or the app asks for it (its module is imported then).
+        self._panes: dict[str, Pane] = {}
+        self._mounting: dict[str, AwaitMount] = {}
+        self._unlogged: list[tuple] = []  # reported before the Log's pane was made
+        self._make(TABS[0])
+        self.tabs = TabbedContent(id="tabs", initial=TABS[0].TAB)
         self.status = StatusLine("", id="status")
 
+    @property
+    def panes(self) -> list[Pane]:
+        """The panes made so far, in tab order."""
+        return [self._panes[t.TAB] for t in TABS if t.TAB in self._panes]
+
     def pane(self, cls: type[P]) -> P:
-        """The pane of class ``cls``."""
-        return next(p for p in self.panes if isinstance(p, cls))
+        """The pane of class ``cls`` (made now if its tab was never shown)."""
+        return self.pane_for_tab(cls.TAB)
 
     def pane_for_tab(self, tab: str) -> Pane | None:
-        return next((p for p in self.panes if tab == p.TAB), None)
+        """The pane of tab ``tab`` (made now if it was never shown); None for no such tab."""
+        if tab in self._panes:
+            return self._panes[tab]
+        row = next((t for t in TABS if tab == t.TAB), None)
+        return self._make(row) if row is not None else None
+
+    def made(self, tab: str) -> Pane | None:
+        """The pane of tab ``tab`` if it has been made (nothing is imported or made here)."""
+        return self._panes.get(tab)
+
+    async def mounted_pane(self, tab: str) -> Pane | None:
+        """:meth:`pane_for_tab`, once its widgets are mounted."""
+        pane = self.pane_for_tab(tab)
+        if tab in self._mounting:
+            await self._mounting.pop(tab)
+        return pane
 
     def active_pane(self) -> Pane | None:
         return self.pane_for_tab(self.tabs.active)
 
+    def _make(self, tab: Tab) -> Pane:
+        pane = tab.pane_class()()
+        self._panes[tab.TAB] = pane
+        if self.is_attached:
+            if self.app.session.project is not None:
+                pane.take_changes(Change.everything())  # all it has not seen
+            self._mounting[tab.TAB] = self.tabs.get_pane(tab.TAB).mount(pane)
+        if tab.TAB == "log":
+            for entry in self._unlogged:
+                pane.add(*entry)
+            self._unlogged.clear()
+        return pane
+
+    def write_log(self, level: str, text: str, detail: str = "") -> None:
+        """Write to the Log tab, or keep it for the Log's pane (made when first shown)."""
+        pane = self.made("log")
+        if pane is None:
+            self._unlogged.append((level, text, detail, datetime.now()))
+        else:
+            pane.add(level, text, detail)
+
     async def build_hidden_panes(self) -> None:
-        """Mount the hidden tabs' widgets, one tab per frame, after the first screen is up."""
-        for pane in self.panes:
-            if not pane._built:
-                await pane.build()
+        """Make and mount the other tabs' panes, one per frame, after the first screen is up."""
+        for tab in TABS:
+            if tab.TAB not in self._panes:
+                await self.mounted_pane(tab.TAB)
                 self.call_after_refresh(self.build_hidden_panes)
                 return
 
@@ -199,17 +247,18 @@ class MainScreen(Screen):
         self._label_tabs(self.size.width)
 
     def _label_tabs(self, width: int) -> None:
-        labels = tab_labels(self.panes, width, self.tabs.active)
-        for pane, label in zip(self.panes, labels, strict=True):
-            tab = self.tabs.get_tab(pane.TAB)
+        labels = tab_labels(TABS, width, self.tabs.active)
+        for row, label in zip(TABS, labels, strict=True):
+            tab = self.tabs.get_tab(row.TAB)
             if tab.label_text != label:
                 tab.label = label
 
     def compose(self) -> ComposeResult:
         yield Header()
         with self.tabs:
-            for pane in self.panes:
-                with TabPane(f"{pane.LABEL} [{pane.KEY}]", id=pane.TAB):
-                    yield pane
+            for tab in TABS:
+                with TabPane(f"{tab.LABEL} [{tab.KEY}]", id=tab.TAB):
+                    if tab.TAB in self._panes:
+                        yield self._panes[tab.TAB]
         yield self.status
         yield StudioFooter()
