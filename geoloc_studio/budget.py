@@ -78,10 +78,11 @@ SATELLITES_ROW = Cost(1.2e-5, "satellite-epoch", "benchmarks/bench_budget.py, th
 #: (benchmarks/bench_scale.py, Helsinki, on a loaded machine); the horizon is priced by RAY_CELL.
 TASK_SKY_TEST = Cost(2.0e-8, "sample-epoch-satellite", "benchmarks/bench_scale.py, shared-direction visibility")
 #: A map build: keyframes, SIFT, matching, georeferencing and cleanup grow with the keyframes...
-KEYFRAME = Cost(1.46, "keyframe", "docs/mapping.md seg-001 stage times (bench_mapping.py): 1203 s linear stages "
-                "for 823 keyframes")
+KEYFRAME = Cost(0.887, "keyframe", "docs/mapping.md seg-002 on session 5's main: 330 s of stages besides the "
+                "incremental mapping for 372 keyframes")
 #: ... and incremental mapping with their square (its bundle adjustments grow with the model).
-KEYFRAME_PAIR = Cost(1.0e-3, "keyframe^2", "docs/mapping.md seg-001: incremental mapping 687 s for 823 keyframes")
+KEYFRAME_PAIR = Cost(6.29e-4, "keyframe^2", "docs/mapping.md seg-002 on session 5's main: incremental mapping "
+                     "87 s for 372 keyframes")
 
 
 @dataclass
