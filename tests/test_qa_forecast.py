@@ -147,7 +147,7 @@ def test_usage_errors_exit_2(canyon, tmp_path, capsys):
     (broken / "project.toml").write_text("name = 'x'\n[inputs\n")
     capsys.readouterr()
     assert main(["qa", str(broken)]) == 2
-    assert "no report: project.toml: not valid TOML" in capsys.readouterr().err
+    assert f"no report: {broken / 'project.toml'}: not valid TOML" in capsys.readouterr().err
     assert not (broken / "qa").exists()
 
 
