@@ -112,3 +112,17 @@ async def test_ctrl_n_also_asks_before_dropping_unsaved_edits(forecast_project):
         await pilot.press("d")
         await pilot.pause()
         assert isinstance(app.screen, NewProjectScreen)
+
+
+async def test_a_typed_path_with_brackets_is_named_not_read_as_markup(small_project, user_config_home, tmp_path):
+    # "[/old]" in a folder name: the error line read it as a closing tag and the app crashed
+    typed = str(tmp_path / "[/old]")
+    app = GeolocApp(small_project)
+    async with app.run_test(size=SIZE) as pilot:
+        await open_and_wait(pilot, checks=False)
+        await pilot.press("ctrl+o")
+        await wait_until(pilot, lambda: isinstance(app.screen, OpenProjectScreen))
+        app.screen.path_input.value = typed
+        await pilot.press("enter")
+        await pilot.pause()
+        assert str(app.screen.error.render()) == f"no project.toml in {typed}: pick a project folder"

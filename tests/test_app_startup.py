@@ -124,3 +124,29 @@ async def test_the_footer_composes_its_keys_once_while_the_project_opens(forecas
         assert len(composed) == 1
         keys = list(app.screen.query(FooterKey))
         assert keys and not any(k.has_class("-disabled") for k in keys)
+
+
+async def test_the_overview_shows_paths_as_written_even_with_brackets_or_escapes(tmp_path):
+    from textual.app import App
+
+    from geoloc_studio.app.widgets.inputs_panel import InputsPanel
+
+    # What the first frame shows comes from the file before validation: a closing-tag-like path
+    # raised Rich's MarkupError, a layer in brackets vanished, an escape sequence reached the terminal
+    (tmp_path / "project.toml").write_text(
+        'name = "x\\u001b[2Jy"\ncrs = "EPSG:27700"\n'
+        '[inputs]\nroute = { path = "data/[/old]/r.geojson" }\ndsm = ["[b]dsm.tif"]\n')
+    peek = peek_project(tmp_path)
+
+    class One(App):
+        def compose(self):
+            yield InputsPanel(id="inputs")
+
+    app = One()
+    async with app.run_test(size=(100, 20)) as pilot:
+        panel = app.query_one(InputsPanel)
+        panel.show_peek(peek, tmp_path)
+        await pilot.pause()
+        shown = "\n".join(panel.render_line(y).text for y in range(panel.size.height))
+    assert "data/[/old]/r.geojson" in shown and "[b]dsm.tif" in shown
+    assert "\x1b" not in shown and "x[2Jy" in shown

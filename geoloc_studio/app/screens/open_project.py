@@ -63,7 +63,7 @@ class OpenProjectScreen(ModalScreen[Path | None]):
         self.path_input = Input(str(start) + os.sep, id="open-path", suggester=PathSuggester(),
                                 placeholder="a project folder (or its project.toml)")
         self.folders = FolderTree(start if start.is_dir() else Path.home(), id="open-tree")
-        self.error = Label("", id="open-error")
+        self.error = Label("", id="open-error", markup=False)  # it repeats typed paths: "[/x]" is no markup
 
     def compose(self) -> ComposeResult:
         with Vertical(id="open-box"):

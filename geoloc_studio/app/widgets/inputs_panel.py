@@ -8,6 +8,7 @@ from rich.text import Text
 from textual.widgets import Static
 
 from geoloc_studio.app.widgets import css_beside
+from geoloc_studio.errors import printable
 
 _MARK = {"ok": ("✔", "green"), "warning": ("▲", "yellow"), "error": ("✖", "bold red")}
 
@@ -67,10 +68,13 @@ def _head(name: str, folder: str, description: str, rows: list[tuple[str, str]])
     head = Table.grid(padding=(0, 1))
     head.add_column(style="dim")
     head.add_column()
-    head.add_row("project", Text(f"{name}  (folder {folder}/)", style="bold"))
+    # Text, not str: Rich reads a str cell as markup, so a path such as "data/[/old]/r.geojson"
+    # raised MarkupError and a route layer "[streets]" vanished; printable: the first frame shows
+    # the file before the model has validated it
+    head.add_row("project", Text(printable(f"{name}  (folder {folder}/)"), style="bold"))
     if description:
-        head.add_row("", Text(description, style="italic"))
+        head.add_row("", Text(printable(description), style="italic"))
     for label, value in rows:
         if value:
-            head.add_row(label, value)
+            head.add_row(label, Text(printable(value)))
     return head
