@@ -412,3 +412,28 @@ def test_tab_labels_shorten_only_as_far_as_the_width_needs():
     narrow = tab_labels(PANES, width(mid) - 1, "sky")
     assert narrow[2] == "3 Sky" and narrow[0] == "1" and width(narrow) < width(mid)
     assert tab_labels(PANES, 10, "sky") == narrow  # narrower still: the keys only, the bar scrolls
+
+
+async def test_notifications_show_brackets_as_written(small_project):
+    from textual.widgets._toast import Toast
+
+    # "[network]" and "bbox = [xmin, ...]" were read as markup tags: the toast said "has no  section"
+    app = GeolocApp(small_project)
+    async with app.run_test(size=SIZE, notifications=True) as pilot:
+        await open_and_wait(pilot, checks=False)
+        await pilot.press("6")
+        await pilot.press("N")
+        await wait_until(pilot, lambda: app.screen.query(Toast))
+        text = " ".join(str(t.render()) for t in app.screen.query(Toast))
+    assert "has no [network] section (e.g. path = " in text, text
+
+
+def test_every_action_reads_the_same_as_markup_in_the_palette_and_help():
+    from textual.content import Content
+
+    from geoloc_studio.app.panes import all_actions
+
+    # the command palette reads a command's title and help as markup: "[network]" vanished there
+    for _, a in all_actions():
+        for text in (a.title, f"keys: {a.shown_keys}"):
+            assert Content.from_markup(text).plain == text, text

@@ -106,6 +106,13 @@ class GeolocApp(Opening, WorkerOutcomes, App):
                 pane.take_changes(changes)
         self._refresh_status()
 
+    def notify(self, message: str, *, title: str = "", severity="information", timeout: float | None = None,
+               markup: bool = False) -> None:
+        """Every toast as plain text, whatever a widget's ``notify`` passes on: they carry paths and
+        messages from the user's files ("segments[0].id", "[network]", a folder "[/old]"), which as
+        markup vanished or raised MarkupError and ended the app."""
+        super().notify(message, title=title, severity=severity, timeout=timeout, markup=False)
+
     def report(self, level: str, text: str, *, detail: str = "", notify: bool = True) -> None:
         """Log a message (and the full detail); errors and warnings also pop up as notifications."""
         self.main.write_log(level, text, detail)

@@ -23,10 +23,10 @@ class JobsPane(ViewerKey, Pane):
                "ctrl+x / delete"),
         Action("B", "build_all_on_cluster", "Build every visual segment as tasks on a local dask cluster", "Jobs",
                False, "shift+b"),
-        Action("N", "forecast_on_cluster('network')", "Forecast the project's [network] (forecast-network) on a "
-               "local dask cluster", "Jobs", False, "shift+n"),
-        Action("A", "forecast_on_cluster('region')", "Map the project's [region] (availability-map) on a local dask "
-               "cluster", "Jobs", False, "shift+a"),
+        Action("N", "forecast_on_cluster('network')", "Forecast the project's network table (forecast-network) on "
+               "a local dask cluster", "Jobs", False, "shift+n"),
+        Action("A", "forecast_on_cluster('region')", "Map the project's region table (availability-map) on a local "
+               "dask cluster", "Jobs", False, "shift+a"),
         VIEW_ACTION,
     ]
     WORKER_LABELS = {"submit": "map build", "cluster_builds": "map builds on the cluster",

@@ -30,7 +30,7 @@ def help_table() -> Table:
         if a.group != group:
             group = a.group
             table.add_row(Text(group, style="bold yellow"), "")
-        table.add_row(a.shown_keys, a.title)
+        table.add_row(Text(a.shown_keys), Text(a.title))  # Text: a str cell is read as markup
     table.add_row(Text("Anywhere", style="bold yellow"), "")
     table.add_row("ctrl+p", "Command palette (every action by name)")
     table.add_row("tab / shift+tab", "Move the focus between widgets")
