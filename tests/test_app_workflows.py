@@ -233,7 +233,7 @@ async def test_help_lists_every_key_and_palette_has_every_action(small_project):
         from geoloc_studio.app.screens.help import help_table
 
         table = help_table()
-        titles = list(table.columns[1].cells)
+        titles = [str(t) for t in table.columns[1].cells]
         keys = list(table.columns[0].cells)
         for _, a in all_actions():
             assert a.title in titles
