@@ -5,7 +5,10 @@ from __future__ import annotations
 
 import json
 import shutil
+import sqlite3
 import threading
+import warnings
+from contextlib import closing
 
 import numpy as np
 import pytest
@@ -124,21 +127,41 @@ def test_corrupted_real_pack_is_rejected(built, tmp_path):
         MapPack.open(pack_dir)
 
 
+def _sift_rows(db_path):
+    with closing(sqlite3.connect(db_path)) as db:
+        return {table: db.execute(f"SELECT i.name, t.data FROM {table} t JOIN images i USING (image_id) "
+                                  "ORDER BY i.name").fetchall() for table in ("keypoints", "descriptors")}
+
+
 def test_the_same_inputs_give_the_same_pack(built):
-    """A second build from scratch (its own workspace: every stage reruns) writes a pack whose
-    every file is byte-identical to the first (seeded RANSAC, single-threaded BA)."""
+    """A second build from scratch (its own workspace: every stage reruns) extracts byte-identical
+    SIFT and, nearly always, writes a byte-identical pack. COLMAP's CPU matcher searches an
+    approximate (faiss IVF) index; one CI run in about six matched 12 of 375 pairs differently
+    (docs/mapping.md, Determinism), so a pack that differs must stay within the documented
+    tolerance: keyframe centres 10 mm, orientations 0.02 deg, point count 2 %, fit RMSE 5 mm."""
     root = built["root"]
     again = build_map(built["inputs"], root / "ws-again", root / "pack-again", BuildConfig(keyframes=KeyframeConfig(spacing_m=1.0)))
     assert again.skipped == []
-    first, second = MapPack.open(root / "pack").manifest, MapPack.open(root / "pack-again").manifest
-    # Name what differs: a bare dict inequality once failed in CI with nothing to go on.
+    assert _sift_rows(root / "ws-again/sfm/database.db") == _sift_rows(root / "ws/sfm/database.db")
+    a, b = MapPack.open(root / "pack"), MapPack.open(root / "pack-again")
+    first, second = a.manifest, b.manifest
     files = sorted(k for k in first["files"].keys() | second["files"].keys()
                    if first["files"].get(k) != second["files"].get(k))
-    georef = {k: (first["georef"].get(k), second["georef"].get(k))
-              for k in first["georef"].keys() | second["georef"].keys()
-              if first["georef"].get(k) != second["georef"].get(k)}
-    assert not files, f"pack files differ: {files}; georef differs: {georef}"
-    assert not georef, f"georef differs: {georef}"
+    if not files:
+        assert first["georef"] == second["georef"]
+        return
+    ka, kb = a.keyframes(), b.keyframes()
+    assert ka["names"] == kb["names"], f"pack files differ: {files}; keyframes differ"
+    centre_mm = 1000 * np.abs(ka["centres_m"] - kb["centres_m"]).max()
+    dot = np.abs(np.sum(ka["quat_xyzw"] * kb["quat_xyzw"], axis=1)).clip(max=1.0)
+    turn_deg = np.degrees(2 * np.arccos(dot)).max()
+    points = first["counts"]["points"], second["counts"]["points"]
+    rmse_mm = 1000 * abs(first["georef"]["rmse_m"] - second["georef"]["rmse_m"])
+    what = (f"pack files differ: {files}; keyframe centres by {centre_mm:.2f} mm, orientations by "
+            f"{turn_deg:.4f} deg, points {points}, fit RMSE by {rmse_mm:.2f} mm")
+    warnings.warn(f"not byte-identical (within tolerance?): {what}", stacklevel=1)
+    assert centre_mm <= 10 and turn_deg <= 0.02 and abs(points[0] - points[1]) <= 0.02 * max(points) \
+        and rmse_mm <= 5, what
 
 
 def test_uncertainty_per_keyframe_and_tile_says_what_rests_on_sfm(built):

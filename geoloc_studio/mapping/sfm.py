@@ -437,9 +437,10 @@ def match_travel_pairs(db_path: Path, pairs_file: Path, names: list[str], pairs:
     """Match and verify ``pairs`` (indices into ``names``) with COLMAP on ``num_threads`` threads,
     ``chunk`` pairs per call: COLMAP looks at its cancellation token only between blocks of
     pairs, so chunks are what make cancel prompt and progress a share. Each pair's matches and
-    geometry depend on that pair alone (an exact matcher, the RANSAC reseeded per pair), so the
-    threads do not change them (measured byte-identical on 1 and 2), and a pair an interrupted
-    run finished is skipped by COLMAP: matching resumes."""
+    geometry depend on that pair alone (each image's faiss index is built alone, the RANSAC is
+    reseeded per pair), so the threads do not change them (measured byte-identical on 1 and 2;
+    the one unexplained CI difference is in docs/mapping.md, Determinism), and a pair an
+    interrupted run finished is skipped by COLMAP: matching resumes."""
     import pycolmap
 
     matching = pycolmap.FeatureMatchingOptions(num_threads=config.num_threads, use_gpu=False)
