@@ -282,3 +282,12 @@ async def test_drives_columns_that_tell_drives_apart_fit_80_columns(forecast_pro
         # frames and fix shares fell off the right edge behind the file path (issue 15)
         assert "frames" in header and "GNSS fixes" in header
         assert "missing" in table.render_line(2).text
+        # ... and the size too: the fix shares and the time span shorten below 120 columns
+        clip = table.render_line(1).text
+        assert "size" in header and f"{CLIP.stat().st_size / 1e6:.1f} MB" in clip, (header, clip)
+        start = drive_info(CLIP).start_utc
+        assert f"{start[5:10]} {start[11:16]} +" in clip and "single" not in clip
+        # and back to the full cells when the terminal grows
+        await pilot.resize_terminal(160, 40)
+        await pilot.pause()
+        assert "single" in table.render_line(1).text and start[:4] in table.render_line(1).text

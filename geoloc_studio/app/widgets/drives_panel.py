@@ -16,6 +16,9 @@ from geoloc_studio.app.widgets.keyed_table import KeyedTable
 # What tells drives apart comes first: at 80 columns the last columns are off-screen (they fell off
 # when the file path came second).
 DRIVE_COLUMNS = ("drive", "frames", "GNSS fixes", "time span (UTC)", "size", "file")
+# Below this many columns the fix shares drop their labels (the legend above names the colours)
+# and the time span its year and seconds, so that at 80 the size and the file's start still show.
+COMPACT_BELOW_COLUMNS = 120
 # How the fix statuses read in the table, with the status whose colour the map draws them in.
 STATUS_LABELS = {"GBAS/RTK": ("RTK", 2), "SBAS/float": ("float", 1), "fix": ("single", 0), "no fix": ("none", -1)}
 
@@ -24,44 +27,62 @@ def _size(n: int) -> str:
     return f"{n / 1e6:.1f} MB" if n >= 1e5 else f"{n / 1e3:.0f} kB"
 
 
-def _span(info) -> str:
+def _span(info, compact: bool = False) -> str:
     if not info.start_utc:
         return "-"
-    start = info.start_utc.replace("T", " ")[:19]
+    start = info.start_utc.replace("T", " ")
+    start = start[5:16] if compact else start[:19]
     return f"{start} +{info.duration_s:.0f} s"
 
 
-def fix_summary(shares: dict[str, float], p: Palette = DARK) -> Text:
+def fix_summary(shares: dict[str, float], p: Palette = DARK, compact: bool = False) -> Text:
     out = Text()
     for name, share in shares.items():
         label, status = STATUS_LABELS.get(name, (name, None))
         if out:
-            out.append("  ")
-        out.append("■ ", style=rgb_hex(p.track[status]) if status is not None else "")
-        out.append(f"{label} {share:.0%}")
+            out.append(" " if compact else "  ")
+        out.append("■" if compact else "■ ", style=rgb_hex(p.track[status]) if status is not None else "")
+        out.append(f"{share:.0%}" if compact and status is not None else f"{label} {share:.0%}")
     return out if out else Text("no GNSS", style="yellow")
 
 
 class DrivesTable(KeyedTable):
     """Up/down pick the drive whose track the route map draws."""
 
+    def __init__(self, *, id: str | None = None):
+        super().__init__(id=id)
+        self._shown: tuple[list, bool] | None = None  # the drives and whether drawn compact
+
     def on_mount(self) -> None:
         self.add_columns(*DRIVE_COLUMNS)
+
+    def on_resize(self) -> None:
+        if self._shown is not None and self._shown[1] != self._compact():
+            key = self.row_keys[self.cursor_row] if 0 <= self.cursor_row < len(self.row_keys) else None
+            self.show(self._shown[0], key)
+
+    def _compact(self) -> bool:
+        return self.app.size.width < COMPACT_BELOW_COLUMNS
 
     def chosen(self, key: str, by_enter: bool) -> DriveChosen:
         return DriveChosen(key)
 
     def show(self, drives, selected: str | None) -> None:
+        compact = self._compact()
+        self._shown = (list(drives), compact)
+        self.clear(columns=True)
+        self.add_columns(*DRIVE_COLUMNS)
         self.start_rows()
         p = palette_for(self.app.current_theme.dark, self.app.theme_variables)
-        for d in drives:
+        for d in self._shown[0]:
             name = Text(d.name, style="bold")
             if not d.exists:
                 row = (name, Text("missing", style="bold red"), "-", "-", "-", Text(d.path, style="bold red"))
             elif d.info is None:
                 row = (name, Text("unreadable", style="bold red"), "-", "-", _size(d.bytes), d.path)
             else:
-                row = (name, str(d.frames), fix_summary(d.status_shares(), p), _span(d.info), _size(d.bytes), d.path)
+                row = (name, str(d.frames), fix_summary(d.status_shares(), p, compact), _span(d.info, compact),
+                       _size(d.bytes), d.path)
             self.add_keyed_row(d.name, *row)
         self.select(selected)
 
