@@ -38,9 +38,17 @@ class Watched(GeolocApp):
         preview = self.overview.settings_form.preview
         seen["settings_text"] = " ".join(s.text for y in range(preview.size.height) for s in preview.render_line(y))
         seen["fields_before"] = self.overview.settings_form.fields_built
+        seen["pyproj_at_full_screen"] = "pyproj" in sys.modules
+        seen["full_screen"] = self.export_screenshot()
+        seen["keys_at_full_screen"] = self.check_action("save", ())
         await super()._full_screen_drawn()
+
+    def _fields_drawn(self):
         seen["fields_after"] = self.overview.settings_form.fields_built
         seen["same_screen"] = self.screen is self.main
+        seen["crs_checked"] = self.session.project.crs_checked
+        seen["keys_when_ready"] = self.check_action("save", ())
+        seen["ready_screen"] = self.export_screenshot()
         self.exit()
 
 app = Watched(sys.argv[1])
@@ -70,6 +78,96 @@ def test_the_first_screen_shows_the_project_before_the_heavy_modules_load(foreca
     assert "antenna_height_m" in seen["settings_text"] and "1.5" in seen["settings_text"]
     assert seen["fields_before"] is False and seen["fields_after"] is True
     assert seen["events"] == [True, True]
+    # PROJ's check of the CRS comes after the full screen (pyproj is not even imported for it):
+    # meanwhile the CRS says so and only quitting acts; then the keys come alive.
+    assert seen["pyproj_at_full_screen"] is False
+    assert "EPSG:27700  (checking with PROJ ...)" in seen["full_screen"].replace("&#160;", " ")
+    assert seen["keys_at_full_screen"] is None
+    assert seen["crs_checked"] is True and seen["keys_when_ready"] is True
+    ready = seen["ready_screen"].replace("&#160;", " ")
+    assert "EPSG:27700" in ready and "checking with PROJ" not in ready
+
+
+def _cache_made_for(project_folder: Path, crs: str) -> None:
+    """The project with ``crs``, its cached forecast keyed to it: as when the cache was made while
+    PROJ still knew that CRS (another PROJ database or version since), the only way a CRS the
+    open worker no longer checks can fail after the full screen."""
+    from geoloc_studio.forecast.pipeline import CACHE_FILE, inputs_hash
+    from geoloc_studio.forecast.result import ForecastResult
+    from geoloc_studio.project import Project
+
+    toml = project_folder / "project.toml"
+    toml.write_text(toml.read_text().replace('crs = "EPSG:27700"', f'crs = "{crs}"'))
+    cache = project_folder / "cache" / CACHE_FILE
+    result = ForecastResult.load(cache)
+    result.inputs_hash = inputs_hash(Project.load(project_folder, crs_later=True))
+    result.save(cache)
+
+
+def test_a_crs_that_fails_after_the_full_screen_still_ends_open_with_its_error(forecast_project, tmp_path,
+                                                                              monkeypatch, capsys):
+    from geoloc_studio.app.studio import GeolocApp
+    from geoloc_studio.cli.main import main
+
+    drawn = []
+    run = GeolocApp.run
+
+    def headless(self, **kw):
+        try:
+            return run(self, headless=True, size=(120, 40))
+        finally:
+            drawn.append(self.screen_drawn.is_set())
+
+    monkeypatch.setattr(GeolocApp, "run", headless)
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
+    _cache_made_for(forecast_project, "EPSG:4326")
+    assert main(["open", str(forecast_project)]) == 1
+    err = capsys.readouterr().err
+    # The project was drawn (everything but its CRS checked) and then refused with the load's words.
+    assert drawn == [True]
+    assert "crs = 'EPSG:4326': must be a projected CRS in metres" in err
+    assert not (tmp_path / "config" / "geoloc-studio" / "studio.json").exists()  # not a recent project
+
+
+async def test_a_crs_that_fails_after_the_full_screen_leaves_no_project_in_the_app(forecast_project):
+    from app_fixtures import wait_until
+    from geoloc_studio.app.studio import GeolocApp
+
+    _cache_made_for(forecast_project, "EPSG:99999999")
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=(160, 50)) as pilot:
+        await wait_until(pilot, lambda: app.startup_error is not None and not app._starting, what="the CRS check")
+        await pilot.pause()
+        assert app.screen_drawn.is_set() and not app.ready.is_set()
+        assert app.session.project is None and app.sub_title == "no project"
+        shown = "\n".join(app.overview.inputs.render_line(y).text for y in range(app.overview.inputs.size.height))
+        assert "is not a CRS that PROJ knows" in shown
+        assert "antenna_height_m" not in app.overview.settings_form.preview.render_line(0).text
+
+
+def test_a_crs_the_route_needs_is_checked_before_the_screen_as_before(forecast_project, tmp_path, monkeypatch,
+                                                                      capsys):
+    # Without a cached forecast for it, the open reads the route, which needs PROJ anyway: the CRS
+    # is checked there and the open fails before the full screen.
+    from geoloc_studio.app.studio import GeolocApp
+    from geoloc_studio.cli.main import main
+
+    drawn = []
+    run = GeolocApp.run
+
+    def headless(self, **kw):
+        try:
+            return run(self, headless=True, size=(120, 40))
+        finally:
+            drawn.append(self.screen_drawn.is_set())
+
+    monkeypatch.setattr(GeolocApp, "run", headless)
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
+    toml = forecast_project / "project.toml"
+    toml.write_text(toml.read_text().replace('crs = "EPSG:27700"', 'crs = "EPSG:4326"'))
+    assert main(["open", str(forecast_project)]) == 1
+    assert drawn == [False]
+    assert "crs = 'EPSG:4326': must be a projected CRS in metres" in capsys.readouterr().err
 
 
 def test_peek_reads_what_it_can_and_gives_up_quietly(tmp_path):

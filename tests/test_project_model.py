@@ -239,3 +239,35 @@ def test_saved_files_keep_their_mode_and_new_ones_follow_the_umask(tmp_path):
 def test_mapping_lever_arm_rule(tmp_path):
     text = GOOD.replace("[[segments]]", "[mapping]\nantenna_above_camera_m = -12\n\n[[segments]]")
     assert "project.toml: mapping.antenna_above_camera_m = -12: must be between -5 and 5" in load_error(tmp_path, text)
+
+
+@pytest.mark.parametrize(("crs", "expected"), [
+    ("EPSG:4326", "project.toml: crs = 'EPSG:4326': must be a projected CRS in metres"),
+    ("EPSG:99999999", "project.toml: crs = 'EPSG:99999999': is not a CRS that PROJ knows"),
+])
+def test_load_can_leave_the_crs_check_for_later_and_then_fails_the_same(tmp_path, crs, expected):
+    # The app draws the project before PROJ has checked its CRS (pyproj costs its first full
+    # screen 0.05 s); every other rule is checked in the load, the CRS in check_crs, same words.
+    (tmp_path / "project.toml").write_text(GOOD.replace('crs = "EPSG:27700"', f'crs = "{crs}"'))
+    p = Project.load(tmp_path, crs_later=True)
+    assert p.crs_checked is False and p.model.crs == crs
+    with pytest.raises(ProjectError) as err:
+        p.check_crs()
+    assert expected in str(err.value) and p.crs_checked is False
+    # Any other rule still fails the load itself.
+    (tmp_path / "project.toml").write_text(GOOD.replace("azimuth_step_deg = 2.0", "azimuth_step_deg = 7"))
+    with pytest.raises(ProjectError, match="azimuth_step_deg"):
+        Project.load(tmp_path, crs_later=True)
+    (tmp_path / "project.toml").write_text(GOOD)
+    good = Project.load(tmp_path, crs_later=True)
+    good.check_crs()
+    assert good.crs_checked and Project.load(tmp_path).crs_checked
+
+
+def test_a_file_that_fails_anyway_names_its_crs_problem_too_when_the_check_was_left_for_later(tmp_path):
+    bad = GOOD.replace('crs = "EPSG:27700"', 'crs = "EPSG:4326"')
+    for other in (bad.replace("azimuth_step_deg = 2.0", "azimuth_step_deg = 7"), bad.replace('name = "test"', 'name = "test"\ncolour = 1')):
+        (tmp_path / "project.toml").write_text(other)
+        with pytest.raises(ProjectError) as err:
+            Project.load(tmp_path, crs_later=True)
+        assert "crs = 'EPSG:4326': must be a projected CRS" in str(err.value)

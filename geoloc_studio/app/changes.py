@@ -23,6 +23,7 @@ class Change(enum.Flag):
     DRIVES = enum.auto()  # the drives, the selected drive, the track shown
     JOBS = enum.auto()
     SAVED = enum.auto()
+    RASTER = enum.auto()  # the DSM overview arrived (read after the first full screen)
 
     @classmethod
     def everything(cls) -> Change:

@@ -84,8 +84,19 @@ def cached_overview(project) -> Raster:
     return raster
 
 
-def load_studio_data(project) -> StudioData:
-    """Route samples, DSM overview and cached forecast; each failure is reported, not raised."""
+def load_raster(project) -> tuple[Raster | None, list[str]]:
+    """The DSM overview (only the Route tab draws it) and why it could not be read."""
+    from geoloc_studio.errors import GeolocError
+
+    try:
+        return cached_overview(project), []
+    except GeolocError as exc:
+        return None, [str(exc)]
+
+
+def load_studio_data(project, *, raster: bool = True) -> StudioData:
+    """Route samples, cached forecast and (``raster``) the DSM overview; each failure is reported,
+    not raised."""
     from geoloc_studio.errors import GeolocError
 
     errors: list[str] = []
@@ -102,6 +113,9 @@ def load_studio_data(project) -> StudioData:
     if forecast is not None:
         samples = Samples(forecast.chainage_m, forecast.x_m, forecast.y_m)
     else:
+        # Reading the route needs PROJ anyway: a CRS left for later (Project.load) is checked now,
+        # and a bad one fails the open like any invalid project file.
+        project.check_crs()
         try:
             from geoloc_studio.route import load_project_route
 
@@ -109,9 +123,8 @@ def load_studio_data(project) -> StudioData:
             samples = Samples(r.chainage_m, r.x_m, r.y_m)
         except GeolocError as exc:
             errors.append(str(exc))
-    raster = None
-    try:
-        raster = cached_overview(project)
-    except GeolocError as exc:
-        errors.append(str(exc))
-    return StudioData(samples, raster, forecast, errors)
+    overview = None
+    if raster:
+        overview, raster_errors = load_raster(project)
+        errors += raster_errors
+    return StudioData(samples, overview, forecast, errors)

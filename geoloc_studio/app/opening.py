@@ -4,7 +4,11 @@ The first frame is the main screen itself, its Overview showing what ``project.t
 (``app/peek.py``, ``tomllib``); the app's modules import no numpy and no pydantic for it, and
 the hidden tabs' panes are imported and made later. The open worker then reads and checks
 the project (numpy, pydantic, the cached forecast) off the UI thread, and the same Overview
-fills in. Start-up is measured by ``benchmarks/bench_app.py`` at three moments:
+fills in. For the project given at start, what the Overview does not show comes after that
+screen is drawn, in a second worker: PROJ's check of the CRS (pyproj, 0.05 s) and the DSM
+overview the Route map draws (a raster read when not cached). Until the CRS has passed it is
+marked "checking", only quitting acts and the settings are text; a CRS that fails ends
+``geoloc-studio open`` with the same error as before. Start-up is measured by ``benchmarks/bench_app.py`` at three moments:
 ``first_paint``, ``screen_drawn`` and ``ready`` (events on the app).
 """
 
@@ -90,13 +94,15 @@ class Opening:
         from geoloc_studio.app.loader import load_studio_data
         from geoloc_studio.project import Project
 
+        # At start the CRS and the DSM overview come after the full screen (_open_rest); later opens read them here.
+        later = self._starting
         try:
-            project = Project.load(path)
+            project = Project.load(path, crs_later=later)
+            return project, load_studio_data(project, raster=not later), later
         except Exception as exc:
             if self._starting:
                 self.startup_error = exc
             raise
-        return project, load_studio_data(project)
 
     def open_failed(self, text: str, cancelled: bool) -> None:
         if self.startup_error is not None and self.exit_on_startup_error:
@@ -112,25 +118,74 @@ class Opening:
     def open_done(self, outcome) -> None:
         self.call_next(self._opened, outcome)
 
+    #: The open left the CRS check and the DSM overview to ``_open_rest`` (the project given at start).
+    _rest_pending = False
+
     def _opened(self, outcome) -> None:
-        self._started()
-        project, data = outcome
+        project, data, self._rest_pending = outcome
+        if not self._rest_pending:
+            self._started()
         for note in self.session.open(project, data):
             self.report("info", note)
         for err in data.errors:
             self.report("error", err)
         self.refresh_panes(Change.everything())
         self.report("info", f"opened {project.file}")
+        if not self._rest_pending:
+            self._remember(project)
+        self.call_after_refresh(self._full_screen_drawn)
+
+    def _remember(self, project) -> None:
+        """The project among the recent ones (once it has opened: its CRS checked too)."""
         self.user_config.add_recent(project.root)
         with reported(self, "saving the recent projects"):
             self.user_config.save()
-        self.call_after_refresh(self._full_screen_drawn)
 
     async def _full_screen_drawn(self) -> None:
         self.screen_drawn.set()
+        if self._rest_pending:
+            self._open_rest(self.session.project)
+            return
+        await self._build_fields()
+
+    async def _build_fields(self) -> None:
         # The settings' input fields replace their text in the next frame.
         await self.overview.settings_form.build_fields()
         self.call_after_refresh(self._fields_drawn)
+
+    @work(thread=True, exclusive=True, name="open_rest", exit_on_error=False)
+    def _open_rest(self, project):
+        from geoloc_studio.app.loader import load_raster
+
+        try:
+            project.check_crs()
+        except Exception as exc:
+            self.startup_error = exc
+            raise
+        return load_raster(project)
+
+    def open_rest_done(self, outcome) -> None:
+        raster, errors = outcome
+        self._rest_pending = False
+        self._started()
+        self.session.data.raster = raster
+        for err in errors:
+            self.report("error", err)
+        # The CRS no longer marked "checking"; the Route map gets its DSM.
+        self.refresh_panes(Change.CHECKS | Change.RASTER)
+        self._remember(self.session.project)
+        self.call_next(self._build_fields)
+
+    def open_rest_failed(self, text: str, cancelled: bool) -> None:
+        self._rest_pending = False
+        if self.exit_on_startup_error:
+            self.exit(return_code=1)
+            return
+        # The project did not open after all: nothing of it stays on screen or in the session.
+        self._session = None
+        self.overview.show_unopened(text)
+        self._refresh_status()
+        self._open_failed()
 
     def _fields_drawn(self) -> None:
         from geoloc_studio.app.panes.drives import DrivesPane

@@ -40,7 +40,7 @@ class GeolocApp(Opening, WorkerOutcomes, App):
     CSS_PATH = "studio.tcss"
     TITLE = "geoloc-studio"
     BINDINGS = bindings(APP_ACTIONS)  # and a digit per tab, bound with the main screen
-    WORKER_LABELS = {"open": "opening the project failed"}
+    WORKER_LABELS = {"open": "opening the project failed", "open_rest": "opening the project failed"}
 
     def __init__(self, project_path: str | Path | None = None, *, run_forecast: bool = False, watch_css: bool = False,
                  build_config=None):

@@ -12,7 +12,7 @@ import re
 from datetime import UTC, datetime, timedelta
 from typing import Literal, get_args
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
 SCHEMA_VERSION = 1
 
@@ -40,6 +40,28 @@ def _no_control(value: str) -> str:
     if bad:
         raise ValueError(f"must not contain control characters (found {', '.join(bad)})")
     return value
+
+
+#: Validation context key: leave PROJ's check of ``crs`` to a later :func:`check_crs` (the app
+#: draws the project meanwhile: see ``Project.load``). Every other rule is checked as always.
+CRS_LATER = "crs_checked_later"
+
+
+def check_crs(v: str) -> str:
+    """``v`` if PROJ knows it as a projected CRS with metre axes, else ValueError saying why."""
+    from pyproj import CRS
+    from pyproj.exceptions import CRSError
+
+    try:
+        crs = CRS.from_user_input(v)
+    except CRSError:
+        raise ValueError("is not a CRS that PROJ knows (use e.g. 'EPSG:27700')") from None
+    if not crs.is_projected:
+        raise ValueError("must be a projected CRS in metres (a UTM zone or a national grid), not geographic")
+    unit = crs.axis_info[0].unit_name if crs.axis_info else "metre"
+    if unit not in ("metre", "meter"):
+        raise ValueError(f"must have metre axes, not {unit!r}")
+    return v
 
 
 class _Strict(BaseModel):
@@ -411,20 +433,10 @@ class ProjectModel(_Strict):
 
     @field_validator("crs")
     @classmethod
-    def _projected(cls, v: str) -> str:
-        from pyproj import CRS
-        from pyproj.exceptions import CRSError
-
-        try:
-            crs = CRS.from_user_input(v)
-        except CRSError:
-            raise ValueError("is not a CRS that PROJ knows (use e.g. 'EPSG:27700')") from None
-        if not crs.is_projected:
-            raise ValueError("must be a projected CRS in metres (a UTM zone or a national grid), not geographic")
-        unit = crs.axis_info[0].unit_name if crs.axis_info else "metre"
-        if unit not in ("metre", "meter"):
-            raise ValueError(f"must have metre axes, not {unit!r}")
-        return v
+    def _projected(cls, v: str, info: ValidationInfo) -> str:
+        if info.context and info.context.get(CRS_LATER):
+            return v
+        return check_crs(v)
 
     @field_validator("segments")
     @classmethod

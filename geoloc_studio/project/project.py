@@ -17,7 +17,7 @@ from tomlkit.items import AoT, Table
 from geoloc_studio.errors import GeolocError
 from geoloc_studio.fsutil import atomic_write_bytes, atomic_write_text, file_lock, inside, resolve_path
 from geoloc_studio.project.merge import merge3
-from geoloc_studio.project.model import SCHEMA_VERSION, ProjectModel
+from geoloc_studio.project.model import CRS_LATER, SCHEMA_VERSION, ProjectModel
 
 PROJECT_FILE = "project.toml"
 LOCK_FILE = ".project.toml.lock"
@@ -147,13 +147,19 @@ def _messages(exc: ValidationError, doc: dict) -> list[str]:
     return out
 
 
-def validate(doc: dict, path: Path) -> ProjectModel:
+def validate(doc: dict, path: Path, *, crs_later: bool = False) -> ProjectModel:
+    """The model of ``doc`` or a :class:`ProjectError` listing every problem; ``crs_later``: all but
+    PROJ's check of the CRS (``Project.check_crs`` makes it)."""
     problems = _unknown_keys(doc, ProjectModel, ())
     try:
-        model = ProjectModel.model_validate(doc)
+        model = ProjectModel.model_validate(doc, context={CRS_LATER: True} if crs_later else None)
     except ValidationError as exc:
+        if crs_later:
+            return validate(doc, path)  # it fails anyway: name every problem at once, the CRS's too
         raise ProjectError(path, problems + _messages(exc, doc)) from None
     if problems:
+        if crs_later:
+            return validate(doc, path)
         raise ProjectError(path, problems)
     return model
 
@@ -254,6 +260,7 @@ class Project:
         # merge that keeps another process's save (see :meth:`save`).
         self._base = _dump(model)
         self._base_text = text
+        self.crs_checked = True  # False from load(crs_later=True) until check_crs()
 
     @property
     def file(self) -> Path:
@@ -269,7 +276,13 @@ class Project:
         return path
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> Project:
+    def load(cls, path: str | os.PathLike, *, crs_later: bool = False) -> Project:
+        """The project at ``path`` (a folder or its ``project.toml``), parsed, migrated and validated.
+
+        ``crs_later``: every rule but PROJ's check of the CRS (importing pyproj and looking the CRS up
+        cost the app's first full screen 0.05 s); the caller then calls :meth:`check_crs` before it
+        computes or saves anything (``crs_checked`` says whether it has).
+        """
         path = Path(path)
         file = path if path.suffix == ".toml" else path / PROJECT_FILE
         resolve_path(file)  # a symlink loop is reported, not a traceback
@@ -279,8 +292,17 @@ class Project:
         if file.is_dir():
             raise ProjectError(file, [f"{file} is a folder, not a project file"])
         text = _read_text(file)
-        document, model = _parse(text, file)
-        return cls(file.parent, model, document, text)
+        document, model = _parse(text, file, crs_later)
+        project = cls(file.parent, model, document, text)
+        project.crs_checked = not crs_later
+        return project
+
+    def check_crs(self) -> None:
+        """PROJ's check of the CRS that ``load(crs_later=True)`` left out; raises the same
+        :class:`ProjectError` that ``load`` would have raised."""
+        if not self.crs_checked:
+            validate(self._base, self.file)
+            self.crs_checked = True
 
     def resolve(self, rel_path: str | os.PathLike) -> Path:
         """The absolute path of a path stored in the project file."""
@@ -388,11 +410,11 @@ def _read_text(file: Path) -> str:
         raise ProjectError(file, [f"cannot read: {reason}"]) from None
 
 
-def _parse(text: str, file: Path) -> tuple[tomlkit.TOMLDocument, ProjectModel]:
+def _parse(text: str, file: Path, crs_later: bool = False) -> tuple[tomlkit.TOMLDocument, ProjectModel]:
     try:
         document = tomlkit.parse(text)
         plain = document.unwrap()
     except (ParseError, ValueError, OverflowError) as exc:  # tomlkit raises ValueError on some bad dates
         raise ProjectError(file, [f"not valid TOML: {exc}"]) from None
     plain = migrate(plain, file)
-    return document, validate(plain, file)
+    return document, validate(plain, file, crs_later=crs_later)

@@ -64,6 +64,13 @@ class OverviewPane(Pane):
         if changes & (Change.PROJECT | Change.SEGMENTS | Change.FORECAST):
             self.forecast_panel.summary(s.summary_rows())
 
+    def show_unopened(self, error: str) -> None:
+        """The project shown turned out not to open (its CRS failed PROJ's check after the first screen)."""
+        self.inputs.show_error(error)
+        self.forecast_panel.progress(0.0, "")
+        self.forecast_panel.summary_box.update("")
+        self.settings_form.preview.update("")
+
     # ------------------------------------------------------------------ input checks
     def start_checks(self) -> None:
         self._checks(self.session.project)

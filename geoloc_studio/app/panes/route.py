@@ -104,6 +104,8 @@ class RoutePane(CursorPane):
             self.strip.set_data(s.strip_data())
         elif changes & Change.SELECTION:
             self.strip.set_data(s.strip_data())
+        if changes & Change.RASTER and not changes & (Change.PROJECT | Change.SEGMENTS | Change.FORECAST):
+            self.route_map.set_layers(s.data.raster, s.route_layer())
         if changes & (Change.PROJECT | Change.DRIVES):
             self.route_map.set_track(s.track_layer())
         if changes & Change.CURSOR:

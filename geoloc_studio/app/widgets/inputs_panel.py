@@ -29,10 +29,15 @@ class InputsPanel(Static):
                       ("elements", peek.elements), ("window", peek.window), ("drives", peek.drives or "none")])
         self.update(Group(head, Text(""), Text("loading the project, its cached forecast and the map ...", style="dim")))
 
+    def show_error(self, error: str) -> None:
+        self.update(Text(f"✖ {printable(error)}", style="bold red"))
+
     def show(self, project, findings: list | None, error: str | None = None) -> None:
         m = project.model
+        # Until PROJ has checked it (see Project.load's crs_later), the CRS is shown as not yet known good.
+        crs = m.crs if project.crs_checked else f"{m.crs}  (checking with PROJ ...)"
         head = _head(m.name, project.root.name, m.description,
-                     [("CRS", m.crs),
+                     [("CRS", crs),
                       ("route", m.inputs.route.path + (f" [{m.inputs.route.layer}]" if m.inputs.route.layer else "")),
                       ("DSM", ", ".join(m.inputs.dsm)), ("DTM", m.inputs.dtm or ""),
                       ("elements", ", ".join(m.inputs.elements)),
