@@ -83,9 +83,14 @@ def tab_of(module: str, name: str) -> Tab | None:
     return next((t for t in TABS if t.where == where), None)
 
 
+def pane_classes() -> list[type[Pane]]:
+    """Every pane class, in tab order (imports every pane's module)."""
+    return [t.pane_class() for t in TABS]
+
+
 def __getattr__(name: str):
-    if name == "PANES":  # every pane class, in tab order (imports every pane's module)
-        return [t.pane_class() for t in TABS]
+    if name == "PANES":
+        return pane_classes()
     raise AttributeError(name)
 
 
@@ -98,7 +103,7 @@ def all_actions() -> list[tuple[type[Pane] | None, Action]]:
     """Every key, with the pane that owns it (None: the app), in the help screen's order."""
     rows: list[tuple[type[Pane] | None, Action]] = [(None, a) for a in APP_ACTIONS + view_actions()]
     seen = {a for _, a in rows}
-    for pane in [t.pane_class() for t in TABS]:
+    for pane in pane_classes():
         for a in pane.actions():
             if a not in seen:
                 seen.add(a)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import TypeVar
+from typing import NamedTuple, TypeVar
 
 from textual import events, on
 from textual.app import ComposeResult
@@ -86,18 +86,32 @@ class StudioFooter(Footer):
 
     GIVE_WAY = ("redo", "undo", "run_forecast")
 
-    _composed: tuple = ()  # the keys as last composed
+    class Shown(NamedTuple):
+        """One key as the footer shows it."""
+
+        key: str
+        action: str
+        description: str
+        show: bool
+        enabled: bool
+        tip: str
+
+        def layout(self) -> tuple:
+            """All but ``enabled``: what takes new widgets when it changes."""
+            return self._replace(enabled=True)
+
+    _composed: tuple[Shown, ...] = ()  # the keys as last composed
     _queued = False
 
     def compose(self) -> ComposeResult:
         self._composed = self._keys()
         yield from super().compose()
 
-    def _keys(self) -> tuple:
+    def _keys(self) -> tuple[Shown, ...]:
         if not self._bindings_ready:
             return ()
-        return tuple((node_binding.key, node_binding.action, node_binding.description, node_binding.show, enabled, tip)
-                     for _, node_binding, enabled, tip in self.screen.active_bindings.values())
+        return tuple(self.Shown(b.key, b.action, b.description, b.show, enabled, tip)
+                     for _, b, enabled, tip in self.screen.active_bindings.values())
 
     def bindings_changed(self, screen: Screen) -> None:
         # Textual's footer recomposes at every bindings update, three times at start as the screen's
@@ -113,9 +127,9 @@ class StudioFooter(Footer):
         keys = self._keys()
         if not self.is_attached or keys == self._composed:
             return
-        if [k[:4] + k[5:] for k in keys] == [k[:4] + k[5:] for k in self._composed]:
+        if [k.layout() for k in keys] == [k.layout() for k in self._composed]:
             # Only keys came alive or went grey (the project has opened): no new widgets needed.
-            enabled = {(k[0], k[1]): k[4] for k in keys}
+            enabled = {(k.key, k.action): k.enabled for k in keys}
             for key in self.query(FooterKey):
                 # What FooterKey's constructor does with its ``disabled`` (not the widget's own state).
                 key._disabled = not enabled.get((key.key, key.action), not key._disabled)
