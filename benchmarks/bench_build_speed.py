@@ -7,7 +7,7 @@ Without ``--project`` it renders the test street of ``bench_mapping.py``; with i
 first visual segment (or ``--segment``; e.g. a canyon made by ``bench_canyon.py``; its own cache
 is not touched: every variant builds in ``--workdir``). Each variant builds the segment in its
 own workspace, one after another; variants with the same keyframe, SIFT and matching settings
-share the keyframes, SIFT and matches (made once, by the first; ``--seed-workspace`` takes them
+share the keyframes, SIFT and matches (made once, by the first; ``--seed-workspace`` takes the first variant's
 from a build's workspace, e.g. the project's ``cache/mapping/<segment>--<drive>``), so a mapper
 or bundle-adjustment variant costs only its own steps. Prints per variant the uptime load,
 every stage's seconds and SfM's steps, the back of SfM (mapping + GNSS-prior BA + final BA),
@@ -38,6 +38,7 @@ from bench_mapping import along_track_error_m, street_setup
 
 from geoloc_studio.errors import GeolocError
 from geoloc_studio.mapping.build import BuildConfig, build_map
+from geoloc_studio.mapping.cleanup import CleanupConfig
 from geoloc_studio.mapping.georef import GeorefConfig
 from geoloc_studio.mapping.keyframes import KeyframeConfig
 from geoloc_studio.mapping.mappack import MapPack
@@ -51,7 +52,7 @@ BACK_S4 = {"ba_global_ratio": 1.1, "ba_global_ignore_redundant_points": False, "
            "prior_max_iterations": 100}
 FAST_MAPPER = {"ba_global_ratio": 1.5, "ba_global_ignore_redundant_points": True, "ba_global_max_refinements": 1,
                "ba_local_max_refinements": 1}
-# name -> (keyframe settings, SfM settings[, georef settings]); "old" is the SfM path before issue 13
+# name -> (keyframe settings, SfM settings[, georef settings[, cleanup settings]]); "old" is the SfM path before issue 13
 # item 4, "new" today's default (COLMAP's SIFT per thread in name order, pairs by travel on 2 threads)
 VARIANTS = {
     "old": ({}, {"extractor": "colmap", "matcher": "sequential", "num_threads": 1}),
@@ -87,6 +88,11 @@ VARIANTS = {
     "fast": ({}, BACK_S4 | FAST_MAPPER | {"prior_max_iterations": 30}, {"final_ba_max_iterations": 20}),
     "fast-caps15": ({}, BACK_S4 | FAST_MAPPER | {"prior_max_iterations": 15}, {"final_ba_max_iterations": 10}),
     "new-lean": ({}, {"ba_local_num_images": 4, "ba_global_ratio": 2.0}),  # local BA over 4 images, global at 2x
+    # session 6: first octave 0 with cleanup's range-relative outlier test (the far field kept),
+    # and with the mapper and BA settings before session 5 (the 160 m canyon's octave-0 model bent under today's)
+    "oct0-depth": ({}, {"sift_first_octave": 0}, {}, {"outlier_test": "depth"}),
+    "oct0-back-s4": ({}, {"sift_first_octave": 0} | BACK_S4, {"final_ba_max_iterations": 50}, {"outlier_test": "depth"}),
+    "new-depth": ({}, {}, {}, {"outlier_test": "depth"}),
 }
 # what SfM's extraction and matching depend on: variants that differ only in other settings share them
 FRONT_SETTINGS = ("max_num_features", "extractor", "sift_first_octave", "matcher", "pair_window_m", "min_pair_neighbours",
@@ -139,11 +145,13 @@ def pack_digest(pack_dir: Path) -> str:
 def run_variant(name: str, inputs, lever: float, tmp: Path, tag: str = "") -> tuple:
     kf_over, sfm_over, *rest = VARIANTS[name]
     georef_over = rest[0] if rest else {}
+    cleanup_over = rest[1] if len(rest) > 1 else {}
     if "margin_m" in kf_over:  # the build's window only: the QA frames stay those of the segment's
         inputs = dataclasses.replace(inputs, margin_m=kf_over["margin_m"])
     config = BuildConfig(keyframes=KeyframeConfig(**{k: v for k, v in kf_over.items() if k != "margin_m"}),
                          sfm=SfmConfig(**sfm_over),
-                         georef=GeorefConfig(antenna_above_camera_m=lever, **georef_over))
+                         georef=GeorefConfig(antenna_above_camera_m=lever, **georef_over),
+                         cleanup=CleanupConfig(**cleanup_over))
     ws, pack = tmp / f"ws-{name}{tag}", tmp / f"pack-{name}{tag}"
     shutil.rmtree(ws, ignore_errors=True)
     shutil.rmtree(pack, ignore_errors=True)
@@ -172,10 +180,11 @@ def main() -> int:
     ap.add_argument("--project", help="a project (its first visual segment; drives 'mapping' and 'qa' with .gt.csv)")
     ap.add_argument("--segment", help="the project's segment (default: its first visual one)")
     ap.add_argument("--seed-workspace", metavar="DIR",
-                    help="start the default's SIFT and matches from this build workspace (e.g. the project's cache)")
+                    help="start the first variant's keyframes, SIFT and matches from this build workspace (e.g. the "
+                         "project's cache for the default; their markers' keys decide reuse)")
     ap.add_argument("--workdir", default="/tmp/bench-build-speed")
     ap.add_argument("--variants", default="old,new", help=f"comma-separated, of: {', '.join(VARIANTS)}")
-    ap.add_argument("--every", type=int, default=2, help="QA frames: every N-th (default 2)")
+    ap.add_argument("--every", type=int, default=2, help="QA frames: every N-th (default 2; 1: every frame)")
     ap.add_argument("--repeat", metavar="VARIANT",
                     help="build this variant again (from the shared keyframes, SIFT and matches); compare the packs")
     args = ap.parse_args()
@@ -184,7 +193,9 @@ def main() -> int:
     for old in tmp.glob("front-*"):
         shutil.rmtree(old)
     if args.seed_workspace:  # an earlier build's keyframes, SIFT and matches (their keys decide reuse)
-        seed = tmp / f"front-{json.dumps([{}, {}], sort_keys=True)}"
+        kf_first, sfm_first = VARIANTS[args.variants.split(",")[0]][:2]
+        front_first = {k: v for k, v in sfm_first.items() if k in FRONT_SETTINGS}
+        seed = tmp / f"front-{json.dumps([kf_first, front_first], sort_keys=True)}"
         for f in SHARED_FILES:
             src, dst = Path(args.seed_workspace) / f, seed / f
             dst.parent.mkdir(parents=True, exist_ok=True)

@@ -116,7 +116,7 @@ def test_opencv_sift_matches_the_maps_colmap_descriptors():
     col_xy = np.array([(k.x, k.y) for k in kp])
     col_d = np.asarray(desc.data, np.uint8).astype(float)
     loc = Relocaliser.__new__(Relocaliser)
-    loc.config = RelocConfig()
+    loc.config, loc.query_scale = RelocConfig(), 1.0
     loc._cv_sift = cv2.SIFT_create(nfeatures=4000, contrastThreshold=loc.config.contrast_threshold)
     xy, d = loc._extract(grey)
     again = loc._extract(grey)  # OpenCV's threads do not change the keypoints or their order
@@ -129,8 +129,7 @@ def test_opencv_sift_matches_the_maps_colmap_descriptors():
     rand = np.median(np.linalg.norm(col_d[same] - d[np.random.default_rng(0).permutation(j[same])], axis=1))
     assert near < rand / 5
     # at half resolution the keypoints come back in full-resolution pixels, on COLMAP's coarser ones
-    loc.config = RelocConfig(query_scale=0.5)
-    half, _ = loc._extract(grey)
+    half, _ = loc._extract(grey, 0.5)
     dist = np.linalg.norm(half[:, None] - col_xy[None], axis=2).min(axis=1)
     assert len(half) < 0.6 * len(xy) and np.mean(dist < 1.0) > 0.5
 
@@ -158,6 +157,17 @@ def true_street_pack(tmp_path_factory):
     """A pack of the test street whose points are where the mapping frames' SIFT keypoints truly
     lie (each keypoint's ray cast into the scene; OpenCV SIFT as relocalisation extracts it), and
     a QA drive in another lane: (pack, frames, fixes, truth)."""
+    return _true_street_pack(tmp_path_factory, first_octave=-1)
+
+
+@pytest.fixture(scope="module")
+def octave0_street_pack(tmp_path_factory):
+    """The same, its keypoints from SIFT without the doubled image (a map built with
+    ``SfmConfig.sift_first_octave = 0``), and its manifest says so."""
+    return _true_street_pack(tmp_path_factory, first_octave=0)
+
+
+def _true_street_pack(tmp_path_factory, first_octave: int):
     import cv2
     import open3d as o3d
 
@@ -174,7 +184,8 @@ def true_street_pack(tmp_path_factory):
     rot = level_rotation(0.0)
     for x in np.arange(0.0, 34.0, 3.0):
         centre = np.array([x, -1.8, 1.6])
-        xy, d = loc._extract(cv2.cvtColor(street.render(centre, rot, CAMERA), cv2.COLOR_RGB2GRAY))
+        xy, d = loc._extract(cv2.cvtColor(street.render(centre, rot, CAMERA), cv2.COLOR_RGB2GRAY),
+                             2.0 ** -(first_octave + 1))
         ray = np.stack([(xy[:, 0] - CAMERA.cx_px) / CAMERA.fx_px, (xy[:, 1] - CAMERA.cy_px) / CAMERA.fy_px,
                         np.ones(len(xy))], 1) @ rot.T
         ray /= np.linalg.norm(ray, axis=1, keepdims=True)
@@ -193,7 +204,8 @@ def true_street_pack(tmp_path_factory):
         codec=codec, keyframe_names=[f"{i:05d}.jpg" for i in range(k)], keyframe_stamps_s=np.arange(k, dtype=float),
         keyframe_chainage_m=np.arange(k) * 3.0 + 30, keyframe_centres_m=np.array(centres),
         keyframe_quat_xyzw=np.tile([0.5, -0.5, 0.5, -0.5], (k, 1)), camera=Camera(**vars(CAMERA)),
-        source_drive={"name": "mapping", "path": "drives/mapping.mcap", "sha256": "ab" * 32}), dest)
+        source_drive={"name": "mapping", "path": "drives/mapping.mcap", "sha256": "ab" * 32},
+        build_settings={"sfm": {"sift_first_octave": first_octave}}), dest)
     pack = MapPack.open(dest)
     frames, fixes, truth, _, _ = make_drive(street, 2.0, 24.0, 1.0, lateral_m=-0.6, seed=5)
     return pack, frames, fixes, truth
@@ -232,3 +244,23 @@ def test_a_coarse_first_try_falls_back_to_full_resolution(true_street_pack):
     alone = Relocaliser(pack, RelocConfig(query_scale=0.5, full_resolution_retry=False, min_inliers=need)).locate(img, prior)
     retried = Relocaliser(pack, RelocConfig(query_scale=0.5, min_inliers=need)).locate(img, prior)
     assert not alone.ok and retried.ok and retried.inliers == n_full
+
+
+def test_an_octave_0_map_is_queried_at_its_own_scale(true_street_pack, octave0_street_pack):
+    """A map without the finest SIFT scale (first octave 0) is queried without it: the query's
+    finer keypoints have nothing to match there and crowd out the rest (docs/mapping.md: the
+    octave-0 canyons' last QA frames), and SIFT on a quarter of the pixels is faster."""
+    from geoloc_studio.mapping.relocalise import Relocaliser, relocalise_frames
+
+    pack0, frames, fixes, truth = octave0_street_pack
+    assert Relocaliser(pack0).query_scale == 0.5
+    assert Relocaliser(true_street_pack[0]).query_scale == 1.0  # COLMAP's default octave -1: as before
+    assert Relocaliser(pack0, RelocConfig(query_scale=1.0)).query_scale == 1.0  # a setting still wins
+    own, s_own = relocalise_frames(pack0, frames, fixes, truth, RelocConfig(track_every=0))
+    full, s_full = relocalise_frames(pack0, frames, fixes, truth,
+                                     RelocConfig(track_every=0, query_scale=1.0, full_resolution_retry=False))
+    assert s_own.success_rate >= s_full.success_rate and s_own.median_error_m < 0.1
+    # the share of matches that PnP keeps is higher at the map's own scale
+    ratio = [np.median([r.inliers / max(r.matches, 1) for r in rs]) for rs in (own, full)]
+    assert ratio[0] > ratio[1]
+    assert s_own.ms_by_step["extract"] < s_full.ms_by_step["extract"]

@@ -34,6 +34,11 @@ class CleanupConfig:
     max_reproj_err_px: float = 2.0
     outlier_neighbours: int = 20
     outlier_std_ratio: float = 2.0
+    # "global": open3d's test (a point whose mean distance to its neighbours exceeds the cloud's
+    # mean + outlier_std_ratio sigmas); "depth": the same test on that distance divided by the
+    # point's distance to the nearest keyframe, as points seen from afar are as sparse as their
+    # range makes them (the far field beyond the run's end, which the last QA frames look into)
+    outlier_test: str = "global"
     voxel_m: float = 0.10
     # the second paper's 0.15 MB per 100 m of segment: 1200 points (32-byte descriptors) per
     # 100 m of route, longest tracks first (docs/mapping.md: the size/quality curve)
@@ -48,16 +53,18 @@ def clean_points(
     points_m: np.ndarray,
     track_len: np.ndarray,
     reproj_err_px: np.ndarray,
-    camera_z_m: np.ndarray,
+    camera_centres_m: np.ndarray,
     route_xy_m: np.ndarray,
     route_chainage_m: np.ndarray,
     window_m: tuple[float, float],
     config: CleanupConfig = CleanupConfig(),
 ) -> tuple[np.ndarray, dict]:
-    """Indices of the points to keep, and how many each step removed."""
+    """Indices of the points to keep, and how many each step removed (``camera_centres_m``:
+    the keyframes' centres, (n, 3))."""
     import open3d as o3d
 
     n0 = len(points_m)
+    camera_z_m = np.asarray(camera_centres_m, float).reshape(-1, 3)[:, 2]
     on_route = project_onto_route(points_m[:, :2], route_xy_m, route_chainage_m)
     chain, offset = on_route.chainage_m, on_route.distance_m
     keep = (
@@ -71,8 +78,13 @@ def clean_points(
     stats["short_track_removed"] = int((keep & ~tracks_ok).sum())
     idx = np.flatnonzero(keep & tracks_ok)
     if len(idx) > config.outlier_neighbours:
-        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points_m[idx] - points_m[idx].mean(0)))
-        _, inl = pcd.remove_statistical_outlier(config.outlier_neighbours, config.outlier_std_ratio)
+        if config.outlier_test == "depth":
+            inl = _depth_relative_inliers(points_m[idx], np.asarray(camera_centres_m, float).reshape(-1, 3), config)
+        elif config.outlier_test == "global":
+            pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points_m[idx] - points_m[idx].mean(0)))
+            _, inl = pcd.remove_statistical_outlier(config.outlier_neighbours, config.outlier_std_ratio)
+        else:
+            raise ValueError(f"CleanupConfig.outlier_test: {config.outlier_test!r} is neither 'global' nor 'depth'")
         stats["statistical_outliers_removed"] = int(len(idx) - len(inl))
         idx = idx[np.asarray(inl, np.int64)]
     if config.voxel_m > 0 and len(idx):
@@ -105,13 +117,26 @@ def clean_points(
     return idx, stats
 
 
+def _depth_relative_inliers(points_m: np.ndarray, centres_m: np.ndarray, config: CleanupConfig) -> np.ndarray:
+    """Indices of the points whose mean distance to their ``outlier_neighbours`` nearest, over
+    their distance to the nearest keyframe, is within the cloud's mean + ``outlier_std_ratio``
+    standard deviations of that ratio (open3d's statistical test, range-relative)."""
+    from scipy.spatial import cKDTree
+
+    dist, _ = cKDTree(points_m).query(points_m, k=config.outlier_neighbours + 1)
+    spread = dist[:, 1:].mean(axis=1)
+    depth, _ = cKDTree(centres_m).query(points_m)
+    ratio = spread / np.maximum(depth, 1.0)
+    return np.flatnonzero(ratio <= ratio.mean() + config.outlier_std_ratio * ratio.std())
+
+
 def run_cleanup(workspace: Path, key: str, route_xy_m: np.ndarray, route_chainage_m: np.ndarray,
                 window_m: tuple[float, float], config: CleanupConfig = CleanupConfig()) -> dict:
     """Clean ``georef/model.npz`` into ``cleanup/model.npz`` (same arrays, fewer points)."""
     workspace = Path(workspace)
     with np.load(workspace / "georef" / "model.npz", allow_pickle=False) as z:
         m = {k: z[k] for k in z.files}
-    idx, stats = clean_points(m["points_m"], m["track_len"], m["reproj_err_px"], m["centres_m"][:, 2],
+    idx, stats = clean_points(m["points_m"], m["track_len"], m["reproj_err_px"], m["centres_m"],
                               route_xy_m, route_chainage_m, window_m, config)
     for k in ("points_m", "colors", "track_len", "descriptors", "reproj_err_px"):
         m[k] = m[k][idx]

@@ -40,8 +40,11 @@ class RelocConfig:
     extractor: str = "opencv"
     contrast_threshold: float = 0.02  # cv2.SIFT's; its 0.04 default finds ~35 % fewer keypoints than COLMAP's
     # the query image is resized by this before OpenCV's SIFT (0.5 drops the finest scale, as
-    # COLMAP's first_octave = 0 would); keypoints are mapped back to full resolution
-    query_scale: float = 1.0
+    # COLMAP's first_octave = 0 would); keypoints are mapped back to full resolution. None: the
+    # scale of the pack's own SIFT (1.0 for a map built at first octave -1, 0.5 at 0): a query's
+    # finer keypoints have nothing to match in a map without them, and crowd out the rest
+    # (docs/mapping.md: an octave-0 canyon 57 -> 59 of 59 frames, extraction ~2x faster)
+    query_scale: float | None = None
     # a frame that query_scale < 1 does not place is extracted again at full resolution (the
     # far facades' fine texture is what places some canyon frames)
     full_resolution_retry: bool = True
@@ -163,6 +166,7 @@ class Relocaliser:
             self._extractor = pycolmap.FeatureExtractor.create(opts, pycolmap.Device.cpu)
         else:
             raise ValueError(f"RelocConfig.extractor: {config.extractor!r} is neither 'opencv' nor 'colmap'")
+        self.query_scale = config.query_scale if config.query_scale is not None else pack_query_scale(pack)
         cam = pack.camera
         self._camera = pycolmap.Camera(model="PINHOLE", width=cam.width_px, height=cam.height_px, params=cam.params)
         self._est = pycolmap.AbsolutePoseEstimationOptions()
@@ -193,7 +197,7 @@ class Relocaliser:
         < 1 and ``full_resolution_retry``, a frame not placed so is tried again at full resolution."""
         if grey is None:
             grey = to_grey(image_rgb)
-        scale = self.config.query_scale if self.config.extractor == "opencv" else 1.0
+        scale = self.query_scale if self.config.extractor == "opencv" else 1.0
         result = self._locate_at(grey, scale, prior_xy_m, radius_m, retry_radius_m, check)
         if not result.ok and scale != 1.0 and self.config.full_resolution_retry:
             full = self._locate_at(grey, 1.0, prior_xy_m, radius_m, retry_radius_m, check)
@@ -271,7 +275,7 @@ class Relocaliser:
             kp, desc = self._extractor.extract_from_uint8_array(grey)
             return (np.array([(k.x, k.y) for k in kp], np.float64).reshape(-1, 2),
                     np.asarray(desc.data, np.uint8).reshape(-1, 128))
-        return opencv_sift(self._cv_sift, grey, self.config.query_scale if scale is None else scale)
+        return opencv_sift(self._cv_sift, grey, self.query_scale if scale is None else scale)
 
     def _pose(self, kp: np.ndarray, q: np.ndarray, prior_xy_m: np.ndarray | None, radius_m: float,
               check) -> Candidate:
@@ -316,6 +320,15 @@ class Relocaliser:
         elif check is not None:
             cand.rejected = check(centre)
         return cand
+
+
+def pack_query_scale(pack: MapPack) -> float:
+    """The query scale whose SIFT matches the pack's: OpenCV's SIFT doubles the image first
+    (COLMAP's first octave -1), so a map built from first octave o wants the query at 2^-(o+1).
+    A pack that does not say is taken as COLMAP's default, -1."""
+    sfm = (pack.manifest.get("build_settings") or {}).get("sfm") or {}
+    octave = sfm.get("sift_first_octave", -1)
+    return 2.0 ** -(int(octave) + 1) if isinstance(octave, int) and -1 <= octave <= 2 else 1.0
 
 
 def to_grey(image_rgb: np.ndarray) -> np.ndarray:
