@@ -93,6 +93,9 @@ VARIANTS = {
     "oct0-depth": ({}, {"sift_first_octave": 0}, {}, {"outlier_test": "depth"}),
     "oct0-back-s4": ({}, {"sift_first_octave": 0} | BACK_S4, {"final_ba_max_iterations": 50}, {"outlier_test": "depth"}),
     "new-depth": ({}, {}, {}, {"outlier_test": "depth"}),
+    # octave 0 with today's mapper but without its BA iteration caps (COLMAP's own)
+    "oct0-nocaps": ({}, {"sift_first_octave": 0, "ba_global_max_iterations": -1, "ba_local_max_iterations": -1}, {},
+                    {"outlier_test": "depth"}),
 }
 # what SfM's extraction and matching depend on: variants that differ only in other settings share them
 FRONT_SETTINGS = ("max_num_features", "extractor", "sift_first_octave", "matcher", "pair_window_m", "min_pair_neighbours",
