@@ -122,23 +122,34 @@ def test_cancelled_matching_resumes_to_what_a_fresh_run_writes(keyframes, tmp_pa
 
     fresh = tmp_path / "fresh.db"
     shutil.copy(base, fresh)
-    info = match_travel_pairs(fresh, tmp_path / "p1.txt", names, pairs, verification, config, chunk=4)
+    info = match_travel_pairs(fresh, names, pairs, verification, config, chunk=4)
     assert info["pairs"] == len(pairs) and info["verified_pairs"] >= len(pairs) - 2
     want = _pairs_written(fresh, names, pairs)
     assert len(want) == len(pairs)
+    assert not (tmp_path / "matching").exists()  # the worker processes' databases are gone
 
-    resumed = tmp_path / "resumed.db"
+    # One worker process writes what two do: each pair's rows depend on that pair alone.
+    one = tmp_path / "one" / "one.db"
+    one.parent.mkdir()
+    shutil.copy(base, one)
+    match_travel_pairs(one, names, pairs, verification, SfmConfig(num_threads=1, max_num_features=800), chunk=4)
+    assert _pairs_written(one, names, pairs) == want
+
+    resumed = tmp_path / "resumed" / "resumed.db"
+    resumed.parent.mkdir()
     shutil.copy(base, resumed)
     cancel = threading.Event()
 
     def progress(_frac, msg):
-        if msg.endswith(f": 4/{len(pairs)}"):  # the second chunk is about to start
+        if not msg.endswith(f": 0/{len(pairs)}"):  # a first chunk is done
             cancel.set()
 
     with pytest.raises(CancelledError):
-        match_travel_pairs(resumed, tmp_path / "p2.txt", names, pairs, verification, config, progress, cancel, chunk=4)
-    assert len(_pairs_written(resumed, names, pairs)) == 4  # the first chunk only
-    match_travel_pairs(resumed, tmp_path / "p2.txt", names, pairs, verification, config, chunk=4)
+        match_travel_pairs(resumed, names, pairs, verification, config, progress, cancel, chunk=4)
+    # Whole chunks, each worker's current one at most after the cancel, every pair as a fresh run wrote it
+    part = _pairs_written(resumed, names, pairs)
+    assert 4 <= len(part) <= len(pairs) - 4 and all(want[k] == v for k, v in part.items()), (len(part), len(pairs))
+    match_travel_pairs(resumed, names, pairs, verification, config, chunk=4)
     assert _pairs_written(resumed, names, pairs) == want
 
 

@@ -225,7 +225,7 @@ def run_sfm(
         if config.matcher == "travel":
             chain = _keyframe_chainage(workspace, names)
             pairs = travel_pairs(chain, config.pair_window_m, config.min_pair_neighbours)
-            info_m = match_travel_pairs(db_path, out / "pairs.txt", names, pairs, verification, config, progress, cancel)
+            info_m = match_travel_pairs(db_path, names, pairs, verification, config, progress, cancel)
         elif config.matcher == "sequential":
             matching = pycolmap.FeatureMatchingOptions(num_threads=1 if config.deterministic else config.num_threads,
                                                        use_gpu=False)
@@ -431,29 +431,90 @@ def travel_pairs(chainage_m: np.ndarray, window_m: float, min_neighbours: int) -
     return pairs
 
 
-def match_travel_pairs(db_path: Path, pairs_file: Path, names: list[str], pairs: list[tuple[int, int]],
-                       verification, config: SfmConfig, progress: Progress | None = None,
-                       cancel: threading.Event | None = None, chunk: int = 64) -> dict:
-    """Match and verify ``pairs`` (indices into ``names``) with COLMAP on ``num_threads`` threads,
-    ``chunk`` pairs per call: COLMAP looks at its cancellation token only between blocks of
-    pairs, so chunks are what make cancel prompt and progress a share. Each pair's matches and
-    geometry depend on that pair alone (each image's faiss index is built alone, the RANSAC is
-    reseeded per pair), so the threads do not change them (measured byte-identical on 1 and 2;
-    the one unexplained CI difference is in docs/mapping.md, Determinism), and a pair an
-    interrupted run finished is skipped by COLMAP: matching resumes."""
+def match_travel_pairs(db_path: Path, names: list[str], pairs: list[tuple[int, int]], verification,
+                       config: SfmConfig, progress: Progress | None = None, cancel: threading.Event | None = None,
+                       chunk: int = 64) -> dict:
+    """Match and verify ``pairs`` (indices into ``names``) with COLMAP: ``num_threads`` processes
+    of one COLMAP thread each (``match_shard``), each on its share of the pairs in its own copy
+    of the database, ``chunk`` pairs per call; their rows are then copied into ``db_path``.
+
+    Not one COLMAP matcher on two threads: that lost matches under load. A 160 m canyon built
+    twice from byte-identical SIFT got 0 against 208 raw matches for one pair and 74 against 162
+    for the next (the same image first in both; the build under the higher load lost them), and
+    the test scene's same-inputs test failed that way about once in six CI runs. Each pair's
+    matches and geometry depend on that pair alone (each image's faiss index is built alone, the
+    RANSAC is reseeded per pair), so any number of processes writes the same rows. A cancel lands
+    between chunks; the pairs finished by then are kept, and COLMAP skips them when matching
+    resumes."""
+    import pickle
+    import queue
+    import sqlite3
+    import subprocess
+    import sys
+    from contextlib import ExitStack, closing
+
     import pycolmap
 
-    matching = pycolmap.FeatureMatchingOptions(num_threads=config.num_threads, use_gpu=False)
+    from geoloc_studio.mapping.match_shard import ShardJob
+
+    matching = pycolmap.FeatureMatchingOptions(num_threads=1, use_gpu=False)
     matching.sift.max_ratio = config.match_ratio
     what = f"matching {len(pairs)} pairs within {config.pair_window_m:g} m of travel"
-    for a in range(0, len(pairs), chunk):
-        report(progress, 0.35 + 0.2 * a / max(len(pairs), 1), f"{what}: {a}/{len(pairs)}")
-        check_cancel(cancel, "feature matching")
-        atomic_write_text(pairs_file, "".join(f"{names[i]} {names[j]}\n" for i, j in pairs[a:a + chunk]))
-        _run_cancellable(pycolmap.match_image_pairs, cancel, "feature matching", None, database_path=db_path,
-                         matching_options=matching,
-                         pairing_options=pycolmap.ImportedPairingOptions(match_list_path=str(pairs_file)),
-                         verification_options=verification, device=pycolmap.Device.cpu)
+    n = max(1, min(config.num_threads, -(-len(pairs) // chunk)))
+    shards = [pairs[k * len(pairs) // n:(k + 1) * len(pairs) // n] for k in range(n)]
+    work = db_path.parent / "matching"
+    shutil.rmtree(work, ignore_errors=True)
+    work.mkdir()
+    stop = work / "stop"
+    done: queue.Queue[int] = queue.Queue()
+    procs, readers = [], []
+    report(progress, 0.35, f"{what}: 0/{len(pairs)}")
+    with ExitStack() as logs:
+        try:
+            for k, shard in enumerate(shards):
+                shutil.copyfile(db_path, work / f"shard{k}.db")
+                job = ShardJob(str(work / f"shard{k}.db"), str(work / f"pairs{k}.txt"),
+                               [(names[i], names[j]) for i, j in shard], matching, verification, chunk, str(stop))
+                (work / f"job{k}.pickle").write_bytes(pickle.dumps(job))
+                log = logs.enter_context((work / f"shard{k}.log").open("w"))
+                proc = subprocess.Popen(
+                    [sys.executable, "-m", "geoloc_studio.mapping.match_shard", str(work / f"job{k}.pickle")],
+                    stdout=subprocess.PIPE, stderr=log, text=True)
+                procs.append(proc)
+                readers.append(threading.Thread(target=lambda out=proc.stdout: [done.put(int(line)) for line in out],
+                                                daemon=True))
+                readers[-1].start()
+            matched = 0
+            while any(p.poll() is None for p in procs) or not done.empty():
+                try:
+                    matched += done.get(timeout=0.2)
+                    report(progress, 0.35 + 0.2 * matched / max(len(pairs), 1), f"{what}: {matched}/{len(pairs)}")
+                except queue.Empty:
+                    pass
+                if cancel is not None and cancel.is_set() and not stop.exists():
+                    stop.touch()
+        finally:
+            stop.touch()
+            for proc in procs:
+                proc.wait()
+            for t in readers:
+                t.join()
+    failed = [(k, p.returncode) for k, p in enumerate(procs) if p.returncode != 0]
+    with closing(sqlite3.connect(db_path)) as db:
+        for k in range(len(procs)):
+            if k in dict(failed):
+                continue
+            db.execute("ATTACH DATABASE ? AS shard", (str(work / f"shard{k}.db"),))
+            db.execute("INSERT OR IGNORE INTO matches SELECT * FROM shard.matches")
+            db.execute("INSERT OR IGNORE INTO two_view_geometries SELECT * FROM shard.two_view_geometries")
+            db.commit()
+            db.execute("DETACH DATABASE shard")
+    if failed:
+        k, code = failed[0]
+        tail = (work / f"shard{k}.log").read_text(errors="replace").strip().splitlines()[-3:]
+        raise SfmError(f"{db_path}: feature matching failed in worker {k} (exit {code}): " + " / ".join(tail))
+    shutil.rmtree(work, ignore_errors=True)
+    check_cancel(cancel, "feature matching")
     db = pycolmap.Database.open(str(db_path))
     try:
         verified = int(db.num_verified_image_pairs())
