@@ -39,6 +39,8 @@ class Watched(GeolocApp):
         seen["settings_text"] = " ".join(s.text for y in range(preview.size.height) for s in preview.render_line(y))
         seen["fields_before"] = self.overview.settings_form.fields_built
         seen["pyproj_at_full_screen"] = "pyproj" in sys.modules
+        seen["numpy_at_full_screen"] = "numpy" in sys.modules
+        seen["summary_at_full_screen"] = str(self.session.summary_rows())
         seen["full_screen"] = self.export_screenshot()
         seen["keys_at_full_screen"] = self.check_action("save", ())
         await super()._full_screen_drawn()
@@ -47,6 +49,8 @@ class Watched(GeolocApp):
         seen["fields_after"] = self.overview.settings_form.fields_built
         seen["same_screen"] = self.screen is self.main
         seen["crs_checked"] = self.session.project.crs_checked
+        seen["summary_when_ready"] = str(self.session.summary_rows())
+        seen["arrays_when_ready"] = self.session.forecast is not None and self.session.n_samples
         seen["keys_when_ready"] = self.check_action("save", ())
         seen["ready_screen"] = self.export_screenshot()
         self.exit()
@@ -86,6 +90,13 @@ def test_the_first_screen_shows_the_project_before_the_heavy_modules_load(foreca
     assert seen["crs_checked"] is True and seen["keys_when_ready"] is True
     ready = seen["ready_screen"].replace("&#160;", " ")
     assert "EPSG:27700" in ready and "checking with PROJ" not in ready
+    # Nor numpy: the Overview's forecast numbers come from the glance beside the cache, and are
+    # those the arrays give once they have loaded, right after.
+    assert seen["numpy_at_full_screen"] is False
+    assert "samples x 13 epochs" in seen["summary_at_full_screen"]
+    assert "samples x 13 epochs" in seen["full_screen"].replace("&#160;", " ")
+    assert seen["summary_at_full_screen"] == seen["summary_when_ready"]
+    assert seen["arrays_when_ready"] > 0
 
 
 def _cache_made_for(project_folder: Path, crs: str) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -46,6 +47,8 @@ class StudioData:
     raster: Raster | None
     forecast: object | None  # ForecastResult
     errors: list[str]
+    # forecast.glance.ForecastGlance: what the Overview shows of the forecast (at start, before its arrays load)
+    glance: object | None = None
 
 
 def cached_overview(project) -> Raster:
@@ -94,6 +97,31 @@ def load_raster(project) -> tuple[Raster | None, list[str]]:
         return None, [str(exc)]
 
 
+def load_glance(project) -> StudioData | None:
+    """At start: the cached forecast's glance alone (no samples, no arrays: no numpy), if it
+    was made from the project's current inputs; None when the cache must be read instead."""
+    from geoloc_studio.forecast.glance import GLANCE_FILE, load_glance
+    from geoloc_studio.forecast.inputs import inputs_hash
+
+    glance = load_glance(project.root / "cache" / GLANCE_FILE, inputs_hash(project))
+    return None if glance is None else StudioData(None, None, None, [], glance)
+
+
+def glance_for(project, forecast):
+    """The glance of ``forecast`` (a result of ``project``): read from beside the cache, else made
+    from the arrays and written there (a cache from before glances; the next start reads it)."""
+    from geoloc_studio.forecast.glance import GLANCE_FILE, glance_of, load_glance, save_glance
+
+    path = project.root / "cache" / GLANCE_FILE
+    glance = load_glance(path, forecast.inputs_hash)
+    if glance is None:
+        glance = glance_of(forecast)
+        # A read-only project: the next start reads the cache itself, as before glances.
+        with contextlib.suppress(OSError):
+            save_glance(path, glance)
+    return glance
+
+
 def load_studio_data(project, *, raster: bool = True) -> StudioData:
     """Route samples, cached forecast and (``raster``) the DSM overview; each failure is reported,
     not raised."""
@@ -127,4 +155,4 @@ def load_studio_data(project, *, raster: bool = True) -> StudioData:
     if raster:
         overview, raster_errors = load_raster(project)
         errors += raster_errors
-    return StudioData(samples, overview, forecast, errors)
+    return StudioData(samples, overview, forecast, errors, None if forecast is None else glance_for(project, forecast))

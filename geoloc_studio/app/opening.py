@@ -3,10 +3,13 @@
 The first frame is the main screen itself, its Overview showing what ``project.toml`` says
 (``app/peek.py``, ``tomllib``); the app's modules import no numpy and no pydantic for it, and
 the hidden tabs' panes are imported and made later. The open worker then reads and checks
-the project (numpy, pydantic, the cached forecast) off the UI thread, and the same Overview
-fills in. For the project given at start, what the Overview does not show comes after that
-screen is drawn, in a second worker: PROJ's check of the CRS (pyproj, 0.05 s) and the DSM
-overview the Route map draws (a raster read when not cached). Until the CRS has passed it is
+the project (pydantic) off the UI thread, and the same Overview fills in. For the project
+given at start the forecast's numbers come from its glance (``forecast/glance.py``, JSON beside
+the cache, keyed by the same inputs hash): no numpy before the full screen. What the Overview
+does not show comes after that screen is drawn, in a second worker: PROJ's check of the CRS
+(pyproj, 0.05 s), the forecast's arrays and the route samples (numpy, 0.12 s) and the DSM
+overview the Route map draws (a raster read when not cached). Without a fitting glance the
+open worker reads the cache itself, as before, and writes the glance for the next start. Until the CRS has passed it is
 marked "checking", only quitting acts and the settings are text; a CRS that fails ends
 ``geoloc-studio open`` with the same error as before. Start-up is measured by ``benchmarks/bench_app.py`` at three moments:
 ``first_paint``, ``screen_drawn`` and ``ready`` (events on the app).
@@ -90,15 +93,17 @@ class Opening:
 
     @work(thread=True, exclusive=True, name="open", exit_on_error=False)
     def _open(self, path: Path):
-        # The project model (pydantic), numpy and the forecast package load here, off the UI thread.
-        from geoloc_studio.app.loader import load_studio_data
+        # The project model (pydantic) loads here, off the UI thread; at start with a fitting
+        # forecast glance that is all (the forecast's arrays, numpy, come in _open_rest).
+        from geoloc_studio.app.loader import load_glance, load_studio_data
         from geoloc_studio.project import Project
 
         # At start the CRS and the DSM overview come after the full screen (_open_rest); later opens read them here.
         later = self._starting
         try:
             project = Project.load(path, crs_later=later)
-            return project, load_studio_data(project, raster=not later), later
+            data = (load_glance(project) if later else None) or load_studio_data(project, raster=not later)
+            return project, data, later
         except Exception as exc:
             if self._starting:
                 self.startup_error = exc
@@ -144,7 +149,8 @@ class Opening:
     async def _full_screen_drawn(self) -> None:
         self.screen_drawn.set()
         if self._rest_pending:
-            self._open_rest(self.session.project)
+            s = self.session
+            self._open_rest(s.project, s.forecast is None and s.glance is not None)
             return
         await self._build_fields()
 
@@ -154,25 +160,30 @@ class Opening:
         self.call_after_refresh(self._fields_drawn)
 
     @work(thread=True, exclusive=True, name="open_rest", exit_on_error=False)
-    def _open_rest(self, project):
-        from geoloc_studio.app.loader import load_raster
+    def _open_rest(self, project, arrays: bool):
+        """PROJ's check of the CRS, then the DSM overview; with ``arrays`` (the screen showed the
+        forecast's glance alone) also the forecast's arrays and the route samples (numpy)."""
+        from geoloc_studio.app.loader import load_raster, load_studio_data
 
         try:
             project.check_crs()
         except Exception as exc:
             self.startup_error = exc
             raise
-        return load_raster(project)
+        return load_studio_data(project) if arrays else load_raster(project)
 
     def open_rest_done(self, outcome) -> None:
-        raster, errors = outcome
         self._rest_pending = False
         self._started()
-        self.session.data.raster = raster
+        changes = Change.CHECKS | Change.RASTER  # the CRS no longer marked "checking"; the Route map gets its DSM
+        if isinstance(outcome, tuple):  # (raster, errors); a StudioData when it read the arrays too
+            self.session.data.raster, errors = outcome
+        else:
+            errors = outcome.errors
+            changes |= self.session.take_arrays(outcome)
         for err in errors:
             self.report("error", err)
-        # The CRS no longer marked "checking"; the Route map gets its DSM.
-        self.refresh_panes(Change.CHECKS | Change.RASTER)
+        self.refresh_panes(changes)
         self._remember(self.session.project)
         self.call_next(self._build_fields)
 

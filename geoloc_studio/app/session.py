@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 from geoloc_studio.app.changes import Change
 from geoloc_studio.app.history import History, Snapshot
-from geoloc_studio.app.loader import Samples, StudioData
+from geoloc_studio.app.loader import Samples, StudioData, glance_for
 from geoloc_studio.errors import GeolocError
 
 if TYPE_CHECKING:
@@ -113,7 +113,7 @@ class Session:
         self._sky_cache = None
         self._glonass = None
         notes = []
-        forecast = data.forecast
+        forecast = data.forecast or data.glance  # (the glance's proposals are the forecast's)
         if forecast is not None and not project.model.segments and forecast.segments:
             proposed, _ = _edits().segments_from_result(forecast, [])
             self.history.push(Snapshot(tuple(proposed), self.settings, "segments proposed by the cached forecast"))
@@ -123,6 +123,18 @@ class Session:
         self.drives = None
         self.drive_selected = None
         return notes
+
+    def take_arrays(self, data: StudioData) -> Change:
+        """The forecast's arrays, the route samples and the DSM overview, read after the first full
+        screen showed the forecast's glance alone. Were the inputs changed meanwhile, the cache no
+        longer fits: the forecast is then dropped (as at any open), not shown from the glance."""
+        shown = self.data.glance
+        self.data = data
+        if data.glance is None or data.glance.inputs_hash != shown.inputs_hash:
+            self.data.errors.append("the cached forecast no longer fits the project (its inputs changed as it "
+                                    "opened): press f to run it")
+            return Change.PROJECT | Change.FORECAST
+        return Change.FORECAST
 
     # ------------------------------------------------------------------ state
     @property
@@ -166,8 +178,14 @@ class Session:
         c = self.cursor_m
         return next((s for s in self.segments if s.start_m <= c <= s.end_m), None)
 
+    @property
+    def glance(self):
+        """What the Overview shows of the forecast (``forecast.glance.ForecastGlance``): there at
+        start before the forecast's arrays (``forecast``) load, and with them after."""
+        return self.data.glance
+
     def forecast_outdated(self) -> bool:
-        f = self.forecast
+        f = self.glance
         return f is not None and self.settings is not None and f.outdated_for(self.settings)
 
     # ------------------------------------------------------------------ cursor, selection, time
@@ -351,22 +369,16 @@ class Session:
 
     def glonass_summary(self) -> SlotSummary | None:
         """The Overview's GLONASS row: how many GLONASS satellites have a slot, each slot's vehicle,
-        and the vehicles kept unlabelled with the reason (None when the forecast has no GLONASS)."""
-        import numpy as np
-
-        from geoloc_studio.satellites.glonass import slot_label, vehicle_number
-
-        f, g = self.forecast, self.glonass_slots()
-        if f is None or not (np.asarray(f.sat_constellation).astype(str) == "glonass").any():
+        and the vehicles kept unlabelled with the reason (None when the forecast has no GLONASS).
+        From the forecast's glance: the first full screen shows it before the arrays load."""
+        g = self.glance
+        if g is None or not g.glonass:
             return None
-        names = [str(n) for n in f.sat_name]
-        glo = np.flatnonzero(np.asarray(f.sat_constellation).astype(str) == "glonass")
-        held = sorted((int(g.slot[k]), vehicle_number(names[k]) or names[k]) for k in glo if g.slot[k])
-        free = [k for k in glo if not g.slot[k]]
+        held = sorted((x.slot, x.label, x.vehicle) for x in g.glonass if x.slot)
         return SlotSummary(
-            f"{len(held)} of {glo.size} in a slot by their orbit (ICD nominal slots, within 10°): ",
-            tuple(f"{slot_label(j)} {v}" for j, v in held),
-            tuple(f"{vehicle_number(names[k]) or names[k]} keeps its number: {g.reasons[k]}" for k in free),
+            f"{len(held)} of {len(g.glonass)} in a slot by their orbit (ICD nominal slots, within 10°): ",
+            tuple(f"{label} {vehicle}" for _, label, vehicle in held),
+            tuple(f"{x.vehicle} keeps its number: {x.reason}" for x in g.glonass if not x.slot),
         )
 
     def donut_data(self, labels: bool = True):
@@ -408,11 +420,15 @@ class Session:
         return mode_per_sample(s.chainage_m, self.segments, unknown)
 
     def summary_rows(self) -> list[tuple[str, str | SlotSummary]] | None:
-        f = self.forecast
-        s = self.samples
-        if s is None:
+        """The Overview's summary; the forecast's part from its glance (at start the route
+        samples and the forecast's arrays are not loaded yet: the glance has their numbers)."""
+        f, s = self.glance, self.samples
+        if s is not None:
+            length = float(s.chainage_m[-1]) if len(s.chainage_m) else 0.0
+        elif f is not None:
+            length = f.last_chainage_m
+        else:
             return None
-        length = float(s.chainage_m[-1]) if len(s.chainage_m) else 0.0
         visual = [x for x in self.segments if x.mode == "visual"]
         denied = sum(x.end_m - x.start_m for x in visual)
         rows = [
@@ -422,11 +438,11 @@ class Session:
             ("predicted map-pack storage", _edits().storage_text(denied, self.project.model.map_builds if self.project else ())),
         ]
         if f is not None:
-            rows.append(("forecast", f"{f.n_samples} samples x {f.n_epochs} epochs, {len(f.sat_name)} satellites"))
+            rows.append(("forecast", f"{f.n_samples} samples x {f.n_epochs} epochs, {f.n_satellites} satellites"))
             glonass = self.glonass_summary()
             if glonass:
                 rows.append(("GLONASS slots", glonass))
-            n_unknown = int((f.unknown & ~f.denied).sum())
+            n_unknown = f.n_unknown
             if n_unknown:
                 rows.append(("unknown (DSM too small)", f"{f.unknown_length_m:,.0f} m, {n_unknown} samples: neither "
                                                         "denied nor open; add DSM tiles (see the checks)"))
@@ -500,6 +516,7 @@ class Session:
         """
         import numpy as np
         self.data.forecast = result
+        self.data.glance = glance_for(self.project, result)
         self.data.samples = Samples(result.chainage_m, result.x_m, result.y_m)
         self._sky_cache = None
         self._glonass = None

@@ -6,52 +6,18 @@ bytes and the forecast settings; :func:`load_cached` returns them only while tha
 
 from __future__ import annotations
 
-import hashlib
-import json
 import threading
 from collections.abc import Callable
 from datetime import UTC
-from pathlib import Path
 
 import numpy as np
 
 from geoloc_studio.errors import InputError
+from geoloc_studio.forecast.inputs import CACHE_FILE, _settings_snapshot, inputs_hash
 from geoloc_studio.forecast.result import ForecastResult, SegmentStats, sample_lengths_m
 from geoloc_studio.forecast.segments import assign_ids, denied_intervals, samples_inside
 from geoloc_studio.forecast.visibility import fix_mask, visible_and_dop
-from geoloc_studio.fsutil import sha256_file
 from geoloc_studio.progress import Progress, check_cancel, sub_progress
-
-CACHE_FILE = "forecast.npz"
-#: Bumped whenever the computation changes in a way that makes old caches wrong.
-ALGORITHM_VERSION = "forecast-3"
-
-def _settings_snapshot(project) -> dict:
-    f = project.model.forecast
-    snap = f.model_dump(mode="json")
-    snap["crs"] = project.model.crs
-    return snap
-
-
-def _file_digest(path: Path) -> str:
-    try:
-        return sha256_file(path)
-    except FileNotFoundError:
-        return "missing"
-    except OSError:  # a folder, a symlink loop: reported by the reader that opens it
-        return "unreadable"
-
-
-def inputs_hash(project) -> str:
-    """Hash of the forecast's inputs: file contents (DSM, DTM, elements, route) and settings."""
-    inp = project.model.inputs
-    files = [*inp.dsm, *([inp.dtm] if inp.dtm else []), *inp.elements, inp.route.path]
-    h = hashlib.sha256(ALGORITHM_VERSION.encode())
-    h.update(json.dumps(_settings_snapshot(project), sort_keys=True).encode())
-    h.update(json.dumps(inp.route.layer).encode())
-    for rel in files:
-        h.update(rel.encode() + b"\0" + _file_digest(project.resolve(rel)).encode())
-    return h.hexdigest()
 
 
 def load_cached(project) -> ForecastResult | None:

@@ -11,27 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
+from geoloc_studio.forecast.glance import GLANCE_FILE, SegmentStats, glance_of, save_glance, settings_differ
 from geoloc_studio.fsutil import atomic_write_bytes
 
 RESULT_FORMAT_VERSION = 1
-
-
-@dataclass
-class SegmentStats:
-    """A proposed (or kept) segment with the forecast numbers behind it."""
-
-    id: str
-    start_m: float
-    end_m: float
-    mode: str = "visual"
-    source: str = "auto"
-    note: str = ""
-    availability: float = float("nan")  # worst sample availability inside the segment, 0..1
-    min_usable: int = 0  # fewest usable satellites at any sample and epoch inside the segment
-
-    @property
-    def length_m(self) -> float:
-        return self.end_m - self.start_m
 
 
 @dataclass
@@ -121,8 +104,7 @@ class ForecastResult:
 
     def outdated_for(self, settings) -> bool:
         """True when ``settings`` (ForecastSettings) differ from the ones this result was computed with."""
-        now = settings.model_dump(mode="json")
-        return any(self.settings.get(k) != v for k, v in now.items())
+        return settings_differ(self.settings, settings)
 
     def sky_tracks(self, sample_index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Azimuth, elevation (degrees, (s, e)) and usable mask of every satellite at one sample."""
@@ -136,8 +118,11 @@ class ForecastResult:
     # -- cache ---------------------------------------------------------------------------
 
     def save(self, path: str | Path) -> None:
-        """Write the result as one ``.npz`` (atomically)."""
+        """Write the result as one ``.npz`` (atomically), and its glance beside it (``forecast/glance.py``)."""
         import io
+
+        glance = Path(path).with_name(GLANCE_FILE)
+        glance.unlink(missing_ok=True)  # never beside a cache it does not describe, even after a crash
 
         arrays: dict[str, np.ndarray] = {}
         meta: dict = {"format_version": RESULT_FORMAT_VERSION}
@@ -158,6 +143,7 @@ class ForecastResult:
         buf = io.BytesIO()
         np.savez(buf, **arrays)
         atomic_write_bytes(path, buf.getvalue())
+        save_glance(glance, glance_of(self))
 
     @classmethod
     def load(cls, path: str | Path) -> ForecastResult | None:

@@ -10,11 +10,13 @@ from __future__ import annotations
 import itertools
 import re
 from dataclasses import dataclass
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from geoloc_studio.errors import GeolocError
 from geoloc_studio.project.model import Segment
+
+if TYPE_CHECKING:
+    import numpy as np
 
 _ID = re.compile(r"^seg-(\d+)$")
 
@@ -51,6 +53,8 @@ def denied_intervals(chainage_m: np.ndarray, denied: np.ndarray, route_length_m:
     ``min_length_m`` are dropped; then ``margin_m`` is added at both ends (clamped to the
     route), and intervals the margins made overlap are merged.
     """
+    import numpy as np
+
     chainage_m = np.asarray(chainage_m, dtype=float)
     denied = np.asarray(denied, dtype=bool)
     if not denied.any():
@@ -223,6 +227,8 @@ def mode_per_sample(chainage_m: np.ndarray, segments, unknown: np.ndarray | None
     stay ``MODE_UNKNOWN`` outside segments. Without ``unknown`` (no forecast yet) every sample
     outside a segment is unknown. A GNSS-mode segment makes its samples GNSS.
     """
+    import numpy as np  # here: the segment edits and the app's first screen need no numpy
+
     chainage_m = np.asarray(chainage_m)
     modes = np.full(chainage_m.shape, MODE_UNKNOWN, dtype=np.int8)
     if unknown is not None:
@@ -236,6 +242,8 @@ def mode_per_sample(chainage_m: np.ndarray, segments, unknown: np.ndarray | None
 
 def samples_inside(chainage_m: np.ndarray, start_m: float, end_m: float) -> np.ndarray:
     """Mask of the samples in [start_m, end_m]; the one nearest the middle when none falls inside."""
+    import numpy as np
+
     chainage_m = np.asarray(chainage_m)
     inside = (chainage_m >= start_m) & (chainage_m <= end_m)
     if not inside.any() and chainage_m.size:

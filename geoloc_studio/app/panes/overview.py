@@ -52,7 +52,7 @@ class OverviewPane(Pane):
             return
         if changes & Change.PROJECT:
             self.inputs.show(s.project, None)
-            if s.forecast is not None:
+            if s.glance is not None:  # (at start its arrays follow the full screen)
                 self.forecast_panel.progress(1.0, "forecast loaded from the cache (press f to recompute it)")
             else:
                 self.forecast_panel.progress(0.0, "")
