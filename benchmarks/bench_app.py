@@ -16,7 +16,8 @@ Targets (issue 15): first useful paint and full screen <= 2x the bare app (0.5 s
 the sample), key -> donut <= 50 ms of our own work. Each moment also reports the child's CPU
 time (all threads): on a machine shared with other jobs the CPU-time ratio is the steadier.
 
-    .venv/bin/python benchmarks/bench_app.py [--runs 3] [--project PROJECT] [--no-bytecode-cache]
+    .venv/bin/python benchmarks/bench_app.py [--runs 3] [--project PROJECT] [--compare CHECKOUT]
+                                             [--no-bytecode-cache]
 """
 
 from __future__ import annotations
@@ -82,12 +83,13 @@ Bare().run(headless=True, size=(160, 50))
 """
 
 
-def launch_s(code: str, *args: str) -> dict[str, tuple[float, float]]:
+def launch_s(code: str, *args: str, root: Path = ROOT) -> dict[str, tuple[float, float]]:
     """{"first_paint"/"screen_drawn"/"READY": (wall seconds, child CPU seconds)} from the start of a
     fresh process to its first useful paint, its full screen and its editable screen (the bare
-    app's one frame is all three)."""
+    app's one frame is all three). ``root``: the checkout whose geoloc_studio the child imports
+    (its working folder comes first on the child's path)."""
     t0 = time.time()
-    out = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=300, cwd=ROOT,
+    out = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=300, cwd=root,
                          check=False, env=BENCH_ENV)
     marks = {}
     for line in out.stdout.splitlines():
@@ -180,6 +182,8 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=3, help="launches of each app")
     parser.add_argument("--moves", type=int, default=30, help="cursor moves measured")
     parser.add_argument("--project", type=Path, default=SAMPLE, help="project to open (with a cached forecast)")
+    parser.add_argument("--compare", type=Path, metavar="CHECKOUT",
+                        help="another checkout (say main's, from `git archive`) launched alternately with this one")
     parser.add_argument("--no-bytecode-cache", action="store_true",
                         help="keep the shell's PYTHONDONTWRITEBYTECODE (our modules compiled at every launch)")
     args = parser.parse_args()
@@ -190,21 +194,28 @@ def main() -> None:
         cache_bytecode(BENCH_ENV)
         launch_s(CHILD_BARE)  # not timed: fills the bytecode cache
         launch_s(CHILD_STUDIO, str(args.project))
+        if args.compare:
+            launch_s(CHILD_STUDIO, str(args.project), root=args.compare)
     print(f"bytecode cached: {'PYTHONDONTWRITEBYTECODE' not in BENCH_ENV}   load average {os.getloadavg()[0]:.1f}")
     # Interleaved, so that a change in the machine's load hits both alike.
-    bare, studio = [], []
+    bare, studio, other = [], [], []
     for _ in range(args.runs):
         bare.append(launch_s(CHILD_BARE))
         studio.append(launch_s(CHILD_STUDIO, str(args.project)))
+        if args.compare:
+            other.append(launch_s(CHILD_STUDIO, str(args.project), root=args.compare))
     bare_wall, bare_cpu = [b["READY"][0] for b in bare], [b["READY"][1] for b in bare]
     print("launch (fresh process, `geoloc-studio open`, headless 160x50)")
     print(f"  bare Textual app (baseline)    wall {ms(bare_wall)}   CPU {ms(bare_cpu)}")
     for mark, what in (("first_paint", "first useful paint"), ("screen_drawn", "full screen"),
                        ("READY", "settings editable")):
-        wall, cpu = [s[mark][0] for s in studio], [s[mark][1] for s in studio]
-        print(f"  studio {what:<22}  wall {ms(wall)}   CPU {ms(cpu)}")
-        print(f"    ratio to the bare app        wall {statistics.median(wall) / statistics.median(bare_wall):.2f}x   "
-              f"CPU {statistics.median(cpu) / statistics.median(bare_cpu):.2f}x   target <= 2x")
+        for name, runs in (("studio", studio), ("compare", other)):
+            if not runs:
+                continue
+            wall, cpu = [s[mark][0] for s in runs], [s[mark][1] for s in runs]
+            print(f"  {name} {what:<{29 - len(name)}}  wall {ms(wall)}   CPU {ms(cpu)}")
+            print(f"    ratio to the bare app        wall {statistics.median(wall) / statistics.median(bare_wall):.2f}x   "
+                  f"CPU {statistics.median(cpu) / statistics.median(bare_cpu):.2f}x   target <= 2x")
 
     t = asyncio.run(cursor_moves(args.moves, args.project))
     floor = asyncio.run(bare_key_repaint(args.moves))
