@@ -9,10 +9,11 @@ the cache, keyed by the same inputs hash): no numpy before the full screen. What
 does not show comes after that screen is drawn, in a second worker: PROJ's check of the CRS
 (pyproj, 0.05 s), the forecast's arrays and the route samples (numpy, 0.12 s) and the DSM
 overview the Route map draws (a raster read when not cached). Without a fitting glance the
-open worker reads the cache itself, as before, and writes the glance for the next start. Until the CRS has passed it is
-marked "checking", only quitting acts and the settings are text; a CRS that fails ends
-``geoloc-studio open`` with the same error as before. Start-up is measured by ``benchmarks/bench_app.py`` at three moments:
-``first_paint``, ``screen_drawn`` and ``ready`` (events on the app).
+open worker reads the cache itself, as before, and writes the glance for the next start.
+Until the CRS has passed it is marked "checking", only quitting acts and the settings are
+text; a CRS that fails ends ``geoloc-studio open`` with the same error as before. Start-up is
+measured by ``benchmarks/bench_app.py`` at three moments: ``first_paint``, ``screen_drawn`` and
+``ready`` (events on the app).
 """
 
 from __future__ import annotations
