@@ -50,7 +50,7 @@ class SfmConfig:
     # frames (docs/mapping.md, build speed: the front of SfM), so -1 stays the default.
     sift_first_octave: int = -1
     # "travel": the pairs of keyframes within pair_window_m of travel (their chainage, from GNSS or
-    # image motion), matched and verified by COLMAP on num_threads threads; "sequential":
+    # image motion), matched and verified by COLMAP in num_threads processes of one thread each; "sequential":
     # COLMAP's match_sequential (each keyframe with its next ``overlap``), on one thread when
     # deterministic (the previous default)
     matcher: str = "travel"
@@ -213,7 +213,7 @@ def run_sfm(
                                             if config.matcher == "travel" else ("overlap", "quadratic_overlap"))
     k_match = _step_key({f: getattr(config, f) for f in match_settings}
                         | {"one_thread": config.deterministic and config.matcher == "sequential"},
-                        [k_extract, "match v3"])
+                        [k_extract, "match v4"]  # v4: two threads of one matcher had lost matches)
     if is_done(workspace, "sfm_match", k_match):
         reused.append("sfm_match")
     else:
