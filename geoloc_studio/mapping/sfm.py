@@ -211,9 +211,10 @@ def run_sfm(
 
     match_settings = ("matcher", "seed") + (("pair_window_m", "min_pair_neighbours", "match_ratio")
                                             if config.matcher == "travel" else ("overlap", "quadratic_overlap"))
+    # v4: two threads of one COLMAP matcher had lost matches (match_travel_pairs), so older caches are matched again
     k_match = _step_key({f: getattr(config, f) for f in match_settings}
                         | {"one_thread": config.deterministic and config.matcher == "sequential"},
-                        [k_extract, "match v4"]  # v4: two threads of one matcher had lost matches)
+                        [k_extract, "match v4"])
     if is_done(workspace, "sfm_match", k_match):
         reused.append("sfm_match")
     else:
