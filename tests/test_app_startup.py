@@ -115,10 +115,9 @@ def _cache_made_for(project_folder: Path, crs: str) -> None:
     result.save(cache)
 
 
-def test_a_crs_that_fails_after_the_full_screen_still_ends_open_with_its_error(forecast_project, tmp_path,
-                                                                              monkeypatch, capsys):
+def _open_headless(monkeypatch, tmp_path) -> list[bool]:
+    """``geoloc-studio open`` runs the app headless; the list gets, per run, whether it drew the screen."""
     from geoloc_studio.app.studio import GeolocApp
-    from geoloc_studio.cli.main import main
 
     drawn = []
     run = GeolocApp.run
@@ -131,6 +130,14 @@ def test_a_crs_that_fails_after_the_full_screen_still_ends_open_with_its_error(f
 
     monkeypatch.setattr(GeolocApp, "run", headless)
     monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
+    return drawn
+
+
+def test_a_crs_that_fails_after_the_full_screen_still_ends_open_with_its_error(forecast_project, tmp_path,
+                                                                              monkeypatch, capsys):
+    from geoloc_studio.cli.main import main
+
+    drawn = _open_headless(monkeypatch, tmp_path)
     _cache_made_for(forecast_project, "EPSG:4326")
     assert main(["open", str(forecast_project)]) == 1
     err = capsys.readouterr().err
@@ -160,20 +167,9 @@ def test_a_crs_the_route_needs_is_checked_before_the_screen_as_before(forecast_p
                                                                       capsys):
     # Without a cached forecast for it, the open reads the route, which needs PROJ anyway: the CRS
     # is checked there and the open fails before the full screen.
-    from geoloc_studio.app.studio import GeolocApp
     from geoloc_studio.cli.main import main
 
-    drawn = []
-    run = GeolocApp.run
-
-    def headless(self, **kw):
-        try:
-            return run(self, headless=True, size=(120, 40))
-        finally:
-            drawn.append(self.screen_drawn.is_set())
-
-    monkeypatch.setattr(GeolocApp, "run", headless)
-    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
+    drawn = _open_headless(monkeypatch, tmp_path)
     toml = forecast_project / "project.toml"
     toml.write_text(toml.read_text().replace('crs = "EPSG:27700"', 'crs = "EPSG:4326"'))
     assert main(["open", str(forecast_project)]) == 1
