@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from geoloc_studio.app.loader import load_glance as glance_at_start
+from geoloc_studio.app.loader import glance_data as glance_at_start
 from geoloc_studio.forecast import load_cached
 from geoloc_studio.forecast.glance import GLANCE_FILE, glance_of, load_glance
 from geoloc_studio.forecast.inputs import CACHE_FILE, inputs_hash

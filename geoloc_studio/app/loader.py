@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -97,22 +98,28 @@ def load_raster(project) -> tuple[Raster | None, list[str]]:
         return None, [str(exc)]
 
 
-def load_glance(project) -> StudioData | None:
+def _glance_path(project) -> Path:
+    from geoloc_studio.forecast.glance import GLANCE_FILE
+
+    return project.root / "cache" / GLANCE_FILE
+
+
+def glance_data(project) -> StudioData | None:
     """At start: the cached forecast's glance alone (no samples, no arrays: no numpy), if it
     was made from the project's current inputs; None when the cache must be read instead."""
-    from geoloc_studio.forecast.glance import GLANCE_FILE, load_glance
+    from geoloc_studio.forecast.glance import load_glance
     from geoloc_studio.forecast.inputs import inputs_hash
 
-    glance = load_glance(project.root / "cache" / GLANCE_FILE, inputs_hash(project))
+    glance = load_glance(_glance_path(project), inputs_hash(project))
     return None if glance is None else StudioData(None, None, None, [], glance)
 
 
 def glance_for(project, forecast):
     """The glance of ``forecast`` (a result of ``project``): read from beside the cache, else made
     from the arrays and written there (a cache from before glances; the next start reads it)."""
-    from geoloc_studio.forecast.glance import GLANCE_FILE, glance_of, load_glance, save_glance
+    from geoloc_studio.forecast.glance import glance_of, load_glance, save_glance
 
-    path = project.root / "cache" / GLANCE_FILE
+    path = _glance_path(project)
     glance = load_glance(path, forecast.inputs_hash)
     if glance is None:
         glance = glance_of(forecast)

@@ -96,14 +96,14 @@ class Opening:
     def _open(self, path: Path):
         # The project model (pydantic) loads here, off the UI thread; at start with a fitting
         # forecast glance that is all (the forecast's arrays, numpy, come in _open_rest).
-        from geoloc_studio.app.loader import load_glance, load_studio_data
+        from geoloc_studio.app.loader import glance_data, load_studio_data
         from geoloc_studio.project import Project
 
         # At start the CRS and the DSM overview come after the full screen (_open_rest); later opens read them here.
         later = self._starting
         try:
             project = Project.load(path, crs_later=later)
-            data = (load_glance(project) if later else None) or load_studio_data(project, raster=not later)
+            data = (glance_data(project) if later else None) or load_studio_data(project, raster=not later)
             return project, data, later
         except Exception as exc:
             if self._starting:

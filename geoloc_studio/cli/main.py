@@ -8,8 +8,8 @@ is ``build_map.py``) and exposes two functions:
 - ``run(args) -> int`` does the work and returns the exit code. It imports its domain code
   inside the function, so that ``geoloc-studio --help`` never loads pycolmap, open3d or Textual.
 
-To add a command, write its module and add one line to ``COMMANDS`` below: the key is the command
-name, the order is the order of ``--help``. Plugin packages add commands without touching this
+To add a command, write its module and add its name to ``COMMAND_NAMES`` below, in the order of
+``--help``. Plugin packages add commands without touching this
 file, through the ``geoloc_studio.commands`` entry-point group (see ``geoloc_studio.plugins``).
 
 Exit codes: 0 success, 1 a problem with the user's input (``GeolocError``), 2 bad usage
@@ -44,9 +44,14 @@ def command_module(name: str) -> ModuleType:
     return importlib.import_module(f"geoloc_studio.cli.{name.replace('-', '_')}")
 
 
+def builtin_commands() -> dict[str, ModuleType]:
+    """The built-in commands, {name: module}, in the order of --help (imports every one)."""
+    return {n: command_module(n) for n in COMMAND_NAMES}
+
+
 def __getattr__(name: str):
-    if name == "COMMANDS":  # the table of built-in commands, {name: module}
-        return {n: command_module(n) for n in COMMAND_NAMES}
+    if name == "COMMANDS":
+        return builtin_commands()
     raise AttributeError(name)
 
 
@@ -54,7 +59,7 @@ def command_table() -> dict[str, ModuleType]:
     """Every command: the built-in ones, then those installed plugins add (a plugin cannot replace one)."""
     from geoloc_studio.plugins import load_commands
 
-    builtin = {n: command_module(n) for n in COMMAND_NAMES}
+    builtin = builtin_commands()
     plugins = {name: module for name, module in load_commands().items() if name not in builtin}
     return {**builtin, **plugins}
 

@@ -64,7 +64,8 @@ def clean_points(
     import open3d as o3d
 
     n0 = len(points_m)
-    camera_z_m = np.asarray(camera_centres_m, float).reshape(-1, 3)[:, 2]
+    camera_centres_m = np.asarray(camera_centres_m, float).reshape(-1, 3)
+    camera_z_m = camera_centres_m[:, 2]
     on_route = project_onto_route(points_m[:, :2], route_xy_m, route_chainage_m)
     chain, offset = on_route.chainage_m, on_route.distance_m
     keep = (
@@ -79,7 +80,7 @@ def clean_points(
     idx = np.flatnonzero(keep & tracks_ok)
     if len(idx) > config.outlier_neighbours:
         if config.outlier_test == "depth":
-            inl = _depth_relative_inliers(points_m[idx], np.asarray(camera_centres_m, float).reshape(-1, 3), config)
+            inl = _depth_relative_inliers(points_m[idx], camera_centres_m, config)
         elif config.outlier_test == "global":
             pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points_m[idx] - points_m[idx].mean(0)))
             _, inl = pcd.remove_statistical_outlier(config.outlier_neighbours, config.outlier_std_ratio)

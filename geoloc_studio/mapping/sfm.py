@@ -500,10 +500,10 @@ def match_travel_pairs(db_path: Path, names: list[str], pairs: list[tuple[int, i
                 proc.wait()
             for t in readers:
                 t.join()
-    failed = [(k, p.returncode) for k, p in enumerate(procs) if p.returncode != 0]
+    failed = {k: p.returncode for k, p in enumerate(procs) if p.returncode != 0}
     with closing(sqlite3.connect(db_path)) as db:
         for k in range(len(procs)):
-            if k in dict(failed):
+            if k in failed:
                 continue
             db.execute("ATTACH DATABASE ? AS shard", (str(work / f"shard{k}.db"),))
             db.execute("INSERT OR IGNORE INTO matches SELECT * FROM shard.matches")
@@ -511,7 +511,7 @@ def match_travel_pairs(db_path: Path, names: list[str], pairs: list[tuple[int, i
             db.commit()
             db.execute("DETACH DATABASE shard")
     if failed:
-        k, code = failed[0]
+        k, code = min(failed.items())
         tail = (work / f"shard{k}.log").read_text(errors="replace").strip().splitlines()[-3:]
         raise SfmError(f"{db_path}: feature matching failed in worker {k} (exit {code}): " + " / ".join(tail))
     shutil.rmtree(work, ignore_errors=True)
