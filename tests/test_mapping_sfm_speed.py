@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from geoloc_studio.errors import CancelledError
-from geoloc_studio.mapping.sfm import SfmConfig, extract_in_name_order, match_travel_pairs, travel_pairs
+from geoloc_studio.mapping.sfm import SfmConfig, SfmError, extract_in_name_order, match_travel_pairs, travel_pairs
 from mapping_fixtures import CAMERA, Street, make_drive
 
 
@@ -151,6 +151,18 @@ def test_cancelled_matching_resumes_to_what_a_fresh_run_writes(keyframes, tmp_pa
     assert 4 <= len(part) <= len(pairs) - 4 and all(want[k] == v for k, v in part.items()), (len(part), len(pairs))
     match_travel_pairs(resumed, names, pairs, verification, config, chunk=4)
     assert _pairs_written(resumed, names, pairs) == want
+
+
+def test_a_damaged_database_fails_matching_naming_it_and_colmaps_reason(tmp_path):
+    import pycolmap
+
+    db = tmp_path / "database.db"
+    db.write_bytes(b"not a database\n" * 100)
+    with pytest.raises(SfmError) as err:
+        match_travel_pairs(db, ["a.jpg", "b.jpg"], [(0, 1)], pycolmap.TwoViewGeometryOptions(), SfmConfig())
+    text = str(err.value)
+    assert text.startswith(f"{db}: feature matching failed in worker 0 (exit 1): RuntimeError: ")
+    assert "Traceback" not in text and text.endswith(f"(its log: {tmp_path / 'matching' / 'shard0.log'})")
 
 
 def test_the_mapper_settings_reach_colmap_and_key_the_mapping_step():

@@ -512,8 +512,9 @@ def match_travel_pairs(db_path: Path, names: list[str], pairs: list[tuple[int, i
             db.execute("DETACH DATABASE shard")
     if failed:
         k, code = min(failed.items())
-        tail = (work / f"shard{k}.log").read_text(errors="replace").strip().splitlines()[-3:]
-        raise SfmError(f"{db_path}: feature matching failed in worker {k} (exit {code}): " + " / ".join(tail))
+        log = work / f"shard{k}.log"
+        last = (log.read_text(errors="replace").strip().splitlines() or ["no message"])[-1]
+        raise SfmError(f"{db_path}: feature matching failed in worker {k} (exit {code}): {last} (its log: {log})")
     shutil.rmtree(work, ignore_errors=True)
     check_cancel(cancel, "feature matching")
     db = pycolmap.Database.open(str(db_path))
