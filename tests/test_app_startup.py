@@ -255,3 +255,127 @@ async def test_the_overview_shows_paths_as_written_even_with_brackets_or_escapes
         shown = "\n".join(panel.render_line(y).text for y in range(panel.size.height))
     assert "data/[/old]/r.geojson" in shown and "[b]dsm.tif" in shown
     assert "\x1b" not in shown and "x[2Jy" in shown
+
+
+# A second start: the screen kept from the first (app/screen_glance.py), drawn before pydantic loads.
+CHILD_KEPT = r"""
+import json, sys
+from pathlib import Path
+import geoloc_studio.app.studio as studio
+from geoloc_studio.app.studio import GeolocApp
+seen = {}
+
+class Watched(GeolocApp):
+    CSS_PATH = str(Path(studio.__file__).parent / GeolocApp.CSS_PATH)
+
+    def _first_painted(self):
+        seen["first_screen"] = self.export_screenshot()
+        super()._first_painted()
+
+    def _glance_drawn(self):
+        seen["model_at_full_screen"] = sorted(m for m in ("pydantic", "numpy", "geoloc_studio.project") if m in sys.modules)
+        seen["full_screen"] = self.export_screenshot()
+        seen["keys_at_full_screen"] = self.check_action("save", ())
+        super()._glance_drawn()
+        seen["full_screen_set"] = self.screen_drawn.is_set()
+
+    async def _full_screen_drawn(self):
+        seen["validated_screen"] = self.export_screenshot()
+        await super()._full_screen_drawn()
+
+    def open_failed(self, text, cancelled):
+        seen["failed"] = text
+        super().open_failed(text, cancelled)
+
+    def _open_failed(self):
+        super()._open_failed()
+        self.call_after_refresh(self._failed_drawn)
+
+    def _failed_drawn(self):
+        seen["failed_screen"] = self.export_screenshot()
+        self.exit()
+
+    def _fields_drawn(self):
+        super()._fields_drawn()
+        seen["keys_when_ready"] = self.check_action("save", ())
+        self.exit()
+
+app = Watched(sys.argv[1])
+app.run(headless=True, size=(120, 40))
+print(json.dumps(seen))
+"""
+
+
+def _first_start(project: Path, tmp_path: Path) -> None:
+    """Open ``project`` once, as a first start does (it keeps the start screen for the next)."""
+    assert "full_screen" not in _second_start(project, tmp_path)
+
+
+def _second_start(project: Path, tmp_path: Path) -> dict:
+    child = tmp_path / "child_kept.py"  # a file: Textual reads an App subclass's source
+    child.write_text(CHILD_KEPT)
+    env = {"XDG_CONFIG_HOME": str(tmp_path), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}
+    out = subprocess.run([sys.executable, str(child), str(project)], capture_output=True, text=True,
+                         timeout=300, cwd=ROOT, check=True, env=env)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _text(svg: str) -> str:
+    return svg.replace("&#160;", " ")
+
+
+def test_a_second_start_draws_the_full_screen_before_the_project_model_loads(forecast_project, tmp_path):
+    _first_start(forecast_project, tmp_path)
+    seen = _second_start(forecast_project, tmp_path)
+    # The first frame is the peek as before; the next one is the whole screen, drawn before
+    # pydantic, the project model or numpy are imported ...
+    assert "loading the project" in _text(seen["first_screen"])
+    assert seen["model_at_full_screen"] == [] and seen["full_screen_set"] is True
+    full = _text(seen["full_screen"])
+    for words in ("samples x 13 epochs", "antenna_height_m", "EPSG:27700  (checking with PROJ ...)", "checking inputs"):
+        assert words in full, words
+    # ... with only quitting acting until the project has loaded and its CRS passed ...
+    assert seen["keys_at_full_screen"] is None and seen["keys_when_ready"] is True
+    # ... and it is the very screen that the validated project then draws.
+    assert seen["full_screen"] == seen["validated_screen"]
+
+
+def test_a_kept_screen_is_not_drawn_once_anything_it_came_from_changed(forecast_project, tmp_path):
+    import os
+
+    _first_start(forecast_project, tmp_path)
+    toml = forecast_project / "project.toml"
+    toml.write_text(toml.read_text().replace('name = "urban_canyon"', 'name = "renamed canyon"'))
+    seen = _second_start(forecast_project, tmp_path)
+    assert "full_screen" not in seen  # the project file changed: drawn from the model, as a first start
+    assert "renamed canyon" in _text(seen["validated_screen"])
+    # That start kept the new screen; then an input file is rewritten (a new DSM): not drawn either.
+    assert "full_screen" in _second_start(forecast_project, tmp_path)
+    dsm = forecast_project / "dsm.tif"
+    os.utime(dsm, ns=(dsm.stat().st_atime_ns, dsm.stat().st_mtime_ns + 10**9))
+    assert "full_screen" not in _second_start(forecast_project, tmp_path)
+
+
+def test_a_kept_screen_never_stands_for_a_project_that_does_not_open(forecast_project, tmp_path, monkeypatch,
+                                                                          capsys):
+    # A screen kept for a project file that does not validate (as after an update of the app's
+    # rules): the load's error replaces it, in the app and from the CLI.
+    from geoloc_studio.app import screen_glance
+    from geoloc_studio.app.loader import glance_path
+    from geoloc_studio.cli.main import main
+    from geoloc_studio.project import Project
+
+    _first_start(forecast_project, tmp_path)
+    project = Project.load(forecast_project)
+    kept = json.loads(screen_glance.glance_path(forecast_project).read_text())["screen"]
+    toml = forecast_project / "project.toml"
+    toml.write_text(toml.read_text().replace("antenna_height_m = 1.5", "antenna_height_m = -4"))
+    screen_glance.save_screen(project, glance_path(project), kept)  # keyed to the invalid file's bytes
+    assert screen_glance.load_screen(forecast_project) == kept
+    seen = _second_start(forecast_project, tmp_path)
+    assert "antenna_height_m" in seen["failed"]
+    failed = _text(seen["failed_screen"])
+    assert "antenna_height_m" in failed and "samples x 13 epochs" not in failed and "no project open" in failed
+    drawn = _open_headless(monkeypatch, tmp_path)
+    assert main(["open", str(forecast_project)]) == 1
+    assert drawn == [True] and "antenna_height_m" in capsys.readouterr().err

@@ -98,7 +98,8 @@ def load_raster(project) -> tuple[Raster | None, list[str]]:
         return None, [str(exc)]
 
 
-def _glance_path(project) -> Path:
+def glance_path(project) -> Path:
+    """Where the project's forecast glance is kept."""
     from geoloc_studio.forecast.glance import GLANCE_FILE
 
     return project.root / "cache" / GLANCE_FILE
@@ -110,7 +111,7 @@ def glance_data(project) -> StudioData | None:
     from geoloc_studio.forecast.glance import load_glance
     from geoloc_studio.forecast.inputs import inputs_hash
 
-    glance = load_glance(_glance_path(project), inputs_hash(project))
+    glance = load_glance(glance_path(project), inputs_hash(project))
     return None if glance is None else StudioData(None, None, None, [], glance)
 
 
@@ -119,7 +120,7 @@ def glance_for(project, forecast):
     from the arrays and written there (a cache from before glances; the next start reads it)."""
     from geoloc_studio.forecast.glance import glance_of, load_glance, save_glance
 
-    path = _glance_path(project)
+    path = glance_path(project)
     glance = load_glance(path, forecast.inputs_hash)
     if glance is None:
         glance = glance_of(forecast)

@@ -51,32 +51,54 @@ class Opening:
         # The main screen is the first frame (its first tab mounted, the others when shown).
         # (Returned by get_default_screen instead of pushed, its CSS_PATH was not applied.)
         self._main = MainScreen()
+        # The project's name and inputs from its TOML in the Overview, and the keys greyed, before
+        # the screen mounts: set after, they cost its first frame a second layout and redraw. The
+        # open worker starts after that frame (its imports would hold the interpreter while it is drawn).
+        self._starting = self.project_path is not None
+        if self.project_path is not None:
+            from geoloc_studio.app.peek import peek_project
+
+            peek = peek_project(self.project_path)
+            self.sub_title = f"opening {peek.name if peek else self.project_path} ..."
+            self.overview.inputs.show_peek(peek, self.project_path)
         await self.push_screen(self._main)
         # Another program (the CLI, an editor, a second app) may save the project meanwhile.
         self._disk_noticed: tuple = ()
         self.set_interval(DISK_POLL_S, self.watch_project_file)
         self._theme_loaded = True
-        peek = None
-        if self.project_path is not None:
-            from geoloc_studio.app.peek import peek_project
-
-            self._starting = True
-            peek = peek_project(self.project_path)
-            self.sub_title = f"opening {peek.name if peek else self.project_path} ..."
         if self._config_note:
             self.report("warning", self._config_note, notify=False)
         if self.project_path is None:
             self.report("info", "no project: open one with ctrl+o or create one with ctrl+n")
             self.call_after_refresh(self._main.build_hidden_panes)
             return
-        # The project's name and inputs from its TOML in the Overview at once; the open worker
-        # starts after that frame (its imports would hold the interpreter while it is drawn).
-        self.overview.inputs.show_peek(peek, self.project_path)
         self.call_after_refresh(self._first_painted)
 
+    #: The Overview shows the screen kept from the project's last start (``app/screen_glance.py``)
+    #: until the project has loaded, greyed keys and all; an error replaces it.
+    _glance_shown = False
+
     def _first_painted(self) -> None:
+        from geoloc_studio.app.screen_glance import load_screen
+
         self.first_paint.set()
-        self.open_project(self.project_path)
+        # Drawn in the frame after the first: in the first, the whole Overview made its several
+        # layouts 0.2 s slower than the peek's few lines.
+        screen = load_screen(self.project_path)
+        if screen is None:
+            self.open_project(self.project_path)
+            return
+        self._glance_shown = True
+        path = Path(self.project_path)
+        self._show_status(path.parent if path.suffix == ".toml" else path, *screen["status"])
+        self.overview.add_class("-kept")
+        self.overview.show_glance(screen["overview"])
+        # Drawn once its scrollbars are up too (they come a frame after the content).
+        self.call_after_refresh(self.call_after_refresh, self._glance_drawn)
+
+    def _glance_drawn(self) -> None:
+        self.screen_drawn.set()  # (the open worker's project redraws it from the model: the same screen)
+        self._open(self.project_path)
 
     def check_action(self, action: str, parameters: tuple) -> bool | None:
         # While the first project loads only quitting acts; the other keys show, greyed (None),
@@ -114,6 +136,12 @@ class Opening:
         if self.startup_error is not None and self.exit_on_startup_error:
             self.exit(return_code=1)
             return
+        if self._glance_shown:
+            # The screen kept from the last start is not this project's any more: its error instead.
+            self._glance_shown = False
+            self.overview.remove_class("-kept")
+            self.overview.show_unopened(text)
+            self.main.status.show_text("no project open")
         self.call_next(self._open_failed)
 
     def _open_failed(self) -> None:
@@ -129,6 +157,7 @@ class Opening:
 
     def _opened(self, outcome) -> None:
         project, data, self._rest_pending = outcome
+        self._glance_shown = False
         if not self._rest_pending:
             self._started()
         for note in self.session.open(project, data):
@@ -138,14 +167,22 @@ class Opening:
         self.refresh_panes(Change.everything())
         self.report("info", f"opened {project.file}")
         if not self._rest_pending:
-            self._remember(project)
+            self._remember(project, keep_screen=not data.errors)
         self.call_after_refresh(self._full_screen_drawn)
 
-    def _remember(self, project) -> None:
-        """The project among the recent ones (once it has opened: its CRS checked too)."""
+    def _remember(self, project, keep_screen: bool) -> None:
+        """The project among the recent ones (once it has opened: its CRS checked too), and
+        (``keep_screen``: nothing went wrong) its start screen kept for its next start."""
         self.user_config.add_recent(project.root)
         with reported(self, "saving the recent projects"):
             self.user_config.save()
+        if keep_screen:
+            from geoloc_studio.app.loader import glance_path
+            from geoloc_studio.app.screen_glance import save_screen
+
+            with reported(self, "keeping the start screen"):
+                save_screen(project, glance_path(project), {"status": self.main.status.facts,
+                                                            "overview": self.overview.glance()})
 
     async def _full_screen_drawn(self) -> None:
         self.screen_drawn.set()
@@ -156,7 +193,8 @@ class Opening:
         await self._build_fields()
 
     async def _build_fields(self) -> None:
-        # The settings' input fields replace their text in the next frame.
+        # The settings' input fields replace their text in the next frame (the form as at any start).
+        self.overview.remove_class("-kept")
         await self.overview.settings_form.build_fields()
         self.call_after_refresh(self._fields_drawn)
 
@@ -185,7 +223,7 @@ class Opening:
         for err in errors:
             self.report("error", err)
         self.refresh_panes(changes)
-        self._remember(self.session.project)
+        self._remember(self.session.project, keep_screen=not errors)
         self.call_next(self._build_fields)
 
     def open_rest_failed(self, text: str, cancelled: bool) -> None:
@@ -195,6 +233,7 @@ class Opening:
             return
         # The project did not open after all: nothing of it stays on screen or in the session.
         self._session = None
+        self.overview.remove_class("-kept")
         self.overview.show_unopened(text)
         self._refresh_status()
         self._open_failed()

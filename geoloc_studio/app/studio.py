@@ -126,9 +126,13 @@ class GeolocApp(Opening, WorkerOutcomes, App):
         if s.project is None:
             self.main.status.show_text("no project open")
             return
-        self.sub_title = f"{s.project.model.name} ({_home_short(s.project.root)}){'  ● unsaved' if s.dirty else ''}"
         sel = s.selected_segment()
-        self.main.status.show(s.project.model.name, s.dirty, s.cursor_m, sel.id if sel else None)
+        self._show_status(s.project.root, s.project.model.name, s.dirty, s.cursor_m, sel.id if sel else None)
+
+    def _show_status(self, root: Path, name: str, dirty: bool, cursor_m: float, selected: str | None) -> None:
+        """The title and the status line of the project ``name`` in folder ``root``."""
+        self.sub_title = f"{name} ({_home_short(root)}){'  ● unsaved' if dirty else ''}"
+        self.main.status.show(name, dirty, cursor_m, selected)
 
     # ------------------------------------------------------------------ what the panes and widgets ask for
     @on(Changed)

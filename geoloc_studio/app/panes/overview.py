@@ -14,8 +14,8 @@ from geoloc_studio.app.messages import ForecastProgress, SettingsEdited
 from geoloc_studio.app.panes.base import Pane
 from geoloc_studio.app.session import Change
 from geoloc_studio.app.widgets.forecast_panel import ForecastPanel
-from geoloc_studio.app.widgets.inputs_panel import InputsPanel
-from geoloc_studio.app.widgets.settings_form import SettingsForm
+from geoloc_studio.app.widgets.inputs_panel import InputsPanel, head_of
+from geoloc_studio.app.widgets.settings_form import SettingsForm, settings_rows
 
 
 class OverviewPane(Pane):
@@ -52,17 +52,41 @@ class OverviewPane(Pane):
             return
         if changes & Change.PROJECT:
             self.inputs.show(s.project, None)
-            if s.glance is not None:  # (at start its arrays follow the full screen)
-                self.forecast_panel.progress(1.0, "forecast loaded from the cache (press f to recompute it)")
-            else:
-                self.forecast_panel.progress(0.0, "")
-                self.forecast_panel.status("no forecast yet: press f (or the button) to run it")
+            self._show_cached(s.glance is not None)  # (at start its arrays follow the full screen)
         if changes & (Change.PROJECT | Change.SEGMENTS):
             self.settings_form.show(s.settings)
         if changes & (Change.CHECKS | Change.DRIVES) and not changes & Change.PROJECT:
             self.inputs.show(s.project, s.findings, s.checks_error)
         if changes & (Change.PROJECT | Change.SEGMENTS | Change.FORECAST):
             self.forecast_panel.summary(s.summary_rows())
+
+    def _show_cached(self, cached: bool) -> None:
+        if cached:
+            self.forecast_panel.progress(1.0, "forecast loaded from the cache (press f to recompute it)")
+        else:
+            self.forecast_panel.progress(0.0, "")
+            self.forecast_panel.status("no forecast yet: press f (or the button) to run it")
+
+    def glance(self) -> dict:
+        """What the Overview shows of the open project (validated), as JSON for its next start
+        (``app/screen_glance.py``): what :meth:`show_glance` draws."""
+        s = self.session
+        return {"head": head_of(s.project), "cached": s.glance is not None,
+                "summary": [[k, v if isinstance(v, str) else {"head": v.head, "pairs": v.pairs, "notes": v.notes}]
+                            for k, v in s.summary_rows() or []] or None,
+                "settings": settings_rows(s.settings)}
+
+    def show_glance(self, glance: dict) -> None:
+        """The Overview as :meth:`glance` kept it, while the project loads (drawn from the model once it has)."""
+        from geoloc_studio.app.session import SlotSummary
+
+        self.inputs.show_glance(glance["head"])
+        self._show_cached(glance["cached"])
+        summary = glance["summary"]
+        self.forecast_panel.summary(summary and [
+            (k, v if isinstance(v, str) else SlotSummary(v["head"], tuple(v["pairs"]), tuple(v["notes"])))
+            for k, v in summary])
+        self.settings_form.show_glance(glance["settings"])
 
     def show_unopened(self, error: str) -> None:
         """The project shown turned out not to open (its CRS failed PROJ's check after the first screen)."""

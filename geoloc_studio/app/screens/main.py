@@ -65,6 +65,11 @@ class StatusLine(Static):
 
     _facts: tuple | None = None
 
+    @property
+    def facts(self) -> tuple | None:
+        """What :meth:`show` was last given (None: a text is shown)."""
+        return self._facts
+
     def show(self, name: str, dirty: bool, cursor_m: float, selected: str | None) -> None:
         self._facts = (name, dirty, cursor_m, selected)
         self.refresh()
@@ -104,6 +109,10 @@ class StudioFooter(Footer):
     _queued = False
 
     def compose(self) -> ComposeResult:
+        # Textual's footer composes no keys until the screen signals its bindings, then again
+        # with them (a second layout and redraw of the whole first frame, 0.06 s): the screen's
+        # keys are known when it mounts, so they are composed with it.
+        self.set_reactive(Footer._bindings_ready, True)
         self._composed = self._keys()
         yield from super().compose()
 
@@ -158,7 +167,8 @@ class StudioFooter(Footer):
                 break
             shown -= {k for k in keys if k.action == action}
         for k in keys:
-            k.display = k in shown
+            if k.display != (k in shown):  # (setting it, even unchanged, costs the screen a layout)
+                k.display = k in shown
 
 
 class MainScreen(Screen):

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 from rich.columns import Columns
 from rich.console import Group
-from rich.table import Table
 from rich.text import Text
 from textual.app import ComposeResult
 from textual.containers import Horizontal, Vertical
 from textual.widgets import Button, Label, ProgressBar, Static
 
 from geoloc_studio.app.widgets import css_beside
+from geoloc_studio.app.widgets.rows import Rows
 
 
 class ForecastPanel(Vertical):
@@ -56,12 +56,7 @@ class ForecastPanel(Vertical):
         if not rows:
             self.summary_box.update(Text("no forecast yet", style="dim"))
             return
-        grid = Table.grid(padding=(0, 2))
-        grid.add_column(style="dim")
-        grid.add_column(style="bold")
-        for k, v in rows:
-            grid.add_row(k, _value(v))
-        self.summary_box.update(grid)
+        self.summary_box.update(Rows([(k, _value(v)) for k, v in rows], gap=2, label_style="dim", value_style="bold"))
 
 
 def _value(value):

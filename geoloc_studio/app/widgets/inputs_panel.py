@@ -8,6 +8,7 @@ from rich.text import Text
 from textual.widgets import Static
 
 from geoloc_studio.app.widgets import css_beside
+from geoloc_studio.app.widgets.rows import Rows
 from geoloc_studio.errors import printable
 
 _MARK = {"ok": ("✔", "green"), "warning": ("▲", "yellow"), "error": ("✖", "bold red")}
@@ -29,19 +30,20 @@ class InputsPanel(Static):
                       ("elements", peek.elements), ("window", peek.window), ("drives", peek.drives or "none")])
         self.update(Group(head, Text(""), Text("loading the project, its cached forecast and the map ...", style="dim")))
 
+    def show_glance(self, head: list) -> None:
+        """What :meth:`show` showed of the project at its last start (``head_of``, kept in its
+        screen glance: ``app/screen_glance.py``) while it loads: the CRS marked as not yet checked."""
+        name, folder, description, rows = head
+        self.update(Group(_head(name, folder, description, _crs_checking(rows)), Text(""),
+                          Text("checking inputs...", style="dim")))
+
     def show_error(self, error: str) -> None:
         self.update(Text(f"✖ {printable(error)}", style="bold red"))
 
     def show(self, project, findings: list | None, error: str | None = None) -> None:
-        m = project.model
+        name, folder, description, rows = head_of(project)
         # Until PROJ has checked it (see Project.load's crs_later), the CRS is shown as not yet known good.
-        crs = m.crs if project.crs_checked else f"{m.crs}  (checking with PROJ ...)"
-        head = _head(m.name, project.root.name, m.description,
-                     [("CRS", crs),
-                      ("route", m.inputs.route.path + (f" [{m.inputs.route.layer}]" if m.inputs.route.layer else "")),
-                      ("DSM", ", ".join(m.inputs.dsm)), ("DTM", m.inputs.dtm or ""),
-                      ("elements", ", ".join(m.inputs.elements)),
-                      ("drives", ", ".join(d.name for d in m.inputs.drives) or "none")])
+        head = _head(name, folder, description, _crs_checking(rows) if not project.crs_checked else rows)
         parts = [head, Text("")]
         if error:
             parts.append(Text(f"✖ the checks failed: {error}", style="bold red"))
@@ -68,18 +70,26 @@ class InputsPanel(Static):
         self.update(Group(*parts))
 
 
-def _head(name: str, folder: str, description: str, rows: list[tuple[str, str]]) -> Table:
+def head_of(project) -> tuple[str, str, str, list[tuple[str, str]]]:
+    """The project's name, folder, description and inputs as the panel shows them (the CRS unmarked)."""
+    m = project.model
+    route = m.inputs.route.path + (f" [{m.inputs.route.layer}]" if m.inputs.route.layer else "")
+    return (m.name, project.root.name, m.description,
+            [("CRS", m.crs), ("route", route), ("DSM", ", ".join(m.inputs.dsm)), ("DTM", m.inputs.dtm or ""),
+             ("elements", ", ".join(m.inputs.elements)), ("drives", ", ".join(d.name for d in m.inputs.drives) or "none")])
+
+
+def _crs_checking(rows: list[tuple[str, str]]) -> list[tuple[str, str]]:
+    return [(label, f"{value}  (checking with PROJ ...)" if label == "CRS" else value) for label, value in rows]
+
+
+def _head(name: str, folder: str, description: str, rows: list[tuple[str, str]]) -> Rows:
     """The project's name and inputs (the rows with a value)."""
-    head = Table.grid(padding=(0, 1))
-    head.add_column(style="dim")
-    head.add_column()
     # Text, not str: Rich reads a str cell as markup, so a path such as "data/[/old]/r.geojson"
     # raised MarkupError and a route layer "[streets]" vanished; printable: the first frame shows
     # the file before the model has validated it
-    head.add_row("project", Text(printable(f"{name}  (folder {folder}/)"), style="bold"))
+    head = [("project", Text(printable(f"{name}  (folder {folder}/)"), style="bold"))]
     if description:
-        head.add_row("", Text(printable(description), style="italic"))
-    for label, value in rows:
-        if value:
-            head.add_row(label, Text(printable(value)))
-    return head
+        head.append(("", Text(printable(description), style="italic")))
+    head += [(label, Text(printable(value))) for label, value in rows if value]
+    return Rows(head, gap=1, label_style="dim")

@@ -5,7 +5,6 @@ from __future__ import annotations
 from datetime import datetime
 from typing import TYPE_CHECKING
 
-from rich.table import Table
 from rich.text import Text
 from textual.app import ComposeResult
 from textual.binding import Binding
@@ -14,6 +13,7 @@ from textual.widgets import Input, Label, Static
 
 from geoloc_studio.app.messages import SettingsEdited
 from geoloc_studio.app.widgets import css_beside
+from geoloc_studio.app.widgets.rows import Rows
 
 if TYPE_CHECKING:
     from geoloc_studio.project import ForecastSettings
@@ -105,15 +105,18 @@ def validate_field(settings: ForecastSettings, field: str, text: str) -> tuple[F
         return None, error_text(exc.errors()[0])
 
 
-def preview_table(settings: ForecastSettings) -> Table:
-    """The form's rows as one table, laid out as the fields will be (see :class:`SettingsForm`)."""
-    grid = Table.grid()
-    grid.add_column(width=24, style="dim")
-    grid.add_column(ratio=1)
-    for name in field_names():
-        grid.add_row(name, Text(f" {format_value(getattr(settings, name))}"))
-        grid.add_row("", Text(FIELD_HELP.get(name, ""), style="dim"))
-    return grid
+def settings_rows(settings: ForecastSettings) -> list[tuple[str, str]]:
+    """Each setting's name and value as the form shows it."""
+    return [(name, format_value(getattr(settings, name))) for name in field_names()]
+
+
+def preview_table(values: list[tuple[str, str]]) -> Rows:
+    """The form's rows (``settings_rows``) as text, laid out as the fields will be (see :class:`SettingsForm`)."""
+    rows = []
+    for name, value in values:
+        rows.append((name, Text(f" {value}")))
+        rows.append(("", Text(FIELD_HELP.get(name, ""), style="dim")))
+    return Rows(rows, gap=0, label_width=24, label_style="dim")
 
 
 class SettingsForm(VerticalScroll):
@@ -159,10 +162,14 @@ class SettingsForm(VerticalScroll):
         if self.settings is not None:
             self.show(self.settings)
 
+    def show_glance(self, values: list[tuple[str, str]]) -> None:
+        """The values shown at the project's last start (``settings_rows``) while it loads: text, not fields."""
+        self.preview.update(preview_table(values))
+
     def show(self, settings: ForecastSettings) -> None:
         self.settings = settings
         if not self.fields_built:
-            self.preview.update(preview_table(settings))
+            self.preview.update(preview_table(settings_rows(settings)))
             return
         for name, inp in self.fields.items():
             text = format_value(getattr(settings, name))

@@ -1,0 +1,103 @@
+"""What the full start screen showed of a project, kept for its next start (standard library only).
+
+Session 6's forecast glance took numpy off the way to the full screen; what was left before it
+was the project model itself (pydantic's import and the model's classes: 0.15-0.2 s of CPU, the
+first frame waiting on the open worker). Once a project has opened (validated, its CRS checked,
+its forecast's arrays read), the app keeps what its start screen showed from the session: the
+Overview's inputs, the forecast's state and summary, the settings as text, the status line and
+the title, in ``PROJECT/cache/app_screen_glance.json``. The next start draws it in its first
+frame, without pydantic, when it fits, i.e. when everything that screen was computed from is
+unchanged:
+
+- ``project.toml``'s bytes (loading and validating them is a function of these bytes alone);
+- the project's folder (the title and the paths shown);
+- the forecast's glance file's bytes and the size and time of every file its inputs hash reads
+  (DSM, DTM, elements, route): the summary shows the forecast only if it fits those files;
+- :data:`VERSION` and the package's version (what the app computes from them).
+
+The open worker then loads and validates the project as before: the keys stay greyed and the
+CRS marked "checking" until it has, the screen is redrawn from the model (the same content), and
+an error replaces the glance. A project whose open reported errors keeps no glance.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+from pathlib import Path
+
+from geoloc_studio import __version__
+from geoloc_studio.errors import GeolocError
+from geoloc_studio.fsutil import atomic_write_bytes
+
+GLANCE_FILE = "app_screen_glance.json"
+#: Bumped whenever what the start screen shows, or how it is computed, changes.
+VERSION = 1
+
+
+def _project_file(path: Path) -> Path:
+    return path if path.suffix == ".toml" else path / "project.toml"
+
+
+def _sha256(path: Path) -> str | None:
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
+def _stat(path: str) -> list[int] | None:
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return [st.st_size, st.st_mtime_ns]
+
+
+def _key(file: Path, forecast_glance: Path, inputs: list[str]) -> dict:
+    return {
+        "version": [VERSION, __version__],
+        "project_file": _sha256(file),
+        "folder": str(file.parent.resolve()),
+        "forecast_glance": _sha256(forecast_glance),
+        "inputs": {p: _stat(p) for p in inputs},
+    }
+
+
+def glance_path(path: Path) -> Path:
+    """Where the screen glance of the project at ``path`` (a folder or its ``project.toml``) is kept."""
+    return _project_file(Path(path)).parent / "cache" / GLANCE_FILE
+
+
+def load_screen(path: Path) -> dict | None:
+    """The screen kept for the project at ``path``, if it still fits it; None otherwise (no
+    glance, a damaged one, or anything it was computed from changed)."""
+    file = _project_file(Path(path))
+    try:
+        glance = json.loads(glance_path(path).read_text(encoding="utf-8"))
+        key, screen = dict(glance["key"]), glance["screen"]
+        forecast_glance = Path(key.pop("forecast_glance_file"))
+        fits = key == _key(file, forecast_glance, list(key["inputs"]))
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return screen if fits else None
+
+
+def save_screen(project, forecast_glance: Path, screen: dict) -> None:
+    """Keep ``screen`` (what the start screen of ``project``, opened and validated, shows) for its
+    next start; ``forecast_glance``: the forecast's glance file the summary came from."""
+    inp = project.model.inputs
+    inputs = [str(project.resolve(p)) for p in [*inp.dsm, *([inp.dtm] if inp.dtm else []), *inp.elements,
+                                                 inp.route.path]]
+    key = _key(project.file, forecast_glance, inputs)
+    key["forecast_glance_file"] = str(forecast_glance)
+    data = json.dumps({"key": key, "screen": screen}, indent=1, sort_keys=True).encode()
+    path = glance_path(project.file)
+    with contextlib.suppress(OSError):
+        if path.read_bytes() == data:
+            return
+    # A read-only project: its next start draws the screen once the model has loaded, as before.
+    with contextlib.suppress(OSError, GeolocError):
+        atomic_write_bytes(project.cache_dir / GLANCE_FILE, data)
