@@ -57,10 +57,14 @@ class Opening:
         self._starting = self.project_path is not None
         if self.project_path is not None:
             from geoloc_studio.app.peek import peek_project
+            from geoloc_studio.app.screen_glance import load_screen
 
             peek = peek_project(self.project_path)
             self.sub_title = f"opening {peek.name if peek else self.project_path} ..."
             self.overview.inputs.show_peek(peek, self.project_path)
+            self._kept_screen = load_screen(self.project_path)
+            if self._kept_screen is not None:
+                self.overview.add_class("-kept")  # (styled with the first frame, not restyled after it)
         await self.push_screen(self._main)
         # Another program (the CLI, an editor, a second app) may save the project meanwhile.
         self._disk_noticed: tuple = ()
@@ -74,27 +78,24 @@ class Opening:
             return
         self.call_after_refresh(self._first_painted)
 
-    #: The Overview shows the screen kept from the project's last start (``app/screen_glance.py``)
-    #: until the project has loaded, greyed keys and all; an error replaces it.
+    #: The screen kept from the project's last start (``app/screen_glance.py``): the Overview shows
+    #: it until the project has loaded, greyed keys and all; an error replaces it.
+    _kept_screen: dict | None = None
     _glance_shown = False
 
     def _first_painted(self) -> None:
-        from geoloc_studio.app.screen_glance import load_screen
-
         self.first_paint.set()
         # Drawn in the frame after the first: in the first, the whole Overview made its several
         # layouts 0.2 s slower than the peek's few lines.
-        screen = load_screen(self.project_path)
+        screen, self._kept_screen = self._kept_screen, None
         if screen is None:
             self.open_project(self.project_path)
             return
         self._glance_shown = True
         path = Path(self.project_path)
         self._show_status(path.parent if path.suffix == ".toml" else path, *screen["status"])
-        self.overview.add_class("-kept")
         self.overview.show_glance(screen["overview"])
-        # Drawn once its scrollbars are up too (they come a frame after the content).
-        self.call_after_refresh(self.call_after_refresh, self._glance_drawn)
+        self.call_after_refresh(self._glance_drawn)
 
     def _glance_drawn(self) -> None:
         self.screen_drawn.set()  # (the open worker's project redraws it from the model: the same screen)
