@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from rich.columns import Columns
 from rich.console import Group
 from rich.text import Text
 from textual.app import ComposeResult
@@ -10,7 +9,7 @@ from textual.containers import Horizontal, Vertical
 from textual.widgets import Button, Label, ProgressBar, Static
 
 from geoloc_studio.app.widgets import css_beside
-from geoloc_studio.app.widgets.rows import Rows
+from geoloc_studio.app.widgets.rows import Rows, WordColumns
 
 
 class ForecastPanel(Vertical):
@@ -65,5 +64,5 @@ def _value(value):
     pairs = getattr(value, "pairs", None)
     if pairs is None:
         return str(value)
-    return Group(Text(value.head.rstrip(": ") + ":"), Columns(pairs, padding=(0, 2)),
+    return Group(Text(value.head.rstrip(": ") + ":"), WordColumns(pairs, gap=2),
                  *(Text(note) for note in value.notes))

@@ -10,6 +10,8 @@ compares them), a fraction of the work (docs/app.md, "Start-up, session 7").
 
 from __future__ import annotations
 
+from rich.cells import cell_len
+from rich.columns import Columns
 from rich.console import Console, ConsoleOptions, RenderableType, RenderResult
 from rich.measure import Measurement
 from rich.segment import Segment
@@ -88,6 +90,42 @@ class Rows:
                 yield from first if i == 0 else (blank_label,)
                 yield from line
                 yield new_line
+
+
+class WordColumns:
+    """Plain ``words`` in as many columns as fit, row by row, as ``rich.columns.Columns(words,
+    padding=(0, gap))`` lays them out (the GLONASS slots' ``R01 730`` pairs): without its table."""
+
+    def __init__(self, words: list[str], *, gap: int = 2) -> None:
+        self.words = list(words)
+        self.gap = gap
+
+    def columns(self) -> Columns:
+        """The same words as Rich's columns (drawn so where a word is wider than the space)."""
+        return Columns([Text(w) for w in self.words], padding=(0, self.gap))
+
+    def __rich_console__(self, console: Console, options: ConsoleOptions) -> RenderResult:
+        cells = [cell_len(w) for w in self.words]
+        if not cells:
+            return
+        if max(cells) > options.max_width:
+            yield self.columns()
+            return
+        # Rich's search: the most columns whose widest words, with the gaps, fit.
+        count = len(cells)
+        while count > 1:
+            widths = [max(cells[c::count]) for c in range(count)]
+            if sum(widths) + self.gap * (count - 1) <= options.max_width:
+                break
+            count -= 1
+        widths = [max(cells[c::count]) for c in range(count)]
+        gap = " " * self.gap
+        new_line = Segment.line()
+        for start in range(0, len(self.words), count):
+            row = self.words[start:start + count]
+            row += [""] * (count - len(row))
+            yield Segment(gap.join(w + " " * (widths[c] - cell_len(w)) for c, w in enumerate(row)))
+            yield new_line
 
 
 def _text(value: RenderableType) -> RenderableType:
