@@ -354,6 +354,11 @@ def test_a_kept_screen_is_not_drawn_once_anything_it_came_from_changed(forecast_
     dsm = forecast_project / "dsm.tif"
     os.utime(dsm, ns=(dsm.stat().st_atime_ns, dsm.stat().st_mtime_ns + 10**9))
     assert "full_screen" not in _second_start(forecast_project, tmp_path)
+    # A start whose open reports an error (the forecast's arrays damaged behind its glance) keeps
+    # no screen: the next start is drawn from the model again.
+    (forecast_project / "cache" / "forecast.npz").write_bytes(b"not an npz")
+    _second_start(forecast_project, tmp_path)
+    assert "full_screen" not in _second_start(forecast_project, tmp_path)
 
 
 def test_a_kept_screen_never_stands_for_a_project_that_does_not_open(forecast_project, tmp_path, monkeypatch,

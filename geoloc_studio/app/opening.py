@@ -10,6 +10,10 @@ does not show comes after that screen is drawn, in a second worker: PROJ's check
 (pyproj, 0.05 s), the forecast's arrays and the route samples (numpy, 0.12 s) and the DSM
 overview the Route map draws (a raster read when not cached). Without a fitting glance the
 open worker reads the cache itself, as before, and writes the glance for the next start.
+From a project's second start on, the frame after the first is its whole start screen as it was
+kept when it last opened (``app/screen_glance.py``: the Overview, the status line and the title,
+standard library only), drawn before pydantic is imported; the model then redraws it (the same
+screen), and a load error replaces it.
 Until the CRS has passed it is marked "checking", only quitting acts and the settings are
 text; a CRS that fails ends ``geoloc-studio open`` with the same error as before. Start-up is
 measured by ``benchmarks/bench_app.py`` at three moments: ``first_paint``, ``screen_drawn`` and
@@ -85,8 +89,8 @@ class Opening:
 
     def _first_painted(self) -> None:
         self.first_paint.set()
-        # Drawn in the frame after the first: in the first, the whole Overview made its several
-        # layouts 0.2 s slower than the peek's few lines.
+        # Drawn in the frame after the first: drawn in the first, the whole Overview made that
+        # frame 0.2 s of CPU slower than the peek's few lines (measured with its several layouts).
         screen, self._kept_screen = self._kept_screen, None
         if screen is None:
             self.open_project(self.project_path)
@@ -177,13 +181,15 @@ class Opening:
         self.user_config.add_recent(project.root)
         with reported(self, "saving the recent projects"):
             self.user_config.save()
-        if keep_screen:
-            from geoloc_studio.app.loader import glance_path
-            from geoloc_studio.app.screen_glance import save_screen
+        from geoloc_studio.app.loader import glance_path
+        from geoloc_studio.app.screen_glance import forget_screen, save_screen
 
-            with reported(self, "keeping the start screen"):
+        with reported(self, "keeping the start screen"):
+            if keep_screen:
                 save_screen(project, glance_path(project), {"status": self.main.status.facts,
                                                             "overview": self.overview.glance()})
+            else:
+                forget_screen(project)
 
     async def _full_screen_drawn(self) -> None:
         self.screen_drawn.set()

@@ -101,3 +101,9 @@ def save_screen(project, forecast_glance: Path, screen: dict) -> None:
     # A read-only project: its next start draws the screen once the model has loaded, as before.
     with contextlib.suppress(OSError, GeolocError):
         atomic_write_bytes(project.cache_dir / GLANCE_FILE, data)
+
+
+def forget_screen(project) -> None:
+    """No screen kept for ``project`` (its open reported an error: the next start shows it again)."""
+    with contextlib.suppress(OSError):
+        glance_path(project.file).unlink(missing_ok=True)
