@@ -269,14 +269,12 @@ class Watched(GeolocApp):
     CSS_PATH = str(Path(studio.__file__).parent / GeolocApp.CSS_PATH)
 
     def _first_painted(self):
-        seen["first_screen"] = self.export_screenshot()
+        if self._glance_shown:  # (the first frame is the kept screen)
+            seen["model_at_full_screen"] = sorted(m for m in ("pydantic", "numpy", "geoloc_studio.project")
+                                                  if m in sys.modules)
+            seen["full_screen"] = self.export_screenshot()
+            seen["keys_at_full_screen"] = self.check_action("save", ())
         super()._first_painted()
-
-    def _glance_drawn(self):
-        seen["model_at_full_screen"] = sorted(m for m in ("pydantic", "numpy", "geoloc_studio.project") if m in sys.modules)
-        seen["full_screen"] = self.export_screenshot()
-        seen["keys_at_full_screen"] = self.check_action("save", ())
-        super()._glance_drawn()
         seen["full_screen_set"] = self.screen_drawn.is_set()
 
     async def _full_screen_drawn(self):
@@ -327,9 +325,7 @@ def _text(svg: str) -> str:
 def test_a_second_start_draws_the_full_screen_before_the_project_model_loads(forecast_project, tmp_path):
     _first_start(forecast_project, tmp_path)
     seen = _second_start(forecast_project, tmp_path)
-    # The first frame is the peek as before; the next one is the whole screen, drawn before
-    # pydantic, the project model or numpy are imported ...
-    assert "loading the project" in _text(seen["first_screen"])
+    # The first frame is the whole screen, drawn before pydantic, the project model or numpy are imported ...
     assert seen["model_at_full_screen"] == [] and seen["full_screen_set"] is True
     full = _text(seen["full_screen"])
     for words in ("samples x 13 epochs", "antenna_height_m", "EPSG:27700  (checking with PROJ ...)", "checking inputs"):

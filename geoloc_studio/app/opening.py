@@ -10,7 +10,7 @@ does not show comes after that screen is drawn, in a second worker: PROJ's check
 (pyproj, 0.05 s), the forecast's arrays and the route samples (numpy, 0.12 s) and the DSM
 overview the Route map draws (a raster read when not cached). Without a fitting glance the
 open worker reads the cache itself, as before, and writes the glance for the next start.
-From a project's second start on, the frame after the first is its whole start screen as it was
+From a project's second start on, the first frame is its whole start screen as it was
 kept when it last opened (``app/screen_glance.py``: the Overview, the status line and the title,
 standard library only), drawn before pydantic is imported; the model then redraws it (the same
 screen), and a load error replaces it.
@@ -55,20 +55,23 @@ class Opening:
         # The main screen is the first frame (its first tab mounted, the others when shown).
         # (Returned by get_default_screen instead of pushed, its CSS_PATH was not applied.)
         self._main = MainScreen()
-        # The project's name and inputs from its TOML in the Overview, and the keys greyed, before
-        # the screen mounts: set after, they cost its first frame a second layout and redraw. The
-        # open worker starts after that frame (its imports would hold the interpreter while it is drawn).
+        # The screen kept from the project's last start, else the project's name and inputs from its
+        # TOML, in the Overview, and the keys greyed, before the screen mounts: set after, they cost
+        # its first frame a second layout and redraw. The open worker starts after that frame (its
+        # imports would hold the interpreter while it is drawn).
         self._starting = self.project_path is not None
         if self.project_path is not None:
-            from geoloc_studio.app.peek import peek_project
             from geoloc_studio.app.screen_glance import load_screen
 
-            peek = peek_project(self.project_path)
-            self.sub_title = f"opening {peek.name if peek else self.project_path} ..."
-            self.overview.inputs.show_peek(peek, self.project_path)
-            self._kept_screen = load_screen(self.project_path)
-            if self._kept_screen is not None:
-                self.overview.add_class("-kept")  # (styled with the first frame, not restyled after it)
+            screen = load_screen(self.project_path)
+            if screen is not None:
+                self._show_kept(screen)
+            else:
+                from geoloc_studio.app.peek import peek_project
+
+                peek = peek_project(self.project_path)
+                self.sub_title = f"opening {peek.name if peek else self.project_path} ..."
+                self.overview.inputs.show_peek(peek, self.project_path)
         await self.push_screen(self._main)
         # Another program (the CLI, an editor, a second app) may save the project meanwhile.
         self._disk_noticed: tuple = ()
@@ -82,28 +85,26 @@ class Opening:
             return
         self.call_after_refresh(self._first_painted)
 
-    #: The screen kept from the project's last start (``app/screen_glance.py``): the Overview shows
-    #: it until the project has loaded, greyed keys and all; an error replaces it.
-    _kept_screen: dict | None = None
+    #: The first frame is the screen kept from the project's last start (``app/screen_glance.py``):
+    #: it stays until the project has loaded, greyed keys and all; an error replaces it.
     _glance_shown = False
 
-    def _first_painted(self) -> None:
-        self.first_paint.set()
-        # Drawn in the frame after the first: drawn in the first, the whole Overview made that
-        # frame 0.2 s of CPU slower than the peek's few lines (measured with its several layouts).
-        screen, self._kept_screen = self._kept_screen, None
-        if screen is None:
-            self.open_project(self.project_path)
-            return
+    def _show_kept(self, screen: dict) -> None:
+        # The whole start screen in the first frame cost it 0.02 s of CPU more than the peek's few
+        # lines; drawn in the frame after, 0.1 s (that frame laid out and drew everything again).
         self._glance_shown = True
         path = Path(self.project_path)
         self._show_status(path.parent if path.suffix == ".toml" else path, *screen["status"])
+        self.overview.add_class("-kept")
         self.overview.show_glance(screen["overview"])
-        self.call_after_refresh(self._glance_drawn)
 
-    def _glance_drawn(self) -> None:
-        self.screen_drawn.set()  # (the open worker's project redraws it from the model: the same screen)
-        self._open(self.project_path)
+    def _first_painted(self) -> None:
+        self.first_paint.set()
+        if self._glance_shown:
+            self.screen_drawn.set()  # (the open worker's project redraws it from the model: the same screen)
+            self._open(self.project_path)
+            return
+        self.open_project(self.project_path)
 
     def check_action(self, action: str, parameters: tuple) -> bool | None:
         # While the first project loads only quitting acts; the other keys show, greyed (None),
