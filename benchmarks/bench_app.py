@@ -12,6 +12,11 @@ Baselines measured in the same run:
 - cursor move: a bare Textual app whose key handler updates one Static (the floor of any
   key -> repaint round trip), plus the parts of ours (sky tracks, donut drawing) on their own.
 
+The first (untimed) launch of each checkout fills the bytecode cache and, as a user's first start
+does, leaves the project's caches: the forecast's glance and, since session 7, the start screen
+that later starts draw as their first frame (``app/screen_glance.py``). The timed launches are
+therefore second starts of an unchanged project.
+
 Targets (issue 15): first useful paint and full screen <= 2x the bare app (0.5 s and 1.0 s on
 the sample), key -> donut <= 50 ms of our own work. Each moment also reports the child's CPU
 time (all threads): on a machine shared with other jobs the CPU-time ratio is the steadier.
