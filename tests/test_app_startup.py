@@ -215,7 +215,7 @@ async def test_the_footer_composes_its_keys_once_while_the_project_opens(forecas
 
     def counted(self):
         widgets = list(compose(self))
-        if widgets:  # (its first compose, before the screen's keys are known, is empty)
+        if widgets:  # (Textual's own first compose, before the screen signals its keys, is empty; ours has them)
             composed.append(len(widgets))
         yield from widgets
 
