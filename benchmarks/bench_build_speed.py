@@ -100,6 +100,7 @@ VARIANTS = {
 # what SfM's extraction and matching depend on: variants that differ only in other settings share them
 FRONT_SETTINGS = ("max_num_features", "extractor", "sift_first_octave", "matcher", "pair_window_m", "min_pair_neighbours",
                   "match_ratio", "overlap", "quadratic_overlap", "seed", "deterministic", "num_threads")
+MADE: set[Path] = set()  # the shared fronts this run has written from a build's own workspace
 SHARED_FILES = ("keyframes", "keyframes.json", "keyframes.done.json", "sfm_extract.done.json",
                 "sfm_match.done.json", "sfm/database.db", "sfm/matching.key", "sfm/pairs.txt")
 
@@ -167,7 +168,9 @@ def run_variant(name: str, inputs, lever: float, tmp: Path, tag: str = "") -> tu
     before, cpu0 = load(), cpu_s()
     result = build_map(inputs, ws, pack, config)
     result.cpu_s = cpu_s() - cpu0
-    if not shared.exists():
+    if shared not in MADE:  # made here, or a --seed-workspace whose steps this build had to make again
+        MADE.add(shared)
+        shutil.rmtree(shared, ignore_errors=True)
         for f in SHARED_FILES:
             src, dst = ws / f, shared / f
             dst.parent.mkdir(parents=True, exist_ok=True)

@@ -174,12 +174,17 @@ def test_the_mapper_settings_reach_colmap_and_key_the_mapping_step():
     from geoloc_studio.mapping.sfm import MAPPER_SETTINGS, incremental_options, map_step_key
 
     cfg = SfmConfig()
-    opts = incremental_options(cfg)
+    opts = incremental_options(cfg, keypoints_median=1600)
     assert opts.mapper.ba_global_ignore_redundant_points3D is True
     assert opts.ba_global_frames_ratio == opts.ba_global_points_ratio == 1.5
     assert (opts.ba_global_max_num_iterations, opts.ba_global_max_refinements) == (20, 1)
     assert (opts.ba_local_max_num_iterations, opts.ba_local_max_refinements, opts.mapper.ba_local_num_images) == (10, 1, 6)
     assert opts.num_threads == 1 and opts.random_seed == opts.mapper.random_seed == 0  # deterministic
+    # keyframes with few keypoints (first octave 0: ~560 on the 160 m canyon) are mapped with
+    # COLMAP's own iteration limits: capped, that model bent (docs/mapping.md, session 7)
+    few = incremental_options(cfg, keypoints_median=cfg.ba_caps_min_keypoints - 1)
+    assert (few.ba_global_max_num_iterations, few.ba_local_max_num_iterations) == (-1, -1)
+    assert (few.ba_global_max_refinements, few.ba_local_max_refinements) == (1, 1)
     base = map_step_key(cfg, "matches")
     for name in MAPPER_SETTINGS:
         value = getattr(cfg, name)

@@ -28,3 +28,23 @@ def opencv_sift(sift, grey: np.ndarray, scale: float = 1.0) -> tuple[np.ndarray,
     d = desc.astype(np.float64)
     d /= np.maximum(d.sum(axis=1, keepdims=True), 1e-12)
     return xy, np.minimum(np.round(512.0 * np.sqrt(d)), 255).astype(np.uint8)
+
+
+_COLMAP_EXTRACTORS: dict[tuple[int, int], object] = {}  # this process's COLMAP SIFT, made once per setting
+
+
+def colmap_sift_file(path: str, max_num_features: int, first_octave: int) -> tuple[np.ndarray, np.ndarray]:
+    """COLMAP's CPU SIFT (one thread) of the image at ``path`` in grey: keypoints (n, 2) and
+    descriptors (n, 128, uint8). Module-level so a process pool can run it: pycolmap holds the
+    GIL while it extracts, so two threads took as long as one (docs/mapping.md, session 7)."""
+    import cv2
+    import pycolmap
+
+    key = (max_num_features, first_octave)
+    if key not in _COLMAP_EXTRACTORS:
+        opts = pycolmap.FeatureExtractionOptions(num_threads=1, use_gpu=False)
+        opts.sift.max_num_features = max_num_features
+        opts.sift.first_octave = first_octave
+        _COLMAP_EXTRACTORS[key] = pycolmap.FeatureExtractor.create(opts, pycolmap.Device.cpu)
+    kp, desc = _COLMAP_EXTRACTORS[key].extract_from_uint8_array(cv2.imread(path, cv2.IMREAD_GRAYSCALE))
+    return np.array([(k.x, k.y) for k in kp], np.float64).reshape(-1, 2), np.asarray(desc.data, np.uint8)

@@ -15,6 +15,7 @@ import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from itertools import repeat
 from pathlib import Path
 
 import numpy as np
@@ -36,8 +37,9 @@ class SfmError(GeolocError):
 class SfmConfig:
     max_num_features: int = 4000
     num_threads: int = 2
-    # "colmap-pool": COLMAP's SIFT, one extractor per thread on num_threads threads, written to
-    # the database in name order (deterministic on any number of threads); "opencv": OpenCV's
+    # "colmap-pool": COLMAP's SIFT, one extractor per process in num_threads processes (pycolmap
+    # holds the GIL while it extracts), written to the database in name order (deterministic on
+    # any number of them); "opencv": OpenCV's
     # SIFT as COLMAP's bytes (features.opencv_sift), the same way: 2.2x faster again, but on the
     # canyon its model drifted more along the street (docs/mapping.md, build speed); "colmap":
     # pycolmap's extract_features, on one thread when deterministic (it numbers the images in
@@ -86,6 +88,11 @@ class SfmConfig:
     ba_local_num_images: int = 6
     ba_local_max_iterations: int = 10
     ba_local_max_refinements: int = 1
+    # The two iteration caps above bind only where the keyframes have at least this many SIFT
+    # keypoints (their median): with fewer (first octave 0: 560-730) each iteration is cheap and
+    # a capped BA left the 160 m canyon's model bent (keyframes 2.58 m off the truth); uncapped
+    # it mapped straight for about the capped one's CPU (docs/mapping.md, session 7)
+    ba_caps_min_keypoints: int = 1000
     # A last bundle adjustment with every keyframe's GNSS position (read at its stamp) as a prior,
     # weighted by the fix's own reported covariance: RTK ends pull hard, 4 m float fixes barely.
     # Measured against the similarity + refinement alone in docs/mapping.md (a long canyon).
@@ -254,10 +261,12 @@ def run_sfm(
         shutil.rmtree(out / "models", ignore_errors=True)
         (out / "models").mkdir()
         pycolmap.logging.minloglevel = 1  # warnings and errors only: keep job logs readable
+        keypoints = median_keypoints(db_path)
+        options = incremental_options(config, keypoints)
         recs = _run_cancellable(pycolmap.incremental_mapping, cancel, "incremental mapping",
                                 _heartbeat(progress, 0.55, f"incremental mapping of {len(names)} keyframes"),
                                 database_path=db_path, image_path=images, output_path=out / "models",
-                                options=incremental_options(config))
+                                options=options)
         if not recs:
             raise SfmError(f"{workspace}: incremental mapping found no initial pair among {len(names)} keyframes")
         rec = max(recs.values(), key=lambda r: r.num_reg_images())
@@ -274,6 +283,8 @@ def run_sfm(
         shutil.rmtree(out / "models", ignore_errors=True)
         mark_done(workspace, "sfm_map", k_map, sorted(model_dir.iterdir()),
                   {"registered": rec.num_reg_images(), "points": rec.num_points3D(), "models": len(recs),
+                   "keypoints_median": keypoints, "ba_max_iterations": [options.ba_global_max_num_iterations,
+                                                                       options.ba_local_max_num_iterations],
                    "elapsed_s": round(time.perf_counter() - t0, 3)})
 
     final_dir = model_dir
@@ -310,7 +321,7 @@ def run_sfm(
 MAPPER_SETTINGS = ("init_min_tri_angle_deg", "init_max_forward_motion", "seed", "deterministic",
                    "min_registered_share", "ba_global_ratio", "ba_local_num_images",
                    "ba_global_ignore_redundant_points", "ba_global_max_iterations", "ba_local_max_iterations",
-                   "ba_global_max_refinements", "ba_local_max_refinements")
+                   "ba_global_max_refinements", "ba_local_max_refinements", "ba_caps_min_keypoints")
 
 
 def map_step_key(config: SfmConfig, k_match: str) -> str:
@@ -319,8 +330,20 @@ def map_step_key(config: SfmConfig, k_match: str) -> str:
     return _step_key({f: getattr(config, f) for f in MAPPER_SETTINGS}, [k_match, "map v3"])
 
 
-def incremental_options(config: SfmConfig):
-    """COLMAP's incremental mapper as ``config`` says: seeded, intrinsics fixed (the camera_info's)."""
+def median_keypoints(db_path: Path) -> int:
+    """The median number of keypoints per image in a COLMAP database."""
+    import pycolmap
+
+    db = pycolmap.Database.open(str(db_path))
+    try:
+        return int(np.median([db.num_keypoints_for_image(img.image_id) for img in db.read_all_images()]))
+    finally:
+        db.close()
+
+
+def incremental_options(config: SfmConfig, keypoints_median: int):
+    """COLMAP's incremental mapper as ``config`` says: seeded, intrinsics fixed (the camera_info's),
+    its BA iteration caps only on keyframes with ``ba_caps_min_keypoints`` (``keypoints_median``)."""
     import pycolmap
 
     opts = pycolmap.IncrementalPipelineOptions()
@@ -332,8 +355,9 @@ def incremental_options(config: SfmConfig):
     opts.ba_global_frames_ratio = opts.ba_global_points_ratio = config.ba_global_ratio
     opts.mapper.ba_local_num_images = config.ba_local_num_images
     opts.mapper.ba_global_ignore_redundant_points3D = config.ba_global_ignore_redundant_points
-    opts.ba_global_max_num_iterations = config.ba_global_max_iterations
-    opts.ba_local_max_num_iterations = config.ba_local_max_iterations
+    capped = keypoints_median >= config.ba_caps_min_keypoints
+    opts.ba_global_max_num_iterations = config.ba_global_max_iterations if capped else -1
+    opts.ba_local_max_num_iterations = config.ba_local_max_iterations if capped else -1
     opts.ba_global_max_refinements = config.ba_global_max_refinements
     opts.ba_local_max_refinements = config.ba_local_max_refinements
     opts.ba_refine_focal_length = False
@@ -348,47 +372,52 @@ def extract_in_name_order(db_path: Path, images: Path, names: list[str], reader,
                    progress: Progress | None = None, cancel: threading.Event | None = None) -> dict:
     """SIFT of every keyframe (COLMAP's, or OpenCV's by
     :func:`~geoloc_studio.mapping.features.opencv_sift`, as ``config.extractor`` says; at most
-    ``max_num_features``), images on ``num_threads`` threads, written to a new COLMAP database
-    in name order: the image ids, keypoints and descriptors do not depend on which thread
-    finished first."""
+    ``max_num_features``), images in ``num_threads`` processes (COLMAP's) or threads (OpenCV's),
+    written to a new COLMAP database in name order: the image ids, keypoints and descriptors do
+    not depend on which worker finished first."""
     import cv2
     import pycolmap
 
-    from geoloc_studio.mapping.features import CONTRAST_THRESHOLD, opencv_sift
+    from geoloc_studio.mapping.features import CONTRAST_THRESHOLD, colmap_sift_file, opencv_sift
 
     pycolmap.Database.open(str(db_path)).close()  # import_images wants the database to exist
     pycolmap.import_images(db_path, images, pycolmap.CameraMode.SINGLE, names, reader)
 
-    local = threading.local()  # one COLMAP extractor per thread
-
-    def one(name: str) -> tuple[np.ndarray, np.ndarray]:
-        if cancel is not None and cancel.is_set():
-            return np.zeros((0, 2)), np.zeros((0, 128), np.uint8)
-        grey = cv2.imread(str(images / name), cv2.IMREAD_GRAYSCALE)
-        if config.extractor == "colmap-pool":
-            if not hasattr(local, "sift"):
-                opts = pycolmap.FeatureExtractionOptions(num_threads=1, use_gpu=False)
-                opts.sift.max_num_features = config.max_num_features
-                opts.sift.first_octave = config.sift_first_octave
-                local.sift = pycolmap.FeatureExtractor.create(opts, pycolmap.Device.cpu)
-            kp, desc = local.sift.extract_from_uint8_array(grey)
-            return np.array([(k.x, k.y) for k in kp], np.float64).reshape(-1, 2), np.asarray(desc.data, np.uint8)
-        sift = cv2.SIFT_create(nfeatures=config.max_num_features, contrastThreshold=CONTRAST_THRESHOLD)
-        return opencv_sift(sift, grey, scale=2.0 ** -(config.sift_first_octave + 1))
-
     counts = []
+    # COLMAP's SIFT in processes (pycolmap holds the GIL while it extracts: two threads took as
+    # long as one), OpenCV's on threads (it releases the GIL); either way written in name order
+    if config.extractor == "colmap-pool" and config.num_threads > 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        pool = ProcessPoolExecutor(config.num_threads, mp_context=multiprocessing.get_context("spawn"))
+        results = pool.map(colmap_sift_file, [str(images / n) for n in names], repeat(config.max_num_features),
+                           repeat(config.sift_first_octave), chunksize=4)
+    else:
+        local = threading.local()  # one OpenCV SIFT per thread
+
+        def one(name: str) -> tuple[np.ndarray, np.ndarray]:
+            if config.extractor == "colmap-pool":
+                return colmap_sift_file(str(images / name), config.max_num_features, config.sift_first_octave)
+            if not hasattr(local, "sift"):
+                local.sift = cv2.SIFT_create(nfeatures=config.max_num_features, contrastThreshold=CONTRAST_THRESHOLD)
+            grey = cv2.imread(str(images / name), cv2.IMREAD_GRAYSCALE)
+            return opencv_sift(local.sift, grey, scale=2.0 ** -(config.sift_first_octave + 1))
+
+        pool = ThreadPoolExecutor(max(config.num_threads, 1))
+        results = pool.map(one, names)
     db = pycolmap.Database.open(str(db_path))
     try:
         ids = {img.name: img.image_id for img in db.read_all_images()}
-        with ThreadPoolExecutor(max(config.num_threads, 1)) as pool:
-            for k, (name, (xy, desc)) in enumerate(zip(names, pool.map(one, names), strict=True)):
-                check_cancel(cancel, "feature extraction")
-                db.write_keypoints(ids[name], xy.astype(np.float32))
-                db.write_descriptors(ids[name], pycolmap.FeatureDescriptors(pycolmap.FeatureExtractorType.SIFT, desc))
-                counts.append(len(xy))
-                if k % 20 == 0:
-                    report(progress, 0.35 * k / len(names), f"extracting SIFT: keyframe {k}/{len(names)}")
+        for k, (name, (xy, desc)) in enumerate(zip(names, results, strict=True)):
+            check_cancel(cancel, "feature extraction")
+            db.write_keypoints(ids[name], xy.astype(np.float32))
+            db.write_descriptors(ids[name], pycolmap.FeatureDescriptors(pycolmap.FeatureExtractorType.SIFT, desc))
+            counts.append(len(xy))
+            if k % 20 == 0:
+                report(progress, 0.35 * k / len(names), f"extracting SIFT: keyframe {k}/{len(names)}")
     finally:
+        pool.shutdown(wait=True, cancel_futures=True)  # a cancel lands without extracting the rest
         db.close()
     return {"median": int(np.median(counts)), "min": int(np.min(counts))}
 
