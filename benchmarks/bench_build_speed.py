@@ -96,6 +96,9 @@ VARIANTS = {
     # octave 0 with today's mapper but without its BA iteration caps (COLMAP's own)
     "oct0-nocaps": ({}, {"sift_first_octave": 0, "ba_global_max_iterations": -1, "ba_local_max_iterations": -1}, {},
                     {"outlier_test": "depth"}),
+    # session 7: octave 0 with the mapper's iteration caps forced on (the default lifts them below
+    # SfmConfig.ba_caps_min_keypoints, i.e. at octave 0: then oct0-depth = oct0-nocaps)
+    "oct0-capped": ({}, {"sift_first_octave": 0, "ba_caps_min_keypoints": 0}, {}, {"outlier_test": "depth"}),
 }
 # what SfM's extraction and matching depend on: variants that differ only in other settings share them
 FRONT_SETTINGS = ("max_num_features", "extractor", "sift_first_octave", "matcher", "pair_window_m", "min_pair_neighbours",

@@ -77,6 +77,20 @@ def test_features_are_the_same_on_one_or_two_threads(keyframes, tmp_path, extrac
     assert [got[2][n][0] for n in names] == list(range(1, len(names) + 1))
 
 
+def test_colmap_sift_on_two_workers_runs_outside_the_callers_process(keyframes, tmp_path):
+    # pycolmap holds the GIL while it extracts: two threads of it took as long as one
+    # (docs/mapping.md, session 7), so with num_threads > 1 no extractor is made in this process
+    from geoloc_studio.mapping import features
+
+    images, names = keyframes
+    features._COLMAP_EXTRACTORS.clear()
+    extract_in_name_order(tmp_path / "p.db", images, names, _reader(), SfmConfig(num_threads=2, max_num_features=800))
+    assert features._COLMAP_EXTRACTORS == {}
+    extract_in_name_order(tmp_path / "t.db", images, names, _reader(), SfmConfig(num_threads=1, max_num_features=800))
+    assert list(features._COLMAP_EXTRACTORS) == [(800, -1)]
+    assert _features(tmp_path / "p.db") == _features(tmp_path / "t.db")
+
+
 @pytest.mark.parametrize("extractor", ["colmap-pool", "opencv"])
 def test_first_octave_zero_skips_the_doubled_image(keyframes, tmp_path, extractor):
     # -1 doubles the image before SIFT (the finest keypoints, ~4x the pixels); 0 starts at the

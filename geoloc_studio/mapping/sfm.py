@@ -47,9 +47,9 @@ class SfmConfig:
     extractor: str = "colmap-pool"
     # COLMAP's SIFT octave to start from: -1 (COLMAP's default) doubles the image first, 4x the
     # pixels, for keypoints finer than the image's own pixels; 0 starts at the image as it is
-    # (OpenCV's extractor: the image halved before its always-doubling SIFT). 0 halved the build
-    # on two canyons but lost the far points beyond the run's end, and with them 9-25 % of the QA
-    # frames (docs/mapping.md, build speed: the front of SfM), so -1 stays the default.
+    # (OpenCV's extractor: the image halved before its always-doubling SIFT). 0 builds 2.3-2.9x
+    # faster, but relocalised 2 QA frames fewer at both canyons' far ends and bent the model of a
+    # narrow canyon (keyframes 1.27 m off the truth; docs/mapping.md, session 7), so -1 stays the default.
     sift_first_octave: int = -1
     # "travel": the pairs of keyframes within pair_window_m of travel (their chainage, from GNSS or
     # image motion), matched and verified by COLMAP in num_threads processes of one thread each; "sequential":
