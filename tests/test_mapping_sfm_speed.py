@@ -5,6 +5,7 @@ run writes (real pycolmap and OpenCV on a few rendered street frames)."""
 from __future__ import annotations
 
 import threading
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -89,6 +90,49 @@ def test_colmap_sift_on_two_workers_runs_outside_the_callers_process(keyframes, 
     extract_in_name_order(tmp_path / "t.db", images, names, _reader(), SfmConfig(num_threads=1, max_num_features=800))
     assert list(features._COLMAP_EXTRACTORS) == [(800, -1)]
     assert _features(tmp_path / "p.db") == _features(tmp_path / "t.db")
+
+
+def test_sift_workers_start_under_a_textual_stderr_and_keep_the_terminal_clean(keyframes, tmp_path):
+    """Inside the Textual app sys.stderr's fileno is -1 (a multiprocessing pool then fails to
+    start: "bad value(s) in fds_to_keep"), and the workers' COLMAP log must not reach the
+    terminal the app draws on. A fresh interpreter with such a stderr."""
+    import subprocess
+    import sys
+    import textwrap
+
+    images, names = keyframes
+    script = textwrap.dedent(f"""
+        import io, sys
+        sys.path.insert(0, {str(Path(__file__).parent)!r})
+        class Capture(io.StringIO):  # what Textual puts in sys.stderr
+            def fileno(self):
+                return -1
+        sys.stderr = Capture()
+        sys.excepthook = lambda *exc: __import__("traceback").print_exception(*exc, file=sys.__stderr__)
+        from pathlib import Path
+        from geoloc_studio.mapping.sfm import SfmConfig, extract_in_name_order
+        from test_mapping_sfm_speed import _reader
+        info = extract_in_name_order(Path({str(tmp_path / "f.db")!r}), Path({str(images)!r}),
+                                     {names!r}, _reader(), SfmConfig(num_threads=2, max_num_features=800))
+        print(info["median"])
+        """)
+    done = subprocess.run([sys.executable, "-c", script], check=False, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert int(done.stdout.split()[-1]) > 100
+    assert "sift.cc" not in done.stderr  # COLMAP's INFO lines would be "... sift.cc:764] Creating SIFT ..."
+    assert not (tmp_path / "sift").exists()  # the shards' files and logs cleared up
+
+
+def test_a_failed_sift_worker_says_why_and_keeps_its_log(keyframes, tmp_path):
+    import shutil
+
+    images, names = keyframes
+    broken = tmp_path / "keyframes"
+    shutil.copytree(images, broken)
+    (broken / names[3]).write_bytes(b"not a jpeg")
+    with pytest.raises(SfmError, match=rf"{names[3]}: feature extraction failed in worker 1 \(exit 1\): .*its log: "):
+        extract_in_name_order(tmp_path / "f.db", broken, names, _reader(), SfmConfig(num_threads=2, max_num_features=800))
+    assert (tmp_path / "sift" / "shard1.log").is_file()
 
 
 @pytest.mark.parametrize("extractor", ["colmap-pool", "opencv"])

@@ -35,8 +35,8 @@ _COLMAP_EXTRACTORS: dict[tuple[int, int], object] = {}  # this process's COLMAP 
 
 def colmap_sift_file(path: str, max_num_features: int, first_octave: int) -> tuple[np.ndarray, np.ndarray]:
     """COLMAP's CPU SIFT (one thread) of the image at ``path`` in grey: keypoints (n, 2) and
-    descriptors (n, 128, uint8). Module-level so a process pool can run it: pycolmap holds the
-    GIL while it extracts, so two threads took as long as one (docs/mapping.md, session 7)."""
+    descriptors (n, 128, uint8); each worker process of ``sift_shard`` runs it (pycolmap holds
+    the GIL while it extracts: two threads took as long as one, docs/mapping.md, session 7)."""
     import cv2
     import pycolmap
 

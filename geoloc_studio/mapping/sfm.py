@@ -15,7 +15,6 @@ import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from itertools import repeat
 from pathlib import Path
 
 import numpy as np
@@ -368,6 +367,60 @@ def incremental_options(config: SfmConfig, keypoints_median: int):
     return opts
 
 
+class _SiftShards:
+    """COLMAP's SIFT of ``names`` in ``config.num_threads`` processes of ``sift_shard`` (the k-th
+    takes every n-th name, so the name-order writer finds them ready in turn); their files and
+    logs in ``work``."""
+
+    def __init__(self, images: Path, names: list[str], work: Path, config: SfmConfig):
+        import json
+        import subprocess
+        import sys
+
+        shutil.rmtree(work, ignore_errors=True)
+        work.mkdir()
+        self.work, self.stop = work, work / "stop"
+        n = min(config.num_threads, len(names))
+        self.owner = {name: k % n for k, name in enumerate(names)}
+        self.names = names
+        self.procs = []
+        for k in range(n):
+            job = {"images": str(images), "names": names[k::n], "out": str(work), "stop": str(self.stop),
+                   "max_num_features": config.max_num_features, "first_octave": config.sift_first_octave}
+            (work / f"job{k}.json").write_text(json.dumps(job))
+            with (work / f"shard{k}.log").open("w") as log:
+                self.procs.append(subprocess.Popen(
+                    [sys.executable, "-m", "geoloc_studio.mapping.sift_shard", str(work / f"job{k}.json")],
+                    stdin=subprocess.DEVNULL, stdout=log, stderr=log))
+
+    def results(self, cancel: threading.Event | None):
+        """(keypoints, descriptors) of each name in name order, as the shards write them."""
+        for name in self.names:
+            path = self.work / f"{name}.npz"
+            while not path.exists():
+                check_cancel(cancel, "feature extraction")
+                proc = self.procs[self.owner[name]]
+                if proc.poll() is not None and not path.exists():
+                    log = self.work / f"shard{self.owner[name]}.log"
+                    last = (log.read_text(errors="replace").strip().splitlines() or ["no message"])[-1]
+                    raise SfmError(f"{name}: feature extraction failed in worker {self.owner[name]} "
+                                   f"(exit {proc.returncode}): {last} (its log: {log})")
+                time.sleep(0.02)
+            with np.load(path) as z:
+                xy, desc = z["xy"], z["desc"]
+            path.unlink()
+            yield xy, desc
+
+    def close(self) -> None:
+        """Stop the shards (a cancel or an error: between images), wait for them, and clear up
+        unless one failed (its log is kept)."""
+        self.stop.touch()
+        for proc in self.procs:
+            proc.wait()
+        if all(p.returncode == 0 for p in self.procs):
+            shutil.rmtree(self.work, ignore_errors=True)
+
+
 def extract_in_name_order(db_path: Path, images: Path, names: list[str], reader, config: SfmConfig,
                    progress: Progress | None = None, cancel: threading.Event | None = None) -> dict:
     """SIFT of every keyframe (COLMAP's, or OpenCV's by
@@ -386,13 +439,10 @@ def extract_in_name_order(db_path: Path, images: Path, names: list[str], reader,
     counts = []
     # COLMAP's SIFT in processes (pycolmap holds the GIL while it extracts: two threads took as
     # long as one), OpenCV's on threads (it releases the GIL); either way written in name order
+    shards = None
     if config.extractor == "colmap-pool" and config.num_threads > 1:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
-        pool = ProcessPoolExecutor(config.num_threads, mp_context=multiprocessing.get_context("spawn"))
-        results = pool.map(colmap_sift_file, [str(images / n) for n in names], repeat(config.max_num_features),
-                           repeat(config.sift_first_octave), chunksize=4)
+        shards = _SiftShards(images, names, db_path.parent / "sift", config)
+        results = shards.results(cancel)
     else:
         local = threading.local()  # one OpenCV SIFT per thread
 
@@ -417,7 +467,10 @@ def extract_in_name_order(db_path: Path, images: Path, names: list[str], reader,
             if k % 20 == 0:
                 report(progress, 0.35 * k / len(names), f"extracting SIFT: keyframe {k}/{len(names)}")
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)  # a cancel lands without extracting the rest
+        if shards is not None:
+            shards.close()
+        else:
+            pool.shutdown(wait=True, cancel_futures=True)  # a cancel lands without extracting the rest
         db.close()
     return {"median": int(np.median(counts)), "min": int(np.min(counts))}
 
