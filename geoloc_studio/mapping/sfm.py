@@ -46,7 +46,7 @@ class SfmConfig:
     extractor: str = "colmap-pool"
     # COLMAP's SIFT octave to start from: -1 (COLMAP's default) doubles the image first, 4x the
     # pixels, for keypoints finer than the image's own pixels; 0 starts at the image as it is
-    # (OpenCV's extractor: the image halved before its always-doubling SIFT). 0 builds 2.3-2.9x
+    # (OpenCV's extractor: the image halved before its always-doubling SIFT). 0 builds 1.7-2.9x
     # faster, but relocalised 2 QA frames fewer at both canyons' far ends and bent the model of a
     # narrow canyon (keyframes 1.27 m off the truth; docs/mapping.md, session 7), so -1 stays the default.
     sift_first_octave: int = -1
