@@ -5,6 +5,7 @@ run writes (real pycolmap and OpenCV on a few rendered street frames)."""
 from __future__ import annotations
 
 import threading
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -75,6 +76,63 @@ def test_features_are_the_same_on_one_or_two_threads(keyframes, tmp_path, extrac
     assert got[1] == got[2]
     # image ids follow the names (COLMAP's own extraction numbers them as threads finish)
     assert [got[2][n][0] for n in names] == list(range(1, len(names) + 1))
+
+
+def test_colmap_sift_on_two_workers_runs_outside_the_callers_process(keyframes, tmp_path):
+    # pycolmap holds the GIL while it extracts: two threads of it took as long as one
+    # (docs/mapping.md, session 7), so with num_threads > 1 no extractor is made in this process
+    from geoloc_studio.mapping import features
+
+    images, names = keyframes
+    features._COLMAP_EXTRACTORS.clear()
+    extract_in_name_order(tmp_path / "p.db", images, names, _reader(), SfmConfig(num_threads=2, max_num_features=800))
+    assert features._COLMAP_EXTRACTORS == {}
+    extract_in_name_order(tmp_path / "t.db", images, names, _reader(), SfmConfig(num_threads=1, max_num_features=800))
+    assert list(features._COLMAP_EXTRACTORS) == [(800, -1)]
+    assert _features(tmp_path / "p.db") == _features(tmp_path / "t.db")
+
+
+def test_sift_workers_start_under_a_textual_stderr_and_keep_the_terminal_clean(keyframes, tmp_path):
+    """Inside the Textual app sys.stderr's fileno is -1 (a multiprocessing pool then fails to
+    start: "bad value(s) in fds_to_keep"), and the workers' COLMAP log must not reach the
+    terminal the app draws on. A fresh interpreter with such a stderr."""
+    import subprocess
+    import sys
+    import textwrap
+
+    images, names = keyframes
+    script = textwrap.dedent(f"""
+        import io, sys
+        sys.path.insert(0, {str(Path(__file__).parent)!r})
+        class Capture(io.StringIO):  # what Textual puts in sys.stderr
+            def fileno(self):
+                return -1
+        sys.stderr = Capture()
+        sys.excepthook = lambda *exc: __import__("traceback").print_exception(*exc, file=sys.__stderr__)
+        from pathlib import Path
+        from geoloc_studio.mapping.sfm import SfmConfig, extract_in_name_order
+        from test_mapping_sfm_speed import _reader
+        info = extract_in_name_order(Path({str(tmp_path / "f.db")!r}), Path({str(images)!r}),
+                                     {names!r}, _reader(), SfmConfig(num_threads=2, max_num_features=800))
+        print(info["median"])
+        """)
+    done = subprocess.run([sys.executable, "-c", script], check=False, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert int(done.stdout.split()[-1]) > 100
+    assert "sift.cc" not in done.stderr  # COLMAP's INFO lines would be "... sift.cc:764] Creating SIFT ..."
+    assert not (tmp_path / "sift").exists()  # the shards' files and logs cleared up
+
+
+def test_a_failed_sift_worker_says_why_and_keeps_its_log(keyframes, tmp_path):
+    import shutil
+
+    images, names = keyframes
+    broken = tmp_path / "keyframes"
+    shutil.copytree(images, broken)
+    (broken / names[3]).write_bytes(b"not a jpeg")
+    with pytest.raises(SfmError, match=rf"{names[3]}: feature extraction failed in worker 1 \(exit 1\): .*its log: "):
+        extract_in_name_order(tmp_path / "f.db", broken, names, _reader(), SfmConfig(num_threads=2, max_num_features=800))
+    assert (tmp_path / "sift" / "shard1.log").is_file()
 
 
 @pytest.mark.parametrize("extractor", ["colmap-pool", "opencv"])
@@ -174,12 +232,17 @@ def test_the_mapper_settings_reach_colmap_and_key_the_mapping_step():
     from geoloc_studio.mapping.sfm import MAPPER_SETTINGS, incremental_options, map_step_key
 
     cfg = SfmConfig()
-    opts = incremental_options(cfg)
+    opts = incremental_options(cfg, keypoints_median=1600)
     assert opts.mapper.ba_global_ignore_redundant_points3D is True
     assert opts.ba_global_frames_ratio == opts.ba_global_points_ratio == 1.5
     assert (opts.ba_global_max_num_iterations, opts.ba_global_max_refinements) == (20, 1)
     assert (opts.ba_local_max_num_iterations, opts.ba_local_max_refinements, opts.mapper.ba_local_num_images) == (10, 1, 6)
     assert opts.num_threads == 1 and opts.random_seed == opts.mapper.random_seed == 0  # deterministic
+    # keyframes with few keypoints (first octave 0: ~560 on the 160 m canyon) are mapped with
+    # COLMAP's own iteration limits: capped, that model bent (docs/mapping.md, session 7)
+    few = incremental_options(cfg, keypoints_median=cfg.ba_caps_min_keypoints - 1)
+    assert (few.ba_global_max_num_iterations, few.ba_local_max_num_iterations) == (-1, -1)
+    assert (few.ba_global_max_refinements, few.ba_local_max_refinements) == (1, 1)
     base = map_step_key(cfg, "matches")
     for name in MAPPER_SETTINGS:
         value = getattr(cfg, name)
