@@ -136,12 +136,13 @@ def load() -> str:
 
 
 def cpu_s() -> float:
-    """This process's CPU seconds (user + system, every thread): at a load of 5-10 on 2 cores
-    the same single-threaded mapping took 23 s or 106 s of wall time, its CPU time does not vary so."""
+    """CPU seconds (user + system) of this process's threads and of its finished children (SIFT
+    and matching run in worker processes): at a load of 5-10 on 2 cores the same single-threaded
+    mapping took 23 s or 106 s of wall time, its CPU time does not vary so."""
     import resource
 
-    r = resource.getrusage(resource.RUSAGE_SELF)
-    return r.ru_utime + r.ru_stime
+    return sum(r.ru_utime + r.ru_stime for r in (resource.getrusage(resource.RUSAGE_SELF),
+                                                  resource.getrusage(resource.RUSAGE_CHILDREN)))
 
 
 def pack_digest(pack_dir: Path) -> str:
