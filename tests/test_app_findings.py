@@ -345,31 +345,31 @@ async def test_the_drives_tab_first_shown_after_the_read_says_it_is_done(forecas
 
 async def test_the_footer_keys_are_not_cut_at_80_columns(forecast_project):
     # `4` at 80 columns: the footer's last keys ran under the palette key ("f Fore▏^p palette").
-    from textual.widgets._footer import FooterKey
+    from geoloc_studio.app.screens.main import StudioFooter
 
-    async def shown_keys(app, key: str) -> tuple[list, FooterKey]:
+    async def shown_keys(app, key: str) -> tuple[list, tuple]:
         await pilot.press(key)
         await pilot.pause()
         await pilot.pause()
-        keys = [k for k in app.screen.query(FooterKey) if k.display]
-        palette = next(k for k in keys if k.has_class("-command-palette"))
-        return [k for k in keys if k is not palette], palette
+        *keys, palette = app.screen.query_one(StudioFooter).placed()
+        assert palette[0].action == "command_palette" and palette[2] == app.size.width
+        return keys, palette
 
     app = GeolocApp(forecast_project)
     async with app.run_test(size=(80, 24)) as pilot:
         await open_and_wait(pilot, checks=False)
         for key in ("4", "8", "9", "1"):
             keys, palette = await shown_keys(app, key)
-            assert all(k.region.right <= palette.region.x for k in keys), (key, [(k.description, k.region) for k in keys])
+            assert all(right <= palette[1] for _, _, right in keys), (key, keys)
             pane = app.main.active_pane()
             own = {a.action for a in pane.actions() if a.footer}
-            assert own <= {k.action for k in keys}, key  # the tab's own keys stay
-            assert {"save", "quit", "help"} <= {k.action for k in keys}
+            assert own <= {k.action for k, _, _ in keys}, key  # the tab's own keys stay
+            assert {"save", "quit", "help"} <= {k.action for k, _, _ in keys}
     app = GeolocApp(forecast_project)
     async with app.run_test(size=(160, 50)) as pilot:
         await open_and_wait(pilot, checks=False)
         keys, _ = await shown_keys(app, "4")
-        assert {"undo", "redo", "run_forecast"} <= {k.action for k in keys}  # wide, nothing gives way
+        assert {"undo", "redo", "run_forecast"} <= {k.action for k, _, _ in keys}  # wide, nothing gives way
 
 
 async def test_every_tab_is_readable_at_80_columns(forecast_project):

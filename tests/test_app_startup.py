@@ -203,32 +203,32 @@ def test_open_with_a_bad_project_exits_1_and_says_why(tmp_path, monkeypatch, cap
     assert "project.toml" in err and "crs" in err
 
 
-async def test_the_footer_composes_its_keys_once_while_the_project_opens(forecast_project, monkeypatch):
-    from textual.widgets._footer import FooterKey
-
+async def test_the_footer_is_one_widget_greyed_in_the_first_frame_then_alive_in_place(forecast_project, monkeypatch):
     from app_fixtures import open_and_wait
     from geoloc_studio.app.screens.main import StudioFooter
     from geoloc_studio.app.studio import GeolocApp
 
-    composed = []
-    compose = StudioFooter.compose
+    drawn = []
+    render = StudioFooter.render
 
-    def counted(self):
-        widgets = list(compose(self))
-        if widgets:  # (Textual's own first compose, before the screen signals its keys, is empty; ours has them)
-            composed.append(len(widgets))
-        yield from widgets
+    def recorded(self):
+        drawn.append({k.action: k.enabled for k, _, _ in self.placed()})
+        return render(self)
 
-    monkeypatch.setattr(StudioFooter, "compose", counted)
+    monkeypatch.setattr(StudioFooter, "render", recorded)
     app = GeolocApp(forecast_project)
     async with app.run_test(size=(160, 50)) as pilot:
         await open_and_wait(pilot, checks=False)
         await pilot.pause(0.2)
-        # Once, greyed while the project loads; its keys then come alive in place (it composed
-        # three times before the first frame and once more after the load, each a layout and a redraw).
-        assert len(composed) == 1
-        keys = list(app.screen.query(FooterKey))
-        assert keys and not any(k.has_class("-disabled") for k in keys)
+        footer = app.screen.query_one(StudioFooter)
+        # One widget, not one per key (each styled, laid out and drawn in the first frame).
+        assert not footer.children
+        # Its first drawing has the tab's keys, greyed while the project loads; they then come alive
+        # in the same places (no key added or moved).
+        first, last = drawn[0], drawn[-1]
+        assert {"save", "quit", "help", "command_palette"} <= set(first)
+        assert not first["save"] and last["save"] and list(first) == list(last)
+
 
 
 async def test_the_overview_shows_paths_as_written_even_with_brackets_or_escapes(tmp_path):

@@ -5,13 +5,15 @@ from __future__ import annotations
 from datetime import datetime
 from typing import NamedTuple, TypeVar
 
+from rich.style import Style as RichStyle
+from rich.text import Text
 from textual import events, on
 from textual.app import ComposeResult
 from textual.content import Content
 from textual.screen import Screen
-from textual.widget import AwaitMount
-from textual.widgets import Footer, Header, Static, TabbedContent, TabPane, Tabs
-from textual.widgets._footer import FooterKey
+from textual.style import Style
+from textual.widget import AwaitMount, Widget
+from textual.widgets import Static, TabbedContent, TabPane, Tabs
 
 from geoloc_studio.app.changes import Change
 from geoloc_studio.app.panes import TABS, Tab
@@ -85,10 +87,116 @@ class StatusLine(Static):
         return status_line(*self._facts, self.content_size.width or None)
 
 
-class StudioFooter(Footer):
-    """Textual's footer, which at 80 columns ran its last keys under the palette key (``f Fore▏``):
-    where the keys do not fit, the project keys that the help lists anyway give way, in this order."""
+class TitleBar(Widget):
+    """Textual's ``Header`` drawn by one widget: the icon (a click opens the command palette),
+    the app's title and subtitle centred, a click elsewhere making it three lines tall.
 
+    The ``Header`` is four widgets (icon, title, clock space, itself), each styled, laid out and
+    drawn in the first frame (0.05 s of its CPU); this draws the same cells from one render.
+    """
+
+    DEFAULT_CSS = """
+    TitleBar {
+        dock: top;
+        width: 100%;
+        background: $panel;
+        color: $foreground;
+        height: 1;
+    }
+    TitleBar.-tall {
+        height: 3;
+    }
+    """
+
+    ICON = "⭘"
+    ICON_CELLS = 8  # the Header's icon: width 8, padding 0 1
+    CLOCK_CELLS = 10  # the Header's clock space (no clock), kept so the title stays where it was
+    _hover_icon = False
+
+    def on_mount(self) -> None:
+        for name in ("title", "sub_title"):
+            self.watch(self.app, name, self._title_changed, init=False)
+
+    def _title_changed(self) -> None:
+        self.refresh()
+
+    def title_content(self) -> Content:
+        """The title and subtitle as the app formats them (``title — subtitle``)."""
+        return self.app.format_title(self.app.title, self.app.sub_title)
+
+    def render(self) -> Content:
+        width, height = self.content_size
+        room = max(width - self.ICON_CELLS - self.CLOCK_CELLS, 0)
+        title = self.title_content().truncate(room, ellipsis=True)
+        left = (room - title.cell_length) // 2
+        icon, blank = Content(f" {self.ICON}".ljust(self.ICON_CELLS)), Content.blank(self.ICON_CELLS)
+        if self._hover_icon:
+            # The Header's icon on hover (``background: $foreground 10%`` over the bar), all its rows.
+            hover = Style(background=self.styles.background.blend(self.styles.color, 0.1))
+            icon, blank = icon.stylize(hover), blank.stylize(hover)
+        line = Content.assemble(icon, title.pad(left, room - left - title.cell_length), " " * self.CLOCK_CELLS)
+        middle = (height - 1) // 2  # the Header's ``content-align: ... middle``
+        return Content("\n").join(line if y == middle else blank for y in range(height))
+
+    def _over_icon(self, x: int) -> bool:
+        return 0 <= x < self.ICON_CELLS
+
+    def on_mouse_move(self, event: events.MouseMove) -> None:
+        self._show_hover(self._over_icon(event.x))
+
+    def on_leave(self, event: events.Leave) -> None:
+        self._show_hover(False)
+
+    def _show_hover(self, over: bool) -> None:
+        if over != self._hover_icon:
+            self._hover_icon = over
+            self.tooltip = "Open the command palette" if over else None
+            self.refresh()
+
+    async def on_click(self, event: events.Click) -> None:
+        event.stop()
+        if self._over_icon(event.x):
+            await self.run_action("app.command_palette")
+        else:
+            self.toggle_class("-tall")
+
+
+class StudioFooter(Widget, can_focus=False):
+    """The screen's keys, drawn as Textual's ``Footer`` draws them (the tab's keys from the left,
+    the palette key on the right), by one widget: the footer was a widget per key, each styled,
+    laid out and drawn in the first frame. A key is clicked (a key press, a bell when greyed) and
+    hovered as before. At 80 columns Textual's footer ran its last keys under the palette key
+    (``f Fore▏``): where the keys do not fit, the project keys that the help lists anyway give way,
+    in this order."""
+
+    DEFAULT_CSS = """
+    StudioFooter {
+        dock: bottom;
+        height: 1;
+        width: 100%;
+        color: $footer-foreground;
+        background: $footer-background;
+    }
+    StudioFooter > .studio-footer--key {
+        color: $footer-key-foreground;
+        background: $footer-key-background;
+        text-style: bold;
+    }
+    StudioFooter > .studio-footer--description {
+        color: $footer-description-foreground;
+        background: $footer-description-background;
+    }
+    StudioFooter > .studio-footer--hover {
+        background: $block-hover-background;
+    }
+    StudioFooter > .studio-footer--edge {
+        color: $foreground 20%;
+    }
+    """
+    # Textual's FooterKey: the key bold in the key colour (padding 0 1), its description (padding
+    # 0 1 0 0), greyed keys dim; the palette key docked right behind a ``vkey`` left edge, padding 1.
+    COMPONENT_CLASSES = {"studio-footer--key", "studio-footer--description", "studio-footer--hover",
+                         "studio-footer--edge"}
     GIVE_WAY = ("redo", "undo", "run_forecast")
 
     class Shown(NamedTuple):
@@ -97,78 +205,115 @@ class StudioFooter(Footer):
         key: str
         action: str
         description: str
-        show: bool
+        key_display: str
         enabled: bool
         tip: str
+        compact: bool = False  # the palette key's style: no padding, one space before the description
 
-        def layout(self) -> tuple:
-            """All but ``enabled``: what takes new widgets when it changes."""
-            return self._replace(enabled=True)
+        @property
+        def cells(self) -> int:
+            if self.compact:
+                return len(self.key_display) + (len(self.description) + 1 if self.description else 0)
+            return len(self.key_display) + 2 + (len(self.description) + 1 if self.description else 0)
 
-    _composed: tuple[Shown, ...] = ()  # the keys as last composed
-    _queued = False
+    _keys: tuple[Shown, ...] = ()  # the tab's keys, left to right
+    _palette: Shown | None = None
+    _hover: Shown | None = None
 
-    def compose(self) -> ComposeResult:
-        # Textual's footer composes no keys until the screen signals its bindings, then again
-        # with them (a second layout and redraw of the whole first frame, 0.06 s): the screen's
-        # keys are known when it mounts, so they are composed with it.
-        self.set_reactive(Footer._bindings_ready, True)
-        self._composed = self._keys()
-        yield from super().compose()
+    def on_mount(self) -> None:
+        # The screen's keys are known when it mounts: they are in the first frame (Textual's footer
+        # composed none, then again once the screen signalled them, a second layout and redraw).
+        self._read_keys()
+        self.screen.bindings_updated_signal.subscribe(self, self.bindings_changed)
 
-    def _keys(self) -> tuple[Shown, ...]:
-        if not self._bindings_ready:
-            return ()
-        return tuple(self.Shown(b.key, b.action, b.description, b.show, enabled, tip)
-                     for _, b, enabled, tip in self.screen.active_bindings.values())
+    def on_unmount(self) -> None:
+        self.screen.bindings_updated_signal.unsubscribe(self)
 
     def bindings_changed(self, screen: Screen) -> None:
-        # Textual's footer recomposes at every bindings update, three times at start as the screen's
-        # focus and keys settle (each a layout and a redraw): here only when the keys it shows change.
-        self._bindings_ready = True
-        if self._queued or not screen.app.app_focus or not self.is_attached or screen is not self.screen:
-            return
-        self._queued = True
-        self.call_after_refresh(self._recompose_if_changed)
+        # Only a redraw of this line, and only when what it shows changed (no new widgets, no layout).
+        if screen is self.screen and self._read_keys():
+            self.refresh()
 
-    async def _recompose_if_changed(self) -> None:
-        self._queued = False
-        keys = self._keys()
-        if not self.is_attached or keys == self._composed:
-            return
-        if [k.layout() for k in keys] == [k.layout() for k in self._composed]:
-            # Only keys came alive or went grey (the project has opened): no new widgets needed.
-            enabled = {(k.key, k.action): k.enabled for k in keys}
-            for key in self.query(FooterKey):
-                # What FooterKey's constructor does with its ``disabled`` (not the widget's own state).
-                key._disabled = not enabled.get((key.key, key.action), not key._disabled)
-                key.set_class(key._disabled, "-disabled")
-            self._composed = keys
-            return
-        await self.recompose()
+    def _read_keys(self) -> bool:
+        """Read the screen's keys; True if they changed."""
+        shown: dict[str, StudioFooter.Shown] = {}
+        palette = None
+        for key, (_, b, enabled, tip) in self.screen.active_bindings.items():
+            row = self.Shown(b.key, b.action, b.description, self.app.get_key_display(b), enabled, tip)
+            if key == self.app.COMMAND_PALETTE_BINDING:
+                palette = row._replace(tip=b.tooltip or b.description, compact=True)
+            elif b.show:
+                shown.setdefault(b.action, row)  # an action's first key only, as Textual's footer
+        keys = tuple(shown.values())
+        changed = (keys, palette) != (self._keys, self._palette)
+        self._keys, self._palette = keys, palette
+        return changed
 
-    async def recompose(self) -> None:
-        await super().recompose()
-        self._fit(self.size.width)
+    @property
+    def keys(self) -> tuple[Shown, ...]:
+        """The tab's keys the footer knows (shown or given way), left to right, without the palette key."""
+        return self._keys
 
-    def on_resize(self, event: events.Resize) -> None:
-        self._fit(event.size.width)
-
-    def _fit(self, width: int) -> None:
-        keys = list(self.query(FooterKey))
-        if not width or not keys:
-            return
-        # A key's cells: its padding (one each side of the key, one after the description) and
-        # text; the palette key adds its left border.
-        cells = {k: len(k.key_display) + len(k.description) + 3 + k.has_class("-command-palette") for k in keys}
-        shown = set(keys)
+    def placed(self, width: int | None = None) -> list[tuple[Shown, int, int]]:
+        """The keys shown at ``width`` (None: the footer's), each with its first and past-last cell;
+        the palette key last."""
+        width = self.size.width if width is None else width
+        palette_cells = self._palette.cells + 2 if self._palette else 0  # its edge and padding
+        keys = list(self._keys)
         for action in self.GIVE_WAY:
-            if sum(cells[k] for k in shown) <= width:
+            if sum(k.cells for k in keys) + palette_cells <= width:
                 break
-            shown -= {k for k in keys if k.action == action}
+            keys = [k for k in keys if k.action != action]
+        out, x = [], 0
         for k in keys:
-            if k.display != (k in shown):  # (setting it, even unchanged, costs the screen a layout)
-                k.display = k in shown
+            out.append((k, x, x + k.cells))
+            x += k.cells
+        if self._palette:
+            out.append((self._palette, width - palette_cells, width))
+        return out
+
+    def render(self) -> Text:
+        width = self.size.width
+        key_style = self.get_component_rich_style("studio-footer--key")
+        description_style = self.get_component_rich_style("studio-footer--description")
+        hover = RichStyle(bgcolor=self.get_component_rich_style("studio-footer--hover").bgcolor)
+        line = Text(no_wrap=True, overflow="crop", end="")
+        for k, x0, _ in self.placed(width):
+            extra = (hover if k == self._hover else RichStyle()) + RichStyle(dim=not k.enabled)
+            if k is self._palette:
+                line = line[:x0]  # the palette key covers what ran under it
+                line.pad_right(x0 - line.cell_len)
+                line.append("▏", self.get_component_rich_style("studio-footer--edge") + extra)
+            if k.compact:
+                line.append(k.key_display, key_style + extra)
+                line.append(f" {k.description}" if k.description else "", description_style + extra)
+            else:
+                line.append(f" {k.key_display} ", key_style + extra)
+                line.append(f"{k.description} " if k.description else "", description_style + extra)
+            if k is self._palette:
+                line.append(" ", self.rich_style + extra)
+        return line
+
+    def _at(self, x: int) -> Shown | None:
+        return next((k for k, x0, x1 in self.placed() if x0 <= x < x1), None)
+
+    def on_mouse_move(self, event: events.MouseMove) -> None:
+        key = self._at(event.x)
+        if key != self._hover:
+            self._hover = key
+            self.tooltip = key.tip if key else None
+            self.refresh()
+
+    def on_leave(self, event: events.Leave) -> None:
+        self._hover = None
+        self.refresh()
+
+    def on_mouse_down(self, event: events.MouseDown) -> None:
+        key = self._at(event.x)
+        if key is not None and key.enabled:
+            self.app.simulate_key(key.key)
+        elif key is not None:
+            self.app.bell()
 
 
 class MainScreen(Screen):
@@ -278,7 +423,7 @@ class MainScreen(Screen):
                 tab.label = label
 
     def compose(self) -> ComposeResult:
-        yield Header()
+        yield TitleBar()
         with self.tabs:
             for tab in TABS:
                 with TabPane(f"{tab.LABEL} [{tab.KEY}]", id=tab.TAB):
