@@ -1,4 +1,4 @@
-"""The title bar and the footer (issue 15 item 8): one widget each instead of Textual's ``Header``
+"""The title bar, the tab bar and the footer (issue 15 item 8): one widget each instead of Textual's ``Header``
 (four widgets) and ``Footer`` (one per key), showing and doing what those did."""
 
 from __future__ import annotations
@@ -6,7 +6,7 @@ from __future__ import annotations
 from textual.command import CommandPalette
 
 from app_fixtures import open_and_wait, wait_until
-from geoloc_studio.app.screens.main import StudioFooter, TitleBar
+from geoloc_studio.app.screens.main import StudioFooter, TabBar, TitleBar
 from geoloc_studio.app.studio import GeolocApp
 
 
@@ -68,3 +68,41 @@ async def test_a_footer_key_clicked_does_what_its_key_does(forecast_project):
         assert own <= {k.action for k, _, _ in footer.placed()}
         await pilot.click(StudioFooter, offset=(79, 0))
         await wait_until(pilot, lambda: isinstance(app.screen, CommandPalette), what="the command palette")
+
+
+async def test_the_tab_bar_is_one_widget_and_a_label_clicked_shows_its_tab(forecast_project):
+    from textual.widgets import Tab, Tabs
+
+    from geoloc_studio.app.panes.sky import SkyPane
+    from geoloc_studio.app.panes.time import TimePane
+
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=(160, 50)) as pilot:
+        await open_and_wait(pilot, checks=False)
+        bar = app.screen.query_one(TabBar)
+        assert not bar.children and not app.screen.query(Tabs) and not app.screen.query(Tab)  # one widget
+        placed = {tab: (label, x0, x1) for tab, label, x0, x1 in bar.placed()}
+        labels, underline = bar.render().plain.split("\n")
+        label, x0, x1 = placed["overview"]
+        assert labels[x0:x1] == " Overview [1] " and set(underline[x0 + 1:x1 - 1]) == {"━"}
+
+        # A click on a label (or on the underline below it) shows its tab, its pane made and focused.
+        label, x0, x1 = placed["sky"]
+        await pilot.click(TabBar, offset=(x0 + 2, 0))
+        await wait_until(pilot, lambda: app.main.tabs.active == "sky", what="the Sky tab")
+        await pilot.pause()
+        sky = app.main.made("sky")
+        assert isinstance(sky, SkyPane) and sky.display_shown and app.focused is sky.focus_target()
+        assert bar.active == "sky" and app.main.made("overview").display_shown is False
+        # The mark under the labels moved with it: under "Sky [3]" only.
+        underline = bar.render().plain.split("\n")[1]
+        assert underline[x0 + 1:x1 - 1] == "━" * len(label) and underline[x0] == "╸" and underline[x1 - 1] == "╺"
+
+        _, x0, _ = placed["time"]
+        await pilot.click(TabBar, offset=(x0 + 1, 1))
+        await wait_until(pilot, lambda: app.main.tabs.active == "time", what="the Time tab")
+        assert isinstance(app.main.made("time"), TimePane)
+        # The digits still show a tab, and the bar follows.
+        await pilot.press("1")
+        await wait_until(pilot, lambda: bar.active == "overview", what="the Overview tab")
+        assert app.main.tabs.active == "overview"

@@ -373,8 +373,6 @@ async def test_the_footer_keys_are_not_cut_at_80_columns(forecast_project):
 
 
 async def test_every_tab_is_readable_at_80_columns(forecast_project):
-    from textual.widgets import Tab, Tabs
-
     from geoloc_studio.app.panes import PANES
 
     app = GeolocApp(forecast_project)
@@ -383,19 +381,22 @@ async def test_every_tab_is_readable_at_80_columns(forecast_project):
         for key in ("1", "9", "4"):
             await pilot.press(key)
             await pilot.pause()
-            tabs = app.main.tabs.query_one(Tabs)
-            assert tabs.scroll_x == 0  # the bar does not scroll (at 80 columns the Overview fell off its left edge)
-            shown = {t.id.removeprefix("--content-tab-"): t for t in tabs.query(Tab)}
+            bar = app.main.tab_bar
+            assert bar.region.x == 0 and bar.region.width == 80  # the bar does not scroll: it draws every label
+            shown = {tab: (label, x0, x1) for tab, label, x0, x1 in bar.placed()}
             for pane in PANES:
-                tab = shown[pane.TAB]
-                assert tab.region.x >= 0 and tab.region.right <= 80, (pane.TAB, tab.region)
-                assert pane.KEY in tab.label_text  # every tab keeps its key
+                label, x0, x1 = shown[pane.TAB]
+                assert x0 >= 0 and x1 <= 80, (pane.TAB, x0, x1)
+                assert pane.KEY in label  # every tab keeps its key
+                assert app.screen.get_widget_at(x0 + 1, bar.region.y)[0] is bar
             active = app.main.active_pane()
-            assert active.LABEL in shown[active.TAB].label_text  # the shown one keeps its name
+            assert active.LABEL in shown[active.TAB][0]  # the shown one keeps its name
+            label, x0, _ = shown[active.TAB]
+            assert bar.render().plain.splitlines()[0][x0:x0 + len(label) + 2] == f" {label} "  # drawn, whole
     # Wide, the labels stay as they were.
     async with GeolocApp(forecast_project).run_test(size=(160, 50)) as pilot:
         await open_and_wait(pilot, checks=False)
-        assert pilot.app.main.tabs.get_tab("overview").label_text == "Overview [1]"
+        assert pilot.app.main.tab_bar.placed()[0][:2] == ("overview", "Overview [1]")
 
 
 def test_tab_labels_shorten_only_as_far_as_the_width_needs():

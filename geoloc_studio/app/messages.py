@@ -24,6 +24,14 @@ class ForecastProgress(Message):
         self.text = text
 
 
+class TabShown(Message):
+    """Tab ``tab`` is now the one shown (posted by the main screen's ``TabSwitcher``, for the first tab too)."""
+
+    def __init__(self, tab: str):
+        super().__init__()
+        self.tab = tab
+
+
 class CursorMoved(Message):
     """The route cursor moved (to sample ``index``)."""
 

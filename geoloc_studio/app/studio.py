@@ -16,11 +16,10 @@ from typing import TYPE_CHECKING
 from textual import on
 from textual.app import App, SystemCommand
 from textual.screen import Screen
-from textual.widgets import TabbedContent
 
 from geoloc_studio.app.actions import APP_ACTIONS, bindings
 from geoloc_studio.app.changes import Change
-from geoloc_studio.app.messages import BuildRequested, Changed, CursorMoved, EpochChosen, SegmentChosen
+from geoloc_studio.app.messages import BuildRequested, Changed, CursorMoved, EpochChosen, SegmentChosen, TabShown
 from geoloc_studio.app.opening import Opening
 from geoloc_studio.app.user_config import UserConfig
 from geoloc_studio.app.workers import WorkerOutcomes, reported
@@ -174,9 +173,9 @@ class GeolocApp(Opening, WorkerOutcomes, App):
     def action_show_tab(self, tab: str) -> None:
         self.main.tabs.active = tab
 
-    @on(TabbedContent.TabActivated)
-    async def _tab_activated(self, event: TabbedContent.TabActivated) -> None:
-        pane = await self.main.mounted_pane(event.pane.id or "")
+    @on(TabShown)
+    async def _tab_activated(self, event: TabShown) -> None:
+        pane = await self.main.mounted_pane(event.tab)
         if pane is not None:
             pane.reveal()
         target = pane.focus_target() if pane is not None else None

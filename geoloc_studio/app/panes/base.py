@@ -87,7 +87,7 @@ class Pane(WorkerOutcomes, Vertical):
     @property
     def display_shown(self) -> bool:
         """The pane's tab is the active one."""
-        parent = self.parent  # the TabPane, which the tabs show and hide
+        parent = self.parent  # the TabPane, which the TabSwitcher shows and hides
         return parent is not None and parent.display
 
     def reveal(self) -> None:

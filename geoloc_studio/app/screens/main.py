@@ -10,12 +10,14 @@ from rich.text import Text
 from textual import events, on
 from textual.app import ComposeResult
 from textual.content import Content
+from textual.message import Message
 from textual.screen import Screen
 from textual.style import Style
 from textual.widget import AwaitMount, Widget
-from textual.widgets import Static, TabbedContent, TabPane, Tabs
+from textual.widgets import ContentSwitcher, Static, TabPane
 
 from geoloc_studio.app.changes import Change
+from geoloc_studio.app.messages import TabShown
 from geoloc_studio.app.panes import TABS, Tab
 from geoloc_studio.app.panes.base import Pane
 
@@ -316,6 +318,143 @@ class StudioFooter(Widget, can_focus=False):
             self.app.bell()
 
 
+class TabSwitcher(ContentSwitcher):
+    """The tabs' panes, one shown: ``active`` is the shown tab's id, as ``TabbedContent.active`` was."""
+
+    @property
+    def active(self) -> str:
+        return self.current or ""
+
+    @active.setter
+    def active(self, tab: str) -> None:
+        self.current = tab
+
+    def get_pane(self, tab: str) -> TabPane:
+        return self.get_child_by_id(tab, TabPane)
+
+    def on_mount(self) -> None:
+        # ContentSwitcher shows its first pane without its watcher: say so, as the tab bar did.
+        self.post_message(TabShown(self._initial or ""))
+
+    def watch_current(self, old: str | None, new: str | None) -> None:
+        super().watch_current(old, new)
+        if new:
+            self.post_message(TabShown(new))
+
+
+class TabBar(Widget, can_focus=False):
+    """Textual's tab bar drawn by one widget: each tab's label (padding 1 each side, the shown
+    one brighter), the underline below with the shown tab's label marked, a click on either row
+    shows that tab. Textual's ``Tabs`` were a widget per tab, their row, its scroller and the
+    underline, each styled, laid out and drawn in the first frame (0.11 s of its CPU with the
+    ``TabbedContent``). Not focusable: left/right belong to the route cursor, the digits show a tab.
+    """
+
+    DEFAULT_CSS = """
+    TabBar {
+        width: 100%;
+        height: 2;
+        pointer: pointer;
+    }
+    TabBar > .tab-bar--tab {
+        color: $foreground 50%;
+    }
+    TabBar > .tab-bar--active, TabBar > .tab-bar--hover {
+        color: $foreground;
+    }
+    TabBar > .tab-bar--underline {
+        color: $block-cursor-background;
+        background: $foreground 10%;
+    }
+    TabBar:ansi > .tab-bar--tab {
+        text-style: dim;
+    }
+    TabBar:ansi > .tab-bar--active {
+        text-style: not dim bold;
+    }
+    TabBar:ansi > .tab-bar--underline {
+        color: $block-cursor-background;
+        background: $border-blurred;
+    }
+    """
+    # Textual's Tab (``color: $foreground 50%``, active or hovered ``$foreground``, dim under ANSI)
+    # and Underline (the bar ``━`` in ``$foreground 10%``, the shown tab's in the cursor colour).
+    COMPONENT_CLASSES = {"tab-bar--tab", "tab-bar--active", "tab-bar--hover", "tab-bar--underline"}
+    BAR, HALF_RIGHT, HALF_LEFT = "━", "╸", "╺"  # Textual's Bar
+
+    _active = TABS[0].TAB
+    _hover: str | None = None
+
+    def show(self, tab: str) -> None:
+        if tab != self._active:
+            self._active = tab
+            self.refresh()
+
+    @property
+    def active(self) -> str:
+        return self._active
+
+    def placed(self, width: int | None = None) -> list[tuple[str, str, int, int]]:
+        """Each tab's id and label at ``width`` (None: the bar's), with its first and past-last cell."""
+        width = self.size.width if width is None else width
+        out, x = [], 0
+        for row, label in zip(TABS, tab_labels(TABS, width, self._active), strict=True):
+            out.append((row.TAB, label, x, x + len(label) + TAB_PADDING))
+            x += len(label) + TAB_PADDING
+        return out
+
+    def render(self) -> Text:
+        width = self.size.width
+        styles = {name: self.get_component_rich_style(f"tab-bar--{name}") for name in ("tab", "active", "hover")}
+        bar = self.get_component_rich_style("tab-bar--underline")
+        labels = Text(no_wrap=True, overflow="crop", end="")
+        start = end = 0
+        for tab, label, x0, x1 in self.placed(width):
+            name = "active" if tab == self._active else "hover" if tab == self._hover else "tab"
+            labels.append(f" {label} ", styles["tab"] + styles[name])
+            if tab == self._active:
+                start, end = x0 + 1, x1 - 1  # the label's cells, not its padding
+        labels.pad_right(width - labels.cell_len)
+        labels.truncate(width)
+        # Textual's Bar at whole cells: half a bar each side of the marked part.
+        back, mark = RichStyle(color=bar.bgcolor), RichStyle(color=bar.color)
+        end = min(end, width)
+        line = Text(no_wrap=True, overflow="crop", end="")
+        if start > 0:
+            line.append(self.BAR * (start - 1) + self.HALF_RIGHT, back)
+        line.append(self.BAR * (end - start), mark)
+        if end < width:
+            line.append(self.HALF_LEFT + self.BAR * (width - end - 1), back)
+        return Text("\n", end="").join([labels, line])
+
+    def _at(self, x: int) -> str | None:
+        return next((tab for tab, _, x0, x1 in self.placed() if x0 <= x < x1), None)
+
+    def on_click(self, event: events.Click) -> None:
+        tab = self._at(event.x)
+        if tab is not None:
+            event.stop()
+            self.post_message(self.Chosen(tab))
+
+    def on_mouse_move(self, event: events.MouseMove) -> None:
+        tab = self._at(event.x) if event.y == 0 else None
+        if tab != self._hover:
+            self._hover = tab
+            self.refresh()
+
+    def on_leave(self, event: events.Leave) -> None:
+        if self._hover is not None:
+            self._hover = None
+            self.refresh()
+
+    class Chosen(Message):
+        """Tab ``tab``'s label was clicked."""
+
+        def __init__(self, tab: str):
+            super().__init__()
+            self.tab = tab
+
+
 class MainScreen(Screen):
     CSS_PATH = "main.tcss"
     # The shown tab puts the focus where its keys work (``GeolocApp._tab_activated``): Textual's
@@ -330,7 +469,8 @@ class MainScreen(Screen):
         self._mounting: dict[str, AwaitMount] = {}
         self._unlogged: list[tuple] = []  # reported before the Log's pane was made
         self._make(TABS[0])
-        self.tabs = TabbedContent(id="tabs", initial=TABS[0].TAB)
+        self.tab_bar = TabBar()
+        self.tabs = TabSwitcher(id="tabs", initial=TABS[0].TAB)
         self.status = StatusLine("", id="status")
 
     @property
@@ -404,26 +544,23 @@ class MainScreen(Screen):
         if self.focused is None and target is not None and self.is_attached:
             target.focus()
 
-    def on_mount(self) -> None:
-        # Left/right belong to the route cursor; tabs switch with their digit or a click.
-        self.tabs.query_one(Tabs).can_focus = False
+    @on(TabShown)
+    def _tab_shown(self, event: TabShown) -> None:
+        self.tab_bar.show(event.tab)
 
-    def on_resize(self, event: events.Resize) -> None:
-        self._label_tabs(event.size.width)
+    @on(TabBar.Chosen)
+    def _tab_chosen(self, event: TabBar.Chosen) -> None:
+        self.tabs.active = event.tab
 
-    @on(TabbedContent.TabActivated)
-    def _tab_shown(self, event: TabbedContent.TabActivated) -> None:
-        self._label_tabs(self.size.width)
-
-    def _label_tabs(self, width: int) -> None:
-        labels = tab_labels(TABS, width, self.tabs.active)
-        for row, label in zip(TABS, labels, strict=True):
-            tab = self.tabs.get_tab(row.TAB)
-            if tab.label_text != label:
-                tab.label = label
+    @on(TabPane.Focused)
+    def _pane_focused(self, event: TabPane.Focused) -> None:
+        # A widget of a hidden tab was focused (by the app): show its tab, as TabbedContent did.
+        if event.tab_pane.id:
+            self.tabs.active = event.tab_pane.id
 
     def compose(self) -> ComposeResult:
         yield TitleBar()
+        yield self.tab_bar
         with self.tabs:
             for tab in TABS:
                 with TabPane(f"{tab.LABEL} [{tab.KEY}]", id=tab.TAB):
