@@ -15,14 +15,16 @@ Baselines measured in the same run:
 The first (untimed) launch of each checkout fills the bytecode cache and, as a user's first start
 does, leaves the project's caches: the forecast's glance and, since session 7, the start screen
 that later starts draw as their first frame (``app/screen_glance.py``). The timed launches are
-therefore second starts of an unchanged project.
+therefore second starts of an unchanged project. ``--first-start`` adds, in the same interleaved
+loop, launches with the kept screen removed first (``PROJECT/cache/app_screen_glance.json``), i.e.
+a project's first start, or one after its project file or an input changed.
 
 Targets (issue 15): first useful paint and full screen <= 2x the bare app (0.5 s and 1.0 s on
 the sample), key -> donut <= 50 ms of our own work. Each moment also reports the child's CPU
 time (all threads): on a machine shared with other jobs the CPU-time ratio is the steadier.
 
     .venv/bin/python benchmarks/bench_app.py [--runs 3] [--project PROJECT] [--compare CHECKOUT]
-                                             [--no-bytecode-cache]
+                                             [--no-bytecode-cache] [--first-start]
 """
 
 from __future__ import annotations
@@ -36,6 +38,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from geoloc_studio.app.screen_glance import glance_path
 
 ROOT = Path(__file__).resolve().parent.parent
 # The app keeps recent projects in the user's config dir: the benchmark's launches use a scratch one.
@@ -191,6 +195,8 @@ def main() -> None:
                         help="another checkout (say main's, from `git archive`) launched alternately with this one")
     parser.add_argument("--no-bytecode-cache", action="store_true",
                         help="keep the shell's PYTHONDONTWRITEBYTECODE (our modules compiled at every launch)")
+    parser.add_argument("--first-start", action="store_true",
+                        help="also time first starts: each launch after removing the kept start screen")
     args = parser.parse_args()
     os.environ["XDG_CONFIG_HOME"] = BENCH_ENV["XDG_CONFIG_HOME"]  # the in-process app of the key benchmark too
 
@@ -203,18 +209,28 @@ def main() -> None:
             launch_s(CHILD_STUDIO, str(args.project), root=args.compare)
     print(f"bytecode cached: {'PYTHONDONTWRITEBYTECODE' not in BENCH_ENV}   load average {os.getloadavg()[0]:.1f}")
     # Interleaved, so that a change in the machine's load hits both alike.
-    bare, studio, other = [], [], []
+    bare, studio, other, studio_first, other_first = [], [], [], [], []
     for _ in range(args.runs):
         bare.append(launch_s(CHILD_BARE))
+        if args.first_start:  # before the second starts: each first start keeps the screen again
+            glance_path(args.project).unlink(missing_ok=True)
+            studio_first.append(launch_s(CHILD_STUDIO, str(args.project)))
+            if args.compare:
+                glance_path(args.project).unlink(missing_ok=True)
+                other_first.append(launch_s(CHILD_STUDIO, str(args.project), root=args.compare))
         studio.append(launch_s(CHILD_STUDIO, str(args.project)))
         if args.compare:
             other.append(launch_s(CHILD_STUDIO, str(args.project), root=args.compare))
     bare_wall, bare_cpu = [b["READY"][0] for b in bare], [b["READY"][1] for b in bare]
     print("launch (fresh process, `geoloc-studio open`, headless 160x50)")
     print(f"  bare Textual app (baseline)    wall {ms(bare_wall)}   CPU {ms(bare_cpu)}")
-    for mark, what in (("first_paint", "first useful paint"), ("screen_drawn", "full screen"),
-                       ("READY", "settings editable")):
-        for name, runs in (("studio", studio), ("compare", other)):
+    rows = [(mark, what, (("studio", studio), ("compare", other))) for mark, what in
+            (("first_paint", "first useful paint"), ("screen_drawn", "full screen"), ("READY", "settings editable"))]
+    if args.first_start:
+        rows += [(mark, f"{what}, 1st start", (("studio", studio_first), ("compare", other_first))) for mark, what in
+                 (("first_paint", "first paint"), ("screen_drawn", "full screen"))]
+    for mark, what, checkouts in rows:
+        for name, runs in checkouts:
             if not runs:
                 continue
             wall, cpu = [s[mark][0] for s in runs], [s[mark][1] for s in runs]
