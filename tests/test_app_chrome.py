@@ -106,3 +106,31 @@ async def test_the_tab_bar_is_one_widget_and_a_label_clicked_shows_its_tab(forec
         await pilot.press("1")
         await wait_until(pilot, lambda: bar.active == "overview", what="the Overview tab")
         assert app.main.tabs.active == "overview"
+
+
+async def test_the_tab_switcher_announces_its_first_tab():
+    # ContentSwitcher shows its first pane without its watcher: the first TabShown must name it.
+    from textual.app import App
+    from textual.widgets import Static, TabPane
+
+    from geoloc_studio.app.messages import TabShown
+    from geoloc_studio.app.screens.main import TabSwitcher
+
+    shown: list[str] = []
+
+    class Two(App):
+        def compose(self):
+            with TabSwitcher(initial="second"):
+                yield TabPane("First", Static("1"), id="first")
+                yield TabPane("Second", Static("2"), id="second")
+
+        def on_tab_shown(self, message: TabShown) -> None:
+            shown.append(message.tab)
+
+    app = Two()
+    async with app.run_test() as pilot:
+        await pilot.pause()
+        assert shown == ["second"]
+        app.query_one(TabSwitcher).active = "first"
+        await pilot.pause()
+        assert shown == ["second", "first"]

@@ -332,9 +332,14 @@ class TabSwitcher(ContentSwitcher):
     def get_pane(self, tab: str) -> TabPane:
         return self.get_child_by_id(tab, TabPane)
 
+    def __init__(self, *children, initial: str | None = None, **kwargs):
+        super().__init__(*children, initial=initial, **kwargs)
+        self._first_tab = initial or ""
+
     def on_mount(self) -> None:
-        # ContentSwitcher shows its first pane without its watcher: say so, as the tab bar did.
-        self.post_message(TabShown(self._initial or ""))
+        # ContentSwitcher shows its first pane without its watcher (``current`` is still unset
+        # here): say so, as the tab bar did.
+        self.post_message(TabShown(self._first_tab))
 
     def watch_current(self, old: str | None, new: str | None) -> None:
         super().watch_current(old, new)
