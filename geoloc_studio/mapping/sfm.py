@@ -367,6 +367,13 @@ def incremental_options(config: SfmConfig, keypoints_median: int):
     return opts
 
 
+def _worker_failed(subject, what: str, k: int, exit_code: int, log: Path) -> SfmError:
+    """The error of worker process ``k`` that failed at ``what``: COLMAP's own last log line and
+    where the whole log is kept (not its traceback)."""
+    last = (log.read_text(errors="replace").strip().splitlines() or ["no message"])[-1]
+    return SfmError(f"{subject}: {what} failed in worker {k} (exit {exit_code}): {last} (its log: {log})")
+
+
 class _SiftShards:
     """COLMAP's SIFT of ``names`` in ``config.num_threads`` processes of ``sift_shard`` (the k-th
     takes every n-th name, so the name-order writer finds them ready in turn); their files and
@@ -401,10 +408,8 @@ class _SiftShards:
                 check_cancel(cancel, "feature extraction")
                 proc = self.procs[self.owner[name]]
                 if proc.poll() is not None and not path.exists():
-                    log = self.work / f"shard{self.owner[name]}.log"
-                    last = (log.read_text(errors="replace").strip().splitlines() or ["no message"])[-1]
-                    raise SfmError(f"{name}: feature extraction failed in worker {self.owner[name]} "
-                                   f"(exit {proc.returncode}): {last} (its log: {log})")
+                    raise _worker_failed(name, "feature extraction", self.owner[name], proc.returncode,
+                                         self.work / f"shard{self.owner[name]}.log")
                 time.sleep(0.02)
             with np.load(path) as z:
                 xy, desc = z["xy"], z["desc"]
@@ -594,9 +599,7 @@ def match_travel_pairs(db_path: Path, names: list[str], pairs: list[tuple[int, i
             db.execute("DETACH DATABASE shard")
     if failed:
         k, code = min(failed.items())
-        log = work / f"shard{k}.log"
-        last = (log.read_text(errors="replace").strip().splitlines() or ["no message"])[-1]
-        raise SfmError(f"{db_path}: feature matching failed in worker {k} (exit {code}): {last} (its log: {log})")
+        raise _worker_failed(db_path, "feature matching", k, code, work / f"shard{k}.log")
     shutil.rmtree(work, ignore_errors=True)
     check_cancel(cancel, "feature matching")
     db = pycolmap.Database.open(str(db_path))
