@@ -93,8 +93,9 @@ class Opening:
         # The whole start screen in the first frame cost it 0.02 s of CPU more than the peek's few
         # lines; drawn in the frame after, 0.1 s (that frame laid out and drew everything again).
         self._glance_shown = True
-        path = Path(self.project_path)
-        self._show_status(path.parent if path.suffix == ".toml" else path, *screen["status"])
+        from geoloc_studio.app.screen_glance import project_file
+
+        self._show_status(project_file(Path(self.project_path)).parent, *screen["status"])
         self.overview.add_class("-kept")
         self.overview.show_glance(screen["overview"])
 

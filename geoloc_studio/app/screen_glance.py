@@ -37,7 +37,8 @@ GLANCE_FILE = "app_screen_glance.json"
 VERSION = 1
 
 
-def _project_file(path: Path) -> Path:
+def project_file(path: Path) -> Path:
+    """The project file of ``path``, a project's folder or its ``project.toml``."""
     return path if path.suffix == ".toml" else path / "project.toml"
 
 
@@ -68,13 +69,13 @@ def _key(file: Path, forecast_glance: Path, inputs: list[str]) -> dict:
 
 def glance_path(path: Path) -> Path:
     """Where the screen glance of the project at ``path`` (a folder or its ``project.toml``) is kept."""
-    return _project_file(Path(path)).parent / "cache" / GLANCE_FILE
+    return project_file(Path(path)).parent / "cache" / GLANCE_FILE
 
 
 def load_screen(path: Path) -> dict | None:
     """The screen kept for the project at ``path``, if it still fits it; None otherwise (no
     glance, a damaged one, or anything it was computed from changed)."""
-    file = _project_file(Path(path))
+    file = project_file(Path(path))
     try:
         glance = json.loads(glance_path(path).read_text(encoding="utf-8"))
         key, screen = dict(glance["key"]), glance["screen"]

@@ -321,6 +321,10 @@ class StudioFooter(Widget, can_focus=False):
 class TabSwitcher(ContentSwitcher):
     """The tabs' panes, one shown: ``active`` is the shown tab's id, as ``TabbedContent.active`` was."""
 
+    def __init__(self, *children, initial: str | None = None, **kwargs):
+        super().__init__(*children, initial=initial, **kwargs)
+        self._first_tab = initial or ""
+
     @property
     def active(self) -> str:
         return self.current or ""
@@ -331,10 +335,6 @@ class TabSwitcher(ContentSwitcher):
 
     def get_pane(self, tab: str) -> TabPane:
         return self.get_child_by_id(tab, TabPane)
-
-    def __init__(self, *children, initial: str | None = None, **kwargs):
-        super().__init__(*children, initial=initial, **kwargs)
-        self._first_tab = initial or ""
 
     def on_mount(self) -> None:
         # ContentSwitcher shows its first pane without its watcher (``current`` is still unset
