@@ -357,6 +357,24 @@ def test_a_kept_screen_is_not_drawn_once_anything_it_came_from_changed(forecast_
     assert "full_screen" not in _second_start(forecast_project, tmp_path)
 
 
+def test_a_kept_screen_of_the_wrong_shape_is_not_drawn(forecast_project, tmp_path):
+    # Its key still fits (only the screen's content is damaged): drawing it failed half-way through
+    # the first frame with a TypeError; now the start draws from the model, as a first start.
+    from geoloc_studio.app import screen_glance
+
+    _first_start(forecast_project, tmp_path)
+    path = screen_glance.glance_path(forecast_project)
+    kept = json.loads(path.read_text())
+    assert screen_glance.load_screen(forecast_project) == kept["screen"]
+    for damage in ({"status": ["x"]}, {"overview": {**kept["screen"]["overview"], "head": 5}},
+                   {"overview": {**kept["screen"]["overview"], "summary": [["route length", 3103]]}}):
+        path.write_text(json.dumps({**kept, "screen": {**kept["screen"], **damage}}))
+        assert screen_glance.load_screen(forecast_project) is None, damage
+    seen = _second_start(forecast_project, tmp_path)
+    assert "full_screen" not in seen and "failed" not in seen
+    assert "samples x 13 epochs" in _text(seen["validated_screen"])
+
+
 def test_a_kept_screen_never_stands_for_a_project_that_does_not_open(forecast_project, tmp_path, monkeypatch,
                                                                           capsys):
     # A screen kept for a project file that does not validate (as after an update of the app's

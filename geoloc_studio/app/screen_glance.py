@@ -81,9 +81,41 @@ def load_screen(path: Path) -> dict | None:
         key, screen = dict(glance["key"]), glance["screen"]
         forecast_glance = Path(key.pop("forecast_glance_file"))
         fits = key == _key(file, forecast_glance, list(key["inputs"]))
-    except (OSError, ValueError, KeyError, TypeError):
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return None
-    return screen if fits else None
+    # A screen of the wrong shape (a damaged or hand-edited file that kept its key) would fail
+    # half-way through the first frame: not drawn, the start draws from the model instead.
+    return screen if fits and _drawable(screen) else None
+
+
+def _strs(*values) -> bool:
+    return all(isinstance(v, str) for v in values)
+
+
+def _str_pairs(rows) -> bool:
+    return isinstance(rows, list) and all(isinstance(r, list) and len(r) == 2 and _strs(*r) for r in rows)
+
+
+def _summary_row(row) -> bool:
+    if not (isinstance(row, list) and len(row) == 2 and _strs(row[0])):
+        return False
+    value = row[1]
+    return _strs(value) or (isinstance(value, dict) and _strs(value.get("head"))
+                            and all(isinstance(value.get(k), list) and _strs(*value[k]) for k in ("pairs", "notes")))
+
+
+def _drawable(screen) -> bool:
+    """Whether ``screen`` has the shape the app's ``show_glance`` draws (what :func:`save_screen` wrote)."""
+    if not isinstance(screen, dict) or not isinstance(screen.get("overview"), dict):
+        return False
+    status, overview = screen.get("status"), screen["overview"]
+    head, summary = overview.get("head"), overview.get("summary")
+    return (isinstance(status, list) and len(status) == 4 and _strs(status[0]) and isinstance(status[1], bool)
+            and isinstance(status[2], int | float) and not isinstance(status[2], bool)
+            and (status[3] is None or _strs(status[3]))
+            and isinstance(head, list) and len(head) == 4 and _strs(*head[:3]) and _str_pairs(head[3])
+            and isinstance(overview.get("cached"), bool) and _str_pairs(overview.get("settings"))
+            and (summary is None or (isinstance(summary, list) and all(_summary_row(r) for r in summary))))
 
 
 def save_screen(project, forecast_glance: Path, screen: dict) -> None:
