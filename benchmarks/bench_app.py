@@ -14,7 +14,7 @@ Baselines measured in the same run:
 
 The first (untimed) launch of each checkout fills the bytecode cache and, as a user's first start
 does, leaves the project's caches: the forecast's glance and, since session 7, the start screen
-that later starts draw as their first frame (``app/screen_glance.py``). The timed launches are
+that later starts draw as their first frame (``geoloc_studio/screen_glance.py``). The timed launches are
 therefore second starts of an unchanged project. ``--first-start`` adds, in the same interleaved
 loop, launches with the kept screen removed first (``PROJECT/cache/app_screen_glance.json``), i.e.
 a project's first start, or one after its project file or an input changed.
@@ -39,7 +39,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from geoloc_studio.app.screen_glance import glance_path
+from geoloc_studio.screen_glance import glance_path
 
 ROOT = Path(__file__).resolve().parent.parent
 # The app keeps recent projects in the user's config dir: the benchmark's launches use a scratch one.

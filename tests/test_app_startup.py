@@ -257,7 +257,7 @@ async def test_the_overview_shows_paths_as_written_even_with_brackets_or_escapes
     assert "\x1b" not in shown and "x[2Jy" in shown
 
 
-# A second start: the screen kept from the first (app/screen_glance.py), drawn before pydantic loads.
+# A second start: the screen kept from the first (geoloc_studio/screen_glance.py), drawn before pydantic loads.
 CHILD_KEPT = r"""
 import json, sys
 from pathlib import Path
@@ -360,7 +360,7 @@ def test_a_kept_screen_is_not_drawn_once_anything_it_came_from_changed(forecast_
 def test_a_kept_screen_of_the_wrong_shape_is_not_drawn(forecast_project, tmp_path):
     # Its key still fits (only the screen's content is damaged): drawing it failed half-way through
     # the first frame with a TypeError; now the start draws from the model, as a first start.
-    from geoloc_studio.app import screen_glance
+    from geoloc_studio import screen_glance
 
     _first_start(forecast_project, tmp_path)
     path = screen_glance.glance_path(forecast_project)
@@ -379,7 +379,7 @@ def test_a_kept_screen_never_stands_for_a_project_that_does_not_open(forecast_pr
                                                                           capsys):
     # A screen kept for a project file that does not validate (as after an update of the app's
     # rules): the load's error replaces it, in the app and from the CLI.
-    from geoloc_studio.app import screen_glance
+    from geoloc_studio import screen_glance
     from geoloc_studio.app.loader import glance_path
     from geoloc_studio.cli.main import main
     from geoloc_studio.project import Project
@@ -389,7 +389,9 @@ def test_a_kept_screen_never_stands_for_a_project_that_does_not_open(forecast_pr
     kept = json.loads(screen_glance.glance_path(forecast_project).read_text())["screen"]
     toml = forecast_project / "project.toml"
     toml.write_text(toml.read_text().replace("antenna_height_m = 1.5", "antenna_height_m = -4"))
-    screen_glance.save_screen(project, glance_path(project), kept)  # keyed to the invalid file's bytes
+    # Keyed to the invalid file's text (the key is the text a handle read or wrote: Project.text).
+    project = Project(project.root, project.model, text=toml.read_text())
+    screen_glance.save_screen(project, glance_path(project), kept)
     assert screen_glance.load_screen(forecast_project) == kept
     seen = _second_start(forecast_project, tmp_path)
     assert "antenna_height_m" in seen["failed"]
@@ -398,3 +400,53 @@ def test_a_kept_screen_never_stands_for_a_project_that_does_not_open(forecast_pr
     drawn = _open_headless(monkeypatch, tmp_path)
     assert main(["open", str(forecast_project)]) == 1
     assert drawn == [True] and "antenna_height_m" in capsys.readouterr().err
+
+
+def _warm_and_as_drawn(seen: dict) -> str:
+    """The first frame of a start was the kept screen (no project model imported for it), and the
+    very screen the validated project then drew; its text."""
+    assert "full_screen" in seen, "a cold start: no screen kept for it"
+    assert seen["model_at_full_screen"] == [] and seen["full_screen_set"] is True
+    assert seen["full_screen"] == seen["validated_screen"]
+    return _text(seen["full_screen"])
+
+
+async def test_the_start_after_a_save_in_the_app_is_warm_and_draws_the_saved_project(forecast_project, tmp_path):
+    # A save rewrites project.toml, which the kept screen is keyed to: the start after it was a
+    # cold one until the save kept the screen a fresh start of the saved project draws.
+    from app_fixtures import open_and_wait
+    from geoloc_studio.app import edits
+    from geoloc_studio.app.studio import GeolocApp
+
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=(120, 40)) as pilot:
+        await open_and_wait(pilot, checks=False)
+        s = app.session
+        assert s.dirty  # the cached forecast's proposals, not saved yet
+        first, last = s.ordered_segments[0], s.ordered_segments[-1]
+        s.edit("note", edits.set_note(s.segments, first.id, "under the bridge"), first.id)
+        # The session's own state, which a fresh start does not have: the cursor far along the
+        # route, the last segment selected.
+        app.move_cursor(s.first_sample_in(last))
+        assert s.selected_id == last.id and s.cursor_m > 0
+        assert app.action_save() and not s.dirty
+        live = f"cursor {s.cursor_m:.1f} m"
+    full = _warm_and_as_drawn(_second_start(forecast_project, tmp_path))
+    # The saved project's screen: its segments and the forecast, saved (the first open's were
+    # unsaved proposals), the cursor at the start and the first segment selected.
+    assert "samples x 13 epochs" in full and f"{len(s.segments)} ({len(s.segments)} visual)" in full
+    assert "cursor 0.0 m" in full and f"selected {first.id}" in full
+    assert "unsaved" not in full and live not in full and f"selected {last.id}" not in full
+
+
+def test_the_start_after_a_map_build_records_itself_is_warm(forecast_project, tmp_path):
+    # A map build records itself in project.toml's map_builds (queued, then done or failed), from
+    # the app's job thread or the CLI: each start after it was a cold one.
+    from geoloc_studio.mapping.jobs import record_build
+    from geoloc_studio.project import Project
+
+    _first_start(forecast_project, tmp_path)
+    seg = Project.load(forecast_project).model.segments
+    record_build(forecast_project, seg[0].id if seg else "seg001", "drive1", "failed")
+    assert "drive1" in (forecast_project / "project.toml").read_text()
+    _warm_and_as_drawn(_second_start(forecast_project, tmp_path))

@@ -11,9 +11,10 @@ does not show comes after that screen is drawn, in a second worker: PROJ's check
 overview the Route map draws (a raster read when not cached). Without a fitting glance the
 open worker reads the cache itself, as before, and writes the glance for the next start.
 From a project's second start on, the first frame is its whole start screen as it was
-kept when it last opened (``app/screen_glance.py``: the Overview, the status line and the title,
-standard library only), drawn before pydantic is imported; the model then redraws it (the same
-screen), and a load error replaces it.
+kept when it last opened or was saved (``geoloc_studio/screen_glance.py``, standard library only;
+computed by ``forecast/start_screen.py``: the Overview, the status line and the title), drawn
+before pydantic is imported; the model then redraws it (the same screen), and a load error
+replaces it.
 Until the CRS has passed it is marked "checking", only quitting acts and the settings are
 text; a CRS that fails ends ``geoloc-studio open`` with the same error as before. Start-up is
 measured by ``benchmarks/bench_app.py`` at three moments: ``first_paint``, ``screen_drawn`` and
@@ -61,7 +62,7 @@ class Opening:
         # imports would hold the interpreter while it is drawn).
         self._starting = self.project_path is not None
         if self.project_path is not None:
-            from geoloc_studio.app.screen_glance import load_screen
+            from geoloc_studio.screen_glance import load_screen
 
             screen = load_screen(self.project_path)
             if screen is not None:
@@ -85,7 +86,7 @@ class Opening:
             return
         self.call_after_refresh(self._first_painted)
 
-    #: The first frame is the screen kept from the project's last start (``app/screen_glance.py``):
+    #: The first frame is the screen kept for this start (``geoloc_studio/screen_glance.py``):
     #: it stays until the project has loaded, greyed keys and all; an error replaces it.
     _glance_shown = False
 
@@ -93,7 +94,7 @@ class Opening:
         # The whole start screen in the first frame cost it 0.02 s of CPU more than the peek's few
         # lines; drawn in the frame after, 0.1 s (that frame laid out and drew everything again).
         self._glance_shown = True
-        from geoloc_studio.app.screen_glance import project_file
+        from geoloc_studio.screen_glance import project_file
 
         self._show_status(project_file(Path(self.project_path)).parent, *screen["status"])
         self.overview.add_class("-kept")
@@ -183,15 +184,13 @@ class Opening:
         self.user_config.add_recent(project.root)
         with reported(self, "saving the recent projects"):
             self.user_config.save()
-        from geoloc_studio.app.loader import glance_path
-        from geoloc_studio.app.screen_glance import forget_screen, save_screen
+        from geoloc_studio.forecast.start_screen import keep, start_screen
 
+        # The screen a fresh start draws, from the project and its forecast's glance (the same
+        # function as after a save), not what is on screen now.
+        s = self.session
         with reported(self, "keeping the start screen"):
-            if keep_screen:
-                save_screen(project, glance_path(project), {"status": self.main.status.facts,
-                                                            "overview": self.overview.glance()})
-            else:
-                forget_screen(project)
+            keep(project, start_screen(project, s.glance, s.route_length_m()) if keep_screen else None)
 
     async def _full_screen_drawn(self) -> None:
         self.screen_drawn.set()

@@ -22,6 +22,8 @@ from geoloc_studio.errors import GeolocError
 if TYPE_CHECKING:
     import numpy as np
 
+    from geoloc_studio.forecast.start_screen import SlotSummary
+
 # Tracks drawn this long either side of the time marker (a whole day of tracks hides the mask).
 TRACK_HALF_SPAN_S = 3600.0
 CONSTELLATION_KEYS = {"gps": "G", "galileo": "E", "glonass": "R", "beidou": "C", "qzss": "J"}
@@ -45,19 +47,6 @@ class JobView:
     log_tail: tuple[str, ...] = ()
     map_builds: tuple | None = None  # project.toml's map_builds as the job left them (terminal states)
     title: str | None = None  # what the job is, when it is not one segment's build from one drive
-
-
-@dataclass(frozen=True)
-class SlotSummary:
-    """The GLONASS slots row of the Overview: its text is ``str()``; the panel lays the pairs out
-    in columns, so that a slot and its vehicle (``R12 758``) are never split across two lines."""
-
-    head: str
-    pairs: tuple[str, ...]  # "R01 730": slot, then the vehicle holding it
-    notes: tuple[str, ...]  # the vehicles that keep their number, and why
-
-    def __str__(self) -> str:
-        return self.head + ", ".join(self.pairs) + "".join(f"; {n}" for n in self.notes)
 
 
 @dataclass
@@ -113,9 +102,11 @@ class Session:
         self._sky_cache = None
         self._glonass = None
         notes = []
-        forecast = data.forecast or data.glance  # (the glance's proposals are the forecast's)
-        if forecast is not None and not project.model.segments and forecast.segments:
-            proposed, _ = _edits().segments_from_result(forecast, [])
+        from geoloc_studio.forecast.start_screen import opening_segments
+
+        # (the glance's proposals are the forecast's; the same rule as the kept start screen's)
+        proposed, taken = opening_segments(project.model.segments, data.forecast or data.glance)
+        if taken:
             self.history.push(Snapshot(tuple(proposed), self.settings, "segments proposed by the cached forecast"))
             notes.append(f"{len(proposed)} segment(s) proposed by the cached forecast (not saved yet: ctrl+s)")
         segs = self.segments
@@ -368,18 +359,10 @@ class Session:
         return [short_label(str(n), str(c), int(slots.slot[k])) for k, (n, c) in enumerate(zip(f.sat_name, f.sat_constellation))]
 
     def glonass_summary(self) -> SlotSummary | None:
-        """The Overview's GLONASS row: how many GLONASS satellites have a slot, each slot's vehicle,
-        and the vehicles kept unlabelled with the reason (None when the forecast has no GLONASS).
-        From the forecast's glance: the first full screen shows it before the arrays load."""
-        g = self.glance
-        if g is None or not g.glonass:
-            return None
-        held = sorted((x.slot, x.label, x.vehicle) for x in g.glonass if x.slot)
-        return SlotSummary(
-            f"{len(held)} of {len(g.glonass)} in a slot by their orbit (ICD nominal slots, within 10°): ",
-            tuple(f"{label} {vehicle}" for _, label, vehicle in held),
-            tuple(f"{x.vehicle} keeps its number: {x.reason}" for x in g.glonass if not x.slot),
-        )
+        """The Overview's GLONASS row, from the forecast's glance (``forecast.start_screen.glonass_summary``)."""
+        from geoloc_studio.forecast.start_screen import glonass_summary
+
+        return glonass_summary(self.glance)
 
     def donut_data(self, labels: bool = True):
         """The sky donut at the cursor sample and epoch (None before a forecast)."""
@@ -420,37 +403,23 @@ class Session:
         return mode_per_sample(s.chainage_m, self.segments, unknown)
 
     def summary_rows(self) -> list[tuple[str, str | SlotSummary]] | None:
-        """The Overview's summary; the forecast's part from its glance (at start the route
-        samples and the forecast's arrays are not loaded yet: the glance has their numbers)."""
-        f, s = self.glance, self.samples
-        if s is not None:
-            length = float(s.chainage_m[-1]) if len(s.chainage_m) else 0.0
-        elif f is not None:
-            length = f.last_chainage_m
-        else:
+        """The Overview's summary (``forecast.start_screen.summary_rows``); the forecast's part from
+        its glance (at start the route samples and the forecast's arrays are not loaded yet: the
+        glance has their numbers)."""
+        from geoloc_studio.forecast.start_screen import summary_rows
+
+        length = self.route_length_m()
+        if length is None:
             return None
-        visual = [x for x in self.segments if x.mode == "visual"]
-        denied = sum(x.end_m - x.start_m for x in visual)
-        rows = [
-            ("route length", f"{length:,.0f} m"),
-            ("visual (GNSS-denied) length", f"{denied:,.0f} m  ({denied / length:.1%} of the route)" if length else "-"),
-            ("segments", f"{len(self.segments)} ({len(visual)} visual)"),
-            ("predicted map-pack storage", _edits().storage_text(denied, self.project.model.map_builds if self.project else ())),
-        ]
-        if f is not None:
-            rows.append(("forecast", f"{f.n_samples} samples x {f.n_epochs} epochs, {f.n_satellites} satellites"))
-            glonass = self.glonass_summary()
-            if glonass:
-                rows.append(("GLONASS slots", glonass))
-            n_unknown = f.n_unknown
-            if n_unknown:
-                rows.append(("unknown (DSM too small)", f"{f.unknown_length_m:,.0f} m, {n_unknown} samples: neither "
-                                                        "denied nor open; add DSM tiles (see the checks)"))
-            if self.forecast_outdated():
-                rows.append(("out of date", "the settings changed since this forecast: press f to re-run it"))
-            for w in f.warnings:
-                rows.append(("warning", w))
-        return rows
+        return summary_rows(length, self.segments, self.settings,
+                            self.project.model.map_builds if self.project else (), self.glance)
+
+    def route_length_m(self) -> float | None:
+        """The route's length from its samples, else from the forecast's glance (None: neither loaded)."""
+        s, f = self.samples, self.glance
+        if s is not None:
+            return float(s.chainage_m[-1]) if len(s.chainage_m) else 0.0
+        return None if f is None else f.last_chainage_m
 
     # ------------------------------------------------------------------ time of day
     def time_of_day(self):
@@ -593,6 +562,11 @@ class Session:
             except Exception:
                 model.segments, model.forecast, model.inputs.drives, model.map_builds = previous
                 raise
+            # The next start draws what a fresh start of the saved project shows (not this session's
+            # cursor or selection), kept now: otherwise every start after a save was a cold one.
+            from geoloc_studio.forecast.start_screen import keep_start_screen
+
+            keep_start_screen(self.project, self.route_length_m())
 
     @staticmethod
     def project_file_lock():

@@ -72,12 +72,14 @@ def run_add(args) -> int:
     from geoloc_studio.drives.coverage import format_coverage, project_coverage
     from geoloc_studio.drives.info import format_info
     from geoloc_studio.drives.project_drives import add_drive
+    from geoloc_studio.forecast.start_screen import keep_start_screen
     from geoloc_studio.project import Project
 
     project = Project.load(args.project)
     entry, info = add_drive(project, args.file, args.name, _topics(args.topic) or None)
     print(format_info(info))
     project.save()
+    keep_start_screen(project)  # the app's next start of the project stays a warm one
     print(f"added drive {entry.name!r} ({entry.path}) to {project.file}")
     rows = [r for r in project_coverage(project) if r.drive == entry.name]
     print(format_coverage(rows))

@@ -81,6 +81,7 @@ def run(args) -> int:
     from geoloc_studio.errors import UsageError
     from geoloc_studio.forecast import run_forecast
     from geoloc_studio.forecast.segments import update_auto_segments
+    from geoloc_studio.forecast.start_screen import keep_start_screen
     from geoloc_studio.forecast.summary import predict_storage, visual_length_m
     from geoloc_studio.fsutil import check_output
     from geoloc_studio.project import Project
@@ -105,6 +106,8 @@ def run(args) -> int:
     if [s.model_dump() for s in segments] != [s.model_dump() for s in project.model.segments]:
         project.model.segments = segments
         project.save()
+    # Saved or not, the cache and its glance are new: the app's next start draws from them at once.
+    keep_start_screen(project, result.route_length_m)
     denied_m = visual_length_m(segments)
     rows = segment_rows(result, segments)
     if args.samples_csv:

@@ -60,6 +60,7 @@ def record_build(project_root: Path, segment_id: str, drive: str, status: str, m
                  stats: dict | None = None) -> None:
     """Set the ``map_builds`` row of (segment, drive) in the project file (reloaded first, so
     edits made meanwhile are kept)."""
+    from geoloc_studio.forecast.start_screen import keep_start_screen
     from geoloc_studio.project import MapBuild, Project
 
     with _PROJECT_LOCK:
@@ -69,6 +70,8 @@ def record_build(project_root: Path, segment_id: str, drive: str, status: str, m
                              stats={k: v for k, v in (stats or {}).items() if isinstance(v, (int, float, str))}))
         project.model.map_builds = rows
         project.save()
+        # The app's next start draws the saved project's screen at once (the storage row counts the builds).
+        keep_start_screen(project)
 
 
 def build_inputs(project, segment_id: str, drive: str, geoid_height_m: float | None = None,

@@ -267,6 +267,11 @@ class Project:
         return self.root / PROJECT_FILE
 
     @property
+    def text(self) -> str | None:
+        """The project file's text as this handle last read or wrote it (None: neither yet)."""
+        return self._base_text
+
+    @property
     def cache_dir(self) -> Path:
         path = inside(self.root, CACHE_DIR)
         try:

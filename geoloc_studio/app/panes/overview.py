@@ -14,8 +14,8 @@ from geoloc_studio.app.messages import ForecastProgress, SettingsEdited
 from geoloc_studio.app.panes.base import Pane
 from geoloc_studio.app.session import Change
 from geoloc_studio.app.widgets.forecast_panel import ForecastPanel
-from geoloc_studio.app.widgets.inputs_panel import InputsPanel, head_of
-from geoloc_studio.app.widgets.settings_form import SettingsForm, settings_rows
+from geoloc_studio.app.widgets.inputs_panel import InputsPanel
+from geoloc_studio.app.widgets.settings_form import SettingsForm
 
 
 class OverviewPane(Pane):
@@ -67,25 +67,12 @@ class OverviewPane(Pane):
             self.forecast_panel.progress(0.0, "")
             self.forecast_panel.status("no forecast yet: press f (or the button) to run it")
 
-    def glance(self) -> dict:
-        """What the Overview shows of the open project (validated), as JSON for its next start
-        (``app/screen_glance.py``): what :meth:`show_glance` draws."""
-        s = self.session
-        return {"head": head_of(s.project), "cached": s.glance is not None,
-                "summary": [[k, v if isinstance(v, str) else {"head": v.head, "pairs": v.pairs, "notes": v.notes}]
-                            for k, v in s.summary_rows() or []] or None,
-                "settings": settings_rows(s.settings)}
-
     def show_glance(self, glance: dict) -> None:
-        """The Overview as :meth:`glance` kept it, while the project loads (drawn from the model once it has)."""
-        from geoloc_studio.app.session import SlotSummary
-
+        """The Overview as a fresh start draws it (``forecast.start_screen.start_screen``, kept for
+        this start), while the project loads (drawn from the model once it has)."""
         self.inputs.show_glance(glance["head"])
         self._show_cached(glance["cached"])
-        summary = glance["summary"]
-        self.forecast_panel.summary(summary and [
-            (k, v if isinstance(v, str) else SlotSummary(v["head"], tuple(v["pairs"]), tuple(v["notes"])))
-            for k, v in summary])
+        self.forecast_panel.summary(glance["summary"])
         self.settings_form.show_glance(glance["settings"])
 
     def show_unopened(self, error: str) -> None:

@@ -59,10 +59,13 @@ class ForecastPanel(Vertical):
 
 
 def _value(value):
-    """A summary value as text; the GLONASS slots (``session.SlotSummary``) as its sentence over
-    columns of ``R01 730`` pairs: wrapped as words, a pair broke across two lines."""
-    pairs = getattr(value, "pairs", None)
-    if pairs is None:
+    """A summary value as text; the GLONASS slots (``forecast.start_screen.SlotSummary``, or its
+    JSON form in a kept start screen) as its sentence over columns of ``R01 730`` pairs: wrapped
+    as words, a pair broke across two lines."""
+    if isinstance(value, dict):  # (the kept screen's form: drawn before that module is imported)
+        head, pairs, notes = value["head"], value["pairs"], value["notes"]
+    elif (pairs := getattr(value, "pairs", None)) is not None:
+        head, notes = value.head, value.notes
+    else:
         return str(value)
-    return Group(Text(value.head.rstrip(": ") + ":"), WordColumns(pairs, gap=2),
-                 *(Text(note) for note in value.notes))
+    return Group(Text(head.rstrip(": ") + ":"), WordColumns(pairs, gap=2), *(Text(note) for note in notes))

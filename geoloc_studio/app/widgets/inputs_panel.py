@@ -31,8 +31,8 @@ class InputsPanel(Static):
         self.update(Group(head, Text(""), Text("loading the project, its cached forecast and the map ...", style="dim")))
 
     def show_glance(self, head: list) -> None:
-        """What :meth:`show` showed of the project at its last start (``head_of``, kept in its
-        screen glance: ``app/screen_glance.py``) while it loads: the CRS marked as not yet checked."""
+        """What :meth:`show` shows of the project at a fresh start (``forecast.start_screen.head_of``,
+        kept for this start) while it loads: the CRS marked as not yet checked."""
         name, folder, description, rows = head
         self.update(Group(_head(name, folder, description, _crs_checking(rows)), Text(""),
                           Text("checking inputs...", style="dim")))
@@ -41,6 +41,8 @@ class InputsPanel(Static):
         self.update(Text(f"✖ {printable(error)}", style="bold red"))
 
     def show(self, project, findings: list | None, error: str | None = None) -> None:
+        from geoloc_studio.forecast.start_screen import head_of
+
         name, folder, description, rows = head_of(project)
         # Until PROJ has checked it (see Project.load's crs_later), the CRS is shown as not yet known good.
         head = _head(name, folder, description, _crs_checking(rows) if not project.crs_checked else rows)
@@ -68,15 +70,6 @@ class InputsPanel(Static):
                 grid.add_row(Text(mark, style=style), f.topic, body)
             parts.append(grid)
         self.update(Group(*parts))
-
-
-def head_of(project) -> tuple[str, str, str, list[tuple[str, str]]]:
-    """The project's name, folder, description and inputs as the panel shows them (the CRS unmarked)."""
-    m = project.model
-    route = m.inputs.route.path + (f" [{m.inputs.route.layer}]" if m.inputs.route.layer else "")
-    return (m.name, project.root.name, m.description,
-            [("CRS", m.crs), ("route", route), ("DSM", ", ".join(m.inputs.dsm)), ("DTM", m.inputs.dtm or ""),
-             ("elements", ", ".join(m.inputs.elements)), ("drives", ", ".join(d.name for d in m.inputs.drives) or "none")])
 
 
 def _crs_checking(rows: list[tuple[str, str]]) -> list[tuple[str, str]]:

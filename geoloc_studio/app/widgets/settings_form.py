@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from datetime import datetime
 from typing import TYPE_CHECKING
 
 from rich.text import Text
@@ -36,23 +35,6 @@ FIELD_HELP = {
     "merge_gap_m": "segments closer than this are merged, m",
     "margin_m": "safety margin added at both ends, m",
 }
-
-
-def field_names() -> list[str]:
-    """The settings' fields in the model's order (the project model loads after the first frame)."""
-    from geoloc_studio.project import ForecastSettings
-
-    return list(ForecastSettings.model_fields)
-
-
-def format_value(value) -> str:
-    if isinstance(value, datetime):
-        return value.strftime("%Y-%m-%dT%H:%M:%SZ")
-    if isinstance(value, list):
-        return ", ".join(value)
-    if isinstance(value, float):
-        return f"{value:g}"
-    return str(value)
 
 
 def parse_value(field: str, text: str):
@@ -105,13 +87,8 @@ def validate_field(settings: ForecastSettings, field: str, text: str) -> tuple[F
         return None, error_text(exc.errors()[0])
 
 
-def settings_rows(settings: ForecastSettings) -> list[tuple[str, str]]:
-    """Each setting's name and value as the form shows it."""
-    return [(name, format_value(getattr(settings, name))) for name in field_names()]
-
-
 def preview_table(values: list[tuple[str, str]]) -> Rows:
-    """The form's rows (``settings_rows``) as text, laid out as the fields will be (see :class:`SettingsForm`)."""
+    """The form's rows (``forecast.start_screen.settings_rows``) as text, laid out as the fields will be (see :class:`SettingsForm`)."""
     rows = []
     for name, value in values:
         rows.append((name, Text(f" {value}")))
@@ -154,6 +131,8 @@ class SettingsForm(VerticalScroll):
         """Mount the input fields in place of the text (once)."""
         if self.fields_built:
             return
+        from geoloc_studio.forecast.start_screen import field_names
+
         self.fields_built = True
         names = field_names()
         self.fields = {name: Input(id=f"set-{name}", classes="field-input", select_on_focus=False) for name in names}
@@ -163,10 +142,13 @@ class SettingsForm(VerticalScroll):
             self.show(self.settings)
 
     def show_glance(self, values: list[tuple[str, str]]) -> None:
-        """The values shown at the project's last start (``settings_rows``) while it loads: text, not fields."""
+        """The values a fresh start shows (``forecast.start_screen.settings_rows``, kept) while it loads: text, not fields."""
         self.preview.update(preview_table(values))
 
     def show(self, settings: ForecastSettings) -> None:
+        # (the project model has loaded: the forecast's numpy-free modules are cheap now)
+        from geoloc_studio.forecast.start_screen import format_value, settings_rows
+
         self.settings = settings
         if not self.fields_built:
             self.preview.update(preview_table(settings_rows(settings)))
@@ -205,6 +187,8 @@ class SettingsForm(VerticalScroll):
             self.post_message(SettingsEdited(new, name))
 
     def action_leave_field(self) -> None:
+        from geoloc_studio.forecast.start_screen import format_value
+
         focused = self.screen.focused
         if isinstance(focused, Input) and self.settings is not None:
             name = self._field(focused)

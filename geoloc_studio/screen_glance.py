@@ -1,23 +1,29 @@
-"""What the full start screen showed of a project, kept for its next start (standard library only).
+"""The app's start screen kept for a project's next start: its file, its key (standard library only).
 
 Session 6's forecast glance took numpy off the way to the full screen; what was left before it
 was the project model itself (pydantic's import and the model's classes: 0.15-0.2 s of CPU, the
-first frame waiting on the open worker). Once a project has opened (validated, its CRS checked,
-its forecast's arrays read), the app keeps what its start screen showed from the session: the
-Overview's inputs, the forecast's state and summary, the settings as text, the status line and
-the title, in ``PROJECT/cache/app_screen_glance.json``. The next start draws it in its first
-frame, without pydantic, when it fits, i.e. when everything that screen was computed from is
-unchanged:
+first frame waiting on the open worker). So the screen a fresh start draws (the Overview's
+inputs, the forecast's state and summary, the settings as text, the status line and the title;
+computed by :func:`geoloc_studio.forecast.start_screen.start_screen`) is kept in
+``PROJECT/cache/app_screen_glance.json`` by whoever opens or writes the project: the app at an
+open and at every save, the CLI commands that save the project, a map build recording itself.
+The next start draws it in its first frame, without pydantic, when it fits, i.e. when
+everything that screen was computed from is unchanged:
 
-- ``project.toml``'s bytes (loading and validating them is a function of these bytes alone);
+- ``project.toml``'s text (loading and validating it is a function of that text alone): the
+  text the model was read from or written as, not the file read again (a save by another
+  process in between must not key our screen to its file);
 - the project's folder (the title and the paths shown);
 - the forecast's glance file's bytes and the size and time of every file its inputs hash reads
   (DSM, DTM, elements, route): the summary shows the forecast only if it fits those files;
 - :data:`VERSION` and the package's version (what the app computes from them).
 
-The open worker then loads and validates the project as before: the keys stay greyed and the
-CRS marked "checking" until it has, the screen is redrawn from the model (the same content), and
-an error replaces the glance. A project whose open reported errors keeps no glance.
+The app's open worker then loads and validates the project as before: the keys stay greyed and
+the CRS marked "checking" until it has, the screen is redrawn from the model (the same content),
+and an error replaces the glance. A project whose open reported errors keeps no glance.
+
+A module of its own beside the packages (no pydantic, no project model: the app's first frame
+imports it) that every writer of the project file can reach, the map builds included.
 """
 
 from __future__ import annotations
@@ -49,6 +55,18 @@ def _sha256(path: Path) -> str | None:
         return None
 
 
+def _text_sha256(text: str) -> str:
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def _file_text_sha256(path: Path) -> str | None:
+    # Read as the project model reads it (UTF-8, universal newlines): the key is the text's.
+    try:
+        return _text_sha256(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError):
+        return None
+
+
 def _stat(path: str) -> list[int] | None:
     try:
         st = os.stat(path)
@@ -57,10 +75,10 @@ def _stat(path: str) -> list[int] | None:
     return [st.st_size, st.st_mtime_ns]
 
 
-def _key(file: Path, forecast_glance: Path, inputs: list[str]) -> dict:
+def _key(file: Path, text_sha256: str | None, forecast_glance: Path, inputs: list[str]) -> dict:
     return {
         "version": [VERSION, __version__],
-        "project_file": _sha256(file),
+        "project_file": text_sha256,
         "folder": str(file.parent.resolve()),
         "forecast_glance": _sha256(forecast_glance),
         "inputs": {p: _stat(p) for p in inputs},
@@ -80,7 +98,7 @@ def load_screen(path: Path) -> dict | None:
         glance = json.loads(glance_path(path).read_text(encoding="utf-8"))
         key, screen = dict(glance["key"]), glance["screen"]
         forecast_glance = Path(key.pop("forecast_glance_file"))
-        fits = key == _key(file, forecast_glance, list(key["inputs"]))
+        fits = key == _key(file, _file_text_sha256(file), forecast_glance, list(key["inputs"]))
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return None
     # A screen of the wrong shape (a damaged or hand-edited file that kept its key) would fail
@@ -119,12 +137,15 @@ def _drawable(screen) -> bool:
 
 
 def save_screen(project, forecast_glance: Path, screen: dict) -> None:
-    """Keep ``screen`` (what the start screen of ``project``, opened and validated, shows) for its
-    next start; ``forecast_glance``: the forecast's glance file the summary came from."""
+    """Keep ``screen`` (what a fresh start of ``project``, validated, draws) for its next start,
+    keyed to the text ``project`` was read from or written as; ``forecast_glance``: the
+    forecast's glance file the summary came from (or would have: its bytes are in the key)."""
     inp = project.model.inputs
     inputs = [str(project.resolve(p)) for p in [*inp.dsm, *([inp.dtm] if inp.dtm else []), *inp.elements,
                                                  inp.route.path]]
-    key = _key(project.file, forecast_glance, inputs)
+    text = project.text
+    key = _key(project.file, _text_sha256(text) if text is not None else _file_text_sha256(project.file),
+               forecast_glance, inputs)
     key["forecast_glance_file"] = str(forecast_glance)
     data = json.dumps({"key": key, "screen": screen}, indent=1, sort_keys=True).encode()
     path = glance_path(project.file)
@@ -137,6 +158,7 @@ def save_screen(project, forecast_glance: Path, screen: dict) -> None:
 
 
 def forget_screen(project) -> None:
-    """No screen kept for ``project`` (its open reported an error: the next start shows it again)."""
+    """No screen kept for ``project`` (its open reported an error, or its start screen cannot be
+    computed without reading the route: the next start draws from the model again)."""
     with contextlib.suppress(OSError):
         glance_path(project.file).unlink(missing_ok=True)
