@@ -4,20 +4,21 @@ from __future__ import annotations
 
 import difflib
 import os
+import tomllib
 from collections.abc import Callable
 from datetime import datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import tomlkit
 from pydantic import BaseModel, ValidationError
-from tomlkit.exceptions import ParseError
-from tomlkit.items import AoT, Table
 
 from geoloc_studio.errors import GeolocError
 from geoloc_studio.fsutil import atomic_write_bytes, atomic_write_text, file_lock, inside, resolve_path
 from geoloc_studio.project.merge import merge3
 from geoloc_studio.project.model import CRS_LATER, SCHEMA_VERSION, ProjectModel
+
+if TYPE_CHECKING:
+    import tomlkit
 
 PROJECT_FILE = "project.toml"
 LOCK_FILE = ".project.toml.lock"
@@ -171,6 +172,8 @@ def _sync(container: Any, data: dict) -> None:
     Unchanged values keep their formatting and comments; keys the model no longer has are
     removed; new keys are appended in model order.
     """
+    from tomlkit.items import AoT, Table
+
     for key in [k for k in container if k not in data]:
         del container[key]
     for key, value in data.items():
@@ -187,7 +190,7 @@ def _sync(container: Any, data: dict) -> None:
         container[key] = _item(value)
 
 
-def _sync_aot(aot: AoT, rows: list[dict]) -> None:
+def _sync_aot(aot: tomlkit.items.AoT, rows: list[dict]) -> None:
     while len(aot) > len(rows):
         del aot[len(aot) - 1]
     for i, row in enumerate(rows):
@@ -198,7 +201,9 @@ def _sync_aot(aot: AoT, rows: list[dict]) -> None:
 
 
 def _is_inline(item: Any) -> bool:
-    return isinstance(item, tomlkit.items.InlineTable)
+    from tomlkit.items import InlineTable
+
+    return isinstance(item, InlineTable)
 
 
 def _plain(item: Any) -> Any:
@@ -206,6 +211,8 @@ def _plain(item: Any) -> Any:
 
 
 def _item(value: Any) -> Any:
+    import tomlkit
+
     if isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
         aot = tomlkit.aot()
         for row in value:
@@ -255,12 +262,27 @@ class Project:
                  text: str | None = None):
         self.root = resolve_path(root)
         self.model = model
-        self._document = document if document is not None else tomlkit.document()
+        # The comment-preserving document (tomlkit) is parsed from ``text`` only when a save needs
+        # it: loading reads the values with tomllib, as tomlkit's import and parse cost every open
+        # (the app's first start waits for it) about 10 ms of CPU.
+        self._doc = document
+        self._doc_text = text
         # What the file held when this handle read or last wrote it: the base of the three-way
         # merge that keeps another process's save (see :meth:`save`).
         self._base = _dump(model)
         self._base_text = text
         self.crs_checked = True  # False from load(crs_later=True) until check_crs()
+
+    @property
+    def _document(self) -> tomlkit.TOMLDocument:
+        if self._doc is None:
+            self._doc = _document_of(self._doc_text, self.file)
+        return self._doc
+
+    def _read_from(self, text: str, model: ProjectModel) -> None:
+        """This handle now holds ``text`` (as read from the file) and its ``model``."""
+        self.model, self._doc, self._doc_text = model, None, text
+        self._base, self._base_text = _dump(model), text
 
     @property
     def file(self) -> Path:
@@ -297,8 +319,7 @@ class Project:
         if file.is_dir():
             raise ProjectError(file, [f"{file} is a folder, not a project file"])
         text = _read_text(file)
-        document, model = _parse(text, file, crs_later)
-        project = cls(file.parent, model, document, text)
+        project = cls(file.parent, _parse(text, file, crs_later), text=text)
         project.crs_checked = not crs_later
         return project
 
@@ -326,6 +347,8 @@ class Project:
     def to_toml(self) -> str:
         # Re-validate so that nothing invalid (set through a mutable list) is ever written.
         model = validate(_dump(self.model), self.file)
+        import tomlkit
+
         _sync(self._document, _dump(model))
         return tomlkit.dumps(self._document)
 
@@ -343,7 +366,7 @@ class Project:
             text = _read_text(self.file)
             if text == self._base_text:
                 return []
-            _, disk_model = _parse(text, self.file)
+            disk_model = _parse(text, self.file)
         except ProjectError:
             return ["(unreadable)"]
         _, _, taken = merge3(self._base, self._base, _dump(disk_model))
@@ -356,7 +379,7 @@ class Project:
         text = _read_text(self.file)
         if text == self._base_text:
             return []
-        document, disk_model = _parse(text, self.file)
+        disk_model = _parse(text, self.file)
         theirs = _dump(disk_model)
         ours = _dump(self.model)
         merged, conflicts, taken = merge3(self._base, ours, theirs)
@@ -365,15 +388,15 @@ class Project:
                 f"{key}: changed here and, meanwhile, on disk by another program; nothing saved. "
                 "Reload the project (your change is lost) or redo the other change" for key in conflicts])
         model = validate(merged, self.file)
-        self._document, self.model = document, model
-        self._base, self._base_text = theirs, text
+        # The disk's document (its comments and layout), the merged values synced into it at save.
+        self._read_from(text, disk_model)
+        self.model = model
         return taken
 
     def reload(self) -> None:
         """Drop this handle's unsaved changes and read the file again."""
         text = _read_text(self.file)
-        self._document, self.model = _parse(text, self.file)
-        self._base, self._base_text = _dump(self.model), text
+        self._read_from(text, _parse(text, self.file))
 
     def save(self) -> list[str]:
         """Write ``project.toml`` atomically; the previous version is kept as ``project.toml.bak``.
@@ -415,11 +438,23 @@ def _read_text(file: Path) -> str:
         raise ProjectError(file, [f"cannot read: {reason}"]) from None
 
 
-def _parse(text: str, file: Path, crs_later: bool = False) -> tuple[tomlkit.TOMLDocument, ProjectModel]:
+def _parse(text: str, file: Path, crs_later: bool = False) -> ProjectModel:
     try:
-        document = tomlkit.parse(text)
-        plain = document.unwrap()
-    except (ParseError, ValueError, OverflowError) as exc:  # tomlkit raises ValueError on some bad dates
+        plain = tomllib.loads(text)
+    except (ValueError, OverflowError) as exc:  # (TOMLDecodeError is a ValueError)
         raise ProjectError(file, [f"not valid TOML: {exc}"]) from None
     plain = migrate(plain, file)
-    return document, validate(plain, file, crs_later=crs_later)
+    return validate(plain, file, crs_later=crs_later)
+
+
+def _document_of(text: str | None, file: Path) -> tomlkit.TOMLDocument:
+    """The comment-preserving document of ``text`` (an empty one for None: a new project)."""
+    import tomlkit
+    from tomlkit.exceptions import ParseError
+
+    if text is None:
+        return tomlkit.document()
+    try:
+        return tomlkit.parse(text)
+    except (ParseError, ValueError, OverflowError) as exc:  # tomlkit raises ValueError on some bad dates
+        raise ProjectError(file, [f"not valid TOML: {exc}"]) from None
