@@ -450,3 +450,18 @@ def test_the_start_after_a_map_build_records_itself_is_warm(forecast_project, tm
     record_build(forecast_project, seg[0].id if seg else "seg001", "drive1", "failed")
     assert "drive1" in (forecast_project / "project.toml").read_text()
     _warm_and_as_drawn(_second_start(forecast_project, tmp_path))
+
+
+async def test_the_start_after_a_forecast_run_in_the_app_is_warm_and_shows_it(small_project, tmp_path):
+    # The app's forecast (`f`) rewrites the cache and its glance, which the kept screen is keyed
+    # to: the start after it was a cold one.
+    from app_fixtures import open_and_wait, wait_until
+    from geoloc_studio.app.studio import GeolocApp
+
+    app = GeolocApp(small_project)
+    async with app.run_test(size=(120, 40)) as pilot:
+        await open_and_wait(pilot, checks=False)
+        await pilot.press("f")
+        await wait_until(pilot, lambda: app.session.data.forecast is not None, 120, "the forecast")
+    full = _warm_and_as_drawn(_second_start(small_project, tmp_path))
+    assert "samples x 13 epochs" in full and "forecast loaded from the cache" in full

@@ -493,6 +493,12 @@ class Session:
         new_segments, disagreements = _edits().segments_from_result(result, self.segments)
         if self.history is not None and tuple(new_segments) != self.history.current.segments:
             self.history.push(Snapshot(tuple(new_segments), self.settings, "forecast"))
+        # The cache and its glance are new, so the kept start screen no longer fits them: keep the
+        # one a fresh start of the project as saved draws now (with this forecast if it was run with
+        # the saved settings, else with none, as that start would find it).
+        from geoloc_studio.forecast.start_screen import keep_start_screen
+
+        keep_start_screen(self.project, self.route_length_m())
         return disagreements
 
     def project_for_forecast(self):
