@@ -17,14 +17,18 @@ does, leaves the project's caches: the forecast's glance and, since session 7, t
 that later starts draw as their first frame (``geoloc_studio/screen_glance.py``). The timed launches are
 therefore second starts of an unchanged project. ``--first-start`` adds, in the same interleaved
 loop, launches with the kept screen removed first (``PROJECT/cache/app_screen_glance.json``), i.e.
-a project's first start, or one after its project file or an input changed.
+a project's first start, or one after its project file or an input changed. ``--after-build``
+adds launches each right after a map build recorded itself in ``project.toml`` (``record_build``,
+run by the launched checkout's own code, its status flipped so that the file changes each time):
+the start after a build or a save, which was a first start again until session 8 kept the screen
+at every write of the project file.
 
 Targets (issue 15): first useful paint and full screen <= 2x the bare app (0.5 s and 1.0 s on
 the sample), key -> donut <= 50 ms of our own work. Each moment also reports the child's CPU
 time (all threads): on a machine shared with other jobs the CPU-time ratio is the steadier.
 
     .venv/bin/python benchmarks/bench_app.py [--runs 3] [--project PROJECT] [--compare CHECKOUT]
-                                             [--no-bytecode-cache] [--first-start]
+                                             [--no-bytecode-cache] [--first-start] [--after-build]
 """
 
 from __future__ import annotations
@@ -90,6 +94,24 @@ class Bare(App):
         self.exit()
 Bare().run(headless=True, size=(160, 50))
 """
+
+
+# A map build recording itself (as the app's job thread or `geoloc-studio build-map` does).
+CHILD_RECORD = r"""
+import sys
+from pathlib import Path
+from geoloc_studio.mapping.jobs import record_build
+from geoloc_studio.project import Project
+root = Path(sys.argv[1])
+segments = Project.load(root).model.segments
+record_build(root, segments[0].id if segments else "seg001", "bench-build", sys.argv[2])
+"""
+
+
+def record_build_in(project: Path, status: str, root: Path = ROOT) -> None:
+    """``record_build`` of one (segment, drive) row with ``status``, by the checkout at ``root``."""
+    subprocess.run([sys.executable, "-c", CHILD_RECORD, str(project), status], capture_output=True, text=True,
+                   timeout=300, cwd=root, check=True, env=BENCH_ENV)
 
 
 def launch_s(code: str, *args: str, root: Path = ROOT) -> dict[str, tuple[float, float]]:
@@ -197,6 +219,8 @@ def main() -> None:
                         help="keep the shell's PYTHONDONTWRITEBYTECODE (our modules compiled at every launch)")
     parser.add_argument("--first-start", action="store_true",
                         help="also time first starts: each launch after removing the kept start screen")
+    parser.add_argument("--after-build", action="store_true",
+                        help="also time starts right after a map build recorded itself in project.toml")
     args = parser.parse_args()
     os.environ["XDG_CONFIG_HOME"] = BENCH_ENV["XDG_CONFIG_HOME"]  # the in-process app of the key benchmark too
 
@@ -209,9 +233,16 @@ def main() -> None:
             launch_s(CHILD_STUDIO, str(args.project), root=args.compare)
     print(f"bytecode cached: {'PYTHONDONTWRITEBYTECODE' not in BENCH_ENV}   load average {os.getloadavg()[0]:.1f}")
     # Interleaved, so that a change in the machine's load hits both alike.
-    bare, studio, other, studio_first, other_first = [], [], [], [], []
-    for _ in range(args.runs):
+    bare, studio, other, studio_first, other_first, studio_built, other_built = [], [], [], [], [], [], []
+    for run in range(args.runs):
         bare.append(launch_s(CHILD_BARE))
+        if args.after_build:  # (each such start keeps the screen again: the second starts stay second starts)
+            status = ("queued", "failed")[run % 2]
+            record_build_in(args.project, status)
+            studio_built.append(launch_s(CHILD_STUDIO, str(args.project)))
+            if args.compare:
+                record_build_in(args.project, ("failed", "queued")[run % 2], root=args.compare)
+                other_built.append(launch_s(CHILD_STUDIO, str(args.project), root=args.compare))
         if args.first_start:  # before the second starts: each first start keeps the screen again
             glance_path(args.project).unlink(missing_ok=True)
             studio_first.append(launch_s(CHILD_STUDIO, str(args.project)))
@@ -223,18 +254,21 @@ def main() -> None:
             other.append(launch_s(CHILD_STUDIO, str(args.project), root=args.compare))
     bare_wall, bare_cpu = [b["READY"][0] for b in bare], [b["READY"][1] for b in bare]
     print("launch (fresh process, `geoloc-studio open`, headless 160x50)")
-    print(f"  bare Textual app (baseline)    wall {ms(bare_wall)}   CPU {ms(bare_cpu)}")
+    print(f"  {'bare Textual app (baseline)':<35}  wall {ms(bare_wall)}   CPU {ms(bare_cpu)}")
     rows = [(mark, what, (("studio", studio), ("compare", other))) for mark, what in
             (("first_paint", "first useful paint"), ("screen_drawn", "full screen"), ("READY", "settings editable"))]
     if args.first_start:
         rows += [(mark, f"{what}, 1st start", (("studio", studio_first), ("compare", other_first))) for mark, what in
                  (("first_paint", "first paint"), ("screen_drawn", "full screen"))]
+    if args.after_build:
+        rows += [(mark, f"{what}, after a build", (("studio", studio_built), ("compare", other_built)))
+                 for mark, what in (("first_paint", "first paint"), ("screen_drawn", "full screen"))]
     for mark, what, checkouts in rows:
         for name, runs in checkouts:
             if not runs:
                 continue
             wall, cpu = [s[mark][0] for s in runs], [s[mark][1] for s in runs]
-            print(f"  {name} {what:<{29 - len(name)}}  wall {ms(wall)}   CPU {ms(cpu)}")
+            print(f"  {name} {what:<{34 - len(name)}}  wall {ms(wall)}   CPU {ms(cpu)}")
             print(f"    ratio to the bare app        wall {statistics.median(wall) / statistics.median(bare_wall):.2f}x   "
                   f"CPU {statistics.median(cpu) / statistics.median(bare_cpu):.2f}x   target <= 2x")
 
