@@ -64,14 +64,25 @@ CHILD_STUDIO = r"""
 import sys, threading, time
 import geoloc_studio.app.studio as studio
 run = studio.GeolocApp.run
+class Marked(threading.Event):
+    # The times are read as the app sets the event, in its own thread: read by the watching thread
+    # once it woke, the process's CPU time also counted what the open worker, started right after
+    # the first frame, ran in between (0-0.45 s of it in session 8's runs).
+    at = None
+    def set(self):
+        if self.at is None:
+            self.at = (time.time(), time.process_time())
+        super().set()
 def headless_run(app, *args, **kwargs):
+    names = [n for n in ("first_paint", "screen_drawn") if hasattr(app, n)]  # (a build from before them has neither)
+    for name in [*names, "ready"]:
+        setattr(app, name, Marked())
     def watch():
-        for name in ("first_paint", "screen_drawn"):  # (a build from before them has neither)
-            if hasattr(app, name):
-                getattr(app, name).wait()
-                print(f"{name} {time.time():.6f} {time.process_time():.6f}", flush=True)
+        for name in names:
+            getattr(app, name).wait()
+            print(f"{name} {getattr(app, name).at[0]:.6f} {getattr(app, name).at[1]:.6f}", flush=True)
         app.ready.wait()
-        print(f"READY {time.time():.6f} {time.process_time():.6f}", flush=True)
+        print(f"READY {app.ready.at[0]:.6f} {app.ready.at[1]:.6f}", flush=True)
         app.call_from_thread(app.exit)
     threading.Thread(target=watch, daemon=True).start()
     return run(app, headless=True, size=(160, 50))
