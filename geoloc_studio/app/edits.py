@@ -48,9 +48,3 @@ def set_note(segments: list, seg_id: str, note: str) -> list:
 def segments_from_result(result, existing: list) -> tuple[list, list]:
     """The forecast's proposals merged with the existing segments (manual ones always kept)."""
     return seg_ops.update_auto_segments(existing, result.segments)
-
-
-def storage_text(visual_length_m: float, map_builds=()) -> str:
-    from geoloc_studio.forecast.summary import predict_storage
-
-    return predict_storage(visual_length_m, map_builds).text()

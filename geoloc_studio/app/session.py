@@ -175,10 +175,6 @@ class Session:
         start before the forecast's arrays (``forecast``) load, and with them after."""
         return self.data.glance
 
-    def forecast_outdated(self) -> bool:
-        f = self.glance
-        return f is not None and self.settings is not None and f.outdated_for(self.settings)
-
     # ------------------------------------------------------------------ cursor, selection, time
     def move_cursor(self, index: int) -> Change:
         """Put the cursor on sample ``index`` (clamped); the segment under it becomes the selected one."""
