@@ -431,6 +431,7 @@ async def test_the_start_after_a_save_in_the_app_is_warm_and_draws_the_saved_pro
         assert s.selected_id == last.id and s.cursor_m > 0
         assert app.action_save() and not s.dirty
         live = f"cursor {s.cursor_m:.1f} m"
+    s.keeping.join(60)  # (kept in a thread: it hashes every input file)
     full = _warm_and_as_drawn(_second_start(forecast_project, tmp_path))
     # The saved project's screen: its segments and the forecast, saved (the first open's were
     # unsaved proposals), the cursor at the start and the first segment selected.
@@ -463,5 +464,6 @@ async def test_the_start_after_a_forecast_run_in_the_app_is_warm_and_shows_it(sm
         await open_and_wait(pilot, checks=False)
         await pilot.press("f")
         await wait_until(pilot, lambda: app.session.data.forecast is not None, 120, "the forecast")
+    app.session.keeping.join(60)
     full = _warm_and_as_drawn(_second_start(small_project, tmp_path))
     assert "samples x 13 epochs" in full and "forecast loaded from the cache" in full

@@ -88,6 +88,8 @@ class Session:
         self.job_selected: int | None = None
         self.job_objects: dict[int, object] = {}  # id -> MapJob (owned by the queue's thread)
         self.job_times = JobTimes()
+        # The thread keeping the start screen after the last save or forecast (tests join it).
+        self.keeping = None
 
     # ------------------------------------------------------------------ opening
     def open(self, project, data: StudioData) -> list[str]:
@@ -492,10 +494,13 @@ class Session:
         # The cache and its glance are new, so the kept start screen no longer fits them: keep the
         # one a fresh start of the project as saved draws now (with this forecast if it was run with
         # the saved settings, else with none, as that start would find it).
-        from geoloc_studio.forecast.start_screen import keep_start_screen
-
-        keep_start_screen(self.project, self.route_length_m())
+        self._keep_start_screen()
         return disagreements
+
+    def _keep_start_screen(self) -> None:
+        from geoloc_studio.forecast.start_screen import keep_start_screen_later
+
+        self.keeping = keep_start_screen_later(self.project, self.route_length_m())
 
     def project_for_forecast(self):
         """The project as edited (unsaved settings and segments included), without saving it."""
@@ -566,9 +571,7 @@ class Session:
                 raise
             # The next start draws what a fresh start of the saved project shows (not this session's
             # cursor or selection), kept now: otherwise every start after a save was a cold one.
-            from geoloc_studio.forecast.start_screen import keep_start_screen
-
-            keep_start_screen(self.project, self.route_length_m())
+            self._keep_start_screen()
 
     @staticmethod
     def project_file_lock():

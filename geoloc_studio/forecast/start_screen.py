@@ -17,6 +17,7 @@ import the app; the app's Overview and session draw these same rows from these f
 from __future__ import annotations
 
 import contextlib
+import threading
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
@@ -181,3 +182,16 @@ def keep_start_screen(project, route_length_m: float | None = None) -> None:
     be kept (a read-only cache) only leaves the next start cold: never an error of the save."""
     with contextlib.suppress(OSError, GeolocError):
         keep(project, start_screen(project, fitting_glance(project), route_length_m))
+
+
+def keep_start_screen_later(project, route_length_m: float | None = None) -> threading.Thread:
+    """:func:`keep_start_screen` in a thread of its own, on a copy of ``project`` as it is now
+    (its model and the text it was saved as, taken together): hashing the inputs (every DSM
+    tile's bytes) must not hold up the app's key that saved. Not a daemon: an app quit right
+    after a save still keeps the screen. Returns the thread (tests join it)."""
+    from geoloc_studio.project import Project
+
+    copy = Project(project.root, project.model.model_copy(deep=True), text=project.text)
+    thread = threading.Thread(target=keep_start_screen, args=(copy, route_length_m), name="keep the start screen")
+    thread.start()
+    return thread

@@ -70,8 +70,9 @@ def record_build(project_root: Path, segment_id: str, drive: str, status: str, m
                              stats={k: v for k, v in (stats or {}).items() if isinstance(v, (int, float, str))}))
         project.model.map_builds = rows
         project.save()
-        # The app's next start draws the saved project's screen at once (the storage row counts the builds).
-        keep_start_screen(project)
+    # The app's next start draws the saved project's screen at once (the storage row counts the
+    # builds); outside the lock, which an app's save waits for, as it hashes every input file.
+    keep_start_screen(project)
 
 
 def build_inputs(project, segment_id: str, drive: str, geoid_height_m: float | None = None,
