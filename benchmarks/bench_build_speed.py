@@ -99,9 +99,22 @@ VARIANTS = {
     # session 7: octave 0 with the mapper's iteration caps forced on (the default lifts them below
     # SfmConfig.ba_caps_min_keypoints, i.e. at octave 0: then oct0-depth = oct0-nocaps)
     "oct0-capped": ({}, {"sift_first_octave": 0, "ba_caps_min_keypoints": 0}, {}, {"outlier_test": "depth"}),
+    # session 8: octave 0 with more keypoints from more scales per octave and lower thresholds
+    # (a canyon's keyframes: 594 -> 806 / 1018 per keyframe, SIFT 0.36x / 0.45x octave -1's),
+    # the mapper uncapped (its caps rule counts keypoints: r6's ~1000 would be capped)
+    "oct0-r4": ({}, {"sift_first_octave": 0, "sift_octave_resolution": 4, "sift_peak_threshold": 0.002,
+                     "sift_edge_threshold": 20.0, "ba_caps_min_keypoints": 2000}, {}, {"outlier_test": "depth"}),
+    "oct0-r6": ({}, {"sift_first_octave": 0, "sift_octave_resolution": 6, "sift_peak_threshold": 0.001,
+                     "sift_edge_threshold": 20.0, "ba_caps_min_keypoints": 2000}, {}, {"outlier_test": "depth"}),
 }
+VARIANTS["oct0-depth-p6"] = ({}, {"sift_first_octave": 0, "pair_window_m": 4.5, "min_pair_neighbours": 6}, {},
+                             {"outlier_test": "depth"})  # octave 0 with 0.6x the pairs (seg-002's matching)
+R6 = VARIANTS["oct0-r6"]
+VARIANTS |= {  # oct0-r6 with other RANSAC and mapper seeds: is its straight narrow canyon luck?
+    f"oct0-r6-seed{k}": (R6[0], R6[1] | {"seed": k}, *R6[2:]) for k in (1, 2)}
 # what SfM's extraction and matching depend on: variants that differ only in other settings share them
-FRONT_SETTINGS = ("max_num_features", "extractor", "sift_first_octave", "matcher", "pair_window_m", "min_pair_neighbours",
+FRONT_SETTINGS = ("max_num_features", "extractor", "sift_first_octave", "sift_octave_resolution", "sift_peak_threshold",
+                  "sift_edge_threshold", "matcher", "pair_window_m", "min_pair_neighbours",
                   "match_ratio", "overlap", "quadratic_overlap", "seed", "deterministic", "num_threads")
 MADE: set[Path] = set()  # the shared fronts this run has written from a build's own workspace
 SHARED_FILES = ("keyframes", "keyframes.json", "keyframes.done.json", "sfm_extract.done.json",

@@ -147,6 +147,25 @@ def test_first_octave_zero_skips_the_doubled_image(keyframes, tmp_path, extracto
     assert got[0]["min"] > 100 and got[0]["median"] < 0.7 * got[-1]["median"]
 
 
+@pytest.mark.parametrize("extractor", ["colmap-pool", "opencv"])
+def test_the_sift_detector_settings_reach_the_extractor_and_key_the_extraction(keyframes, tmp_path, extractor):
+    # more scales per octave and lower peak and edge thresholds find more keypoints at octave 0
+    # (a canyon's keyframes: 594 -> 1018; docs/mapping.md, session 8), on either extractor
+    import dataclasses
+
+    from geoloc_studio.mapping.sfm import SIFT_DETECTOR, extract_step_key
+
+    images, names = keyframes
+    plain = SfmConfig(max_num_features=8000, extractor=extractor, sift_first_octave=0, num_threads=2)
+    dense = dataclasses.replace(plain, sift_octave_resolution=6, sift_peak_threshold=0.001, sift_edge_threshold=20.0)
+    got = {c.sift_octave_resolution: extract_in_name_order(tmp_path / f"r{c.sift_octave_resolution}.db", images,
+                                                           names, _reader(), c) for c in (plain, dense)}
+    assert got[6]["median"] > 1.2 * got[3]["median"]
+    base = extract_step_key(plain, "keyframes")
+    for name in SIFT_DETECTOR:  # features made under other detector settings are never reused
+        assert extract_step_key(dataclasses.replace(plain, **{name: getattr(dense, name)}), "keyframes") != base, name
+
+
 def _pairs_written(db_path, names, pairs):
     import pycolmap
 

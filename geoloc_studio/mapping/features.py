@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 
-CONTRAST_THRESHOLD = 0.02  # cv2.SIFT's; its 0.04 default finds ~35 % fewer keypoints than COLMAP's
-
 
 def opencv_sift(sift, grey: np.ndarray, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """Keypoints (n, 2) in COLMAP's pixel convention and their descriptors (n, 128) as COLMAP
@@ -30,21 +28,25 @@ def opencv_sift(sift, grey: np.ndarray, scale: float = 1.0) -> tuple[np.ndarray,
     return xy, np.minimum(np.round(512.0 * np.sqrt(d)), 255).astype(np.uint8)
 
 
-_COLMAP_EXTRACTORS: dict[tuple[int, int], object] = {}  # this process's COLMAP SIFT, made once per setting
+_COLMAP_EXTRACTORS: dict[tuple, object] = {}  # this process's COLMAP SIFT, made once per setting
 
 
-def colmap_sift_file(path: str, max_num_features: int, first_octave: int) -> tuple[np.ndarray, np.ndarray]:
-    """COLMAP's CPU SIFT (one thread) of the image at ``path`` in grey: keypoints (n, 2) and
+def colmap_sift_file(path: str, max_num_features: int, first_octave: int,
+                     detector: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """COLMAP's CPU SIFT (one thread) of the image at ``path`` in grey (``detector``: more
+    SiftExtractionOptions fields, e.g. ``peak_threshold``): keypoints (n, 2) and
     descriptors (n, 128, uint8); each worker process of ``sift_shard`` runs it (pycolmap holds
     the GIL while it extracts: two threads took as long as one, docs/mapping.md, session 7)."""
     import cv2
     import pycolmap
 
-    key = (max_num_features, first_octave)
+    key = (max_num_features, first_octave, tuple(sorted((detector or {}).items())))
     if key not in _COLMAP_EXTRACTORS:
         opts = pycolmap.FeatureExtractionOptions(num_threads=1, use_gpu=False)
         opts.sift.max_num_features = max_num_features
         opts.sift.first_octave = first_octave
+        for field, value in (detector or {}).items():
+            setattr(opts.sift, field, value)
         _COLMAP_EXTRACTORS[key] = pycolmap.FeatureExtractor.create(opts, pycolmap.Device.cpu)
     kp, desc = _COLMAP_EXTRACTORS[key].extract_from_uint8_array(cv2.imread(path, cv2.IMREAD_GRAYSCALE))
     return np.array([(k.x, k.y) for k in kp], np.float64).reshape(-1, 2), np.asarray(desc.data, np.uint8)

@@ -50,6 +50,12 @@ class SfmConfig:
     # faster, but relocalised 2 QA frames fewer at both canyons' far ends and bent the model of a
     # narrow canyon (keyframes 1.27 m off the truth; docs/mapping.md, session 7), so -1 stays the default.
     sift_first_octave: int = -1
+    # COLMAP's SIFT detector: scales per octave (3), the DoG peak threshold (0.02 / 3) and the
+    # edge threshold (10); more scales and lower thresholds find more keypoints at octave 0
+    # (a canyon's keyframes: 594 -> 1018 at 6 scales, 0.001, 20) for less than octave -1's cost
+    sift_octave_resolution: int = 3
+    sift_peak_threshold: float = 0.02 / 3
+    sift_edge_threshold: float = 10.0
     # "travel": the pairs of keyframes within pair_window_m of travel (their chainage, from GNSS or
     # image motion), matched and verified by COLMAP in num_threads processes of one thread each; "sequential":
     # COLMAP's match_sequential (each keyframe with its next ``overlap``), on one thread when
@@ -102,6 +108,15 @@ class SfmConfig:
     prior_robust_loss: bool = False
     # COLMAP's BA has no function tolerance (0): it runs to its cap; 100 took 3-10x as long for the same accuracy
     prior_max_iterations: int = 15
+
+
+# SfmConfig's COLMAP SIFT detector settings (SiftExtractionOptions' names without the prefix)
+SIFT_DETECTOR = ("sift_octave_resolution", "sift_peak_threshold", "sift_edge_threshold")
+
+
+def sift_detector(config: SfmConfig) -> dict:
+    """COLMAP's SiftExtractionOptions fields the config sets beyond the octave and the cap."""
+    return {f.removeprefix("sift_"): getattr(config, f) for f in SIFT_DETECTOR}
 
 
 def _watch(cancel: threading.Event | None, token, done: threading.Event, poll=None,
@@ -183,9 +198,7 @@ def run_sfm(
     # Each step's key holds only what changes its output, so a rerun with other mapping settings
     # keeps the SIFT and the matches (minutes), and other matching settings keep the SIFT.
     images_key = (read_marker(workspace, "keyframes") or {}).get("key", key)
-    k_extract = _step_key({f: getattr(config, f) for f in ("max_num_features", "extractor", "sift_first_octave")}
-                          | {"one_thread": config.deterministic and config.extractor == "colmap"},
-                          [images_key, "extract v4"])
+    k_extract = extract_step_key(config, images_key)
     reused = []  # steps whose outputs came from an earlier run
     if is_done(workspace, "sfm_extract", k_extract) and db_path.exists():
         reused.append("sfm_extract")
@@ -205,6 +218,9 @@ def run_sfm(
                 num_threads=1 if config.deterministic else config.num_threads, use_gpu=False)
             extraction.sift.max_num_features = config.max_num_features
             extraction.sift.first_octave = config.sift_first_octave
+            extraction.sift.octave_resolution = config.sift_octave_resolution
+            extraction.sift.peak_threshold = config.sift_peak_threshold
+            extraction.sift.edge_threshold = config.sift_edge_threshold
             poll = _heartbeat(progress, 0.0, f"extracting SIFT from {len(names)} keyframes")
             _run_cancellable(pycolmap.extract_features, cancel, "feature extraction", poll, database_path=db_path,
                              image_path=images, image_names=names, camera_mode=pycolmap.CameraMode.SINGLE,
@@ -323,6 +339,14 @@ MAPPER_SETTINGS = ("init_min_tri_angle_deg", "init_max_forward_motion", "seed", 
                    "ba_global_max_refinements", "ba_local_max_refinements", "ba_caps_min_keypoints")
 
 
+def extract_step_key(config: SfmConfig, images_key: str) -> str:
+    """The SIFT step's key: the settings that change its keypoints (features made under others
+    are not reused) and the keyframes they come from."""
+    return _step_key({f: getattr(config, f) for f in ("max_num_features", "extractor", "sift_first_octave", *SIFT_DETECTOR)}
+                     | {"one_thread": config.deterministic and config.extractor == "colmap"},
+                     [images_key, "extract v4"])
+
+
 def map_step_key(config: SfmConfig, k_match: str) -> str:
     """The mapping step's key: every setting in MAPPER_SETTINGS (a model mapped under others is
     not reused) and the matches it stands on."""
@@ -393,7 +417,8 @@ class _SiftShards:
         self.procs = []
         for k in range(n):
             job = {"images": str(images), "names": names[k::n], "out": str(work), "stop": str(self.stop),
-                   "max_num_features": config.max_num_features, "first_octave": config.sift_first_octave}
+                   "max_num_features": config.max_num_features, "first_octave": config.sift_first_octave,
+                   "detector": sift_detector(config)}
             (work / f"job{k}.json").write_text(json.dumps(job))
             with (work / f"shard{k}.log").open("w") as log:
                 self.procs.append(subprocess.Popen(
@@ -436,7 +461,7 @@ def extract_in_name_order(db_path: Path, images: Path, names: list[str], reader,
     import cv2
     import pycolmap
 
-    from geoloc_studio.mapping.features import CONTRAST_THRESHOLD, colmap_sift_file, opencv_sift
+    from geoloc_studio.mapping.features import colmap_sift_file, opencv_sift
 
     pycolmap.Database.open(str(db_path)).close()  # import_images wants the database to exist
     pycolmap.import_images(db_path, images, pycolmap.CameraMode.SINGLE, names, reader)
@@ -453,9 +478,14 @@ def extract_in_name_order(db_path: Path, images: Path, names: list[str], reader,
 
         def one(name: str) -> tuple[np.ndarray, np.ndarray]:
             if config.extractor == "colmap-pool":
-                return colmap_sift_file(str(images / name), config.max_num_features, config.sift_first_octave)
+                return colmap_sift_file(str(images / name), config.max_num_features, config.sift_first_octave,
+                                        sift_detector(config))
             if not hasattr(local, "sift"):
-                local.sift = cv2.SIFT_create(nfeatures=config.max_num_features, contrastThreshold=CONTRAST_THRESHOLD)
+                # OpenCV divides its contrast threshold by the scales per octave, COLMAP does not
+                local.sift = cv2.SIFT_create(nfeatures=config.max_num_features,
+                                             nOctaveLayers=config.sift_octave_resolution,
+                                             contrastThreshold=config.sift_peak_threshold * config.sift_octave_resolution,
+                                             edgeThreshold=config.sift_edge_threshold)
             grey = cv2.imread(str(images / name), cv2.IMREAD_GRAYSCALE)
             return opencv_sift(local.sift, grey, scale=2.0 ** -(config.sift_first_octave + 1))
 

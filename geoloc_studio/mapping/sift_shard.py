@@ -3,7 +3,8 @@
 so two threads of it took as long as one).
 
 Run as ``python -m geoloc_studio.mapping.sift_shard JOB``, JOB a JSON file: ``images`` (folder),
-``names`` (this shard's), ``out`` (folder), ``max_num_features``, ``first_octave``, ``stop``
+``names`` (this shard's), ``out`` (folder), ``max_num_features``, ``first_octave``, ``detector``
+(more SIFT options), ``stop``
 (a path). Writes ``out/<name>.npz`` (``xy``, ``desc``) atomically for each name in turn, and
 stops between images once the stop file exists. A process, not a multiprocessing worker: a
 build may run inside a dask worker, which is daemonic and may not have multiprocessing children.
@@ -30,7 +31,8 @@ def run(job: dict) -> None:
     for name in job["names"]:
         if Path(job["stop"]).exists():
             return
-        xy, desc = colmap_sift_file(str(Path(job["images"]) / name), job["max_num_features"], job["first_octave"])
+        xy, desc = colmap_sift_file(str(Path(job["images"]) / name), job["max_num_features"], job["first_octave"],
+                                    job["detector"])
         buf = io.BytesIO()
         np.savez(buf, xy=xy, desc=desc)
         atomic_write_bytes(Path(job["out"]) / f"{name}.npz", buf.getvalue())
