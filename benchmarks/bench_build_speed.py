@@ -112,6 +112,10 @@ VARIANTS["oct0-depth-p6"] = ({}, {"sift_first_octave": 0, "pair_window_m": 4.5, 
 R6 = VARIANTS["oct0-r6"]
 VARIANTS |= {  # oct0-r6 with other RANSAC and mapper seeds: is its straight narrow canyon luck?
     f"oct0-r6-seed{k}": (R6[0], R6[1] | {"seed": k}, *R6[2:]) for k in (1, 2)}
+VARIANTS |= {f"new-seed{k}": ({}, {"seed": k}) for k in (1, 2)}  # the default under other seeds
+# ... and its GNSS-prior BA run to session 4's 100 iterations (not 15): does it straighten a bent model?
+VARIANTS["new-seed2-prior100"] = ({}, {"seed": 2, "prior_max_iterations": 100})
+VARIANTS["oct0-r6-prior100"] = (R6[0], R6[1] | {"prior_max_iterations": 100}, *R6[2:])
 # what SfM's extraction and matching depend on: variants that differ only in other settings share them
 FRONT_SETTINGS = ("max_num_features", "extractor", "sift_first_octave", "sift_octave_resolution", "sift_peak_threshold",
                   "sift_edge_threshold", "matcher", "pair_window_m", "min_pair_neighbours",

@@ -48,11 +48,15 @@ class SfmConfig:
     # pixels, for keypoints finer than the image's own pixels; 0 starts at the image as it is
     # (OpenCV's extractor: the image halved before its always-doubling SIFT). 0 builds 1.7-2.9x
     # faster, but relocalised 2 QA frames fewer at both canyons' far ends and bent the model of a
-    # narrow canyon (keyframes 1.27 m off the truth; docs/mapping.md, session 7), so -1 stays the default.
+    # narrow canyon (keyframes 1.27 m off the truth; docs/mapping.md, session 7; with more
+    # keypoints too, session 8), so -1 stays the default.
     sift_first_octave: int = -1
-    # COLMAP's SIFT detector: scales per octave (3), the DoG peak threshold (0.02 / 3) and the
-    # edge threshold (10); more scales and lower thresholds find more keypoints at octave 0
-    # (a canyon's keyframes: 594 -> 1018 at 6 scales, 0.001, 20) for less than octave -1's cost
+    # COLMAP's SIFT detector (OpenCV's the same, its contrast threshold = peak x scales): scales
+    # per octave (3), the DoG peak threshold (0.02 / 3) and the edge threshold (10). At octave 0,
+    # 6 scales, 0.001 and 20 find 1.6-1.7x the keypoints on the canyons (~1000 a keyframe) for
+    # 0.45x octave -1's SIFT, but did not hold the models straight (the narrow canyon bent 3-4 m
+    # under 2 of 3 seeds, a wide one 8 m) and on the textured sample street gave 1929 keypoints
+    # at 0.87x octave -1's SIFT: an option, not the default (docs/mapping.md, session 8)
     sift_octave_resolution: int = 3
     sift_peak_threshold: float = 0.02 / 3
     sift_edge_threshold: float = 10.0
