@@ -115,6 +115,18 @@ VARIANTS |= {  # oct0-r6 with other RANSAC and mapper seeds: is its straight nar
 VARIANTS |= {f"new-seed{k}": ({}, {"seed": k}) for k in (1, 2)}  # the default under other seeds
 # ... and its GNSS-prior BA run to session 4's 100 iterations (not 15): does it straighten a bent model?
 VARIANTS["new-seed2-prior100"] = ({}, {"seed": 2, "prior_max_iterations": 100})
+VARIANTS["new-seed2-nocaps"] = ({}, {"seed": 2, "ba_caps_min_keypoints": 10**6})  # the mapper's BAs uncapped
+VARIANTS |= {f"new-seed{k}-back-s4": ({}, BACK_S4 | {"seed": k}, {"final_ba_max_iterations": 50})  # session 4's back end
+             for k in (1, 2)}
+VARIANTS |= {  # which of session 5's mapper settings bends it: each one back to session 4's
+    "new-seed2-ratio1.1": ({}, {"seed": 2, "ba_global_ratio": 1.1}),
+    "new-seed1-ratio1.1": ({}, {"seed": 1, "ba_global_ratio": 1.1}),
+    "new-ratio1.1": ({}, {"ba_global_ratio": 1.1}),
+    "oct0-depth-ratio1.1": ({}, {"sift_first_octave": 0, "ba_global_ratio": 1.1}, {}, {"outlier_test": "depth"}),
+    "oct0-depth-p6-ratio1.1": ({}, VARIANTS["oct0-depth-p6"][1] | {"ba_global_ratio": 1.1}, {}, {"outlier_test": "depth"}),
+    "new-seed2-redundant": ({}, {"seed": 2, "ba_global_ignore_redundant_points": False}),
+    "new-seed2-refine": ({}, {"seed": 2, "ba_global_max_refinements": 5, "ba_local_max_refinements": 2}),
+}
 VARIANTS["oct0-r6-prior100"] = (R6[0], R6[1] | {"prior_max_iterations": 100}, *R6[2:])
 # what SfM's extraction and matching depend on: variants that differ only in other settings share them
 FRONT_SETTINGS = ("max_num_features", "extractor", "sift_first_octave", "sift_octave_resolution", "sift_peak_threshold",
