@@ -88,7 +88,7 @@ def test_colmap_sift_on_two_workers_runs_outside_the_callers_process(keyframes, 
     extract_in_name_order(tmp_path / "p.db", images, names, _reader(), SfmConfig(num_threads=2, max_num_features=800))
     assert features._COLMAP_EXTRACTORS == {}
     extract_in_name_order(tmp_path / "t.db", images, names, _reader(), SfmConfig(num_threads=1, max_num_features=800))
-    assert list(features._COLMAP_EXTRACTORS) == [(800, -1)]
+    assert [key[:2] for key in features._COLMAP_EXTRACTORS] == [(800, -1)]  # (cap, octave, detector)
     assert _features(tmp_path / "p.db") == _features(tmp_path / "t.db")
 
 
