@@ -305,6 +305,44 @@ async def test_cancel_forecast(small_project):
         assert app.overview.forecast_panel.bar.progress == (0.0 if cancelled else 1.0)
 
 
+async def test_progress_posted_late_by_a_cancelled_forecast_leaves_the_bar_alone(small_project):
+    """A thread worker turns CANCELLED as soon as it is cancelled, while its thread runs on to its
+    next cancel check: what that thread posted meanwhile arrives after the cancel was handled
+    (issue 15's bar at 57 %; test_cancel_forecast met it only when load slowed the forecast past
+    the second that ``pilot.press`` waits for the app to go idle). Driven in that order here."""
+    import asyncio
+    import threading
+
+    from geoloc_studio.app.messages import ForecastProgress
+
+    app = GeolocApp(small_project)
+    async with app.run_test(size=SIZE) as pilot:
+        await open_and_wait(pilot, checks=False)
+        pane = app.overview
+        # The actions the keys run, without pilot's wait for idle (which lets the forecast finish).
+        await app.run_action("run_forecast")
+        worker = pane._forecast_worker
+        async with asyncio.timeout(120):
+            while not pane._last_progress:  # its first step shown: the run takes seconds more
+                await asyncio.sleep(0.01)
+        await app.run_action("cancel_forecast")
+        log = app.main.query_one("#log-panel")
+        await wait_until(pilot, lambda: ("warning", "forecast cancelled") in log.entries, 120, "the cancel")
+        assert app.session.data.forecast is None
+        status = str(pane.forecast_panel.status_line.render())
+        # What the run's thread posted before it saw the cancel, posted from a thread after it;
+        # then a callback queued behind it on the same pane: once that has run, it was handled.
+        late = threading.Thread(target=pane.post_message, args=(ForecastProgress(worker, 0.57, "horizon masks"),))
+        late.start()
+        late.join()
+        handled = threading.Event()
+        pane.call_later(handled.set)
+        await wait_until(pilot, handled.is_set, 30, "the late message handled")
+        assert pane.forecast_panel.bar.progress == 0.0
+        assert str(pane.forecast_panel.status_line.render()) == status == (
+            "forecast cancelled; the previous result (if any) is kept")
+
+
 async def test_map_zoom_pan_and_clicks_move_the_cursor(forecast_project):
     app = GeolocApp(forecast_project)
     async with app.run_test(size=SIZE) as pilot:

@@ -18,8 +18,11 @@ if TYPE_CHECKING:  # the app's first screen imports this module before the sessi
 
 
 class ForecastProgress(Message):
-    def __init__(self, fraction: float, text: str):
+    """How far the forecast run by ``worker`` got (the handler drops what a finished run posted)."""
+
+    def __init__(self, worker: Any, fraction: float, text: str):
         super().__init__()
+        self.worker = worker
         self.fraction = fraction
         self.text = text
 

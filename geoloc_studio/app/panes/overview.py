@@ -154,7 +154,7 @@ class OverviewPane(Pane):
             now = time.perf_counter()
             if now - last[0] > 0.1 or fraction >= 1.0:
                 last[0] = now
-                self.post_message(ForecastProgress(fraction, text))
+                self.post_message(ForecastProgress(worker, fraction, text))
 
         result = run_forecast(project, progress=progress, cancel=cancel, use_cache=use_cache)
         return result, time.perf_counter() - t0
@@ -171,6 +171,12 @@ class OverviewPane(Pane):
 
     @on(ForecastProgress)
     def _forecast_progress(self, message: ForecastProgress) -> None:
+        # A cancelled thread worker turns CANCELLED at once while its thread runs on to its next
+        # cancel check, and what it posted meanwhile lands after forecast_failed reset the bar
+        # (the bar at 57 % and "57 % horizon masks" after "forecast cancelled"; issue 15).
+        worker = message.worker
+        if worker is not self._forecast_worker or worker.is_cancelled or not worker.is_running:
+            return
         self._last_progress = f"{message.fraction:.0%} {message.text}"
         elapsed = time.perf_counter() - self._forecast_t0
         self.forecast_panel.progress(message.fraction, f"{self._last_progress}   elapsed {elapsed:.1f} s")
