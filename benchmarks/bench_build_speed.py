@@ -50,6 +50,10 @@ from geoloc_studio.mapping.stages import read_marker
 BACK_S4 = {"ba_global_ratio": 1.1, "ba_global_ignore_redundant_points": False, "ba_global_max_iterations": -1,
            "ba_global_max_refinements": 5, "ba_local_max_iterations": -1, "ba_local_max_refinements": 2,
            "prior_max_iterations": 100}
+# the mapper settings of sessions 5-7's default (with FAST_MAPPER's, its iteration caps): 2.2-2.6x less mapping CPU,
+# but the narrow canyon bent under seeds 1 and 2; since session 8 the default is session 4's mapper ("map-s4")
+BACK_S5 = {"ba_global_ratio": 1.5, "ba_global_ignore_redundant_points": True, "ba_global_max_iterations": 20,
+           "ba_global_max_refinements": 1, "ba_local_max_iterations": 10, "ba_local_max_refinements": 1}
 FAST_MAPPER = {"ba_global_ratio": 1.5, "ba_global_ignore_redundant_points": True, "ba_global_max_refinements": 1,
                "ba_local_max_refinements": 1}
 # name -> (keyframe settings, SfM settings[, georef settings[, cleanup settings]]); "old" is the SfM path before issue 13
@@ -113,21 +117,33 @@ R6 = VARIANTS["oct0-r6"]
 VARIANTS |= {  # oct0-r6 with other RANSAC and mapper seeds: is its straight narrow canyon luck?
     f"oct0-r6-seed{k}": (R6[0], R6[1] | {"seed": k}, *R6[2:]) for k in (1, 2)}
 VARIANTS |= {f"new-seed{k}": ({}, {"seed": k}) for k in (1, 2)}  # the default under other seeds
+# sessions 5-7's default (the "new-seed2-*" below are it with one change), under seeds 0, 1, 2
+VARIANTS |= {"back-s5": ({}, BACK_S5)} | {f"back-s5-seed{k}": ({}, BACK_S5 | {"seed": k}) for k in (1, 2)}
 # ... and its GNSS-prior BA run to session 4's 100 iterations (not 15): does it straighten a bent model?
-VARIANTS["new-seed2-prior100"] = ({}, {"seed": 2, "prior_max_iterations": 100})
-VARIANTS["new-seed2-nocaps"] = ({}, {"seed": 2, "ba_caps_min_keypoints": 10**6})  # the mapper's BAs uncapped
+VARIANTS["new-seed2-prior100"] = ({}, BACK_S5 | {"seed": 2, "prior_max_iterations": 100})
+VARIANTS["new-seed2-nocaps"] = ({}, BACK_S5 | {"seed": 2, "ba_caps_min_keypoints": 10**6})  # the mapper's BAs uncapped
 VARIANTS |= {f"new-seed{k}-back-s4": ({}, BACK_S4 | {"seed": k}, {"final_ba_max_iterations": 50})  # session 4's back end
              for k in (1, 2)}
 VARIANTS |= {  # which of session 5's mapper settings bends it: each one back to session 4's
-    "new-seed2-ratio1.1": ({}, {"seed": 2, "ba_global_ratio": 1.1}),
-    "new-seed1-ratio1.1": ({}, {"seed": 1, "ba_global_ratio": 1.1}),
-    "new-ratio1.1": ({}, {"ba_global_ratio": 1.1}),
+    "new-seed2-ratio1.1": ({}, BACK_S5 | {"seed": 2, "ba_global_ratio": 1.1}),
+    "new-seed1-ratio1.1": ({}, BACK_S5 | {"seed": 1, "ba_global_ratio": 1.1}),
+    "new-ratio1.1": ({}, BACK_S5 | {"ba_global_ratio": 1.1}),
     "oct0-depth-ratio1.1": ({}, {"sift_first_octave": 0, "ba_global_ratio": 1.1}, {}, {"outlier_test": "depth"}),
     "oct0-depth-p6-ratio1.1": ({}, VARIANTS["oct0-depth-p6"][1] | {"ba_global_ratio": 1.1}, {}, {"outlier_test": "depth"}),
-    "new-seed2-redundant": ({}, {"seed": 2, "ba_global_ignore_redundant_points": False}),
-    "new-seed2-refine": ({}, {"seed": 2, "ba_global_max_refinements": 5, "ba_local_max_refinements": 2}),
+    "new-seed2-redundant": ({}, BACK_S5 | {"seed": 2, "ba_global_ignore_redundant_points": False}),
+    "new-seed2-refine": ({}, BACK_S5 | {"seed": 2, "ba_global_max_refinements": 5, "ba_local_max_refinements": 2}),
 }
 VARIANTS["oct0-r6-prior100"] = (R6[0], R6[1] | {"prior_max_iterations": 100}, *R6[2:])
+# session 8 (seed-robust default): session 4's mapper with the GNSS-prior and final BA caps
+# ("map-s4": ratio 1.1, redundant points kept, mapper uncapped, 5/2 refinements; the default since),
+# and only the two levers that each straightened seed 2 ("map-r11-ref": ratio 1.1 + 5/2 refinements,
+# session 5's caps and redundant points skipped), under seeds 0, 1, 2
+MAPPER_S4 = {k: v for k, v in BACK_S4.items() if k != "prior_max_iterations"}
+R11_REF = BACK_S5 | {"ba_global_ratio": 1.1, "ba_global_max_refinements": 5, "ba_local_max_refinements": 2}
+for _name, _sfm in (("map-s4", MAPPER_S4), ("map-r11-ref", R11_REF)):
+    VARIANTS[_name] = ({}, _sfm)
+    VARIANTS |= {f"{_name}-seed{k}": ({}, _sfm | {"seed": k}) for k in (1, 2)}
+VARIANTS |= {f"back-s4-seed{k}": VARIANTS[f"new-seed{k}-back-s4"] for k in (1, 2)}
 # what SfM's extraction and matching depend on: variants that differ only in other settings share them
 FRONT_SETTINGS = ("max_num_features", "extractor", "sift_first_octave", "sift_octave_resolution", "sift_peak_threshold",
                   "sift_edge_threshold", "matcher", "pair_window_m", "min_pair_neighbours",
