@@ -81,8 +81,9 @@ TASK_SKY_TEST = Cost(2.0e-8, "sample-epoch-satellite", "benchmarks/bench_scale.p
 KEYFRAME = Cost(0.887, "keyframe", "docs/mapping.md seg-002 on session 5's main: 330 s of stages besides the "
                 "incremental mapping for 372 keyframes")
 #: ... and incremental mapping with their square (its bundle adjustments grow with the model).
-KEYFRAME_PAIR = Cost(6.29e-4, "keyframe^2", "docs/mapping.md seg-002 on session 5's main: incremental mapping "
-                     "87 s for 372 keyframes")
+#: (session 4's mapper, the default again since session 8: session 5's was 2.4x faster but bent a narrow canyon)
+KEYFRAME_PAIR = Cost(1.52e-3, "keyframe^2", "docs/mapping.md seg-002 on session 4's main: incremental mapping "
+                     "211 s for 372 keyframes")
 
 
 @dataclass

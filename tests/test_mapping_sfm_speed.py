@@ -243,25 +243,31 @@ def test_a_damaged_database_fails_matching_naming_it_and_colmaps_reason(tmp_path
 
 
 def test_the_mapper_settings_reach_colmap_and_key_the_mapping_step():
-    """The mapper's bundle-adjustment settings (docs/mapping.md, the back of SfM: on the 245 m
-    canyon 2.2x less CPU with the same accuracy) go to COLMAP as set, and each one keys the
-    mapping step: a model mapped under other settings is never reused."""
+    """The mapper's bundle-adjustment settings go to COLMAP as set, and each one keys the mapping
+    step: a model mapped under other settings is never reused. The default is COLMAP's own mapper
+    (docs/mapping.md, session 8: session 5's faster one bent the narrow canyon under seeds 1 and 2)."""
     import dataclasses
+
+    import pycolmap
 
     from geoloc_studio.mapping.sfm import MAPPER_SETTINGS, incremental_options, map_step_key
 
     cfg = SfmConfig()
     opts = incremental_options(cfg, keypoints_median=1600)
-    assert opts.mapper.ba_global_ignore_redundant_points3D is True
-    assert opts.ba_global_frames_ratio == opts.ba_global_points_ratio == 1.5
-    assert (opts.ba_global_max_num_iterations, opts.ba_global_max_refinements) == (20, 1)
-    assert (opts.ba_local_max_num_iterations, opts.ba_local_max_refinements, opts.mapper.ba_local_num_images) == (10, 1, 6)
+    colmap = pycolmap.IncrementalPipelineOptions()
+    assert opts.mapper.ba_global_ignore_redundant_points3D is colmap.mapper.ba_global_ignore_redundant_points3D is False
+    assert opts.ba_global_frames_ratio == opts.ba_global_points_ratio == colmap.ba_global_frames_ratio == 1.1
+    assert (opts.ba_global_max_num_iterations, opts.ba_global_max_refinements) == (-1, 5)
+    assert (opts.ba_local_max_num_iterations, opts.ba_local_max_refinements, opts.mapper.ba_local_num_images) == (-1, 2, 6)
     assert opts.num_threads == 1 and opts.random_seed == opts.mapper.random_seed == 0  # deterministic
-    # keyframes with few keypoints (first octave 0: ~560 on the 160 m canyon) are mapped with
-    # COLMAP's own iteration limits: capped, that model bent (docs/mapping.md, session 7)
-    few = incremental_options(cfg, keypoints_median=cfg.ba_caps_min_keypoints - 1)
+    # caps set: keyframes with few keypoints (first octave 0: ~560 on the 160 m canyon) are still
+    # mapped with COLMAP's own iteration limits: capped, that model bent (docs/mapping.md, session 7)
+    capped = dataclasses.replace(cfg, ba_global_max_iterations=20, ba_local_max_iterations=10, ba_global_max_refinements=1)
+    many = incremental_options(capped, keypoints_median=1600)
+    assert (many.ba_global_max_num_iterations, many.ba_local_max_num_iterations) == (20, 10)
+    few = incremental_options(capped, keypoints_median=cfg.ba_caps_min_keypoints - 1)
     assert (few.ba_global_max_num_iterations, few.ba_local_max_num_iterations) == (-1, -1)
-    assert (few.ba_global_max_refinements, few.ba_local_max_refinements) == (1, 1)
+    assert (few.ba_global_max_refinements, few.ba_local_max_refinements) == (1, 2)
     base = map_step_key(cfg, "matches")
     for name in MAPPER_SETTINGS:
         value = getattr(cfg, name)

@@ -84,20 +84,25 @@ class SfmConfig:
     # on one thread too (see extractor, matcher)
     deterministic: bool = True
     # The incremental mapper's bundle adjustments (COLMAP's defaults in brackets). Its global BA
-    # runs when the model has grown by this factor (1.1, frames and points alike), on the points
-    # that add coverage only (COLMAP 3.12+; all), at most this many iterations (-1: COLMAP's own)
+    # runs when the model has grown by this factor (1.1, frames and points alike), on every point or
+    # (True) only those that add coverage (COLMAP 3.12+; all), at most this many iterations (-1: COLMAP's own)
     # and rounds of re-triangulation (5); its local BA over this many images (6), at most this
-    # many iterations (-1) and rounds (2). The GNSS-prior BA and the final BA re-solve the whole
-    # model afterwards, so the mapper's own BAs need only keep registration on track: the same
-    # keyframe RMSE and QA in a fraction of the time (docs/mapping.md, the back of SfM)
-    ba_global_ratio: float = 1.5
-    ba_global_ignore_redundant_points: bool = True
-    ba_global_max_iterations: int = 20
-    ba_global_max_refinements: int = 1
+    # many iterations (-1) and rounds (2). Session 5's faster settings (1.5, redundant points
+    # skipped, 20 / 10 iterations, 1 / 1 rounds: 2.2-2.6x less mapping CPU on three scenes) mapped
+    # the narrow canyon straight only by the seed's luck: under SfmConfig.seed 1 / 2 its keyframes
+    # were 0.184 / 1.936 m off the truth (seed 0: 0.031). COLMAP's own mapper settings map it
+    # straight under seeds 0, 1, 2 (0.031 / 0.033 / 0.032 m) for ~1.6x the CPU after matching;
+    # ratio 1.1 alone or with 5 / 2 rounds still bent seed 1 (1.37 / 1.17 m).
+    # The GNSS-prior and final BAs keep their caps: session 4's 100 / 50 iterations added no
+    # accuracy (docs/mapping.md, session 8: the default's back end is seed-robust)
+    ba_global_ratio: float = 1.1
+    ba_global_ignore_redundant_points: bool = False
+    ba_global_max_iterations: int = -1
+    ba_global_max_refinements: int = 5
     ba_local_num_images: int = 6
-    ba_local_max_iterations: int = 10
-    ba_local_max_refinements: int = 1
-    # The two iteration caps above bind only where the keyframes have at least this many SIFT
+    ba_local_max_iterations: int = -1
+    ba_local_max_refinements: int = 2
+    # The two iteration caps above, when set (>= 0), bind only where the keyframes have at least this many SIFT
     # keypoints (their median): with fewer (first octave 0: 560-730) each iteration is cheap and
     # a capped BA left the 160 m canyon's model bent (keyframes 2.58 m off the truth); uncapped
     # it mapped straight for about the capped one's CPU (docs/mapping.md, session 7)

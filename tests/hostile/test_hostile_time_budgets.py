@@ -64,9 +64,11 @@ def test_build_map_of_a_long_segment_is_refused_at_the_default_limit(capsys, tmp
     (world.project / "project.toml").write_text(toml + '\n[[segments]]\nid = "seg-001"\nstart_m = 0.0\nend_m = 5000.0\n'
                                                 'mode = "visual"\nsource = "manual"\n')
     world.freeze()
+    # the mapping's keyframe^2 term is ~92 % of it (session 4's mapper, the default since session 8):
+    # the per-keyframe part falls under the tenth that the message names
     text = assert_refused(run(capsys, "build-map", world.project, "--segment", "seg-001", "--drive", "d"), 1,
                           "project.toml", "seg-001", "5,020 m with margins", "6,693 keyframes",
-                          "keyframes at the measured", "keyframe^2s", "more than --max-hours 8",
+                          "about 20.6 h", "keyframe^2s at the measured", "more than --max-hours 8",
                           "a larger --spacing-m")
     assert "docs/mapping.md" in text
     assert not (world.project / "maps").exists()
