@@ -272,6 +272,47 @@ async def test_real_build_shows_progress_and_the_pack_numbers(tmp_path):
         assert build.stats["points"] == manifest["counts"]["points"]
 
 
+async def test_progress_posted_late_by_a_cancelled_drives_read_leaves_the_line_alone(forecast_project):
+    """A re-read cancels the old read (the worker is exclusive), whose thread runs on through
+    inspect_project_drives: what it posts after the new read is done used to overwrite the line the
+    new read ended with. Driven in that order here (as the forecast's late progress is)."""
+    import threading
+
+    from textual.worker import WorkerState
+
+    from geoloc_studio.app.messages import DrivesProgress
+    from geoloc_studio.app.panes.drives import DrivesPane
+
+    _with_drives(forecast_project)
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=SIZE) as pilot:
+        await open_on_drives_tab(pilot)
+        pane = app.main.pane(DrivesPane)
+        pane.read_drives()
+        old = pane._read_worker
+        pane.read_drives()  # the re-read (as after adding a drive): cancels the first
+        new = pane._read_worker
+        assert old is not new
+        await wait_until(pilot, lambda: new.state == WorkerState.SUCCESS, 120, "the re-read")
+        # The re-read's end is handled before a callback queued behind it on the same pane.
+        done = threading.Event()
+        pane.call_later(done.set)
+        await wait_until(pilot, done.is_set, 30, "the re-read handled")
+        assert old.is_cancelled
+        status = str(pane.panel.status_line.render())
+        assert status == "1 of 2 drive(s) missing or unreadable"
+        # What the old read's thread posted on its way through the drives, after all that.
+        late = threading.Thread(target=pane.post_message,
+                                args=(DrivesProgress(old, 0.5, "drive mapping: missing"),))
+        late.start()
+        late.join()
+        handled = threading.Event()
+        pane.call_later(handled.set)
+        await wait_until(pilot, handled.is_set, 30, "the late message handled")
+        assert str(pane.panel.status_line.render()) == status
+        assert not pane.panel.bar.display
+
+
 async def test_drives_columns_that_tell_drives_apart_fit_80_columns(forecast_project):
     _with_drives(forecast_project)
     app = GeolocApp(forecast_project)

@@ -70,8 +70,11 @@ class SegmentChosen(Message):
 
 
 class DrivesProgress(Message):
-    def __init__(self, fraction: float, text: str):
+    """How far the drives read run by ``worker`` got (the handler drops what an old read posted)."""
+
+    def __init__(self, worker: Any, fraction: float, text: str):
         super().__init__()
+        self.worker = worker
         self.fraction = fraction
         self.text = text
 

@@ -9,6 +9,7 @@ from rich.text import Text
 from textual import on, work
 from textual.app import ComposeResult
 from textual.widget import Widget
+from textual.worker import Worker, get_current_worker
 
 from geoloc_studio.app.actions import Action
 from geoloc_studio.app.messages import DriveChosen, DrivesProgress
@@ -27,6 +28,7 @@ class DrivesPane(Pane):
     def __init__(self) -> None:
         super().__init__(id="drives-pane")
         self.panel = DrivesPanel(id="drives-panel")
+        self._read_worker: Worker | None = None
 
     def compose(self) -> ComposeResult:
         yield self.panel
@@ -70,24 +72,30 @@ class DrivesPane(Pane):
 
     # ------------------------------------------------------------------ reading the drives
     def read_drives(self, select: str | None = None) -> None:
-        self._read(self.session.project, select)
+        self._read_worker = self._read(self.session.project, select)
 
     @work(thread=True, exclusive=True, name="drives", exit_on_error=False)
     def _read(self, project, select: str | None):
         from geoloc_studio.drives.project_drives import inspect_project_drives
 
+        worker = get_current_worker()
         last = [0.0]
 
         def progress(fraction: float, text: str) -> None:
             now = time.perf_counter()
             if now - last[0] > 0.1 or fraction >= 1.0:
                 last[0] = now
-                self.post_message(DrivesProgress(fraction, text))
+                self.post_message(DrivesProgress(worker, fraction, text))
 
         return inspect_project_drives(project, progress=progress), select
 
     @on(DrivesProgress)
     def _progress(self, message: DrivesProgress) -> None:
+        # A re-read cancels the old read (exclusive), whose thread runs on to the end of
+        # inspect_project_drives: what it posts after the new read is done would overwrite its text.
+        worker = message.worker
+        if worker is not self._read_worker or worker.is_cancelled or not worker.is_running:
+            return
         self.panel.progress(message.fraction, message.text)
 
     def drives_done(self, outcome) -> None:
