@@ -182,7 +182,18 @@ async def test_build_job_fails_fast_with_a_clear_error_and_keeps_unsaved_edits(t
         assert offered == ["poor: no frames in seg-001 ± margin (the build will fail)"]
         await pilot.press("enter")  # the one drive
         await wait_until(pilot, lambda: any(j.status == "failed" for j in app.session.jobs.values()), 60, "the job to fail")
-        await pilot.pause(0.2)
+
+        def failure_shown() -> bool:
+            # The tab switch, the job's panels and the log entry land after the job's status.
+            rows = _cells(app.main.query_one("#jobs-table"))
+            return (app.main.query_one("#tabs").active == "jobs" and bool(rows) and rows[0][3] == "failed"
+                    and "keyframes: only 0 frames" in _shown(app.main.query_one("#job-numbers"))
+                    and "failed: keyframes" in _shown(app.main.query_one("#job-log"))
+                    and any(level == "error" and "failed: keyframes" in text
+                            for level, text in app.main.query_one("#log-panel").entries)
+                    and bool(app.session.project.model.map_builds))
+
+        await wait_until(pilot, failure_shown, 60, "the failed job shown")
         assert app.main.query_one("#tabs").active == "jobs"
         job = app.session.jobs[1]
         assert (job.segment_id, job.drive, job.status) == ("seg-001", "poor", "failed")
@@ -254,7 +265,15 @@ async def test_real_build_shows_progress_and_the_pack_numbers(tmp_path):
         await wait_until(pilot, lambda: any("press q again" in n.message for n in app._notifications), 10, "the warning")
         assert app.is_running
         await wait_until(pilot, progressed, 600, "the build")
-        await pilot.pause(0.2)
+
+        def pack_shown() -> bool:
+            # The pack's numbers, the table's 100 % and the recorded build land after the job's status.
+            rows = _cells(app.main.query_one("#jobs-table"))
+            builds = app.session.project.model.map_builds
+            return (bool(rows) and "100%" in rows[0][4] and "MB" in _shown(app.main.query_one("#job-numbers"))
+                    and bool(builds) and builds[0].status == "done")
+
+        await wait_until(pilot, pack_shown, 60, "the pack's numbers shown")
         job = app.session.jobs[1]
         assert (job.drive, job.status) == ("mapping", "done"), job.error
         # Progress went through running states between 0 and 1 before it finished.

@@ -204,7 +204,7 @@ def test_open_with_a_bad_project_exits_1_and_says_why(tmp_path, monkeypatch, cap
 
 
 async def test_the_footer_is_one_widget_greyed_in_the_first_frame_then_alive_in_place(forecast_project, monkeypatch):
-    from app_fixtures import open_and_wait
+    from app_fixtures import open_and_wait, wait_until
     from geoloc_studio.app.screens.main import StudioFooter
     from geoloc_studio.app.studio import GeolocApp
 
@@ -219,7 +219,8 @@ async def test_the_footer_is_one_widget_greyed_in_the_first_frame_then_alive_in_
     app = GeolocApp(forecast_project)
     async with app.run_test(size=(160, 50)) as pilot:
         await open_and_wait(pilot, checks=False)
-        await pilot.pause(0.2)
+        # The footer redraws with its keys alive some frames after the project is ready.
+        await wait_until(pilot, lambda: bool(drawn) and drawn[-1].get("save", False), what="the keys alive")
         footer = app.screen.query_one(StudioFooter)
         # One widget, not one per key (each styled, laid out and drawn in the first frame).
         assert not footer.children

@@ -49,7 +49,8 @@ async def test_a_failing_worker_is_logged_once_and_the_app_carries_on(tmp_path):
         await wait_until(pilot, lambda: app.main is not None, what="the main screen")
         log = app.log_pane.log_panel
         await wait_until(pilot, lambda: any(level == "error" for level, _ in log.entries), what="the error")
-        await pilot.pause(0.2)
+        # The title is set after the error is logged (call_next): once it is, the failure was handled.
+        await wait_until(pilot, lambda: app.sub_title == "no project", what="the title")
         errors = [t for level, t in log.entries if level == "error"]
         assert len(errors) == 1 and errors[0].startswith("opening the project failed: ")
         assert str(tmp_path / "nowhere") in errors[0]
