@@ -17,6 +17,13 @@ from textual.worker import Worker, WorkerState
 from geoloc_studio.errors import CancelledError, GeolocError
 
 
+def posted_by_current(worker: Worker, current: Worker | None) -> bool:
+    """Whether a message ``worker`` posted comes from ``current``, the run still under way: a
+    cancelled thread worker turns CANCELLED at once while its thread runs on to its next cancel
+    check, so what it posts meanwhile (or a replaced run's posts) lands after its end was shown."""
+    return worker is current and not worker.is_cancelled and worker.is_running
+
+
 def describe_error(exc: BaseException) -> tuple[str, str]:
     """(one line for the user, the traceback for the log: empty for our own, expected errors)."""
     if isinstance(exc, GeolocError):

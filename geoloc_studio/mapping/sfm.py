@@ -227,9 +227,8 @@ def run_sfm(
                 num_threads=1 if config.deterministic else config.num_threads, use_gpu=False)
             extraction.sift.max_num_features = config.max_num_features
             extraction.sift.first_octave = config.sift_first_octave
-            extraction.sift.octave_resolution = config.sift_octave_resolution
-            extraction.sift.peak_threshold = config.sift_peak_threshold
-            extraction.sift.edge_threshold = config.sift_edge_threshold
+            for field, value in sift_detector(config).items():
+                setattr(extraction.sift, field, value)
             poll = _heartbeat(progress, 0.0, f"extracting SIFT from {len(names)} keyframes")
             _run_cancellable(pycolmap.extract_features, cancel, "feature extraction", poll, database_path=db_path,
                              image_path=images, image_names=names, camera_mode=pycolmap.CameraMode.SINGLE,

@@ -16,7 +16,7 @@ from geoloc_studio.app.messages import DriveChosen, DrivesProgress
 from geoloc_studio.app.panes.base import Pane
 from geoloc_studio.app.session import Change
 from geoloc_studio.app.widgets.drives_panel import DrivesPanel, DrivesTable
-from geoloc_studio.app.workers import reported
+from geoloc_studio.app.workers import posted_by_current, reported
 
 
 class DrivesPane(Pane):
@@ -93,8 +93,7 @@ class DrivesPane(Pane):
     def _progress(self, message: DrivesProgress) -> None:
         # A re-read cancels the old read (exclusive), whose thread runs on to the end of
         # inspect_project_drives: what it posts after the new read is done would overwrite its text.
-        worker = message.worker
-        if worker is not self._read_worker or worker.is_cancelled or not worker.is_running:
+        if not posted_by_current(message.worker, self._read_worker):
             return
         self.panel.progress(message.fraction, message.text)
 

@@ -16,6 +16,7 @@ from geoloc_studio.app.session import Change
 from geoloc_studio.app.widgets.forecast_panel import ForecastPanel
 from geoloc_studio.app.widgets.inputs_panel import InputsPanel
 from geoloc_studio.app.widgets.settings_form import SettingsForm
+from geoloc_studio.app.workers import posted_by_current
 
 
 class OverviewPane(Pane):
@@ -174,8 +175,7 @@ class OverviewPane(Pane):
         # A cancelled thread worker turns CANCELLED at once while its thread runs on to its next
         # cancel check, and what it posted meanwhile lands after forecast_failed reset the bar
         # (the bar at 57 % and "57 % horizon masks" after "forecast cancelled"; issue 15).
-        worker = message.worker
-        if worker is not self._forecast_worker or worker.is_cancelled or not worker.is_running:
+        if not posted_by_current(message.worker, self._forecast_worker):
             return
         self._last_progress = f"{message.fraction:.0%} {message.text}"
         elapsed = time.perf_counter() - self._forecast_t0
