@@ -144,6 +144,18 @@ for _name, _sfm in (("map-s4", MAPPER_S4), ("map-r11-ref", R11_REF)):
     VARIANTS[_name] = ({}, _sfm)
     VARIANTS |= {f"{_name}-seed{k}": ({}, _sfm | {"seed": k}) for k in (1, 2)}
 VARIANTS |= {f"back-s4-seed{k}": VARIANTS[f"new-seed{k}-back-s4"] for k in (1, 2)}
+# session 9: the default until session 9 (keyframes every 0.75 m = every frame, COLMAP's registration floor of 30
+# PnP inliers), and keyframes every 1.5 m (every 2nd frame of drives 0.8 m apart) on session 8's mapper (map-s4):
+# with the floor of 30 (session 8's new-1.5m) the narrow canyon's model broke in two where a keyframe had 20-25 inliers;
+# with 20 (the default since), under seeds 0, 1, 2
+VARIANTS["s8"] = ({"spacing_m": 0.75}, {"abs_pose_min_num_inliers": 30})
+VARIANTS["s1.5-reg30"] = ({"spacing_m": 1.5}, {"abs_pose_min_num_inliers": 30})
+VARIANTS |= {"s1.5-reg20": ({"spacing_m": 1.5}, {"abs_pose_min_num_inliers": 20})} | {
+    f"s1.5-reg20-seed{k}": ({"spacing_m": 1.5}, {"abs_pose_min_num_inliers": 20, "seed": k}) for k in (1, 2)}
+# ... and each keyframe paired with its next 5 (not 10): the same 7.5 m of travel as today's 10 at 0.75 m
+S15_N5 = {"abs_pose_min_num_inliers": 20, "min_pair_neighbours": 5}
+VARIANTS |= {"s1.5-reg20-n5": ({"spacing_m": 1.5}, S15_N5)} | {
+    f"s1.5-reg20-n5-seed{k}": ({"spacing_m": 1.5}, S15_N5 | {"seed": k}) for k in (1, 2)}
 # what SfM's extraction and matching depend on: variants that differ only in other settings share them
 FRONT_SETTINGS = ("max_num_features", "extractor", "sift_first_octave", "sift_octave_resolution", "sift_peak_threshold",
                   "sift_edge_threshold", "matcher", "pair_window_m", "min_pair_neighbours",

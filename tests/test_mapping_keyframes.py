@@ -32,6 +32,21 @@ def test_spacing_follows_gnss_chainage_where_backed():
     assert len(idx) == len(chain)
 
 
+def test_the_default_takes_every_second_frame_of_a_drive_with_frames_0_8_m_apart():
+    """The default spacing (1.5 m, session 9: the mapping's cost grows with the keyframes squared)
+    takes every 2nd frame of the sample drives (8 m/s at 10 Hz), by GNSS chainage and by image
+    motion alike (the sample's seg-002 is mostly placed by image motion)."""
+    chain = np.arange(0, 80, 0.8)
+    flow = np.full(len(chain), 0.8 * 38.0)  # seg-002's calibration: 38 px per metre
+    idx, _ = select_keyframes(chain, np.ones(len(chain), bool), flow, np.ones(len(chain)), KeyframeConfig())
+    assert np.all(np.diff(idx)[:-1] == 2)  # the last frame is taken short of the target (nothing follows it)
+    backed = np.zeros(len(chain), bool)
+    backed[:20] = True  # a good stretch to calibrate the pixels per metre on, then image motion
+    idx, stats = select_keyframes(chain, backed, flow, np.ones(len(chain)), KeyframeConfig())
+    assert abs(stats["flow_px_per_keyframe"] - 1.5 * 38.0) < 1e-6
+    assert np.all(np.diff(idx)[:-1][idx[1:-1] > 20] == 2)
+
+
 def test_image_motion_spaces_keyframes_where_gnss_is_bad():
     chain = np.arange(0, 40, 0.1)
     backed = (chain < 10) | (chain > 30)

@@ -260,6 +260,8 @@ def test_the_mapper_settings_reach_colmap_and_key_the_mapping_step():
     assert (opts.ba_global_max_num_iterations, opts.ba_global_max_refinements) == (-1, 5)
     assert (opts.ba_local_max_num_iterations, opts.ba_local_max_refinements, opts.mapper.ba_local_num_images) == (-1, 2, 6)
     assert opts.num_threads == 1 and opts.random_seed == opts.mapper.random_seed == 0  # deterministic
+    # keyframes 1.5 m apart register at 20 PnP inliers (COLMAP's 30 broke the narrow canyon's model; session 9)
+    assert opts.mapper.abs_pose_min_num_inliers == 20 < colmap.mapper.abs_pose_min_num_inliers
     # caps set: keyframes with few keypoints (first octave 0: ~560 on the 160 m canyon) are still
     # mapped with COLMAP's own iteration limits: capped, that model bent (docs/mapping.md, session 7)
     capped = dataclasses.replace(cfg, ba_global_max_iterations=20, ba_local_max_iterations=10, ba_global_max_refinements=1)

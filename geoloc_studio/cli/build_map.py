@@ -19,7 +19,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     which.add_argument("--all", action="store_true", help="every segment with mode 'visual'")
     b.add_argument("--drive", metavar="NAME", required=True, help="the project drive to build from")
     add_geoid_option(b)
-    b.add_argument("--spacing-m", type=argtypes.float_range(0.05, 50), default=0.75, help="keyframe spacing (default 0.75)")
+    b.add_argument("--spacing-m", type=argtypes.float_range(0.05, 50), default=1.5, help="keyframe spacing (default 1.5)")
     b.add_argument("--descriptor-dims", type=argtypes.int_range(4, 128), default=32,
                    help="PCA dimensions kept per descriptor (default 32)")
     b.add_argument("--max-points-per-100m", type=argtypes.int_range(100, 10_000_000), default=None,

@@ -1,4 +1,4 @@
-"""Keyframe selection: the frames of a drive inside a segment (plus margin), one per ~0.75 m.
+"""Keyframe selection: the frames of a drive inside a segment (plus margin), one per ~1.5 m.
 
 Spacing is measured by GNSS chainage where the fixes are good and by image motion where they
 are not: the median sparse optical flow in the lower middle of the image (the road just ahead,
@@ -32,7 +32,11 @@ STAGE = "keyframes"
 
 @dataclass(frozen=True)
 class KeyframeConfig:
-    spacing_m: float = 0.75
+    # Every 2nd frame of a drive with frames 0.8 m apart (0.75 m took every frame): the mapping's
+    # cost grows with the keyframes squared, SIFT and matching with the keyframes, so 1.5 m built the
+    # sample's seg-002 in 0.45x the time with the accuracy held on five scenes; it needs
+    # SfmConfig.abs_pose_min_num_inliers 20 (docs/mapping.md, session 9)
+    spacing_m: float = 1.5
     good_sigma_h_m: float = GOOD_SIGMA_H_M  # fixes at or below this (and status >= 0) give chainage
     max_lateral_m: float = MAX_LATERAL_M  # ... when this close to the route
     max_fix_gap_s: float = 1.0  # longer gaps between good fixes: chainage from image motion

@@ -65,7 +65,7 @@ class SfmConfig:
     # COLMAP's match_sequential (each keyframe with its next ``overlap``), on one thread when
     # deterministic (the previous default)
     matcher: str = "travel"
-    pair_window_m: float = 7.5  # = overlap 10 at 0.75 m
+    pair_window_m: float = 7.5  # = overlap 10 at 0.75 m, 5 at 1.5 m (min_pair_neighbours then reach 15 m)
     # ... and always the next this many keyframes (as COLMAP's sequential overlap 10): with only
     # the 7.5 m, keyframes 1.2 m apart got 6 neighbours and the small canyon (tests/test_mapping_priors.py)
     # came out too deformed to georeference
@@ -107,6 +107,12 @@ class SfmConfig:
     # a capped BA left the 160 m canyon's model bent (keyframes 2.58 m off the truth); uncapped
     # it mapped straight for about the capped one's CPU (docs/mapping.md, session 7)
     ba_caps_min_keypoints: int = 1000
+    # COLMAP's floor of PnP inliers for registering a keyframe (its own is 30). Keyframes 1.5 m
+    # apart see fewer points of the model (those in >= 3 keyframes): the narrow canyon's keyframe
+    # 79 of 108 had 20-25, so at 30 the model broke in two there (79 + 25 keyframes) and the
+    # georeferencing failed (one end's RTK fixes in the largest model); at 20 all 108 register and
+    # the keyframes are 0.059-0.067 m off the truth under seeds 0-2 (docs/mapping.md, session 9)
+    abs_pose_min_num_inliers: int = 20
     # A last bundle adjustment with every keyframe's GNSS position (read at its stamp) as a prior,
     # weighted by the fix's own reported covariance: RTK ends pull hard, 4 m float fixes barely.
     # Measured against the similarity + refinement alone in docs/mapping.md (a long canyon).
@@ -344,7 +350,8 @@ def run_sfm(
 MAPPER_SETTINGS = ("init_min_tri_angle_deg", "init_max_forward_motion", "seed", "deterministic",
                    "min_registered_share", "ba_global_ratio", "ba_local_num_images",
                    "ba_global_ignore_redundant_points", "ba_global_max_iterations", "ba_local_max_iterations",
-                   "ba_global_max_refinements", "ba_local_max_refinements", "ba_caps_min_keypoints")
+                   "ba_global_max_refinements", "ba_local_max_refinements", "ba_caps_min_keypoints",
+                   "abs_pose_min_num_inliers")
 
 
 def extract_step_key(config: SfmConfig, images_key: str) -> str:
@@ -383,6 +390,7 @@ def incremental_options(config: SfmConfig, keypoints_median: int):
     opts.mapper.random_seed = config.seed
     opts.mapper.init_min_tri_angle = config.init_min_tri_angle_deg
     opts.mapper.init_max_forward_motion = config.init_max_forward_motion
+    opts.mapper.abs_pose_min_num_inliers = config.abs_pose_min_num_inliers
     opts.ba_global_frames_ratio = opts.ba_global_points_ratio = config.ba_global_ratio
     opts.mapper.ba_local_num_images = config.ba_local_num_images
     opts.mapper.ba_global_ignore_redundant_points3D = config.ba_global_ignore_redundant_points

@@ -57,18 +57,18 @@ def test_horizon_with_a_tiny_azimuth_step_is_refused(capsys, world):
 def test_build_map_of_a_long_segment_is_refused_at_the_default_limit(capsys, tmp_path):
     from hostile_kit import make_world
 
-    # a 5 km straight route and one segment over all of it: ~6,700 keyframes at 0.75 m
+    # a 10 km straight route and one segment over all of it: ~6,700 keyframes at 1.5 m
     world = make_world(tmp_path)
-    (world.project / "route.csv").write_text(f"x,y\n{X0},{Y0 + 200.5}\n{X0 + 5000},{Y0 + 200.5}\n")
+    (world.project / "route.csv").write_text(f"x,y\n{X0},{Y0 + 200.5}\n{X0 + 10000},{Y0 + 200.5}\n")
     toml = (world.project / "project.toml").read_text()
-    (world.project / "project.toml").write_text(toml + '\n[[segments]]\nid = "seg-001"\nstart_m = 0.0\nend_m = 5000.0\n'
+    (world.project / "project.toml").write_text(toml + '\n[[segments]]\nid = "seg-001"\nstart_m = 0.0\nend_m = 10000.0\n'
                                                 'mode = "visual"\nsource = "manual"\n')
     world.freeze()
     # the mapping's keyframe^2 term is ~92 % of it (session 4's mapper, the default since session 8):
     # the per-keyframe part falls under the tenth that the message names
     text = assert_refused(run(capsys, "build-map", world.project, "--segment", "seg-001", "--drive", "d"), 1,
-                          "project.toml", "seg-001", "5,020 m with margins", "6,693 keyframes",
-                          "about 20.6 h", "keyframe^2s at the measured", "more than --max-hours 8",
+                          "project.toml", "seg-001", "10,020 m with margins", "6,680 keyframes",
+                          "about 20.5 h", "keyframe^2s at the measured", "more than --max-hours 8",
                           "a larger --spacing-m")
     assert "docs/mapping.md" in text
     assert not (world.project / "maps").exists()
