@@ -332,6 +332,57 @@ async def test_progress_posted_late_by_a_cancelled_drives_read_leaves_the_line_a
         assert not pane.panel.bar.display
 
 
+async def test_a_re_read_stops_the_old_read_and_never_shows_it_failed(forecast_project):
+    """The read a re-read replaces is told to stop at its next drive (not read to the end for
+    nothing), and its cancellation is not shown: no "reading the drives failed: cancelled" and no
+    empty table between the two reads."""
+    from textual.worker import WorkerState
+
+    from geoloc_studio.app.panes.drives import DrivesPane
+
+    n_drives = 6  # ~0.3 s each: the re-read lands while the first read is on its first drives
+    (forecast_project / "drives").mkdir(exist_ok=True)
+    doc = tomlkit.parse((forecast_project / "project.toml").read_text())
+    drives = tomlkit.aot()
+    for k in range(n_drives):
+        shutil.copy(CLIP, forecast_project / "drives" / f"clip{k}.mcap")
+        drives.append(tomlkit.item({"name": f"clip{k}", "path": f"drives/clip{k}.mcap"}))
+    doc["inputs"]["drives"] = drives
+    (forecast_project / "project.toml").write_text(tomlkit.dumps(doc))
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=SIZE) as pilot:
+        await open_on_drives_tab(pilot)
+        pane = app.main.pane(DrivesPane)
+        lines, taken, workers = [], [], []
+        show_line, take = pane.panel.progress, app.session.take_drives
+
+        def recording_line(fraction, text, *args):
+            lines.append(text)
+            if text.startswith("drive clip") and len(workers) == 1:
+                pane.read_drives()  # the re-read (as after adding a drive), its thread on its first drives
+                workers.append(pane._read_worker)
+            return show_line(fraction, text, *args)
+
+        def recording_take(drives, *args):
+            taken.append(len(drives))
+            return take(drives, *args)
+
+        pane.panel.progress, app.session.take_drives = recording_line, recording_take
+        pane.read_drives()
+        old, old_cancel = pane._read_worker, pane._read_cancel
+        workers.append(old)
+        await wait_until(pilot, lambda: len(workers) == 2, 60, "the re-read")
+        new = workers[1]
+        assert old_cancel.is_set() and not pane._read_cancel.is_set()
+        await wait_until(pilot, lambda: new.state == WorkerState.SUCCESS, 120, "the re-read")
+        await wait_until(pilot, lambda: taken, 30, "the re-read's drives taken")
+        await pilot.pause()
+        assert old.state == WorkerState.CANCELLED
+        assert not [t for t in lines if "failed" in t], lines
+        assert taken == [n_drives]
+        assert pane.table.row_count == n_drives
+
+
 async def test_drives_columns_that_tell_drives_apart_fit_80_columns(forecast_project):
     _with_drives(forecast_project)
     app = GeolocApp(forecast_project)

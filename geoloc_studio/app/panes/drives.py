@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 import time
 from pathlib import Path
 
@@ -29,6 +30,7 @@ class DrivesPane(Pane):
         super().__init__(id="drives-pane")
         self.panel = DrivesPanel(id="drives-panel")
         self._read_worker: Worker | None = None
+        self._read_cancel = threading.Event()
 
     def compose(self) -> ComposeResult:
         yield self.panel
@@ -72,10 +74,14 @@ class DrivesPane(Pane):
 
     # ------------------------------------------------------------------ reading the drives
     def read_drives(self, select: str | None = None) -> None:
-        self._read_worker = self._read(self.session.project, select)
+        # Cancelling the exclusive worker only marks it: its thread stops at its next drive once
+        # this event is set, instead of reading every drive to the end for nothing.
+        self._read_cancel.set()
+        self._read_cancel = threading.Event()
+        self._read_worker = self._read(self.session.project, select, self._read_cancel)
 
     @work(thread=True, exclusive=True, name="drives", exit_on_error=False)
-    def _read(self, project, select: str | None):
+    def _read(self, project, select: str | None, cancel: threading.Event):
         from geoloc_studio.drives.project_drives import inspect_project_drives
 
         worker = get_current_worker()
@@ -87,7 +93,7 @@ class DrivesPane(Pane):
                 last[0] = now
                 self.post_message(DrivesProgress(worker, fraction, text))
 
-        return inspect_project_drives(project, progress=progress), select
+        return inspect_project_drives(project, progress=progress, cancel=cancel), select
 
     @on(DrivesProgress)
     def _progress(self, message: DrivesProgress) -> None:
@@ -107,6 +113,9 @@ class DrivesPane(Pane):
         self.changed(self.session.take_drives(drives, select))
 
     def drives_failed(self, text: str, cancelled: bool) -> None:
+        current = self._read_worker
+        if cancelled and current is not None and not current.is_cancelled and not current.is_finished:
+            return  # replaced by a re-read under way: its drives, not an empty table, come next
         self.panel.progress(None, f"reading the drives failed: {text}", "bold red")
         self.changed(self.session.take_drives([]))
 
