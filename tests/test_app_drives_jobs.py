@@ -283,7 +283,9 @@ async def test_real_build_shows_progress_and_the_pack_numbers(tmp_path):
         assert f"{manifest['counts']['points']:,}" in numbers
         assert f"{manifest['counts']['tiles']:,}" in numbers
         assert f"{manifest['bytes']['total'] / 1e6:.2f} MB" in numbers
-        assert f"{manifest['bytes_per_100m'] / 1e6:.3f} MB" in numbers
+        # Both rates, each named (issue 13 item 5): the segment's and the mapped length's.
+        assert f"per 100 m of segment  {manifest['bytes_per_100m_segment'] / 1e6:.3f} MB" in numbers
+        assert f"per 100 m mapped      {manifest['bytes_per_100m'] / 1e6:.3f} MB" in numbers
         assert f"{manifest['georef']['rmse_m']:.3f} m" in numbers
         assert "100%" in _cells(app.main.query_one("#jobs-table"))[0][4]
         build = app.session.project.model.map_builds[0]

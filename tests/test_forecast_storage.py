@@ -15,8 +15,8 @@ from geoloc_studio.project import MapBuild
 
 def test_paper_rate_is_30_mb_per_100_m():
     assert predicted_storage_bytes(300.0) == pytest.approx(90e6)  # paper 1: 300 m denied
-    assert predicted_storage_bytes(100.0, COMPACT_PACK_BYTES_PER_M) == pytest.approx(0.5e6)
-    assert pytest.approx(60.0) == PAPER_BYTES_PER_M / COMPACT_PACK_BYTES_PER_M
+    assert predicted_storage_bytes(100.0, COMPACT_PACK_BYTES_PER_M) == pytest.approx(0.15e6)
+    assert pytest.approx(200.0) == PAPER_BYTES_PER_M / COMPACT_PACK_BYTES_PER_M
 
 
 def test_measured_rate_uses_only_finished_builds():
@@ -28,3 +28,15 @@ def test_measured_rate_uses_only_finished_builds():
     ]
     assert measured_pack_bytes_per_m(builds) == pytest.approx(4400.0)
     assert measured_pack_bytes_per_m(builds[2:]) is None
+
+
+def test_measured_rate_is_per_metre_of_segment():
+    """It multiplies segment lengths: a pack's rate per metre of segment, not of its (longer) mapped
+    length; a row from before that rate was kept gives the mapped one."""
+    builds = [
+        MapBuild(segment_id="seg-001", drive="mapping", status="done",
+                 stats={"bytes_per_100m": 105000.0, "bytes_per_100m_segment": 133000.0}),
+        MapBuild(segment_id="seg-002", drive="mapping", status="done", stats={"bytes_per_100m": 120000.0}),
+    ]
+    assert measured_pack_bytes_per_m(builds[:1]) == pytest.approx(1330.0)
+    assert measured_pack_bytes_per_m(builds) == pytest.approx((1330.0 + 1200.0) / 2)

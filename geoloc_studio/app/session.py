@@ -654,7 +654,9 @@ class Session:
             m = job.result.manifest
             numbers = {"points": m["counts"]["points"], "keyframes": m["counts"]["keyframes"],
                        "tiles": m["counts"]["tiles"], "bytes": m["bytes"]["total"],
-                       "bytes_per_100m": m.get("bytes_per_100m"), "georef_rmse_m": m["georef"].get("rmse_m"),
+                       "bytes_per_100m": m.get("bytes_per_100m"),
+                       "bytes_per_100m_segment": m.get("bytes_per_100m_segment"),
+                       "georef_rmse_m": m["georef"].get("rmse_m"),
                        "map_pack": self.project.relative(self.project.root / "maps" / job.segment_id)}
         builds = None
         if reload:

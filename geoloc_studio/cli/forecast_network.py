@@ -30,6 +30,7 @@ def run(args) -> int:
 
     from geoloc_studio.errors import UsageError
     from geoloc_studio.forecast.network import forecast_network, parse_highways
+    from geoloc_studio.forecast.segments import COMPACT_PACK_BYTES_PER_M
     from geoloc_studio.scale.options import progress_printer, resolve_inputs
 
     net = {"network_path": args.network, "layer": None, "highways": parse_highways("drivable"), "tile_m": 500.0}
@@ -60,5 +61,6 @@ def run(args) -> int:
     print(f"visual localisation needed on {s.visual_m / 1000:.2f} km ({100 * share:.1f} %), GNSS on "
           f"{(s.length_m - s.visual_m) / 1000:.2f} km; {s.unknown_samples} samples unknown (rays leave the DSM)")
     print(f"predicted map-pack storage: {s.storage_paper_bytes / 1e9:.2f} GB at the paper's 30 MB/100 m, "
-          f"{s.storage_compact_bytes / 1e6:.1f} MB at geoloc-studio's compact 0.5 MB/100 m")
+          f"{s.storage_compact_bytes / 1e6:.1f} MB at geoloc-studio's compact "
+          f"{COMPACT_PACK_BYTES_PER_M * 100 / 1e6:g} MB/100 m")
     return 0

@@ -22,9 +22,10 @@ _ID = re.compile(r"^seg-(\d+)$")
 
 #: Bytes of visual map per metre of route: paper 1 stores ~30 MB of geotagged features per 100 m.
 PAPER_BYTES_PER_M = 30e6 / 100.0
-#: Map-pack size budget (docs/map-pack.md: <= 0.5 MB per 100 m with PCA-32 descriptors; the test
-#: street measured 0.44). Used until the project has built packs of its own.
-COMPACT_PACK_BYTES_PER_M = 0.5e6 / 100.0
+#: Map-pack size budget per metre of segment: the default pack's target (issue 13 item 5, the second
+#: paper's 0.15 MB per 100 m; five test streets measured 0.116-0.144, docs/mapping.md). Used until
+#: the project has built packs of its own.
+COMPACT_PACK_BYTES_PER_M = 0.15e6 / 100.0
 
 
 class SegmentEditError(GeolocError):
@@ -306,9 +307,15 @@ def set_note(segments, seg_id: str, note: str) -> list[Segment]:
 
 
 def measured_pack_bytes_per_m(map_builds) -> float | None:
-    """Mean bytes per metre of the project's finished map packs, or None before the first one."""
-    rates = [float(b.stats["bytes_per_100m"]) / 100.0 for b in map_builds
-             if b.status == "done" and isinstance(b.stats.get("bytes_per_100m"), (int, float))]
+    """Mean bytes per metre of segment of the project's finished map packs, or None before the first
+    one. Per metre of segment, since it is multiplied by segment lengths: a pack also covers its
+    margins, so per metre of mapped length it is smaller (0.105 against 0.133 MB per 100 m on the
+    sample's seg-002). Rows from before the segment's rate was kept give their mapped-length rate."""
+    rates = []
+    for b in map_builds:
+        rate = b.stats.get("bytes_per_100m_segment", b.stats.get("bytes_per_100m"))
+        if b.status == "done" and isinstance(rate, (int, float)):
+            rates.append(float(rate) / 100.0)
     return sum(rates) / len(rates) if rates else None
 
 

@@ -161,7 +161,8 @@ class JobsPane(ViewerKey, Pane):
             self.report("done", f"job #{v.id} ({v.segment_id} on {v.drive}) done: {v.message}")
         elif v.status == "done":
             n = v.numbers
-            mb100 = f", {n['bytes_per_100m'] / 1e6:.2f} MB/100 m" if n.get("bytes_per_100m") else ""
+            mb100 = (f", {n['bytes_per_100m_segment'] / 1e6:.3f} MB/100 m of segment"
+                     if n.get("bytes_per_100m_segment") else "")
             rmse = f", residual to GNSS {n['georef_rmse_m']:.3f} m" if isinstance(n.get("georef_rmse_m"), float) else ""
             self.report("done", f"{what} done: {n.get('points', 0):,} points, {n.get('bytes', 0) / 1e6:.2f} MB{mb100}{rmse}")
         elif v.status == "cancelled":

@@ -46,6 +46,10 @@ def _clip(text: str, n: int) -> str:
     return text if len(text) <= n else text[: n - 1] + "…"
 
 
+def _mb(n_bytes) -> str:
+    return f"{n_bytes / 1e6:.3f} MB" if n_bytes else "-"
+
+
 def numbers_table(numbers: dict) -> Table:
     grid = Table.grid(padding=(0, 2))
     grid.add_column(style="dim")
@@ -56,7 +60,8 @@ def numbers_table(numbers: dict) -> Table:
         ("keyframes", f"{numbers['keyframes']:,}" if "keyframes" in numbers else "-"),
         ("tiles", f"{numbers['tiles']:,}" if "tiles" in numbers else "-"),
         ("size", f"{numbers['bytes'] / 1e6:.2f} MB" if "bytes" in numbers else "-"),
-        ("per 100 m", f"{numbers['bytes_per_100m'] / 1e6:.3f} MB" if numbers.get("bytes_per_100m") else "-"),
+        ("per 100 m of segment", _mb(numbers.get("bytes_per_100m_segment"))),
+        ("per 100 m mapped", _mb(numbers.get("bytes_per_100m"))),
         ("residual to GNSS", f"{rmse:.3f} m" if isinstance(rmse, (int, float)) else "-"),
         ("map pack", str(numbers.get("map_pack", "-"))),
     ]
