@@ -59,3 +59,25 @@ def test_the_slot_pairs_lie_in_the_columns_rich_gave_them(width):
     assert _lines(ours, width) == _lines(rich, width)
     plain = [["".join(s.text for s in line)] for line in _lines(WordColumns(PAIRS), width)]
     assert plain == [["".join(s.text for s in line)] for line in _lines(Columns(PAIRS, padding=(0, 2)), width)]
+
+
+def test_rows_are_laid_out_once_per_width_though_textual_draws_them_twice():
+    # Textual renders a panel's renderable for its height, then again for its lines, at one width:
+    # the second render reuses the first's lines; another width lays them out again, correctly.
+    class Counting(Console):
+        values = 0
+
+        def render_lines(self, *args, **kwargs):
+            Counting.values += 1
+            return super().render_lines(*args, **kwargs)
+
+    rows = Rows(SETTINGS, gap=0, label_width=24, label_style="dim")
+    console = Counting(width=60, force_terminal=True, color_system="truecolor", highlight=False, emoji=False)
+    drawn = []
+    for width in (60, 60, 44, 60):
+        Counting.values = 0
+        lines = console.render_lines(rows, console.options.update(width=width), pad=False)
+        drawn.append((width, Counting.values - 1, [list(Segment.simplify(line)) for line in lines]))
+    assert [n for _, n, _ in drawn] == [len(SETTINGS), 0, len(SETTINGS), len(SETTINGS)]
+    for width, _, lines in drawn:
+        assert lines == _lines(rows.table(), width)

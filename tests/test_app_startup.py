@@ -232,6 +232,43 @@ async def test_the_footer_is_one_widget_greyed_in_the_first_frame_then_alive_in_
 
 
 
+async def test_a_first_start_draws_its_full_screen_at_the_width_it_keeps(forecast_project, monkeypatch):
+    # A first start (no kept screen) drew its full screen without the Overview's scrollbars; they
+    # appeared a frame later, once Textual saw the panels overflow, and narrowed them: the panels
+    # re-wrapped, so the "full screen" was not the screen the user then sees (a second layout).
+    from app_fixtures import open_and_wait
+    from geoloc_studio import screen_glance
+    from geoloc_studio.app.studio import GeolocApp
+
+    assert screen_glance.load_screen(forecast_project) is None  # a first start
+    seen = {}
+
+    def shape(app) -> tuple:
+        left = app.overview.query_one("#overview-left")
+        panels = (app.overview.inputs, app.overview.forecast_panel, app.overview.settings_form)
+        return left.scrollbars_enabled, tuple(w.content_region.width for w in panels)
+
+    full_screen_drawn, fields_drawn = GeolocApp._full_screen_drawn, GeolocApp._fields_drawn
+
+    async def at_full_screen(self):
+        seen["full screen"] = shape(self)
+        await full_screen_drawn(self)
+
+    def at_ready(self):
+        seen["ready"] = shape(self)
+        fields_drawn(self)
+
+    monkeypatch.setattr(GeolocApp, "_full_screen_drawn", at_full_screen)
+    monkeypatch.setattr(GeolocApp, "_fields_drawn", at_ready)
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=(120, 40)) as pilot:
+        await open_and_wait(pilot, checks=False)
+        await pilot.pause()
+        seen["settled"] = shape(app)
+    assert seen["ready"][0][0], "the left panel overflows here: its scrollbar is up"
+    assert seen["full screen"] == seen["ready"] == seen["settled"]
+
+
 async def test_the_overview_shows_paths_as_written_even_with_brackets_or_escapes(tmp_path):
     from textual.app import App
 

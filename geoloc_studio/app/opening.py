@@ -73,6 +73,8 @@ class Opening:
                 peek = peek_project(self.project_path)
                 self.sub_title = f"opening {peek.name if peek else self.project_path} ..."
                 self.overview.inputs.show_peek(peek, self.project_path)
+                # Room for the Overview's scrollbars from the first frame (overview.tcss, "-peek").
+                self.overview.add_class("-peek")
         await self.push_screen(self._main)
         # Another program (the CLI, an editor, a second app) may save the project meanwhile.
         self._disk_noticed: tuple = ()
@@ -144,6 +146,7 @@ class Opening:
         if self.startup_error is not None and self.exit_on_startup_error:
             self.exit(return_code=1)
             return
+        self.overview.remove_class("-peek")
         if self._glance_shown:
             # The screen kept from the last start is not this project's any more: its error instead.
             self._glance_shown = False
@@ -202,7 +205,7 @@ class Opening:
 
     async def _build_fields(self) -> None:
         # The settings' input fields replace their text in the next frame (the form as at any start).
-        self.overview.remove_class("-kept")
+        self.overview.remove_class("-kept", "-peek")
         await self.overview.settings_form.build_fields()
         self.call_after_refresh(self._fields_drawn)
 
@@ -241,7 +244,7 @@ class Opening:
             return
         # The project did not open after all: nothing of it stays on screen or in the session.
         self._session = None
-        self.overview.remove_class("-kept")
+        self.overview.remove_class("-kept", "-peek")
         self.overview.show_unopened(text)
         self._refresh_status()
         self._open_failed()

@@ -34,6 +34,9 @@ class Rows:
         self.label_width = label_width
         self.label_style = label_style
         self.value_style = value_style
+        # Textual draws a Rich renderable twice per layout at the same width: for its height
+        # (a whole render, line ends counted), then for its lines; the rows are laid out once.
+        self._laid_out: tuple[tuple, list[Segment]] | None = None
 
     def table(self) -> Table:
         """The same rows as a Rich table (drawn so where the fast layout would differ from it)."""
@@ -67,11 +70,21 @@ class Rows:
         return Measurement.get(console, options, self.table())
 
     def __rich_console__(self, console: Console, options: ConsoleOptions) -> RenderResult:
+        # What the lines depend on (the rows and styles are fixed for the object's life; a value's
+        # height option is set below, so the caller's is not part of it).
+        key = (id(console), options.max_width, options.min_width, options.legacy_windows, options.ascii_only)
+        if self._laid_out is not None and self._laid_out[0] == key:
+            yield from self._laid_out[1]
+            return
         widths = self._columns(console, options)
         if widths is None:
             yield self.table()
             return
-        label_w, value_w = widths
+        segments = list(self._lines(console, options, *widths))
+        self._laid_out = key, segments
+        yield from segments
+
+    def _lines(self, console: Console, options: ConsoleOptions, label_w: int, value_w: int) -> RenderResult:
         label_style = console.get_style(self.label_style) if self.label_style else Style()
         value_style = console.get_style(self.value_style) if self.value_style else Style()
         # A table cell's options: its column's width, left-justified (padded in the text's own
