@@ -156,6 +156,13 @@ VARIANTS |= {"s1.5-reg20": ({"spacing_m": 1.5}, {"abs_pose_min_num_inliers": 20}
 S15_N5 = {"abs_pose_min_num_inliers": 20, "min_pair_neighbours": 5}
 VARIANTS |= {"s1.5-reg20-n5": ({"spacing_m": 1.5}, S15_N5)} | {
     f"s1.5-reg20-n5-seed{k}": ({"spacing_m": 1.5}, S15_N5 | {"seed": k}) for k in (1, 2)}
+# ... and the default with OpenCV's SIFT (session 4's "opencv" drifted on the canyon, before the GNSS-prior BA, the
+# refined georeferencing and the seed-robust mapper); at first octave -1 it runs on the image as it is (OpenCV's SIFT
+# always doubles it), i.e. the same octaves as COLMAP's, so no other setting goes with it; under seeds 0, 1, 2.
+# seg-002 1.34x faster, but c200n's model broke in 3 at seed 0: not the default (docs/mapping.md, session 9)
+CV = {"abs_pose_min_num_inliers": 20, "extractor": "opencv"}
+VARIANTS |= {"s1.5-reg20-cv": ({"spacing_m": 1.5}, CV)} | {
+    f"s1.5-reg20-cv-seed{k}": ({"spacing_m": 1.5}, CV | {"seed": k}) for k in (1, 2)}
 # what SfM's extraction and matching depend on: variants that differ only in other settings share them
 FRONT_SETTINGS = ("max_num_features", "extractor", "sift_first_octave", "sift_octave_resolution", "sift_peak_threshold",
                   "sift_edge_threshold", "matcher", "pair_window_m", "min_pair_neighbours",
