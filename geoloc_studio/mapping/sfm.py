@@ -39,8 +39,9 @@ class SfmConfig:
     # "colmap-pool": COLMAP's SIFT, one extractor per process in num_threads processes (pycolmap
     # holds the GIL while it extracts), written to the database in name order (deterministic on
     # any number of them); "opencv": OpenCV's
-    # SIFT as COLMAP's bytes (features.opencv_sift), the same way: 2.2x faster again, but on the
-    # canyon its model drifted more along the street (docs/mapping.md, build speed); "colmap":
+    # SIFT as COLMAP's bytes (features.opencv_sift), the same way: its SIFT 3.5x faster (seg-002's
+    # build 1.34x), but fewer verified matches at the narrow canyon's weak stretch broke that
+    # model in three, which failed to georeference (docs/mapping.md, session 9); "colmap":
     # pycolmap's extract_features, on one thread when deterministic (it numbers the images in
     # the order their extraction finishes; the previous default)
     extractor: str = "colmap-pool"
