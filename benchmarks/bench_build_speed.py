@@ -163,6 +163,10 @@ VARIANTS |= {"s1.5-reg20-n5": ({"spacing_m": 1.5}, S15_N5)} | {
 CV = {"abs_pose_min_num_inliers": 20, "extractor": "opencv"}
 VARIANTS |= {"s1.5-reg20-cv": ({"spacing_m": 1.5}, CV)} | {
     f"s1.5-reg20-cv-seed{k}": ({"spacing_m": 1.5}, CV | {"seed": k}) for k in (1, 2)}
+# ... and with the registration floor at 15 inliers (not 20): does OpenCV's SIFT then keep c200n in one piece?
+CV15 = CV | {"abs_pose_min_num_inliers": 15}
+VARIANTS |= {"s1.5-reg15-cv": ({"spacing_m": 1.5}, CV15)} | {
+    f"s1.5-reg15-cv-seed{k}": ({"spacing_m": 1.5}, CV15 | {"seed": k}) for k in (1, 2)}
 # what SfM's extraction and matching depend on: variants that differ only in other settings share them
 FRONT_SETTINGS = ("max_num_features", "extractor", "sift_first_octave", "sift_octave_resolution", "sift_peak_threshold",
                   "sift_edge_threshold", "matcher", "pair_window_m", "min_pair_neighbours",
