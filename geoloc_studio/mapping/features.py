@@ -31,6 +31,21 @@ def opencv_sift(sift, grey: np.ndarray, scale: float = 1.0) -> tuple[np.ndarray,
 _COLMAP_EXTRACTORS: dict[tuple, object] = {}  # this process's COLMAP SIFT, made once per setting
 
 
+def colmap_extraction_options(num_threads: int, max_num_features: int, first_octave: int,
+                              detector: dict | None = None):
+    """pycolmap's FeatureExtractionOptions on the CPU with these SIFT settings (``detector``: more
+    SiftExtractionOptions fields, e.g. ``peak_threshold``): the one set-up of both the one-call
+    extractor and the per-image one, so that they find the same keypoints."""
+    import pycolmap
+
+    opts = pycolmap.FeatureExtractionOptions(num_threads=num_threads, use_gpu=False)
+    opts.sift.max_num_features = max_num_features
+    opts.sift.first_octave = first_octave
+    for field, value in (detector or {}).items():
+        setattr(opts.sift, field, value)
+    return opts
+
+
 def colmap_sift_file(path: str, max_num_features: int, first_octave: int,
                      detector: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
     """COLMAP's CPU SIFT (one thread) of the image at ``path`` in grey (``detector``: more
@@ -42,11 +57,7 @@ def colmap_sift_file(path: str, max_num_features: int, first_octave: int,
 
     key = (max_num_features, first_octave, tuple(sorted((detector or {}).items())))
     if key not in _COLMAP_EXTRACTORS:
-        opts = pycolmap.FeatureExtractionOptions(num_threads=1, use_gpu=False)
-        opts.sift.max_num_features = max_num_features
-        opts.sift.first_octave = first_octave
-        for field, value in (detector or {}).items():
-            setattr(opts.sift, field, value)
+        opts = colmap_extraction_options(1, max_num_features, first_octave, detector)
         _COLMAP_EXTRACTORS[key] = pycolmap.FeatureExtractor.create(opts, pycolmap.Device.cpu)
     kp, desc = _COLMAP_EXTRACTORS[key].extract_from_uint8_array(cv2.imread(path, cv2.IMREAD_GRAYSCALE))
     return np.array([(k.x, k.y) for k in kp], np.float64).reshape(-1, 2), np.asarray(desc.data, np.uint8)

@@ -230,12 +230,11 @@ def run_sfm(
         if config.extractor in ("opencv", "colmap-pool"):
             features = extract_in_name_order(db_path, images, names, reader, config, progress, cancel)
         elif config.extractor == "colmap":
-            extraction = pycolmap.FeatureExtractionOptions(
-                num_threads=1 if config.deterministic else config.num_threads, use_gpu=False)
-            extraction.sift.max_num_features = config.max_num_features
-            extraction.sift.first_octave = config.sift_first_octave
-            for field, value in sift_detector(config).items():
-                setattr(extraction.sift, field, value)
+            from geoloc_studio.mapping.features import colmap_extraction_options
+
+            extraction = colmap_extraction_options(1 if config.deterministic else config.num_threads,
+                                                   config.max_num_features, config.sift_first_octave,
+                                                   sift_detector(config))
             poll = _heartbeat(progress, 0.0, f"extracting SIFT from {len(names)} keyframes")
             _run_cancellable(pycolmap.extract_features, cancel, "feature extraction", poll, database_path=db_path,
                              image_path=images, image_names=names, camera_mode=pycolmap.CameraMode.SINGLE,
