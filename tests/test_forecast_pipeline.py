@@ -46,13 +46,20 @@ margin_m = 10.0
 """
 
 
-def make_project(root: Path, route_dx: float = 0.0) -> Project:
-    """A 400 m east-west route; 250-350 m of it runs between 60 m walls 6 m either side."""
+def make_project(root: Path, route_dx: float = 0.0, quay_and_bridge: bool = False) -> Project:
+    """A 400 m east-west route; 250-350 m of it runs between 60 m walls 6 m either side.
+
+    ``quay_and_bridge``: at 50-100 m a quay 3 m below the street starts 2 m south of the route,
+    and at 150 m a footbridge 4 m wide crosses it 8 m up.
+    """
     root.mkdir(parents=True, exist_ok=True)
     z = np.full((500, 800), 10.0, np.float32)  # covers the route buffered by more than max_distance_m
     # the route runs along y = Y0 + 250 (row 250); walls on rows 244 and below / 256 and above
     z[200:244, 250 + 150 : 350 + 150] = 70.0
     z[256:300, 250 + 150 : 350 + 150] = 70.0
+    if quay_and_bridge:
+        z[252:300, 50 + 150 : 100 + 150] = 7.0
+        z[200:300, 148 + 150 : 152 + 150] = 18.0
     write_tif(root / "dsm.tif", z, from_origin(X0 - 150, Y0 + 500, 1, 1))
     (root / "tle").mkdir(exist_ok=True)
     for s in SETS:
@@ -101,6 +108,23 @@ def test_rays_leaving_the_dsm_flag_samples_unknown(tmp_path):
     r = run_forecast(project, use_cache=False)
     assert r.unknown[r.chainage_m < 10].all() and not r.unknown[r.chainage_m > 100].any()
     assert (r.covered_m[0] < 120).any() and np.isfinite(r.horizon_deg[0]).all()
+
+
+def test_antenna_stands_on_a_street_above_a_quay_but_not_on_a_bridge(tmp_path):
+    # The ground's 10th percentile within 4 m finds the quay, 3 m under the street the route is on:
+    # an antenna 1.5 m over the quay would be inside the street's own cells, its sky shut all round.
+    project = make_project(tmp_path / "quay", quay_and_bridge=True)
+    r = run_forecast(project, use_cache=False)
+    street = (r.chainage_m >= 50) & (r.chainage_m <= 95)
+    assert r.antenna_z_m[street] == pytest.approx(11.5) and (r.availability[street] == 1.0).all()
+    assert r.antenna_z_m[r.sample_at(100.0)] > 10.0  # less of the quay in its disc: over the street anyway
+    assert all(s.start_m > 150 for s in r.segments)  # the quay stretch is no denied segment
+    lifted = next(w for w in r.warnings if "stand on a DSM cell" in w)
+    assert lifted.startswith("10 of 81 samples (at 50-95 m)") and "up to 3.0 m above the ground found in the DSM" in lifted
+    bridge = r.sample_at(150.0)
+    assert r.antenna_z_m[bridge] == pytest.approx(11.5) and r.availability[bridge] == 0.0
+    covered = next(w for w in r.warnings if "lie under a DSM surface" in w)
+    assert covered.startswith("1 of 81 samples (at 150 m)")
 
 
 def test_sky_tracks_agree_with_the_stored_counts(mini):
@@ -177,3 +201,15 @@ def test_cancel(tmp_path):
     stop.set()
     with pytest.raises(CancelledError):
         run_forecast(project, cancel=stop, use_cache=False)
+
+
+def test_horizon_cli_says_where_the_antenna_stands(tmp_path, capsys):
+    make_project(tmp_path / "quay", quay_and_bridge=True)
+    points = tmp_path / "points.csv"
+    points.write_text(f"id,x,y\nstreet,{X0 + 70.5},{Y0 + 249.5}\nbridge,{X0 + 150.5},{Y0 + 249.5}\n")
+    out = tmp_path / "h.csv"
+    assert main(["horizon", str(tmp_path / "quay" / "dsm.tif"), str(points), "-o", str(out)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].startswith("  street: antenna 11.50 m,")
+    assert "stands on the DSM cell under it (3.0 m above the ground found)" in lines[1]
+    assert "sky-view factor 0.000" in lines[2] and "under the DSM surface there (its sky shut all round)" in lines[2]

@@ -70,7 +70,7 @@ def run(args) -> int:
 
     from geoloc_studio.budget import RAY_CELL, Work, ray_cells, require_memory, require_time
     from geoloc_studio.fsutil import check_output, describe_output, write_output
-    from geoloc_studio.terrain import horizon_masks, open_dsm, robust_ground_m, sky_view_factor
+    from geoloc_studio.terrain import antenna_heights_m, horizon_masks, open_dsm, robust_ground_m, sky_view_factor
     from geoloc_studio.terrain.masks_csv import masks_csv_bytes
 
     if len(args.inputs) < 2:
@@ -89,8 +89,12 @@ def run(args) -> int:
                      "use fewer points, a larger --azimuth-step-deg or a shorter --max-distance-m", args.max_hours,
                      points_path, note_printer)
         dsm = mosaic.read((x.min() - pad, y.min() - pad, x.max() + pad, y.max() + pad))
-    ground = robust_ground_m(dsm, x, y)
-    z0 = np.where(np.isnan(z), ground + args.antenna_height_m, z)
+    antenna = antenna_heights_m(dsm, x, y, robust_ground_m(dsm, x, y), args.antenna_height_m)
+    given = ~np.isnan(z)
+    z0 = np.where(given, z, antenna.z_m)
+    lifted = np.where(given, 0.0, antenna.lifted_m)
+    with np.errstate(invalid="ignore"):
+        covered = dsm.sample(x, y) >= z0
     masks = horizon_masks(dsm, x, y, z0, args.azimuth_step_deg, args.max_distance_m)
     write_output(args.output, masks_csv_bytes(ids, masks.azimuths_deg, masks.horizon_deg, masks.covered_m))
     short = (masks.covered_m < args.max_distance_m).any(axis=1)
@@ -103,6 +107,8 @@ def run(args) -> int:
     lines = [f"wrote {describe_output(args.output)}: {len(ids)} points x {masks.azimuths_deg.size} azimuths "
              f"(step {args.azimuth_step_deg:g} deg, max {args.max_distance_m:g} m)"]
     lines += [f"  {pid}: antenna {z0[i]:.2f} m, max horizon {top[i]:.1f} deg, sky-view factor {svf[i]:.3f}"
+              + (f", stands on the DSM cell under it ({lifted[i]:.1f} m above the ground found)" if lifted[i] > 0 else "")
+              + (", under the DSM surface there (its sky shut all round)" if covered[i] else "")
               + (", rays leave the DSM early" if short[i] else "") for i, pid in enumerate(ids[:SHOWN_POINTS])]
     if len(ids) > SHOWN_POINTS:
         lines.append(f"  ... and {len(ids) - SHOWN_POINTS} more points (all in {describe_output(args.output)}); "

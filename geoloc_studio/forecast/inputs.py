@@ -15,7 +15,7 @@ from geoloc_studio.fsutil import sha256_file
 
 CACHE_FILE = "forecast.npz"
 #: Bumped whenever the computation changes in a way that makes old caches wrong.
-ALGORITHM_VERSION = "forecast-3"
+ALGORITHM_VERSION = "forecast-4"  # 4: the antenna stands on a low step of the DSM under it
 
 
 def _settings_snapshot(project) -> dict:

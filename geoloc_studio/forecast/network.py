@@ -40,7 +40,7 @@ def parse_highways(text: str) -> tuple[str, ...] | None:
     return DRIVABLE if text == "drivable" else tuple(h.strip() for h in text.split(",") if h.strip())
 
 
-ALGORITHM_VERSION = "network-3"  # 2: satellite directions shared per 1 km cell; 3: parts hold output rows
+ALGORITHM_VERSION = "network-4"  # 2: satellite directions shared per 1 km cell; 3: parts hold output rows; 4: antenna on low steps
 #: Steps of a task whose CPU seconds the summary adds up (where the time of a forecast goes).
 TASK_STAGES = ("dsm_read", "ground", "horizon", "directions", "visibility", "outputs")
 

@@ -15,7 +15,7 @@ import numpy as np
 from geoloc_studio.errors import InputError
 from geoloc_studio.forecast.inputs import CACHE_FILE, _settings_snapshot, inputs_hash
 from geoloc_studio.forecast.result import ForecastResult, SegmentStats, sample_lengths_m
-from geoloc_studio.forecast.segments import assign_ids, denied_intervals, samples_inside
+from geoloc_studio.forecast.segments import assign_ids, chainage_runs, denied_intervals, samples_inside
 from geoloc_studio.forecast.visibility import fix_mask, visible_and_dop
 from geoloc_studio.progress import Progress, check_cancel, sub_progress
 
@@ -61,6 +61,8 @@ def run_forecast(project, progress: Progress | None = None, cancel: threading.Ev
     from geoloc_studio.budget import DEFAULT_MAX_HOURS, forecast_work, ray_cells, require_memory, require_time
     from geoloc_studio.satellites import epoch_problems, load_elements, satellite_ecef_m, stale_warnings
     from geoloc_studio.terrain import (
+        LOW_STEP_M,
+        antenna_heights_m,
         grid_convergence_deg,
         horizon_masks,
         open_dsm,
@@ -137,7 +139,18 @@ def run_forecast(project, progress: Progress | None = None, cancel: threading.Ev
         ground = robust_ground_m(dsm, route.x_m, route.y_m)
         ground_method = "dsm-p10-r4m"
     snap["ground_method"] = ground_method
-    antenna_z = ground + settings.antenna_height_m
+    antenna = antenna_heights_m(dsm, route.x_m, route.y_m, ground, settings.antenna_height_m)
+    antenna_z = antenna.z_m
+    if (antenna.lifted_m > 0).any():
+        warnings.append(f"{int((antenna.lifted_m > 0).sum())} of {n} samples ({chainage_runs(route.chainage_m, antenna.lifted_m > 0)}) "
+                        f"stand on a DSM cell up to {antenna.lifted_m.max():.1f} m above the "
+                        f"{'DTM' if project.model.inputs.dtm else 'ground found in the DSM'} (a kerb, a quay edge, "
+                        "a vehicle in the survey): the antenna was placed on that cell, not inside it")
+    if antenna.covered.any():
+        warnings.append(f"{int(antenna.covered.sum())} of {n} samples ({chainage_runs(route.chainage_m, antenna.covered)}) "
+                        f"lie under a DSM surface more than {LOW_STEP_M:g} m above the antenna (a bridge, a tree "
+                        "crown, or a building the route crosses): their sky is shut in every direction; check "
+                        "the route there")
     if np.isnan(antenna_z).all():
         raise InputError(f"{dsm_paths[0]}: the {'DTM' if project.model.inputs.dtm else 'DSM'} has no heights under any "
                          "route sample (every cell there is nodata)", dsm_paths[0])

@@ -118,6 +118,7 @@ def forecast_points(dsm, x_m, y_m, settings, sky: SkyInputs, ground_m=None, chun
         lap[0] = now
 
     from geoloc_studio.terrain import (
+        antenna_heights_m,
         grid_convergence_deg,
         horizon_masks,
         robust_ground_m,
@@ -129,7 +130,7 @@ def forecast_points(dsm, x_m, y_m, settings, sky: SkyInputs, ground_m=None, chun
     y = np.asarray(y_m, dtype=np.float64)
     n = x.size
     ground = robust_ground_m(dsm, x, y) if ground_m is None else np.asarray(ground_m, dtype=np.float64)
-    antenna_z = ground + settings.antenna_height_m
+    antenna_z = antenna_heights_m(dsm, x, y, ground, settings.antenna_height_m).z_m
     conv = grid_convergence_deg(dsm.crs, x, y)
     # A junction is the end of every edge meeting there: its horizon and sky are computed once.
     if shortcuts:

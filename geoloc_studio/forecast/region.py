@@ -29,7 +29,7 @@ import numpy as np
 
 from geoloc_studio.errors import InputError
 
-ALGORITHM_VERSION = "region-2"  # 2: satellite directions shared per 1 km cell
+ALGORITHM_VERSION = "region-3"  # 2: satellite directions shared per 1 km cell; 3: the antenna stands on a low step
 #: Without a DTM, a cell is open ground when the DSM is near the 5th percentile within this radius.
 OPEN_GROUND_RADIUS_M = 30.0
 BANDS = ("min usable satellites", "availability (share of epochs with a fix)", "sky-view factor",

@@ -45,6 +45,19 @@ class Disagreement:
 # -- proposing segments from the forecast ----------------------------------------------------
 
 
+def chainage_runs(chainage_m: np.ndarray, flags: np.ndarray, shown: int = 4) -> str:
+    """Where ``flags`` holds along the route, for a message: "at 250, 275 m" or "185-190, 235 m",
+    the first ``shown`` runs of flagged samples and how many more."""
+    import numpy as np
+
+    edges = np.diff(np.r_[0, np.asarray(flags, dtype=np.int8), 0])
+    first, last = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    runs = [f"{chainage_m[i]:.0f}" if i == j else f"{chainage_m[i]:.0f}-{chainage_m[j]:.0f}"
+            for i, j in zip(first[:shown], last[:shown])]
+    more = f" and {first.size - shown} more places" if first.size > shown else ""
+    return f"at {', '.join(runs)} m{more}"
+
+
 def denied_intervals(chainage_m: np.ndarray, denied: np.ndarray, route_length_m: float, min_length_m: float = 20.0,
                      merge_gap_m: float = 30.0, margin_m: float = 20.0) -> list[tuple[float, float]]:
     """Intervals ``(start_m, end_m)`` of the route to map visually.

@@ -1,6 +1,14 @@
 """DSM mosaics read by window, robust ground, horizon masks, sky-view factor and the wall field."""
 
-from geoloc_studio.terrain.dsm import DsmMosaic, DsmWindow, open_dsm, robust_ground_m
+from geoloc_studio.terrain.dsm import (
+    LOW_STEP_M,
+    AntennaHeights,
+    DsmMosaic,
+    DsmWindow,
+    antenna_heights_m,
+    open_dsm,
+    robust_ground_m,
+)
 from geoloc_studio.terrain.horizon import (
     HorizonMasks,
     curvature_drop_m,
@@ -12,10 +20,13 @@ from geoloc_studio.terrain.horizon import (
 from geoloc_studio.terrain.walls import WallField, wall_field
 
 __all__ = [
+    "LOW_STEP_M",
+    "AntennaHeights",
     "DsmMosaic",
     "DsmWindow",
     "HorizonMasks",
     "WallField",
+    "antenna_heights_m",
     "curvature_drop_m",
     "grid_convergence_deg",
     "horizon_masks",

@@ -222,6 +222,45 @@ def open_dsm(paths, crs=None, kind: str = "DSM") -> DsmMosaic:
     return DsmMosaic(paths, crs=crs, kind=kind)
 
 
+#: How far above the antenna the DSM cell under it may stand and still be taken as ground the
+#: low-percentile estimate missed (a kerb, a quay edge, the road rising within the disc, a vehicle
+#: in the survey) rather than something over the road: a bridge deck (>= 4.5 m clearance), a
+#: tree crown or a building stands higher.
+LOW_STEP_M = 2.0
+
+
+@dataclass(frozen=True)
+class AntennaHeights:
+    """Antenna heights over the ground, and how the DSM cell under each antenna was treated."""
+
+    z_m: np.ndarray  # (n,) antenna height, nan where the ground is unknown
+    lifted_m: np.ndarray  # (n,) how far the antenna was raised onto the DSM cell under it (0: not)
+    covered: np.ndarray  # (n,) bool: the DSM cell under the antenna is above it (sky shut all round)
+
+
+def antenna_heights_m(dsm: DsmWindow, x_m, y_m, ground_m, antenna_height_m: float,
+                      low_step_m: float = LOW_STEP_M) -> AntennaHeights:
+    """The antenna ``antenna_height_m`` over ``ground_m``, unless the DSM cell under it is a low step.
+
+    The horizon takes the antenna's own cell as a solid block: with its top at or above the
+    antenna, every ray starts inside it and the sky is shut in every direction. Where that top is
+    at most ``low_step_m`` above the antenna, the ground estimate missed a step (measured on a 1 m
+    DSM of Gothenburg: a street 2 m above the quay beside it, whose 10th percentile put the
+    antenna 0.5 m under the street's own surface), so the antenna stands on that cell instead.
+    Higher cells stay what they are, an obstruction over the road, and are reported as ``covered``.
+    """
+    ground = np.asarray(ground_m, dtype=np.float64)
+    z = ground + antenna_height_m
+    own = dsm.sample(x_m, y_m)
+    with np.errstate(invalid="ignore"):
+        step = (own >= z) & (own <= z + low_step_m)
+    lifted = np.where(step, own + antenna_height_m - z, 0.0)
+    z = z + lifted
+    with np.errstate(invalid="ignore"):
+        covered = own >= z
+    return AntennaHeights(z, lifted, covered)
+
+
 def robust_ground_m(dsm: DsmWindow, x_m, y_m, radius_m: float = 4.0, percentile: float = 10.0) -> np.ndarray:
     """Ground height under each point from the DSM alone: a low percentile of the cells within ``radius_m``.
 
