@@ -152,6 +152,24 @@ def _lines(panel) -> list[str]:
     return [strip.text.rstrip() for strip in panel.lines]
 
 
+async def test_log_entries_written_while_another_tab_shows_use_the_full_width(forecast_project):
+    # Written while the Log tab was hidden, entries were wrapped at RichLog's min_width: the
+    # text column 3 characters wide ("for" / "eca" / "st" for "forecast started").
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=SIZE) as pilot:
+        await open_and_wait(pilot, checks=False)
+        await pilot.press("7")
+        await pilot.pause()
+        await pilot.press("2")
+        await pilot.pause()
+        app.report("info", "forecast started while the route showed", notify=False)
+        await pilot.pause()
+        await pilot.press("7")
+        await pilot.pause()
+        rows = [x for x in _lines(app.log_pane.log_panel) if x]
+        assert any(x.endswith("info    forecast started while the route showed") for x in rows), rows[-6:]
+
+
 async def test_log_lines_have_times_rewrap_on_resize_and_filter(forecast_project):
     app = GeolocApp(forecast_project)
     async with app.run_test(size=SIZE) as pilot:

@@ -27,12 +27,20 @@ class LogPanel(RichLog):
         self.times: list[datetime] = []  # when each entry came, local time
         self.query = ""  # shown: only the entries that contain it (any case); "" shows all
         self._width = 0
+        # Hidden (another tab shows), the panel has no width: RichLog would wrap at min_width, so
+        # what comes then is written when the panel shows again.
+        self._shown = False
+        self._behind = False
 
     def add(self, level: str, text: str, when: datetime | None = None) -> None:
         self.entries.append((level, text))
         self.times.append(when or datetime.now())
-        if self.is_mounted and self._matches(len(self.entries) - 1):
+        if not self.is_mounted or not self._matches(len(self.entries) - 1):
+            return
+        if self._shown:
             self.write(self._row(len(self.entries) - 1))
+        else:
+            self._behind = True
 
     def on_mount(self) -> None:
         # The Log tab mounts when first shown: what was reported before is written now.
@@ -70,6 +78,15 @@ class LogPanel(RichLog):
         grid.add_column(ratio=1, overflow="fold")
         grid.add_row(self.times[i].strftime("%H:%M:%S"), Text(level, style=_STYLE.get(level, "")), body)
         return grid
+
+    def on_show(self) -> None:
+        self._shown = True
+        if self._behind:
+            self._behind = False
+            self.rewrite()
+
+    def on_hide(self) -> None:
+        self._shown = False
 
     def on_resize(self, event: events.Resize) -> None:
         # The first size is RichLog's business (it writes what came before it); later ones re-wrap.
