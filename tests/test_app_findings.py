@@ -72,6 +72,10 @@ async def test_f_recomputes_and_the_bar_tells_the_truth(forecast_project):
         await pilot.press("f")
         log = app.log_pane.log_panel
         await wait_until(pilot, lambda: any("forecast finished" in t for _, t in log.entries), 120, "the forecast")
+        # The warnings `geoloc-studio forecast` prints under its table reach the log too.
+        warnings = app.session.forecast.warnings
+        assert warnings and all(("warning", w) in log.entries for w in warnings)
+        assert any(t.endswith(f"{len(warnings)} warning(s) in the log (7)") for _, t in log.entries)
     assert cache.stat().st_mtime_ns > before  # computed again, not the cache read back
 
 

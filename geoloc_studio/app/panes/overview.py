@@ -196,5 +196,10 @@ class OverviewPane(Pane):
         for d in self.session.take_forecast(result):
             self.report("warning", d.message)
         self.forecast_panel.progress(1.0, "forecast done (segments updated; manual edits kept; ctrl+z undoes)")
-        self.report("done", f"forecast finished in {elapsed_s:.1f} s: {len(result.segments)} segment(s)")
+        # What `geoloc-studio forecast` prints under its table (samples under a DSM surface, rays
+        # leaving the DSM, stale element sets): in the log, one toast for all of them.
+        for w in result.warnings:
+            self.report("warning", w, notify=False)
+        warned = f"; {len(result.warnings)} warning(s) in the log (7)" if result.warnings else ""
+        self.report("done", f"forecast finished in {elapsed_s:.1f} s: {len(result.segments)} segment(s){warned}")
         self.changed(Change.FORECAST | Change.SEGMENTS | Change.CURSOR | Change.SELECTION)
