@@ -67,6 +67,20 @@ def test_new_refuses_to_overwrite(tmp_path, inputs, capsys):
     assert "a project already exists here" in capsys.readouterr().err
 
 
+def test_new_refuses_a_route_or_tile_it_cannot_read_and_writes_nothing(tmp_path, inputs, capsys):
+    # Both made a project whose first `check` failed; the DSM was read only to pick the CRS.
+    (inputs / "route.csv").write_text("x,y\n530600,180600\n")
+    assert new(tmp_path, inputs) == 1
+    err = capsys.readouterr().err
+    assert "route.csv" in err and "\n)" not in err
+    assert not (tmp_path / "proj").exists()
+    (inputs / "route.csv").write_text("x,y\n530600,180600\n530800,180600\n")
+    (inputs / "dsm.tif").write_text("not a raster")
+    assert new(tmp_path, inputs, "--crs", "EPSG:27700") == 1
+    assert "dsm.tif: not a readable raster" in capsys.readouterr().err
+    assert not (tmp_path / "proj").exists()
+
+
 def test_check_reports_each_problem_with_its_fix(tmp_path, inputs, capsys):
     assert new(tmp_path, inputs) == 0
     # The DSM stops 100 m from the route: its rays leave the DSM; a TLE line is corrupted.

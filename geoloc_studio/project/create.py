@@ -30,6 +30,19 @@ def default_crs(dsm_paths: list[Path], route_path: Path, route_layer: str | None
     return read_route(route_path, route_layer).crs.to_string()
 
 
+def _readable(dsm_paths: list[Path], dtm_path: Path | None, route_path: Path, route_layer: str | None,
+              crs: str) -> None:
+    """Open what the first forecast opens first: a route or a tile that cannot be read is refused
+    now, before any project file exists, not by the new project's first `check`."""
+    from geoloc_studio.route import read_route
+    from geoloc_studio.terrain.dsm import open_raster
+
+    for path, kind in [*((p, "DSM") for p in dsm_paths), *([(dtm_path, "DTM")] if dtm_path else [])]:
+        with open_raster(path, kind=kind):
+            pass
+    read_route(route_path, route_layer, crs)
+
+
 def default_window(element_paths: list[Path]) -> tuple[datetime, datetime]:
     """24 hours from the whole hour before the element sets' median epoch."""
     start = _median_epoch(_satellites(element_paths)).replace(minute=0, second=0, microsecond=0)
@@ -112,6 +125,7 @@ def create_project(
             raise InputError(f"{path}: file not found", path)
     dsm_paths = [Path(p) for p in dsm]
     crs = crs or default_crs(dsm_paths, Path(route), route_layer)
+    _readable(dsm_paths, Path(dtm) if dtm else None, Path(route), route_layer, crs)
     satellites = _satellites([Path(p) for p in elements])
     if start_utc is None or end_utc is None:
         start_default = _median_epoch(satellites).replace(minute=0, second=0, microsecond=0)

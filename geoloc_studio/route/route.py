@@ -235,7 +235,7 @@ def _read_ogr(path: Path, layer: str | None) -> tuple[list[np.ndarray], CRS]:
     try:
         geoms = shapely.from_wkb(geometry)
     except shapely.errors.GEOSException as exc:  # e.g. a LineString of one point
-        raise InputError(f"{path}: layer {layer!r} holds an invalid geometry ({printable(exc)[:160]})", path) from None
+        raise InputError(f"{path}: layer {layer!r} holds an invalid geometry ({printable(exc).strip()[:160]})", path) from None
     parts: list[np.ndarray] = []
     points: list[np.ndarray] = []
     for g in geoms:
