@@ -40,3 +40,12 @@ def test_measured_rate_is_per_metre_of_segment():
     ]
     assert measured_pack_bytes_per_m(builds[:1]) == pytest.approx(1330.0)
     assert measured_pack_bytes_per_m(builds) == pytest.approx((1330.0 + 1200.0) / 2)
+
+
+def test_measured_rate_ignores_hand_edited_nonsense():
+    # The stats live in project.toml: a rate of 0, nan, -1 or a string is no measurement.
+    odd = [MapBuild(segment_id=f"seg-00{k}", drive="mapping", status="done", stats={"bytes_per_100m_segment": v})
+           for k, v in enumerate([0.0, float("nan"), -1.0, "120000"], start=1)]
+    assert measured_pack_bytes_per_m(odd) is None
+    good = MapBuild(segment_id="seg-009", drive="mapping", status="done", stats={"bytes_per_100m_segment": 120000.0})
+    assert measured_pack_bytes_per_m([*odd, good]) == pytest.approx(1200.0)

@@ -323,11 +323,15 @@ def measured_pack_bytes_per_m(map_builds) -> float | None:
     """Mean bytes per metre of segment of the project's finished map packs, or None before the first
     one. Per metre of segment, since it is multiplied by segment lengths: a pack also covers its
     margins, so per metre of mapped length it is smaller (0.105 against 0.133 MB per 100 m on the
-    sample's seg-002). Rows from before the segment's rate was kept give their mapped-length rate."""
+    sample's seg-002). Rows from before the segment's rate was kept give their mapped-length rate.
+    The stats are the project file's, which a person may edit: only a positive finite number counts
+    (a 0 or ``nan`` there predicted 0 MB or nan MB)."""
+    import math
+
     rates = []
     for b in map_builds:
         rate = b.stats.get("bytes_per_100m_segment", b.stats.get("bytes_per_100m"))
-        if b.status == "done" and isinstance(rate, (int, float)):
+        if b.status == "done" and isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0:
             rates.append(float(rate) / 100.0)
     return sum(rates) / len(rates) if rates else None
 
