@@ -188,3 +188,12 @@ def test_viewer_service_reuses_the_running_server(tmp_path):
     finally:
         service.close()
     assert service.viewer is None
+
+
+def test_a_project_without_packs_has_no_point_budget_to_set(tmp_path):
+    project = Project.load(write_project(tmp_path / "p", with_pack=False, with_qa=False))
+    v = Viewer(build_scene(project), project=project, port=0)
+    try:
+        assert v.scene.point_count == 0 and v.gui_budget.disabled
+    finally:
+        v.close()

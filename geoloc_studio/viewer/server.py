@@ -154,8 +154,10 @@ class Viewer:
             self.gui_size = gui.add_slider("Point size (m)", min=0.01, max=0.5, step=0.01, initial_value=self.state.point_size_m)
             total = max(sc.point_count, 1)
             lo = min(1_000, total)
+            # With no map points (no pack built yet) there is nothing to budget: the slider showed "1".
             self.gui_budget = gui.add_slider("Point budget", min=lo, max=total, step=1_000 if total > lo else 1,
-                                             initial_value=int(np.clip(self.state.point_budget, lo, total)))
+                                             initial_value=int(np.clip(self.state.point_budget, lo, total)),
+                                             disabled=sc.point_count == 0)
             self.gui_counts = gui.add_markdown("")
         with gui.add_folder("Sky"):
             if self.forecast is not None:
