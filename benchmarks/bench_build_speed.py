@@ -167,10 +167,23 @@ VARIANTS |= {"s1.5-reg20-cv": ({"spacing_m": 1.5}, CV)} | {
 CV15 = CV | {"abs_pose_min_num_inliers": 15}
 VARIANTS |= {"s1.5-reg15-cv": ({"spacing_m": 1.5}, CV15)} | {
     f"s1.5-reg15-cv-seed{k}": ({"spacing_m": 1.5}, CV15 | {"seed": k}) for k in (1, 2)}
+# session 10: the mapping on both cores: COLMAP's hierarchical pipeline cuts the keyframes into clusters of at most N
+# (+ 20 shared with the neighbour), maps them 2 at a time on one thread each and merges them ("splitN"); each keyframe
+# always paired with its next 8 / 7 (not 10: session 9's 5 lost accuracy on seg-002), alone and with the split
+VARIANTS |= {f"split{n}": ({}, {"map_split_max_keyframes": n}) for n in (60, 90)}
+VARIANTS |= {f"n{k}": ({}, {"min_pair_neighbours": k}) for k in (7, 8)}
+VARIANTS |= {f"n{k}-split{n}": ({}, {"min_pair_neighbours": k, "map_split_max_keyframes": n}) for k in (7, 8) for n in (60, 90)}
+VARIANTS["split90-prior100"] = ({}, {"map_split_max_keyframes": 90, "prior_max_iterations": 100})  # the merge's bend out?
+for _name in ("split90", "n8", "n8-split90", "n7-split90"):
+    VARIANTS |= {f"{_name}-seed{k}": (VARIANTS[_name][0], VARIANTS[_name][1] | {"seed": k}) for k in (1, 2)}
 # what SfM's extraction and matching depend on: variants that differ only in other settings share them
 FRONT_SETTINGS = ("max_num_features", "extractor", "sift_first_octave", "sift_octave_resolution", "sift_peak_threshold",
                   "sift_edge_threshold", "matcher", "pair_window_m", "min_pair_neighbours",
                   "match_ratio", "overlap", "quadratic_overlap", "seed", "deterministic", "num_threads")
+# ... and what the extraction alone depends on: a variant with other pairs still takes the keyframes and SIFT made
+# by an earlier one (its matching is made again: the step keys decide)
+SIFT_SETTINGS = ("max_num_features", "extractor", "sift_first_octave", "sift_octave_resolution", "sift_peak_threshold",
+                 "sift_edge_threshold", "deterministic")
 MADE: set[Path] = set()  # the shared fronts this run has written from a build's own workspace
 SHARED_FILES = ("keyframes", "keyframes.json", "keyframes.done.json", "sfm_extract.done.json",
                 "sfm_match.done.json", "sfm/database.db", "sfm/matching.key", "sfm/pairs.txt")
@@ -235,8 +248,13 @@ def run_variant(name: str, inputs, lever: float, tmp: Path, tag: str = "") -> tu
     # the same keyframes and matches: made once, by the first variant that needs them (--repeat
     # too: it checks what the variant's own settings make); their markers' keys decide reuse
     shared = tmp / f"front-{json.dumps([kf_over, front], sort_keys=True)}"
+    sift = {k: v for k, v in sfm_over.items() if k in SIFT_SETTINGS}
+    sift_shared = next((f for f in sorted(tmp.glob("front-*")) if json.loads(f.name[6:])[0] == kf_over
+                        and {k: v for k, v in json.loads(f.name[6:])[1].items() if k in SIFT_SETTINGS} == sift), None)
     if shared.exists():
         shutil.copytree(shared, ws)
+    elif sift_shared is not None:
+        shutil.copytree(sift_shared, ws)
     before, cpu0 = load(), cpu_s()
     result = build_map(inputs, ws, pack, config)
     result.cpu_s = cpu_s() - cpu0

@@ -276,3 +276,73 @@ def test_the_mapper_settings_reach_colmap_and_key_the_mapping_step():
         other = (not value) if isinstance(value, bool) else value + 1
         assert map_step_key(dataclasses.replace(cfg, **{name: other}), "matches") != base, name
     assert map_step_key(cfg, "other matches") != base
+
+
+def test_the_mapping_in_clusters_maps_each_on_one_thread_with_the_mappers_settings():
+    """Clusters of at most map_split_max_keyframes (+ the overlap), num_threads of them at a time,
+    each on one thread (COLMAP divides num_threads among its workers) with the one mapper's settings
+    and seed: the same inputs give the same pack (docs/mapping.md, session 10)."""
+    import dataclasses
+
+    from geoloc_studio.mapping.sfm import cluster_options, incremental_options
+
+    cfg = dataclasses.replace(SfmConfig(), map_split_max_keyframes=90, map_split_overlap=20, seed=3)
+    opts = cluster_options(cfg, incremental_options(cfg, keypoints_median=1600))
+    assert (opts.clustering_options.leaf_max_num_images, opts.clustering_options.image_overlap) == (90, 20)
+    assert opts.num_workers == opts.num_threads == cfg.num_threads == 2  # one thread per cluster
+    inc = opts.incremental_options
+    assert inc.random_seed == inc.mapper.random_seed == 3 and inc.mapper.abs_pose_min_num_inliers == 20
+    assert inc.ba_global_frames_ratio == 1.1 and inc.ba_global_max_refinements == 5
+
+
+def test_a_merge_bent_at_the_seam_misses_the_rtk_fixes_by_metres(tmp_path):
+    """The check that keeps a model mapped in clusters: a similarity maps the keyframes onto their
+    RTK-grade fixes within decimetres when the model is in one piece (drift only), by metres when
+    the merge put one cluster in at the wrong scale and angle (seg-002's bent merge: 9.9 m);
+    without 3 such fixes it cannot tell (None). Its limit: with RTK at the two ends only, a
+    cluster merely turned at the seam keeps each end straight, and the similarity absorbs most of it."""
+    import json
+
+    import pycolmap
+
+    from geoloc_studio.mapping.sfm import merged_model_residual_m
+
+    n = 120  # keyframes 1.5 m apart along x; RTK at both ends, 4 m float fixes between
+    fixes = np.stack([np.arange(n) * 1.5 + 530000.0, np.full(n, 180000.0), np.full(n, 12.0)], axis=1)
+    rtk = (np.arange(n) < 15) | (np.arange(n) >= n - 15)
+
+    def keyframes(rtk_mask):
+        return {"camera": {}, "keyframes": [
+            {"name": f"{k:05d}.jpg", "fix": {"x_m": x, "y_m": y, "z_m": z, "sigma_h_m": 0.02 if r else 4.0,
+                                             "sigma_v_m": 0.04 if r else 8.0}}
+            for k, ((x, y, z), r) in enumerate(zip(fixes, rtk_mask, strict=True))]}
+
+    def model(centres):
+        rec = pycolmap.Reconstruction()
+        rec.add_camera_with_trivial_rig(pycolmap.Camera.create_from_model_name(1, "PINHOLE", 500.0, 640, 480))
+        for k, c in enumerate(centres):
+            rec.add_image_with_trivial_frame(pycolmap.Image(name=f"{k:05d}.jpg", camera_id=1, image_id=k + 1),
+                                             pycolmap.Rigid3d(pycolmap.Rotation3d(), -c))
+        return rec
+
+    (tmp_path / "keyframes.json").write_text(json.dumps(keyframes(rtk)))
+    local = fixes - fixes.mean(axis=0)
+    turn = np.deg2rad(30.0)  # SfM's own frame: another scale, heading and origin
+    rot = np.array([[np.cos(turn), -np.sin(turn), 0], [np.sin(turn), np.cos(turn), 0], [0, 0, 1]])
+    drift = np.stack([np.zeros(n), 0.1 * np.sin(np.linspace(0, np.pi, n)), np.zeros(n)], axis=1)  # 0.1 m bulge
+    whole = 0.05 * (local + drift) @ rot.T + [3.0, -1.0, 0.5]
+    assert merged_model_residual_m(model(whole), tmp_path, 0.0, 0.02) < 0.15
+    seam = n // 2
+
+    def merged(scale, turn_deg):  # the first cluster in at another scale, turned about the seam's keyframe
+        a = np.deg2rad(turn_deg)
+        yaw = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+        bent = local.copy()
+        bent[:seam] = scale * (local[:seam] - local[seam]) @ yaw.T + local[seam]
+        return model(0.05 * bent @ rot.T)
+
+    check_m = SfmConfig().map_split_check_m
+    assert merged_model_residual_m(merged(0.8, 5.0), tmp_path, 0.0, 0.02) > check_m
+    assert merged_model_residual_m(merged(1.0, 2.0), tmp_path, 0.0, 0.02) < check_m  # the limit (docstring)
+    (tmp_path / "keyframes.json").write_text(json.dumps(keyframes(np.arange(n) < 2)))  # 2 RTK fixes: no check
+    assert merged_model_residual_m(model(whole), tmp_path, 0.0, 0.02) is None

@@ -114,6 +114,17 @@ class SfmConfig:
     # georeferencing failed (one end's RTK fixes in the largest model); at 20 all 108 register and
     # the keyframes are 0.059-0.067 m off the truth under seeds 0-2 (docs/mapping.md, session 9)
     abs_pose_min_num_inliers: int = 20
+    # 0: one incremental mapper over every keyframe, on one thread. N > 0: more keyframes than
+    # N + map_split_overlap are cut (COLMAP's hierarchical pipeline: a normalized cut of the match
+    # graph) into clusters of at most N, each with up to map_split_overlap keyframes of its
+    # neighbour across the cut; the clusters are mapped num_threads at a time, each on one thread
+    # with the same settings and seed, and merged where their shared keyframes' reprojections agree
+    # ... and kept only where a similarity maps its keyframes onto their RTK-grade fixes (sigma_h <= 0.1 m)
+    # within this (the one mapper's seg-002 model: 0.23 m; a merge bent at the seam: 9.9 m); otherwise,
+    # or with fewer than 3 such fixes to check it by, the keyframes are mapped again in one piece
+    map_split_max_keyframes: int = 0
+    map_split_overlap: int = 20
+    map_split_check_m: float = 1.0
     # A last bundle adjustment with every keyframe's GNSS position (read at its stamp) as a prior,
     # weighted by the fix's own reported covariance: RTK ends pull hard, 4 m float fixes barely.
     # Measured against the similarity + refinement alone in docs/mapping.md (a long canyon).
@@ -292,10 +303,28 @@ def run_sfm(
         pycolmap.logging.minloglevel = 1  # warnings and errors only: keep job logs readable
         keypoints = median_keypoints(db_path)
         options = incremental_options(config, keypoints)
-        recs = _run_cancellable(pycolmap.incremental_mapping, cancel, "incremental mapping",
-                                _heartbeat(progress, 0.55, f"incremental mapping of {len(names)} keyframes"),
-                                database_path=db_path, image_path=images, output_path=out / "models",
-                                options=options)
+
+        def map_whole():
+            return _run_cancellable(pycolmap.incremental_mapping, cancel, "incremental mapping",
+                                    _heartbeat(progress, 0.55, f"incremental mapping of {len(names)} keyframes"),
+                                    database_path=db_path, image_path=images, output_path=out / "models",
+                                    options=options)
+
+        clusters = None
+        if config.map_split_max_keyframes and len(names) > config.map_split_max_keyframes + config.map_split_overlap:
+            recs = map_in_clusters(db_path, images, out / "models", options, config, progress, cancel)
+            merged = max(recs.values(), key=lambda r: r.num_reg_images()) if recs else None
+            residual_m = merged_model_residual_m(merged, workspace, antenna_above_camera_m, config.prior_sigma_floor_m)
+            kept = (residual_m is not None and residual_m <= config.map_split_check_m
+                    and merged.num_reg_images() >= config.min_registered_share * len(names))
+            clusters = {"rtk_similarity_residual_max_m": residual_m, "kept": kept}
+            if not kept:  # a merge bent at the seam (seg-002: 9.9 m) or unchecked: map it in one piece
+                report(progress, 0.55, "the merged clusters do not fit the RTK-grade fixes: mapping in one piece")
+                shutil.rmtree(out / "models", ignore_errors=True)
+                (out / "models").mkdir()
+                recs = map_whole()
+        else:
+            recs = map_whole()
         if not recs:
             raise SfmError(f"{workspace}: incremental mapping found no initial pair among {len(names)} keyframes")
         rec = max(recs.values(), key=lambda r: r.num_reg_images())
@@ -314,6 +343,7 @@ def run_sfm(
                   {"registered": rec.num_reg_images(), "points": rec.num_points3D(), "models": len(recs),
                    "keypoints_median": keypoints, "ba_max_iterations": [options.ba_global_max_num_iterations,
                                                                        options.ba_local_max_num_iterations],
+                   "clusters": clusters,
                    "elapsed_s": round(time.perf_counter() - t0, 3)})
 
     final_dir = model_dir
@@ -351,7 +381,7 @@ MAPPER_SETTINGS = ("init_min_tri_angle_deg", "init_max_forward_motion", "seed", 
                    "min_registered_share", "ba_global_ratio", "ba_local_num_images",
                    "ba_global_ignore_redundant_points", "ba_global_max_iterations", "ba_local_max_iterations",
                    "ba_global_max_refinements", "ba_local_max_refinements", "ba_caps_min_keypoints",
-                   "abs_pose_min_num_inliers")
+                   "abs_pose_min_num_inliers", "map_split_max_keyframes", "map_split_overlap", "map_split_check_m")
 
 
 def extract_step_key(config: SfmConfig, images_key: str) -> str:
@@ -405,6 +435,57 @@ def incremental_options(config: SfmConfig, keypoints_median: int):
     opts.mapper.abs_pose_refine_focal_length = False
     opts.mapper.abs_pose_refine_extra_params = False
     return opts
+
+
+def map_in_clusters(db_path: Path, images: Path, output: Path, incremental, config: SfmConfig,
+                    progress: Progress | None = None, cancel: threading.Event | None = None) -> dict:
+    """COLMAP's hierarchical pipeline: clusters of at most ``config.map_split_max_keyframes``
+    keyframes (+ ``map_split_overlap`` shared with the neighbour), each mapped by the incremental
+    mapper of ``incremental`` (one thread, seeded), ``config.num_threads`` clusters at a time,
+    then merged. pycolmap gives it no cancellation token: a cancel lands when it returns."""
+    import pycolmap
+
+    check_cancel(cancel, "incremental mapping")
+    report(progress, 0.55, f"incremental mapping in clusters of <= {config.map_split_max_keyframes} keyframes")
+    recs = pycolmap.hierarchical_mapping(database_path=db_path, image_path=images, output_path=output,
+                                         options=cluster_options(config, incremental))
+    check_cancel(cancel, "incremental mapping")
+    return recs
+
+
+def cluster_options(config: SfmConfig, incremental):
+    """COLMAP's hierarchical pipeline as ``config`` says, each cluster mapped by ``incremental``."""
+    import pycolmap
+
+    opts = pycolmap.HierarchicalPipelineOptions()
+    opts.incremental_options = incremental
+    # COLMAP splits num_threads among the workers: one each, so every cluster maps as the one mapper does
+    opts.num_workers = opts.num_threads = max(config.num_threads, 1)
+    opts.clustering_options.leaf_max_num_images = config.map_split_max_keyframes
+    opts.clustering_options.image_overlap = config.map_split_overlap
+    return opts
+
+
+def merged_model_residual_m(rec, workspace: Path, antenna_above_camera_m: float, sigma_floor_m: float) -> float | None:
+    """The largest distance (m) between a keyframe with an RTK-grade fix (sigma_h <= 0.1 m) and that
+    fix, after the similarity that best maps the model's keyframe centres onto them (Umeyama);
+    None with fewer than 3 such keyframes. A model mapped in one piece drifts a few decimetres
+    over a segment; clusters merged at the wrong angle miss by metres."""
+    if rec is None:
+        return None
+    priors, _origin = keyframe_priors(workspace, antenna_above_camera_m, sigma_floor_m)
+    pairs = [(priors[rec.image(i).name][0], rec.image(i).projection_center()) for i in sorted(rec.reg_image_ids())
+             if rec.image(i).name in priors and np.sqrt(priors[rec.image(i).name][1][0, 0]) <= 0.1]
+    if len(pairs) < 3:
+        return None
+    fix = np.array([p for p, _ in pairs])
+    cam = np.array([c for _, c in pairs])
+    fc, cc = fix - fix.mean(axis=0), cam - cam.mean(axis=0)
+    u, sv, vt = np.linalg.svd(fc.T @ cc)
+    d = np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))])
+    rot = u @ d @ vt
+    scale = float((sv * np.diag(d)).sum() / max((cc ** 2).sum(), 1e-12))
+    return float(np.linalg.norm(fix.mean(axis=0) + scale * cc @ rot.T - fix, axis=1).max())
 
 
 def _worker_failed(subject, what: str, k: int, exit_code: int, log: Path) -> SfmError:
