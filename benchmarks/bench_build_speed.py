@@ -176,6 +176,10 @@ VARIANTS |= {f"n{k}-split{n}": ({}, {"min_pair_neighbours": k, "map_split_max_ke
 VARIANTS["split90-prior100"] = ({}, {"map_split_max_keyframes": 90, "prior_max_iterations": 100})  # the merge's bend out?
 for _name in ("split90", "n8", "n8-split90", "n7-split90"):
     VARIANTS |= {f"{_name}-seed{k}": (VARIANTS[_name][0], VARIANTS[_name][1] | {"seed": k}) for k in (1, 2)}
+# ... and the default with the georef stage's DSM walls and odometry read in that stage, after the mapping (as before
+# session 10; the default reads them on a thread while SfM maps): build_map's options, not settings (the same pack)
+VARIANTS["serial"] = ({}, {})
+BUILD_OPTIONS = {"serial": {"read_ahead": False}}
 # what SfM's extraction and matching depend on: variants that differ only in other settings share them
 FRONT_SETTINGS = ("max_num_features", "extractor", "sift_first_octave", "sift_octave_resolution", "sift_peak_threshold",
                   "sift_edge_threshold", "matcher", "pair_window_m", "min_pair_neighbours",
@@ -256,7 +260,7 @@ def run_variant(name: str, inputs, lever: float, tmp: Path, tag: str = "") -> tu
     elif sift_shared is not None:
         shutil.copytree(sift_shared, ws)
     before, cpu0 = load(), cpu_s()
-    result = build_map(inputs, ws, pack, config)
+    result = build_map(inputs, ws, pack, config, **BUILD_OPTIONS.get(name, {}))
     result.cpu_s = cpu_s() - cpu0
     if shared not in MADE:  # made here, or a --seed-workspace whose steps this build had to make again
         MADE.add(shared)

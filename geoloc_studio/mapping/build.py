@@ -113,6 +113,46 @@ def stage_keys(inputs: BuildInputs, config: BuildConfig) -> dict[str, str]:
     return keys
 
 
+class GeorefInputs:
+    """The georef stage's DSM wall field and wheel odometry (None where the settings or the
+    project have none), read once: on a thread of its own from :meth:`start` on, or at
+    :meth:`get`. SfM's incremental mapping runs on one core; reading these beside it (seg-002:
+    1.8 s for the walls, 3.7 s for the odometry at load 4) takes them off the build's path."""
+
+    def __init__(self, inputs: BuildInputs, config: BuildConfig):
+        self.inputs, self.config = inputs, config
+        self.thread: threading.Thread | None = None
+        self.lock = threading.Lock()
+        self.result: tuple | None = None
+        self.error: Exception | None = None
+
+    def _read(self) -> None:
+        i, g = self.inputs, self.config.georef
+        try:
+            walls = i.load_walls() if g.wall_shift_sigma_m > 0 and i.load_walls is not None else None
+            odometry = i.load_odometry() if g.use_odometry and i.load_odometry is not None else None
+            self.result = (walls, odometry)
+        except Exception as exc:  # noqa: BLE001 -- raised where the georef stage asks for them, as if read there
+            self.error = exc
+
+    def start(self) -> None:
+        with self.lock:
+            if self.thread is None:
+                self.thread = threading.Thread(target=self._read, daemon=True, name="georef-inputs")
+                self.thread.start()
+
+    def get(self) -> tuple:
+        """(walls, odometry), read by now (waits for the thread, or reads them here)."""
+        with self.lock:
+            if self.thread is None:
+                self._read()
+        if self.thread is not None:
+            self.thread.join()
+        if self.error is not None:
+            raise self.error
+        return self.result
+
+
 @dataclass
 class StageRun:
     """What every stage of one build reads: the inputs, the settings, the workspace (files in,
@@ -126,6 +166,9 @@ class StageRun:
     cancel: threading.Event | None
     say: Callable[[str], None]
     what: str
+    georef_inputs: GeorefInputs | None = None
+    # read the georef stage's inputs while SfM maps (False: in the georef stage, as before session 10)
+    read_ahead: bool = True
 
     def camera(self) -> Camera:
         return Camera.from_dict(load_keyframes(self.workspace)["camera"])
@@ -139,23 +182,28 @@ def _keyframes(run: StageRun, progress: Progress) -> dict:
 
 
 def _sfm(run: StageRun, progress: Progress) -> dict:
-    return run_sfm(run.workspace, run.camera(), run.keys["sfm"], run.config.sfm, progress, run.cancel,
+    def p(frac: float, msg: str) -> None:
+        # the mapping keeps one core: the georef stage's inputs are read on the other meanwhile
+        if run.read_ahead and run.georef_inputs is not None and msg.startswith("incremental mapping"):
+            run.georef_inputs.start()
+        progress(frac, msg)
+
+    return run_sfm(run.workspace, run.camera(), run.keys["sfm"], run.config.sfm, p, run.cancel,
                    run.config.georef.antenna_above_camera_m)
 
 
 def _georef(run: StageRun, progress: Progress) -> dict:
-    i, walls = run.inputs, None
+    i = run.inputs
     if run.config.georef.wall_shift_sigma_m > 0:
         if i.load_walls is not None:
             run.say("georef: building the DSM's wall field")
             progress(0.0, "building the DSM's wall field")
-            walls = i.load_walls()
         else:
             run.say("georef: no DTM in the project, so no wall term (the DSM alone cannot say what is ground)")
-    odometry = None
     if run.config.georef.use_odometry and i.load_odometry is not None:
         progress(0.1, "reading the wheel odometry")
-        odometry = i.load_odometry()
+    walls, odometry = (run.georef_inputs or GeorefInputs(i, run.config)).get()
+    if run.config.georef.use_odometry and i.load_odometry is not None:
         run.say("georef: " + (f"wheel odometry {odometry.summary()}" if odometry is not None
                               else "the drive has no odometry topic: along-track distance from SfM and GNSS"))
     progress(0.2, "similarity, refinement along the route, uncertainty")
@@ -193,8 +241,10 @@ def build_map(
     progress: Progress | None = None,
     cancel: threading.Event | None = None,
     log: Callable[[str], None] | None = None,
+    read_ahead: bool = True,
 ) -> BuildResult:
-    """Run (or resume) the whole build of one segment; return the pack manifest and timings."""
+    """Run (or resume) the whole build of one segment; return the pack manifest and timings.
+    ``read_ahead``: read the georef stage's DSM walls and odometry while SfM maps (the same pack)."""
     workspace = Path(workspace)
     workspace.mkdir(parents=True, exist_ok=True)
     keys = stage_keys(inputs, config)
@@ -211,7 +261,8 @@ def build_map(
                 progress(base + _WEIGHTS[stage] * frac, f"{stage}: {msg}")
         return p
 
-    run = StageRun(inputs, config, workspace, Path(pack_dir), keys, cancel, say, what)
+    run = StageRun(inputs, config, workspace, Path(pack_dir), keys, cancel, say, what, GeorefInputs(inputs, config),
+                   read_ahead)
     for stage in STAGES:
         check_cancel(cancel, f"build of {what}")
         t0 = time.perf_counter()

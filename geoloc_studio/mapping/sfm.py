@@ -69,7 +69,9 @@ class SfmConfig:
     pair_window_m: float = 7.5  # = overlap 10 at 0.75 m, 5 at 1.5 m (min_pair_neighbours then reach 15 m)
     # ... and always the next this many keyframes (as COLMAP's sequential overlap 10): with only
     # the 7.5 m, keyframes 1.2 m apart got 6 neighbours and the small canyon (tests/test_mapping_priors.py)
-    # came out too deformed to georeference
+    # came out too deformed to georeference; 8 or 7 (0.80x / 0.71x seg-002's pairs) left the narrow
+    # canyon's keyframes 0.104 m off the truth (8) or its QA median at 0.101 m under a seed (7), and 7
+    # the 160 m canyon's QA p95 at 0.289 m (docs/mapping.md, session 10)
     min_pair_neighbours: int = 10
     match_ratio: float = 0.8  # the ratio test (COLMAP's max_ratio)
     overlap: int = 10
@@ -118,7 +120,10 @@ class SfmConfig:
     # N + map_split_overlap are cut (COLMAP's hierarchical pipeline: a normalized cut of the match
     # graph) into clusters of at most N, each with up to map_split_overlap keyframes of its
     # neighbour across the cut; the clusters are mapped num_threads at a time, each on one thread
-    # with the same settings and seed, and merged where their shared keyframes' reprojections agree
+    # with the same settings and seed, and merged where their shared keyframes' reprojections agree.
+    # At 90 the mapping took 0.49-0.73x the one mapper's seconds on two canyons with the same accuracy,
+    # but seg-002's merge came out turned (keyframes 1.11 m off the truth): off by default
+    # (docs/mapping.md, session 10)
     # ... and kept only where a similarity maps its keyframes onto their RTK-grade fixes (sigma_h <= 0.1 m)
     # within this (the one mapper's seg-002 model: 0.23 m; a merge bent at the seam: 9.9 m); otherwise,
     # or with fewer than 3 such fixes to check it by, the keyframes are mapped again in one piece
