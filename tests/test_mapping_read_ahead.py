@@ -32,7 +32,7 @@ def test_started_they_are_read_once_on_their_own_thread():
 
     ahead = GeorefInputs(_inputs(walls, odometry), BuildConfig())
     ahead.start()
-    ahead.start()  # the mapping's heartbeat says "incremental mapping" again and again
+    ahead.start()  # a second start (a resumed mapping) reads nothing again
     assert ahead.get() == ahead.get() == ("wall field", "odometry track")
     assert reads == [("walls", "georef-inputs"), ("odometry", "georef-inputs")]
 

@@ -182,14 +182,10 @@ def _keyframes(run: StageRun, progress: Progress) -> dict:
 
 
 def _sfm(run: StageRun, progress: Progress) -> dict:
-    def p(frac: float, msg: str) -> None:
-        # the mapping keeps one core: the georef stage's inputs are read on the other meanwhile
-        if run.read_ahead and run.georef_inputs is not None and msg.startswith("incremental mapping"):
-            run.georef_inputs.start()
-        progress(frac, msg)
-
-    return run_sfm(run.workspace, run.camera(), run.keys["sfm"], run.config.sfm, p, run.cancel,
-                   run.config.georef.antenna_above_camera_m)
+    # the mapping keeps one core: the georef stage's inputs are read on the other meanwhile
+    ahead = run.georef_inputs.start if run.read_ahead and run.georef_inputs is not None else None
+    return run_sfm(run.workspace, run.camera(), run.keys["sfm"], run.config.sfm, progress, run.cancel,
+                   run.config.georef.antenna_above_camera_m, on_mapping=ahead)
 
 
 def _georef(run: StageRun, progress: Progress) -> dict:

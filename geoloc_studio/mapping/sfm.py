@@ -13,6 +13,7 @@ import io
 import shutil
 import threading
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -210,11 +211,14 @@ def run_sfm(
     progress: Progress | None = None,
     cancel: threading.Event | None = None,
     antenna_above_camera_m: float = 0.0,
+    on_mapping: Callable[[], None] | None = None,
 ) -> dict:
     """Build the SfM model of ``workspace/keyframes/*.jpg``; write ``sfm/export.npz``.
 
     The export holds image names, cam_from_world (k,3,4), points (n,3), colours, track lengths,
     mean reprojection errors and one mean SIFT descriptor (float32, COLMAP scale) per point.
+    ``on_mapping`` is called as the incremental mapping starts: it keeps one core, the caller may
+    use the other.
     """
     import pycolmap
 
@@ -303,6 +307,8 @@ def run_sfm(
     else:
         t0 = time.perf_counter()
         report(progress, 0.55, "incremental mapping")
+        if on_mapping is not None:
+            on_mapping()
         shutil.rmtree(out / "models", ignore_errors=True)
         (out / "models").mkdir()
         pycolmap.logging.minloglevel = 1  # warnings and errors only: keep job logs readable
