@@ -489,14 +489,11 @@ def merged_model_residual_m(rec, workspace: Path, antenna_above_camera_m: float,
              if rec.image(i).name in priors and np.sqrt(priors[rec.image(i).name][1][0, 0]) <= 0.1]
     if len(pairs) < 3:
         return None
+    from geoloc_studio.mapping.georef import umeyama
+
     fix = np.array([p for p, _ in pairs])
     cam = np.array([c for _, c in pairs])
-    fc, cc = fix - fix.mean(axis=0), cam - cam.mean(axis=0)
-    u, sv, vt = np.linalg.svd(fc.T @ cc)
-    d = np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))])
-    rot = u @ d @ vt
-    scale = float((sv * np.diag(d)).sum() / max((cc ** 2).sum(), 1e-12))
-    return float(np.linalg.norm(fix.mean(axis=0) + scale * cc @ rot.T - fix, axis=1).max())
+    return float(np.linalg.norm(umeyama(cam, fix).apply(cam) - fix, axis=1).max())
 
 
 def _worker_failed(subject, what: str, k: int, exit_code: int, log: Path) -> SfmError:
