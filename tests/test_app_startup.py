@@ -203,6 +203,46 @@ def test_open_with_a_bad_project_exits_1_and_says_why(tmp_path, monkeypatch, cap
     assert "project.toml" in err and "crs" in err
 
 
+def test_open_pauses_the_cycle_collector_until_the_app_has_started(forecast_project, tmp_path, monkeypatch):
+    # Python's collector traversed start-up's long-lived objects again and again before the full
+    # screen (session 10: 60-75 ms of CPU): `geoloc-studio open` runs without it until the settings
+    # are editable, then freezes what start-up made and runs it again; an open that fails too.
+    import gc
+
+    from geoloc_studio.app.studio import GeolocApp
+    from geoloc_studio.cli.main import main
+
+    seen = {}
+    run, first_painted, fields_drawn = GeolocApp.run, GeolocApp._first_painted, GeolocApp._fields_drawn
+
+    def at_first_paint(self):
+        seen["first paint"] = gc.isenabled()
+        first_painted(self)
+
+    def at_ready(self):
+        seen["ready"] = gc.isenabled()
+        pane = fields_drawn(self)
+        seen["started"] = (gc.isenabled(), gc.get_freeze_count() > 0)
+        self.exit()
+        return pane
+
+    monkeypatch.setattr(GeolocApp, "_first_painted", at_first_paint)
+    monkeypatch.setattr(GeolocApp, "_fields_drawn", at_ready)
+    monkeypatch.setattr(GeolocApp, "run", lambda self, **kw: run(self, headless=True, size=(120, 40)))
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
+    try:
+        assert main(["open", str(forecast_project)]) == 0
+    finally:
+        gc.unfreeze()  # (the test process's objects back into the collections)
+    assert seen == {"first paint": False, "ready": False, "started": (True, True)}
+    assert gc.isenabled()
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "project.toml").write_text("schema_version = 1\nname = 'x'\ncrs = 'EPSG:4326'\n")
+    assert main(["open", str(bad)]) == 1
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+
+
 async def test_the_footer_is_one_widget_greyed_in_the_first_frame_then_alive_in_place(forecast_project, monkeypatch):
     from app_fixtures import open_and_wait, wait_until
     from geoloc_studio.app.screens.main import StudioFooter

@@ -45,6 +45,15 @@ class Opening:
     #: The project given at start is being read: only quitting acts (there is nothing to act on yet).
     _starting = False
 
+    #: Called once when start-up is over: the settings editable, or the project given at start did
+    #: not open (or none was given). The CLI resumes Python's cycle collector with it (cli/open.py).
+    on_started = None
+
+    def _start_over(self) -> None:
+        callback, self.on_started = self.on_started, None
+        if callback is not None:
+            callback()
+
     async def on_mount(self) -> None:
         from geoloc_studio.app.panes import view_actions
         from geoloc_studio.app.screens.main import MainScreen
@@ -85,6 +94,7 @@ class Opening:
         if self.project_path is None:
             self.report("info", "no project: open one with ctrl+o or create one with ctrl+n")
             self.call_after_refresh(self._main.build_hidden_panes)
+            self._start_over()
             return
         self.call_after_refresh(self._first_painted)
 
@@ -157,6 +167,7 @@ class Opening:
 
     def _open_failed(self) -> None:
         self._started()
+        self._start_over()
         self.sub_title = "no project"
         self.call_after_refresh(self.main.build_hidden_panes)
 
@@ -253,6 +264,7 @@ class Opening:
         from geoloc_studio.app.panes.drives import DrivesPane
 
         self.ready.set()
+        self._start_over()
         # Then the hidden tabs mount, one per frame; the checks re-read every input and the drives
         # are scanned in threads, started only now: before, they slowed the frames above.
         self.call_after_refresh(self.main.build_hidden_panes)
