@@ -59,37 +59,56 @@ def cache_bytecode(env: dict[str, str]) -> None:
     env["PYTHONPYCACHEPREFIX"] = tempfile.mkdtemp(prefix="bench_app_pyc_")
 SAMPLE = ROOT / "sample_projects" / "urban_canyon"
 
-# The CLI's own path (`geoloc-studio open`), with GeolocApp.run made headless and watched.
+# The CLI's own path (`geoloc-studio open`), with GeolocApp.run made headless and watched. As the
+# console script does, the child imports the CLI and leaves the app's module (and Textual) to
+# `run_app`: GeolocApp is patched as its module loads. (Until session 10 the child imported the app
+# first, so Textual loaded before anything of the CLI ran: since then `run_app` pauses the
+# cycle collector before that import.)
 CHILD_STUDIO = r"""
 import sys, threading, time
-import geoloc_studio.app.studio as studio
-run = studio.GeolocApp.run
-class Marked(threading.Event):
-    # The times are read as the app sets the event, in its own thread: read by the watching thread
-    # once it woke, the process's CPU time also counted what the open worker, started right after
-    # the first frame, ran in between (0-0.45 s of it in session 8's runs).
-    at = None
-    def set(self):
-        if self.at is None:
-            self.at = (time.time(), time.process_time())
-        super().set()
-def headless_run(app, *args, **kwargs):
-    names = [n for n in ("first_paint", "screen_drawn") if hasattr(app, n)]  # (a build from before them has neither)
-    for name in [*names, "ready"]:
-        setattr(app, name, Marked())
-    def watch():
-        for name in names:
-            getattr(app, name).wait()
-            print(f"{name} {getattr(app, name).at[0]:.6f} {getattr(app, name).at[1]:.6f}", flush=True)
-        app.ready.wait()
-        print(f"READY {app.ready.at[0]:.6f} {app.ready.at[1]:.6f}", flush=True)
-        app.call_from_thread(app.exit)
-    threading.Thread(target=watch, daemon=True).start()
-    return run(app, headless=True, size=(160, 50))
-studio.GeolocApp.run = headless_run
+from importlib.machinery import PathFinder
+class PatchStudio:
+    def find_spec(self, name, path=None, target=None):
+        if name != "geoloc_studio.app.studio":
+            return None
+        sys.meta_path.remove(self)
+        spec = PathFinder.find_spec(name, path)
+        exec_module = spec.loader.exec_module
+        def patched(module):
+            exec_module(module)
+            patch(module)
+        spec.loader.exec_module = patched
+        return spec
+sys.meta_path.insert(0, PatchStudio())
+def patch(studio):
+    run = studio.GeolocApp.run
+    class Marked(threading.Event):
+        # The times are read as the app sets the event, in its own thread: read by the watching thread
+        # once it woke, the process's CPU time also counted what the open worker, started right after
+        # the first frame, ran in between (0-0.45 s of it in session 8's runs).
+        at = None
+        def set(self):
+            if self.at is None:
+                self.at = (time.time(), time.process_time())
+            super().set()
+    def headless_run(app, *args, **kwargs):
+        names = [n for n in ("first_paint", "screen_drawn") if hasattr(app, n)]  # (a build from before them has neither)
+        for name in [*names, "ready"]:
+            setattr(app, name, Marked())
+        def watch():
+            for name in names:
+                getattr(app, name).wait()
+                print(f"{name} {getattr(app, name).at[0]:.6f} {getattr(app, name).at[1]:.6f}", flush=True)
+            app.ready.wait()
+            print(f"READY {app.ready.at[0]:.6f} {app.ready.at[1]:.6f}", flush=True)
+            app.call_from_thread(app.exit)
+        threading.Thread(target=watch, daemon=True).start()
+        return run(app, headless=True, size=(160, 50))
+    studio.GeolocApp.run = headless_run
 from geoloc_studio.cli.main import main
 sys.exit(main(["open", sys.argv[1]]))
 """
+
 
 CHILD_BARE = r"""
 import time
