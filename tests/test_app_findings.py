@@ -79,6 +79,20 @@ async def test_f_recomputes_and_the_bar_tells_the_truth(forecast_project):
     assert cache.stat().st_mtime_ns > before  # computed again, not the cache read back
 
 
+async def test_a_cached_forecasts_warnings_reach_the_log_once(forecast_project):
+    # `geoloc-studio forecast` prints them under its table; a cached forecast opened in the app was silent.
+    app = GeolocApp(forecast_project)
+    async with app.run_test(size=SIZE) as pilot:
+        await open_and_wait(pilot, checks=False)
+        await wait_until(pilot, lambda: app.session.forecast is not None, 60, "the forecast's arrays")
+        await pilot.pause()
+        warnings = app.session.forecast.warnings
+        texts = [t for level, t in app.log_pane.log_panel.entries if level == "warning"]
+        assert warnings and all(texts.count(w) == 1 for w in warnings)
+        assert any(t == f"the cached forecast has {len(warnings)} warning(s), in the log (7)"
+                   for _, t in app.log_pane.log_panel.entries)
+
+
 def test_galileo_satellites_without_a_prn_keep_their_own_numbers():
     labels = {short_label(n, "galileo") for n in ("GSAT0223", "GSAT0224", "GSAT0101 (PRN E11)")}
     assert labels == {"E223", "E224", "E11"}

@@ -188,9 +188,21 @@ class Opening:
             self.report("error", err)
         self.refresh_panes(Change.everything())
         self.report("info", f"opened {project.file}")
+        self._log_forecast_warnings()
         if not self._rest_pending:
             self._remember(project, keep_screen=not data.errors)
         self.call_after_refresh(self._full_screen_drawn)
+
+    def _log_forecast_warnings(self) -> None:
+        """The opened project's cached forecast's warnings (what `geoloc-studio forecast` printed under
+        its table: samples under a DSM surface, rays leaving the DSM, stale element sets), in the log:
+        a forecast run in the app logs them as it finishes, a cached one was silent."""
+        forecast = self.session.forecast
+        if forecast is None or not forecast.warnings:
+            return
+        for w in forecast.warnings:
+            self.report("warning", w, notify=False)
+        self.report("info", f"the cached forecast has {len(forecast.warnings)} warning(s), in the log (7)")
 
     def _remember(self, project, keep_screen: bool) -> None:
         """The project among the recent ones (once it has opened: its CRS checked too), and
@@ -242,6 +254,7 @@ class Opening:
         else:
             errors = outcome.errors
             changes |= self.session.take_arrays(outcome)
+            self._log_forecast_warnings()
         for err in errors:
             self.report("error", err)
         self.refresh_panes(changes)
