@@ -110,6 +110,31 @@ def test_multipart_lines_are_joined_in_order_and_turned(tmp_path):
     line = read_route(path)
     # The first part is turned too so that it ends where the second begins.
     np.testing.assert_allclose(line.xy_m, CORNER_BNG)  # the shared corner vertex appears once
+    assert len(line.joins_m) == 1 and line.joins_m[0][1] == pytest.approx(0.0)
+
+
+def test_a_join_across_a_gap_is_kept_and_check_warns_of_it(tmp_path, capsys):
+    # Joined end to end, a gap between two parts became a silent straight stretch of the route.
+    from shapely import LineString, MultiLineString
+
+    from geoloc_studio.project import Project
+    from geoloc_studio.project.checks import _check_route
+
+    a, b = CORNER_BNG[:2], CORNER_BNG[1:] + np.array([0.0, 40.0])  # the second part starts 40 m off
+    path = tmp_path / "gap.gpkg"
+    write_vector(path, [MultiLineString([LineString(a), LineString(b)])], "EPSG:27700", "GPKG")
+    line = read_route(path)
+    (at_m, gap_m), = line.joins_m
+    assert gap_m == pytest.approx(40.0) and at_m == pytest.approx(np.hypot(*(a[1] - a[0])))
+    project = tmp_path / "p"
+    project.mkdir()
+    (project / "project.toml").write_text(
+        'schema_version = 1\nname = "p"\ncrs = "EPSG:27700"\n[inputs]\ndsm = ["d.tif"]\nelements = ["e.txt"]\n'
+        f'[inputs.route]\npath = "{path.as_posix()}"\n')
+    findings = []
+    _check_route(Project.load(project), findings)
+    warned = [f for f in findings if f.level == "warning"]
+    assert len(warned) == 1 and "the widest 40 m at chainage" in warned[0].message
 
 
 def test_duplicate_and_zero_length_vertices_are_dropped(tmp_path):

@@ -12,6 +12,10 @@ from typing import Literal
 
 from geoloc_studio.errors import GeolocError
 
+#: A multi-part route's parts are joined end to end; a straight join longer than this is worth a
+#: look (parts in the wrong order, or two routes in one file), shorter ones are digitising gaps.
+ROUTE_JOIN_GAP_M = 5.0
+
 Level = Literal["ok", "warning", "error"]
 
 
@@ -87,6 +91,13 @@ def _check_route(project, findings: list[Finding]):
     findings.append(
         Finding("ok", "route", f"{route.path}: {line.length_m:.0f} m, {len(line.xy_m)} vertices, in {project.model.crs}")
     )
+    gaps = [(at_m, gap_m) for at_m, gap_m in line.joins_m if gap_m > ROUTE_JOIN_GAP_M]
+    if gaps:
+        at_m, gap_m = max(gaps, key=lambda g: g[1])
+        findings.append(Finding("warning", "route", f"{route.path}: {len(line.joins_m) + 1} parts joined end to end; "
+                                f"{len(gaps)} join(s) bridge more than {ROUTE_JOIN_GAP_M:g} m with a straight line, "
+                                f"the widest {gap_m:.0f} m at chainage {at_m:.0f} m",
+                                "check that the parts are one route in driving order, or join them in the file"))
     spacing = project.model.forecast.sample_spacing_m
     from geoloc_studio.budget import available_bytes
 

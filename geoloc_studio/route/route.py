@@ -33,6 +33,8 @@ class RouteLine:
     xy_m: np.ndarray  # (n, 2) float64
     crs: CRS
     source: Path
+    # where a multi-part line's parts were joined: (chainage of the join, straight gap bridged), m
+    joins_m: tuple[tuple[float, float], ...] = ()
 
     @property
     def length_m(self) -> float:
@@ -89,7 +91,7 @@ def read_route(path: str | Path, layer: str | None = None, crs: CRS | str | None
         parts, src_crs = _read_csv(path, crs)
     else:
         parts, src_crs = _read_ogr(path, layer)
-    xy = _join(parts, path)
+    xy, starts = _join(parts, path)
     bad = np.flatnonzero(~np.isfinite(xy).all(axis=1))
     if bad.size:
         raise InputError(f"{path}: vertex {bad[0] + 1} (of {len(xy)}) has a non-finite coordinate "
@@ -114,10 +116,12 @@ def read_route(path: str | Path, layer: str | None = None, crs: CRS | str | None
         xy = np.column_stack([x, y])
     if not np.isfinite(xy).all():
         raise InputError(f"{path}: some vertices fall outside {target.name} and cannot be projected", path)
+    chainage = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    joins = tuple((float(chainage[k - 1]), float(chainage[k] - chainage[k - 1])) for k in starts)
     xy = _drop_repeats(xy)
     if len(xy) < 2:
         raise InputError(f"{path}: the route has fewer than two distinct vertices", path)
-    return RouteLine(xy_m=xy, crs=target, source=path)
+    return RouteLine(xy_m=xy, crs=target, source=path, joins_m=joins)
 
 
 def utm_crs_for(xy: np.ndarray, crs: CRS) -> CRS:
@@ -283,7 +287,8 @@ def _pick_layer(path: Path, layers: list[str]) -> str:
     return layers[0]
 
 
-def _join(parts: list[np.ndarray], path: Path) -> np.ndarray:
+def _join(parts: list[np.ndarray], path: Path) -> tuple[np.ndarray, list[int]]:
+    """The parts as one line, and the index where each part after the first starts in it."""
     parts = [p for p in parts if len(p) > 0]
     if not parts:
         raise InputError(f"{path}: the route is empty", path)
@@ -298,7 +303,8 @@ def _join(parts: list[np.ndarray], path: Path) -> np.ndarray:
         if np.hypot(*(part[-1] - end)) < np.hypot(*(part[0] - end)):
             part = part[::-1]
         out.append(part)
-    return np.concatenate(out)
+    starts = np.cumsum([len(p) for p in out])[:-1].tolist()
+    return np.concatenate(out), starts
 
 
 def _drop_repeats(xy: np.ndarray) -> np.ndarray:
