@@ -45,13 +45,18 @@ class Disagreement:
 # -- proposing segments from the forecast ----------------------------------------------------
 
 
-def chainage_runs(chainage_m: np.ndarray, flags: np.ndarray, shown: int = 4) -> str:
-    """Where ``flags`` holds along the route, for a message: "at 250, 275 m" or "185-190, 235 m",
-    the first ``shown`` runs of flagged samples and how many more."""
+def _runs(flags: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Index of the first and of the last sample of every run of consecutive true ``flags``."""
     import numpy as np
 
     edges = np.diff(np.r_[0, np.asarray(flags, dtype=np.int8), 0])
-    first, last = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    return np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+
+
+def chainage_runs(chainage_m: np.ndarray, flags: np.ndarray, shown: int = 4) -> str:
+    """Where ``flags`` holds along the route, for a message: "at 250, 275 m" or "185-190, 235 m",
+    the first ``shown`` runs of flagged samples and how many more."""
+    first, last = _runs(flags)
     runs = [f"{chainage_m[i]:.0f}" if i == j else f"{chainage_m[i]:.0f}-{chainage_m[j]:.0f}"
             for i, j in zip(first[:shown], last[:shown])]
     more = f" and {first.size - shown} more places" if first.size > shown else ""
@@ -74,8 +79,7 @@ def denied_intervals(chainage_m: np.ndarray, denied: np.ndarray, route_length_m:
     if not denied.any():
         return []
     half = float(np.median(np.diff(chainage_m))) / 2.0 if chainage_m.size > 1 else route_length_m / 2.0
-    edges = np.diff(np.r_[0, denied.astype(np.int8), 0])
-    first, last = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    first, last = _runs(denied)
     runs = [[max(0.0, chainage_m[i] - half), min(route_length_m, chainage_m[j] + half)] for i, j in zip(first, last)]
     merged = [runs[0]]
     for start, end in runs[1:]:
