@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from pydantic import ValidationError
 
 from geoloc_studio.forecast.visibility import clock_groups, dop
 from geoloc_studio.project.model import ForecastSettings
+from geoloc_studio.project.schema import ValidationError
 
 
 def unit(az_deg, el_deg):

@@ -25,9 +25,8 @@ def _with_sections(folder, network=True, region=True):
 
 
 def test_sections_are_checked(tmp_path):
-    from pydantic import ValidationError
-
     from geoloc_studio.project.model import NetworkSettings, RegionSettings
+    from geoloc_studio.project.schema import ValidationError
 
     with pytest.raises(ValidationError, match="xmin < xmax"):
         RegionSettings(bbox=[10, 0, 5, 8])

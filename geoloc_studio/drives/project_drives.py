@@ -220,10 +220,9 @@ def add_drive(project, file: str | Path, name: str | None = None,
     What ``geoloc-studio drive add`` does. The topics picked by schema (plus ``topics``
     overrides) are stored, so later reads need no detection.
     """
-    from pydantic import ValidationError
-
     from geoloc_studio.drives.info import drive_info
     from geoloc_studio.project import DriveInput
+    from geoloc_studio.project.schema import ValidationError
 
     path = Path(file).expanduser().resolve()
     if not path.is_file():

@@ -7,12 +7,12 @@ from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import tomlkit
-from pydantic import ValidationError
 
 from geoloc_studio.errors import InputError
 from geoloc_studio.fsutil import atomic_write_text
 from geoloc_studio.project.model import SCHEMA_VERSION, ForecastSettings
 from geoloc_studio.project.project import PROJECT_FILE, Project, stored_path, validate
+from geoloc_studio.project.schema import ValidationError
 
 
 def default_crs(dsm_paths: list[Path], route_path: Path, route_layer: str | None) -> str:

@@ -1,4 +1,4 @@
-"""The project file's schema (version 1) as pydantic models.
+"""The project file's schema (version 1) as typed records (``schema.py``: pydantic's API and wording).
 
 Every rule a value must satisfy lives here, worded so that the message can follow
 ``project.toml: forecast.azimuth_step_deg = -2:`` and read as a sentence.
@@ -12,7 +12,14 @@ import re
 from datetime import UTC, datetime, timedelta
 from typing import Literal, get_args
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
+from geoloc_studio.project.schema import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 SCHEMA_VERSION = 1
 

@@ -10,12 +10,11 @@ from datetime import datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from pydantic import BaseModel, ValidationError
-
 from geoloc_studio.errors import GeolocError
 from geoloc_studio.fsutil import atomic_write_bytes, atomic_write_text, file_lock, inside, resolve_path
 from geoloc_studio.project.merge import merge3
 from geoloc_studio.project.model import CRS_LATER, SCHEMA_VERSION, ProjectModel
+from geoloc_studio.project.schema import BaseModel, ValidationError
 
 if TYPE_CHECKING:
     import tomlkit

@@ -25,9 +25,8 @@ def resolve_inputs(args) -> tuple[list[Path], Path | None, list[Path], str | Non
     Flags win over the project's values; without a project the defaults of
     :class:`geoloc_studio.project.model.ForecastSettings` apply.
     """
-    from pydantic import ValidationError
-
     from geoloc_studio.project.model import ForecastSettings
+    from geoloc_studio.project.schema import ValidationError
 
     dsm = [Path(p) for p in (args.dsm or [])]
     dtm = Path(args.dtm) if args.dtm else None

@@ -73,9 +73,8 @@ def error_text(err: dict) -> str:
 
 def validate_field(settings: ForecastSettings, field: str, text: str) -> tuple[ForecastSettings | None, str]:
     """The settings with ``field`` set from ``text``, or None and the reason it is invalid."""
-    from pydantic import ValidationError
-
     from geoloc_studio.project import ForecastSettings
+    from geoloc_studio.project.schema import ValidationError
 
     data = settings.model_dump()
     data[field] = parse_value(field, text)
