@@ -7,7 +7,7 @@ inputs, the forecast's state and summary, the settings as text, the status line 
 computed by :func:`geoloc_studio.forecast.start_screen.start_screen`) is kept in
 ``PROJECT/cache/app_screen_glance.json`` by whoever opens or writes the project: the app at an
 open and at every save, the CLI commands that save the project, a map build recording itself.
-The next start draws it in its first frame, without pydantic, when it fits, i.e. when
+The next start draws it in its first frame, without the project model, when it fits, i.e. when
 everything that screen was computed from is unchanged:
 
 - ``project.toml``'s text (loading and validating it is a function of that text alone): the
@@ -22,7 +22,7 @@ The app's open worker then loads and validates the project as before: the keys s
 the CRS marked "checking" until it has, the screen is redrawn from the model (the same content),
 and an error replaces the glance. A project whose open reported errors keeps no glance.
 
-A module of its own beside the packages (no pydantic, no project model: the app's first frame
+A module of its own beside the packages (no project model: the app's first frame
 imports it) that every writer of the project file can reach, the map builds included.
 """
 

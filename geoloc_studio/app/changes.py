@@ -1,7 +1,7 @@
 """What a session method changed: the flags the app hands to every pane to redraw.
 
 Its own module, with nothing but the standard library, so that the app's first screen (painted
-before numpy, pydantic and the panes are imported) can name them.
+before numpy, the project model and the panes are imported) can name them.
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ from textual.message import Message
 
 from geoloc_studio.app.changes import Change
 
-if TYPE_CHECKING:  # the app's first screen imports this module before the session's numpy and pydantic
+if TYPE_CHECKING:  # the app's first screen imports this module before the session's numpy and the project model
     from geoloc_studio.app.session import JobView
 
 

@@ -1,7 +1,7 @@
-"""What ``project.toml`` says, read with ``tomllib`` before the project model (pydantic) loads.
+"""What ``project.toml`` says, read with ``tomllib`` before the project model loads.
 
 The Overview's inputs panel shows it in the first frame, while the open worker reads and checks
-the project: the terminal shows the project at once instead of after numpy and pydantic.
+the project: the terminal shows the project at once instead of after numpy and the project model.
 """
 
 from __future__ import annotations

@@ -25,7 +25,7 @@ from geoloc_studio.app.user_config import UserConfig
 from geoloc_studio.app.workers import WorkerOutcomes, reported
 
 # Loaded with the main screen, which is made in on_mount (the panes' modules import numpy and
-# pydantic only inside the functions that need them: those load in the open worker's thread).
+# the project model only inside the functions that need them: those load in the open worker's thread).
 if TYPE_CHECKING:
     from geoloc_studio.app.panes.base import Pane
     from geoloc_studio.app.panes.log import LogPane

@@ -19,10 +19,10 @@ def run_app(path: Path, run_forecast: bool = False) -> int:
     """The app on ``path``; a project that does not open ends it, and its error is raised here.
 
     The project is read (and checked) in the app, while its first screen already shows what
-    ``project.toml`` says: reading it here first held the terminal blank for pydantic and PROJ.
+    ``project.toml`` says: reading it here first held the terminal blank for the project model and PROJ.
 
     Python's cycle collector is paused until the app has started (its settings editable): start-up
-    allocates about 200,000 objects that live as long as the app (Textual's and pydantic's classes,
+    allocates about 200,000 objects that live as long as the app (Textual's classes,
     the widgets, their styles), and the collections they triggered traversed them again and again,
     60-75 ms of CPU before the full screen (docs/app.md, session 10). They are then frozen
     (:func:`_resume_collector`).

@@ -8,7 +8,7 @@ model loads. It is kept by whoever writes ``project.toml``, each with this same 
 app when a project opens and at every save (never from the live session, whose cursor,
 selection and unsaved edits a fresh start does not have), the CLI commands that save the
 project, and a map build recording itself in ``map_builds``. So the start after any of them is
-a warm start, not the cold one that waits for pydantic.
+a warm start, not the cold one that waits for the project model.
 
 Here, below the app, because the map builds (``mapping``) write the project file too and may not
 import the app; the app's Overview and session draw these same rows from these functions.

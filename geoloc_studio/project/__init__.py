@@ -1,6 +1,6 @@
 """The project: a folder with a human-readable ``project.toml`` and a regenerable ``cache/``.
 
-Entry points: `Project.load` / `Project.save`, the pydantic models of the file, `check_project`
+Entry points: `Project.load` / `Project.save`, the typed records of the file (``model.py`` on ``schema.py``), `check_project`
 (the input checks behind `geoloc-studio check`) and the job vocabulary `JobStatus`.
 """
 

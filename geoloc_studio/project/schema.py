@@ -20,6 +20,7 @@ from __future__ import annotations
 import copy
 import math
 import operator
+import re
 import types
 import typing
 from dataclasses import dataclass
@@ -38,6 +39,9 @@ class ValidationError(ValueError):
         self.title = title
         self._errors = errors
         super().__init__(self._text())
+
+    def __reduce__(self):  # (an error raised in a Dask worker comes back pickled)
+        return type(self), (self.title, self._errors)
 
     def errors(self) -> list[dict]:
         return [dict(e) for e in self._errors]
@@ -149,6 +153,8 @@ def _float(v, loc, errors, ctx):
         return v if type(v) is float else float(v)
     if isinstance(v, str):
         try:
+            if "_" in v:  # Python's float() takes "1_000", pydantic does not
+                raise ValueError(v)
             return float(v.strip())
         except ValueError:
             return _err(errors, "float_parsing", loc, "Input should be a valid number, unable to parse string as a number",
@@ -167,23 +173,18 @@ def _int_from_number(v: float, loc, errors):
     return int(v)
 
 
+_INTEGER = re.compile(r"([+-]?\d+)(\.0*)?")
+
+
 def _int(v, loc, errors, ctx):
     if isinstance(v, int):
         return v if type(v) is int else int(v)
     if isinstance(v, float):
         return _int_from_number(v, loc, errors)
     if isinstance(v, str):
-        text = v.strip()
-        try:
-            return int(text)
-        except ValueError:
-            pass
-        try:
-            number = float(text)
-        except ValueError:
-            number = math.nan
-        if math.isfinite(number) and number == int(number):
-            return int(number)
+        digits = _INTEGER.fullmatch(v.strip())  # "4", " 4 ", "3.0"; not "3.5", "1e3" or "1_000"
+        if digits:
+            return int(digits.group(1))
         return _err(errors, "int_parsing", loc, "Input should be a valid integer, unable to parse string as an integer", v)
     if hasattr(v, "__index__"):  # numpy integers
         return operator.index(v)
@@ -203,27 +204,38 @@ def _bool(v, loc, errors, ctx):
         return v == 1
     if isinstance(v, str) and v.strip().lower() in _TRUE | _FALSE:
         return v.strip().lower() in _TRUE
-    if isinstance(v, int | float | str):
+    if isinstance(v, int | str) or (isinstance(v, float) and math.isfinite(v) and v == int(v)):
         return _err(errors, "bool_parsing", loc, "Input should be a valid boolean, unable to interpret input", v)
     return _err(errors, "bool_type", loc, "Input should be a valid boolean", v)
+
+
+_NUMBER = re.compile(r"[+-]?\d+(\.\d*)?")
+
+
+def _datetime_from_number(v: float, loc, errors):
+    # pydantic reads a number as unix time, in seconds, or in milliseconds when it is large
+    if math.isnan(v):
+        return _err(errors, "datetime_parsing", loc, "Input should be a valid datetime, NaN values not permitted", v)
+    try:
+        return datetime.fromtimestamp(v / 1000 if abs(v) > 2e10 else v, UTC)
+    except (OverflowError, OSError, ValueError):
+        when = "before 0000" if v < 0 else "after 9999"
+        return _err(errors, "datetime_parsing", loc,
+                    f"Input should be a valid datetime, dates {when} are not supported as unix timestamps", v)
 
 
 def _datetime(v, loc, errors, ctx):
     if isinstance(v, datetime):
         return v
     if isinstance(v, int | float) and not isinstance(v, bool):
-        seconds = v / 1000 if abs(v) > 2e10 else v  # pydantic reads large numbers as milliseconds
-        try:
-            return datetime.fromtimestamp(seconds, UTC)
-        except (OverflowError, OSError, ValueError):
-            return _err(errors, "datetime_parsing", loc, "Input should be a valid datetime, dates after 9999 are not "
-                        "supported as unix timestamps", v)
+        return _datetime_from_number(float(v), loc, errors)
     if isinstance(v, str):
-        text = v.strip()
+        if _NUMBER.fullmatch(v):
+            return _datetime_from_number(float(v), loc, errors)
         try:
-            return datetime.fromisoformat(text)
+            return datetime.fromisoformat(v)
         except ValueError:
-            reason = "input is too short" if len(text) < 10 else "input is not an ISO 8601 date and time"
+            reason = "input is too short" if len(v) < 10 else "input is not an ISO 8601 date and time"
             return _err(errors, "datetime_from_date_parsing", loc, f"Input should be a valid datetime or date, {reason}", v)
     return _err(errors, "datetime_type", loc, "Input should be a valid datetime", v)
 

@@ -38,7 +38,7 @@ FIELD_HELP = {
 
 
 def parse_value(field: str, text: str):
-    """Text -> a value for pydantic to validate (it coerces numbers and ISO times)."""
+    """Text -> a value for the project model to validate (it coerces numbers and ISO times)."""
     text = text.strip()
     if field == "constellations":
         return [c.strip().lower() for c in text.split(",") if c.strip()]
@@ -62,7 +62,8 @@ _ERROR_TEXT = {
 
 
 def error_text(err: dict) -> str:
-    """One readable sentence for a pydantic error (our validators' own messages are kept)."""
+    """One readable sentence for a validation error (``project/schema.py``: pydantic's error types);
+    our validators' own messages are kept."""
     if err["type"] in _ERROR_TEXT:
         return _ERROR_TEXT[err["type"]]
     msg = str(err["msg"]).removeprefix("Value error, ")
