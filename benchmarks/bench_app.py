@@ -43,6 +43,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from geoloc_studio.fsutil import atomic_write_bytes
+from geoloc_studio.project.project import LOCK_FILE
 from geoloc_studio.screen_glance import glance_path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -252,8 +254,25 @@ def main() -> None:
     parser.add_argument("--after-build", action="store_true",
                         help="also time starts right after a map build recorded itself in project.toml")
     args = parser.parse_args()
+    # Absolute: each child runs in its own checkout's folder (a relative --project opened the
+    # compared checkout's own copy of the project, so its starts were not the ones timed here).
+    args.project = args.project.resolve()
     os.environ["XDG_CONFIG_HOME"] = BENCH_ENV["XDG_CONFIG_HOME"]  # the in-process app of the key benchmark too
+    # --after-build records builds in the project file: it is put back as it was at the end.
+    project_file = args.project / "project.toml"
+    saved = project_file.read_bytes()
+    lock = args.project / LOCK_FILE
+    had_lock = lock.exists()
+    try:
+        run_benchmarks(args)
+    finally:
+        if project_file.read_bytes() != saved:
+            atomic_write_bytes(project_file, saved)
+        if not had_lock:
+            lock.unlink(missing_ok=True)
 
+
+def run_benchmarks(args) -> None:
     print(f"project: {args.project}")
     if not args.no_bytecode_cache:
         cache_bytecode(BENCH_ENV)
