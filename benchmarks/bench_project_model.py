@@ -19,6 +19,7 @@ import os
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -56,9 +57,14 @@ print(time.process_time())
 """
 
 
+# As an installed package starts: its bytecode cached (a scratch cache, whatever the shell says).
+CHILD_ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+CHILD_ENV["PYTHONPYCACHEPREFIX"] = tempfile.mkdtemp(prefix="bench_project_model_pyc_")
+
+
 def fresh_start_s(engine: str) -> float:
     out = subprocess.run([sys.executable, "-c", CHILD, engine, str(SAMPLE), MODEL_ON_PYDANTIC], capture_output=True,
-                         text=True, check=True, cwd=ROOT, env={**os.environ, "PYTHONPYCACHEPREFIX": "/tmp/bench_pm_pyc"})
+                         text=True, check=True, cwd=ROOT, env=CHILD_ENV)
     return float(out.stdout.split()[-1])
 
 
