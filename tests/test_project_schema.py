@@ -18,6 +18,7 @@ import pytest
 
 from geoloc_studio.project import model as ours
 from geoloc_studio.project import schema
+from geoloc_studio.project.project import _submodel
 
 MODEL_SOURCE = Path(ours.__file__).read_text(encoding="utf-8")
 SAMPLE = Path(__file__).resolve().parent.parent / "sample_projects" / "urban_canyon" / "project.toml"
@@ -65,21 +66,11 @@ def _paths(model: type, prefix: tuple = ()) -> list[tuple]:
     out = []
     for name, info in model.model_fields.items():
         out.append((*prefix, name))
-        sub = _sub(info.annotation)
+        sub = _submodel(info.annotation)
         if sub is not None:
             is_list = getattr(info.annotation, "__origin__", None) is list
             out += _paths(sub, (*prefix, name, 0) if is_list else (*prefix, name))
     return out
-
-
-def _sub(annotation):
-    if isinstance(annotation, type) and issubclass(annotation, schema.BaseModel):
-        return annotation
-    for arg in getattr(annotation, "__args__", ()) or ():
-        found = _sub(arg)
-        if found is not None:
-            return found
-    return None
 
 
 def _parent(doc: dict, path: tuple) -> dict | None:

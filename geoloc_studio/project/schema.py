@@ -345,19 +345,15 @@ def _limits(info: FieldInfo, v, loc, errors):
         return v
     n = len(v)
     if isinstance(v, str):
-        if info.min_length is not None and n < info.min_length:
-            return _err(errors, "string_too_short", loc,
-                        f"String should have at least {_plural(info.min_length, 'character')}", v)
-        if info.max_length is not None and n > info.max_length:
-            return _err(errors, "string_too_long", loc,
-                        f"String should have at most {_plural(info.max_length, 'character')}", v)
-        return v
+        kind, what, noun, after = "string_", "String", "character", ""
+    else:
+        kind, what, noun, after = "", "List", "item", f" after validation, not {n}"
     if info.min_length is not None and n < info.min_length:
-        return _err(errors, "too_short", loc,
-                    f"List should have at least {_plural(info.min_length, 'item')} after validation, not {n}", v)
+        msg = f"{what} should have at least {_plural(info.min_length, noun)}{after}"
+        return _err(errors, f"{kind}too_short", loc, msg, v)
     if info.max_length is not None and n > info.max_length:
-        return _err(errors, "too_long", loc,
-                    f"List should have at most {_plural(info.max_length, 'item')} after validation, not {n}", v)
+        msg = f"{what} should have at most {_plural(info.max_length, noun)}{after}"
+        return _err(errors, f"{kind}too_long", loc, msg, v)
     return v
 
 
