@@ -19,7 +19,7 @@ from geoloc_studio.drives.info import STATUS_NAMES, DriveInfo, DriveTrack, scan_
 from geoloc_studio.errors import InputError
 from geoloc_studio.fsutil import atomic_write_bytes
 from geoloc_studio.progress import Progress, check_cancel
-from geoloc_studio.route.geometry import place_in_time, project_onto_route
+from geoloc_studio.route.geometry import place_in_time, project_onto_route, vertex_chainage_m
 
 SCAN_CACHE_VERSION = 2  # 2: DriveInfo.odometry and .imu
 _TRACK_FIELDS = ("fix_stamp_ns", "lat_deg", "lon_deg", "status", "sigma_h_m", "frame_stamp_ns")
@@ -183,7 +183,7 @@ def _bridge_gaps(stamp_ns: np.ndarray, ok: np.ndarray, x_m: np.ndarray, y_m: np.
     if ok.sum() < 2 or route_xy_m is None or ok.all():
         return xs, ys
     route = np.asarray(route_xy_m, float)
-    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(route, axis=0).T))])
+    along = vertex_chainage_m(route)
     chain = project_onto_route(np.column_stack([x_m[ok], y_m[ok]]), route).chainage_m
     t = stamp_ns.astype(np.float64)
     ch, inside, _ = place_in_time(t[~ok], t[ok], chain)

@@ -131,7 +131,9 @@ class ExportContext:
 
     @cached_property
     def route_vertex_m(self) -> np.ndarray:
-        return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(self.route_xy_m, axis=0).T))])
+        from geoloc_studio.route.geometry import vertex_chainage_m
+
+        return vertex_chainage_m(self.route_xy_m)
 
     @property
     def route_length_m(self) -> float:

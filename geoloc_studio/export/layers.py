@@ -96,8 +96,10 @@ def _covered_share(ctx: ExportContext, centres_xy_m: np.ndarray, start_m: float,
     """Share of the segment's chainage (0.5 m steps) within the coverage radius of a keyframe."""
     from scipy.spatial import cKDTree
 
+    from geoloc_studio.route.geometry import vertex_chainage_m
+
     line = ctx.route_piece(start_m, end_m)
-    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(line, axis=0).T))])
+    along = vertex_chainage_m(line)
     s = np.arange(0.0, along[-1] + 1e-9, 0.5)
     pts = np.column_stack([np.interp(s, along, line[:, 0]), np.interp(s, along, line[:, 1])])
     d, _ = cKDTree(centres_xy_m).query(pts)

@@ -33,6 +33,13 @@ class RouteProjection:
     normal_xy: np.ndarray  # (n, 2) unit normal of that segment pointing to the right of travel
 
 
+def vertex_chainage_m(route_xy_m: np.ndarray) -> np.ndarray:
+    """Chainage of each vertex of the polyline ``route_xy_m`` (n, 2): 0 at the first, then the
+    cumulative length of the segments before it."""
+    d = np.diff(np.asarray(route_xy_m, float), axis=0)
+    return np.concatenate([[0.0], np.cumsum(np.hypot(d[:, 0], d[:, 1]))])
+
+
 def project_onto_route(xy_m: np.ndarray, route_xy_m: np.ndarray, route_chainage_m: np.ndarray | None = None,
                        candidates: int = 8) -> RouteProjection:
     """The exact nearest point of the route polyline for every point of ``xy_m`` (n, 2).

@@ -10,6 +10,7 @@ import numpy as np
 from pyproj import CRS, Geod, Transformer
 
 from geoloc_studio.errors import InputError, printable
+from geoloc_studio.route.geometry import vertex_chainage_m
 
 WGS84 = CRS.from_epsg(4326)
 _GEOD = Geod(ellps="WGS84")
@@ -116,7 +117,7 @@ def read_route(path: str | Path, layer: str | None = None, crs: CRS | str | None
         xy = np.column_stack([x, y])
     if not np.isfinite(xy).all():
         raise InputError(f"{path}: some vertices fall outside {target.name} and cannot be projected", path)
-    chainage = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    chainage = vertex_chainage_m(xy)
     joins = tuple((float(chainage[k - 1]), float(chainage[k] - chainage[k - 1])) for k in starts)
     xy = _drop_repeats(xy)
     if len(xy) < 2:
