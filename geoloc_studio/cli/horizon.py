@@ -94,7 +94,7 @@ def run(args) -> int:
     z0 = np.where(given, z, antenna.z_m)
     lifted = np.where(given, 0.0, antenna.lifted_m)
     with np.errstate(invalid="ignore"):
-        covered = dsm.sample(x, y) >= z0
+        covered = antenna.surface_m >= z0  # (the points given their own height too)
     masks = horizon_masks(dsm, x, y, z0, args.azimuth_step_deg, args.max_distance_m)
     write_output(args.output, masks_csv_bytes(ids, masks.azimuths_deg, masks.horizon_deg, masks.covered_m))
     short = (masks.covered_m < args.max_distance_m).any(axis=1)

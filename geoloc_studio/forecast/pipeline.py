@@ -146,8 +146,9 @@ def run_forecast(project, progress: Progress | None = None, cancel: threading.Ev
                         f"stand on a DSM cell up to {antenna.lifted_m.max():.1f} m above the "
                         f"{'DTM' if project.model.inputs.dtm else 'ground found in the DSM'} (a kerb, a quay edge, "
                         "a vehicle in the survey): the antenna was placed on that cell, not inside it")
-    if antenna.covered.any():
-        warnings.append(f"{int(antenna.covered.sum())} of {n} samples ({chainage_runs(route.chainage_m, antenna.covered)}) "
+    covered = antenna.covered
+    if covered.any():
+        warnings.append(f"{int(covered.sum())} of {n} samples ({chainage_runs(route.chainage_m, covered)}) "
                         f"lie under a DSM surface more than {LOW_STEP_M:g} m above the antenna (a bridge, a tree "
                         "crown, or a building the route crosses): their sky is shut in every direction; check "
                         "the route there")

@@ -235,7 +235,13 @@ class AntennaHeights:
 
     z_m: np.ndarray  # (n,) antenna height, nan where the ground is unknown
     lifted_m: np.ndarray  # (n,) how far the antenna was raised onto the DSM cell under it (0: not)
-    covered: np.ndarray  # (n,) bool: the DSM cell under the antenna is above it (sky shut all round)
+    surface_m: np.ndarray  # (n,) top of the DSM cell under the antenna, nan where nodata
+
+    @property
+    def covered(self) -> np.ndarray:
+        """(n,) bool: the DSM cell under the antenna reaches it (the sky is shut all round)."""
+        with np.errstate(invalid="ignore"):
+            return self.surface_m >= self.z_m
 
 
 def antenna_heights_m(dsm: DsmWindow, x_m, y_m, ground_m, antenna_height_m: float,
@@ -255,10 +261,7 @@ def antenna_heights_m(dsm: DsmWindow, x_m, y_m, ground_m, antenna_height_m: floa
     with np.errstate(invalid="ignore"):
         step = (own >= z) & (own <= z + low_step_m)
     lifted = np.where(step, own + antenna_height_m - z, 0.0)
-    z = z + lifted
-    with np.errstate(invalid="ignore"):
-        covered = own >= z
-    return AntennaHeights(z, lifted, covered)
+    return AntennaHeights(z + lifted, lifted, own)
 
 
 def robust_ground_m(dsm: DsmWindow, x_m, y_m, radius_m: float = 4.0, percentile: float = 10.0) -> np.ndarray:
