@@ -166,7 +166,7 @@ class StageRun:
     cancel: threading.Event | None
     say: Callable[[str], None]
     what: str
-    georef_inputs: GeorefInputs | None = None
+    georef_inputs: GeorefInputs
     # read the georef stage's inputs while SfM maps (False: in the georef stage, as before session 10)
     read_ahead: bool = True
 
@@ -183,7 +183,7 @@ def _keyframes(run: StageRun, progress: Progress) -> dict:
 
 def _sfm(run: StageRun, progress: Progress) -> dict:
     # the mapping keeps one core: the georef stage's inputs are read on the other meanwhile
-    ahead = run.georef_inputs.start if run.read_ahead and run.georef_inputs is not None else None
+    ahead = run.georef_inputs.start if run.read_ahead else None
     return run_sfm(run.workspace, run.camera(), run.keys["sfm"], run.config.sfm, progress, run.cancel,
                    run.config.georef.antenna_above_camera_m, on_mapping=ahead)
 
@@ -196,10 +196,11 @@ def _georef(run: StageRun, progress: Progress) -> dict:
             progress(0.0, "building the DSM's wall field")
         else:
             run.say("georef: no DTM in the project, so no wall term (the DSM alone cannot say what is ground)")
-    if run.config.georef.use_odometry and i.load_odometry is not None:
+    reads_odometry = run.config.georef.use_odometry and i.load_odometry is not None
+    if reads_odometry:
         progress(0.1, "reading the wheel odometry")
-    walls, odometry = (run.georef_inputs or GeorefInputs(i, run.config)).get()
-    if run.config.georef.use_odometry and i.load_odometry is not None:
+    walls, odometry = run.georef_inputs.get()
+    if reads_odometry:
         run.say("georef: " + (f"wheel odometry {odometry.summary()}" if odometry is not None
                               else "the drive has no odometry topic: along-track distance from SfM and GNSS"))
     progress(0.2, "similarity, refinement along the route, uncertainty")
